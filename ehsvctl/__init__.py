@@ -1,0 +1,5 @@
+"""ehsvctl: servovalve laws, EHA test bench and loop design with CasADi and python-control."""
+from .valves import VALVE_MODELS, valve
+
+__version__ = "0.1.0"
+__all__ = ["VALVE_MODELS", "valve", "__version__"]

@@ -1,0 +1,118 @@
+"""Frozen, validated parameter sets.
+
+Every parameter set in ehsvctl is a frozen dataclass whose fields carry their
+unit, allowed range and provenance in ``metadata``.  Validation lives here, in
+one place: :class:`Params.__post_init__` checks every field, so a bad value can
+never reach a model.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Mapping
+
+__all__ = ["Params", "param", "load_toml", "dumps_toml"]
+
+
+def param(default: float, unit: str, doc: str, *, lo: float = -math.inf,
+          hi: float = math.inf, lo_open: bool = False, hi_open: bool = False,
+          source: str = "chosen"):
+    """A float field with unit, allowed range and provenance.
+
+    ``lo_open``/``hi_open`` make the bound strict (``lo < value``).
+    ``source`` is ``"seed"``, ``"textbook"`` or ``"chosen"`` (docs list it).
+    """
+    return field(default=default, metadata=dict(
+        unit=unit, doc=doc, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open,
+        source=source))
+
+
+def _range_text(m: Mapping[str, Any]) -> str:
+    left = "(" if m["lo_open"] else "["
+    right = ")" if m["hi_open"] else "]"
+    return f"{left}{m['lo']:g}, {m['hi']:g}{right} {m['unit']}".rstrip()
+
+
+def check_value(name: str, value: Any, m: Mapping[str, Any]) -> float:
+    """Return ``value`` as float or raise ValueError naming it and its range."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"parameter {name}={value!r} is not a number; "
+                         f"allowed range {_range_text(m)}") from None
+    bad = (not math.isfinite(v)
+           or (v <= m["lo"] if m["lo_open"] else v < m["lo"])
+           or (v >= m["hi"] if m["hi_open"] else v > m["hi"]))
+    if bad:
+        raise ValueError(f"parameter {name}={value!r} is out of range; "
+                         f"allowed range {_range_text(m)}")
+    return v
+
+
+@dataclass(frozen=True)
+class Params:
+    """Base class: float fields validated against their metadata."""
+
+    def __post_init__(self):
+        for f in fields(self):
+            if "unit" in f.metadata:
+                object.__setattr__(self, f.name,
+                                   check_value(f.name, getattr(self, f.name), f.metadata))
+        self._check()
+
+    def _check(self):
+        """Cross-field checks; subclasses override."""
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, where: str = ""):
+        """Build from a mapping, rejecting unknown keys by name."""
+        known = {f.name for f in fields(cls) if f.init}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown parameter(s) {', '.join(unknown)}{where}; "
+                             f"allowed: {', '.join(sorted(known))}")
+        return cls(**dict(data))
+
+    def replace(self, **changes):
+        """Copy with some fields changed (validated again)."""
+        cls = type(self)
+        known = {f.name for f in fields(cls) if f.init}
+        unknown = sorted(set(changes) - known)
+        if unknown:
+            raise ValueError(f"unknown parameter(s) {', '.join(unknown)} for "
+                             f"{cls.__name__}; allowed: {', '.join(sorted(known))}")
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.init}
+
+    @classmethod
+    def describe(cls) -> list[dict[str, Any]]:
+        """One row per field: name, default, unit, range, source, doc."""
+        rows = []
+        for f in fields(cls):
+            if "unit" in f.metadata:
+                m = f.metadata
+                rows.append(dict(name=f.name, default=f.default, unit=m["unit"],
+                                 range=_range_text(m), source=m["source"], doc=m["doc"]))
+        return rows
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file; a missing or malformed file raises ValueError."""
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ValueError(f"TOML file not found: {p}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"malformed TOML in {p}: {exc}") from None
+
+
+def dumps_toml(data: Mapping[str, Any]) -> str:
+    import tomli_w
+    return tomli_w.dumps(dict(data))

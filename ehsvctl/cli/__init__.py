@@ -1,0 +1,29 @@
+"""Command-line interface: a thin layer over the public API.
+
+Every command turns a ``ValueError`` (bad parameter, unknown model, malformed
+TOML, existing output) into one line on stderr and exit code 2.
+"""
+from __future__ import annotations
+
+import sys
+
+import click
+
+from ._common import main_group
+
+
+def main(argv=None):
+    """Console-script entry point."""
+    from . import map_cmd  # noqa: F401  (registers commands on the group)
+    try:
+        main_group.main(args=argv, prog_name="ehsvctl", standalone_mode=False)
+    except click.exceptions.Abort:
+        click.echo("ehsvctl: aborted", err=True)
+        sys.exit(1)
+    except click.ClickException as exc:
+        click.echo(f"ehsvctl: {exc.format_message()}", err=True)
+        sys.exit(2)
+    except ValueError as exc:
+        click.echo(f"ehsvctl: error: {' '.join(str(exc).split())}", err=True)
+        sys.exit(2)
+    sys.exit(0)

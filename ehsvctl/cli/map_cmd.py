@@ -1,0 +1,1 @@
+"""`ehsvctl map`: seed Figure 6 pressure-flow maps (being written)."""

@@ -1,0 +1,46 @@
+"""Safe output writing: temporary path then rename, never a silent overwrite."""
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterable, Iterator
+
+__all__ = ["check_outputs", "output_dir"]
+
+
+def check_outputs(out: str | Path, names: Iterable[str], force: bool) -> Path:
+    """Raise ValueError if any ``out/name`` exists and ``force`` is false."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output path {out} exists and is not a directory")
+    existing = [n for n in names if (out / n).exists()]
+    if existing and not force:
+        raise ValueError(f"{out}: would overwrite {', '.join(existing)}; "
+                         "use --force to replace existing outputs")
+    return out
+
+
+@contextmanager
+def output_dir(out: str | Path, names: Iterable[str], force: bool = False) -> Iterator[Path]:
+    """Yield a temporary directory; on success move ``names`` into ``out``.
+
+    Every file is written under a temporary directory next to ``out`` and
+    renamed into place only when the whole job succeeded, so a failure
+    leaves nothing half-written.
+    """
+    names = list(names)
+    out = check_outputs(out, names, force)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".ehsvctl-", dir=out))
+    try:
+        yield tmp
+        missing = [n for n in names if not (tmp / n).exists()]
+        if missing:
+            raise RuntimeError(f"internal error: {', '.join(missing)} not produced")
+        for n in names:
+            os.replace(tmp / n, out / n)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

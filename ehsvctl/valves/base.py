@@ -1,0 +1,117 @@
+"""Valve-law base classes: one law, numpy and CasADi from the same lines."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from typing import ClassVar
+
+import casadi as ca
+import numpy as np
+
+from .._params import Params, param
+
+__all__ = ["SemiEmpiricalParams", "ValveLaw", "check_operating_inputs"]
+
+# Vapour pressure of a mineral/PAO aircraft hydraulic fluid (MIL-PRF-5606 /
+# -87257) at working temperature is well below 1 kPa; gas release starts
+# higher.  2 kPa is a conservative cavitation floor (textbook order of
+# magnitude, e.g. Merritt, Hydraulic Control Systems; chosen value).
+P_VAP = 2.0e3
+
+
+@dataclass(frozen=True)
+class SemiEmpiricalParams(Params):
+    """Parameters of the compact laws (seed section 6 defaults)."""
+
+    xss: float = param(1e-4, "m", "spool displacement saturating P12 at zero flow, x_SS",
+                       lo=0.0, lo_open=True, hi=0.01, source="seed")
+    gpq: float = param(7.4e11, "Pa s/m^3", "pressure-to-flow gain ratio G_PQ = G_P/G_Q",
+                       lo=0.0, lo_open=True, hi=1e16, source="seed")
+    clk: float = param(2e-13, "m^3/s/Pa", "leakage coefficient C_Lk (Q_Lk = C_Lk P12)",
+                       lo=0.0, hi=1e-6, source="seed")
+    pvap: float = param(P_VAP, "Pa", "fluid vapour pressure P_vap (floor of P_SR in C5)",
+                        lo=0.0, lo_open=True, hi=1e5, source="textbook")
+
+
+def check_operating_inputs(xs, q, psr):
+    """Validate numpy inputs of ``p12``: finite, P_SR > 0."""
+    xs, q, psr = (np.asarray(a, dtype=float) for a in (xs, q, psr))
+    for name, a in (("x_S", xs), ("Q_J", q), ("P_SR", psr)):
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name} contains NaN or inf; allowed: finite values in SI units")
+    if np.any(psr <= 0):
+        raise ValueError(f"P_SR={float(np.min(psr)):g} Pa is not positive; "
+                         "allowed range (0, inf) Pa")
+    return xs, q, psr
+
+
+class ValveLaw:
+    """A servovalve second-stage law P12 = f(x_S, Q_J, P_SR).
+
+    Subclasses set ``name``, ``Params`` and implement :meth:`law` with
+    :mod:`ehsvctl.valves._ops` so it serves numpy and CasADi alike.
+
+    Parameters
+    ----------
+    params : Params, optional
+        A parameter instance; default is ``Params()``.
+    **overrides
+        Field values replacing the defaults (validated).
+    """
+
+    name: ClassVar[str] = ""
+    Params: ClassVar[type[Params]] = SemiEmpiricalParams
+    #: True where the law has P12 explicit in the inputs (all but HF).
+    explicit: ClassVar[bool] = True
+    #: True where the law can be inverted for Q_J given P12 (compressible mode).
+    has_flow_form: ClassVar[bool] = False
+
+    def __init__(self, params: Params | None = None, **overrides):
+        if params is None:
+            params = self.Params.from_dict(overrides, where=f" for valve {self.name}")
+        elif overrides:
+            params = params.replace(**overrides)
+        if not isinstance(params, self.Params):
+            raise ValueError(f"valve {self.name} takes {self.Params.__name__}, "
+                             f"got {type(params).__name__}")
+        self.params = params
+
+    def __repr__(self):
+        return f"{type(self).__name__}({self.params!r})"
+
+    # -- the law ---------------------------------------------------------
+    def law(self, xs, q, psr):
+        """P12 [Pa] from x_S [m], Q_J [m^3/s], P_SR [Pa] (numpy or CasADi)."""
+        raise NotImplementedError
+
+    def flow(self, xs, p12, psr):
+        """Inverse law Q_J = g(x_S, P12, P_SR) for the compressible jack."""
+        raise ValueError(f"valve law {self.name} has no flow form (its P12 saturates "
+                         "independently of flow); use linear, A, C5 or HF with "
+                         "compressible chambers")
+
+    # -- evaluation -----------------------------------------------------
+    def p12(self, xs, q, psr):
+        """Vectorised P12 [Pa]; inputs broadcast together."""
+        xs, q, psr = np.broadcast_arrays(*check_operating_inputs(xs, q, psr))
+        return np.asarray(self.law(xs, q, psr), dtype=float)
+
+    def expr(self, xs, q, psr):
+        """The CasADi expression of the law for symbolic inputs."""
+        return self.law(xs, q, psr)
+
+    @cached_property
+    def function(self) -> ca.Function:
+        """``casadi.Function`` p12(xs, q, psr) -> p12 (SX graph)."""
+        xs, q, psr = (ca.SX.sym(n) for n in ("xs", "q", "psr"))
+        return ca.Function(f"p12_{self.name}", [xs, q, psr], [self.expr(xs, q, psr)],
+                           ["xs", "q", "psr"], ["p12"])
+
+    @cached_property
+    def jacobian_function(self) -> ca.Function:
+        """``casadi.Function`` returning d P12 / d(xs, q, psr) by AD."""
+        xs, q, psr = (ca.SX.sym(n) for n in ("xs", "q", "psr"))
+        e = self.expr(xs, q, psr)
+        return ca.Function(f"dp12_{self.name}", [xs, q, psr],
+                           [ca.jacobian(e, ca.vertcat(xs, q, psr))],
+                           ["xs", "q", "psr"], ["jac"])

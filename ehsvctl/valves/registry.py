@@ -1,0 +1,61 @@
+"""The valve-law registry: adding a law is one file and one entry here."""
+from __future__ import annotations
+
+from .a import ModelA
+from .base import ValveLaw
+from .c1 import ModelC1
+from .c2 import ModelC2
+from .c3 import ModelC3
+from .c5 import ModelC5
+from .hf import HF
+from .linear import Linear
+
+_LAWS: dict[str, type[ValveLaw]] = {
+    "linear": Linear,
+    "A": ModelA,
+    "C1": ModelC1,
+    "C2": ModelC2,
+    "C3": ModelC3,
+    "C5": ModelC5,
+    "HF": HF,
+}
+
+#: Names of the registered valve laws, in the seed's order.
+VALVE_MODELS: tuple[str, ...] = tuple(_LAWS)
+
+
+def law_class(name: str) -> type[ValveLaw]:
+    """The class registered under ``name``; unknown names raise ValueError."""
+    try:
+        return _LAWS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown valve model {name!r}; allowed: "
+                         f"{', '.join(VALVE_MODELS)}") from None
+
+
+def valve(name: str, params=None, **overrides) -> ValveLaw:
+    """Create a valve law by name.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`VALVE_MODELS`.
+    params : Params, optional
+        A complete parameter instance of the law's ``Params`` class.
+    **overrides
+        Parameter values replacing the defaults, in SI units.
+
+    Returns
+    -------
+    ValveLaw
+        Object with ``.p12(xs, q, psr)``, ``.expr``, ``.function`` and
+        ``.params``.
+
+    Examples
+    --------
+    >>> import ehsvctl
+    >>> v = ehsvctl.valve("C5", clk=0.0)
+    >>> float(v.p12(2e-4, 0.0, 20e6)) / 1e6
+    20.0
+    """
+    return law_class(name)(params, **overrides)
