@@ -10,13 +10,18 @@ import numpy as np
 
 from .._params import Params, param
 
-__all__ = ["SemiEmpiricalParams", "ValveLaw", "check_operating_inputs"]
+__all__ = ["P_VAP", "X_SM", "SemiEmpiricalParams", "ValveLaw", "check_operating_inputs"]
 
 # Vapour pressure of a mineral/PAO aircraft hydraulic fluid (MIL-PRF-5606 /
 # -87257) at working temperature is well below 1 kPa; gas release starts
 # higher.  2 kPa is a conservative cavitation floor (textbook order of
 # magnitude, e.g. Merritt, Hydraulic Control Systems; chosen value).
 P_VAP = 2.0e3
+
+# Default spool end of travel x_SM (5 x_SS, chosen: rated opening of a
+# flight-control EHSV a few times the pressure-saturation opening).  The EHA
+# owns its own x_SM parameter; this is the valve envelope used by tests/maps.
+X_SM = 5.0e-4
 
 
 @dataclass(frozen=True)
