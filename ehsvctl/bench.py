@@ -1,0 +1,382 @@
+"""The seed's EHA test bench (section 7): every valve model against HF.
+
+:func:`run_bench` runs the same scenario (seed Figures 7-8 by default) with
+every requested valve model and always with HF, the reference; it returns a
+:class:`BenchResult` with the tidy trajectories on a common grid, the NRMSE
+table of seed Figure 9, figures and the run record written to ``run.json``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from .metrics import NRMSE_SIGNALS, nrmse_table
+from .valves import VALVE_MODELS
+
+__all__ = ["run_bench", "BenchResult", "plot_bench", "plot_nrmse", "REFERENCE",
+           "OUTPUT_NAMES", "SIGNALS"]
+
+#: The reference model every other model is scored against.
+REFERENCE = "HF"
+#: Columns of ``trajectories.csv`` (after ``model``), SI units.
+SIGNALS = ("t", "com", "x", "v", "xs", "p12", "q", "i", "psr", "load")
+#: Files written by :meth:`BenchResult.save`.
+OUTPUT_NAMES = ("trajectories.csv", "nrmse.csv", "bench.png", "nrmse.png", "run.json")
+
+_COLORS = {"linear": "tab:purple", "A": "tab:red", "C1": "tab:orange", "C2": "tab:olive",
+           "C3": "tab:green", "C5": "tab:blue", "HF": "black"}
+
+
+def _order(models: Iterable[str] | None) -> tuple[str, ...]:
+    """Validated model names in registry order, HF always included."""
+    if models is None:
+        names = set(VALVE_MODELS)
+    else:
+        if isinstance(models, str):
+            models = [models]
+        names = set(models)
+        bad = sorted(n for n in names if n not in VALVE_MODELS)
+        if bad:
+            raise ValueError(f"unknown valve model(s) {', '.join(map(str, bad))}; "
+                             f"allowed: {', '.join(VALVE_MODELS)}")
+    names.add(REFERENCE)
+    # HF first: it is the reference, so fail fast if it cannot run.
+    return (REFERENCE,) + tuple(m for m in VALVE_MODELS if m in names and m != REFERENCE)
+
+
+def _load_params(params):
+    from .eha import EHAParams
+    if params is None or isinstance(params, EHAParams):
+        return params
+    if isinstance(params, (str, Path)):
+        return EHAParams.from_toml(params)
+    raise ValueError(f"params must be an EHAParams, a TOML path or None, "
+                     f"got {type(params).__name__}")
+
+
+def _load_scenario(scenario):
+    from .eha import Scenario, seed_scenario
+    if scenario is None:
+        return seed_scenario()
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, (str, Path)):
+        return Scenario.from_toml(scenario)
+    raise ValueError(f"scenario must be a Scenario, a TOML path or None, "
+                     f"got {type(scenario).__name__}")
+
+
+def _jsonable(obj):
+    """Plain JSON types from numpy scalars/arrays, dataclasses and mappings."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _jsonable(obj.item())
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else str(obj)
+    if obj is None or isinstance(obj, (bool, int, str)):
+        return obj
+    if hasattr(obj, "to_dict"):
+        return _jsonable(obj.to_dict())
+    return str(obj)
+
+
+def _versions() -> dict[str, str]:
+    import casadi
+    import matplotlib
+    import pandas
+    import scipy
+
+    from . import __version__
+    return dict(ehsvctl=__version__, python=platform.python_version(),
+                numpy=np.__version__, scipy=scipy.__version__, casadi=casadi.__version__,
+                pandas=pandas.__version__, matplotlib=matplotlib.__version__)
+
+
+def _scenario_record(sc) -> Any:
+    for attr in ("to_dict", "as_dict"):
+        if hasattr(sc, attr):
+            return _jsonable(getattr(sc, attr)())
+    import dataclasses
+    if dataclasses.is_dataclass(sc):
+        return _jsonable(dataclasses.asdict(sc))
+    return repr(sc)
+
+
+def _on_grid(df, grid: np.ndarray):
+    """The simulator's table sampled on ``grid`` (it normally is already)."""
+    import pandas as pd
+    t = df["t"].to_numpy()
+    if len(t) == len(grid) and np.allclose(t, grid, rtol=0.0, atol=1e-9):
+        out = df.copy()
+        out["t"] = grid
+        return out
+    cols = {"t": grid}
+    for c in SIGNALS[1:]:
+        y = df[c].to_numpy()
+        # inputs are piecewise constant: sample-and-hold; states: interpolate
+        if c in ("com", "psr", "load"):
+            idx = np.clip(np.searchsorted(t, grid + 1e-12, side="right") - 1, 0, len(t) - 1)
+            cols[c] = y[idx]
+        else:
+            cols[c] = np.interp(grid, t, y)
+    return pd.DataFrame(cols)
+
+
+@dataclass
+class BenchResult:
+    """Outcome of :func:`run_bench`.
+
+    Attributes
+    ----------
+    trajectories : pandas.DataFrame
+        Tidy table ``model, t, com, x, v, xs, p12, q, i, psr, load`` (SI),
+        every model on the same grid.
+    nrmse : pandas.DataFrame
+        ``model, signal, nrmse_pct`` against HF for x, v, xs, p12.
+    run_info : dict
+        Parameters, scenario, versions, solver statistics and wall times
+        (the content of ``run.json``).
+    results : dict
+        The simulator's result object per model.
+    """
+
+    trajectories: Any
+    nrmse: Any
+    run_info: dict
+    results: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def models(self) -> tuple[str, ...]:
+        return tuple(dict.fromkeys(self.trajectories["model"]))
+
+    def model(self, name: str):
+        """Trajectory table of one model (SI columns)."""
+        if name not in self.models:
+            raise ValueError(f"model {name!r} not in this bench; present: {', '.join(self.models)}")
+        g = self.trajectories[self.trajectories["model"] == name]
+        return g.drop(columns="model").reset_index(drop=True)
+
+    def nrmse_wide(self):
+        """NRMSE% as a model x signal table."""
+        w = self.nrmse.pivot(index="model", columns="signal", values="nrmse_pct")
+        order = [m for m in self.models if m in w.index]
+        return w.loc[order, [s for s in NRMSE_SIGNALS if s in w.columns]]
+
+    def plot(self, models: Sequence[str] | None = None, ncols: int = 3):
+        """Seed Figures 7-8: Com, x_J and HF's x_J per model, F_R and P_SR."""
+        return plot_bench(self.trajectories, models=models, ncols=ncols)
+
+    def plot_nrmse(self):
+        """Seed Figure 9: grouped bars of NRMSE% per model and signal."""
+        return plot_nrmse(self.nrmse)
+
+    def save(self, out, force: bool = False) -> Path:
+        """Write :data:`OUTPUT_NAMES` into ``out`` (temporary dir, then rename).
+
+        Existing files are kept unless ``force``; a failure leaves none half-written.
+        """
+        import matplotlib.pyplot as plt
+
+        from .io import output_dir
+        with output_dir(out, OUTPUT_NAMES, force=force) as tmp:
+            self.trajectories.to_csv(tmp / "trajectories.csv", index=False, float_format="%.9g")
+            self.nrmse.to_csv(tmp / "nrmse.csv", index=False, float_format="%.6g")
+            for name, fig in (("bench.png", self.plot()), ("nrmse.png", self.plot_nrmse())):
+                fig.savefig(tmp / name, dpi=100)
+                plt.close(fig)
+            (tmp / "run.json").write_text(json.dumps(_jsonable(self.run_info), indent=2) + "\n")
+        return Path(out)
+
+
+def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
+              progress: bool = True, dt: float = 1e-3) -> BenchResult:
+    """Run the EHA test bench with every model; HF is always run as the reference.
+
+    Parameters
+    ----------
+    models : iterable of str, optional
+        Valve models (default: all of :data:`ehsvctl.VALVE_MODELS`). HF is
+        added if missing.
+    params : EHAParams or path, optional
+        EHA parameters (or a TOML file of them); default: the EHA defaults.
+    scenario : Scenario or path, optional
+        Input timelines; default :func:`ehsvctl.seed_scenario` (seed section 7).
+    progress : bool
+        Show a tqdm bar on stderr.
+    dt : float
+        Output grid step [s] (default 1 ms, the seed's sampling).
+
+    Returns
+    -------
+    BenchResult
+
+    Examples
+    --------
+    >>> import ehsvctl
+    >>> b = ehsvctl.run_bench(models=["C5"], progress=False)   # doctest: +SKIP
+    >>> b.nrmse_wide()                                          # doctest: +SKIP
+    """
+    import pandas as pd
+    from tqdm.auto import tqdm
+
+    from .eha import EHA
+
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= 0.1):
+        raise ValueError(f"dt={dt!r} is out of range; allowed range (0, 0.1] s")
+    names = _order(models)
+    eha_params = _load_params(params)
+    sc = _load_scenario(scenario)
+    t_end = float(getattr(sc, "t_end"))
+    grid = np.round(np.arange(0.0, t_end + 0.5 * dt, dt), 12)
+
+    tables, results, solver, walls, valve_params = [], {}, {}, {}, {}
+    eha_record = None
+    t_all = time.perf_counter()
+    bar = tqdm(names, desc="ehsvctl bench", unit="model", file=sys.stderr,
+               disable=not progress, leave=False)
+    for name in bar:
+        bar.set_postfix_str(name)
+        t0 = time.perf_counter()
+        eha = EHA(valve=name, params=eha_params)
+        t1 = time.perf_counter()
+        res = eha.simulate(sc, t_end=t_end, dt=dt)
+        t2 = time.perf_counter()
+        df = _on_grid(res.to_pandas(), grid)
+        df.insert(0, "model", name)
+        tables.append(df)
+        results[name] = res
+        solver[name] = _jsonable(getattr(res, "stats", {}))
+        walls[name] = dict(build_s=t1 - t0, simulate_s=t2 - t1)
+        valve_params[name] = _jsonable(eha.valve.params)
+        if eha_record is None:
+            eha_record = _jsonable(eha.params)
+    bar.close()
+    traj = pd.concat(tables, ignore_index=True)
+    order = [m for m in names if m != REFERENCE] + [REFERENCE]   # HF last in the table
+    traj["model"] = pd.Categorical(traj["model"], categories=order, ordered=True)
+    traj = traj.sort_values(["model", "t"], kind="stable").reset_index(drop=True)
+    traj["model"] = traj["model"].astype(str)
+    scores = nrmse_table(traj, reference=REFERENCE)
+
+    run_info = dict(
+        tool="ehsvctl bench", created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        models=list(order), reference=REFERENCE, dt=dt, t_end=t_end,
+        parameters=dict(eha=eha_record, valves=valve_params),
+        scenario=_scenario_record(sc), versions=_versions(),
+        machine=dict(platform=platform.platform(), processor=platform.processor(),
+                     python=sys.version.split()[0]),
+        solver_stats=solver, wall_time_s=dict(per_model=walls,
+                                              total=time.perf_counter() - t_all),
+        nrmse_pct={f"{r.model}/{r.signal}": r.nrmse_pct for r in scores.itertuples()},
+    )
+    return BenchResult(trajectories=traj, nrmse=scores, run_info=run_info, results=results)
+
+
+# -- figures ---------------------------------------------------------------
+def plot_bench(trajectories, models: Sequence[str] | None = None, ncols: int = 3):
+    """One panel per model (Com, x_J, HF's x_J in mm) plus F_R and P_SR panels.
+
+    Parameters
+    ----------
+    trajectories : pandas.DataFrame
+        Tidy bench table (see :class:`BenchResult`).
+    models : sequence of str, optional
+        Panels to draw (default: every model in the table, HF last).
+    ncols : int
+        Panels per row.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt
+
+    present = list(dict.fromkeys(trajectories["model"]))
+    models = present if models is None else list(models)
+    bad = [m for m in models if m not in present]
+    if bad:
+        raise ValueError(f"model(s) {', '.join(bad)} not in trajectories; "
+                         f"present: {', '.join(present)}")
+    by = {m: g for m, g in trajectories.groupby("model", sort=False)}
+    ref = by.get(REFERENCE)
+    n = len(models) + 2
+    ncols = max(1, min(int(ncols), n))
+    nrows = math.ceil(n / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.6 * ncols, 2.5 * nrows),
+                             sharex=True, squeeze=False, layout="constrained")
+    flat = list(axes.ravel())
+    for ax, m in zip(flat, models):
+        g = by[m]
+        t = g["t"].to_numpy()
+        ax.plot(t, 1e3 * g["com"].to_numpy(), "k--", lw=0.9, label="Com")
+        if ref is not None and m != REFERENCE:
+            ax.plot(ref["t"], 1e3 * ref["x"].to_numpy(), color="0.6", lw=1.6, label="x_J HF")
+        ax.plot(t, 1e3 * g["x"].to_numpy(), color=_COLORS.get(m, "tab:blue"), lw=1.1,
+                label=f"x_J {m}")
+        ax.set_title(f"model {m}", fontsize=9)
+        ax.set_ylabel("x_J [mm]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
+    g = by[models[0]]
+    t = g["t"].to_numpy()
+    ax_f, ax_p = flat[len(models)], flat[len(models) + 1]
+    ax_f.plot(t, 1e-3 * g["load"].to_numpy(), color="tab:brown")
+    ax_f.set_ylabel("F_R [kN]")
+    ax_f.set_title("load", fontsize=9)
+    ax_p.plot(t, 1e-6 * g["psr"].to_numpy(), color="tab:cyan")
+    ax_p.set_ylabel("P_SR [MPa]")
+    ax_p.set_title("supply/return pressure", fontsize=9)
+    for ax in (ax_f, ax_p):
+        ax.grid(alpha=0.3)
+    for ax in flat[n:]:
+        ax.set_visible(False)
+    for ax in flat[:n]:
+        ax.tick_params(labelbottom=True, labelsize=8)
+    for ax in flat[n - ncols:n]:
+        ax.set_xlabel("time [s]")
+    return fig
+
+
+def plot_nrmse(scores):
+    """Seed Figure 9: grouped bar chart of NRMSE% per model for each signal.
+
+    The y axis is logarithmic when the scores span more than two decades, so
+    small differences between good models stay readable.
+    """
+    import matplotlib.pyplot as plt
+
+    models = list(dict.fromkeys(scores["model"]))
+    signals = [s for s in NRMSE_SIGNALS if s in set(scores["signal"])]
+    labels = {"x": "x_J", "v": "dx_J/dt", "xs": "x_S", "p12": "P12"}
+    w = 0.8 / max(1, len(signals))
+    fig, ax = plt.subplots(figsize=(7.0, 3.6), layout="constrained")
+    pos = np.arange(len(models))
+    vals = scores.set_index(["model", "signal"])["nrmse_pct"]
+    for k, s in enumerate(signals):
+        y = [float(vals.get((m, s), np.nan)) for m in models]
+        bars = ax.bar(pos + (k - (len(signals) - 1) / 2) * w, y, w, label=labels.get(s, s))
+        ax.bar_label(bars, fmt="%.2g", fontsize=6, padding=1)
+    v = scores["nrmse_pct"].to_numpy()
+    v = v[v > 0]
+    if v.size and v.max() / v.min() > 100:
+        ax.set_yscale("log")
+    ax.set_xticks(pos, models)
+    ax.set_xlabel("valve model")
+    ax.set_ylabel("NRMSE vs HF [%]")
+    ax.set_title("Normalised RMS error against HF (seed Figure 9)", fontsize=9)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8, ncols=len(signals))
+    return fig

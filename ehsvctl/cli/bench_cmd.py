@@ -1,0 +1,42 @@
+"""`ehsvctl bench`: the seed's EHA test bench over every valve model."""
+from __future__ import annotations
+
+import click
+
+from ._common import force_option, main_group, models_option, out_option, parse_models
+
+
+@main_group.command("bench")
+@out_option
+@models_option
+@click.option("--params", "params_file", default=None, type=click.Path(dir_okay=False),
+              help="EHA parameter TOML (default: built-in parameters).")
+@click.option("--scenario", "scenario_file", default=None, type=click.Path(dir_okay=False),
+              help="Scenario TOML with com/load/psr timelines (default: seed section 7).")
+@click.option("--dt", default=1e-3, show_default=True, type=float,
+              help="Output grid step [s].")
+@click.option("--progress/--no-progress", default=True, show_default=True,
+              help="Show a progress bar on stderr.")
+@force_option
+def bench(out, models, params_file, scenario_file, dt, progress, force):
+    """Run the seed test bench (Figures 7-9) with every model against HF.
+
+    HF is always run as the reference, even if --models omits it. Writes
+    trajectories.csv (tidy, SI, common grid), nrmse.csv (NRMSE% of x, v, xs,
+    p12 against HF), bench.png, nrmse.png and run.json into OUT.
+    """
+    from ..bench import OUTPUT_NAMES, run_bench
+    from ..io import check_outputs
+
+    names = parse_models(models)
+    # Fail before the simulation if the outputs exist (no wasted run).
+    check_outputs(out, OUTPUT_NAMES, force)
+    result = run_bench(models=names, params=params_file, scenario=scenario_file,
+                       progress=progress, dt=dt)
+    path = result.save(out, force=force)
+    table = result.nrmse_wide()
+    click.echo(f"NRMSE % against HF (files in {path}):")
+    click.echo(table.to_string(float_format=lambda v: f"{v:8.3f}"))
+    walls = result.run_info["wall_time_s"]["per_model"]
+    click.echo("simulate [s]: " + ", ".join(f"{m} {w['simulate_s']:.3f}"
+                                          for m, w in walls.items()))

@@ -1,0 +1,159 @@
+"""NRMSE (hand-checked), bench tables/figures on synthetic data, CLI bad input."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from ehsvctl.bench import OUTPUT_NAMES, BenchResult, _order, plot_bench, plot_nrmse
+from ehsvctl.metrics import nrmse, nrmse_table
+
+
+# -- NRMSE -----------------------------------------------------------------
+def test_nrmse_hand_value():
+    # errors (0, 0, 1): RMS = sqrt(1/3); reference range 1 -> 57.735 %
+    assert nrmse([0.0, 1.0, 2.0], [0.0, 1.0, 1.0]) == pytest.approx(100 / math.sqrt(3))
+
+
+def test_nrmse_offset_and_scale():
+    t = np.linspace(0, 1, 1001)
+    ref = 3.0 * np.sin(2 * np.pi * t)           # range 6
+    assert nrmse(ref + 0.06, ref) == pytest.approx(1.0, rel=1e-12)   # RMS 0.06 / 6
+    # normalised: scaling both signals leaves the score unchanged
+    assert nrmse(1e6 * (ref + 0.06), 1e6 * ref) == pytest.approx(1.0, rel=1e-12)
+    # sine error of amplitude a has RMS a/sqrt(2)
+    err = 0.3 * np.sin(2 * np.pi * t)
+    assert nrmse(ref + err, ref) == pytest.approx(100 * 0.3 / math.sqrt(2) / 6.0, rel=1e-3)
+
+
+def test_nrmse_identical_is_zero_and_not_symmetric():
+    a = np.array([0.0, 2.0, 1.0])
+    assert nrmse(a, a) == 0.0
+    b = np.array([0.0, 4.0, 2.0])
+    # the normaliser is the reference's range, so swapping arguments changes it
+    assert nrmse(b, a) == pytest.approx(2 * nrmse(a, b))
+
+
+@pytest.mark.parametrize("y, ref, match", [
+    ([1.0, 2.0], [1.0, 2.0, 3.0], "shapes differ"),
+    ([], [], "no samples"),
+    ([1.0, np.nan], [0.0, 1.0], "NaN or inf"),
+    ([1.0, 2.0], [0.0, np.inf], "NaN or inf"),
+    ([1.0, 2.0], [5.0, 5.0], "constant"),
+])
+def test_nrmse_bad_input(y, ref, match):
+    with pytest.raises(ValueError, match=match):
+        nrmse(y, ref)
+
+
+def _synthetic(models=("A", "C5", "HF"), n=301):
+    t = np.round(np.arange(n) * 1e-3, 12)
+    rows = []
+    for k, m in enumerate(models):
+        off = 0.0 if m == "HF" else 1e-4 * (k + 1)
+        x = 0.02 * (1 - np.exp(-t / 0.03)) + off
+        rows.append(pd.DataFrame(dict(
+            model=m, t=t, com=np.where(t >= 0, 0.02, 0.0), x=x, v=np.gradient(x, t) + off,
+            xs=1e-4 * np.exp(-t / 0.03) + 1e-6 * k, p12=1e6 * np.sin(20 * t) + 1e4 * k,
+            q=1e-4 * np.exp(-t / 0.03), i=0.01 * np.exp(-t / 0.03),
+            psr=np.where((t > 0.1) & (t < 0.2), 12e6, 20e6),
+            load=np.where(t > 0.05, 10400.0, 0.0))))
+    return pd.concat(rows, ignore_index=True)
+
+
+def test_nrmse_table_matches_function():
+    df = _synthetic()
+    tab = nrmse_table(df)
+    assert list(tab.columns) == ["model", "signal", "nrmse_pct"]
+    assert set(tab["model"]) == {"A", "C5"}            # reference excluded
+    assert len(tab) == 2 * 4
+    hf, a = df[df.model == "HF"], df[df.model == "A"]
+    got = tab.set_index(["model", "signal"]).loc[("A", "x"), "nrmse_pct"]
+    # constant offset 1e-4 over an HF range of x
+    span = hf["x"].max() - hf["x"].min()
+    assert got == pytest.approx(100 * 1e-4 / span)
+    assert got == pytest.approx(nrmse(a["x"], hf["x"]))
+
+
+def test_nrmse_table_errors():
+    df = _synthetic(models=("A", "C5"))
+    with pytest.raises(ValueError, match="reference model 'HF'"):
+        nrmse_table(df)
+    df = _synthetic()
+    with pytest.raises(ValueError, match="lack column"):
+        nrmse_table(df.drop(columns="p12"))
+    bad = df[~((df.model == "A") & (df.t > 0.2))]
+    with pytest.raises(ValueError, match="time grid"):
+        nrmse_table(bad)
+
+
+def test_order_always_adds_hf_first_and_rejects_unknown():
+    assert _order(["C5"]) == ("HF", "C5")
+    assert _order(["C5", "A", "HF"]) == ("HF", "A", "C5")
+    assert _order(None)[0] == "HF" and len(_order(None)) == 7
+    with pytest.raises(ValueError, match="unknown valve model.*C4.*allowed"):
+        _order(["C5", "C4"])
+
+
+# -- figures and saving on synthetic data ------------------------------------
+def _result():
+    df = _synthetic()
+    return BenchResult(trajectories=df, nrmse=nrmse_table(df), run_info={"a": np.float64(1.5)})
+
+
+def test_plot_bench_layout():
+    import matplotlib.pyplot as plt
+    fig = plot_bench(_synthetic())
+    visible = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(visible) == 3 + 2                      # 3 models + F_R + P_SR
+    labels = [ax.get_ylabel() for ax in visible]
+    assert labels[-2:] == ["F_R [kN]", "P_SR [MPa]"]
+    # x_J shown in mm: synthetic HF settles near 20 mm
+    line = visible[2].get_lines()[-1]
+    assert 19.0 < np.max(line.get_ydata()) < 20.5
+    # HF panel does not overlay itself: Com + x_J only
+    assert len(visible[2].get_lines()) == 2 and len(visible[0].get_lines()) == 3
+    plt.close(fig)
+    with pytest.raises(ValueError, match="not in trajectories"):
+        plot_bench(_synthetic(), models=["C3"])
+
+
+def test_plot_nrmse_bars():
+    import matplotlib.pyplot as plt
+    tab = nrmse_table(_synthetic())
+    fig = plot_nrmse(tab)
+    ax = fig.axes[0]
+    heights = sorted(p.get_height() for p in ax.patches)
+    assert heights == pytest.approx(sorted(tab["nrmse_pct"]))
+    plt.close(fig)
+
+
+def test_save_writes_all_and_refuses_overwrite(tmp_path):
+    r = _result()
+    out = tmp_path / "run"
+    r.save(out)
+    assert sorted(p.name for p in out.iterdir()) == sorted(OUTPUT_NAMES)
+    back = pd.read_csv(out / "trajectories.csv")
+    assert list(back.columns) == ["model", "t", "com", "x", "v", "xs", "p12", "q", "i",
+                                  "psr", "load"]
+    assert json.loads((out / "run.json").read_text()) == {"a": 1.5}
+    before = (out / "nrmse.csv").read_text()
+    with pytest.raises(ValueError, match="--force"):
+        r.save(out)
+    assert (out / "nrmse.csv").read_text() == before
+    r.save(out, force=True)
+    assert not [p for p in out.iterdir() if p.name.startswith(".ehsvctl-")]
+
+
+def test_save_failure_leaves_nothing(tmp_path, monkeypatch):
+    r = _result()
+
+    def boom(self):
+        raise RuntimeError("figure failed")
+    monkeypatch.setattr(BenchResult, "plot_nrmse", boom)
+    with pytest.raises(RuntimeError, match="figure failed"):
+        r.save(tmp_path / "o")
+    assert list((tmp_path / "o").iterdir()) == []
