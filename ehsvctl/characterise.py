@@ -218,12 +218,14 @@ def _no_load_flows(law: ValveLaw, xs_grid: np.ndarray, psr: float, k_q: float,
 
 
 def _tail_fit(xs, p12, psr, x_max):
-    """Least-squares (a, b) of P_SR/|P12| - 1 = a + b/|x| over the tail."""
+    """Non-negative least squares (a, b) of P_SR/|P12| - 1 = a + b/|x| over the tail."""
+    from scipy.optimize import nnls
     tail = np.abs(xs) >= 0.5 * x_max
     y = psr / np.abs(p12[tail]) - 1.0
     u = 1.0 / np.abs(xs[tail])
-    a, b = np.linalg.lstsq(np.column_stack([np.ones_like(u), u]), y, rcond=None)[0]
-    return float(a), float(b)
+    scale = 0.5 * x_max                     # fit b / scale: both unknowns O(k)
+    (a, b), _ = nnls(np.column_stack([np.ones_like(u), u * scale]), y)
+    return float(a), float(b * scale)
 
 
 def characterise(valve, psr: float = 20e6, *, x_max: float | None = None,
@@ -289,13 +291,14 @@ def characterise(valve, psr: float = 20e6, *, x_max: float | None = None,
     else:
         q_sup, q_leak, c_sr = np.empty(0), None, None
 
+    if 0.5 * x_max * k_p <= psr:
+        raise ValueError(f"x_max={x_max:g} m is too small for valve {law.name}: the "
+                         f"blocked-port tail |x_S| >= x_max/2 must lie beyond the null "
+                         f"linear range P_SR/K_P = {psr / k_p:g} m; allowed x_max > "
+                         f"{2 * psr / k_p:g} m")
     tail = np.abs(xs) >= 0.5 * x_max
     saturates = bool(np.all(np.abs(p_blk[tail]) <= psr * (1 + 1e-9)))
-    if saturates:
-        a, b = _tail_fit(xs, p_blk, psr, x_max)
-        a, b = max(a, 0.0), max(b, 0.0)     # rounding below 0 means no leakage
-    else:
-        a = b = 0.0
+    a, b = _tail_fit(xs, p_blk, psr, x_max) if saturates else (0.0, 0.0)
     x_ss = (psr / k_p - b) / (1.0 + a)
     if not x_ss > 0:
         raise ValueError(f"valve {law.name}: blocked-port curve gives x_SS={x_ss:g} m; "
