@@ -1,0 +1,90 @@
+"""Compiled numeric view of an EHA DAE (``eha.dae(loop=...)``), cached per EHA.
+
+One place turns the symbolic contract (``m.x`` scaled states, ``m.z``
+algebraic unknowns, ``m.u`` inputs, ``m.ode``, ``m.alg``, ``m.outputs``,
+``m.x_scale``) into CasADi Functions: right-hand sides, AD Jacobians and
+outputs.  Building them costs milliseconds; evaluating them microseconds, so
+trim/linearise reuse the cache.
+"""
+from __future__ import annotations
+
+import weakref
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["CompiledDAE", "compiled", "OUTPUTS"]
+
+#: outputs the linearisation exposes, in this order (when the model has them)
+OUTPUTS = ("x", "v", "xs", "p12", "i", "q")
+
+_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _sym_like(e, n, name):
+    return (ca.MX if isinstance(e, ca.MX) else ca.SX).sym(name, n)
+
+
+class CompiledDAE:
+    """Numeric Functions of one EHA DAE in scaled states."""
+
+    def __init__(self, eha, loop: str):
+        if loop not in ("closed", "open"):
+            raise ValueError(f"loop={loop!r}; allowed: 'closed', 'open'")
+        m = eha.dae(loop=loop)
+        self.model = m
+        self.loop = loop
+        x, u = m.x, m.u
+        z = m.z if (m.z is not None and m.z.numel() > 0) else _sym_like(x, 0, "z")
+        self.nx, self.nz, self.nu = x.numel(), z.numel(), u.numel()
+        self.state_names = tuple(m.state_names)
+        self.alg_names = tuple(getattr(m, "alg_names", ()) or ())
+        self.input_names = tuple(m.input_names)
+        self.output_names = tuple(n for n in OUTPUTS if n in m.outputs)
+        self.x_scale = np.asarray(m.x_scale, dtype=float).ravel()
+        if self.x_scale.size != self.nx:
+            raise ValueError(f"EHA x_scale has {self.x_scale.size} entries for "
+                             f"{self.nx} states")
+        alg = m.alg if self.nz else (ca.MX(0, 1) if isinstance(x, ca.MX) else ca.SX(0, 1))
+        y = ca.vertcat(*[m.outputs[n] for n in self.output_names])
+        self.f = ca.Function("f", [x, z, u], [m.ode])
+        self.g = ca.Function("g", [x, z, u], [alg])
+        self.y = ca.Function("y", [x, z, u], [y])
+        self.all_output_names = tuple(m.outputs)
+        self.y_all = ca.Function("y_all", [x, z, u], [ca.vertcat(*m.outputs.values())])
+        jac = [ca.jacobian(e, v) for e in (m.ode, alg, y) for v in (x, z, u)]
+        self.jac = ca.Function("dae_jac", [x, z, u], jac)
+        self.x_sym, self.z_sym, self.u_sym = x, z, u
+        self.ode, self.alg, self.yexpr = m.ode, alg, y
+        # which scaled state is the jack position (for steady motion at v)
+        dx = np.asarray(ca.Function("dydx", [x, z, u], [ca.jacobian(m.outputs["x"], x)])(
+            np.ones(self.nx), np.zeros(self.nz), np.ones(self.nu))).ravel()
+        self.ix = int(np.argmax(np.abs(dx)))
+        #: states that translate with the jack in steady motion (rod and load side)
+        self.moving = tuple(sorted({self.ix} | {k for k, n in enumerate(self.state_names)
+                                                if n in ("x", "x_load")}))
+        self._sim = {}
+
+    def index(self, name: str, kind: str = "input") -> int:
+        names = {"input": self.input_names, "output": self.output_names,
+                 "state": self.state_names}[kind]
+        if name not in names:
+            raise ValueError(f"unknown {kind} signal {name!r}; allowed: {', '.join(names)}")
+        return names.index(name)
+
+    def u_vector(self, **values) -> np.ndarray:
+        u = np.zeros(self.nu)
+        for k, v in values.items():
+            u[self.index(k)] = float(v)
+        return u
+
+
+def compiled(eha, loop: str = "closed") -> CompiledDAE:
+    """The cached :class:`CompiledDAE` of ``eha`` for ``loop``."""
+    try:
+        per = _CACHE.setdefault(eha, {})
+    except TypeError:  # unhashable/unweakrefable EHA: no cache
+        return CompiledDAE(eha, loop)
+    if loop not in per:
+        per[loop] = CompiledDAE(eha, loop)
+    return per[loop]

@@ -1,0 +1,213 @@
+"""Loop analysis on python-control systems: margins, bandwidth, steps, stiffness.
+
+Everything here takes plain ``control.StateSpace`` / ``TransferFunction``
+objects, so it works on the EHA linearisation and on hand-made systems alike.
+Margins come from :func:`control.stability_margins`.  The closed-loop
+bandwidth has the definition of :func:`control.bandwidth` (first frequency
+where |T| falls 3 dB below its DC gain), but it is evaluated on the modal
+(pole-residue) form of a SISO system: python-control's bisection calls the
+system ~40 times and costs ~20 ms, which alone would blow the 10 ms budget of
+one operating point.  Tests check both agree.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import control as ct
+import numpy as np
+from scipy.optimize import brentq
+
+__all__ = ["LoopMetrics", "loop_metrics", "closed_loop", "modal_response",
+           "fast_bandwidth", "step_metrics", "dynamic_stiffness",
+           "crossing_gain_limits"]
+
+
+@dataclass(frozen=True)
+class LoopMetrics:
+    """Stability margins of a loop transfer L and bandwidth of T = L/(1+L).
+
+    ``wcg`` is the phase-crossover frequency (where the gain margin is read,
+    python-control's ``wpc``), ``wcp`` the gain-crossover frequency (where the
+    phase margin is read, ``wgc``), both in rad/s.  ``gm_db`` is ``inf`` when
+    the phase never reaches -180 deg.  ``stable`` is from the closed-loop poles.
+    """
+
+    gm_db: float
+    pm_deg: float
+    wcg: float
+    wcp: float
+    bandwidth: float
+    stable: bool
+
+    def to_dict(self):
+        """JSON-ready dict (inf/nan become None)."""
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                for k, v in asdict(self).items()}
+
+
+def _siso(sys, what="system"):
+    sys = ct.ss(sys)
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise ValueError(f"{what} must be SISO, got {sys.ninputs} inputs and "
+                         f"{sys.noutputs} outputs; select one with sys[out, in]")
+    return sys
+
+
+def closed_loop(L):
+    """Unity-feedback closed loop T = L / (1 + L) of a SISO loop transfer."""
+    return ct.feedback(_siso(L, "loop transfer"), 1)
+
+
+def modal_response(sys):
+    """Fast vectorised frequency response of a SISO state-space system.
+
+    Returns a function ``H(s)`` (complex array in, complex array out) using the
+    eigen-decomposition of A; falls back to direct solves if A is defective.
+    """
+    sys = _siso(sys)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    d = float(D[0, 0])
+    if A.shape[0] == 0:
+        return lambda s: np.full(np.shape(s), d, dtype=complex)
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) < 1e10:
+        r = (C @ V).ravel() * np.linalg.solve(V, B).ravel()
+        return lambda s: (r[None, :] / (np.asarray(s, complex).reshape(-1, 1)
+                                         - lam[None, :])).sum(1).reshape(np.shape(s)) + d
+    eye = np.eye(A.shape[0])
+
+    def H(s):
+        s = np.asarray(s, complex)
+        out = [(C @ np.linalg.solve(si * eye - A, B))[0, 0] + d for si in s.ravel()]
+        return np.array(out).reshape(s.shape)
+    return H
+
+
+def _grid(sys, n=400):
+    sys = ct.ss(sys)
+    p = np.abs(np.linalg.eigvals(sys.A)) if sys.nstates else np.array([1.0])
+    p = p[p > 1e-9]
+    lo = (p.min() if p.size else 1.0) / 100.0
+    hi = (p.max() if p.size else 1.0) * 100.0
+    return np.logspace(math.log10(lo), math.log10(hi), n)
+
+
+def fast_bandwidth(T, dbdrop=-3.0):
+    """Same definition as :func:`control.bandwidth`, evaluated in modal form."""
+    H = modal_response(T)
+    dc = abs(complex(H(np.array([0j]))[0])) if np.all(np.abs(np.linalg.eigvals(
+        ct.ss(T).A)) > 1e-12) else math.inf
+    if not math.isfinite(dc):
+        return math.nan
+    level = dc * 10 ** (dbdrop / 20)
+    w = _grid(T)
+    mag = np.abs(H(1j * w))
+    idx = np.nonzero(mag < level)[0]
+    if idx.size == 0:
+        return math.inf
+    k = idx[0]
+    if k == 0:
+        return float(w[0])
+    f = lambda x: abs(complex(H(np.array([1j * x]))[0])) - level  # noqa: E731
+    return float(brentq(f, w[k - 1], w[k], xtol=1e-12, rtol=1e-10))
+
+
+def loop_metrics(L, *, fast=True) -> LoopMetrics:
+    """Gain/phase margins of a SISO loop transfer and closed-loop bandwidth.
+
+    Parameters
+    ----------
+    L : control.LTI
+        Loop transfer broken at the position error (x_J / err for the EHA).
+    fast : bool
+        Use :func:`fast_bandwidth` (default) instead of ``control.bandwidth``.
+    """
+    L = _siso(L, "loop transfer")
+    gm, pm, _sm, wpc, wgc, _wms = ct.stability_margins(L)
+    T = closed_loop(L)
+    poles = T.poles()
+    stable = bool(np.all(poles.real < 0))
+    bw = fast_bandwidth(T) if fast else float(ct.bandwidth(T))
+    gm = float(gm)
+    gm_db = 20 * math.log10(gm) if (math.isfinite(gm) and gm > 0) else (
+        math.inf if not math.isfinite(gm) else -math.inf)
+    return LoopMetrics(gm_db=gm_db, pm_deg=float(pm), wcg=float(wpc), wcp=float(wgc),
+                       bandwidth=float(bw), stable=stable)
+
+
+def crossing_gain_limits(L0, gm_db, pm_deg, omega=None):
+    """Largest gain multipliers k with k*L0 meeting the GM and PM specs.
+
+    With L(k) = k L0 every gain crossing of k L0 is a frequency where
+    |L0| = 1/k.  The PM spec fails for k if any frequency with unwrapped
+    phase below -180 + PM has |L0| = 1/k, so the first violation is at
+    k_pm = 1 / max{|L0(jw)| : phase(w) < -180 + PM}; likewise the GM spec
+    fails once k |L0(jw180)| > 10^(-GM/20) at a phase crossover w180.
+    Returns ``(k_gm, k_pm)`` (``inf`` when a spec never binds).
+    """
+    L0 = _siso(L0, "loop transfer")
+    H = modal_response(L0)
+    w = _grid(L0, 4000) if omega is None else np.asarray(omega, float)
+    h = H(1j * w)
+    mag = np.abs(h)
+    ph = np.degrees(np.unwrap(np.angle(h)))
+    # reference: the low-frequency phase of a type-0/1/2 loop lies in (-270, 90]
+    ph -= 360.0 * np.round((ph[0] + 90.0) / 360.0)
+    bad = ph < -180.0 + pm_deg
+    k_pm = 1.0 / mag[bad].max() if bad.any() else math.inf
+    if bad.any():  # refine the first bad sample against its good neighbour
+        i = int(np.argmax(mag * bad))
+        j = i - 1 if i > 0 and not bad[i - 1] else (i + 1 if i + 1 < w.size and not bad[i + 1] else None)
+        if j is not None:
+            def g(x):
+                hx = complex(H(np.array([1j * x]))[0])
+                phx = math.degrees(math.atan2(hx.imag, hx.real))
+                phx += 360.0 * round((ph[i] - phx) / 360.0)
+                return phx - (-180.0 + pm_deg)
+            try:
+                wx = brentq(g, min(w[i], w[j]), max(w[i], w[j]), xtol=1e-12)
+                k_pm = 1.0 / abs(complex(H(np.array([1j * wx]))[0]))
+            except ValueError:
+                pass
+    # phase crossovers: unwrapped phase crosses -180 - 360 n
+    q = (ph + 180.0) / 360.0
+    cross = np.nonzero(np.floor(q[:-1]) != np.floor(q[1:]))[0]
+    k_gm = math.inf
+    for c in cross:
+        target = 360.0 * max(math.floor(q[c]), math.floor(q[c + 1])) - 180.0
+
+        def g180(x, target=target, ref=ph[c]):
+            hx = complex(H(np.array([1j * x]))[0])
+            phx = math.degrees(math.atan2(hx.imag, hx.real))
+            phx += 360.0 * round((ref - phx) / 360.0)
+            return phx - target
+        try:
+            w180 = brentq(g180, w[c], w[c + 1], xtol=1e-12)
+        except ValueError:
+            w180 = w[c]
+        m180 = abs(complex(H(np.array([1j * w180]))[0]))
+        k_gm = min(k_gm, 10 ** (-gm_db / 20) / m180)
+    return float(k_gm), float(k_pm)
+
+
+def step_metrics(T, **kwargs) -> dict:
+    """:func:`control.step_info` of a SISO closed loop (times in s, overshoot in %)."""
+    return {k: float(v) for k, v in ct.step_info(_siso(T), **kwargs).items()}
+
+
+def dynamic_stiffness(G_xF, omega):
+    """Dynamic stiffness |F / x_J| [N/m] from the load -> x_J response.
+
+    Parameters
+    ----------
+    G_xF : control.LTI
+        SISO closed-loop transfer from load force [N] to jack position [m].
+    omega : array_like
+        Frequencies [rad/s]; 0 gives the static stiffness.
+    """
+    H = modal_response(G_xF)
+    w = np.atleast_1d(np.asarray(omega, float))
+    h = H(1j * w)
+    with np.errstate(divide="ignore"):
+        return np.where(np.abs(h) > 0, 1.0 / np.abs(h), math.inf)

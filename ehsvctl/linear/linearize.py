@@ -1,0 +1,131 @@
+"""Exact linearisation of the EHA into a ``control.StateSpace``.
+
+The Jacobians are CasADi AD of the EHA graph at the operating point, in the
+scaled states the model integrates; they are converted back to physical
+units (x = S x_s, S = diag(x_scale)): A = S A_s S^-1, B = S B_s,
+C = C_s S^-1.  For HF the algebraic port pressures z (g(x, z, u) = 0) are
+eliminated by the implicit-function theorem, dz = -g_z^-1 (g_x dx + g_u du).
+
+Dry friction at v = 0 is the "stick" point of ``tanh(v / v_eps)``: its exact
+slope F_s / v_eps (4e6 N s/m by default) acts as a huge damper that freezes
+the jack for signals smaller than v_eps.  That is an artefact of the
+regularisation, not of the physics of a sliding actuator, so by default
+(``friction="viscous"``) the Jacobian at a stick point is taken with dry
+friction removed (viscous friction only), which is the small-signal model of
+the actuator while it moves; ``friction="regularised"`` gives the exact
+Jacobian of the regularised model.  Either way the result carries the flag
+and a warning is issued.
+"""
+from __future__ import annotations
+
+import warnings
+
+import control as ct
+import numpy as np
+
+from ._model import compiled
+from .flags import STICK
+
+__all__ = ["linearize", "LinearizationWarning", "FRICTION_MODES"]
+
+FRICTION_MODES = ("viscous", "regularised")
+
+
+class LinearizationWarning(UserWarning):
+    """The operating point sits on a non-smooth point of the model."""
+
+
+def _viscous_twin(eha):
+    """The same EHA with dry friction removed (cached on its compiled model)."""
+    cm = compiled(eha, "closed")
+    twin = getattr(cm, "_viscous_twin", None)
+    if twin is None:
+        twin = type(eha)(eha.valve, params=eha.params.replace(f_static=0.0, f_dynamic=0.0))
+        cm._viscous_twin = twin
+    return twin
+
+
+def linearize(eha, op, loop: str = "closed", *, friction: str = "viscous",
+              outputs=None, warn: bool = True) -> ct.StateSpace:
+    """Linear model of the EHA at an operating point.
+
+    Parameters
+    ----------
+    eha : ehsvctl.EHA
+        The actuator.
+    op : OperatingPoint
+        From :func:`ehsvctl.trim`.
+    loop : {"closed", "open"}
+        ``"closed"``: inputs (com, load, psr).  ``"open"``: inputs
+        (err, load, psr), the loop broken at the position error, so
+        ``sys["x", "err"]`` is the loop transfer L(s) margins are read from.
+    friction : {"viscous", "regularised"}
+        Treatment of dry friction at a stick point (see module docstring).
+    outputs : sequence of str, optional
+        Subset of the outputs x, v, xs, p12, i, q (default: all).
+    warn : bool
+        Issue :class:`LinearizationWarning` when ``op.flags`` is not empty.
+
+    Returns
+    -------
+    control.StateSpace
+        Named states (physical units), inputs and outputs, with extra
+        attributes ``flags`` (tuple of str), ``op`` and ``friction``.
+    """
+    if friction not in FRICTION_MODES:
+        raise ValueError(f"friction={friction!r}; allowed: {', '.join(FRICTION_MODES)}")
+    if loop not in ("closed", "open"):
+        raise ValueError(f"loop={loop!r}; allowed: 'closed', 'open'")
+    flags = tuple(op.flags)
+    source = eha
+    if STICK in flags and friction == "viscous":
+        source = _viscous_twin(eha)
+    cm = compiled(source, loop)
+    u = np.array(op.u, float)
+    if loop == "open":
+        u[0] = op.com - op.outputs["x"]
+    J = [np.asarray(j) for j in cm.jac(op.x_scaled, op.z_scaled, u)]
+    fx, fz, fu, gx, gz, gu, yx, yz, yu = J
+    if cm.nz:
+        # implicit-function theorem: dz = -gz^-1 (gx dx + gu du)
+        try:
+            Zx = -np.linalg.solve(gz, gx)
+            Zu = -np.linalg.solve(gz, gu)
+        except np.linalg.LinAlgError:
+            raise ValueError("the algebraic Jacobian dg/dz is singular at this operating "
+                             "point; the port pressures are not locally unique") from None
+        fx, fu = fx + fz @ Zx, fu + fz @ Zu
+        yx, yu = yx + yz @ Zx, yu + yz @ Zu
+    S = cm.x_scale
+    A = (S[:, None] * fx) / S[None, :]
+    B = S[:, None] * fu
+    C = yx / S[None, :]
+    D = yu
+    names = list(cm.output_names)
+    if outputs is not None:
+        outputs = [outputs] if isinstance(outputs, str) else list(outputs)
+        idx = [cm.index(n, "output") for n in outputs]
+        C, D, names = C[idx], D[idx], outputs
+    for M in (A, B, C, D):
+        if not np.all(np.isfinite(M)):
+            raise ValueError("non-finite Jacobian at this operating point; "
+                             f"flags: {', '.join(flags) or 'none'}")
+    sys = ct.ss(A, B, C, D, inputs=list(cm.input_names), outputs=names,
+                states=list(cm.state_names), name=f"eha_{eha.valve.name}_{loop}")
+    sys.flags = flags
+    sys.op = op
+    sys.friction = friction
+    if flags and warn:
+        how = (" (dry friction linearised as viscous only)" if STICK in flags
+               and friction == "viscous" else "")
+        warnings.warn(f"linearising at a non-smooth point: {'; '.join(flags)}{how}",
+                      LinearizationWarning, stacklevel=2)
+    return sys
+
+
+def loop_transfer(eha, op, **kwargs) -> ct.StateSpace:
+    """L(s) = x_J / err: the position loop broken at the error (SISO)."""
+    sys = linearize(eha, op, loop="open", outputs=["x"], **kwargs)
+    L = sys[0, 0]
+    L.flags, L.op, L.friction = sys.flags, sys.op, sys.friction
+    return L

@@ -1,0 +1,146 @@
+"""Sine-dwell frequency response of the nonlinear EHA (com -> x_J).
+
+From a trimmed operating point the nonlinear DAE is driven with
+``com = com0 + a sin(w t)`` and integrated with CVODES (IDAS for HF) for a
+whole number of periods; after the transient has settled, the first harmonic
+of x_J is fitted by least squares on (sin, cos, 1, t) and divided by ``a``.
+
+The sine enters the CasADi DAE exactly, not as a sampled input: time is
+rescaled to the phase tau = w t, so dx/dtau = f(x, z, u(tau)) / w with
+u(tau) = com0 + a sin(tau).  One integrator (with w, a and the inputs as
+parameters) then serves every frequency and amplitude.
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import control as ct
+import numpy as np
+
+from ._model import compiled
+
+__all__ = ["estimate_frequency_response", "first_harmonic"]
+
+
+def first_harmonic(t, y, omega):
+    """Least-squares first harmonic of ``y(t)`` at ``omega`` [rad/s].
+
+    Fits y = s sin(wt) + c cos(wt) + b0 + b1 (t - mean t) and returns the
+    complex amplitude ``s + 1j c`` (so y = Im(X e^{jwt}) for X = s + jc, the
+    phasor of a sine), and the relative residual RMS of the fit.
+    """
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    tm = t - t.mean()
+    M = np.column_stack([np.sin(omega * t), np.cos(omega * t), np.ones_like(t), tm])
+    coef, *_ = np.linalg.lstsq(M, y, rcond=None)
+    res = y - M @ coef
+    amp = math.hypot(coef[0], coef[1])
+    rel = float(np.sqrt(np.mean(res ** 2)) / amp) if amp > 0 else math.inf
+    return complex(coef[0], coef[1]), rel
+
+
+def _integrator(cm, samples: int, periods: int, opts_key):
+    key = ("sine", samples, periods, opts_key)
+    if key in cm._sim:
+        return cm._sim[key]
+    MXs = ca.MX.sym
+    x, z = MXs("x", cm.nx), MXs("z", cm.nz)
+    tau = MXs("tau")
+    p = MXs("p", 2 + cm.nu)  # amplitude, omega, then the trimmed inputs u0
+    amp, w, u0 = p[0], p[1], p[2:]
+    sel = np.zeros(cm.nu)
+    sel[cm.drive_index] = 1.0
+    u = u0 + amp * ca.sin(tau) * ca.DM(sel)
+    dae = {"x": x, "p": p, "t": tau, "ode": cm.f(x, z, u) / w}
+    if cm.nz:
+        dae["z"] = z
+        dae["alg"] = cm.g(x, z, u)
+    grid = np.linspace(0.0, 2 * math.pi * periods, samples * periods + 1)
+    reltol, abstol = opts_key
+    opts = dict(reltol=reltol, abstol=abstol, max_num_steps=200000)
+    F = ca.integrator("sine_dwell", "idas" if cm.nz else "cvodes", dae,
+                      0.0, grid[1:], opts)
+    cm._sim[key] = (F, grid)
+    return cm._sim[key]
+
+
+def estimate_frequency_response(eha, op, omega, amplitude, *, periods_fit=3,
+                                settle=None, samples=48, reltol=1e-9, abstol=1e-11,
+                                return_fit=False):
+    """Frequency response com -> x_J of the nonlinear EHA by sine dwell.
+
+    Parameters
+    ----------
+    eha : ehsvctl.EHA
+        The actuator (any valve law).
+    op : OperatingPoint
+        Trimmed operating point (:func:`ehsvctl.trim`) around which to dwell.
+    omega : array_like
+        Frequencies [rad/s].
+    amplitude : float
+        Command amplitude [m]; small for a linear-like answer, larger to see
+        how the nonlinear laws change the response with amplitude.
+    periods_fit : int
+        Number of whole periods used for the fit (after settling).
+    settle : float, optional
+        Settling time [s] before the fit window; default: 6 / (slowest
+        closed-loop decay rate) of the linearisation at ``op``, clipped to
+        [0.05, 2] s, and never less than two periods.
+    samples : int
+        Samples per period.
+    return_fit : bool
+        Also return the per-frequency relative fit residual.
+
+    Returns
+    -------
+    control.FrequencyResponseData
+        Complex response x_J/com at ``omega`` with input ``com`` and output ``x``.
+    """
+    omega = np.atleast_1d(np.asarray(omega, dtype=float))
+    if omega.ndim != 1 or omega.size == 0 or np.any(~np.isfinite(omega)) or np.any(omega <= 0):
+        raise ValueError("omega must be positive finite frequencies [rad/s]")
+    a = float(amplitude)
+    if not (math.isfinite(a) and a > 0):
+        raise ValueError(f"amplitude={amplitude!r} must be a positive command amplitude [m]")
+    if int(periods_fit) < 1 or int(samples) < 8:
+        raise ValueError("periods_fit must be >= 1 and samples >= 8 per period")
+    cm = compiled(eha, "closed")
+    cm.drive_index = cm.index("com")
+    if settle is None:
+        from .linearize import linearize
+        sysl = linearize(eha, op, loop="closed", warn=False)
+        poles = np.linalg.eigvals(np.asarray(sysl.A)) if sysl.nstates else np.array([-1.0])
+        rates = -poles.real[poles.real < -1e-9]
+        # decoupled near-zero modes (play) are unexcited by com; ignore them
+        settle = 6.0 / rates.min() if rates.size else 0.3
+        settle = float(np.clip(settle, 0.05, 2.0))
+    x0 = np.asarray(op.x_scaled, float)
+    z0 = np.asarray(op.z_scaled, float) if cm.nz else np.zeros(0)
+    u0 = np.asarray(op.u, float)
+    ix = cm.output_names.index("x")
+    H = np.empty(omega.size, complex)
+    fit = np.empty(omega.size)
+    for k, w in enumerate(omega):
+        n_settle = max(2, math.ceil(settle * w / (2 * math.pi)))
+        periods = n_settle + int(periods_fit)
+        F, grid = _integrator(cm, int(samples), periods, (reltol, abstol))
+        p = np.concatenate([[a, w], u0])
+        args = dict(x0=x0, p=p)
+        if cm.nz:
+            args["z0"] = z0
+        r = F(**args)
+        X = np.asarray(r["xf"])
+        Z = np.asarray(r["zf"]) if cm.nz else np.zeros((0, X.shape[1]))
+        tau = grid[1:]
+        U = u0[:, None] + np.outer(np.eye(cm.nu)[cm.drive_index], a * np.sin(tau))
+        Y = np.asarray(cm.y.map(X.shape[1])(X, Z, U))
+        keep = tau >= 2 * math.pi * n_settle - 1e-12
+        t = tau[keep] / w
+        X1, rel = first_harmonic(t, Y[ix, keep], w)
+        H[k] = X1 / a
+        fit[k] = rel
+    frd = ct.FrequencyResponseData(H.reshape(1, 1, -1), omega, inputs=["com"],
+                                   outputs=["x"], name="sine_dwell")
+    return (frd, fit) if return_fit else frd

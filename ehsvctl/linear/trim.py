@@ -1,0 +1,238 @@
+"""Operating points of the EHA: steady state by CasADi Newton.
+
+At fixed inputs (Com, F_R, P_SR) the unknowns are every state (and HF's
+algebraic port pressures); the equations are d(state)/dt = 0 except the jack
+position, whose rate is the requested velocity ``v`` (``v = 0``: holding
+position; ``v != 0``: steady motion, i.e. the moving frame of a ramp command,
+which moves the point off the dry-friction stick).  Feasibility is checked
+before solving (load beyond stall, command outside the stroke) and the
+residual after, so a condition with no steady state raises a ValueError
+saying why instead of returning a non-converged number.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ._model import compiled
+from .flags import kink_flags
+
+__all__ = ["OperatingPoint", "trim", "stall_force"]
+
+#: residual (row-normalised, i.e. in scaled-state units) accepted by trim
+TRIM_TOL = 1e-8
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """A steady state of the EHA.
+
+    Attributes
+    ----------
+    valve : str
+        Valve law name.
+    com, load, psr, v : float
+        Inputs [m, N, Pa] and jack velocity [m/s] of the point.
+    states : dict
+        Physical state values by name (SI).
+    outputs : dict
+        Output values (x, v, xs, p12, q, i, ...) [SI].
+    x_scaled, z_scaled, u : numpy.ndarray
+        Scaled states, scaled algebraic unknowns and the closed-loop input
+        vector (com, load, psr) as the DAE sees them.
+    residual : float
+        Max row-normalised residual of the steady-state equations.
+    flags : tuple of str
+        Non-smooth features the point sits on (see ``docs/linearisation.md``).
+    """
+
+    valve: str
+    com: float
+    load: float
+    psr: float
+    v: float
+    states: dict
+    outputs: dict
+    x_scaled: np.ndarray = field(repr=False)
+    z_scaled: np.ndarray = field(repr=False)
+    u: np.ndarray = field(repr=False)
+    residual: float = 0.0
+    flags: tuple = ()
+
+    @property
+    def err(self) -> float:
+        """Position error Com - x_J [m]."""
+        return self.com - self.outputs["x"]
+
+    def __getitem__(self, name):
+        if name in self.outputs:
+            return self.outputs[name]
+        if name in self.states:
+            return self.states[name]
+        raise KeyError(f"unknown signal {name!r}; allowed: "
+                       f"{', '.join(sorted(set(self.outputs) | set(self.states)))}")
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (SI units)."""
+        return dict(valve=self.valve, com=self.com, load=self.load, psr=self.psr, v=self.v,
+                    err=self.err, residual=self.residual, flags=list(self.flags),
+                    states=dict(self.states), outputs=dict(self.outputs))
+
+
+def _num(name, value, unit):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}={value!r} is not a number [{unit}]") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name}={value!r} must be finite [{unit}]")
+    return v
+
+
+def _force_curve(eha, psr, v, n=801):
+    """Steady hydraulic force A P12(x_S, A v) minus friction over the spool range."""
+    p = eha.params
+    xs = np.linspace(-p.x_sm, p.x_sm, n)
+    from ..eha.components import friction_force
+    p12 = np.asarray(eha.valve.p12(xs, np.full(n, p.area * v), np.full(n, psr)), float)
+    return xs, p.area * p12 - float(friction_force(v, p))
+
+
+def stall_force(eha, psr: float, v: float = 0.0) -> tuple[float, float]:
+    """(min, max) load [N] the jack can hold/drive at velocity ``v`` and ``psr``.
+
+    The spool's steady travel is +-x_SM (end of travel, reached at rated
+    current), so the achievable force is A P12(x_S, A v, P_SR) - friction(v)
+    for |x_S| <= x_SM.
+    """
+    _, f = _force_curve(eha, psr, v)
+    return float(f.min()), float(f.max())
+
+
+def _guess(eha, cm, com, load, psr, v):
+    p = eha.params
+    xs_grid, f = _force_curve(eha, psr, v)
+    order = np.argsort(f)
+    xs0 = float(np.interp(load + p.c_visc * v, f[order], xs_grid[order]))
+    i_f = float(np.clip(xs0 / p.k_sv, -p.i_rated, p.i_rated))
+    err = i_f / p.kp if abs(i_f) < 0.999 * p.i_rated else math.copysign(
+        1.0 * p.i_rated / p.kp, i_f)
+    x0 = com - err
+    w = max(0.1 * p.backlash, 1e-7)
+    lag = 0.0 if v == 0 else math.copysign(p.backlash + p.tau_backlash * abs(v) + w, v)
+    phys = {"i_f": i_f, "xs": xs0, "vs": 0.0, "x": x0, "v": v, "x_load": x0 - lag}
+    if "p12" in cm.state_names:
+        phys["p12"] = float(eha.valve.p12(xs0, p.area * v, psr))
+    if "p1" in cm.state_names:
+        p12 = float(np.clip(load / p.area, -0.9 * psr, 0.9 * psr))
+        phys["p1"], phys["p2"] = 0.5 * (psr + p12), 0.5 * (psr - p12)
+    x = np.array([phys.get(n, 0.0) for n in cm.state_names]) / cm.x_scale
+    z = np.zeros(cm.nz)
+    if cm.nz:
+        z = np.asarray(eha.valve.alg_guess(xs0, p.area * v, psr), float).ravel()
+    return x, z
+
+
+def _solver(cm):
+    """Cached Newton rootfinder on the row-scaled steady-state equations."""
+    if "trim" in cm._sim:
+        return cm._sim["trim"]
+    n = cm.nx + cm.nz
+    sym = ca.MX
+    w = sym.sym("w", n)
+    par = sym.sym("par", cm.nu + 1 + n)  # u, jack velocity (scaled), row scales
+    x, z = w[:cm.nx], w[cm.nx:]
+    u, vs, D = par[:cm.nu], par[cm.nu], par[cm.nu + 1:]
+    target = ca.DM.zeros(cm.nx, 1)
+    for k in cm.moving:  # positions translate at v in steady motion
+        target[k] = 1.0
+    r = ca.vertcat(cm.f(x, z, u) - vs * target, cm.g(x, z, u)) if cm.nz else \
+        cm.f(x, z, u) - vs * target
+    F = ca.Function("steady", [w, par], [D * r])
+    J = ca.Function("steady_jac", [w, par], [ca.jacobian(r, w)])
+    opts = {"error_on_fail": False, "abstol": 1e-12, "abstolStep": 1e-14, "max_iter": 60}
+    solvers = (ca.rootfinder("trim", "newton", F, opts),
+               ca.rootfinder("trim_ls", "kinsol", F, {"error_on_fail": False,
+                                                      "strategy": "linesearch",
+                                                      "abstol": 1e-12, "max_iter": 200}))
+    cm._sim["trim"] = (solvers, F, J)
+    return cm._sim["trim"]
+
+
+def trim(eha, com=None, load=0.0, psr=20e6, v=0.0) -> OperatingPoint:
+    """Steady state of the EHA at constant inputs.
+
+    Parameters
+    ----------
+    eha : ehsvctl.EHA
+        The actuator (any valve law, incompressible or compressible).
+    com : float, optional
+        Position command [m]; default mid-stroke.
+    load : float
+        External load F_R [N] (+ opposes +x).
+    psr : float
+        Supply-return pressure P_SR [Pa].
+    v : float
+        Jack velocity [m/s]: 0 holds position; non-zero trims steady motion.
+
+    Returns
+    -------
+    OperatingPoint
+
+    Raises
+    ------
+    ValueError
+        Command outside the stroke, load beyond the stall force at that P_SR
+        (message gives both), non-positive P_SR, or no converged steady state.
+    """
+    p = eha.params
+    com = p.x_mid if com is None else _num("com", com, "m")
+    load, psr, v = _num("load", load, "N"), _num("psr", psr, "Pa"), _num("v", v, "m/s")
+    if psr <= 0:
+        raise ValueError(f"psr={psr:g} Pa is not positive; allowed range (0, inf) Pa")
+    if not p.x_min < com < p.x_max:
+        raise ValueError(f"com={com:g} m is outside the stroke ({p.x_min:g}, {p.x_max:g}) m; "
+                         "no steady state off the end-stops")
+    fmin, fmax = stall_force(eha, psr, v)
+    if not fmin <= load <= fmax:
+        what = "stall" if v == 0 else f"the force available at v = {v:g} m/s"
+        raise ValueError(
+            f"load F = {load:g} N exceeds {what} A*P12max = {fmin:g} .. {fmax:g} N at "
+            f"P_SR = {psr / 1e6:g} MPa for valve law {eha.valve.name}; no steady state")
+    cm = compiled(eha, "closed")
+    (newton, kinsol), F, J = _solver(cm)
+    x0, z0 = _guess(eha, cm, com, load, psr, v)
+    w0 = np.concatenate([x0, z0])
+    u = cm.u_vector(com=com, load=load, psr=psr)
+    vs = v / cm.x_scale[cm.ix]
+    if any(abs(cm.x_scale[k] - cm.x_scale[cm.ix]) > 0 for k in cm.moving):
+        raise ValueError("moving position states must share the jack-position scale")
+    J0 = np.asarray(J(w0, np.concatenate([u, [vs], np.ones(w0.size)])))
+    D = 1.0 / np.maximum(np.abs(J0).max(axis=1), 1e-12)
+    par = np.concatenate([u, [vs], D])
+    best = None
+    for solver in (newton, kinsol):
+        w = np.asarray(solver(w0, par)).ravel()
+        res = float(np.max(np.abs(np.asarray(F(w, par))))) if np.all(np.isfinite(w)) \
+            else math.inf
+        if best is None or res < best[1]:
+            best = (w, res)
+        if res < TRIM_TOL:
+            break
+    w, res = best
+    if not res < TRIM_TOL:
+        raise ValueError(
+            f"no steady state found at com={com:g} m, load={load:g} N, "
+            f"P_SR={psr / 1e6:g} MPa, v={v:g} m/s for valve law {eha.valve.name}: "
+            f"Newton residual {res:.3g} > {TRIM_TOL:g}")
+    xsc, zsc = w[:cm.nx], w[cm.nx:]
+    y = np.asarray(cm.y_all(xsc, zsc, u)).ravel()
+    outputs = {n: float(y[k]) for k, n in enumerate(cm.all_output_names)}
+    states = {n: float(xsc[k] * cm.x_scale[k]) for k, n in enumerate(cm.state_names)}
+    flags = kink_flags(eha, outputs, com, psr)
+    return OperatingPoint(valve=eha.valve.name, com=com, load=load, psr=psr, v=v,
+                          states=states, outputs=outputs, x_scaled=xsc, z_scaled=zsc,
+                          u=u, residual=res, flags=flags)
