@@ -6,3 +6,6 @@ from .maps import PressureFlowMap, pressure_flow_map
 __version__ = "0.1.0"
 __all__ = ["VALVE_MODELS", "valve", "__version__"]
 __all__ += ["characterise", "Characterisation", "pressure_flow_map", "PressureFlowMap"]
+
+from .eha import EHA, EHAParams, Scenario, SimResult, SimulationError, seed_scenario  # noqa: E402
+__all__ += ["EHA", "EHAParams", "Scenario", "SimResult", "SimulationError", "seed_scenario"]

@@ -1,0 +1,268 @@
+"""The EHA as one CasADi graph: named, scaled states, inputs and outputs.
+
+States (physical = ``x_scale`` * scaled):
+
+========  =====================================  ==============
+name      meaning                                scale
+========  =====================================  ==============
+i_f       first-stage equivalent current [A]     i_rated
+xs        spool displacement [m]                 x_SM
+vs        spool velocity [m/s]                   x_SM wn_sv
+x         jack (rod) position x_J [m]            stroke
+v         jack velocity [m/s]                    0.1 m/s
+x_load    load-side position behind the play     stroke
+p12       differential pressure [Pa] (explicit   1e7 Pa
+          laws, compressible only)
+p1, p2    chamber pressures [Pa] (HF,            1e7 Pa
+          compressible only)
+========  =====================================  ==============
+
+HF, incompressible, adds the valve's algebraic unknowns ``z`` (scaled port
+pressures) and is integrated with IDAS; everything else is an ODE (CVODES).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..valves import ValveLaw, valve as make_valve
+from . import components as cp
+from .params import EHAParams
+
+__all__ = ["EHA", "EHADae", "P_SCALE", "V_SCALE"]
+
+P_SCALE = 1e7   # Pa, pressure-state scale
+V_SCALE = 0.1   # m/s, jack-velocity scale
+
+
+@dataclass
+class EHADae:
+    """The symbolic EHA: columns ``x``, ``z``, ``u`` and right-hand sides.
+
+    ``ode`` is d(scaled x)/dt, ``alg`` the algebraic residuals (empty for
+    explicit laws), ``outputs`` physical expressions of (x, z, u).
+    """
+
+    x: ca.SX
+    z: ca.SX
+    u: ca.SX
+    ode: ca.SX
+    alg: ca.SX
+    state_names: tuple[str, ...]
+    alg_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    outputs: dict = field(default_factory=dict)
+    x_scale: np.ndarray = None
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        return tuple(self.outputs)
+
+    def function(self) -> ca.Function:
+        """``Function('eha', [x, z, u], [ode, alg])``."""
+        return ca.Function("eha", [self.x, self.z, self.u], [self.ode, self.alg],
+                           ["x", "z", "u"], ["ode", "alg"])
+
+    def output_function(self) -> ca.Function:
+        """``Function('eha_out', [x, z, u], [y])``, y stacked in ``output_names``."""
+        y = ca.vertcat(*self.outputs.values())
+        return ca.Function("eha_out", [self.x, self.z, self.u], [y], ["x", "z", "u"], ["y"])
+
+    def dae_dict(self) -> dict:
+        d = {"x": self.x, "u": self.u, "ode": self.ode}
+        if self.z.numel():
+            d.update(z=self.z, alg=self.alg)
+        return d
+
+
+class EHA:
+    """Position-controlled electrohydraulic actuator with a chosen valve law.
+
+    Parameters
+    ----------
+    valve : str or ValveLaw
+        One of ``ehsvctl.VALVE_MODELS`` (e.g. ``"C5"``) or a law instance.
+    params : EHAParams, optional
+        Complete EHA parameter set (default: the documented defaults).
+    valve_params : dict, optional
+        Overrides of the valve law's parameters (e.g. ``{"clk": 0.0}``).
+    **overrides
+        EHAParams field values replacing those of ``params``.
+
+    Examples
+    --------
+    >>> import ehsvctl
+    >>> eha = ehsvctl.EHA("C5", mass=200.0)
+    >>> res = eha.simulate(ehsvctl.seed_scenario())      # doctest: +SKIP
+    >>> res.to_pandas().columns[:4].tolist()             # doctest: +SKIP
+    ['t', 'com', 'x', 'v']
+    """
+
+    def __init__(self, valve: str | ValveLaw = "C5", params: EHAParams | None = None,
+                 valve_params: dict | None = None, **overrides):
+        if isinstance(valve, ValveLaw):
+            if valve_params:
+                valve = type(valve)(valve.params, **valve_params)
+            self.valve = valve
+        else:
+            self.valve = make_valve(valve, **(valve_params or {}))
+        if params is None:
+            params = EHAParams.from_dict(overrides, where=" for EHA")
+        elif overrides:
+            params = params.replace(**overrides)
+        if not isinstance(params, EHAParams):
+            raise ValueError(f"EHA params must be EHAParams, got {type(params).__name__}")
+        self.params = params
+        self._check_valve()
+        self._cache: dict = {}
+
+    @property
+    def name(self) -> str:
+        return self.valve.name
+
+    @property
+    def implicit(self) -> bool:
+        """True where the model is a DAE (HF, incompressible): IDAS."""
+        return (not self.valve.explicit) and not self.params.compressible
+
+    def __repr__(self):
+        mode = "compressible" if self.params.compressible else "incompressible"
+        return f"EHA(valve={self.name!r}, {mode})"
+
+    def _check_valve(self):
+        v, p = self.valve, self.params
+        if v.explicit:
+            if p.compressible and not v.has_flow_form:
+                raise ValueError(f"valve law {v.name} has no flow form (its P12 saturates "
+                                 "independently of flow), so it cannot drive compressible "
+                                 "chambers; use linear, A, C5 or HF, or compressible=false")
+            return
+        needed = ("chamber_flows",) if p.compressible else (
+            "n_alg", "alg_residual", "p12_from_alg", "alg_guess")
+        missing = [n for n in needed if not hasattr(v, n)]
+        if missing:
+            raise ValueError(f"valve law {v.name} lacks {', '.join(missing)} needed by the "
+                             "EHA; it is not usable in this mode yet")
+
+    # -- the graph ---------------------------------------------------------------
+    def x_scale(self) -> np.ndarray:
+        p = self.params
+        stroke = max(abs(p.x_min), abs(p.x_max))
+        s = [p.i_rated, p.x_sm, p.x_sm * p.wn_sv, stroke, V_SCALE, stroke]
+        if p.compressible:
+            s += [P_SCALE] if self.valve.explicit else [P_SCALE, P_SCALE]
+        return np.array(s, dtype=float)
+
+    def state_names(self) -> tuple[str, ...]:
+        names = ("i_f", "xs", "vs", "x", "v", "x_load")
+        if self.params.compressible:
+            names += ("p12",) if self.valve.explicit else ("p1", "p2")
+        return names
+
+    def dae(self, loop: str = "closed", sym=ca.SX) -> EHADae:
+        """The symbolic model.
+
+        Parameters
+        ----------
+        loop : {"closed", "open"}
+            ``"closed"``: inputs (com, load, psr), current from Com - x_J.
+            ``"open"``: inputs (err, load, psr), ``err`` replaces Com - x_J.
+        sym : casadi.SX or casadi.MX
+        """
+        if loop not in ("closed", "open"):
+            raise ValueError(f"loop={loop!r}; allowed: 'closed' or 'open'")
+        p, v = self.params, self.valve
+        names = self.state_names()
+        xsc = self.x_scale()
+        xs_sym = sym.sym("x", len(names))
+        X = {n: xsc[k] * xs_sym[k] for k, n in enumerate(names)}
+        u_names = ("com", "load", "psr") if loop == "closed" else ("err", "load", "psr")
+        u = sym.sym("u", 3)
+        first, load, psr = u[0], u[1], u[2]
+        err = first - X["x"] if loop == "closed" else first
+
+        i = cp.control_current(err, p)
+        d_if, d_xs, d_vs = cp.ehsv_rhs(i, X["i_f"], X["xs"], X["vs"], p)
+        xj, vj = X["x"], X["v"]
+        z = sym(0, 1)
+        alg = sym(0, 1)
+        alg_names: tuple[str, ...] = ()
+        extra_rates = []
+        extra_out = {}
+        if not p.compressible:
+            q = p.area * vj
+            if v.explicit:
+                p12 = v.expr(X["xs"], q, psr)
+            else:
+                z = sym.sym("z", v.n_alg)
+                alg = v.alg_residual(z, X["xs"], q, psr)
+                p12 = v.p12_from_alg(z, psr)
+                alg_names = tuple(f"z{k + 1}" for k in range(v.n_alg))
+        else:
+            v1, v2 = (ca.fmax(vol, 0.1 * p.v_dead) for vol in p.chamber_volumes(xj))
+            if v.explicit:
+                p12 = X["p12"]
+                q = v.flow(X["xs"], p12, psr)
+                extra_rates = [p.beta * (1.0 / v1 + 1.0 / v2) * (q - p.area * vj)]
+            else:
+                p1, p2 = X["p1"], X["p2"]
+                q1, q2 = v.chamber_flows(p1, p2, X["xs"], psr)
+                p12 = p1 - p2
+                q = 0.5 * (q1 + q2)
+                extra_rates = [cp.chamber_rate(q1, xj, vj, v1, p, 1.0),
+                               cp.chamber_rate(-q2, xj, vj, v2, p, -1.0)]
+                extra_out = {"p1": p1, "p2": p2}
+        force = (p.area * p12 - load - cp.friction_force(vj, p)
+                 - cp.end_stop_force(xj, vj, p))
+        rates = [d_if, d_xs, d_vs, vj, force / p.mass, cp.backlash_rate(xj, X["x_load"], p)]
+        rates += extra_rates
+        ode = ca.vertcat(*[r / xsc[k] for k, r in enumerate(rates)])
+        outputs = {"x": xj, "v": vj, "xs": X["xs"], "p12": p12, "q": q, "i": i,
+                   "i_f": X["i_f"], "x_load": X["x_load"], "f_fric": cp.friction_force(vj, p)}
+        outputs.update(extra_out)
+        return EHADae(x=xs_sym, z=z, u=u, ode=ode, alg=alg, state_names=names,
+                      alg_names=alg_names, input_names=u_names, outputs=outputs,
+                      x_scale=xsc)
+
+    # -- initial values ------------------------------------------------------------
+    def initial_state(self, x0: float = 0.0, load0: float = 0.0,
+                      psr0: float = 20e6) -> tuple[np.ndarray, np.ndarray]:
+        """Scaled (x, z) at rest at jack position ``x0``, valve at null.
+
+        Pressure states start at the force balance P12 = F_R / A (bounded by
+        the supply); HF's algebraic unknowns start at the valve's guess, then
+        IDAS makes them consistent (``calc_ic``).
+        """
+        p, v = self.params, self.valve
+        phys = [0.0, 0.0, 0.0, x0, 0.0, x0]
+        z0 = np.zeros(0)
+        p12_0 = float(np.clip(load0 / p.area, -psr0, psr0))
+        if p.compressible:
+            if v.explicit:
+                phys.append(p12_0)
+            else:
+                phys += list(self._rest_chamber_pressures(p12_0, psr0))
+        elif not v.explicit:
+            z0 = np.asarray(v.alg_guess(0.0, 0.0, psr0), dtype=float).ravel()
+        return np.asarray(phys) / self.x_scale(), z0
+
+    def _rest_chamber_pressures(self, p12_0, psr0):
+        """(P1, P2) at null spool with P1 - P2 = P12_0 and zero net valve flow."""
+        pm = ca.SX.sym("pm")
+        q1, q2 = self.valve.chamber_flows(pm + 0.5 * p12_0, pm - 0.5 * p12_0, 0.0, psr0)
+        res = ca.Function("r", [pm], [(q1 - q2) * 1e4])
+        solver = ca.rootfinder("rest", "newton", res, {"error_on_fail": False})
+        mean = float(solver(0.5 * psr0))
+        return mean + 0.5 * p12_0, mean - 0.5 * p12_0
+
+    # -- simulation -------------------------------------------------------------------
+    def simulate(self, scenario=None, t_end: float | None = None, dt: float = 1e-3,
+                 **options):
+        """Simulate a scenario; see :func:`ehsvctl.eha.simulate.simulate`."""
+        from .simulate import simulate
+        if scenario is None:
+            from .scenario import seed_scenario
+            scenario = seed_scenario()
+        return simulate(self, scenario, t_end=t_end, dt=dt, **options)

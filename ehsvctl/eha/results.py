@@ -1,0 +1,100 @@
+"""Simulation result: time, named signals (SI), solver statistics, plot."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["SimResult", "COLUMNS"]
+
+#: Columns of :meth:`SimResult.to_pandas` (SI units).
+COLUMNS = ("t", "com", "x", "v", "xs", "p12", "q", "i", "psr", "load")
+
+
+@dataclass
+class SimResult:
+    """Trajectories of one EHA simulation.
+
+    Attributes
+    ----------
+    t : ndarray
+        Output times [s].
+    signals : dict of ndarray
+        ``com, load, psr`` (inputs) and ``x, v, xs, p12, q, i, i_f, x_load,
+        f_fric`` (plus ``p1, p2`` for compressible HF), SI units.
+    model : str
+        Valve-law name.
+    stats : dict
+        Solver name and counters (``nsteps``, ``nfevals``, ``netfails``, ...),
+        ``wall_time`` of the integration and ``build_time`` (0 when cached).
+    """
+
+    t: np.ndarray
+    signals: dict
+    model: str
+    stats: dict = field(default_factory=dict)
+    params: object = None
+    scenario: object = None
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name == "t":
+            return self.t
+        try:
+            return self.signals[name]
+        except KeyError:
+            raise KeyError(f"no signal {name!r}; available: "
+                           f"{', '.join(['t', *self.signals])}") from None
+
+    def __getattr__(self, name):
+        sig = self.__dict__.get("signals")
+        if sig is not None and name in sig:
+            return sig[name]
+        raise AttributeError(name)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self.signals)
+
+    def to_pandas(self, extra: bool = False):
+        """DataFrame with columns ``t,com,x,v,xs,p12,q,i,psr,load`` (SI).
+
+        ``extra=True`` appends the other signals (``i_f``, ``x_load``, ...).
+        """
+        import pandas as pd
+        cols = {"t": self.t}
+        cols.update({n: self.signals[n] for n in COLUMNS[1:]})
+        if extra:
+            cols.update({n: s for n, s in self.signals.items() if n not in cols})
+        return pd.DataFrame(cols)
+
+    def plot(self, axes=None, label: str | None = None):
+        """Four panels: x_J and Com [mm], x_S [mm], P12 and P_SR [MPa], F_R [kN].
+
+        Returns the figure.  Pass the ``axes`` of a previous call to overlay
+        several models.
+        """
+        import matplotlib.pyplot as plt
+        if axes is None:
+            fig, axes = plt.subplots(4, 1, sharex=True, figsize=(7, 8))
+        else:
+            fig = axes[0].figure
+        label = label or self.model
+        ax = axes[0]
+        ax.plot(self.t, 1e3 * self["x"], label=f"x_J {label}")
+        if not any(line.get_label() == "Com" for line in ax.lines):
+            ax.plot(self.t, 1e3 * self["com"], "k--", lw=0.8, label="Com")
+        ax.set_ylabel("x_J [mm]")
+        axes[1].plot(self.t, 1e3 * self["xs"], label=label)
+        axes[1].set_ylabel("x_S [mm]")
+        axes[2].plot(self.t, 1e-6 * self["p12"], label=label)
+        if not any(line.get_label() == "P_SR" for line in axes[2].lines):
+            axes[2].plot(self.t, 1e-6 * self["psr"], "k--", lw=0.8, label="P_SR")
+        axes[2].set_ylabel("P12 [MPa]")
+        axes[3].plot(self.t, 1e-3 * self["load"], "k", lw=0.8)
+        axes[3].set_ylabel("F_R [kN]")
+        axes[3].set_xlabel("t [s]")
+        for a in axes:
+            a.grid(True, alpha=0.3)
+        axes[0].legend(loc="best", fontsize="small")
+        fig.tight_layout()
+        return fig
