@@ -68,6 +68,7 @@ def _points(n, seed=0):
 def bench_law(name, xs, q, psr, repeat, n_loop):
     law = ehsvctl.valve(name)
     n = xs.size
+    law.p12(xs, q, psr)                      # warm-up (allocations, caches)
     t_np, t_np_med = _best(lambda: law.p12(xs, q, psr), repeat)
     fmap = law.function.map(n)
     args = [ca.DM(a.reshape(1, -1)) for a in (xs, q, psr)]

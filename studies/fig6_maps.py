@@ -64,7 +64,7 @@ def characterisation_table(models):
         leak = "" if r.C_Lk_sr is None else f"  Q_leak/P_SR = {r.C_Lk_sr:.3g}"
         print(f"  {m:6s} x_SS = {r.x_SS * 1e3:.4f} mm  G_PQ = {r.G_PQ:.4g}  "
               f"C_Lk = {r.C_Lk:.4g}  G_P = {r.G_P:.4g}  G_Q = {r.G_Q:.4g} "
-              f"(rated {r.G_Q_rated:.4g})  K_P = {r.K_P:.4g}  K_PQ = {r.K_PQ:.4g}{leak}")
+              f"K_Q = {r.K_Q:.4g}  K_P = {r.K_P:.4g}  K_PQ = {r.K_PQ:.4g}{leak}")
     return rows
 
 
