@@ -101,14 +101,7 @@ def main(argv=None):
                         "timed on a subset and scaled", laws={})
     for name in COMPACT:
         out["laws"][name] = bench_law(name, xs, q, psr, args.repeat, n_loop=20_000)
-    try:
-        ehsvctl.valve("HF").p12(0.0, 0.0, 20e6)
-        hf_ready = True
-    except NotImplementedError:
-        hf_ready = False
-        out["laws"]["HF"] = dict(skipped="HF law not implemented")
-    if hf_ready:
-        out["laws"]["HF"] = bench_law("HF", xs, q, psr, max(1, min(args.repeat, 3)), n_loop=2_000)
+    out["laws"]["HF"] = bench_law("HF", xs, q, psr, max(1, min(args.repeat, 3)), n_loop=2_000)
     print(json.dumps(out, indent=2))
 
 

@@ -25,18 +25,6 @@ PSR = 20e6
 LPM = 1 / 6e4
 
 
-def available_models():
-    """All seven laws, HF only once it is implemented."""
-    out = []
-    for m in ehsvctl.VALVE_MODELS:
-        try:
-            ehsvctl.valve(m).p12(0.0, 0.0, PSR)
-        except NotImplementedError:
-            continue
-        out.append(m)
-    return out
-
-
 def panel_summary(fmap):
     """The seed's panel-by-panel quantities, in display units."""
     xs, q = fmap.xs, fmap.q
@@ -70,7 +58,7 @@ def characterisation_table(models):
 
 def main(out=None):
     out = Path(out or Path(__file__).resolve().parents[1] / "docs/img/fig6_maps.png")
-    models = available_models()
+    models = list(ehsvctl.VALVE_MODELS)
     fmap = ehsvctl.pressure_flow_map(models, psr=PSR)
     fig = fmap.plot()
     fig.savefig(out, dpi=100)
@@ -82,11 +70,9 @@ def main(out=None):
               "fine_reg {fine_reg:7.2f}  max|P12| {max_abs:7.2f}".format(**r))
     print("Virtual valve tests (ehsvctl.characterise) at P_SR = 20 MPa:")
     rows = characterisation_table(models)
-    if "HF" in models:
-        hf = rows[models.index("HF")]
-        f2 = hf.plot()
-        f2.savefig(out.with_name("characterise_hf.png"), dpi=100)
-        print(f"wrote {out.with_name('characterise_hf.png')}")
+    f2 = rows[models.index("HF")].plot()
+    f2.savefig(out.with_name("characterise_hf.png"), dpi=100)
+    print(f"wrote {out.with_name('characterise_hf.png')}")
 
 
 if __name__ == "__main__":

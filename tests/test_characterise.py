@@ -19,13 +19,6 @@ SETS = [dict(xss=1e-4, gpq=7.4e11, clk=2e-13), dict(xss=6e-5, gpq=3e11, clk=1.2e
 RTOL = 1e-8
 
 
-def _hf_ready():
-    try:
-        ehsvctl.valve("HF").p12(0.0, 0.0, PSR)
-    except NotImplementedError:
-        return False
-    return True
-
 
 @pytest.mark.parametrize("name", ["C1", "C3", "C5"])
 @pytest.mark.parametrize("pset", SETS)
@@ -104,7 +97,7 @@ def test_no_load_flow_of_saturating_laws(name):
     """Root of sat(G_P x - G_PQ Q, .) = 0 is Q = G_P x / G_PQ, even at full opening."""
     r = characterise(name, psr=PSR, n=51)
     assert np.allclose(r.q_noload, 2e11 * r.xs_noload / 7.4e11, rtol=1e-9, atol=1e-15)
-    assert r.G_Q_rated == pytest.approx(2e11 / 7.4e11, rel=1e-9)
+    assert r.G_Q == pytest.approx(2e11 / 7.4e11, rel=1e-9) and r.K_Q == pytest.approx(r.G_Q)
 
 
 @pytest.mark.parametrize("psr", [12e6, 28e6])
@@ -119,19 +112,42 @@ def test_supply_pressure_scaling(psr):
 
 
 class _LeakyC5(ModelC5):
-    """C5 plus a supply-to-return flow peaked at null (as a real valve's)."""
+    """C5 plus a supply-to-return flow peaked at null whose null value is
+    C_Lk P_SR, the datasheet rating: the supply-flow path must recover C5."""
 
     def supply_flow(self, xs, q, psr):
-        return 3e-13 * psr / (1 + (np.asarray(xs) / 2e-5) ** 2)
+        return self.params.clk * psr / (1 + (np.asarray(xs) / 2e-5) ** 2)
 
 
-def test_supply_leakage_test_and_outputs():
+@pytest.mark.parametrize("pset", SETS)
+def test_supply_leakage_path_round_trip(pset):
+    r = characterise(_LeakyC5(**pset), psr=PSR, n=41)
+    assert r.leak_test == "supply_flow"
+    assert r.q_leak == pytest.approx(pset["clk"] * PSR, rel=1e-12)
+    assert r.C_Lk_sr == pytest.approx(pset["clk"], rel=1e-12)
+    # x_SS = P_SR/K_P - P_SR C_Lk/G_Q = x_SS (1 + k) - x_SS k
+    assert r.x_SS == pytest.approx(pset["xss"], rel=1e-9)
+    assert r.G_PQ == pytest.approx(pset["gpq"], rel=1e-9)
+    assert r.C_Lk == pytest.approx(pset["clk"], rel=1e-12)
+
+
+def test_supply_leakage_rating_differs_from_port_leakage():
+    """A supply leakage of 3e-13 P_SR on the seed's C5: C_Lk follows the
+    supply test and x_SS absorbs the rest of the null pressure gain."""
+    class Leaky(ModelC5):
+        def supply_flow(self, xs, q, psr):
+            return 3e-13 * psr * np.ones_like(np.asarray(xs, dtype=float))
+    r = characterise(Leaky(), psr=PSR, n=41)
+    k_p = PSR / (1e-4 * (1 + 7.4e11 * 2e-13))
+    assert r.C_Lk == pytest.approx(3e-13)
+    assert r.x_SS == pytest.approx(PSR / k_p - PSR * 3e-13 / (2e11 / 7.4e11), rel=1e-9)
+
+
+def test_outputs_and_plot():
     r = characterise(_LeakyC5(), psr=PSR, n=41)
-    assert r.q_leak == pytest.approx(3e-13 * PSR)
-    assert r.C_Lk_sr == pytest.approx(3e-13)
-    assert r.q_supply.shape == r.xs_blocked.shape and r.q_supply[20] == pytest.approx(6e-6)
+    assert r.q_supply.shape == r.xs_blocked.shape and r.q_supply[20] == pytest.approx(4e-6)
     d = r.to_dict()
-    assert {"G_P", "G_Q", "G_PQ", "x_SS", "C_Lk", "psr", "C_Lk_sr"} <= set(d)
+    assert {"G_P", "G_Q", "G_PQ", "x_SS", "C_Lk", "psr", "C_Lk_sr", "leak_test"} <= set(d)
     assert not any(isinstance(v, np.ndarray) for v in d.values())
     df = r.to_pandas()
     assert list(df.columns) == ["test", "xs", "q", "p12", "q_supply"]
@@ -172,19 +188,35 @@ def test_range_too_small_for_leakage_is_reported():
         characterise("C5", x_max=5e-5)
 
 
-@pytest.mark.skipif(not _hf_ready(), reason="HF law not implemented yet")
 def test_hf_characterisation():
     hf = ehsvctl.valve("HF")
     r = characterise(hf, psr=PSR)
-    vals = [r.G_P, r.G_Q, r.G_PQ, r.x_SS, r.K_P, r.K_Q, r.K_PQ]
-    assert all(np.isfinite(v) and v > 0 for v in vals)
-    assert r.C_Lk >= 0 and r.saturates
+    assert r.leak_test == "supply_flow" and r.q_leak > 0
+    assert r.C_Lk == pytest.approx(r.q_leak / PSR)
+    # HF's defaults are sized on the seed's section-6 valve (docs/hf.md): its
+    # equivalent compact parameters land within 15 % of x_SS = 0.1 mm,
+    # G_PQ = 7.4e11, C_Lk = 2e-13 (measured: -6 %, +7 %, +4 %).
+    assert r.x_SS == pytest.approx(1e-4, rel=0.15)
+    assert r.G_PQ == pytest.approx(7.4e11, rel=0.15)
+    assert r.C_Lk == pytest.approx(2e-13, rel=0.15)
+    assert r.G_Q == pytest.approx(2e11 / 7.4e11, rel=0.15)
+    # The equivalent C5 matches the blocked-port null gain by construction.
+    c5 = r.valve("C5")
+    assert float(c5.jacobian_function(0.0, 0.0, PSR)[0]) == pytest.approx(r.K_P, rel=1e-9)
     # HF saturates towards P_SR at full opening and never exceeds it, blocked ports.
-    assert np.all(np.abs(r.p12_blocked) <= PSR * (1 + 1e-9))
-    assert r.p12_blocked[-1] > 0.9 * PSR
+    assert r.saturates and np.all(np.abs(r.p12_blocked) <= PSR * (1 + 1e-9))
+    assert r.p12_blocked[-1] > 0.99 * PSR
     # Water hammer: forcing flow through the closed valve exceeds P_SR.
     assert np.max(np.abs(r.p12_null)) > PSR
-    assert np.all(np.isfinite(r.q_noload))
+    # The no-load root really has P12 = 0 (HF's numpy closed form).
     assert np.allclose(hf.p12(r.xs_noload, r.q_noload, PSR), 0.0, atol=1e-6 * PSR)
-    if r.q_leak is not None:
-        assert r.q_leak > 0 and r.C_Lk_sr == pytest.approx(r.q_leak / PSR)
+    # Overlapped lands: the null flow gain is below the rated one.
+    assert r.K_Q < 0.5 * r.G_Q
+
+
+def test_hf_supply_dependence():
+    """x_SS is nearly supply-independent (seed 4.1); the turbulent HF flow gain
+    scales as sqrt(P_SR), so G_PQ = G_P/G_Q does too (the seed takes it constant)."""
+    hi, lo = characterise("HF", psr=20e6, n=101), characterise("HF", psr=12e6, n=101)
+    assert lo.x_SS == pytest.approx(hi.x_SS, rel=0.03)
+    assert lo.G_Q / hi.G_Q == pytest.approx(np.sqrt(12 / 20), rel=0.03)

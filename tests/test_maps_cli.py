@@ -17,15 +17,6 @@ LPM = 1 / 6e4
 COMPACT = ("linear", "A", "C1", "C2", "C3", "C5")
 
 
-def _hf_ready():
-    try:
-        ehsvctl.valve("HF").p12(0.0, 0.0, PSR)
-    except NotImplementedError:
-        return False
-    return True
-
-
-HF_READY = _hf_ready()
 
 
 @pytest.fixture(scope="module")
@@ -171,7 +162,6 @@ def test_cli_help(capsys):
     assert "--psr" in so and "--force" in so and "map.csv" in so
 
 
-@pytest.mark.skipif(not HF_READY, reason="HF law not implemented yet")
 def test_hf_panel_and_default_models(tmp_path, capsys):
     m = pressure_flow_map(["HF"], psr=PSR)
     p = m.p12["HF"]
