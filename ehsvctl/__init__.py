@@ -9,3 +9,7 @@ __all__ += ["characterise", "Characterisation", "pressure_flow_map", "PressureFl
 
 from .eha import EHA, EHAParams, Scenario, SimResult, SimulationError, seed_scenario  # noqa: E402
 __all__ += ["EHA", "EHAParams", "Scenario", "SimResult", "SimulationError", "seed_scenario"]
+
+from .bench import BenchResult, run_bench  # noqa: E402
+from .metrics import nrmse  # noqa: E402
+__all__ += ["run_bench", "BenchResult", "nrmse"]

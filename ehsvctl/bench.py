@@ -202,7 +202,8 @@ class BenchResult:
 
 
 def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
-              progress: bool = True, dt: float = 1e-3) -> BenchResult:
+              progress: bool = True, dt: float = 1e-3,
+              keep_going: bool = False) -> BenchResult:
     """Run the EHA test bench with every model; HF is always run as the reference.
 
     Parameters
@@ -218,10 +219,21 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
         Show a tqdm bar on stderr.
     dt : float
         Output grid step [s] (default 1 ms, the seed's sampling).
+    keep_going : bool
+        If a compact model's simulation fails, record the failure in
+        ``run_info["failures"]`` and go on without it (default: raise).  A
+        failure of HF, the reference, always raises.
 
     Returns
     -------
     BenchResult
+
+    Raises
+    ------
+    ValueError
+        Unknown model, bad ``dt``, malformed parameter or scenario TOML.
+    ehsvctl.SimulationError
+        An integrator failed (HF always; others unless ``keep_going``).
 
     Examples
     --------
@@ -232,7 +244,7 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
     import pandas as pd
     from tqdm.auto import tqdm
 
-    from .eha import EHA
+    from .eha import EHA, SimulationError
 
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= 0.1):
         raise ValueError(f"dt={dt!r} is out of range; allowed range (0, 0.1] s")
@@ -242,7 +254,7 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
     t_end = float(getattr(sc, "t_end"))
     grid = np.round(np.arange(0.0, t_end + 0.5 * dt, dt), 12)
 
-    tables, results, solver, walls, valve_params = [], {}, {}, {}, {}
+    tables, results, solver, walls, valve_params, failures = [], {}, {}, {}, {}, {}
     eha_record = None
     t_all = time.perf_counter()
     bar = tqdm(names, desc="ehsvctl bench", unit="model", file=sys.stderr,
@@ -252,7 +264,13 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
         t0 = time.perf_counter()
         eha = EHA(valve=name, params=eha_params)
         t1 = time.perf_counter()
-        res = eha.simulate(sc, t_end=t_end, dt=dt)
+        try:
+            res = eha.simulate(sc, t_end=t_end, dt=dt)
+        except SimulationError as exc:
+            if name == REFERENCE or not keep_going:
+                raise
+            failures[name] = " ".join(str(exc).split())
+            continue
         t2 = time.perf_counter()
         df = _on_grid(res.to_pandas(), grid)
         df.insert(0, "model", name)
@@ -265,7 +283,7 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
             eha_record = _jsonable(eha.params)
     bar.close()
     traj = pd.concat(tables, ignore_index=True)
-    order = [m for m in names if m != REFERENCE] + [REFERENCE]   # HF last in the table
+    order = [m for m in names if m != REFERENCE and m not in failures] + [REFERENCE]
     traj["model"] = pd.Categorical(traj["model"], categories=order, ordered=True)
     traj = traj.sort_values(["model", "t"], kind="stable").reset_index(drop=True)
     traj["model"] = traj["model"].astype(str)
@@ -281,6 +299,7 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
         solver_stats=solver, wall_time_s=dict(per_model=walls,
                                               total=time.perf_counter() - t_all),
         nrmse_pct={f"{r.model}/{r.signal}": r.nrmse_pct for r in scores.itertuples()},
+        failures=failures,
     )
     return BenchResult(trajectories=traj, nrmse=scores, run_info=run_info, results=results)
 

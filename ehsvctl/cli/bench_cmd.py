@@ -1,6 +1,8 @@
 """`ehsvctl bench`: the seed's EHA test bench over every valve model."""
 from __future__ import annotations
 
+import sys
+
 import click
 
 from ._common import force_option, main_group, models_option, out_option, parse_models
@@ -17,8 +19,10 @@ from ._common import force_option, main_group, models_option, out_option, parse_
               help="Output grid step [s].")
 @click.option("--progress/--no-progress", default=True, show_default=True,
               help="Show a progress bar on stderr.")
+@click.option("--keep-going", is_flag=True, default=False,
+              help="If a compact model's simulation fails, report it and go on without it.")
 @force_option
-def bench(out, models, params_file, scenario_file, dt, progress, force):
+def bench(out, models, params_file, scenario_file, dt, progress, keep_going, force):
     """Run the seed test bench (Figures 7-9) with every model against HF.
 
     HF is always run as the reference, even if --models omits it. Writes
@@ -26,17 +30,24 @@ def bench(out, models, params_file, scenario_file, dt, progress, force):
     p12 against HF), bench.png, nrmse.png and run.json into OUT.
     """
     from ..bench import OUTPUT_NAMES, run_bench
+    from ..eha import SimulationError
     from ..io import check_outputs
 
     names = parse_models(models)
     # Fail before the simulation if the outputs exist (no wasted run).
     check_outputs(out, OUTPUT_NAMES, force)
-    result = run_bench(models=names, params=params_file, scenario=scenario_file,
-                       progress=progress, dt=dt)
+    try:
+        result = run_bench(models=names, params=params_file, scenario=scenario_file,
+                           progress=progress, dt=dt, keep_going=keep_going)
+    except SimulationError as exc:
+        click.echo(f"ehsvctl: simulation failed: {' '.join(str(exc).split())}", err=True)
+        sys.exit(1)
     path = result.save(out, force=force)
     table = result.nrmse_wide()
     click.echo(f"NRMSE % against HF (files in {path}):")
     click.echo(table.to_string(float_format=lambda v: f"{v:8.3f}"))
+    for m, msg in result.run_info["failures"].items():
+        click.echo(f"warning: model {m} skipped: {msg}", err=True)
     walls = result.run_info["wall_time_s"]["per_model"]
     click.echo("simulate [s]: " + ", ".join(f"{m} {w['simulate_s']:.3f}"
                                           for m, w in walls.items()))

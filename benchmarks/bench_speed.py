@@ -1,0 +1,209 @@
+"""Speed of the seed bench: ehsvctl (CasADi CVODES/IDAS) against scipy LSODA.
+
+Measures, in one run on this machine, and prints one JSON object:
+
+* build time of the C5 and HF EHA simulators (graph + integrator creation,
+  JIT compilation where a C compiler exists), reported apart;
+* per-run time (median of several) of the seed scenario with C5 and HF;
+* the same C5 EHA equations written in plain numpy/Python and integrated by
+  ``scipy.integrate.solve_ivp(method="LSODA")`` with the same rtol/atol on
+  the same scaled states, restarted at the same switch times;
+* accuracy of both against a tight-tolerance reference (CVODES, rtol 1e-10),
+  as max |x_J error| and NRMSE% on the 1 ms grid;
+* the speed ratio and whether the targets are met (C5 <= 5 ms, HF <= 50 ms,
+  ratio >= 30 at equal or better accuracy).
+
+Not a test: it never fails on time; it reports.
+
+    python benchmarks/bench_speed.py [--repeat N]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import statistics
+import time
+
+import numpy as np
+
+import ehsvctl
+from ehsvctl.metrics import nrmse
+
+TARGET_C5_S = 5e-3
+TARGET_HF_S = 50e-3
+TARGET_RATIO = 30.0
+
+
+# -- the baseline: C5 EHA in plain numpy, same equations as ehsvctl.eha.model ----
+def _softplus(u, w):
+    return max(u, 0.0) + w * math.log1p(math.exp(-abs(u) / w))
+
+
+def _smooth_sat(u, lim, w):
+    return u - _softplus(u - lim, w) + _softplus(-u - lim, w)
+
+
+def _dead_zone(u, b, w):
+    return _softplus(u - b, w) - _softplus(-u - b, w)
+
+
+def _step(u, w):
+    return 0.5 * (1.0 + math.tanh(u / w))
+
+
+def make_numpy_rhs(eha):
+    """d(scaled state)/dt of the incompressible C5 EHA, hand-written.
+
+    Mirrors ehsvctl/eha/model.py + components.py + valves/c5.py line by line.
+    """
+    p, vp = eha.params, eha.valve.params
+    sc = eha.x_scale()
+    inv = 1.0 / sc
+    w2, two_zw = p.wn_sv ** 2, 2.0 * p.zeta_sv * p.wn_sv
+    k_sv = p.x_sm / p.i_rated
+    sat_w = p.sat_width * p.i_rated
+    spool_w = p.spool_stop_width * p.x_sm
+    bl_w = max(0.1 * p.backlash, 1e-7)
+    leak = vp.gpq * vp.clk * vp.xss
+
+    def rhs(t, y, com, load, psr):
+        i_f, xs, vs, x, v, xl = y * sc
+        i = _smooth_sat(p.kp * (com - x), p.i_rated, sat_w)
+        d_if = (i - i_f) / p.tau_tm
+        stop = p.spool_stop_gain * _dead_zone(xs, p.x_sm, spool_w)
+        d_vs = w2 * (k_sv * i_f - xs - stop) - two_zw * vs
+        q = p.area * v
+        xst = xs - q * vp.gpq * vp.xss / max(psr, vp.pvap)
+        p12 = xst * psr / (max(abs(xs), vp.xss) + leak)
+        level = p.f_dynamic + (p.f_static - p.f_dynamic) * math.exp(-(v / p.v_stribeck) ** 2)
+        fric = level * math.tanh(v / p.v_eps) + p.c_visc * v
+        pen_hi, pen_lo = x - p.x_max, p.x_min - x
+        stopf = (p.k_stop * (_softplus(pen_hi, p.stop_width) - _softplus(pen_lo, p.stop_width))
+                 + p.c_stop * v * (_step(pen_hi, p.stop_width) + _step(pen_lo, p.stop_width)))
+        dv = (p.area * p12 - load - fric - stopf) / p.mass
+        d_xl = _dead_zone(x - xl, p.backlash, bl_w) / p.tau_backlash
+        return np.array([d_if, vs, d_vs, v, dv, d_xl]) * inv
+
+    return rhs
+
+
+def check_same_equations(eha, rhs, n=200, seed=1):
+    """Max relative difference between the numpy rhs and the CasADi ODE."""
+    f = eha.dae().function()
+    rng = np.random.default_rng(seed)
+    worst = 0.0
+    for _ in range(n):
+        y = rng.uniform(-1.2, 1.2, 6)
+        u = [rng.uniform(-0.04, 0.04), rng.uniform(-15e3, 15e3), rng.uniform(5e6, 25e6)]
+        ref = np.asarray(f(y, np.zeros(0), u)[0]).ravel()
+        got = rhs(0.0, y, *u)
+        worst = max(worst, float(np.max(np.abs(got - ref) / (np.abs(ref) + 1e-9))))
+    return worst
+
+
+def scipy_run(eha, scenario, grid, rtol, atol):
+    """LSODA over the scenario, restarted at every switch time; x_J on ``grid``."""
+    from scipy.integrate import solve_ivp
+    rhs = make_numpy_rhs(eha)
+    y0, _ = eha.initial_state(0.0, *_first_inputs(scenario)[1:])
+    cuts = [0.0] + [s for s in sorted(scenario.switch_times) if 0 < s < grid[-1]] + [grid[-1]]
+    xs_out = np.empty_like(grid)
+    y = np.asarray(y0, dtype=float)
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        u = tuple(float(v) for v in scenario.inputs_at(0.5 * (a + b)))
+        sel = (grid >= a - 1e-12) & (grid <= b + 1e-12)
+        sol = solve_ivp(rhs, (a, b), y, method="LSODA", t_eval=grid[sel], args=u,
+                        rtol=rtol, atol=atol)
+        if not sol.success:
+            raise RuntimeError(f"LSODA failed: {sol.message}")
+        xs_out[sel] = sol.y[3] * eha.x_scale()[3]
+        y = sol.y[:, -1]
+    return xs_out
+
+
+def _first_inputs(scenario):
+    return tuple(float(v) for v in scenario.inputs_at(0.0))
+
+
+def _median_time(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), min(times)
+
+
+def _errors(x, x_ref):
+    return dict(max_abs_x_m=float(np.max(np.abs(x - x_ref))), nrmse_x_pct=nrmse(x, x_ref))
+
+
+def main(repeat: int = 7) -> dict:
+    import casadi
+
+    sc = ehsvctl.seed_scenario()
+    t_end = float(sc.t_end)
+    grid = np.round(np.arange(0.0, t_end + 0.5e-3, 1e-3), 12)
+    report = dict(benchmark="seed bench speed",
+                  machine=dict(platform=platform.platform(), cpu_count=os.cpu_count(),
+                               python=platform.python_version(),
+                               casadi=casadi.__version__))
+
+    # --- ehsvctl: build (reported apart), then repeated runs -----------------
+    runs = {}
+    for name in ("C5", "HF"):
+        t0 = time.perf_counter()
+        eha = ehsvctl.EHA(valve=name)
+        res = eha.simulate(sc, t_end=t_end)          # first run builds and (JIT-)compiles
+        first = time.perf_counter() - t0
+        med, best = _median_time(lambda: eha.simulate(sc, t_end=t_end), repeat)
+        runs[name] = dict(eha=eha, res=res, first_run_s=first, median_s=med, min_s=best,
+                          stats=res.stats)
+    c5 = runs["C5"]["eha"]
+    opts = c5.simulate.__defaults__  # noqa: F841  (documented defaults of simulate)
+    stats = runs["C5"]["stats"] or {}
+    rtol = float(stats.get("rtol", 1e-6)) if isinstance(stats, dict) else 1e-6
+    atol = float(stats.get("atol", 1e-8)) if isinstance(stats, dict) else 1e-8
+
+    # --- tight reference ------------------------------------------------------
+    ref = c5.simulate(sc, t_end=t_end, rtol=1e-10, atol=1e-12)
+    x_ref = np.asarray(ref["x"], dtype=float)
+    x_ours = np.asarray(runs["C5"]["res"]["x"], dtype=float)
+
+    # --- scipy LSODA baseline: same equations, same tolerances -------------------
+    rhs_diff = check_same_equations(c5, make_numpy_rhs(c5))
+    x_lsoda = scipy_run(c5, sc, grid, rtol, atol)
+    lsoda_med, lsoda_min = _median_time(lambda: scipy_run(c5, sc, grid, rtol, atol),
+                                        max(3, repeat // 2))
+
+    err_ours, err_lsoda = _errors(x_ours, x_ref), _errors(x_lsoda, x_ref)
+    ratio = lsoda_med / runs["C5"]["median_s"]
+    report.update(
+        tolerances=dict(rtol=rtol, atol=atol, reference="CVODES rtol 1e-10 atol 1e-12"),
+        ehsvctl={n: dict(first_run_incl_build_s=r["first_run_s"], run_median_s=r["median_s"],
+                         run_min_s=r["min_s"], repeat=repeat,
+                         stats={k: v for k, v in (r["stats"] or {}).items()
+                                if isinstance(v, (int, float, str, bool))})
+                 for n, r in runs.items()},
+        scipy_lsoda_c5=dict(run_median_s=lsoda_med, run_min_s=lsoda_min,
+                            rhs_max_rel_diff_vs_casadi=rhs_diff),
+        accuracy_vs_reference=dict(ehsvctl_c5=err_ours, scipy_lsoda_c5=err_lsoda),
+        speed_ratio_lsoda_over_ehsvctl=ratio,
+        targets=dict(
+            c5_run_le_5ms=runs["C5"]["median_s"] <= TARGET_C5_S,
+            hf_run_le_50ms=runs["HF"]["median_s"] <= TARGET_HF_S,
+            ratio_ge_30=ratio >= TARGET_RATIO,
+            accuracy_equal_or_better=err_ours["max_abs_x_m"] <= err_lsoda["max_abs_x_m"],
+        ),
+    )
+    print(json.dumps(report, indent=2, default=str))
+    return report
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=7)
+    main(ap.parse_args().repeat)

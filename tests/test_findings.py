@@ -1,0 +1,114 @@
+"""The seed's section-7 findings, derived from the default bench trajectories.
+
+The default bench (seed scenario, default EHA and valve parameters) runs once
+per session.  Each test states its quantitative criterion in its docstring;
+the criteria were fixed from the physics before looking at the results (see
+docs/bench.md, "Findings").  Scenario: Com 0 -> 20 mm at 0 s, 30 mm at 0.3 s,
+20 mm at 0.75 s; F_R = 10.4 kN from 0.2 s; P_SR 20 MPa, 12 MPa in 0.35-0.45 s.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ehsvctl
+from ehsvctl.metrics import nrmse
+
+DROP = (0.35, 0.45)          # supply at 12 MPa
+STEADY = (0.43, 0.45)        # last 20 ms of the drop: steady backward motion
+COMPACT_C = ("C1", "C2", "C3", "C5")
+
+
+@pytest.fixture(scope="module")
+def bench():
+    return ehsvctl.run_bench(progress=False)
+
+
+def _win(bench, model, t0, t1):
+    g = bench.model(model)
+    return g[(g.t >= t0 - 1e-9) & (g.t <= t1 + 1e-9)]
+
+
+def test_bench_shape(bench):
+    """All seven models on one 1 ms grid over the seed's 1.2 s, finite, HF included."""
+    assert set(bench.models) == set(ehsvctl.VALVE_MODELS)
+    hf = bench.model("HF")
+    assert hf.t.iloc[0] == 0.0 and hf.t.iloc[-1] == pytest.approx(1.2)
+    assert np.allclose(np.diff(hf.t), 1e-3)
+    assert np.all(np.isfinite(bench.trajectories.drop(columns="model").to_numpy()))
+    assert len(bench.nrmse) == 6 * 4
+
+
+@pytest.mark.parametrize("model", COMPACT_C)
+def test_unloaded_run_close_to_hf(bench, model):
+    """Unloaded run (0-0.2 s): NRMSE of x_J against HF over that window <= 5 %.
+
+    5 % of the 20 mm stroke is 1 mm RMS; the seed calls all C models
+    'satisfying' there.
+    """
+    a, ref = _win(bench, model, 0.0, 0.2), _win(bench, "HF", 0.0, 0.2)
+    assert nrmse(a.x.to_numpy(), ref.x.to_numpy()) <= 5.0
+
+
+def test_hf_moves_backward_during_drop(bench):
+    """Context for the next findings: at 12 MPa the stall load (8.5 kN) is below
+    F_R = 10.4 kN, so HF's minimum velocity in 0.35-0.45 s is < -1 mm/s."""
+    assert _win(bench, "HF", *DROP).v.min() < -1e-3
+
+
+def test_model_a_has_no_backward_movement(bench):
+    """Model A cannot saturate: its minimum velocity in 0.35-0.45 s is >= -0.1 mm/s."""
+    assert _win(bench, "A", *DROP).v.min() >= -1e-4
+
+
+def test_c1_backward_faster_with_constant_acceleration(bench):
+    """C1 moves backward during the drop, faster than HF, nearly constant deceleration.
+
+    Criteria: min v(C1) < min v(HF) < 0 in 0.35-0.45 s; over the part of the
+    drop where C1 moves backward (first 5 ms after reversal skipped) its
+    acceleration has mean < 0 and coefficient of variation < 0.25 and below
+    HF's over the same interval.
+    """
+    c1, hf = _win(bench, "C1", *DROP), _win(bench, "HF", *DROP)
+    assert c1.v.min() < hf.v.min() < 0.0
+    back = c1.t[c1.v < 0].to_numpy()
+    t0 = back[0] + 5e-3
+    a1 = np.gradient(c1.v.to_numpy(), c1.t.to_numpy())[c1.t.to_numpy() >= t0]
+    ah = np.gradient(hf.v.to_numpy(), hf.t.to_numpy())[hf.t.to_numpy() >= t0]
+    cv1 = np.std(a1) / abs(np.mean(a1))
+    cvh = np.std(ah) / abs(np.mean(ah))
+    assert np.mean(a1) < 0.0
+    assert cv1 < 0.25
+    assert cv1 < cvh
+
+
+def test_c5_backward_slower_than_hf(bench):
+    """C5 and HF both move backward; C5's steady backward speed is lower than HF's.
+
+    Criteria: min v < -1 mm/s for both in 0.35-0.45 s; over 0.43-0.45 s both
+    velocities are steady (std/|mean| < 0.1) and |mean v(C5)| < |mean v(HF)|
+    (C5's linear flow-pressure law damps more than HF's quadratic one there).
+    """
+    for m in ("C5", "HF"):
+        assert _win(bench, m, *DROP).v.min() < -1e-3
+    vc5, vhf = (_win(bench, m, *STEADY).v.to_numpy() for m in ("C5", "HF"))
+    for v in (vc5, vhf):
+        assert np.mean(v) < 0.0 and np.std(v) / abs(np.mean(v)) < 0.1
+    assert abs(np.mean(vc5)) < abs(np.mean(vhf))
+
+
+def test_c3_overshoots_more_than_c5(bench):
+    """After the drop (0.45-0.75 s), C3's overshoot of the 30 mm command exceeds C5's.
+
+    Overshoot = max x_J - 0.03 m over 0.45-0.75 s; C3's must be > 0 and > C5's.
+    """
+    ov = {m: _win(bench, m, 0.45, 0.75).x.max() - 0.03 for m in ("C3", "C5")}
+    assert ov["C3"] > 0.0
+    assert ov["C3"] > ov["C5"]
+
+
+def test_c5_lowest_nrmse_on_position(bench):
+    """Of A, C1, C2, C3 and C5, C5 has the lowest NRMSE on x_J (seed Figure 9)."""
+    w = bench.nrmse_wide()["x"]
+    cand = w.loc[["A", "C1", "C2", "C3", "C5"]]
+    assert cand.idxmin() == "C5"
