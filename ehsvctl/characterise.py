@@ -1,36 +1,40 @@
 """Virtual valve tests: blocked-port, no-load flow and null leakage.
 
-:func:`characterise` runs, on any :class:`~ehsvctl.valves.ValveLaw`, the three
-acceptance tests a servovalve lab runs on a real unit, and turns the measured
-null coefficients into the equivalent compact-law parameters
-G_P, G_Q, G_PQ, x_SS and C_Lk of the seed (section 4).
+:func:`characterise` runs, on any :class:`~ehsvctl.valves.ValveLaw`, the
+acceptance tests a servovalve lab runs on a real unit, and turns the
+measurements into the equivalent compact-law parameters G_P, G_Q, G_PQ, x_SS
+and C_Lk of the seed (sections 4-5).
 
 Tests (all at one supply pressure P_SR)
 --------------------------------------
 1. **Blocked-port pressure test**: Q_J = 0 imposed, x_S swept over
    [-x_max, x_max], P12 measured.  Gives the null pressure gain
-   K_P = dP12/dx_S (0, 0) and the saturated tail P12(x_S), x_max/2 <= |x_S| <= x_max.
+   K_P = dP12/dx_S (0, 0) and the saturated tail, x_max/2 <= |x_S| <= x_max.
 2. **No-load flow test**: P12 = 0 imposed (ports short-circuited), x_S swept,
    Q_J solved by CasADi ``rootfinder`` (Newton, continuation from null).
-   Gives the null flow gain K_Q = dQ_J/dx_S at P12 = 0.
-3. **Null internal-leakage test**: x_S = 0 imposed, Q_J swept, P12 measured;
-   gives the null pressure-flow coefficient K_PQ = -dP12/dQ_J (0, 0).  Where the
-   law models the supply-to-return flow (``supply_flow``, HF) the blocked-port
-   null leakage Q_leak = Q_SR(0, 0) is measured too.
+   Gives the flow gain G_Q = Q_J(x_max) / x_max (rated flow over rated
+   opening) and the null slope K_Q.
+3. **Null internal-leakage test**: x_S = 0 imposed, Q_J swept, P12 measured:
+   the null pressure-flow coefficient K_PQ = -dP12/dQ_J (0, 0) and the
+   water hammer.  Where the law models the supply-to-return flow
+   (``supply_flow``, HF) the blocked-port null leakage Q_leak is measured and
+   C_Lk = Q_leak / P_SR, the standard internal-leakage rating.
 
-Identification (the compact laws' structure, exact for all six)
---------------------------------------------------------------
-With k = G_PQ C_Lk, every compact law has at null
-K_P = G_P / (1 + k), K_PQ = G_PQ / (1 + k), K_Q = G_P / G_PQ, so the three null
-slopes hold only two independent numbers and C_Lk is not separable by null
-tests.  It shows in the blocked-port tail, modelled as
-P_SR / P12(x) - 1 = a + b / |x|: C1 has a = k, b = 0 (flat level
-P_SR / (1 + k)); C3 and C5 have a = 0, b = k x_SS (P12 -> P_SR as the spool
-opens).  Then x_SS (1 + a) + b = P_SR / K_P gives x_SS, k = a + b / x_SS,
-G_PQ = K_PQ (1 + k), C_Lk = k / G_PQ, G_P = P_SR / x_SS, G_Q = K_Q.
+Identification (the C5 structure, exact for the six compact laws)
+----------------------------------------------------------------
+With k = G_PQ C_Lk every compact law has K_P = G_P / (1 + k),
+K_PQ = G_PQ / (1 + k) and K_Q = G_Q = G_P / G_PQ at null: two independent
+numbers, so C_Lk is not separable by null tests.  Without a supply-flow test
+it is read from the blocked-port tail, modelled as
+P_SR / P12(x) - 1 = a + b / |x| (non-negative least squares): C1 has a = k,
+b = 0 (flat level P_SR / (1 + k)); C3 and C5 have a = 0, b = k x_SS
+(P12 -> P_SR as the spool opens).  Then x_SS (1 + a) + b = P_SR / K_P and
+k = a + b / x_SS.  With a supply-flow test, x_SS (1 + G_PQ C_Lk) = P_SR / K_P
+with G_PQ = P_SR / (x_SS G_Q) gives x_SS = P_SR / K_P - P_SR C_Lk / G_Q.
+Always G_P = P_SR / x_SS and G_PQ = G_P / G_Q (the seed's definitions).
 A law whose tail reaches P_SR (C2) or exceeds it (linear, A) shows no leakage
 signature: C_Lk = 0 and (x_SS, G_PQ) are the equivalent leak-free pair
-(x_SS (1 + k), G_PQ / (1 + k)), which gives the identical law for linear, A and C2.
+(x_SS (1 + k), G_PQ / (1 + k)), which gives the identical law.
 """
 from __future__ import annotations
 
@@ -69,10 +73,12 @@ class Characterisation:
     psr : float
         Supply-return pressure of the tests [Pa].
     G_P, G_Q, G_PQ, x_SS, C_Lk : float
-        Equivalent pressure gain [Pa/m], flow gain [m^2/s], gain ratio
+        Equivalent pressure gain [Pa/m], rated flow gain [m^2/s], gain ratio
         [Pa s/m^3], saturation opening [m] and leakage coefficient [m^3/s/Pa].
     K_P, K_Q, K_PQ : float
         Measured null slopes: dP12/dx_S, dQ_J/dx_S at P12 = 0, -dP12/dQ_J.
+        For the compact laws K_Q = G_Q and K_PQ = G_PQ / (1 + G_PQ C_Lk); an
+        overlapped valve (HF) departs from both at null.
     tail_a, tail_b : float
         Tail fit P_SR/P12 - 1 = a + b/|x_S| (b in m); 0 where no leakage shows.
     saturates : bool
@@ -81,10 +87,12 @@ class Characterisation:
         Blocked-port null supply-to-return flow [m^3/s] (laws with ``supply_flow``).
     C_Lk_sr : float or None
         Q_leak / P_SR, the datasheet internal-leakage coefficient [m^3/s/Pa].
-    G_Q_rated : float
-        Q_J(x_max) / x_max on the no-load curve [m^2/s] (the datasheet's rated
-        flow gain); equals G_Q for the compact laws, differs where the
-        no-load flow is not linear in x_S (HF).
+    leak_test : str
+        Where C_Lk comes from: ``"supply_flow"`` (null supply-to-return leakage)
+        or ``"blocked_tail"`` (the blocked-port tail fit).
+    note : str
+        Why a test was not used (e.g. a supply leakage too large for the C5
+        structure, as in critical-centre valves); empty otherwise.
     xs_blocked, p12_blocked, xs_noload, q_noload, q_null, p12_null, q_supply : ndarray
         The test curves (SI); ``q_supply`` is empty without ``supply_flow``.
     """
@@ -104,7 +112,8 @@ class Characterisation:
     saturates: bool
     q_leak: float | None
     C_Lk_sr: float | None
-    G_Q_rated: float
+    leak_test: str
+    note: str
     xs_blocked: np.ndarray = field(repr=False)
     p12_blocked: np.ndarray = field(repr=False)
     xs_noload: np.ndarray = field(repr=False)
@@ -296,20 +305,37 @@ def characterise(valve, psr: float = 20e6, *, x_max: float | None = None,
                          f"blocked-port tail |x_S| >= x_max/2 must lie beyond the null "
                          f"linear range P_SR/K_P = {psr / k_p:g} m; allowed x_max > "
                          f"{2 * psr / k_p:g} m")
+    g_q = float(0.5 * (q_nl[-1] - q_nl[0]) / x_max)
+    if not g_q > 0:
+        raise ValueError(f"valve {law.name}: no-load flow gain {g_q:g} m^2/s is not positive")
     tail = np.abs(xs) >= 0.5 * x_max
     saturates = bool(np.all(np.abs(p_blk[tail]) <= psr * (1 + 1e-9)))
     a, b = _tail_fit(xs, p_blk, psr, x_max) if saturates else (0.0, 0.0)
-    x_ss = (psr / k_p - b) / (1.0 + a)
+    note = ""
+    x_ss = psr / k_p - psr * c_sr / g_q if c_sr is not None else 0.0
+    if c_sr is not None and x_ss > 0:
+        leak_test, c_lk = "supply_flow", c_sr
+    else:
+        if c_sr is not None:
+            # Critical-centre or underlapped valves leak supply-to-return
+            # through open metering edges, more than the C5 structure's
+            # port-to-port leakage can carry at this null pressure gain.
+            note = (f"supply leakage Q_leak/P_SR = {c_sr:.3g} m^3/s/Pa exceeds "
+                    f"G_Q/K_P = {g_q / k_p:.3g} (C5 structure): C_Lk from the blocked-port tail")
+        leak_test = "blocked_tail"
+        x_ss = (psr / k_p - b) / (1.0 + a)
     if not x_ss > 0:
-        raise ValueError(f"valve {law.name}: blocked-port curve gives x_SS={x_ss:g} m; "
-                         f"increase x_max (now {x_max:g} m) beyond twice x_SS")
-    k = a + b / x_ss
-    g_pq = k_pq * (1.0 + k)
+        raise ValueError(f"valve {law.name}: the tests give x_SS={x_ss:g} m "
+                         f"({leak_test} leakage test); the law does not fit the compact "
+                         f"structure over x_max={x_max:g} m")
     g_p = psr / x_ss
+    g_pq = g_p / g_q
+    if leak_test == "blocked_tail":
+        c_lk = (a + b / x_ss) / g_pq
     return Characterisation(
-        model=law.name, psr=psr, G_P=g_p, G_Q=k_q, G_PQ=g_pq, x_SS=x_ss,
-        C_Lk=k / g_pq, K_P=k_p, K_Q=k_q, K_PQ=k_pq, tail_a=a, tail_b=b,
+        model=law.name, psr=psr, G_P=g_p, G_Q=g_q, G_PQ=g_pq, x_SS=x_ss,
+        C_Lk=c_lk, K_P=k_p, K_Q=k_q, K_PQ=k_pq, tail_a=a, tail_b=b,
         saturates=saturates, q_leak=q_leak, C_Lk_sr=c_sr,
-        G_Q_rated=float(0.5 * (q_nl[-1] - q_nl[0]) / x_max),
+        leak_test=leak_test, note=note,
         xs_blocked=xs, p12_blocked=p_blk, xs_noload=xs, q_noload=q_nl,
         q_null=q_null, p12_null=p_null, q_supply=q_sup)

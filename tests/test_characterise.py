@@ -5,6 +5,8 @@ matplotlib.use("Agg")
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import ehsvctl
 from ehsvctl import characterise
@@ -220,3 +222,28 @@ def test_hf_supply_dependence():
     hi, lo = characterise("HF", psr=20e6, n=101), characterise("HF", psr=12e6, n=101)
     assert lo.x_SS == pytest.approx(hi.x_SS, rel=0.03)
     assert lo.G_Q / hi.G_Q == pytest.approx(np.sqrt(12 / 20), rel=0.03)
+
+
+@pytest.mark.parametrize("lap", [0.0, -2e-5])
+def test_critical_centre_hf_falls_back_to_tail(lap):
+    """Open metering edges at null leak more than the C5 structure allows
+    (Q_leak/P_SR > G_Q/K_P): C_Lk then comes from the blocked-port tail."""
+    r = characterise(ehsvctl.valve("HF", lap_s=lap, lap_r=lap), psr=PSR, n=101)
+    assert r.C_Lk_sr > r.G_Q / r.K_P
+    assert r.leak_test == "blocked_tail" and "exceeds" in r.note
+    assert r.x_SS > 0 and r.C_Lk >= 0
+    # No dead band without overlap: the null flow gain is not below the rated one.
+    assert r.K_Q > 0.5 * r.G_Q
+
+
+@settings(max_examples=25, deadline=None)
+@given(name=st.sampled_from(["C1", "C3", "C5"]), xss=st.floats(2e-5, 1.5e-4),
+       gpq=st.floats(1e11, 5e12), k=st.floats(0.0, 0.5), psr=st.floats(3e6, 35e6))
+def test_round_trip_property(name, xss, gpq, k, psr):
+    """Any C1/C3/C5 valve whose tail (x_max/2 = 0.25 mm) is saturated,
+    i.e. x_SS (1 + k) < 0.25 mm, is recovered; k = G_PQ C_Lk up to 0.5."""
+    clk = k / gpq
+    r = characterise(ehsvctl.valve(name, xss=xss, gpq=gpq, clk=clk), psr=psr, n=41)
+    assert r.x_SS == pytest.approx(xss, rel=1e-7)
+    assert r.G_PQ == pytest.approx(gpq, rel=1e-7)
+    assert r.C_Lk == pytest.approx(clk, rel=1e-6, abs=1e-9 / gpq)
