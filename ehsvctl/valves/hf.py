@@ -157,9 +157,19 @@ class HF(ValveLaw):
                 self.passage(-xs - p.lap_s), self.passage(xs - p.lap_r))
 
     def _floor(self, pa):
-        """Smooth max(P, P_vap): P_vap + softplus(P - P_vap, p_eps)."""
+        """Smooth max(P, P_vap) = P_vap + p_eps ln(1 + exp((P - P_vap) / p_eps)).
+
+        Written max(u, 0) + p_eps log1p(exp(-|u| / p_eps)) (no overflow); the
+        exponential tail leaves non-cavitating pressures exact (an algebraic
+        softplus would shift P by p_eps^2 / 4(P - P_vap), ~1 Pa at 0.3 MPa).
+        """
         p = self.params
-        return p.pvap + op.softplus(pa - p.pvap, p.p_eps)
+        u = pa - p.pvap
+        if op.is_symbolic(u):
+            tail = ca.log1p(ca.exp(-ca.fabs(u) / p.p_eps))
+        else:
+            tail = np.log1p(np.exp(-np.abs(u) / p.p_eps))
+        return p.pvap + op.fmax(u, 0.0) + p.p_eps * tail
 
     # -- closed form (numpy or CasADi) -----------------------------------------
     def _solve(self, xs, q, psr):
