@@ -108,12 +108,12 @@ def scipy_run(eha, scenario, grid, rtol, atol):
     """LSODA over the scenario, restarted at every switch time; x_J on ``grid``."""
     from scipy.integrate import solve_ivp
     rhs = make_numpy_rhs(eha)
-    y0, _ = eha.initial_state(0.0, *_first_inputs(scenario)[1:])
+    y0, _ = eha.initial_state(scenario.x0, *_inputs(scenario, 0.0)[1:])
     cuts = [0.0] + [s for s in sorted(scenario.switch_times) if 0 < s < grid[-1]] + [grid[-1]]
     xs_out = np.empty_like(grid)
     y = np.asarray(y0, dtype=float)
     for a, b in zip(cuts[:-1], cuts[1:]):
-        u = tuple(float(v) for v in scenario.inputs_at(0.5 * (a + b)))
+        u = _inputs(scenario, 0.5 * (a + b))
         sel = (grid >= a - 1e-12) & (grid <= b + 1e-12)
         sol = solve_ivp(rhs, (a, b), y, method="LSODA", t_eval=grid[sel], args=u,
                         rtol=rtol, atol=atol)
@@ -124,8 +124,10 @@ def scipy_run(eha, scenario, grid, rtol, atol):
     return xs_out
 
 
-def _first_inputs(scenario):
-    return tuple(float(v) for v in scenario.inputs_at(0.0))
+def _inputs(scenario, t):
+    """(com, load, psr) at time t."""
+    ins = scenario.inputs_at(t)
+    return tuple(float(ins[n]) for n in ("com", "load", "psr"))
 
 
 def _median_time(fn, repeat):
@@ -154,24 +156,33 @@ def main(repeat: int = 7) -> dict:
 
     # --- ehsvctl: build (reported apart), then repeated runs -----------------
     runs = {}
-    for name in ("C5", "HF"):
-        t0 = time.perf_counter()
+    for name, jit in (("C5", False), ("C5", True), ("HF", False), ("HF", True)):
+        label = f"{name}{'_jit' if jit else ''}"
         eha = ehsvctl.EHA(valve=name)
-        res = eha.simulate(sc, t_end=t_end)          # first run builds and (JIT-)compiles
+        t0 = time.perf_counter()
+        try:
+            res = eha.simulate(sc, t_end=t_end, jit=jit)   # first run builds (and compiles)
+        except Exception as exc:                          # report, do not die
+            runs[label] = dict(error=" ".join(str(exc).split())[:300])
+            continue
         first = time.perf_counter() - t0
-        med, best = _median_time(lambda: eha.simulate(sc, t_end=t_end), repeat)
-        runs[name] = dict(eha=eha, res=res, first_run_s=first, median_s=med, min_s=best,
-                          stats=res.stats)
+        med, best = _median_time(lambda: eha.simulate(sc, t_end=t_end, jit=jit), repeat)
+        again = eha.simulate(sc, t_end=t_end, jit=jit)
+        runs[label] = dict(eha=eha, res=res, first_run_s=first,
+                           build_s=float(res.stats.get("build_time", float("nan"))),
+                           median_s=med, min_s=best,
+                           integrate_only_s=float(again.stats.get("wall_time", float("nan"))),
+                           stats=res.stats)
     c5 = runs["C5"]["eha"]
-    opts = c5.simulate.__defaults__  # noqa: F841  (documented defaults of simulate)
-    stats = runs["C5"]["stats"] or {}
-    rtol = float(stats.get("rtol", 1e-6)) if isinstance(stats, dict) else 1e-6
-    atol = float(stats.get("atol", 1e-8)) if isinstance(stats, dict) else 1e-8
+    rtol = float(runs["C5"]["stats"]["rtol"])
+    atol = float(runs["C5"]["stats"]["atol"])
 
     # --- tight reference ------------------------------------------------------
     ref = c5.simulate(sc, t_end=t_end, rtol=1e-10, atol=1e-12)
     x_ref = np.asarray(ref["x"], dtype=float)
-    x_ours = np.asarray(runs["C5"]["res"]["x"], dtype=float)
+    best_c5 = min((k for k in ("C5", "C5_jit") if "median_s" in runs[k]),
+                  key=lambda k: runs[k]["median_s"])
+    x_ours = np.asarray(runs[best_c5]["res"]["x"], dtype=float)
 
     # --- scipy LSODA baseline: same equations, same tolerances -------------------
     rhs_diff = check_same_equations(c5, make_numpy_rhs(c5))
@@ -180,21 +191,26 @@ def main(repeat: int = 7) -> dict:
                                         max(3, repeat // 2))
 
     err_ours, err_lsoda = _errors(x_ours, x_ref), _errors(x_lsoda, x_ref)
-    ratio = lsoda_med / runs["C5"]["median_s"]
+    ratio = lsoda_med / runs[best_c5]["median_s"]
+    best_hf = min((k for k in ("HF", "HF_jit") if "median_s" in runs[k]),
+                  key=lambda k: runs[k]["median_s"])
     report.update(
         tolerances=dict(rtol=rtol, atol=atol, reference="CVODES rtol 1e-10 atol 1e-12"),
-        ehsvctl={n: dict(first_run_incl_build_s=r["first_run_s"], run_median_s=r["median_s"],
-                         run_min_s=r["min_s"], repeat=repeat,
-                         stats={k: v for k, v in (r["stats"] or {}).items()
-                                if isinstance(v, (int, float, str, bool))})
-                 for n, r in runs.items()},
+        ehsvctl={n: (r if "error" in r else dict(
+            first_run_incl_build_s=r["first_run_s"], build_s=r["build_s"],
+            run_median_s=r["median_s"], run_min_s=r["min_s"],
+            integrate_only_s=r["integrate_only_s"], repeat=repeat,
+            stats={k: v for k, v in r["stats"].items()
+                   if isinstance(v, (int, float, str, bool))}))
+            for n, r in runs.items()},
+        compared=dict(ehsvctl_c5=best_c5, ehsvctl_hf=best_hf),
         scipy_lsoda_c5=dict(run_median_s=lsoda_med, run_min_s=lsoda_min,
                             rhs_max_rel_diff_vs_casadi=rhs_diff),
         accuracy_vs_reference=dict(ehsvctl_c5=err_ours, scipy_lsoda_c5=err_lsoda),
         speed_ratio_lsoda_over_ehsvctl=ratio,
         targets=dict(
-            c5_run_le_5ms=runs["C5"]["median_s"] <= TARGET_C5_S,
-            hf_run_le_50ms=runs["HF"]["median_s"] <= TARGET_HF_S,
+            c5_run_le_5ms=runs[best_c5]["median_s"] <= TARGET_C5_S,
+            hf_run_le_50ms=runs[best_hf]["median_s"] <= TARGET_HF_S,
             ratio_ge_30=ratio >= TARGET_RATIO,
             accuracy_equal_or_better=err_ours["max_abs_x_m"] <= err_lsoda["max_abs_x_m"],
         ),

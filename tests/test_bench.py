@@ -157,3 +157,71 @@ def test_save_failure_leaves_nothing(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="figure failed"):
         r.save(tmp_path / "o")
     assert list((tmp_path / "o").iterdir()) == []
+
+
+# -- CLI: bad input and safe outputs -----------------------------------------
+def _cli(args, capsys):
+    from ehsvctl.cli import main
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    cap = capsys.readouterr()
+    return exc.value.code, cap.out, cap.err
+
+
+@pytest.mark.parametrize("extra, match", [
+    (["--models", "C5,C4"], "unknown valve model(s) C4; allowed"),
+    (["--dt", "0"], "dt=0"),
+])
+def test_cli_bad_options_exit_2(tmp_path, capsys, extra, match):
+    code, _, err = _cli(["bench", "--out", str(tmp_path / "o"), "--no-progress", *extra], capsys)
+    assert code == 2
+    assert match in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o" / "run.json").exists()
+
+
+@pytest.mark.parametrize("kind, text, match", [
+    ("params", "[eha]\nkp = \n", "malformed TOML"),
+    ("params", "[eha]\nkp = -1.0\n", "kp"),
+    ("params", "[eha]\nkpp = 1.0\n", "unknown parameter(s) kpp"),
+    ("scenario", "[scenario]\nt_end = 1.0\ncom = [[0.0, 0.01]]\nload = [[0.0, 0.0]]\n",
+     "lacks psr"),
+    ("scenario", "[scenario\n", "malformed TOML"),
+])
+def test_cli_bad_toml_exit_2(tmp_path, capsys, kind, text, match):
+    f = tmp_path / f"{kind}.toml"
+    f.write_text(text)
+    code, _, err = _cli(["bench", "--out", str(tmp_path / "o"), "--no-progress",
+                         f"--{kind}", str(f)], capsys)
+    assert code == 2
+    assert match in err and len(err.strip().splitlines()) == 1
+
+
+def test_cli_missing_file_exit_2(tmp_path, capsys):
+    code, _, err = _cli(["bench", "--out", str(tmp_path / "o"), "--no-progress",
+                         "--params", str(tmp_path / "nope.toml")], capsys)
+    assert code == 2 and "not found" in err
+
+
+def test_cli_runs_adds_hf_and_refuses_overwrite(tmp_path, capsys):
+    out = tmp_path / "o"
+    code, stdout, _ = _cli(["bench", "--out", str(out), "--models", "C5", "--no-progress"],
+                           capsys)
+    assert code == 0
+    traj = pd.read_csv(out / "trajectories.csv")
+    assert list(dict.fromkeys(traj["model"])) == ["C5", "HF"]     # HF always run
+    tab = pd.read_csv(out / "nrmse.csv")
+    assert set(tab["signal"]) == {"x", "v", "xs", "p12"} and set(tab["model"]) == {"C5"}
+    info = json.loads((out / "run.json").read_text())
+    assert info["reference"] == "HF" and set(info["solver_stats"]) == {"HF", "C5"}
+    assert info["parameters"]["valves"]["C5"]["xss"] == pytest.approx(1e-4)
+    assert "casadi" in info["versions"] and info["wall_time_s"]["total"] > 0
+    assert "C5" in stdout
+    # the table in nrmse.csv is the function applied to trajectories.csv
+    c5, hf = traj[traj.model == "C5"], traj[traj.model == "HF"]
+    row = tab[(tab.model == "C5") & (tab.signal == "v")].nrmse_pct.iloc[0]
+    assert row == pytest.approx(nrmse(c5.v.to_numpy(), hf.v.to_numpy()), rel=1e-5)
+    stamp = (out / "trajectories.csv").stat().st_mtime_ns
+    code, _, err = _cli(["bench", "--out", str(out), "--models", "C5", "--no-progress"],
+                        capsys)
+    assert code == 2 and "--force" in err
+    assert (out / "trajectories.csv").stat().st_mtime_ns == stamp
