@@ -105,8 +105,10 @@ class PressureFlowMap:
             spare.text(0.0, 0.05, note, transform=spare.transAxes, fontsize=8)
         else:
             fig.legend(handles, labels, title="Q_J [L/min]", loc="outside right", fontsize=8)
-            fig.text(0.01, 0.005, note, fontsize=8)
-        fig.suptitle("Pressure-flow-spool position maps P12 = f(x_S, Q_J)", fontsize=10)
+        title = "Pressure-flow-spool position maps P12 = f(x_S, Q_J)"
+        if n == nrows * ncols:
+            title += "; " + note.replace("\n", "; ")
+        fig.suptitle(title, fontsize=9)
         return fig
 
 

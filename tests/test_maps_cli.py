@@ -110,6 +110,14 @@ def test_plot_common_scales_and_clip_note(seed_map):
     assert legend.get_title().get_text() == "Q_J [L/min]"
     assert [t.get_text() for t in legend.get_texts()] == ["-3", "-2", "-1", "0", "+1", "+2", "+3"]
     plt.close(fig)
+    # A full grid (no spare panel) carries the note in the title; no clip, no note.
+    fig = pressure_flow_map(["linear", "A", "C1", "C5"]).plot()
+    assert "clipped at +-40 MPa" in fig._suptitle.get_text()
+    plt.close(fig)
+    fig = pressure_flow_map(["C1", "C2", "C3", "C5"], q=[0.0]).plot()
+    assert "clipped" not in fig._suptitle.get_text()
+    assert fig.axes[0].get_ylim()[1] == pytest.approx(1.05 * 20.0)      # data max = P_SR
+    plt.close(fig)
 
 
 # ---------------------------------------------------------------- CLI
