@@ -26,7 +26,8 @@ import numpy as np
 from ._model import compiled
 from .flags import STICK
 
-__all__ = ["linearize", "LinearizationWarning", "FRICTION_MODES"]
+__all__ = ["linearize", "loop_transfer", "drop_unobservable", "LinearizationWarning",
+           "FRICTION_MODES"]
 
 FRICTION_MODES = ("viscous", "regularised")
 
@@ -123,9 +124,35 @@ def linearize(eha, op, loop: str = "closed", *, friction: str = "viscous",
     return sys
 
 
+def drop_unobservable(sys) -> ct.StateSpace:
+    """Remove states that structurally feed neither other states nor outputs.
+
+    Such a state (e.g. the load side of the play, driven by x_J but acting on
+    nothing) is unobservable: dropping it leaves every transfer unchanged.
+    """
+    A, B, C, D = (np.asarray(M, float) for M in (sys.A, sys.B, sys.C, sys.D))
+    keep = list(range(A.shape[0]))
+    changed = True
+    while changed:
+        changed = False
+        for j in list(keep):
+            others = [i for i in keep if i != j]
+            if not np.any(C[:, j]) and not np.any(A[others, j]):
+                keep.remove(j)
+                changed = True
+    names = [sys.state_labels[k] for k in keep]
+    return ct.ss(A[np.ix_(keep, keep)], B[keep], C[:, keep], D, inputs=sys.input_labels,
+                 outputs=sys.output_labels, states=names, name=sys.name)
+
+
 def loop_transfer(eha, op, **kwargs) -> ct.StateSpace:
-    """L(s) = x_J / err: the position loop broken at the error (SISO)."""
+    """L(s) = x_J / err: the position loop broken at the error (SISO).
+
+    Structurally unobservable states are dropped (:func:`drop_unobservable`).
+    """
     sys = linearize(eha, op, loop="open", outputs=["x"], **kwargs)
-    L = sys[0, 0]
+    L = drop_unobservable(ct.ss(sys.A, sys.B[:, :1], sys.C, sys.D[:, :1], inputs=["err"],
+                                outputs=["x"], states=sys.state_labels,
+                                name=f"L_{eha.valve.name}"))
     L.flags, L.op, L.friction = sys.flags, sys.op, sys.friction
     return L
