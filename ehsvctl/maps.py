@@ -141,7 +141,7 @@ def pressure_flow_map(models=VALVE_MODELS, psr: float = 20e6, xs=None, q=None,
     --------
     >>> import ehsvctl
     >>> m = ehsvctl.pressure_flow_map(["C5"], q=[0.0], xs=[0.0, 2e-4])
-    >>> [round(v / 1e6, 3) for v in m.p12["C5"][0]]
+    >>> [round(float(v) / 1e6, 3) for v in m.p12["C5"][0]]
     [0.0, 18.622]
     """
     if isinstance(models, str):
