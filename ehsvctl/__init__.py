@@ -13,3 +13,19 @@ __all__ += ["EHA", "EHAParams", "Scenario", "SimResult", "SimulationError", "see
 from .bench import BenchResult, run_bench  # noqa: E402
 from .metrics import nrmse  # noqa: E402
 __all__ += ["run_bench", "BenchResult", "nrmse"]
+
+# Loop design (issue 4) pulls in python-control (~1 s to import), so it is
+# loaded on first use rather than with every CLI call.
+_LAZY = {n: "ehsvctl.linear" for n in (
+    "trim", "OperatingPoint", "linearize", "loop_transfer", "LinearizationWarning",
+    "estimate_frequency_response", "loop_metrics", "LoopMetrics", "stall_force")}
+_LAZY.update({n: "ehsvctl.linear.tune" for n in ("tune_gain", "Envelope", "TuneResult")})
+_LAZY["write_report"] = "ehsvctl.linear.report"
+__all__ += list(_LAZY)
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'ehsvctl' has no attribute {name!r}")
