@@ -66,6 +66,7 @@ def make_numpy_rhs(eha):
     k_sv = p.x_sm / p.i_rated
     sat_w = p.sat_width * p.i_rated
     spool_w = p.spool_stop_width * p.x_sm
+    stop_damp = 2.0 * p.spool_stop_gain ** 0.5 / p.wn_sv
     bl_w = max(0.1 * p.backlash, 1e-7)
     leak = vp.gpq * vp.clk * vp.xss
 
@@ -73,7 +74,9 @@ def make_numpy_rhs(eha):
         i_f, xs, vs, x, v, xl = y * sc
         i = _smooth_sat(p.kp * (com - x), p.i_rated, sat_w)
         d_if = (i - i_f) / p.tau_tm
-        stop = p.spool_stop_gain * _dead_zone(xs, p.x_sm, spool_w)
+        contact = _step(xs - p.x_sm, spool_w) + _step(-xs - p.x_sm, spool_w)
+        stop = (p.spool_stop_gain * _dead_zone(xs, p.x_sm, spool_w)
+                + stop_damp * vs * contact)
         d_vs = w2 * (k_sv * i_f - xs - stop) - two_zw * vs
         q = p.area * v
         xst = xs - q * vp.gpq * vp.xss / max(psr, vp.pvap)
@@ -192,6 +195,20 @@ def main(repeat: int = 7) -> dict:
 
     err_ours, err_lsoda = _errors(x_ours, x_ref), _errors(x_lsoda, x_ref)
     ratio = lsoda_med / runs[best_c5]["median_s"]
+
+    # --- equal accuracy: tighten ehsvctl until its error <= LSODA's ----------------
+    jit = best_c5.endswith("_jit")
+    matched = None
+    for k in range(0, 5):
+        rt, at = rtol / 10 ** k, atol / 10 ** k
+        xk = np.asarray(c5.simulate(sc, t_end=t_end, rtol=rt, atol=at, jit=jit)["x"])
+        ek = _errors(xk, x_ref)
+        if ek["max_abs_x_m"] <= err_lsoda["max_abs_x_m"]:
+            med_k, _ = _median_time(lambda: c5.simulate(sc, t_end=t_end, rtol=rt, atol=at,
+                                                        jit=jit), repeat)
+            matched = dict(rtol=rt, atol=at, run_median_s=med_k, error=ek,
+                           speed_ratio_lsoda_over_ehsvctl=lsoda_med / med_k)
+            break
     best_hf = min((k for k in ("HF", "HF_jit") if "median_s" in runs[k]),
                   key=lambda k: runs[k]["median_s"])
     report.update(
@@ -205,14 +222,18 @@ def main(repeat: int = 7) -> dict:
             for n, r in runs.items()},
         compared=dict(ehsvctl_c5=best_c5, ehsvctl_hf=best_hf),
         scipy_lsoda_c5=dict(run_median_s=lsoda_med, run_min_s=lsoda_min,
-                            rhs_max_rel_diff_vs_casadi=rhs_diff),
+                            rhs_max_rel_diff_vs_casadi=rhs_diff,
+                            same_equations=rhs_diff < 1e-9),
         accuracy_vs_reference=dict(ehsvctl_c5=err_ours, scipy_lsoda_c5=err_lsoda),
         speed_ratio_lsoda_over_ehsvctl=ratio,
+        equal_accuracy=matched,
         targets=dict(
             c5_run_le_5ms=runs[best_c5]["median_s"] <= TARGET_C5_S,
             hf_run_le_50ms=runs[best_hf]["median_s"] <= TARGET_HF_S,
             ratio_ge_30=ratio >= TARGET_RATIO,
             accuracy_equal_or_better=err_ours["max_abs_x_m"] <= err_lsoda["max_abs_x_m"],
+            ratio_ge_30_at_equal_accuracy=bool(
+                matched and matched["speed_ratio_lsoda_over_ehsvctl"] >= TARGET_RATIO),
         ),
     )
     print(json.dumps(report, indent=2, default=str))

@@ -202,8 +202,8 @@ class BenchResult:
 
 
 def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
-              progress: bool = True, dt: float = 1e-3,
-              keep_going: bool = False) -> BenchResult:
+              progress: bool = True, dt: float = 1e-3, keep_going: bool = False,
+              valve_params: dict | None = None) -> BenchResult:
     """Run the EHA test bench with every model; HF is always run as the reference.
 
     Parameters
@@ -223,6 +223,10 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
         If a compact model's simulation fails, record the failure in
         ``run_info["failures"]`` and go on without it (default: raise).  A
         failure of HF, the reference, always raises.
+    valve_params : dict, optional
+        Overrides of the compact laws' parameters (``xss``, ``gpq``, ``clk``,
+        ``pvap``), applied to every model but HF, e.g. the values
+        :func:`ehsvctl.characterise` identifies on the HF valve.
 
     Returns
     -------
@@ -254,7 +258,7 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
     t_end = float(getattr(sc, "t_end"))
     grid = np.round(np.arange(0.0, t_end + 0.5 * dt, dt), 12)
 
-    tables, results, solver, walls, valve_params, failures = [], {}, {}, {}, {}, {}
+    tables, results, solver, walls, valve_records, failures = [], {}, {}, {}, {}, {}
     eha_record = None
     t_all = time.perf_counter()
     bar = tqdm(names, desc="ehsvctl bench", unit="model", file=sys.stderr,
@@ -262,7 +266,8 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
     for name in bar:
         bar.set_postfix_str(name)
         t0 = time.perf_counter()
-        eha = EHA(valve=name, params=eha_params)
+        eha = EHA(valve=name, params=eha_params,
+                  valve_params=None if name == REFERENCE else valve_params)
         t1 = time.perf_counter()
         try:
             res = eha.simulate(sc, t_end=t_end, dt=dt)
@@ -278,7 +283,7 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
         results[name] = res
         solver[name] = _jsonable(getattr(res, "stats", {}))
         walls[name] = dict(build_s=t1 - t0, simulate_s=t2 - t1)
-        valve_params[name] = _jsonable(eha.valve.params)
+        valve_records[name] = _jsonable(eha.valve.params)
         if eha_record is None:
             eha_record = _jsonable(eha.params)
     bar.close()
@@ -292,7 +297,7 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
     run_info = dict(
         tool="ehsvctl bench", created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         models=list(order), reference=REFERENCE, dt=dt, t_end=t_end,
-        parameters=dict(eha=eha_record, valves=valve_params),
+        parameters=dict(eha=eha_record, valves=valve_records),
         scenario=_scenario_record(sc), versions=_versions(),
         machine=dict(platform=platform.platform(), processor=platform.processor(),
                      python=sys.version.split()[0]),
