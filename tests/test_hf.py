@@ -162,7 +162,6 @@ def test_quadratic_damping_at_large_opening(hf):
     """Seed 7: HF damping is quadratic (turbulent): P_SR - P12 grows ~4x when Q_J
     doubles at full opening, where a linear law gives 2x."""
     q_nl = float(hf.flow(X_SM, 0.0, PSR))
-    d1 = PSR - hf.p12(X_SM, -0.2 * q_nl, PSR)   # flow into port 1: aiding direction
     d1 = hf.p12(X_SM, 0.0, PSR) - hf.p12(X_SM, 0.2 * q_nl, PSR)
     d2 = hf.p12(X_SM, 0.0, PSR) - hf.p12(X_SM, 0.4 * q_nl, PSR)
     assert 3.6 < d2 / d1 < 4.1
