@@ -316,3 +316,25 @@ def test_underlap_leaks_more_by_hand():
     under = float(v.supply_flow(0.0, 0.0, PSR))
     assert under == pytest.approx(2 * p.cd * area * math.sqrt(PSR / p.rho), rel=1e-2)
     assert under > 10 * ehsvctl.valve("HF").supply_flow(0.0, 0.0, PSR)
+
+
+@settings(max_examples=60, deadline=None)
+@given(x=env_x, q=env_q, p=env_p, z=st.tuples(st.floats(-100, 100), st.floats(-100, 100)))
+def test_alg_residual_is_index_one(hf, x, q, p, z):
+    """For IDAS: each continuity residual strictly decreases in its own port pressure
+    and ignores the other one, at any z (not only at the root), so d res/dz is a
+    nonsingular diagonal."""
+    zz, prm = ca.SX.sym("z", 2), ca.SX.sym("u", 3)
+    jz = ca.Function("jz", [zz, prm], [ca.jacobian(
+        hf.alg_residual(zz, prm[0], prm[1], prm[2]), zz)])
+    j = np.asarray(jz(list(z), [x, q, p]))
+    assert j[0, 0] < 0 and j[1, 1] < 0
+    assert j[0, 1] == 0 and j[1, 0] == 0
+
+
+def test_flow_symbolic_matches_numeric(hf):
+    x, p12 = ca.MX.sym("x"), ca.MX.sym("p12")
+    f = ca.Function("f", [x, p12], [hf.flow(x, p12, PSR)])
+    for xv, pv in [(2e-4, 5e6), (-4e-4, -1e7), (0.0, 3e7)]:
+        assert float(f(xv, pv)) == pytest.approx(float(hf.flow(xv, pv, PSR)), rel=1e-12)
+        assert hf.p12(xv, float(f(xv, pv)), PSR) == pytest.approx(pv, rel=1e-9)
