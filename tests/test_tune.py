@@ -1,0 +1,168 @@
+"""Loop analysis on hand-made systems with known answers, and the gain tuning."""
+import math
+
+import control as ct
+import numpy as np
+import pytest
+
+import ehsvctl
+from ehsvctl.linear import loop_transfer, trim
+from ehsvctl.linear.analysis import (closed_loop, crossing_gain_limits, dynamic_stiffness,
+                                     fast_bandwidth, loop_metrics, step_metrics)
+from ehsvctl.linear.tune import Envelope, check_specs, tune_gain
+
+# L = K / (s (s+1) (s+10)): phase -180 at w = sqrt(10), |L| there = K / 110
+L1 = ct.tf([1.0], [1.0, 11.0, 10.0, 0.0])
+
+
+def test_margins_of_a_third_order_type1_loop():
+    m = loop_metrics(L1)
+    assert m.wcg == pytest.approx(math.sqrt(10), rel=1e-9)
+    assert m.gm_db == pytest.approx(20 * math.log10(110), rel=1e-9)
+    # gain crossover: w^2 (w^2+1)(w^2+100) = 1
+    wc = [r for r in np.sqrt(np.roots([1, 101, 100, -1]).astype(complex)) if abs(r.imag) < 1e-12
+          and r.real > 0][0].real
+    assert m.wcp == pytest.approx(wc, rel=1e-7)
+    pm = 180 - 90 - math.degrees(math.atan(wc)) - math.degrees(math.atan(wc / 10))
+    assert m.pm_deg == pytest.approx(pm, rel=1e-7)
+    assert m.stable
+
+
+def test_unstable_gain_reported_unstable():
+    m = loop_metrics(200 * L1)  # beyond the 110 gain margin
+    assert not m.stable and m.gm_db < 0
+
+
+@pytest.mark.parametrize("sys", [closed_loop(5 * L1), ct.tf([4.0], [1.0, 0.8, 4.0]),
+                                 ct.tf([1.0], [0.01, 1.0])])
+def test_fast_bandwidth_equals_python_control(sys):
+    assert fast_bandwidth(sys) == pytest.approx(float(ct.bandwidth(sys)), rel=1e-8)
+
+
+def test_first_order_bandwidth_is_at_minus_3_db():
+    """1/(tau s + 1) falls to 10^(-3/20) of DC at w = sqrt(10^0.3 - 1)/tau (-3 dB, not
+    the -3.01 dB corner)."""
+    w3 = 100.0 * math.sqrt(10 ** 0.3 - 1)
+    assert fast_bandwidth(ct.tf([1.0], [0.01, 1.0])) == pytest.approx(w3, rel=1e-9)
+
+
+def test_gain_limits_hit_the_specs_exactly():
+    k_gm, k_pm = crossing_gain_limits(L1, 6.0, 45.0)
+    assert k_gm == pytest.approx(110 * 10 ** (-6 / 20), rel=1e-9)
+    gm, pm, *_ = ct.stability_margins(k_pm * L1)
+    assert pm == pytest.approx(45.0, abs=1e-6)
+    gm, pm, *_ = ct.stability_margins(k_gm * L1)
+    assert 20 * math.log10(gm) == pytest.approx(6.0, abs=1e-9)
+
+
+def test_gain_limits_set_by_a_resonance_above_crossover():
+    """A lightly damped resonance at 400 rad/s (zeta 0.02) far above the ~50 rad/s
+    crossover: |L| peaks again there, so the limits come from the resonance (phase
+    crossover near 400 rad/s for GM, a second gain crossing at the peak for PM), not
+    from the low-frequency crossover, which alone would allow a 10x larger gain."""
+    base = ct.tf([50.0], [1.0, 0.0]) * ct.tf([1.0], [1 / 2000.0, 1.0])
+    L = base * ct.tf([1.0], [1 / 400.0 ** 2, 2 * 0.02 / 400.0, 1.0])
+    k_gm, k_pm = crossing_gain_limits(L, 6.0, 45.0)
+    k = min(k_gm, k_pm)
+    assert k < 0.1 * min(crossing_gain_limits(base, 6.0, 45.0))
+    gm, pm, *_ = ct.stability_margins(k * L, returnall=True)
+    assert np.min(pm) >= 45.0 - 1e-6 and 20 * np.log10(np.min(gm)) >= 6.0 - 1e-6
+    m = loop_metrics(1.02 * k * L)
+    assert m.pm_deg < 45.0 or m.gm_db < 6.0  # just above the limit a spec fails
+    gm, pm, *_ = ct.stability_margins(1.01 * k_pm * L, returnall=True)
+    assert len(pm) == 3 and np.min(pm) < 45.0  # the resonance adds two crossings
+
+
+def test_step_metrics_of_a_second_order_system():
+    z, wn = 0.3, 10.0
+    info = step_metrics(ct.tf([wn ** 2], [1, 2 * z * wn, wn ** 2]),
+                        timepts=np.linspace(0.0, 3.0, 30001))
+    assert info["Overshoot"] == pytest.approx(100 * math.exp(-z * math.pi / math.sqrt(1 - z ** 2)),
+                                              rel=1e-3)
+    assert info["PeakTime"] == pytest.approx(math.pi / (wn * math.sqrt(1 - z ** 2)), rel=1e-3)
+
+
+def test_dynamic_stiffness_of_a_mass_spring_damper():
+    m, c, k = 2.0, 30.0, 5e4
+    G = ct.tf([1.0], [m, c, k])
+    w = np.array([0.0, math.sqrt(k / m)])
+    s = dynamic_stiffness(G, w)
+    assert s[0] == pytest.approx(k, rel=1e-12)
+    assert s[1] == pytest.approx(c * math.sqrt(k / m), rel=1e-9)  # at resonance only c w
+
+
+def test_eha_static_stiffness_is_the_servo_chain():
+    """Static stiffness of the C5 EHA at hold (friction off): a load F needs
+    dP12 = F/A, i.e. dx_S = dP12 x_SS (1+G)/P_SR, di = dx_S/k_sv, dx_J = -di/kp."""
+    eha = ehsvctl.EHA("C5", f_static=0.0, f_dynamic=0.0)
+    op = trim(eha, load=1000.0)
+    sys = ehsvctl.linearize(eha, op)
+    G = sys[sys.output_labels.index("x"), sys.input_labels.index("load")]
+    p, vp = eha.params, eha.valve.params
+    k_hand = p.area * 20e6 / (vp.xss * (1 + vp.gpq * vp.clk)) * p.k_sv * p.kp
+    assert dynamic_stiffness(G, [0.0])[0] == pytest.approx(k_hand, rel=1e-9)
+
+
+@pytest.mark.parametrize("gm, pm", [(-1.0, 45.0), (6.0, 90.0), (6.0, -5.0), (70.0, 45.0),
+                                    ("x", 45.0), (float("nan"), 45.0)])
+def test_bad_specs(gm, pm):
+    with pytest.raises(ValueError, match="out of range|not a number"):
+        check_specs(gm, pm)
+
+
+@pytest.mark.parametrize("kw, match", [(dict(psr=(0.0,)), "psr"), (dict(load=(1.2,)), "load"),
+                                       (dict(models=("C9",)), "unknown valve model"),
+                                       (dict(speed=()), "empty")])
+def test_bad_envelopes(kw, match):
+    with pytest.raises(ValueError, match=match):
+        Envelope(**kw)
+
+
+@pytest.fixture(scope="module")
+def tuned():
+    env = Envelope(psr=(12e6, 20e6), load=(-0.5, 0.0, 0.5), speed=(0.0, 0.25),
+                   models=("C5",))
+    return tune_gain(envelope=env, verify=True)
+
+
+def test_tuned_gain_meets_specs_everywhere_and_binds_somewhere(tuned):
+    df = tuned.to_pandas()
+    assert (df["gm_db"] >= 6.0 - 1e-6).all() and (df["pm_deg"] >= 45.0 - 1e-6).all()
+    assert df["stable"].all()
+    b = tuned.binding
+    assert min(b["gm_db"] - 6.0, b["pm_deg"] - 45.0) == pytest.approx(0.0, abs=1e-6)
+    assert tuned.gain == pytest.approx(df["kp_max"].min(), rel=1e-12)
+    # loop gain grows with P_SR (G_Q ~ P_SR), so the binding point is at 20 MPa
+    assert b["psr"] == 20e6
+
+
+def test_tuned_gain_relinearised_at_that_gain(tuned):
+    """Re-trim and re-linearise the binding point with kp = gain: same margins."""
+    b = tuned.binding
+    eha = ehsvctl.EHA(b["model"], kp=tuned.gain)
+    op = trim(eha, com=b["com"], load=b["load"], psr=b["psr"], v=b["v"])
+    m = loop_metrics(loop_transfer(eha, op, warn=False))
+    assert m.pm_deg == pytest.approx(b["pm_deg"], abs=1e-6)
+    assert m.gm_db == pytest.approx(b["gm_db"], abs=1e-6)
+
+
+def test_bandwidth_grows_with_gain_up_to_the_limit(tuned):
+    worst = tuned.bandwidth_scan["worst_bandwidth"]
+    assert all(b2 > b1 for b1, b2 in zip(worst, worst[1:]))
+    kp0 = tuned.to_pandas()["bandwidth"].min()
+    assert tuned.gain > tuned.kp0 and kp0 > 0
+
+
+def test_verification_by_nonlinear_simulation(tuned):
+    v = tuned.verification["C5"]
+    assert "error" not in v
+    assert 0.0 <= v["overshoot_pct"] < 20.0
+    assert 0.0 < v["tracking_nrmse"] < 100.0
+    d = tuned.to_dict()
+    assert d["gain"] == tuned.gain and len(d["points"]) == 12
+
+
+def test_no_feasible_gain_names_the_point():
+    env = Envelope(psr=(20e6,), load=(0.0,), speed=(0.25,), models=("C5",))
+    with pytest.raises(ValueError, match=r"no feasible gain: envelope point C5 P_SR=20 MPa"):
+        tune_gain(envelope=env, verify=False, kp_range=(50.0, 1e3))
