@@ -14,7 +14,7 @@ from ._common import main_group
 
 def main(argv=None):
     """Console-script entry point."""
-    from . import bench_cmd, map_cmd, report_cmd, tune_cmd  # noqa: F401  (registers commands on the group)
+    from . import bench_cmd, map_cmd, params_cmd, report_cmd, tune_cmd  # noqa: F401  (registers commands on the group)
     try:
         main_group.main(args=argv, prog_name="ehsvctl", standalone_mode=False)
     except click.exceptions.Abort:

@@ -116,7 +116,8 @@ class EHA:
             raise ValueError(f"EHA params must be EHAParams, got {type(params).__name__}")
         self.params = params
         self._check_valve()
-        self._cache: dict = {}
+        #: identifies (law, valve params, EHA params) in the integrator cache
+        self.cache_key = (self.valve.name, repr(self.valve.params), repr(self.params))
 
     @property
     def name(self) -> str:
@@ -220,7 +221,8 @@ class EHA:
         rates += extra_rates
         ode = ca.vertcat(*[r / xsc[k] for k, r in enumerate(rates)])
         outputs = {"x": xj, "v": vj, "xs": X["xs"], "p12": p12, "q": q, "i": i,
-                   "i_f": X["i_f"], "x_load": X["x_load"], "f_fric": cp.friction_force(vj, p)}
+                   "i_f": X["i_f"], "vs": X["vs"], "x_load": X["x_load"],
+                   "f_fric": cp.friction_force(vj, p)}
         outputs.update(extra_out)
         return EHADae(x=xs_sym, z=z, u=u, ode=ode, alg=alg, state_names=names,
                       alg_names=alg_names, input_names=u_names, outputs=outputs,

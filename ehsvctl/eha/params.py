@@ -70,7 +70,7 @@ class EHAParams(Params):
                              lo=1e-6, hi=0.2)
     spool_stop_gain: float = param(100.0, "1", "spool end-stop stiffness / spool stiffness",
                                    lo=1.0, hi=1e6)
-    spool_stop_width: float = param(0.01, "1", "spool end-stop regularisation / x_SM",
+    spool_stop_width: float = param(0.001, "1", "spool end-stop regularisation / x_SM",
                                     lo=1e-6, hi=0.2)
     # -- optional chamber compressibility ----------------------------------
     beta: float = param(1.2e9, "Pa", "effective bulk modulus (fluid, entrained air, hoses)",

@@ -13,6 +13,8 @@ import re
 import tempfile
 import time
 from collections import OrderedDict
+from dataclasses import dataclass
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -50,8 +52,10 @@ def _grid(scenario, t_end: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _solver_options(eha, opts: dict) -> dict:
+    # Dense LAPACK LU: the system is small, and CasADi's sparse LU (csparse,
+    # qr) stalled Newton on grid corners where Jacobian entries span 1e-150..1e4.
     o = {"reltol": opts["rtol"], "abstol": opts["atol"],
-         "max_num_steps": int(opts["max_num_steps"])}
+         "max_num_steps": int(opts["max_num_steps"]), "linear_solver": "lapacklu"}
     if opts.get("jit"):
         o.update(jit=True, compiler="shell", jit_options={"flags": ["-O2"], "verbose": False})
     if eha.implicit:
@@ -61,8 +65,7 @@ def _solver_options(eha, opts: dict) -> dict:
 
 def _build(eha, grid: np.ndarray, opts: dict):
     """Integrator over one segment's relative output times ``grid`` (cached)."""
-    key = (eha.name, repr(eha.valve.params), repr(eha.params), grid.tobytes(),
-           tuple(sorted(opts.items())))
+    key = (eha.cache_key, grid.tobytes(), tuple(sorted(opts.items())))
     hit = _CACHE.get(key)
     if hit is not None:
         _CACHE.move_to_end(key)
@@ -87,13 +90,44 @@ def _build(eha, grid: np.ndarray, opts: dict):
     return F, time.perf_counter() - t0
 
 
-def _outputs(eha):
-    key = ("out", eha.name, repr(eha.valve.params), repr(eha.params))
+def _outputs(eha, n: int):
+    """Output function mapped over ``n`` samples, and the output names (cached)."""
+    key = ("out", eha.cache_key, n)
     hit = _CACHE.get(key)
     if hit is None:
         m = eha.dae("closed")
-        hit = _CACHE[key] = (m.output_function(), m.output_names)
+        hit = _CACHE[key] = (m.output_function().map(n), m.output_names)
     return hit
+
+
+@dataclass(frozen=True)
+class _Plan:
+    grid: np.ndarray
+    mask: np.ndarray
+    segments: tuple      # (start time, relative output times, inputs u)
+    u0: np.ndarray       # inputs at t = 0
+    U: np.ndarray        # inputs on the grid columns (3 x len(grid))
+    inputs: dict         # com, load, psr at the output instants
+
+
+@lru_cache(maxsize=64)
+def _plan(scenario, t_end: float, dt: float) -> _Plan:
+    """Segments of constant inputs between switch times, on the output grid."""
+    grid, mask = _grid(scenario, t_end, dt)
+    bounds = [0.0, *[t for t in scenario.switch_times if t < t_end], t_end]
+    segs, cols = [], []
+    u0 = np.array([float(scenario.value(n, 0.0)) for n in ("com", "load", "psr")])
+    cols.append(u0[:, None])
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        sel = (grid > a + 1e-12) & (grid <= b + 1e-12)
+        rel = np.round(grid[sel] - a, 12)
+        ins = scenario.inputs_at(0.5 * (a + b))
+        u = np.array([float(ins[n]) for n in ("com", "load", "psr")])
+        segs.append((a, rel, u))
+        cols.append(np.repeat(u[:, None], len(rel), axis=1))
+    # inputs at the output instants themselves (right-continuous steps)
+    inputs = scenario.inputs_at(grid[mask])
+    return _Plan(grid, mask, tuple(segs), u0, np.hstack(cols), inputs)
 
 
 def _failure_text(F, args) -> tuple[str, str]:
@@ -115,6 +149,17 @@ def _failure_text(F, args) -> tuple[str, str]:
     msg = lines[-1] if lines else ""
     m = re.search(r"t\s*=\s*([-+0-9.eE]+)", text)
     return (m.group(1) if m else "unknown"), msg
+
+
+def _failure(eha, F, args, a, t_end, exc, solver) -> SimulationError:
+    when, msg = _failure_text(F, args)
+    try:
+        when = f"{a + float(when):.6g}"
+    except ValueError:
+        when = f"{when} (segment from {a:g} s)"
+    core = str(exc).strip().splitlines()[-1]
+    return SimulationError(f"model {eha.name}: {solver} failed at t = {when} s "
+                           f"(scenario end {t_end:g} s): {core} {msg}".strip())
 
 
 def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
@@ -145,6 +190,7 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
     SimulationError
         The integrator failed (message names model, time, solver message).
     """
+    t_call = time.perf_counter()
     unknown = sorted(set(options) - set(DEFAULT_OPTIONS))
     if unknown:
         raise ValueError(f"unknown simulate option(s) {', '.join(unknown)}; "
@@ -163,57 +209,42 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
         raise ValueError(f"scenario command/initial position range [{min(coms):g}, "
                          f"{max(coms):g}] m leaves the stroke [{p.x_min:g}, {p.x_max:g}] m")
 
-    grid, mask = _grid(scenario, t_end, dt)
-    bounds = [0.0, *[t for t in scenario.switch_times if t < t_end], t_end]
+    plan = _plan(scenario, t_end, float(dt))
     solver = "IDAS" if eha.implicit else "CVODES"
-    x0, z0 = eha.initial_state(scenario.x0, *(float(scenario.value(n, 0.0))
-                                              for n in ("load", "psr")))
-    xs, zs, us = [x0[:, None]], [z0[:, None]], []
+    x0, z0 = eha.initial_state(scenario.x0, plan.u0[1], plan.u0[2])
+    xs, zs = [x0[:, None]], [z0[:, None]]
     build = wall = 0.0
-    counters: dict = {}
-    for a, b in zip(bounds[:-1], bounds[1:]):
-        sel = (grid > a + 1e-12) & (grid <= b + 1e-12)
-        rel = np.round(grid[sel] - a, 12)
+    counters = dict.fromkeys(_COUNTERS, 0)
+    nz = len(z0)
+    for a, rel, u in plan.segments:
         F, tb = _build(eha, rel, opts)
         build += tb
-        ins = scenario.inputs_at(0.5 * (a + b))
-        u = np.array([ins["com"], ins["load"], ins["psr"]], dtype=float)
         args = {"x0": xs[-1][:, -1], "u": u}
-        if eha.implicit:
+        if nz:
             args["z0"] = zs[-1][:, -1]
         t0 = time.perf_counter()
         try:
             r = F(**args)
         except RuntimeError as exc:
-            when, msg = _failure_text(F, args)
-            try:
-                when = f"{a + float(when):.6g}"
-            except ValueError:
-                when = f"{when} (segment from {a:g} s)"
-            core = str(exc).strip().splitlines()[-1]
-            raise SimulationError(f"model {eha.name}: {solver} failed at t = {when} s "
-                                  f"(scenario end {t_end:g} s): {core} {msg}".strip()) from None
+            raise _failure(eha, F, args, a, t_end, exc, solver) from None
         wall += time.perf_counter() - t0
-        for k, val in F.stats().items():
-            if k in _COUNTERS:
-                counters[k] = counters.get(k, 0) + int(val)
-        xs.append(np.asarray(r["xf"]).reshape(len(x0), -1))
-        zs.append(np.asarray(r["zf"]).reshape(len(z0), -1) if eha.implicit
-                  else np.zeros((0, len(rel))))
-        us.append(np.repeat(u[:, None], len(rel), axis=1))
-    us.insert(0, np.array([[float(scenario.value(n, 0.0))] for n in ("com", "load", "psr")]))
-    X, Z, U = np.hstack(xs), np.hstack(zs), np.hstack(us)
-    fout, names = _outputs(eha)
-    y = np.asarray(fout.map(X.shape[1])(X, Z, U))
+        st = F.stats()
+        for k in _COUNTERS:
+            counters[k] += int(st.get(k, 0))
+        xs.append(r["xf"].full())
+        zs.append(r["zf"].full() if nz else np.zeros((0, len(rel))))
+    X, Z = np.hstack(xs), np.hstack(zs)
+    fout, names = _outputs(eha, X.shape[1])
+    y = fout(X, Z, plan.U).full()
     if not np.all(np.isfinite(y)):
         raise SimulationError(f"model {eha.name}: non-finite trajectory from {solver}")
-    # inputs at the output instants themselves (right-continuous steps)
-    signals = dict(scenario.inputs_at(grid[mask]))
+    signals = dict(plan.inputs)
     for k, n in enumerate(names):
-        signals[n] = y[k, mask]
+        signals[n] = y[k, plan.mask]
     stats = dict(counters)
-    stats.update(solver="idas" if eha.implicit else "cvodes", wall_time=wall,
-                 build_time=build, n_grid=len(grid), n_segments=len(bounds) - 1,
-                 rtol=opts["rtol"], atol=opts["atol"], jit=bool(opts["jit"]))
-    return SimResult(t=grid[mask], signals=signals, model=eha.name, stats=stats,
+    stats.update(solver=solver.lower(), wall_time=wall, build_time=build,
+                 total_time=time.perf_counter() - t_call, n_grid=len(plan.grid),
+                 n_segments=len(plan.segments), rtol=opts["rtol"], atol=opts["atol"],
+                 jit=bool(opts["jit"]))
+    return SimResult(t=plan.grid[plan.mask], signals=signals, model=eha.name, stats=stats,
                      params=eha.params, scenario=scenario)
