@@ -7,7 +7,7 @@ import pytest
 
 import ehsvctl
 from ehsvctl.linear import loop_transfer, trim
-from ehsvctl.linear.analysis import (closed_loop, crossing_gain_limits, dynamic_stiffness,
+from ehsvctl.linear.analysis import (bandwidth_vs_gain, closed_loop, crossing_gain_limits, dynamic_stiffness,
                                      fast_bandwidth, loop_metrics, step_metrics)
 from ehsvctl.linear.tune import Envelope, check_specs, tune_gain
 
@@ -37,6 +37,13 @@ def test_unstable_gain_reported_unstable():
                                  ct.tf([1.0], [0.01, 1.0])])
 def test_fast_bandwidth_equals_python_control(sys):
     assert fast_bandwidth(sys) == pytest.approx(float(ct.bandwidth(sys)), rel=1e-8)
+
+
+def test_bandwidth_vs_gain_equals_closed_loop_bandwidth():
+    ks = [0.5, 5.0, 40.0]
+    got = bandwidth_vs_gain(L1, ks)
+    for k, b in zip(ks, got):
+        assert b == pytest.approx(float(ct.bandwidth(closed_loop(k * L1))), rel=1e-8)
 
 
 def test_first_order_bandwidth_is_at_minus_3_db():

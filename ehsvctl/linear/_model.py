@@ -8,7 +8,7 @@ trim/linearise reuse the cache.
 """
 from __future__ import annotations
 
-import weakref
+from collections import OrderedDict
 
 import casadi as ca
 import numpy as np
@@ -18,7 +18,10 @@ __all__ = ["CompiledDAE", "compiled", "OUTPUTS"]
 #: outputs the linearisation exposes, in this order (when the model has them)
 OUTPUTS = ("x", "v", "xs", "p12", "i", "q")
 
-_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+#: compiled models by (EHA class, law, valve params, EHA params, loop): equal
+#: EHAs built again (as tuning does per call) reuse the Functions.  LRU-bounded.
+_CACHE: "OrderedDict" = OrderedDict()
+_CACHE_SIZE = 64
 
 
 def _sym_like(e, n, name):
@@ -81,10 +84,14 @@ class CompiledDAE:
 
 def compiled(eha, loop: str = "closed") -> CompiledDAE:
     """The cached :class:`CompiledDAE` of ``eha`` for ``loop``."""
-    try:
-        per = _CACHE.setdefault(eha, {})
-    except TypeError:  # unhashable/unweakrefable EHA: no cache
-        return CompiledDAE(eha, loop)
-    if loop not in per:
-        per[loop] = CompiledDAE(eha, loop)
-    return per[loop]
+    key = (type(eha).__qualname__, eha.valve.name, repr(eha.valve.params),
+           repr(eha.params), loop)
+    cm = _CACHE.get(key)
+    if cm is None:
+        cm = CompiledDAE(eha, loop)
+        _CACHE[key] = cm
+        while len(_CACHE) > _CACHE_SIZE:
+            _CACHE.popitem(last=False)
+    else:
+        _CACHE.move_to_end(key)
+    return cm

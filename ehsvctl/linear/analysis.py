@@ -19,7 +19,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 __all__ = ["LoopMetrics", "loop_metrics", "closed_loop", "modal_response",
-           "fast_bandwidth", "step_metrics", "dynamic_stiffness",
+           "fast_bandwidth", "bandwidth_vs_gain", "step_metrics", "dynamic_stiffness",
            "crossing_gain_limits"]
 
 
@@ -111,6 +111,38 @@ def fast_bandwidth(T, dbdrop=-3.0):
         return float(w[0])
     f = lambda x: abs(complex(H(np.array([1j * x]))[0])) - level  # noqa: E731
     return float(brentq(f, w[k - 1], w[k], xtol=1e-12, rtol=1e-10))
+
+
+def bandwidth_vs_gain(L0, gains, dbdrop=-3.0):
+    """Bandwidth of T = kL0/(1+kL0) for every multiplier k in ``gains``.
+
+    Same definition as :func:`fast_bandwidth`, but L0 is evaluated once on a
+    grid and reused for all k (no closed-loop system is built per gain).
+    """
+    H = modal_response(L0)
+    w = _grid(L0, 800)
+    h = H(1j * w)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h0 = complex(H(np.array([0j]))[0])
+    out = []
+    for k in np.atleast_1d(np.asarray(gains, float)):
+        t0 = 1.0 if not np.isfinite(h0) or abs(h0) > 1e15 else abs(k * h0 / (1 + k * h0))
+        level = t0 * 10 ** (dbdrop / 20)
+        mag = np.abs(k * h / (1 + k * h))
+        idx = np.nonzero(mag < level)[0]
+        if idx.size == 0:
+            out.append(math.inf)
+            continue
+        j = idx[0]
+        if j == 0:
+            out.append(float(w[0]))
+            continue
+
+        def f(x, k=k):
+            hx = complex(H(np.array([1j * x]))[0])
+            return abs(k * hx / (1 + k * hx)) - level
+        out.append(float(brentq(f, w[j - 1], w[j], xtol=1e-12, rtol=1e-10)))
+    return np.array(out)
 
 
 def loop_metrics(L, *, fast=True) -> LoopMetrics:

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .analysis import closed_loop, crossing_gain_limits, fast_bandwidth, loop_metrics
+from .analysis import bandwidth_vs_gain, crossing_gain_limits, loop_metrics
 from .linearize import loop_transfer
 from .trim import stall_force, trim
 
@@ -233,9 +233,8 @@ def tune_gain(params=None, *, envelope: Envelope | None = None, gm: float = 6.0,
                          f"kp {kp_range[0]:g} A/m")
     # maximise the worst bandwidth over gains up to the limit (checked, not assumed)
     ks = k_star * np.linspace(0.1, 1.0, 10)
-    worst = []
-    for k in ks:
-        worst.append(min(fast_bandwidth(closed_loop((k / kp0) * L0)) for _, _, L0 in loops))
+    bw = np.array([bandwidth_vs_gain(L0, ks / kp0) for _, _, L0 in loops])
+    worst = bw.min(axis=0).tolist()
     gain = float(ks[int(np.argmax(worst))])
     points = []
     for (where, op, L0) in loops:
