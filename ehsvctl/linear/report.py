@@ -92,7 +92,7 @@ def _rows(points):
     return [c[1] for c in _COLUMNS], out
 
 
-def _summary(res, nominal, steps):
+def _summary(res, nominal, steps, baseline):
     m, b = nominal["metrics"], res.binding
     lines = [
         ("tuned servo gain kp", f"{res.gain:.4g} A/m (started from kp0 = {res.kp0:.4g} A/m)"),
@@ -100,7 +100,8 @@ def _summary(res, nominal, steps):
         ("binding point", f"{b['model']}, P_SR = {b['psr'] / 1e6:g} MPa, F_R = "
                           f"{b['load'] / 1e3:.3g} kN, v = {b['v'] * 1e3:.3g} mm/s "
                           f"({b['limit_by']}-limited)"),
-        ("nominal point (C5-like first law, top P_SR, no load, hold)",
+        (f"nominal point ({nominal['where']['model']}, "
+         f"{nominal['where']['psr'] / 1e6:g} MPa, no load, hold)",
          f"GM {_fmt(m['gm_db'])} dB at {_fmt(m['wcg'])} rad/s, PM {_fmt(m['pm_deg'])} deg "
          f"at {_fmt(m['wcp'])} rad/s, bandwidth {_fmt(m['bandwidth'])} rad/s"),
         ("nominal linear step (tuned)", f"rise {nominal['step']['RiseTime'] * 1e3:.3g} ms, "
@@ -109,17 +110,18 @@ def _summary(res, nominal, steps):
         ("static stiffness (tuned, nominal)", f"{nominal['stiffness'] / 1e6:.4g} N/um"),
     ]
     for model, s in steps.items():
-        lines.append((f"small-step linear vs nonlinear ({model})",
+        lines.append((f"small step, linear vs nonlinear with dry friction ({model})",
                       f"max abs difference {s['max_abs_diff'] * 1e6:.3g} um for a "
                       f"{STEP_HEIGHT * 1e3:g} mm step ({s['rel'] * 100:.2g} % of it)"))
-    for model, v in res.verification.items():
-        if "error" in v:
-            lines.append((f"seed scenario at tuned gain ({model})",
-                          f"simulation failed: {v['error']}"))
-            continue
-        lines.append((f"seed scenario at tuned gain ({model})",
-                      f"tracking NRMSE {v['tracking_nrmse']:.3g} %, first-step overshoot "
-                      f"{v['overshoot_pct']:.3g} %"))
+    for label, ver in (("tuned gain", res.verification), ("kp0", baseline)):
+        for model, v in ver.items():
+            if "error" in v:
+                lines.append((f"seed scenario at {label} ({model})",
+                              f"simulation failed: {v['error']}"))
+                continue
+            lines.append((f"seed scenario at {label} ({model})",
+                          f"tracking NRMSE {v['tracking_nrmse']:.3g} %, first-step "
+                          f"overshoot {v['overshoot_pct']:.3g} %"))
     return lines
 
 
@@ -189,16 +191,19 @@ def write_report(out, params=None, *, params_file=None, gm=6.0, pm=45.0, envelop
         steps[model] = dict(max_abs_diff=d, rel=d / STEP_HEIGHT)
     figs["steps.png"] = plot_steps(curves)
     pngs = {k: _png(f) for k, f in figs.items()}
+    from .tune import verify_gain
+    baseline = verify_gain(res.params, res.kp0, res.envelope.models)
     meta = dict(date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                 params_file=params_file or "(defaults: EHAParams())", versions=versions(),
                 friction=friction)
     margins = jsonable(dict(meta, gain=res.gain, kp0=res.kp0, gm_spec=res.gm_spec,
                             pm_spec=res.pm_spec, binding=res.binding,
-                            verification=res.verification, small_step=steps,
+                            verification=res.verification, verification_kp0=baseline,
+                            small_step=steps,
                             nominal=dict(nom["metrics"], step=nom["step"],
                                          static_stiffness=nom["stiffness"]),
                             points=res.points))
-    summary = _summary(res, nom, steps)
+    summary = _summary(res, nom, steps, baseline)
     head, rows = _rows(res.points)
     with output_dir(out, REPORT_FILES, force=force) as tmp:
         for k, data in pngs.items():
@@ -212,7 +217,8 @@ def write_report(out, params=None, *, params_file=None, gm=6.0, pm=45.0, envelop
 _CAPTIONS = {"bode.png": "Bode of the loop L = x_J/err at the binding point, margins marked",
              "root_locus.png": "Root locus vs the servo gain, the tuned gain marked",
              "margin_map.png": "Gain/phase margins and bandwidth over the envelope",
-             "steps.png": "Small command step: linear model vs nonlinear simulation"}
+             "steps.png": "Small command step (0.2 mm, tuned gain): linear model (dry "
+                          "friction as viscous) vs nonlinear simulation (with dry friction)"}
 
 
 def _intro(meta):
