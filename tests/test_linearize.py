@@ -221,3 +221,20 @@ def test_validation_a_small_sine_in_time_domain():
     xl = op["x"] + np.imag(Gjw * a * np.exp(1j * tau))
     last = tau > tau[-1] - 2 * np.pi * 2
     assert np.max(np.abs(x[last] - xl[last])) < 0.02 * a
+
+
+def test_sine_dwell_with_dry_friction_moves_from_stick_to_sliding():
+    """With dry friction at a hold point the nonlinear response depends on amplitude:
+    a 1 um sine never leaves the tanh core (|v| << v_eps) and follows the exact
+    'regularised' stick Jacobian; a 1 mm sine slides and follows the default
+    viscous-only linearisation.  Both within 1 dB / 5 deg at 50 rad/s."""
+    eha = ehsvctl.EHA("C5")
+    op = trim(eha)
+    w = np.array([50.0])
+    stick = lin(eha, op, friction="regularised")[0, 0](1j * w)[0]
+    slide = lin(eha, op, friction="viscous")[0, 0](1j * w)[0]
+    assert 20 * np.log10(abs(slide / stick)) > 10.0  # the two models really differ
+    for amp, ref in ((1e-6, stick), (1e-3, slide)):
+        H = estimate_frequency_response(eha, op, w, amp).complex.ravel()[0]
+        assert abs(20 * np.log10(abs(H / ref))) < 1.0
+        assert abs(np.degrees(np.angle(H / ref))) < 5.0
