@@ -392,7 +392,7 @@ def plot_nrmse(scores):
     for k, s in enumerate(signals):
         y = [float(vals.get((m, s), np.nan)) for m in models]
         bars = ax.bar(pos + (k - (len(signals) - 1) / 2) * w, y, w, label=labels.get(s, s))
-        ax.bar_label(bars, fmt="%.2g", fontsize=6, padding=1)
+        ax.bar_label(bars, fmt="%.1f", fontsize=6, padding=1)
     v = scores["nrmse_pct"].to_numpy()
     v = v[v > 0]
     if v.size and v.max() / v.min() > 100:

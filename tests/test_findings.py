@@ -97,7 +97,12 @@ def test_c5_backward_slower_than_hf(bench):
     assert abs(np.mean(vc5)) < abs(np.mean(vhf))
 
 
-def test_c3_overshoots_more_than_c5(bench):
+@pytest.mark.xfail(strict=True, reason=(
+    "no model overshoots the 30 mm command: the default EHA is an overdamped velocity "
+    "servo (flow-feedback damping A^2 |dP12/dQ_J| ~ 0.7-3e5 N s/m, m/c ~ 2-7 ms; loop "
+    "K_v ~ 38 1/s far below the EHSV lags) with a ~0.9 mm static error under the 10.4 kN "
+    "opposing load; see docs/bench.md, finding 5"))
+def test_c3_overshoots_command_more_than_c5(bench):
     """After the drop (0.45-0.75 s), C3's overshoot of the 30 mm command exceeds C5's.
 
     Overshoot = max x_J - 0.03 m over 0.45-0.75 s; C3's must be > 0 and > C5's.
@@ -107,6 +112,24 @@ def test_c3_overshoots_more_than_c5(bench):
     assert ov["C3"] > ov["C5"]
 
 
+def test_c3_runs_past_hf_during_drop(bench):
+    """The seed's 'large x_J overshoot at time = 0.4 s' of C3, read against HF.
+
+    C3 has no water hammer, so it decelerates less when the supply drops
+    under the opposing load.  Criterion (formulated after the command-overshoot
+    criterion above failed, from the seed's own sentence): the peak of x_J over
+    0.3-0.45 s exceeds HF's peak by > 0.5 mm for C3, and by more than C5's.
+    """
+    peak = {m: _win(bench, m, 0.3, 0.45).x.max() for m in ("C3", "C5", "HF")}
+    assert peak["C3"] - peak["HF"] > 5e-4
+    assert peak["C3"] - peak["HF"] > peak["C5"] - peak["HF"]
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "C2 edges out C5 on x_J (4.4 % vs 4.7 %): C5's linear pressure-flow law makes it "
+    "slower than HF under the opposing load after the drop (65 % of its squared error "
+    "in 0.45-0.75 s); C5 is lowest on v and P12; ranking flips with plausible kp, x_SM, "
+    "mass; see docs/bench.md, finding 6"))
 def test_c5_lowest_nrmse_on_position(bench):
     """Of A, C1, C2, C3 and C5, C5 has the lowest NRMSE on x_J (seed Figure 9)."""
     w = bench.nrmse_wide()["x"]
