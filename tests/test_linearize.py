@@ -178,6 +178,20 @@ def test_validation_b_bode_matches_sine_dwell(law, load):
     assert np.max(np.abs(deg)) < 5.0
 
 
+@pytest.mark.parametrize("law", ["C5", "HF"])
+def test_validation_b_compressible_chambers(law):
+    """Same check with chamber compressibility (P12 or P1, P2 as states): the oil
+    spring adds the hydraulic resonance the loop's gain margin is read near."""
+    eha = ehsvctl.EHA(law, compressible=True, **NOFRIC)
+    op = trim(eha, load=3000.0)
+    assert op["p12"] * P.area == pytest.approx(3000.0, rel=1e-9)
+    w = np.array([5.0, 20.0, 50.0, 100.0, 200.0, 400.0])
+    frd = estimate_frequency_response(eha, op, w, 1e-5)
+    ratio = frd.complex.ravel() / lin(eha, op)[0, 0](1j * w)
+    assert np.max(np.abs(20 * np.log10(np.abs(ratio)))) < 1.0
+    assert np.max(np.abs(np.degrees(np.angle(ratio)))) < 5.0
+
+
 def test_large_amplitude_shows_the_nonlinearity():
     """At 5 mm and 100 rad/s the current saturates (kp err > i_rated for err > 5 mm
     at kp0, and the jack is rate-limited): the describing-function gain drops well

@@ -147,6 +147,8 @@ def test_operating_point_dict_and_lookup(c5):
     d = op.to_dict()
     assert d["valve"] == "C5" and d["flags"] == list(op.flags)
     assert set(["x", "v", "xs", "p12", "i", "q"]) <= set(d["outputs"])
-    with pytest.raises(KeyError, match="unknown signal"):
+    with pytest.raises(KeyError, match="unknown signal 'nope'; allowed: "):
+        op["nope"]
+    with pytest.raises(ValueError, match="unknown signal"):
         op["nope"]
     assert np.isfinite(op.x_scaled).all()

@@ -22,6 +22,13 @@ from .flags import kink_flags
 
 __all__ = ["OperatingPoint", "trim", "stall_force"]
 
+class UnknownSignal(KeyError, ValueError):
+    """An unknown signal name (a KeyError for mapping use, a ValueError for the CLI)."""
+
+    def __str__(self):
+        return str(self.args[0])
+
+
 #: residual (row-normalised, i.e. in scaled-state units) accepted by trim
 TRIM_TOL = 1e-8
 
@@ -72,7 +79,7 @@ class OperatingPoint:
             return self.outputs[name]
         if name in self.states:
             return self.states[name]
-        raise KeyError(f"unknown signal {name!r}; allowed: "
+        raise UnknownSignal(f"unknown signal {name!r}; allowed: "
                        f"{', '.join(sorted(set(self.outputs) | set(self.states)))}")
 
     def to_dict(self) -> dict:

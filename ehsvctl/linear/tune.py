@@ -150,8 +150,8 @@ class TuneResult:
                              verification=self.verification))
 
     def plot(self):
-        """Margin maps over the envelope (see :func:`ehsvctl.linear.report.plot_margin_map`)."""
-        from .report import plot_margin_map
+        """Margin maps over the envelope (see :func:`ehsvctl.linear.figures.plot_margin_map`)."""
+        from .figures import plot_margin_map
         return plot_margin_map(self)
 
 
