@@ -37,28 +37,37 @@ TARGET_HF_S = 50e-3
 TARGET_RATIO = 30.0
 
 
-# -- the baseline: C5 EHA in plain numpy, same equations as ehsvctl.eha.model ----
-def _softplus(u, w):
-    return max(u, 0.0) + w * math.log1p(math.exp(-abs(u) / w))
+# -- the baseline: C5 EHA in numpy, same equations as ehsvctl.eha.model -------------
+class _Lib:
+    """Elementary functions: numpy ufuncs ("numpy") or the math module ("math",
+    faster on scalars, so a stronger baseline)."""
+
+    def __init__(self, kind):
+        m = np if kind == "numpy" else math
+        self.exp, self.log1p, self.tanh = m.exp, m.log1p, m.tanh
+        self.abs = np.abs if kind == "numpy" else abs
+        self.max = np.maximum if kind == "numpy" else max
+
+    def softplus(self, u, w):
+        return self.max(u, 0.0) + w * self.log1p(self.exp(-self.abs(u) / w))
+
+    def smooth_sat(self, u, lim, w):
+        return u - self.softplus(u - lim, w) + self.softplus(-u - lim, w)
+
+    def dead_zone(self, u, b, w):
+        return self.softplus(u - b, w) - self.softplus(-u - b, w)
+
+    def step(self, u, w):
+        return 0.5 * (1.0 + self.tanh(u / w))
 
 
-def _smooth_sat(u, lim, w):
-    return u - _softplus(u - lim, w) + _softplus(-u - lim, w)
-
-
-def _dead_zone(u, b, w):
-    return _softplus(u - b, w) - _softplus(-u - b, w)
-
-
-def _step(u, w):
-    return 0.5 * (1.0 + math.tanh(u / w))
-
-
-def make_numpy_rhs(eha):
+def make_numpy_rhs(eha, kind="numpy"):
     """d(scaled state)/dt of the incompressible C5 EHA, hand-written.
 
     Mirrors ehsvctl/eha/model.py + components.py + valves/c5.py line by line.
     """
+    L = _Lib(kind)
+    _softplus, _smooth_sat, _dead_zone, _step = L.softplus, L.smooth_sat, L.dead_zone, L.step
     p, vp = eha.params, eha.valve.params
     sc = eha.x_scale()
     inv = 1.0 / sc
@@ -79,10 +88,10 @@ def make_numpy_rhs(eha):
                 + stop_damp * vs * contact)
         d_vs = w2 * (k_sv * i_f - xs - stop) - two_zw * vs
         q = p.area * v
-        xst = xs - q * vp.gpq * vp.xss / max(psr, vp.pvap)
-        p12 = xst * psr / (max(abs(xs), vp.xss) + leak)
-        level = p.f_dynamic + (p.f_static - p.f_dynamic) * math.exp(-(v / p.v_stribeck) ** 2)
-        fric = level * math.tanh(v / p.v_eps) + p.c_visc * v
+        xst = xs - q * vp.gpq * vp.xss / L.max(psr, vp.pvap)
+        p12 = xst * psr / (L.max(L.abs(xs), vp.xss) + leak)
+        level = p.f_dynamic + (p.f_static - p.f_dynamic) * L.exp(-(v / p.v_stribeck) ** 2)
+        fric = level * L.tanh(v / p.v_eps) + p.c_visc * v
         pen_hi, pen_lo = x - p.x_max, p.x_min - x
         stopf = (p.k_stop * (_softplus(pen_hi, p.stop_width) - _softplus(pen_lo, p.stop_width))
                  + p.c_stop * v * (_step(pen_hi, p.stop_width) + _step(pen_lo, p.stop_width)))
@@ -107,10 +116,10 @@ def check_same_equations(eha, rhs, n=200, seed=1):
     return worst
 
 
-def scipy_run(eha, scenario, grid, rtol, atol):
+def scipy_run(eha, scenario, grid, rtol, atol, kind="numpy"):
     """LSODA over the scenario, restarted at every switch time; x_J on ``grid``."""
     from scipy.integrate import solve_ivp
-    rhs = make_numpy_rhs(eha)
+    rhs = make_numpy_rhs(eha, kind)
     y0, _ = eha.initial_state(scenario.x0, *_inputs(scenario, 0.0)[1:])
     cuts = [0.0] + [s for s in sorted(scenario.switch_times) if 0 < s < grid[-1]] + [grid[-1]]
     xs_out = np.empty_like(grid)
@@ -188,10 +197,12 @@ def main(repeat: int = 7) -> dict:
     x_ours = np.asarray(runs[best_c5]["res"]["x"], dtype=float)
 
     # --- scipy LSODA baseline: same equations, same tolerances -------------------
-    rhs_diff = check_same_equations(c5, make_numpy_rhs(c5))
+    rhs_diff = max(check_same_equations(c5, make_numpy_rhs(c5, k)) for k in ("numpy", "math"))
     x_lsoda = scipy_run(c5, sc, grid, rtol, atol)
     lsoda_med, lsoda_min = _median_time(lambda: scipy_run(c5, sc, grid, rtol, atol),
                                         max(3, repeat // 2))
+    math_med, _ = _median_time(lambda: scipy_run(c5, sc, grid, rtol, atol, "math"),
+                               max(3, repeat // 2))
 
     err_ours, err_lsoda = _errors(x_ours, x_ref), _errors(x_lsoda, x_ref)
     ratio = lsoda_med / runs[best_c5]["median_s"]
@@ -223,6 +234,9 @@ def main(repeat: int = 7) -> dict:
         compared=dict(ehsvctl_c5=best_c5, ehsvctl_hf=best_hf),
         scipy_lsoda_c5=dict(run_median_s=lsoda_med, run_min_s=lsoda_min,
                             rhs_max_rel_diff_vs_casadi=rhs_diff,
+                            math_module_variant_run_median_s=math_med,
+                            speed_ratio_math_variant_over_ehsvctl=math_med
+                            / runs[best_c5]["median_s"],
                             same_equations=rhs_diff < 1e-9),
         accuracy_vs_reference=dict(ehsvctl_c5=err_ours, scipy_lsoda_c5=err_lsoda),
         speed_ratio_lsoda_over_ehsvctl=ratio,
