@@ -63,6 +63,43 @@ def _solver_options(eha, opts: dict) -> dict:
     return o
 
 
+class _Buffered:
+    """A casadi.Function evaluated through persistent zero-copy numpy buffers.
+
+    Converting DM results to numpy costs more than integrating a short
+    segment; ``Function.buffer`` writes straight into these arrays.
+    """
+
+    def __init__(self, f: ca.Function, names_in, names_out):
+        self.f = f
+        self.buf, self._eval = f.buffer()
+        self.args, self.res = {}, {}
+        for n in names_in:
+            i = f.index_in(n)
+            a = np.zeros(f.nnz_in(i))
+            self.buf.set_arg(i, memoryview(a))
+            self.args[n] = (a, f.size_in(i))
+        for n in names_out:
+            i = f.index_out(n)
+            a = np.zeros(f.nnz_out(i))
+            self.buf.set_res(i, memoryview(a))
+            self.res[n] = (a, f.size_out(i))
+
+    def __call__(self, **inputs) -> dict:
+        """Evaluate; returned arrays are views into the buffers (copy to keep)."""
+        for n, v in inputs.items():
+            a, shape = self.args[n]
+            if a.size == 0:
+                continue
+            a[:] = np.broadcast_to(np.asarray(v, dtype=float).reshape(shape[0], -1),
+                                   shape).ravel(order="F")
+        self._eval()
+        return {n: a.reshape(shape, order="F") for n, (a, shape) in self.res.items()}
+
+    def stats(self) -> dict:
+        return self.buf.stats()
+
+
 def _build(eha, grid: np.ndarray, opts: dict):
     """Integrator over one segment's relative output times ``grid`` (cached)."""
     key = (eha.cache_key, grid.tobytes(), tuple(sorted(opts.items())))
@@ -84,10 +121,13 @@ def _build(eha, grid: np.ndarray, opts: dict):
                       "using the CasADi virtual machine", RuntimeWarning, stacklevel=3)
         sopts = {k: v for k, v in sopts.items() if k not in ("jit", "compiler", "jit_options")}
         F = ca.integrator(f"eha_{eha.name}", plugin, m.dae_dict(), 0.0, grid, sopts)
-    _CACHE[key] = F
+    names_in = ("x0", "u", "z0") if eha.implicit else ("x0", "u")
+    names_out = ("xf", "zf") if eha.implicit else ("xf",)
+    B = _Buffered(F, names_in, names_out)
+    _CACHE[key] = B
     while len(_CACHE) > _CACHE_SIZE:
         _CACHE.popitem(last=False)
-    return F, time.perf_counter() - t0
+    return B, time.perf_counter() - t0
 
 
 def _outputs(eha, n: int):
@@ -96,7 +136,8 @@ def _outputs(eha, n: int):
     hit = _CACHE.get(key)
     if hit is None:
         m = eha.dae("closed")
-        hit = _CACHE[key] = (m.output_function().map(n), m.output_names)
+        hit = _CACHE[key] = (_Buffered(m.output_function().map(n), ("x", "z", "u"), ("y",)),
+                             m.output_names)
     return hit
 
 
@@ -104,7 +145,7 @@ def _outputs(eha, n: int):
 class _Plan:
     grid: np.ndarray
     mask: np.ndarray
-    segments: tuple      # (start time, relative output times, inputs u)
+    segments: tuple      # (start time, relative times incl. 0 and the end, inputs, n kept)
     u0: np.ndarray       # inputs at t = 0
     U: np.ndarray        # inputs on the grid columns (3 x len(grid))
     inputs: dict         # com, load, psr at the output instants
@@ -112,43 +153,57 @@ class _Plan:
 
 @lru_cache(maxsize=64)
 def _plan(scenario, t_end: float, dt: float) -> _Plan:
-    """Segments of constant inputs between switch times, on the output grid."""
+    """Segments of constant inputs between switch times, on the output grid.
+
+    Each segment's integrator outputs its start (t = 0, where IDAS has made the
+    algebraic variables consistent with the new inputs) through its end; the
+    sample at a switch time is taken from the segment that starts there, so
+    signals at a switch are right limits like the inputs.
+    """
     grid, mask = _grid(scenario, t_end, dt)
     bounds = [0.0, *[t for t in scenario.switch_times if t < t_end], t_end]
     segs, cols = [], []
     u0 = np.array([float(scenario.value(n, 0.0)) for n in ("com", "load", "psr")])
-    cols.append(u0[:, None])
-    for a, b in zip(bounds[:-1], bounds[1:]):
-        sel = (grid > a + 1e-12) & (grid <= b + 1e-12)
+    last = len(bounds) - 2
+    for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+        sel = (grid > a - 1e-12) & (grid <= b + 1e-12)
         rel = np.round(grid[sel] - a, 12)
         ins = scenario.inputs_at(0.5 * (a + b))
         u = np.array([float(ins[n]) for n in ("com", "load", "psr")])
-        segs.append((a, rel, u))
-        cols.append(np.repeat(u[:, None], len(rel), axis=1))
-    # inputs at the output instants themselves (right-continuous steps)
+        keep = len(rel) if k == last else len(rel) - 1
+        segs.append((a, rel, u, keep))
+        cols.append(np.repeat(u[:, None], keep, axis=1))
     inputs = scenario.inputs_at(grid[mask])
     return _Plan(grid, mask, tuple(segs), u0, np.hstack(cols), inputs)
 
 
 def _failure_text(F, args) -> tuple[str, str]:
-    """Re-run the failing call with C stderr captured: (time, SUNDIALS message)."""
+    """Re-run the failing call capturing the solver's report: (time, message).
+
+    SUNDIALS reports through CasADi to Python's ``sys.stderr`` (or straight to
+    file descriptor 2), so both are captured.
+    """
+    import contextlib
+    import io
     fd = 2
     saved = os.dup(fd)
+    py = io.StringIO()
     with tempfile.TemporaryFile(mode="w+b") as tmp:
         os.dup2(tmp.fileno(), fd)
         try:
-            F(**args)
+            with contextlib.redirect_stderr(py):
+                F(**args)
         except RuntimeError:
             pass
         finally:
             os.dup2(saved, fd)
             os.close(saved)
         tmp.seek(0)
-        text = tmp.read().decode(errors="replace")
+        text = tmp.read().decode(errors="replace") + "\n" + py.getvalue()
     lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
     msg = lines[-1] if lines else ""
     m = re.search(r"t\s*=\s*([-+0-9.eE]+)", text)
-    return (m.group(1) if m else "unknown"), msg
+    return (m.group(1).rstrip(",") if m else "unknown"), msg
 
 
 def _failure(eha, F, args, a, t_end, exc, solver) -> SimulationError:
@@ -212,30 +267,36 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
     plan = _plan(scenario, t_end, float(dt))
     solver = "IDAS" if eha.implicit else "CVODES"
     x0, z0 = eha.initial_state(scenario.x0, plan.u0[1], plan.u0[2])
-    xs, zs = [x0[:, None]], [z0[:, None]]
+    xs, zs = [], []
+    xcur, zcur = x0, z0
     build = wall = 0.0
     counters = dict.fromkeys(_COUNTERS, 0)
     nz = len(z0)
-    for a, rel, u in plan.segments:
+    for a, rel, u, keep in plan.segments:
         F, tb = _build(eha, rel, opts)
         build += tb
-        args = {"x0": xs[-1][:, -1], "u": u}
+        args = {"x0": xcur, "u": u}
         if nz:
-            args["z0"] = zs[-1][:, -1]
+            args["z0"] = zcur
         t0 = time.perf_counter()
         try:
             r = F(**args)
         except RuntimeError as exc:
-            raise _failure(eha, F, args, a, t_end, exc, solver) from None
+            raise _failure(eha, F.f, args, a, t_end, exc, solver) from None
         wall += time.perf_counter() - t0
         st = F.stats()
         for k in _COUNTERS:
             counters[k] += int(st.get(k, 0))
-        xs.append(r["xf"].full())
-        zs.append(r["zf"].full() if nz else np.zeros((0, len(rel))))
+        xs.append(r["xf"][:, :keep].copy())
+        xcur = r["xf"][:, -1].copy()
+        if nz:
+            zs.append(r["zf"][:, :keep].copy())
+            zcur = r["zf"][:, -1].copy()
+        else:
+            zs.append(np.zeros((0, keep)))
     X, Z = np.hstack(xs), np.hstack(zs)
     fout, names = _outputs(eha, X.shape[1])
-    y = fout(X, Z, plan.U).full()
+    y = fout(x=X, z=Z, u=plan.U)["y"]
     if not np.all(np.isfinite(y)):
         raise SimulationError(f"model {eha.name}: non-finite trajectory from {solver}")
     signals = dict(plan.inputs)
