@@ -136,6 +136,15 @@ def test_bad_arguments(kw, match):
         linearize(eha, op, **kw)
 
 
+def test_operating_point_of_another_model_is_rejected():
+    op = trim(ehsvctl.EHA("C5"))
+    hf = ehsvctl.EHA("HF")
+    with pytest.raises(ValueError, match="does not belong to this EHA"):
+        linearize(hf, op)
+    with pytest.raises(ValueError, match="does not belong to this EHA"):
+        estimate_frequency_response(ehsvctl.EHA("C5", compressible=True), op, [10.0], 1e-5)
+
+
 def test_first_harmonic_recovers_a_known_sine():
     t = np.linspace(0, 2, 2001)
     w = 2 * np.pi * 3

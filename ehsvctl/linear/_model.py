@@ -75,6 +75,14 @@ class CompiledDAE:
             raise ValueError(f"unknown {kind} signal {name!r}; allowed: {', '.join(names)}")
         return names.index(name)
 
+    def check_op(self, eha, op):
+        """Raise ValueError if ``op`` was not trimmed on a model like ``eha``."""
+        if op.valve != eha.valve.name or np.size(op.x_scaled) != self.nx \
+                or np.size(op.z_scaled) != self.nz:
+            raise ValueError(f"operating point of valve law {op.valve} with "
+                             f"{np.size(op.x_scaled)} states does not belong to this EHA "
+                             f"({eha.valve.name}, {self.nx} states); trim this EHA first")
+
     def u_vector(self, **values) -> np.ndarray:
         u = np.zeros(self.nu)
         for k, v in values.items():

@@ -82,6 +82,7 @@ def linearize(eha, op, loop: str = "closed", *, friction: str = "viscous",
     if STICK in flags and friction == "viscous":
         source = _viscous_twin(eha)
     cm = compiled(source, loop)
+    cm.check_op(eha, op)
     u = np.array(op.u, float)
     if loop == "open":
         u[0] = op.com - op.outputs["x"]

@@ -129,6 +129,7 @@ def _nominal(res):
     """Analysis at the first model, highest P_SR, no load, hold."""
     from .analysis import closed_loop, dynamic_stiffness, loop_metrics, step_metrics
     from .linearize import linearize
+    from .trim import trim
     cands = [(w, op, L0) for (w, op, L0) in res.loops
              if w["load_fraction"] == 0 and w["speed_fraction"] == 0
              and w["model"] == res.envelope.models[0]]
@@ -136,6 +137,7 @@ def _nominal(res):
     L = (res.gain / res.kp0) * L0
     from ..eha import EHA
     eha = EHA(w["model"], params=res.params.replace(kp=res.gain))
+    op = trim(eha, com=w["com"], load=w["load"], psr=w["psr"], v=w["v"])
     sys = linearize(eha, op, loop="closed", warn=False)
     G_xF = sys[sys.output_labels.index("x"), sys.input_labels.index("load")]
     return dict(where=w, op=op, L=L, L0=L0, eha=eha, sys=sys,

@@ -107,6 +107,7 @@ def estimate_frequency_response(eha, op, omega, amplitude, *, periods_fit=3,
     if int(periods_fit) < 1 or int(samples) < 8:
         raise ValueError("periods_fit must be >= 1 and samples >= 8 per period")
     cm = compiled(eha, "closed")
+    cm.check_op(eha, op)
     cm.drive_index = cm.index("com")
     if settle is None:
         from .linearize import linearize

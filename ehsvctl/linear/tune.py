@@ -240,6 +240,10 @@ def tune_gain(params=None, *, envelope: Envelope | None = None, gm: float = 6.0,
     for (where, op, L0) in loops:
         m = loop_metrics((gain / kp0) * L0)
         points.append(dict(where, **m.to_dict(), flags="; ".join(op.flags)))
+    unstable = [p for p in points if not p["stable"]]
+    if unstable:  # margins met yet unstable: only for an open-loop unstable L0
+        raise ValueError(f"kp = {gain:.4g} A/m meets the margins but the closed loop is "
+                         f"unstable at envelope point {_label(unstable[0])}")
     binding = dict(points[ib])
     res = TuneResult(gain=gain, kp0=kp0, gm_spec=gm, pm_spec=pm, binding=binding,
                      points=points, envelope=envelope, loops=loops, binding_index=ib,
