@@ -7,8 +7,9 @@ import pytest
 
 import ehsvctl
 from ehsvctl.linear import loop_transfer, trim
-from ehsvctl.linear.analysis import (bandwidth_vs_gain, closed_loop, crossing_gain_limits, dynamic_stiffness,
-                                     fast_bandwidth, loop_metrics, step_metrics)
+from ehsvctl.linear.analysis import (bandwidth_vs_gain, closed_loop, crossing_gain_limits,
+                                     dynamic_stiffness, fast_bandwidth, loop_metrics,
+                                     step_metrics)
 from ehsvctl.linear.tune import Envelope, check_specs, tune_gain
 
 # L = K / (s (s+1) (s+10)): phase -180 at w = sqrt(10), |L| there = K / 110

@@ -190,7 +190,11 @@ def crossing_gain_limits(L0, gm_db, pm_deg, omega=None):
     k_pm = 1.0 / mag[bad].max() if bad.any() else math.inf
     if bad.any():  # refine the first bad sample against its good neighbour
         i = int(np.argmax(mag * bad))
-        j = i - 1 if i > 0 and not bad[i - 1] else (i + 1 if i + 1 < w.size and not bad[i + 1] else None)
+        j = None
+        if i > 0 and not bad[i - 1]:
+            j = i - 1
+        elif i + 1 < w.size and not bad[i + 1]:
+            j = i + 1
         if j is not None:
             def g(x):
                 hx = complex(H(np.array([1j * x]))[0])

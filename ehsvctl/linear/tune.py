@@ -75,8 +75,9 @@ class Envelope:
         for name in ("load", "speed"):
             for v in getattr(self, name):
                 if not (isinstance(v, (int, float)) and -1.0 < v < 1.0):
+                    ref = "stall force" if name == "load" else "no-load speed"
                     raise ValueError(f"envelope {name} fraction {v!r}; allowed (-1, 1) "
-                                     f"of the {'stall force' if name == 'load' else 'no-load speed'}")
+                                     f"of the {ref}")
         bad = [m for m in self.models if m not in VALVE_MODELS]
         if bad:
             raise ValueError(f"unknown valve model(s) {', '.join(map(str, bad))} in envelope; "
