@@ -1,0 +1,84 @@
+"""Robustness: the seed scenario completes for every model across a parameter grid.
+
+Design.  The issue asks for moving mass x0.1 to x100, dry friction 0 to 2x,
+loop gain x0.5 to x2 and the P_SR profile scaled 0.5x to 1.5x.  One run takes
+~10 ms (HF ~25 ms) after a ~30 ms build, so instead of a covering design we run
+the FULL factorial of each factor at its two extremes and its nominal value,
+3^4 = 81 combinations x 7 models = 567 runs (~10-20 s on two cores).  The
+corners matter: the stalls this bench had before (CVODES too-much-work at high
+gain and low mass, repeated right-hand-side failures at high mass) appeared
+only in combinations, never one factor at a time.
+
+Each run must finish without a solver error and give finite trajectories that
+stay physical: spool within its end of travel, current within the rated
+current, jack within the stroke plus the end-stop compliance.
+
+Compressible chambers (laws with a flow form) get a one-factor-at-a-time
+design around the nominal point, since their extra pressure states make the
+runs a little longer.
+"""
+import itertools
+
+import numpy as np
+import pytest
+
+from ehsvctl import VALVE_MODELS, EHA, EHAParams, seed_scenario
+
+P = EHAParams()
+MASS = (0.1, 1.0, 100.0)
+FRICTION = (0.0, 1.0, 2.0)
+GAIN = (0.5, 1.0, 2.0)
+PSR = (0.5, 1.0, 1.5)
+FULL = list(itertools.product(MASS, FRICTION, GAIN, PSR))
+
+
+def _eha(valve, mass, friction, gain, **kw):
+    return EHA(valve, mass=P.mass * mass, f_static=P.f_static * friction,
+               f_dynamic=P.f_dynamic * friction, kp=P.kp * gain, **kw)
+
+
+def _check(res, case):
+    sig = res.to_pandas(extra=True)
+    assert np.all(np.isfinite(sig.to_numpy())), case
+    assert np.max(np.abs(res["xs"])) <= 1.01 * P.x_sm, case
+    assert np.max(np.abs(res["i"])) <= P.i_rated * (1 + 1e-9), case
+    # the stiff end-stop (1e8 N/m) allows a few mm under the heaviest impacts
+    assert P.x_min - 5e-3 < np.min(res["x"]) and np.max(res["x"]) < P.x_max + 5e-3, case
+    assert res.t[-1] == pytest.approx(1.2)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("valve", VALVE_MODELS)
+def test_full_factorial_grid_completes(valve):
+    base = seed_scenario()
+    steps = []
+    for mass, friction, gain, psr in FULL:
+        res = _eha(valve, mass, friction, gain).simulate(base.scaled(psr=psr))
+        _check(res, (valve, mass, friction, gain, psr))
+        steps.append(res.stats["nsteps"])
+    assert len(steps) == 81
+    # no run needed anywhere near the step limit (a sign of chattering)
+    assert max(steps) < 0.5 * 20000
+
+
+ONE_FACTOR = [(1.0, 1.0, 1.0, 1.0)] + [
+    tuple(level if k == j else 1.0 for k in range(4))
+    for j, levels in enumerate((MASS, FRICTION, GAIN, PSR)) for level in levels if level != 1.0]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("valve", ["linear", "A", "C5", "HF"])
+def test_compressible_one_factor_grid_completes(valve):
+    base = seed_scenario()
+    for mass, friction, gain, psr in ONE_FACTOR:
+        res = _eha(valve, mass, friction, gain, compressible=True).simulate(
+            base.scaled(psr=psr))
+        _check(res, ("compressible", valve, mass, friction, gain, psr))
+
+
+def test_grid_design_covers_the_issue_ranges():
+    assert (min(MASS), max(MASS)) == (0.1, 100.0)
+    assert (min(FRICTION), max(FRICTION)) == (0.0, 2.0)
+    assert (min(GAIN), max(GAIN)) == (0.5, 2.0)
+    assert (min(PSR), max(PSR)) == (0.5, 1.5)
+    assert len(set(FULL)) == 81 and len(ONE_FACTOR) == 9
