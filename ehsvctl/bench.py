@@ -203,7 +203,7 @@ class BenchResult:
 
 def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
               progress: bool = True, dt: float = 1e-3, keep_going: bool = False,
-              valve_params: dict | None = None) -> BenchResult:
+              valve_params: dict | None = None, jit: bool = False) -> BenchResult:
     """Run the EHA test bench with every model; HF is always run as the reference.
 
     Parameters
@@ -227,6 +227,10 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
         Overrides of the compact laws' parameters (``xss``, ``gpq``, ``clk``,
         ``pvap``), applied to every model but HF, e.g. the values
         :func:`ehsvctl.characterise` identifies on the HF valve.
+    jit : bool
+        Compile each model with the C compiler (see :meth:`ehsvctl.EHA.simulate`);
+        falls back with a warning where there is none.  Off by default: the
+        compilation (~1 s per model) outweighs the gain on one scenario.
 
     Returns
     -------
@@ -270,7 +274,7 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
                   valve_params=None if name == REFERENCE else valve_params)
         t1 = time.perf_counter()
         try:
-            res = eha.simulate(sc, t_end=t_end, dt=dt)
+            res = eha.simulate(sc, t_end=t_end, dt=dt, jit=bool(jit))
         except SimulationError as exc:
             if name == REFERENCE or not keep_going:
                 raise
@@ -296,7 +300,7 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
 
     run_info = dict(
         tool="ehsvctl bench", created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        models=list(order), reference=REFERENCE, dt=dt, t_end=t_end,
+        models=list(order), reference=REFERENCE, dt=dt, t_end=t_end, jit=bool(jit),
         parameters=dict(eha=eha_record, valves=valve_records),
         scenario=_scenario_record(sc), versions=_versions(),
         machine=dict(platform=platform.platform(), processor=platform.processor(),

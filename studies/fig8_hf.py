@@ -1,7 +1,8 @@
 """Seed Figure 8: the EHA test bench with the high-fidelity (HF) valve.
 
-The HF valve (four metering orifices with a linear-quadratic pressure-flow
-law, see docs) is the reference of the bench.  The panel shows the command
+The HF valve (four overlapped passages, each with a laminar + turbulent
+pressure-flow law, solved for the port pressures; docs/hf.md) is the
+reference of the bench.  The panel shows the command
 and jack position, the load and the supply pressure timelines.
 
     python studies/fig8_hf.py [OUT.png]        (default docs/img/bench_fig8.png)

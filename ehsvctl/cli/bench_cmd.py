@@ -19,10 +19,12 @@ from ._common import force_option, main_group, models_option, out_option, parse_
               help="Output grid step [s].")
 @click.option("--progress/--no-progress", default=True, show_default=True,
               help="Show a progress bar on stderr.")
+@click.option("--jit/--no-jit", default=False, show_default=True,
+              help="Compile the models with the C compiler (falls back with a message).")
 @click.option("--keep-going", is_flag=True, default=False,
               help="If a compact model's simulation fails, report it and go on without it.")
 @force_option
-def bench(out, models, params_file, scenario_file, dt, progress, keep_going, force):
+def bench(out, models, params_file, scenario_file, dt, progress, jit, keep_going, force):
     """Run the seed test bench (Figures 7-9) with every model against HF.
 
     HF is always run as the reference, even if --models omits it. Writes
@@ -38,7 +40,8 @@ def bench(out, models, params_file, scenario_file, dt, progress, keep_going, for
     check_outputs(out, OUTPUT_NAMES, force)
     try:
         result = run_bench(models=names, params=params_file, scenario=scenario_file,
-                           progress=progress, dt=dt, keep_going=keep_going)
+                           progress=progress, dt=dt, keep_going=keep_going,
+                           jit=jit)
     except SimulationError as exc:
         click.echo(f"ehsvctl: simulation failed: {' '.join(str(exc).split())}", err=True)
         sys.exit(1)
