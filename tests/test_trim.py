@@ -152,3 +152,5 @@ def test_operating_point_dict_and_lookup(c5):
     with pytest.raises(ValueError, match="unknown signal"):
         op["nope"]
     assert np.isfinite(op.x_scaled).all()
+    ser = op.to_pandas()
+    assert ser["p12"] == op["p12"] and ser["state.xs"] == op.states["xs"]

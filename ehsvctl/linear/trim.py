@@ -82,6 +82,14 @@ class OperatingPoint:
         raise UnknownSignal(f"unknown signal {name!r}; allowed: "
                        f"{', '.join(sorted(set(self.outputs) | set(self.states)))}")
 
+    def to_pandas(self):
+        """``pandas.Series`` of inputs, states and outputs by name (SI units)."""
+        import pandas as pd
+        data = dict(com=self.com, load=self.load, psr=self.psr)
+        data.update({f"state.{k}": v for k, v in self.states.items()})
+        data.update(self.outputs)
+        return pd.Series(data, name=f"op_{self.valve}")
+
     def to_dict(self) -> dict:
         """JSON-ready summary (SI units)."""
         return dict(valve=self.valve, com=self.com, load=self.load, psr=self.psr, v=self.v,
