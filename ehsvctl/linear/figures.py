@@ -71,7 +71,7 @@ def plot_margin_map(result):
     fig, axes = plt.subplots(1, 3, figsize=(12, 4))
     for (model, psr, sf), g in df.groupby(["model", "psr", "speed_fraction"]):
         g = g.sort_values("load_fraction")
-        lab = f"{model} {psr / 1e6:g} MPa v={sf:g} v_max"
+        lab = f"{model} {psr / 1e6:g} MPa " + ("hold" if sf == 0 else f"v = {sf:g} v_max")
         style = "-o" if sf == 0 else "--s"
         axes[0].plot(g["load_fraction"], g["gm_db"], style, label=lab)
         axes[1].plot(g["load_fraction"], g["pm_deg"], style, label=lab)
