@@ -105,16 +105,6 @@ def _versions() -> dict[str, str]:
                 pandas=pandas.__version__, matplotlib=matplotlib.__version__)
 
 
-def _scenario_record(sc) -> Any:
-    for attr in ("to_dict", "as_dict"):
-        if hasattr(sc, attr):
-            return _jsonable(getattr(sc, attr)())
-    import dataclasses
-    if dataclasses.is_dataclass(sc):
-        return _jsonable(dataclasses.asdict(sc))
-    return repr(sc)
-
-
 def _on_grid(df, grid: np.ndarray):
     """The simulator's table sampled on ``grid`` (it normally is already)."""
     import pandas as pd
@@ -168,6 +158,10 @@ class BenchResult:
             raise ValueError(f"model {name!r} not in this bench; present: {', '.join(self.models)}")
         g = self.trajectories[self.trajectories["model"] == name]
         return g.drop(columns="model").reset_index(drop=True)
+
+    def to_pandas(self):
+        """The tidy trajectory table (same as :attr:`trajectories`)."""
+        return self.trajectories
 
     def nrmse_wide(self):
         """NRMSE% as a model x signal table."""
@@ -302,7 +296,7 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
         tool="ehsvctl bench", created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         models=list(order), reference=REFERENCE, dt=dt, t_end=t_end, jit=bool(jit),
         parameters=dict(eha=eha_record, valves=valve_records),
-        scenario=_scenario_record(sc), versions=_versions(),
+        scenario=_jsonable(sc), versions=_versions(),
         machine=dict(platform=platform.platform(), processor=platform.processor(),
                      python=sys.version.split()[0]),
         solver_stats=solver, wall_time_s=dict(per_model=walls,
