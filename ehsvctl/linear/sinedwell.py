@@ -85,9 +85,9 @@ def estimate_frequency_response(eha, op, omega, amplitude, *, periods_fit=3,
     periods_fit : int
         Number of whole periods used for the fit (after settling).
     settle : float, optional
-        Settling time [s] before the fit window; default: 6 / (slowest
-        closed-loop decay rate) of the linearisation at ``op``, clipped to
-        [0.05, 2] s, and never less than two periods.
+        Settling time [s] before the fit window; default: 12 / (slowest
+        decay rate of com -> x_J in the exact linearisation at ``op``), clipped
+        to [0.05, 2] s, and never less than two periods.
     samples : int
         Samples per period.
     return_fit : bool
@@ -110,12 +110,16 @@ def estimate_frequency_response(eha, op, omega, amplitude, *, periods_fit=3,
     cm.check_op(eha, op)
     cm.drive_index = cm.index("com")
     if settle is None:
-        from .linearize import linearize
-        sysl = linearize(eha, op, loop="closed", warn=False)
-        poles = np.linalg.eigvals(np.asarray(sysl.A)) if sysl.nstates else np.array([-1.0])
+        from .linearize import drop_unobservable, linearize
+        # the exact (regularised) Jacobian: from rest a dry-friction point starts stuck
+        sysl = linearize(eha, op, loop="closed", outputs=["x"], warn=False,
+                         friction="regularised")
+        # modes com cannot reach x through (the play's load side) do not matter
+        G = drop_unobservable(ct.ss(sysl.A, sysl.B[:, :1], sysl.C, sysl.D[:, :1],
+                                    states=sysl.state_labels))
+        poles = G.poles() if G.nstates else np.array([-1.0])
         rates = -poles.real[poles.real < -1e-9]
-        # decoupled near-zero modes (play) are unexcited by com; ignore them
-        settle = 6.0 / rates.min() if rates.size else 0.3
+        settle = 12.0 / rates.min() if rates.size else 0.3  # transient e^-12
         settle = float(np.clip(settle, 0.05, 2.0))
     x0 = np.asarray(op.x_scaled, float)
     z0 = np.asarray(op.z_scaled, float) if cm.nz else np.zeros(0)
