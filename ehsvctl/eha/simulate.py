@@ -24,7 +24,7 @@ from .results import SimResult
 __all__ = ["simulate", "SimulationError", "DEFAULT_OPTIONS"]
 
 #: Integrator defaults (tolerances apply to the scaled, O(1) states).
-DEFAULT_OPTIONS = dict(rtol=1e-6, atol=1e-8, max_num_steps=20000, jit=False)
+DEFAULT_OPTIONS = dict(rtol=1e-5, atol=1e-7, max_num_steps=20000, jit=False)
 
 _CACHE: OrderedDict = OrderedDict()
 _CACHE_SIZE = 256
@@ -230,7 +230,7 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
     dt : float
         Output sampling interval [s].
     **options
-        ``rtol`` (1e-6), ``atol`` (1e-8, on scaled states), ``max_num_steps``
+        ``rtol`` (1e-5), ``atol`` (1e-7, on scaled states), ``max_num_steps``
         (20000), ``jit`` (False; True compiles the model with gcc through
         CasADi's ``shell`` compiler, falling back with a warning).
 
