@@ -97,6 +97,56 @@ def test_c5_backward_slower_than_hf(bench):
     assert abs(np.mean(vc5)) < abs(np.mean(vhf))
 
 
+def _friction(v, p):
+    """Jack friction [N] as in docs/eha.md: Stribeck level x tanh(v/v_eps) + viscous."""
+    level = p.f_dynamic + (p.f_static - p.f_dynamic) * np.exp(-(v / p.v_stribeck) ** 2)
+    return level * np.tanh(v / p.v_eps) + p.c_visc * v
+
+
+def test_c1_backward_acceleration_matches_hand_force_balance(bench):
+    """Why C1's deceleration is constant: its P12 sits at P_SR / (1 + G_PQ C_Lk).
+
+    Over 0.37-0.449 s (spool at end of travel) C1's P12 equals the saturation
+    level 12 MPa / 1.148 = 10.45 MPa within 0.1 %, and its acceleration equals
+    (A P12_sat - F_R - F_f(v)) / m within 1 % at every sample.
+    """
+    p = ehsvctl.EHAParams()
+    vp = ehsvctl.valve("C1").params
+    p_sat = 12e6 / (1 + vp.gpq * vp.clk)
+    g = bench.model("C1")
+    a = np.gradient(g.v.to_numpy(), g.t.to_numpy())
+    sel = ((g.t >= 0.37) & (g.t <= 0.449)).to_numpy()
+    assert np.allclose(g.p12.to_numpy()[sel], p_sat, rtol=1e-3)
+    v = g.v.to_numpy()[sel]
+    hand = (p.area * p_sat - 10400.0 - _friction(v, p)) / p.mass
+    assert np.allclose(a[sel], hand, rtol=1e-2)
+
+
+@pytest.mark.parametrize("model", ["C5", "HF"])
+def test_steady_backward_velocity_matches_quasi_static_balance(bench, model):
+    """Finding 4 from the laws: the steady backward velocity solves
+    A P12(x_S, A v, 12 MPa) = F_R + F_f(v) (brentq on the valve law alone).
+
+    The spool sits at its end of travel (mean x_S over 0.43-0.45 s within 1 %
+    of x_SM); with that x_S the root matches the simulated velocity at 0.449 s
+    (last sample at 12 MPa) within 1 %.  C5's P12 falls linearly with the
+    backward flow, HF's with its square, so HF needs a larger backward flow to
+    carry the same load (HF is still converging: time constant ~15 ms).
+    """
+    from scipy.optimize import brentq
+    p = ehsvctl.EHAParams()
+    law = ehsvctl.valve(model)
+    w = _win(bench, model, *STEADY)
+    xs = float(w["xs"].mean())
+    assert xs == pytest.approx(p.x_sm, rel=1e-2)
+
+    def balance(v):
+        return p.area * float(law.p12(xs, p.area * v, 12e6)) - 10400.0 - _friction(v, p)
+    v_hand = brentq(balance, -1.0, -1e-4)
+    v_end = float(w.v[w.t <= 0.449 + 1e-9].iloc[-1])
+    assert v_end == pytest.approx(v_hand, rel=1e-2)
+
+
 @pytest.mark.xfail(strict=True, reason=(
     "no model overshoots the 30 mm command: the default EHA is an overdamped velocity "
     "servo (flow-feedback damping A^2 |dP12/dQ_J| ~ 0.7-3e5 N s/m, m/c ~ 2-7 ms; loop "
