@@ -42,7 +42,7 @@ class EHAParams(Params):
     # -- hydraulic jack ----------------------------------------------------
     area: float = param(7.05e-4, "m^2", "jack active area A (seed stall 14.1 kN at 20 MPa)",
                         lo=0.0, lo_open=True, hi=1.0, source="seed")
-    mass: float = param(500.0, "kg", "moving mass: piston, rod and reflected surface inertia",
+    mass: float = param(300.0, "kg", "moving mass: piston, rod and reflected surface inertia",
                         lo=0.0, lo_open=True, hi=1e6)
     c_visc: float = param(2000.0, "N s/m", "viscous friction coefficient of the jack",
                           lo=0.0, hi=1e8, source="textbook")
