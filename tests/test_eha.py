@@ -338,3 +338,30 @@ def test_compressible_mode_shows_the_hydraulic_resonance(valve):
     inc = EHA(valve, f_static=0.0, f_dynamic=0.0, c_visc=0.0, kp=1e-6).simulate(sc, dt=dt)
     vi = inc["v"][inc.t > 0.02]
     assert np.ptp(vi) < 0.05 * np.ptp(res["v"][res.t > 0.02])
+
+
+# -- JIT ----------------------------------------------------------------------------------------
+def test_jit_gives_the_same_trajectory():
+    import shutil
+    if shutil.which("gcc") is None:
+        pytest.skip("no gcc")
+    sc = seed_scenario()
+    vm = EHA("C5", mass=301.0).simulate(sc, t_end=0.1)
+    jit = EHA("C5", mass=301.0).simulate(sc, t_end=0.1, jit=True)
+    assert jit.stats["jit"] and not vm.stats["jit"]
+    np.testing.assert_allclose(jit["x"], vm["x"], rtol=0, atol=1e-12)
+
+
+def test_jit_without_compiler_falls_back_with_one_warning(tmp_path):
+    import subprocess
+    import sys
+    code = ("import warnings, ehsvctl\n"
+            "with warnings.catch_warnings(record=True) as w:\n"
+            "    warnings.simplefilter('always')\n"
+            "    r = ehsvctl.EHA('C5').simulate(t_end=0.4, jit=True)\n"
+            "msgs = [str(x.message) for x in w if 'JIT' in str(x.message)]\n"
+            "print(len(msgs), r.stats['jit'], r.t[-1])\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={"PATH": str(tmp_path), "HOME": str(tmp_path)}, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split()[-3:] == ["1", "False", "0.4"]

@@ -100,6 +100,14 @@ class _Buffered:
         return self.buf.stats()
 
 
+#: set once a JIT compilation failed (no working C compiler): warn once, then skip
+_JIT = {"broken": False}
+
+
+def _no_jit(sopts: dict) -> dict:
+    return {k: v for k, v in sopts.items() if k not in ("jit", "compiler", "jit_options")}
+
+
 def _build(eha, grid: np.ndarray, opts: dict):
     """Integrator over one segment's relative output times ``grid`` (cached)."""
     key = (eha.cache_key, grid.tobytes(), tuple(sorted(opts.items())))
@@ -111,15 +119,19 @@ def _build(eha, grid: np.ndarray, opts: dict):
     m = eha.dae("closed")
     plugin = "idas" if eha.implicit else "cvodes"
     sopts = _solver_options(eha, opts)
+    if opts.get("jit") and _JIT["broken"]:
+        sopts = _no_jit(sopts)
     try:
         F = ca.integrator(f"eha_{eha.name}", plugin, m.dae_dict(), 0.0, grid, sopts)
     except RuntimeError as exc:
-        if not opts.get("jit"):
+        if "jit" not in sopts:
             raise
         import warnings
+        _JIT["broken"] = True
         warnings.warn(f"JIT compilation unavailable ({str(exc).splitlines()[-1]}); "
-                      "using the CasADi virtual machine", RuntimeWarning, stacklevel=3)
-        sopts = {k: v for k, v in sopts.items() if k not in ("jit", "compiler", "jit_options")}
+                      "using the CasADi virtual machine from now on", RuntimeWarning,
+                      stacklevel=3)
+        sopts = _no_jit(sopts)
         F = ca.integrator(f"eha_{eha.name}", plugin, m.dae_dict(), 0.0, grid, sopts)
     names_in = ("x0", "u", "z0") if eha.implicit else ("x0", "u")
     names_out = ("xf", "zf") if eha.implicit else ("xf",)
@@ -306,6 +318,6 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
     stats.update(solver=solver.lower(), wall_time=wall, build_time=build,
                  total_time=time.perf_counter() - t_call, n_grid=len(plan.grid),
                  n_segments=len(plan.segments), rtol=opts["rtol"], atol=opts["atol"],
-                 jit=bool(opts["jit"]))
+                 jit=bool(opts["jit"]) and not _JIT["broken"])
     return SimResult(t=plan.grid[plan.mask], signals=signals, model=eha.name, stats=stats,
                      params=eha.params, scenario=scenario)
