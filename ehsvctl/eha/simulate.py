@@ -243,8 +243,9 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
         Output sampling interval [s].
     **options
         ``rtol`` (1e-5), ``atol`` (1e-7, on scaled states), ``max_num_steps``
-        (20000), ``jit`` (False; True compiles the model with gcc through
-        CasADi's ``shell`` compiler, falling back with a warning).
+        (20000 solver steps between two output samples), ``jit`` (False; True
+        compiles the model with gcc through CasADi's ``shell`` compiler,
+        falling back with one warning where that fails).
 
     Returns
     -------
