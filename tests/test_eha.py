@@ -365,3 +365,25 @@ def test_jit_without_compiler_falls_back_with_one_warning(tmp_path):
                          env={"PATH": str(tmp_path), "HOME": str(tmp_path)}, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split()[-3:] == ["1", "False", "0.4"]
+
+
+@pytest.mark.parametrize("valve, compressible", [
+    (v, c) for v in ehsvctl.VALVE_MODELS for c in (False, True)
+    if not (c and v in ("C1", "C2", "C3"))])
+def test_rest_state_stays_at_rest(valve, compressible):
+    """Command equal to the initial position, no load: the initial state is an
+    exact equilibrium (valve at null, P12 = 0), so nothing moves."""
+    sc = Scenario(com=[(0.0, 0.01)], load=[(0.0, 0.0)], psr=[(0.0, 20e6)], t_end=0.2,
+                  x0=0.01)
+    res = EHA(valve, compressible=compressible).simulate(sc)
+    assert np.max(np.abs(res["x"] - 0.01)) < 1e-12
+    assert np.max(np.abs(res["v"])) < 1e-12 and np.max(np.abs(res["p12"])) < 1e-3
+
+
+def test_compressible_initial_pressures_balance_the_initial_load():
+    sc = Scenario(com=[(0.0, 0.0)], load=[(0.0, 3000.0)], psr=[(0.0, 20e6)], t_end=0.05)
+    res = EHA("HF", compressible=True).simulate(sc)
+    assert res["p12"][0] == pytest.approx(3000.0 / P.area, rel=1e-9)
+    pr = ehsvctl.valve("HF").params.pr
+    # symmetric valve at null: mean port pressure midway between supply and return
+    assert 0.5 * (res["p1"][0] + res["p2"][0]) == pytest.approx(pr + 10e6, rel=1e-3)
