@@ -212,8 +212,8 @@ class EHA:
                 q1, q2 = v.chamber_flows(p1, p2, X["xs"], psr)
                 p12 = p1 - p2
                 q = 0.5 * (q1 + q2)
-                extra_rates = [cp.chamber_rate(q1, xj, vj, v1, p, 1.0),
-                               cp.chamber_rate(-q2, xj, vj, v2, p, -1.0)]
+                extra_rates = [cp.chamber_rate(q1, vj, v1, p, 1.0),
+                               cp.chamber_rate(-q2, vj, v2, p, -1.0)]
                 extra_out = {"p1": p1, "p2": p2}
         force = (p.area * p12 - load - cp.friction_force(vj, p)
                  - cp.end_stop_force(xj, vj, p))
