@@ -118,6 +118,7 @@ class EHA:
         self._check_valve()
         #: identifies (law, valve params, EHA params) in the integrator cache
         self.cache_key = (self.valve.name, repr(self.valve.params), repr(self.params))
+        self._dae: dict = {}
 
     @property
     def name(self) -> str:
@@ -163,7 +164,7 @@ class EHA:
         return names
 
     def dae(self, loop: str = "closed", sym=ca.SX) -> EHADae:
-        """The symbolic model.
+        """The symbolic model (built once per loop and symbol type, then cached).
 
         Parameters
         ----------
@@ -174,6 +175,12 @@ class EHA:
         """
         if loop not in ("closed", "open"):
             raise ValueError(f"loop={loop!r}; allowed: 'closed' or 'open'")
+        key = (loop, sym.__name__)
+        if key not in self._dae:
+            self._dae[key] = self._build_dae(loop, sym)
+        return self._dae[key]
+
+    def _build_dae(self, loop, sym) -> EHADae:
         p, v = self.params, self.valve
         names = self.state_names()
         xsc = self.x_scale()
