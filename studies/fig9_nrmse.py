@@ -62,11 +62,21 @@ def finding_metrics(bench) -> dict:
     return out
 
 
+def markdown_table(wide) -> str:
+    """The NRMSE table as Markdown (docs/bench.md), best per column in bold."""
+    best = {c: wide[c].idxmin() for c in wide.columns}
+    lines = ["| model | x_J | v | x_S | P12 |", "|---|---|---|---|---|"]
+    for m, row in wide.iterrows():
+        cells = [f"**{row[c]:.2f}**" if best[c] == m else f"{row[c]:.2f}" for c in wide.columns]
+        lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def sensitivity():
     """Findings over one-at-a-time changes of plausible EHA parameters."""
     grid = ([dict()] + [dict(kp=k) for k in (1.0, 5.0, 10.0)]
             + [dict(x_sm=x) for x in (3e-4, 1e-3)]
-            + [dict(mass=m) for m in (100.0, 2000.0)]
+            + [dict(mass=m) for m in (100.0, 500.0, 2000.0)]
             + [dict(c_visc=c) for c in (500.0, 8000.0)])
     for change in grid:
         try:
@@ -87,6 +97,7 @@ def main(outdir=None):
     for name, fig in (("nrmse.png", bench.plot_nrmse()), ("bench.png", bench.plot())):
         fig.savefig(outdir / name, dpi=100)
     print(bench.nrmse_wide().round(3).to_string())
+    print(markdown_table(bench.nrmse_wide()))
     for k, v in finding_metrics(bench).items():
         print(k, v)
     walls = bench.run_info["wall_time_s"]["per_model"]

@@ -149,7 +149,7 @@ def test_steady_backward_velocity_matches_quasi_static_balance(bench, model):
 
 @pytest.mark.xfail(strict=True, reason=(
     "no model overshoots the 30 mm command: the default EHA is an overdamped velocity "
-    "servo (flow-feedback damping A^2 |dP12/dQ_J| ~ 0.7-3e5 N s/m, m/c ~ 2-7 ms; loop "
+    "servo (flow-feedback damping A^2 |dP12/dQ_J| ~ 0.7-3e5 N s/m, m/c ~ 1-4 ms; loop "
     "K_v ~ 38 1/s far below the EHSV lags) with a ~0.9 mm static error under the 10.4 kN "
     "opposing load; see docs/bench.md, finding 5"))
 def test_c3_overshoots_command_more_than_c5(bench):
@@ -175,13 +175,12 @@ def test_c3_runs_past_hf_during_drop(bench):
     assert peak["C3"] - peak["HF"] > peak["C5"] - peak["HF"]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "C2 edges out C5 on x_J (4.4 % vs 4.7 %): C5's linear pressure-flow law makes it "
-    "slower than HF under the opposing load after the drop (65 % of its squared error "
-    "in 0.45-0.75 s); C5 is lowest on v and P12; ranking flips with plausible kp, x_SM, "
-    "mass; see docs/bench.md, finding 6"))
 def test_c5_lowest_nrmse_on_position(bench):
-    """Of A, C1, C2, C3 and C5, C5 has the lowest NRMSE on x_J (seed Figure 9)."""
+    """Of A, C1, C2, C3 and C5, C5 has the lowest NRMSE on x_J (seed Figure 9).
+
+    This ranking depends on the moving mass, which the seed does not give
+    (docs/eha.md and docs/bench.md, finding 6): at 500 kg C2 edges out C5.
+    """
     w = bench.nrmse_wide()["x"]
     cand = w.loc[["A", "C1", "C2", "C3", "C5"]]
     assert cand.idxmin() == "C5"
