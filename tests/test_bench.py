@@ -225,3 +225,35 @@ def test_cli_runs_adds_hf_and_refuses_overwrite(tmp_path, capsys):
                         capsys)
     assert code == 2 and "--force" in err
     assert (out / "trajectories.csv").stat().st_mtime_ns == stamp
+
+
+def _failing_simulate(fail_on):
+    import ehsvctl
+    real = ehsvctl.EHA.simulate
+
+    def simulate(self, *a, **k):
+        if self.name in fail_on:
+            raise ehsvctl.SimulationError(f"model {self.name}: CVODES failed at t = 0.4 s")
+        return real(self, *a, **k)
+    return simulate
+
+
+def test_cli_solver_failure_one_line_exit_1(tmp_path, capsys, monkeypatch):
+    import ehsvctl
+    monkeypatch.setattr(ehsvctl.EHA, "simulate", _failing_simulate({"C5"}))
+    code, _, err = _cli(["bench", "--out", str(tmp_path / "o"), "--models", "C5",
+                         "--no-progress"], capsys)
+    assert code == 1
+    assert "simulation failed: model C5" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o" / "trajectories.csv").exists()
+
+
+def test_keep_going_skips_failed_model_but_never_hf(monkeypatch):
+    import ehsvctl
+    monkeypatch.setattr(ehsvctl.EHA, "simulate", _failing_simulate({"C5"}))
+    b = ehsvctl.run_bench(models=["C3", "C5"], progress=False, keep_going=True)
+    assert b.models == ("C3", "HF")
+    assert "C5" in b.run_info["failures"] and set(b.nrmse.model) == {"C3"}
+    monkeypatch.setattr(ehsvctl.EHA, "simulate", _failing_simulate({"HF"}))
+    with pytest.raises(ehsvctl.SimulationError, match="model HF"):
+        ehsvctl.run_bench(models=["C3"], progress=False, keep_going=True)
