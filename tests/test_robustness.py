@@ -82,3 +82,51 @@ def test_grid_design_covers_the_issue_ranges():
     assert (min(GAIN), max(GAIN)) == (0.5, 2.0)
     assert (min(PSR), max(PSR)) == (0.5, 1.5)
     assert len(set(FULL)) == 81 and len(ONE_FACTOR) == 9
+
+
+# -- random scenarios: switch times off the output grid, loads and supplies over the envelope
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from ehsvctl import Scenario  # noqa: E402
+
+
+def _timeline(draw, lo, hi, t_end):
+    n = draw(st.integers(1, 4))
+    times = sorted({0.0, *(round(draw(st.floats(1e-3, t_end - 1e-3)), 5) for _ in range(n - 1))})
+    return [(t, draw(st.floats(lo, hi))) for t in times]
+
+
+@st.composite
+def scenarios(draw):
+    t_end = draw(st.floats(0.1, 0.8))
+    return Scenario(com=_timeline(draw, -0.045, 0.045, t_end),
+                    load=_timeline(draw, -15e3, 15e3, t_end),
+                    psr=_timeline(draw, 3e6, 30e6, t_end),
+                    t_end=t_end, x0=draw(st.floats(-0.04, 0.04)))
+
+
+@pytest.mark.slow
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(sc=scenarios())
+def test_random_scenarios_complete(sc):
+    for valve, comp in (("C1", False), ("C5", False), ("HF", False), ("C5", True)):
+        res = EHA(valve, compressible=comp).simulate(sc)
+        assert np.all(np.isfinite(res["x"])) and np.all(np.isfinite(res["p12"]))
+        assert np.max(np.abs(res["xs"])) <= 1.01 * P.x_sm
+        assert res.t[-1] == pytest.approx(sc.t_end)
+
+
+def test_hf_supply_drop_under_load_restarts_consistently():
+    """Regression (found by the random test): P_SR falling from 24.5 to 6.7 MPa
+    under 8.8 kN made IDAS's consistent-initialisation fail when started from
+    the previous segment's z; the valve's closed-form guess at the new P_SR
+    fixes it."""
+    sc = Scenario(com=[(0.0, 0.0)],
+                  load=[(0.0, 0.0), (0.03125, 8808.0), (0.125, 0.0), (0.25, 0.0)],
+                  psr=[(0.0, 24505616.0), (0.0625, 6671899.0), (0.25, 3000000.0)],
+                  t_end=0.5, x0=0.03125)
+    res = EHA("HF").simulate(sc)
+    hf = EHA("HF").valve
+    p12 = hf.p12(res["xs"], P.area * res["v"], res["psr"])
+    np.testing.assert_allclose(res["p12"], p12, atol=2e-3 * 20e6)

@@ -257,6 +257,18 @@ class EHA:
             z0 = np.asarray(v.alg_guess(0.0, 0.0, psr0), dtype=float).ravel()
         return np.asarray(phys) / self.x_scale(), z0
 
+    def alg_guess(self, x_scaled, u) -> np.ndarray:
+        """Initial z for IDAS at scaled state ``x_scaled`` and inputs ``u``.
+
+        The valve's own guess at the current spool opening, flow A v and P_SR.
+        """
+        xsc = self.x_scale()
+        names = self.state_names()
+        xs = float(x_scaled[names.index("xs")] * xsc[names.index("xs")])
+        v = float(x_scaled[names.index("v")] * xsc[names.index("v")])
+        return np.asarray(self.valve.alg_guess(xs, self.params.area * v, float(u[2])),
+                          dtype=float).ravel()
+
     def _rest_chamber_pressures(self, p12_0, psr0):
         """(P1, P2) at null spool with P1 - P2 = P12_0 and zero net valve flow."""
         pm = ca.SX.sym("pm")

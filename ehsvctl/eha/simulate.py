@@ -290,7 +290,9 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
         build += tb
         args = {"x0": xcur, "u": u}
         if nz:
-            args["z0"] = zcur
+            # after an input step the old z is far from consistent (P_SR can
+            # halve): start IDAS's calc_ic from the valve's closed-form guess
+            args["z0"] = eha.alg_guess(xcur, u) if a > 0 else zcur
         t0 = time.perf_counter()
         try:
             r = F(**args)
