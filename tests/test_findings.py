@@ -184,3 +184,38 @@ def test_c5_lowest_nrmse_on_position(bench):
     w = bench.nrmse_wide()["x"]
     cand = w.loc[["A", "C1", "C2", "C3", "C5"]]
     assert cand.idxmin() == "C5"
+
+
+# -- further statements of the seed (sections 4.3 and 7), added after the first run;
+# -- the criteria are the seed's sentences read as plain inequalities.
+def _peak_v(bench, model, t0, t1):
+    return float(_win(bench, model, t0, t1).v.max())
+
+
+def test_c5_rates_unloaded_opposing_aiding(bench):
+    """'C5 simulates the unloaded actuation rate correctly but underestimates it in
+    case of opposing load and overestimates it in case of aiding load.'
+
+    Peak velocity: unloaded run (0-0.2 s) within 5 % of HF's; opposing-load run
+    (0.3-0.35 s) below HF's; aiding-load run (0.75-0.9 s, moving toward -x)
+    larger in magnitude than HF's.
+    """
+    assert _peak_v(bench, "C5", 0.0, 0.2) == pytest.approx(_peak_v(bench, "HF", 0.0, 0.2),
+                                                           rel=0.05)
+    assert _peak_v(bench, "C5", 0.3, 0.35) < _peak_v(bench, "HF", 0.3, 0.35)
+    aid = {m: float(_win(bench, m, 0.75, 0.9).v.min()) for m in ("C5", "HF")}
+    assert aid["C5"] < aid["HF"] < 0.0
+
+
+def test_model_a_underestimates_opposing_load_effect(bench):
+    """'the opposing load effect on the actuation rate is underestimated' (model A):
+    A's peak velocity in the opposing-load run (0.3-0.35 s) exceeds HF's."""
+    assert _peak_v(bench, "A", 0.3, 0.35) > _peak_v(bench, "HF", 0.3, 0.35)
+
+
+@pytest.mark.parametrize("model", ["C1", "C2"])
+def test_c1_c2_overestimate_recession_speed(bench, model):
+    """Section 4.3: 'both models C1 and C2 will overestimate the speed at which the
+    actuator recesses under the effect of an external force higher than its stall
+    load': min v in 0.35-0.45 s below HF's."""
+    assert _win(bench, model, *DROP).v.min() < _win(bench, "HF", *DROP).v.min()
