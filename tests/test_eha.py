@@ -387,3 +387,12 @@ def test_compressible_initial_pressures_balance_the_initial_load():
     pr = ehsvctl.valve("HF").params.pr
     # symmetric valve at null: mean port pressure midway between supply and return
     assert 0.5 * (res["p1"][0] + res["p2"][0]) == pytest.approx(pr + 10e6, rel=1e-3)
+
+
+def test_results_do_not_share_arrays_with_the_cache():
+    eha = EHA("C5")
+    first = eha.simulate(seed_scenario(), t_end=0.3)
+    first["com"][:] = 99.0
+    first["x"][:] = 99.0
+    again = eha.simulate(seed_scenario(), t_end=0.3)
+    assert again["com"][0] == 0.02 and abs(again["x"][-1] - 0.02) < 1e-3

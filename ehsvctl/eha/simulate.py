@@ -314,7 +314,7 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
     y = fout(x=X, z=Z, u=plan.U)["y"]
     if not np.all(np.isfinite(y)):
         raise SimulationError(f"model {eha.name}: non-finite trajectory from {solver}")
-    signals = dict(plan.inputs)
+    signals = {k: np.array(val) for k, val in plan.inputs.items()}  # own copies
     for k, n in enumerate(names):
         signals[n] = y[k, plan.mask]
     stats = dict(counters)
