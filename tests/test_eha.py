@@ -257,6 +257,8 @@ def test_bad_parameters_raise_valueerror(kwargs, words):
 
 @pytest.mark.parametrize("opts, words", [
     (dict(dt=0.0), "dt"), (dict(t_end=-1.0), "t_end"), (dict(rtoll=1e-3), "unknown simulate"),
+    (dict(rtol=0.0), "rtol"), (dict(atol=float("nan")), "atol"),
+    (dict(max_num_steps=0), "max_num_steps"), (dict(jit="yes"), "jit"),
 ])
 def test_bad_simulate_arguments(opts, words):
     with pytest.raises(ValueError, match=words):

@@ -264,6 +264,14 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
         raise ValueError(f"unknown simulate option(s) {', '.join(unknown)}; "
                          f"allowed: {', '.join(DEFAULT_OPTIONS)}")
     opts = {**DEFAULT_OPTIONS, **options}
+    for name in ("rtol", "atol"):
+        val = opts[name]
+        if not (isinstance(val, (int, float)) and np.isfinite(val) and 0 < val < 1):
+            raise ValueError(f"{name}={val!r}; allowed range (0, 1)")
+    if not (isinstance(opts["max_num_steps"], int) and opts["max_num_steps"] >= 1):
+        raise ValueError(f"max_num_steps={opts['max_num_steps']!r}; allowed: integer >= 1")
+    if not isinstance(opts["jit"], bool):
+        raise ValueError(f"jit={opts['jit']!r}; allowed: True or False")
     t_end = float(scenario.t_end if t_end is None else t_end)
     if not (np.isfinite(t_end) and t_end > 0):
         raise ValueError(f"t_end={t_end!r} s; allowed range (0, inf) s")
