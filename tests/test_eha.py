@@ -237,6 +237,10 @@ def test_integrators_are_cached_between_runs():
     again = eha.simulate(seed_scenario())
     assert first.stats["build_time"] > 0 and again.stats["build_time"] == 0
     np.testing.assert_array_equal(first["x"], again["x"])
+    ehsvctl.eha.clear_cache()
+    cold = EHA("C5", mass=321.0).simulate(seed_scenario())
+    assert cold.stats["build_time"] > 0
+    np.testing.assert_array_equal(first["x"], cold["x"])
 
 
 # -- bad input and failures ---------------------------------------------------------------

@@ -21,7 +21,7 @@ import numpy as np
 
 from .results import SimResult
 
-__all__ = ["simulate", "SimulationError", "DEFAULT_OPTIONS"]
+__all__ = ["simulate", "SimulationError", "DEFAULT_OPTIONS", "clear_cache"]
 
 #: Integrator defaults (tolerances apply to the scaled, O(1) states).
 DEFAULT_OPTIONS = dict(rtol=1e-5, atol=1e-7, max_num_steps=20000, jit=False)
@@ -29,6 +29,12 @@ DEFAULT_OPTIONS = dict(rtol=1e-5, atol=1e-7, max_num_steps=20000, jit=False)
 _CACHE: OrderedDict = OrderedDict()
 _CACHE_SIZE = 256
 _COUNTERS = ("nsteps", "nfevals", "nlinsetups", "netfails", "nniters", "nncfails")
+
+
+def clear_cache() -> None:
+    """Drop every cached integrator and plan (e.g. to time a cold build)."""
+    _CACHE.clear()
+    _plan.cache_clear()
 
 
 class SimulationError(RuntimeError):
