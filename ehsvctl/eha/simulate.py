@@ -148,14 +148,23 @@ def _build(eha, grid: np.ndarray, opts: dict):
     return B, time.perf_counter() - t0
 
 
-def _outputs(eha, n: int):
+def _outputs(eha, n: int, jit: bool = False):
     """Output function mapped over ``n`` samples, and the output names (cached)."""
-    key = ("out", eha.cache_key, n)
+    jit = jit and not _JIT["broken"]
+    key = ("out", eha.cache_key, n, jit)
     hit = _CACHE.get(key)
     if hit is None:
         m = eha.dae("closed")
-        hit = _CACHE[key] = (_Buffered(m.output_function().map(n), ("x", "z", "u"), ("y",)),
-                             m.output_names)
+        f = m.output_function().map(n)
+        if jit:
+            y = ca.vertcat(*m.outputs.values())
+            try:
+                f = ca.Function("eha_out_jit", [m.x, m.z, m.u], [y], ["x", "z", "u"], ["y"],
+                                dict(jit=True, compiler="shell",
+                                     jit_options={"flags": ["-O2"], "verbose": False})).map(n)
+            except RuntimeError:
+                _JIT["broken"] = True
+        hit = _CACHE[key] = (_Buffered(f, ("x", "z", "u"), ("y",)), m.output_names)
     return hit
 
 
@@ -324,7 +333,7 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
         else:
             zs.append(np.zeros((0, keep)))
     X, Z = np.hstack(xs), np.hstack(zs)
-    fout, names = _outputs(eha, X.shape[1])
+    fout, names = _outputs(eha, X.shape[1], bool(opts["jit"]))
     y = fout(x=X, z=Z, u=plan.U)["y"]
     if not np.all(np.isfinite(y)):
         raise SimulationError(f"model {eha.name}: non-finite trajectory from {solver}")
