@@ -21,8 +21,10 @@ import itertools
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
-from ehsvctl import VALVE_MODELS, EHA, EHAParams, seed_scenario
+from ehsvctl import VALVE_MODELS, EHA, EHAParams, Scenario, seed_scenario
 
 P = EHAParams()
 MASS = (0.1, 1.0, 100.0)
@@ -85,11 +87,6 @@ def test_grid_design_covers_the_issue_ranges():
 
 
 # -- random scenarios: switch times off the output grid, loads and supplies over the envelope
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-
-from ehsvctl import Scenario  # noqa: E402
-
 
 def _timeline(draw, lo, hi, t_end):
     n = draw(st.integers(1, 4))
