@@ -107,6 +107,8 @@ def scenarios(draw):
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(sc=scenarios())
 def test_random_scenarios_complete(sc):
+    """Random piecewise timelines (switch times off the 1 ms grid, |F_R| <= 15 kN,
+    P_SR 3-30 MPa, commands over the stroke): every run completes, physically."""
     for valve, comp in (("C1", False), ("C5", False), ("HF", False), ("C5", True)):
         res = EHA(valve, compressible=comp).simulate(sc)
         assert np.all(np.isfinite(res["x"])) and np.all(np.isfinite(res["p12"]))
