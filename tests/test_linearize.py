@@ -202,14 +202,15 @@ def test_validation_b_compressible_chambers(law):
 
 
 def test_large_amplitude_shows_the_nonlinearity():
-    """At 5 mm and 100 rad/s the current saturates (kp err > i_rated for err > 5 mm
-    at kp0, and the jack is rate-limited): the describing-function gain drops well
-    below the small-signal one, which the estimator exists to show."""
+    """At 20 mm and 100 rad/s the jack is rate-limited: the linear response asks for
+    |T| a w ~ 0.4 * 0.02 * 100 = 0.8 m/s, four times the no-load speed G_Q x_SM / A
+    = 0.19 m/s, so the describing-function gain drops well below the small-signal
+    one, which the estimator exists to show."""
     eha = ehsvctl.EHA("C5", **NOFRIC)
     op = trim(eha)
     w = np.array([100.0])
     small = estimate_frequency_response(eha, op, w, 1e-5).complex.ravel()[0]
-    large = estimate_frequency_response(eha, op, w, 5e-3).complex.ravel()[0]
+    large = estimate_frequency_response(eha, op, w, 2e-2).complex.ravel()[0]
     assert 20 * np.log10(abs(large) / abs(small)) < -1.0
 
 

@@ -59,7 +59,8 @@ def _integrator(cm, samples: int, periods: int, opts_key):
         dae["alg"] = cm.g(x, z, u)
     grid = np.linspace(0.0, 2 * math.pi * periods, samples * periods + 1)
     reltol, abstol = opts_key
-    opts = dict(reltol=reltol, abstol=abstol, max_num_steps=200000)
+    # dense LU as in the simulator (sparse LU stalls Newton at saturation corners)
+    opts = dict(reltol=reltol, abstol=abstol, max_num_steps=200000, linear_solver="lapacklu")
     F = ca.integrator("sine_dwell", "idas" if cm.nz else "cvodes", dae,
                       0.0, grid[1:], opts)
     cm._sim[key] = (F, grid)
