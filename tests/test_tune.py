@@ -165,7 +165,13 @@ def test_verification_by_nonlinear_simulation(tuned):
     v = tuned.verification["C5"]
     assert "error" not in v
     assert 0.0 <= v["overshoot_pct"] < 20.0
-    assert 0.0 < v["tracking_nrmse"] < 100.0
+    # lower bound from the rate-limited first step alone: 20 mm slewed at the
+    # no-load speed G_Q x_SM / A = 0.19 m/s leaves a ramp error of RMS
+    # 0.02 sqrt(0.105 / (3 * 1.2)) = 3.4 mm over 1.2 s, 11 % of the 30 mm excursion
+    assert 11.0 < v["tracking_nrmse"] < 30.0
+    from ehsvctl.linear.tune import verify_gain
+    base = verify_gain(tuned.params, tuned.kp0, ("C5",))["C5"]
+    assert v["tracking_nrmse"] <= base["tracking_nrmse"]
     d = tuned.to_dict()
     assert d["gain"] == tuned.gain and len(d["points"]) == 12
 

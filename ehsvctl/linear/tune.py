@@ -123,7 +123,8 @@ class TuneResult:
     at; ``binding`` the operating point that limits the gain; ``points`` one
     row per envelope point (margins and bandwidth at ``gain``, its own gain
     limit ``kp_max``, flags); ``verification`` per valve law: tracking NRMSE
-    [%] of x_J against Com over the seed scenario and the overshoot [%] of
+    [%] of x_J against Com over the seed scenario (RMS error over the command
+    excursion, x0 included) and the overshoot [%] of
     its first step.
     """
 
@@ -267,7 +268,6 @@ def verify_gain(params, gain, models, scenario=None) -> dict:
     is reported with ``error`` (the solver message) instead of numbers.
     """
     from ..eha import EHA, SimulationError, seed_scenario
-    from ..metrics import nrmse
     sc = scenario or seed_scenario()
     out = {}
     for model in models:
@@ -289,7 +289,11 @@ def verify_gain(params, gain, models, scenario=None) -> dict:
         c0, c1 = sc.x0, float(com[first][-1])
         over = (np.max(x[first]) - c1) / (c1 - c0) * 100 if c1 > c0 else \
             (c1 - np.min(x[first])) / (c0 - c1) * 100
-        out[model] = dict(tracking_nrmse=float(nrmse(x, com)),
+        # normalise by the whole command excursion, x0 included (the first
+        # step is at t = 0, so the sampled Com alone misses its start)
+        span = max(np.max(com), c0) - min(np.min(com), c0)
+        track = 100.0 * float(np.sqrt(np.mean((x - com) ** 2)) / span)
+        out[model] = dict(tracking_nrmse=track,
                           overshoot_pct=float(max(over, 0.0)), first_step_end=switch[0],
                           sim_options=dict(opts))
     return out
