@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping
 
-__all__ = ["Params", "param", "load_toml", "dumps_toml"]
+__all__ = ["Params", "param", "load_toml", "dumps_toml", "read_table", "write_table"]
 
 
 def param(default: float, unit: str, doc: str, *, lo: float = -math.inf,
@@ -116,3 +116,24 @@ def load_toml(path: str | Path) -> dict[str, Any]:
 def dumps_toml(data: Mapping[str, Any]) -> str:
     import tomli_w
     return tomli_w.dumps(dict(data))
+
+
+def read_table(path: str | Path, name: str, *, bare_ok: bool = False) -> dict[str, Any]:
+    """The ``[name]`` table of a TOML file (or the whole file if ``bare_ok``)."""
+    data = load_toml(path)
+    table = data.get(name, data if bare_ok else None)
+    if not isinstance(table, dict):
+        raise ValueError(f"{path}: no [{name}] table of key = value pairs "
+                         "(see docs/eha.md for the format)")
+    return table
+
+
+def write_table(name: str, data: Mapping[str, Any], path: str | Path | None = None,
+                force: bool = False) -> str:
+    """TOML text of one ``[name]`` table; written atomically to ``path`` if given
+    (an existing file needs ``force``)."""
+    text = dumps_toml({name: dict(data)})
+    if path is not None:
+        from .io import write_text
+        write_text(path, text, force=force)
+    return text

@@ -18,6 +18,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from .io import jsonable
 from .metrics import NRMSE_SIGNALS, nrmse_table
 from .valves import VALVE_MODELS
 
@@ -72,25 +73,6 @@ def _load_scenario(scenario):
         return Scenario.from_toml(scenario)
     raise ValueError(f"scenario must be a Scenario, a TOML path or None, "
                      f"got {type(scenario).__name__}")
-
-
-def _jsonable(obj):
-    """Plain JSON types from numpy scalars/arrays, dataclasses and mappings."""
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _jsonable(obj.item())
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else str(obj)
-    if obj is None or isinstance(obj, (bool, int, str)):
-        return obj
-    if hasattr(obj, "to_dict"):
-        return _jsonable(obj.to_dict())
-    return str(obj)
 
 
 def _versions() -> dict[str, str]:
@@ -191,7 +173,7 @@ class BenchResult:
             for name, fig in (("bench.png", self.plot()), ("nrmse.png", self.plot_nrmse())):
                 fig.savefig(tmp / name, dpi=100)
                 plt.close(fig)
-            (tmp / "run.json").write_text(json.dumps(_jsonable(self.run_info), indent=2) + "\n")
+            (tmp / "run.json").write_text(json.dumps(jsonable(self.run_info), indent=2) + "\n")
         return Path(out)
 
 
@@ -279,11 +261,11 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
         df.insert(0, "model", name)
         tables.append(df)
         results[name] = res
-        solver[name] = _jsonable(getattr(res, "stats", {}))
+        solver[name] = jsonable(getattr(res, "stats", {}))
         walls[name] = dict(build_s=t1 - t0, simulate_s=t2 - t1)
-        valve_records[name] = _jsonable(eha.valve.params)
+        valve_records[name] = jsonable(eha.valve.params)
         if eha_record is None:
-            eha_record = _jsonable(eha.params)
+            eha_record = jsonable(eha.params)
     bar.close()
     traj = pd.concat(tables, ignore_index=True)
     order = [m for m in names if m != REFERENCE and m not in failures] + [REFERENCE]
@@ -296,7 +278,7 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
         tool="ehsvctl bench", created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         models=list(order), reference=REFERENCE, dt=dt, t_end=t_end, jit=bool(jit),
         parameters=dict(eha=eha_record, valves=valve_records),
-        scenario=_jsonable(sc), versions=_versions(),
+        scenario=jsonable(sc), versions=_versions(),
         machine=dict(platform=platform.platform(), processor=platform.processor(),
                      python=sys.version.split()[0]),
         solver_stats=solver, wall_time_s=dict(per_model=walls,

@@ -1,6 +1,7 @@
 """Safe output writing: temporary path then rename, never a silent overwrite."""
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import tempfile
@@ -8,7 +9,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterable, Iterator
 
-__all__ = ["check_outputs", "output_dir"]
+__all__ = ["check_outputs", "output_dir", "write_text", "jsonable"]
 
 
 def check_outputs(out: str | Path, names: Iterable[str], force: bool) -> Path:
@@ -44,3 +45,42 @@ def output_dir(out: str | Path, names: Iterable[str], force: bool = False) -> It
             os.replace(tmp / n, out / n)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def write_text(path: str | Path, text: str, force: bool = False) -> Path:
+    """Write ``text`` to ``path`` atomically; an existing file needs ``force``."""
+    path = Path(path)
+    if path.exists() and not force:
+        raise ValueError(f"{path} exists; use force=True (CLI: --force) to replace it")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def jsonable(obj):
+    """Plain JSON types from numpy values, mappings and objects with ``to_dict``.
+
+    Non-finite floats become ``None``: JSON has no infinity or NaN.
+    """
+    import numpy as np
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return jsonable(obj.item())
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if obj is None or isinstance(obj, (bool, int, str)):
+        return obj
+    if hasattr(obj, "to_dict"):
+        return jsonable(obj.to_dict())
+    return str(obj)

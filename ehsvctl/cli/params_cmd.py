@@ -1,8 +1,6 @@
 """`ehsvctl params`: show, check and save EHA parameter sets (TOML)."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import click
 
 from ..eha import EHAParams
@@ -35,13 +33,8 @@ def params_cmd(show, as_toml, path, save, force):
     """EHA parameter set: defaults with unit, range and provenance (SI units)."""
     params = EHAParams.from_toml(path) if path else EHAParams()
     if save:
-        target = Path(save)
-        if target.exists() and not force:
-            raise ValueError(f"{target} exists; use --force to replace it")
-        tmp = target.with_name(f".{target.name}.tmp")
-        params.to_toml(tmp)
-        tmp.replace(target)
-        click.echo(f"wrote {target}")
+        params.to_toml(save, force=force)
+        click.echo(f"wrote {save}")
     if as_toml:
         click.echo(params.to_toml(), nl=False)
     if show or not (as_toml or save):

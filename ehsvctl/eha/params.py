@@ -11,7 +11,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from .._params import Params, dumps_toml, load_toml, param
+from .._params import Params, param, read_table, write_table
 from ..valves.base import X_SM
 
 __all__ = ["EHAParams"]
@@ -110,18 +110,12 @@ class EHAParams(Params):
     @classmethod
     def from_toml(cls, path: str | Path) -> "EHAParams":
         """Load from a TOML file with an ``[eha]`` table (unknown keys rejected)."""
-        data = load_toml(path)
-        table = data.get("eha", data)
-        if not isinstance(table, dict):
-            raise ValueError(f"{path}: [eha] must be a table of parameter = value")
-        return cls.from_dict(table, where=f" in {path}")
+        return cls.from_dict(read_table(path, "eha", bare_ok=True), where=f" in {path}")
 
-    def to_toml(self, path: str | Path | None = None) -> str:
-        """TOML text with an ``[eha]`` table; written to ``path`` if given."""
-        text = dumps_toml({"eha": self.to_dict()})
-        if path is not None:
-            Path(path).write_text(text)
-        return text
+    def to_toml(self, path: str | Path | None = None, force: bool = False) -> str:
+        """TOML text with an ``[eha]`` table; written atomically to ``path`` if
+        given (an existing file is kept unless ``force``)."""
+        return write_table("eha", self.to_dict(), path, force)
 
     @classmethod
     def table(cls) -> list[dict[str, Any]]:

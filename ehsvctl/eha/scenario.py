@@ -19,7 +19,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .._params import dumps_toml, load_toml
+from .._params import read_table, write_table
 
 __all__ = ["Scenario", "seed_scenario"]
 
@@ -138,18 +138,12 @@ class Scenario:
     @classmethod
     def from_toml(cls, path: str | Path) -> "Scenario":
         """Load the ``[scenario]`` table of a TOML file."""
-        data = load_toml(path)
-        table = data.get("scenario")
-        if not isinstance(table, dict):
-            raise ValueError(f"{path}: no [scenario] table (see docs/eha.md for the format)")
-        return cls.from_dict(table, where=f" in {path}")
+        return cls.from_dict(read_table(path, "scenario"), where=f" in {path}")
 
-    def to_toml(self, path: str | Path | None = None) -> str:
-        """TOML text with a ``[scenario]`` table; written to ``path`` if given."""
-        text = dumps_toml({"scenario": self.to_dict()})
-        if path is not None:
-            Path(path).write_text(text)
-        return text
+    def to_toml(self, path: str | Path | None = None, force: bool = False) -> str:
+        """TOML text with a ``[scenario]`` table; written atomically to ``path``
+        if given (an existing file is kept unless ``force``)."""
+        return write_table("scenario", self.to_dict(), path, force)
 
 
 def seed_scenario() -> Scenario:

@@ -22,26 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_report", "jsonable", "FIGURES", "REPORT_FILES"]
+__all__ = ["write_report", "FIGURES", "REPORT_FILES"]
 
 FIGURES = ("bode.png", "root_locus.png", "margin_map.png", "steps.png")
 REPORT_FILES = ("report.html", "report.md", "margins.json") + FIGURES
 STEP_HEIGHT = 2e-4  # m: small enough to keep the current below saturation
-
-
-def jsonable(obj):
-    """Plain JSON types; inf/nan become None (JSON has no infinity)."""
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return jsonable(obj.item())
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    return obj
 
 
 def versions() -> dict:
@@ -163,7 +148,7 @@ def write_report(out, params=None, *, params_file=None, gm=6.0, pm=45.0, envelop
     (Path, TuneResult)
         The report directory and the tuning result it documents.
     """
-    from ..io import check_outputs, output_dir
+    from ..io import check_outputs, jsonable, output_dir
     from .figures import (plot_loop_bode, plot_margin_map, plot_root_locus, plot_steps,
                           step_comparison)
     from .tune import tune_gain

@@ -146,7 +146,7 @@ class TuneResult:
         return pd.DataFrame(self.points)
 
     def to_dict(self) -> dict:
-        from .report import jsonable
+        from ..io import jsonable
         return jsonable(dict(gain=self.gain, kp0=self.kp0, gm_spec=self.gm_spec,
                              pm_spec=self.pm_spec, binding=self.binding, points=self.points,
                              verification=self.verification))
