@@ -1,7 +1,9 @@
 """Command-line interface: a thin layer over the public API.
 
 Every command turns a ``ValueError`` (bad parameter, unknown model, malformed
-TOML, existing output) into one line on stderr and exit code 2.
+TOML, existing output) into one line on stderr and exit code 2, and a
+``SimulationError`` (solver failure: model, time, solver message) into one
+line and exit code 1.
 """
 from __future__ import annotations
 
@@ -14,7 +16,8 @@ from ._common import main_group
 
 def main(argv=None):
     """Console-script entry point."""
-    from . import bench_cmd, map_cmd, params_cmd, report_cmd, tune_cmd  # noqa: F401  (registers commands on the group)
+    from . import bench_cmd, map_cmd, params_cmd, report_cmd, tune_cmd  # noqa: F401  (registers)
+    from ..eha import SimulationError
     try:
         main_group.main(args=argv, prog_name="ehsvctl", standalone_mode=False)
     except click.exceptions.Abort:
@@ -23,6 +26,9 @@ def main(argv=None):
     except click.ClickException as exc:
         click.echo(f"ehsvctl: {exc.format_message()}", err=True)
         sys.exit(2)
+    except SimulationError as exc:
+        click.echo(f"ehsvctl: simulation failed: {' '.join(str(exc).split())}", err=True)
+        sys.exit(1)
     except ValueError as exc:
         click.echo(f"ehsvctl: error: {' '.join(str(exc).split())}", err=True)
         sys.exit(2)

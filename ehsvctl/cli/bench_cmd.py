@@ -1,8 +1,6 @@
 """`ehsvctl bench`: the seed's EHA test bench over every valve model."""
 from __future__ import annotations
 
-import sys
-
 import click
 
 from ._common import force_option, main_group, models_option, out_option, parse_models
@@ -32,19 +30,13 @@ def bench(out, models, params_file, scenario_file, dt, progress, jit, keep_going
     p12 against HF), bench.png, nrmse.png and run.json into OUT.
     """
     from ..bench import OUTPUT_NAMES, run_bench
-    from ..eha import SimulationError
     from ..io import check_outputs
 
     names = parse_models(models)
     # Fail before the simulation if the outputs exist (no wasted run).
     check_outputs(out, OUTPUT_NAMES, force)
-    try:
-        result = run_bench(models=names, params=params_file, scenario=scenario_file,
-                           progress=progress, dt=dt, keep_going=keep_going,
-                           jit=jit)
-    except SimulationError as exc:
-        click.echo(f"ehsvctl: simulation failed: {' '.join(str(exc).split())}", err=True)
-        sys.exit(1)
+    result = run_bench(models=names, params=params_file, scenario=scenario_file,
+                       progress=progress, dt=dt, keep_going=keep_going, jit=jit)
     path = result.save(out, force=force)
     table = result.nrmse_wide()
     click.echo(f"NRMSE % against HF (files in {path}):")
