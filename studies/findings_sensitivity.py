@@ -259,7 +259,7 @@ def grid_sets(centres, quick=False):
     sets = [(f"grid kp={k} m={m:g}", dict(kp=k, mass=m)) for k in kps for m in masses]
     if not quick:  # the narrow band where F2 and F5 both hold
         sets += [(f"band kp={k:g} m={m:g}", dict(kp=k, mass=m))
-                 for m in (250.0, 400.0, 450.0) for k in (7.264, 7.6, 8.0)]
+                 for m in (200.0, 250.0, 400.0, 450.0) for k in (7.264, 7.6, 8.0)]
         sets += [(f"band kp={k:g} m=300", dict(kp=k, mass=300.0)) for k in (7.6, 7.8, 8.2, 8.4)]
     base = ehsvctl.EHAParams()
     one = [("c_visc", dict(c_visc=c)) for c in (500.0, 5000.0)]
