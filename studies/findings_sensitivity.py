@@ -21,6 +21,7 @@ is at rest (no limit cycle).
 
     python studies/findings_sensitivity.py [--out CSV] [--plot PNG] [--quick]
                                            [--centres "kp=6.8,mass=300;kp=tuned,mass=300"]
+    python studies/findings_sensitivity.py --check-tests   # predicates == test functions
 """
 from __future__ import annotations
 
@@ -314,6 +315,38 @@ def compressible_check(kps=(2.0, 4.0, KP_TUNED), mass=300.0):
     return rows
 
 
+def check_against_tests():
+    """The predicates above against the test functions of tests/test_findings.py,
+    called on the same bench, on sets where each finding fails somewhere."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    import test_findings as T
+
+    tests = {"F1": [lambda b, m=m: T.test_unloaded_run_close_to_hf(b, m) for m in COMPACT_C],
+             "F2": [T.test_model_a_has_no_backward_movement],
+             "F3": [T.test_c1_backward_faster_with_constant_acceleration],
+             "F4": [T.test_c5_backward_slower_than_hf],
+             "F5": [T.test_c3_overshoots_command_more_than_c5],
+             "F6": [T.test_c5_lowest_nrmse_on_position]}
+
+    def passes(fns, b):
+        try:
+            for f in fns:
+                f(b)
+            return True
+        except (AssertionError, IndexError):
+            return False
+
+    n_bad = 0
+    for ch in (dict(), dict(kp=8.0), dict(kp=10.0), dict(mass=100.0), dict(mass=500.0),
+               dict(kp=6.8, wn_sv=502.655), dict(kp=6.8, c_visc=5000.0)):
+        b = ehsvctl.run_bench(params=ehsvctl.EHAParams(**ch), progress=False)
+        mine = {n: fn(b)[0] for n, fn in FINDINGS}
+        theirs = {n: passes(f, b) for n, f in tests.items()}
+        n_bad += mine != theirs
+        print(ch or "defaults", "agree" if mine == theirs else f"DIFFER {mine} {theirs}")
+    return n_bad
+
+
 # -- output -------------------------------------------------------------------------
 def _mark(v):
     return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else ("Y" if v else ".")
@@ -382,7 +415,11 @@ def main(argv=None):
                          "for each changed set)")
     ap.add_argument("--plot", help="write the grid figure (PNG) here")
     ap.add_argument("--quick", action="store_true", help="a few sets only (smoke test)")
+    ap.add_argument("--check-tests", action="store_true",
+                    help="only compare the predicates with tests/test_findings.py")
     args = ap.parse_args(argv)
+    if args.check_tests:
+        raise SystemExit(1 if check_against_tests() else 0)
     if args.out and Path(args.out).exists():
         raise SystemExit(f"{args.out} exists; remove it first")
     centres = parse_centres(args.centres)
