@@ -317,7 +317,7 @@ def compressible_check(kps=(2.0, 4.0, KP_TUNED), mass=300.0):
 
 def check_against_tests():
     """The predicates above against the test functions of tests/test_findings.py,
-    called on the same bench, on sets where each finding fails somewhere."""
+    called on the same bench, on sets where findings 2, 3, 5 and 6 each fail at least once."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     import test_findings as T
 
