@@ -180,3 +180,24 @@ def test_no_feasible_gain_names_the_point():
     env = Envelope(psr=(20e6,), load=(0.0,), speed=(0.25,), models=("C5",))
     with pytest.raises(ValueError, match=r"no feasible gain: envelope point C5 P_SR=20 MPa"):
         tune_gain(envelope=env, verify=False, kp_range=(50.0, 1e3))
+
+
+def test_modal_response_defective_system_with_integrator():
+    """A repeated pole (critically damped spool, zeta = 1) makes A defective; the
+    direct-solve path must match python-control and give inf on the s = 0 pole."""
+    import control as ct
+    from ehsvctl.linear.analysis import modal_response
+    G = ct.tf([1.0], [1.0, 2.0, 1.0, 0.0])  # 1 / (s (s + 1)^2): defective after ss()
+    H = modal_response(ct.ss(G))
+    s = np.array([0.5j, 2j, 10j])
+    assert np.allclose(H(s), [complex(G(si)) for si in s], rtol=1e-9)
+    assert not np.isfinite(H(np.array([0j]))[0])
+
+
+@pytest.mark.parametrize("kw", [dict(zeta_sv=1.0), dict(compressible=True)])
+def test_tune_handles_defective_and_compressible_loops(kw):
+    """Both used to crash in the bandwidth scan (singular solve at s = 0)."""
+    res = tune_gain(ehsvctl.EHAParams(**kw), verify=False)
+    b = res.binding
+    assert np.isfinite(res.gain) and res.gain > 0
+    assert b["gm_db"] >= 6.0 - 1e-6 and b["pm_deg"] >= 45.0 - 1e-6

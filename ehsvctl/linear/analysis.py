@@ -77,10 +77,15 @@ def modal_response(sys):
                                          - lam[None, :])).sum(1).reshape(np.shape(s)) + d
     eye = np.eye(A.shape[0])
 
+    def at(si):
+        try:
+            return (C @ np.linalg.solve(si * eye - A, B))[0, 0] + d
+        except np.linalg.LinAlgError:  # s on a pole (the loop's integrator at s = 0)
+            return complex(math.inf)
+
     def H(s):
         s = np.asarray(s, complex)
-        out = [(C @ np.linalg.solve(si * eye - A, B))[0, 0] + d for si in s.ravel()]
-        return np.array(out).reshape(s.shape)
+        return np.array([at(si) for si in s.ravel()], dtype=complex).reshape(s.shape)
     return H
 
 
