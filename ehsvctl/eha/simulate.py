@@ -4,7 +4,10 @@ The scenario is cut at its switch times into segments of constant inputs;
 each segment is integrated by a fresh solver start (BDF history discarded),
 so no step straddles an input discontinuity.  One integrator is built per
 (model, parameters, segment output grid, options) and cached, so repeated
-runs only integrate (segments of equal length share one).
+runs only integrate (segments of equal length share one).  A cached
+``_Runner`` per (model, scenario grid, options) chains the segment
+integrators and the output map through preallocated buffers, so a repeated
+run does no per-segment allocation or DM conversion.
 """
 from __future__ import annotations
 
@@ -149,7 +152,11 @@ def _build(eha, grid: np.ndarray, opts: dict):
 
 
 def _outputs(eha, n: int, jit: bool = False):
-    """Output function mapped over ``n`` samples, and the output names (cached)."""
+    """Output function mapped over ``n`` samples, and the output names (cached).
+
+    With ``jit`` the whole map (loop included) is compiled, so one call
+    evaluates every sample; the VM evaluates the map sample by sample.
+    """
     jit = jit and not _JIT["broken"]
     key = ("out", eha.cache_key, n, jit)
     hit = _CACHE.get(key)
@@ -157,11 +164,11 @@ def _outputs(eha, n: int, jit: bool = False):
         m = eha.dae("closed")
         f = m.output_function().map(n)
         if jit:
-            y = ca.vertcat(*m.outputs.values())
+            X, Z, U = (ca.MX.sym(k, f.size1_in(i), n) for i, k in enumerate("xzu"))
             try:
-                f = ca.Function("eha_out_jit", [m.x, m.z, m.u], [y], ["x", "z", "u"], ["y"],
-                                dict(jit=True, compiler="shell",
-                                     jit_options={"flags": ["-O2"], "verbose": False})).map(n)
+                f = ca.Function("eha_out_jit", [X, Z, U], [f(X, Z, U)], ["x", "z", "u"],
+                                ["y"], dict(jit=True, compiler="shell",
+                                            jit_options={"flags": ["-O2"], "verbose": False}))
             except RuntimeError:
                 _JIT["broken"] = True
         hit = _CACHE[key] = (_Buffered(f, ("x", "z", "u"), ("y",)), m.output_names)
@@ -202,6 +209,84 @@ def _plan(scenario, t_end: float, dt: float) -> _Plan:
         cols.append(np.repeat(u[:, None], keep, axis=1))
     inputs = scenario.inputs_at(grid[mask])
     return _Plan(grid, mask, tuple(segs), u0, np.hstack(cols), inputs)
+
+
+class _Runner:
+    """One scenario grid's segment integrators and output map, chained.
+
+    The state at each segment end is written straight into the next
+    integrator's input buffer and the kept samples into the output map's
+    input buffer, so a run is a few numpy slice copies between CasADi calls.
+    """
+
+    def __init__(self, eha, plan: _Plan, opts: dict):
+        self.build_time = 0.0
+        self.segments = []
+        offset = 0
+        for a, rel, u, keep in plan.segments:
+            F, tb = _build(eha, rel, opts)
+            self.build_time += tb
+            shape = F.args["u"][1]                  # u on every grid column
+            u_cols = np.broadcast_to(u[:, None], shape).ravel(order="F").copy()
+            self.segments.append((F, a, u, u_cols, keep, offset))
+            offset += keep
+        t0 = time.perf_counter()
+        self.out, self.names = _outputs(eha, offset, bool(opts["jit"]))
+        self.build_time += time.perf_counter() - t0
+        n_x = len(eha.state_names())
+        self.X = self.out.args["x"][0].reshape((n_x, offset), order="F")   # views
+        self.Z = self.out.args["z"][0].reshape((-1, offset), order="F")
+        self.U = plan.U.ravel(order="F")
+
+    def run(self, eha, x0, z0, t_end, solver):
+        """Integrate every segment from (x0, z0); returns (outputs, counters, wall)."""
+        counters = dict.fromkeys(_COUNTERS, 0)
+        wall = 0.0
+        nz = len(z0)
+        xcur, zcur = x0, z0
+        X, Z = self.X, self.Z
+        for F, a, u, u_cols, keep, off in self.segments:
+            F.args["x0"][0][:] = xcur
+            F.args["u"][0][:] = u_cols
+            if nz:
+                # after an input step the old z is far from consistent (P_SR can
+                # halve): start IDAS's calc_ic from the valve's closed-form guess
+                F.args["z0"][0][:] = eha.alg_guess(xcur, u) if a > 0 else zcur
+            t0 = time.perf_counter()
+            try:
+                F._eval()
+            except RuntimeError as exc:
+                args = {"x0": np.array(xcur), "u": np.array(u)}
+                if nz:
+                    args["z0"] = F.args["z0"][0].copy()
+                raise _failure(eha, F.f, args, a, t_end, exc, solver) from None
+            wall += time.perf_counter() - t0
+            st = F.stats()
+            for k in _COUNTERS:
+                counters[k] += int(st.get(k, 0))
+            xf = F.res["xf"][0].reshape(F.res["xf"][1], order="F")
+            X[:, off:off + keep] = xf[:, :keep]
+            xcur = xf[:, -1]
+            if nz:
+                zf = F.res["zf"][0].reshape(F.res["zf"][1], order="F")
+                Z[:, off:off + keep] = zf[:, :keep]
+                zcur = zf[:, -1]
+        self.out.args["u"][0][:] = self.U     # the map may be shared by other grids
+        self.out._eval()
+        return self.out.res["y"][0].reshape(self.out.res["y"][1], order="F"), counters, wall
+
+
+def _runner(eha, scenario, t_end: float, dt: float, opts: dict) -> tuple[_Runner, float]:
+    """The cached runner for (model, scenario grid, options) and its build time."""
+    key = ("run", eha.cache_key, scenario, t_end, dt, tuple(sorted(opts.items())),
+           _JIT["broken"])
+    hit = _CACHE.get(key)
+    if hit is not None:
+        _CACHE.move_to_end(key)
+        return hit, 0.0
+    R = _Runner(eha, _plan(scenario, t_end, dt), opts)
+    _CACHE[key] = R
+    return R, R.build_time
 
 
 def _failure_text(F, args) -> tuple[str, str]:
@@ -303,38 +388,9 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
     plan = _plan(scenario, t_end, float(dt))
     solver = "IDAS" if eha.implicit else "CVODES"
     x0, z0 = eha.initial_state(scenario.x0, plan.u0[1], plan.u0[2])
-    xs, zs = [], []
-    xcur, zcur = x0, z0
-    build = wall = 0.0
-    counters = dict.fromkeys(_COUNTERS, 0)
-    nz = len(z0)
-    for a, rel, u, keep in plan.segments:
-        F, tb = _build(eha, rel, opts)
-        build += tb
-        args = {"x0": xcur, "u": u}
-        if nz:
-            # after an input step the old z is far from consistent (P_SR can
-            # halve): start IDAS's calc_ic from the valve's closed-form guess
-            args["z0"] = eha.alg_guess(xcur, u) if a > 0 else zcur
-        t0 = time.perf_counter()
-        try:
-            r = F(**args)
-        except RuntimeError as exc:
-            raise _failure(eha, F.f, args, a, t_end, exc, solver) from None
-        wall += time.perf_counter() - t0
-        st = F.stats()
-        for k in _COUNTERS:
-            counters[k] += int(st.get(k, 0))
-        xs.append(r["xf"][:, :keep].copy())
-        xcur = r["xf"][:, -1].copy()
-        if nz:
-            zs.append(r["zf"][:, :keep].copy())
-            zcur = r["zf"][:, -1].copy()
-        else:
-            zs.append(np.zeros((0, keep)))
-    X, Z = np.hstack(xs), np.hstack(zs)
-    fout, names = _outputs(eha, X.shape[1], bool(opts["jit"]))
-    y = fout(x=X, z=Z, u=plan.U)["y"]
+    R, build = _runner(eha, scenario, t_end, float(dt), opts)
+    y, counters, wall = R.run(eha, x0, z0, t_end, solver)
+    names = R.names
     if not np.all(np.isfinite(y)):
         raise SimulationError(f"model {eha.name}: non-finite trajectory from {solver}")
     signals = {k: np.array(val) for k, val in plan.inputs.items()}  # own copies
