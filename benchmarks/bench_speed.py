@@ -212,25 +212,15 @@ def _timer_cost(n=20000) -> float:
     return (time.perf_counter() - t0) / n
 
 
-def _bench_model(name, jit, sc, repeat):
-    """Cold build, then ``repeat`` runs on the cached integrators."""
-    ehsvctl.eha.clear_cache()
+def _build_model(name, jit, sc):
+    """A fresh EHA and its first run, which builds (and compiles) the simulator."""
     eha = ehsvctl.EHA(valve=name)
     t0 = time.perf_counter()
-    res = eha.simulate(sc, jit=jit)            # first run builds (and compiles)
+    res = eha.simulate(sc, jit=jit)
     first = time.perf_counter() - t0
-    walls = []
-
-    def run():
-        walls.append(eha.simulate(sc, jit=jit).stats["wall_time"])
-
-    ts = _times(run, repeat)
     st = res.stats
     return eha, res, dict(
-        build_s=float(st["build_time"]), first_run_incl_build_s=first,
-        run=_summary(ts), integrate_only_median_s=statistics.median(walls),
-        python_overhead_median_s=statistics.median(ts) - statistics.median(walls),
-        jit=bool(st["jit"]),
+        build_s=float(st["build_time"]), first_run_incl_build_s=first, jit=bool(st["jit"]),
         solver_stats={k: st[k] for k in ("solver", "nsteps", "nfevals", "nlinsetups",
                                          "nniters", "netfails", "nncfails", "n_segments")})
 
@@ -256,13 +246,14 @@ def main(repeat: int = 20) -> dict:
               file=sys.stderr)
     report["jit"] = dict(available=jit_ok, message=jit_msg)
 
-    # --- ehsvctl: cold build (reported apart), then repeated runs -----------------
+    # --- ehsvctl: cold build of each simulator (reported apart) -----------------------
+    ehsvctl.eha.clear_cache()
     runs, models = {}, {}
     for name in ("C5", "HF"):
         for jit in ((False, True) if jit_ok else (False,)):
             label = f"{name}{'_jit' if jit else ''}"
             try:
-                models[label] = _bench_model(name, jit, sc, repeat)
+                models[label] = _build_model(name, jit, sc)
                 runs[label] = models[label][2]
             except Exception as exc:                  # noqa: BLE001 - report, do not die
                 runs[label] = dict(error=" ".join(str(exc).split())[:300])
@@ -293,16 +284,28 @@ def main(repeat: int = 20) -> dict:
                            build_s=r.stats["build_time"], **e))
         if matched is None and e["max_abs_x_m"] <= err_lsoda["max_abs_x_m"]:
             matched = ladder[-1]
-    fns = {"ehsvctl_c5": lambda: c5.simulate(sc, jit=jit),
-           "lsoda_numpy": lambda: scipy_run(c5, sc, grid, rtol, atol),
-           "lsoda_math": lambda: scipy_run(c5, sc, grid, rtol, atol, "math")}
+    # --- every timing interleaved in rounds, so all see the same machine load ---------
+    walls = {k: [] for k in models}
+
+    def ours(label, **kw):
+        e, _, info = models[label]
+        return lambda: walls[label].append(
+            e.simulate(sc, jit=info["jit"], **kw).stats["wall_time"])
+
+    fns = {k: ours(k) for k in models}
+    fns.update(lsoda_numpy=lambda: scipy_run(c5, sc, grid, rtol, atol),
+               lsoda_math=lambda: scipy_run(c5, sc, grid, rtol, atol, "math"))
     if matched is not None:
         fns["ehsvctl_c5_equal_accuracy"] = lambda: c5.simulate(
             sc, rtol=matched["rtol"], atol=matched["atol"], jit=jit)
-    inner = {"ehsvctl_c5": 5, "ehsvctl_c5_equal_accuracy": 5}
+    inner = {k: 3 for k in fns if not k.startswith("lsoda")}
     T = _interleaved(fns, repeat, inner)
+    for k in models:
+        runs[k].update(run=_summary(T[k]), integrate_only_median_s=statistics.median(walls[k]),
+                       python_overhead_median_s=statistics.median(T[k])
+                       - statistics.median(walls[k]))
     med = {k: statistics.median(v) for k, v in T.items()}
-    ratio = med["lsoda_numpy"] / med["ehsvctl_c5"]
+    ratio = med["lsoda_numpy"] / med[c5_label]
     ratio_eq = (med["lsoda_numpy"] / med["ehsvctl_c5_equal_accuracy"]
                 if matched is not None else None)
     acc_ok = err_ours["max_abs_x_m"] <= err_lsoda["max_abs_x_m"]
@@ -326,7 +329,7 @@ def main(repeat: int = 20) -> dict:
         accuracy_vs_reference=dict(ehsvctl_c5=err_ours, scipy_lsoda_c5=err_lsoda,
                                    scipy_lsoda_c5_math_variant=err_math),
         speed_ratio_lsoda_over_ehsvctl=ratio,
-        speed_ratio_lsoda_math_over_ehsvctl=med["lsoda_math"] / med["ehsvctl_c5"],
+        speed_ratio_lsoda_math_over_ehsvctl=med["lsoda_math"] / med[c5_label],
         equal_accuracy=dict(ladder=ladder, matched=matched,
                             run_median_s=med.get("ehsvctl_c5_equal_accuracy"),
                             speed_ratio_lsoda_over_ehsvctl=ratio_eq),
