@@ -60,13 +60,21 @@ def _grid(scenario, t_end: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return grid, mask
 
 
+def _jit_options() -> dict:
+    """CasADi JIT through gcc (``shell``); temporary C/.so files in the system
+    temp directory rather than the caller's working directory."""
+    return dict(jit=True, compiler="shell",
+                jit_options={"flags": ["-O2"], "verbose": False,
+                             "directory": tempfile.gettempdir() + os.sep})
+
+
 def _solver_options(eha, opts: dict) -> dict:
     # Dense LAPACK LU: the system is small, and CasADi's sparse LU (csparse,
     # qr) stalled Newton on grid corners where Jacobian entries span 1e-150..1e4.
     o = {"reltol": opts["rtol"], "abstol": opts["atol"],
          "max_num_steps": int(opts["max_num_steps"]), "linear_solver": "lapacklu"}
     if opts.get("jit"):
-        o.update(jit=True, compiler="shell", jit_options={"flags": ["-O2"], "verbose": False})
+        o.update(_jit_options())
     if eha.implicit:
         o["calc_ic"] = True
     return o
@@ -167,8 +175,7 @@ def _outputs(eha, n: int, jit: bool = False):
             X, Z, U = (ca.MX.sym(k, f.size1_in(i), n) for i, k in enumerate("xzu"))
             try:
                 f = ca.Function("eha_out_jit", [X, Z, U], [f(X, Z, U)], ["x", "z", "u"],
-                                ["y"], dict(jit=True, compiler="shell",
-                                            jit_options={"flags": ["-O2"], "verbose": False}))
+                                ["y"], _jit_options())
             except RuntimeError:
                 _JIT["broken"] = True
         hit = _CACHE[key] = (_Buffered(f, ("x", "z", "u"), ("y",)), m.output_names)
