@@ -84,7 +84,8 @@ class _Buffered:
     """A casadi.Function evaluated through persistent zero-copy numpy buffers.
 
     Converting DM results to numpy costs more than integrating a short
-    segment; ``Function.buffer`` writes straight into these arrays.
+    segment; ``Function.buffer`` writes straight into these arrays
+    (``args``/``res``: name -> (flat array, shape), column-major).
     """
 
     def __init__(self, f: ca.Function, names_in, names_out):
@@ -102,17 +103,6 @@ class _Buffered:
             self.buf.set_res(i, memoryview(a))
             self.res[n] = (a, f.size_out(i))
 
-    def __call__(self, **inputs) -> dict:
-        """Evaluate; returned arrays are views into the buffers (copy to keep)."""
-        for n, v in inputs.items():
-            a, shape = self.args[n]
-            if a.size == 0:
-                continue
-            a[:] = np.broadcast_to(np.asarray(v, dtype=float).reshape(shape[0], -1),
-                                   shape).ravel(order="F")
-        self._eval()
-        return {n: a.reshape(shape, order="F") for n, (a, shape) in self.res.items()}
-
     def stats(self) -> dict:
         return self.buf.stats()
 
@@ -123,6 +113,14 @@ _JIT = {"broken": False}
 
 def _no_jit(sopts: dict) -> dict:
     return {k: v for k, v in sopts.items() if k not in ("jit", "compiler", "jit_options")}
+
+
+def _remember(key, value):
+    """Store in the bounded LRU cache; returns ``value``."""
+    _CACHE[key] = value
+    while len(_CACHE) > _CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return value
 
 
 def _build(eha, grid: np.ndarray, opts: dict):
@@ -152,10 +150,7 @@ def _build(eha, grid: np.ndarray, opts: dict):
         F = ca.integrator(f"eha_{eha.name}", plugin, m.dae_dict(), 0.0, grid, sopts)
     names_in = ("x0", "u", "z0") if eha.implicit else ("x0", "u")
     names_out = ("xf", "zf") if eha.implicit else ("xf",)
-    B = _Buffered(F, names_in, names_out)
-    _CACHE[key] = B
-    while len(_CACHE) > _CACHE_SIZE:
-        _CACHE.popitem(last=False)
+    B = _remember(key, _Buffered(F, names_in, names_out))
     return B, time.perf_counter() - t0
 
 
@@ -178,7 +173,7 @@ def _outputs(eha, n: int, jit: bool = False):
                                 ["y"], _jit_options())
             except RuntimeError:
                 _JIT["broken"] = True
-        hit = _CACHE[key] = (_Buffered(f, ("x", "z", "u"), ("y",)), m.output_names)
+        hit = _remember(key, (_Buffered(f, ("x", "z", "u"), ("y",)), m.output_names))
     return hit
 
 
@@ -291,8 +286,7 @@ def _runner(eha, scenario, t_end: float, dt: float, opts: dict) -> tuple[_Runner
     if hit is not None:
         _CACHE.move_to_end(key)
         return hit, 0.0
-    R = _Runner(eha, _plan(scenario, t_end, dt), opts)
-    _CACHE[key] = R
+    R = _remember(key, _Runner(eha, _plan(scenario, t_end, dt), opts))
     return R, R.build_time
 
 
