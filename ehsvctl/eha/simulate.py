@@ -61,11 +61,14 @@ def _grid(scenario, t_end: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _jit_options() -> dict:
-    """CasADi JIT through gcc (``shell``); temporary C/.so files in the system
-    temp directory rather than the caller's working directory."""
-    return dict(jit=True, compiler="shell",
-                jit_options={"flags": ["-O2"], "verbose": False,
-                             "directory": tempfile.gettempdir() + os.sep})
+    """CasADi JIT through gcc (``shell`` compiler, ``-O2``).
+
+    No ``directory`` option: with it, CasADi 3.8 still writes an integrator's
+    generated C file to the working directory but deletes it from the other
+    place, so the file would be left behind; without it every temporary is
+    in the working directory and removed at exit.
+    """
+    return dict(jit=True, compiler="shell", jit_options={"flags": ["-O2"], "verbose": False})
 
 
 def _solver_options(eha, opts: dict) -> dict:
