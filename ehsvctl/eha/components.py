@@ -11,9 +11,6 @@ IDAS neither stall nor settle on a kink:
 """
 from __future__ import annotations
 
-import casadi as ca
-import numpy as np
-
 from ..valves import _ops as op
 
 __all__ = ["softplus", "smooth_sat", "dead_zone", "step", "control_current",
@@ -21,22 +18,9 @@ __all__ = ["softplus", "smooth_sat", "dead_zone", "step", "control_current",
            "chamber_rate"]
 
 
-def _exp(a):
-    return ca.exp(a) if op.is_symbolic(a) else np.exp(a)
-
-
-def _log1p(a):
-    return ca.log1p(a) if op.is_symbolic(a) else np.log1p(a)
-
-
-def _corner(u, w):
-    """w log(1 + exp(-|u|/w)): the rounding added at a corner (0 far away)."""
-    return w * _log1p(_exp(-op.fabs(u) / w))
-
-
-def softplus(u, w):
-    """Smooth max(u, 0) with corner width ``w`` (exponentially exact)."""
-    return op.fmax(u, 0.0) + _corner(u, w)
+# the exponentially exact ramp and its corner live with the other backend ops
+softplus = op.softplus
+_corner = op.corner
 
 
 def smooth_sat(u, limit, w):
@@ -90,7 +74,7 @@ def friction_force(v, p):
 
     F = (F_d + (F_s - F_d) exp(-(v/v_St)^2)) tanh(v / v_eps) + c v.
     """
-    level = p.f_dynamic + (p.f_static - p.f_dynamic) * _exp(-(v / p.v_stribeck) ** 2)
+    level = p.f_dynamic + (p.f_static - p.f_dynamic) * op.exp(-(v / p.v_stribeck) ** 2)
     return level * op.tanh(v / p.v_eps) + p.c_visc * v
 
 

@@ -41,6 +41,29 @@ def sat(v, limit):
     return fmin(fmax(v, -limit), limit)
 
 
-def softplus(u, eps):
-    """Smooth max(u, 0): 0.5 (u + sqrt(u^2 + eps^2)); exact for |u| >> eps."""
+def exp(a):
+    return ca.exp(a) if is_symbolic(a) else np.exp(a)
+
+
+def log1p(a):
+    return ca.log1p(a) if is_symbolic(a) else np.log1p(a)
+
+
+def smooth_ramp(u, eps):
+    """Algebraic smooth max(u, 0): 0.5 (u + sqrt(u^2 + eps^2)).
+
+    Within eps^2 / (4 |u|) of max(u, 0); used where a length must stay
+    positive with a physical scale (HF openings, scale ~ the clearance).
+    """
     return 0.5 * (u + sqrt(u * u + eps * eps))
+
+
+def corner(u, w):
+    """w log(1 + exp(-|u|/w)): the rounding a corner adds (0 far from it)."""
+    return w * log1p(exp(-fabs(u) / w))
+
+
+def softplus(u, w):
+    """Smooth max(u, 0) with corner width ``w``, exponentially exact:
+    max(u, 0) + w log(1 + exp(-|u|/w)), finite for any u; AD slope 1/2 at 0."""
+    return fmax(u, 0.0) + corner(u, w)

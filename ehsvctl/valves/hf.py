@@ -136,14 +136,14 @@ class HF(ValveLaw):
     def passage(self, u):
         """(R_lam [Pa s/m^3], R_turb [Pa s^2/m^6]) of a passage of signed opening u [m].
 
-        Opening sp(u), overlap sp(-u), sp = softplus with scale eps_c * c.
+        Opening sp(u), overlap sp(-u), sp = ``_ops.smooth_ramp`` with scale eps_c * c.
         Orifice area w sp(u) in quadrature with the clearance annulus
         w_leak c; laminar clearance channel of length sp(-u); orifice laminar
         term mu / (2 delta^2 D_h A) (Cd = delta sqrt(Re)), D_h = 2 sqrt(sp^2 + c^2).
         """
         p = self.params
         eps = p.eps_c * p.c
-        s_open, s_lap = op.softplus(u, eps), op.softplus(-u, eps)
+        s_open, s_lap = op.smooth_ramp(u, eps), op.smooth_ramp(-u, eps)
         area = op.sqrt((p.w * s_open) ** 2 + (p.w_leak * p.c) ** 2)
         d_h = 2.0 * op.sqrt(s_open * s_open + p.c * p.c)
         r_lam = (12.0 * p.mu * s_lap / (p.w_leak * p.c ** 3)
@@ -164,12 +164,7 @@ class HF(ValveLaw):
         softplus would shift P by p_eps^2 / 4(P - P_vap), ~1 Pa at 0.3 MPa).
         """
         p = self.params
-        u = pa - p.pvap
-        if op.is_symbolic(u):
-            tail = ca.log1p(ca.exp(-ca.fabs(u) / p.p_eps))
-        else:
-            tail = np.log1p(np.exp(-np.abs(u) / p.p_eps))
-        return p.pvap + op.fmax(u, 0.0) + p.p_eps * tail
+        return p.pvap + op.softplus(pa - p.pvap, p.p_eps)
 
     # -- closed form (numpy or CasADi) -----------------------------------------
     def _solve(self, xs, q, psr):
