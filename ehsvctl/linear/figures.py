@@ -28,7 +28,12 @@ def plot_loop_bode(L, title="Loop transfer L = x_J / err"):
     plt.figure(figsize=(7, 5.5))
     w = np.logspace(0, 4, 600)
     cplt = ct.bode_plot(ct.frequency_response(L, w), display_margins=True,
-                        title=title)
+                        title=title, dB=True)
+    # python-control's subtitle quotes the absolute gain margin; state it in dB
+    gm, pm, _, wcg, wcp, _ = ct.stability_margins(L)
+    gm_text = f"{20 * np.log10(gm):.2f} dB at {wcg:.1f} rad/s" if np.isfinite(gm) else "inf"
+    cplt.axes[0, 0].set_title(f"GM = {gm_text}, PM = {pm:.2f} deg at {wcp:.1f} rad/s",
+                              fontsize="small")
     fig = cplt.figure
     fig.set_size_inches(7, 5.5)
     return fig
