@@ -201,3 +201,20 @@ def test_tune_handles_defective_and_compressible_loops(kw):
     b = res.binding
     assert np.isfinite(res.gain) and res.gain > 0
     assert b["gm_db"] >= 6.0 - 1e-6 and b["pm_deg"] >= 45.0 - 1e-6
+
+
+@pytest.mark.parametrize("k", [1e-2, 1.0, 300.0])
+def test_bandwidth_below_the_frequency_grid_is_not_clipped(k):
+    """L0 = 1/(s (s + 100)): the grid starts at 1 rad/s, while k = 0.01 puts the
+    closed-loop -3 dB point near k/100 = 1e-4 rad/s.  It used to be clipped to the
+    grid's first point, which flattened the tuner's bandwidth scan."""
+    L0 = ct.tf([1.0], [1.0, 100.0, 0.0])
+    ref = ct.bandwidth(ct.feedback(k * L0, 1))
+    assert bandwidth_vs_gain(L0, [k])[0] == pytest.approx(ref, rel=1e-6)
+
+
+def test_regularised_friction_tuning_reaches_the_point_limits():
+    """With stick points linearised by their tanh slope the tuned gain is still the
+    smallest per-point limit (it was 1.45 A/m when the stick bandwidths were clipped)."""
+    res = tune_gain(friction="regularised", verify=False)
+    assert res.gain == pytest.approx(min(p["kp_max"] for p in res.points), rel=1e-6)

@@ -108,14 +108,26 @@ def fast_bandwidth(T, dbdrop=-3.0):
     level = dc * 10 ** (dbdrop / 20)
     w = _grid(T)
     mag = np.abs(H(1j * w))
-    idx = np.nonzero(mag < level)[0]
+    f = lambda x: abs(complex(H(np.array([1j * x]))[0])) - level  # noqa: E731
+    return _first_crossing(f, w, mag < level)
+
+
+def _first_crossing(f, w, below):
+    """First frequency where ``f`` turns negative, given ``below = f(w) < 0`` on
+    a grid: brentq in the bracketing interval; if the grid starts below, widen
+    it downwards by decades rather than clip to its first point."""
+    idx = np.nonzero(below)[0]
     if idx.size == 0:
         return math.inf
-    k = idx[0]
-    if k == 0:
-        return float(w[0])
-    f = lambda x: abs(complex(H(np.array([1j * x]))[0])) - level  # noqa: E731
-    return float(brentq(f, w[k - 1], w[k], xtol=1e-12, rtol=1e-10))
+    j = idx[0]
+    if j > 0:
+        return float(brentq(f, w[j - 1], w[j], xtol=1e-12, rtol=1e-10))
+    hi, lo = w[0], w[0] / 10.0
+    while f(lo) < 0.0 and lo > 1e-9 * w[0]:
+        hi, lo = lo, lo / 10.0
+    if f(lo) < 0.0:
+        return 0.0
+    return float(brentq(f, lo, hi, xtol=1e-14, rtol=1e-10))
 
 
 def bandwidth_vs_gain(L0, gains, dbdrop=-3.0):
@@ -134,19 +146,11 @@ def bandwidth_vs_gain(L0, gains, dbdrop=-3.0):
         t0 = 1.0 if not np.isfinite(h0) or abs(h0) > 1e15 else abs(k * h0 / (1 + k * h0))
         level = t0 * 10 ** (dbdrop / 20)
         mag = np.abs(k * h / (1 + k * h))
-        idx = np.nonzero(mag < level)[0]
-        if idx.size == 0:
-            out.append(math.inf)
-            continue
-        j = idx[0]
-        if j == 0:
-            out.append(float(w[0]))
-            continue
 
         def f(x, k=k):
             hx = complex(H(np.array([1j * x]))[0])
             return abs(k * hx / (1 + k * hx)) - level
-        out.append(float(brentq(f, w[j - 1], w[j], xtol=1e-12, rtol=1e-10)))
+        out.append(_first_crossing(f, w, mag < level))
     return np.array(out)
 
 
