@@ -18,7 +18,7 @@ def seed_run():
     fig = ehsvctl.EHA("C5").simulate(sc).plot()
     ehsvctl.EHA("HF").simulate(sc).plot(axes=fig.axes)
     fig.axes[0].set_title("Seed scenario (section 7), default EHA: C5 vs HF")
-    fig.savefig(OUT / "eha_seed_c5_hf.png", dpi=80)
+    fig.savefig(OUT / "eha_seed_c5_hf.png", dpi=80, bbox_inches="tight")
     plt.close(fig)
 
 

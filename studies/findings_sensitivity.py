@@ -6,8 +6,9 @@ exactly the criteria of ``tests/test_findings.py`` (re-stated below as
 predicates, one per test), over
 
 * a grid kp in {2, 4, 6.8, 10} A/m x mass in {50, 100, 300, 500} kg
-  (6.8 A/m: ``ehsvctl tune`` at its default envelope and specs, GM >= 6 dB,
-  PM >= 45 deg), and
+  (6.8 A/m: the tuner's gain at the earlier 500 kg default, which keeps
+  GM >= 6 dB and PM >= 45 deg at every mass of the grid; "tuned" re-runs
+  ``ehsvctl tune`` for each set: 7.26 A/m at the 300 kg default), and
 * the narrow band of kp (phase margin ~40-44 deg) where findings 2 and 5 both
   hold, at 250-450 kg, and
 * one-factor changes around centre points (``--centres``; default kp = 6.8 A/m,
@@ -42,7 +43,7 @@ STEADY = (0.43, 0.45)        # last 20 ms of the drop
 COMPACT_C = ("C1", "C2", "C3", "C5")
 CANDIDATES = ("A", "C1", "C2", "C3", "C5")
 TAIL = (1.0, 1.2)            # limit-cycle check: last 0.2 s
-KP_TUNED = 6.8               # ehsvctl tune, default envelope and specs (6.825 at 500 kg)
+KP_TUNED = 6.8               # ehsvctl tune at 500 kg (7.26 at 300 kg): margins held at all masses
 
 
 def _win(bench, model, t0, t1):
