@@ -44,6 +44,7 @@ from dataclasses import asdict, dataclass, field
 import casadi as ca
 import numpy as np
 
+from ._params import check_value
 from .valves import X_SM, valve as make_valve
 from .valves.base import ValveLaw
 
@@ -53,13 +54,8 @@ _M3S_TO_LPM = 6e4
 
 
 def _positive(name, value, unit):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}={value!r} is not a number; allowed range (0, inf) {unit}") from None
-    if not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name}={value!r} is out of range; allowed range (0, inf) {unit}")
-    return v
+    return check_value(name, value, dict(lo=0.0, hi=math.inf, lo_open=True, hi_open=True,
+                                         unit=unit))
 
 
 @dataclass(frozen=True)
