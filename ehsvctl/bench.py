@@ -18,7 +18,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from .io import jsonable
+from .io import jsonable, versions
 from .metrics import NRMSE_SIGNALS, nrmse_table
 from .valves import VALVE_MODELS
 
@@ -73,18 +73,6 @@ def _load_scenario(scenario):
         return Scenario.from_toml(scenario)
     raise ValueError(f"scenario must be a Scenario, a TOML path or None, "
                      f"got {type(scenario).__name__}")
-
-
-def _versions() -> dict[str, str]:
-    import casadi
-    import matplotlib
-    import pandas
-    import scipy
-
-    from . import __version__
-    return dict(ehsvctl=__version__, python=platform.python_version(),
-                numpy=np.__version__, scipy=scipy.__version__, casadi=casadi.__version__,
-                pandas=pandas.__version__, matplotlib=matplotlib.__version__)
 
 
 def _on_grid(df, grid: np.ndarray):
@@ -278,7 +266,7 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
         tool="ehsvctl bench", created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         models=list(order), reference=REFERENCE, dt=dt, t_end=t_end, jit=bool(jit),
         parameters=dict(eha=eha_record, valves=valve_records),
-        scenario=jsonable(sc), versions=_versions(),
+        scenario=jsonable(sc), versions=versions("pandas"),
         machine=dict(platform=platform.platform(), processor=platform.processor(),
                      python=sys.version.split()[0]),
         solver_stats=solver, wall_time_s=dict(per_model=walls,

@@ -9,7 +9,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterable, Iterator
 
-__all__ = ["check_outputs", "output_dir", "write_text", "jsonable"]
+__all__ = ["check_outputs", "output_dir", "write_text", "jsonable", "versions"]
 
 
 def check_outputs(out: str | Path, names: Iterable[str], force: bool) -> Path:
@@ -84,3 +84,16 @@ def jsonable(obj):
     if hasattr(obj, "to_dict"):
         return jsonable(obj.to_dict())
     return str(obj)
+
+
+def versions(*extra: str) -> dict[str, str]:
+    """Versions of Python, ehsvctl and its core libraries (plus ``extra`` modules),
+    recorded in every run record and report."""
+    import importlib
+    import platform
+
+    from . import __version__
+    out = {"ehsvctl": __version__, "python": platform.python_version()}
+    for name in ("numpy", "scipy", "casadi", "matplotlib") + extra:
+        out[name] = importlib.import_module(name).__version__
+    return out

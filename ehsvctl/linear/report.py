@@ -17,7 +17,6 @@ import html
 import io
 import json
 import math
-import platform
 from pathlib import Path
 
 import numpy as np
@@ -27,19 +26,6 @@ __all__ = ["write_report", "FIGURES", "REPORT_FILES"]
 FIGURES = ("bode.png", "root_locus.png", "margin_map.png", "steps.png")
 REPORT_FILES = ("report.html", "report.md", "margins.json") + FIGURES
 STEP_HEIGHT = 2e-4  # m: small enough to keep the current below saturation
-
-
-def versions() -> dict:
-    import casadi
-    import control
-    import matplotlib
-    import scipy
-
-    from .. import __version__
-    return {"ehsvctl": __version__, "python": platform.python_version(),
-            "numpy": np.__version__, "scipy": scipy.__version__,
-            "casadi": casadi.__version__, "control": control.__version__,
-            "matplotlib": matplotlib.__version__}
 
 
 def _png(fig) -> bytes:
@@ -148,7 +134,7 @@ def write_report(out, params=None, *, params_file=None, gm=6.0, pm=45.0, envelop
     (Path, TuneResult)
         The report directory and the tuning result it documents.
     """
-    from ..io import check_outputs, jsonable, output_dir
+    from ..io import check_outputs, jsonable, output_dir, versions
     from .figures import (plot_loop_bode, plot_margin_map, plot_root_locus, plot_steps,
                           step_comparison)
     from .tune import tune_gain
@@ -181,7 +167,7 @@ def write_report(out, params=None, *, params_file=None, gm=6.0, pm=45.0, envelop
     from .tune import verify_gain
     baseline = verify_gain(res.params, res.kp0, res.envelope.models)
     meta = dict(date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-                params_file=params_file or "(defaults: EHAParams())", versions=versions(),
+                params_file=params_file or "(defaults: EHAParams())", versions=versions("control"),
                 friction=friction)
     margins = jsonable(dict(meta, gain=res.gain, kp0=res.kp0, gm_spec=res.gm_spec,
                             pm_spec=res.pm_spec, binding=res.binding,
