@@ -19,9 +19,8 @@ Measures, in one run on this machine, and prints one JSON object:
   load; a ``math``-module variant of the right-hand side is reported too;
 * accuracy of each against a tight reference (CVODES rtol 1e-10, cross-checked
   against scipy Radau at rtol 1e-10) as max |x_J error| and NRMSE%;
-* an equal-accuracy comparison: ehsvctl at the loosest tolerance of a ladder
-  (rtol, atol scaled together) whose error is <= LSODA's at the baseline
-  tolerance;
+* an equal-accuracy comparison from both solvers' work-precision curves over a
+  tolerance sweep (rtol, atol scaled together; see ``work_precision``);
 * the ratios and one boolean per target (C5 <= 5 ms, HF <= 50 ms, ratio >= 30
   at the same tolerances with equal or better accuracy, or at equal accuracy).
 
@@ -33,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import resource
@@ -46,116 +44,13 @@ import numpy as np
 import ehsvctl
 from ehsvctl.metrics import nrmse
 
+from _baseline import check_same_equations, make_numpy_rhs, scipy_run
+
 TARGET_C5_S = 5e-3
 TARGET_HF_S = 50e-3
 TARGET_RATIO = 30.0
-#: tolerance factors tried for the equal-accuracy comparison (rtol, atol scaled)
-LADDER = (1.0, 0.5, 0.25, 0.1, 0.05, 0.02, 0.01)
-
-
-# -- the baseline: C5 EHA in numpy, same equations as ehsvctl.eha.model -------------
-class _Lib:
-    """Elementary functions: numpy ufuncs ("numpy") or the math module ("math",
-    faster on scalars, so a stronger baseline)."""
-
-    def __init__(self, kind):
-        m = np if kind == "numpy" else math
-        self.exp, self.log1p, self.tanh = m.exp, m.log1p, m.tanh
-        self.abs = np.abs if kind == "numpy" else abs
-        self.max = np.maximum if kind == "numpy" else max
-
-    def softplus(self, u, w):
-        return self.max(u, 0.0) + w * self.log1p(self.exp(-self.abs(u) / w))
-
-    def smooth_sat(self, u, lim, w):
-        return u - self.softplus(u - lim, w) + self.softplus(-u - lim, w)
-
-    def dead_zone(self, u, b, w):
-        return self.softplus(u - b, w) - self.softplus(-u - b, w)
-
-    def step(self, u, w):
-        return 0.5 * (1.0 + self.tanh(u / w))
-
-
-def make_numpy_rhs(eha, kind="numpy"):
-    """d(scaled state)/dt of the incompressible C5 EHA, hand-written.
-
-    Mirrors ehsvctl/eha/model.py + components.py + valves/c5.py line by line.
-    """
-    L = _Lib(kind)
-    _softplus, _smooth_sat, _dead_zone, _step = L.softplus, L.smooth_sat, L.dead_zone, L.step
-    p, vp = eha.params, eha.valve.params
-    sc = eha.x_scale()
-    inv = 1.0 / sc
-    w2, two_zw = p.wn_sv ** 2, 2.0 * p.zeta_sv * p.wn_sv
-    k_sv = p.x_sm / p.i_rated
-    sat_w = p.sat_width * p.i_rated
-    spool_w = p.spool_stop_width * p.x_sm
-    stop_damp = 2.0 * p.spool_stop_gain ** 0.5 / p.wn_sv
-    bl_w = max(0.1 * p.backlash, 1e-7)
-    leak = vp.gpq * vp.clk * vp.xss
-
-    def rhs(t, y, com, load, psr):
-        i_f, xs, vs, x, v, xl = y * sc
-        i = _smooth_sat(p.kp * (com - x), p.i_rated, sat_w)
-        d_if = (i - i_f) / p.tau_tm
-        contact = _step(xs - p.x_sm, spool_w) + _step(-xs - p.x_sm, spool_w)
-        stop = (p.spool_stop_gain * _dead_zone(xs, p.x_sm, spool_w)
-                + stop_damp * vs * contact)
-        d_vs = w2 * (k_sv * i_f - xs - stop) - two_zw * vs
-        q = p.area * v
-        xst = xs - q * vp.gpq * vp.xss / L.max(psr, vp.pvap)
-        p12 = xst * psr / (L.max(L.abs(xs), vp.xss) + leak)
-        level = p.f_dynamic + (p.f_static - p.f_dynamic) * L.exp(-(v / p.v_stribeck) ** 2)
-        fric = level * L.tanh(v / p.v_eps) + p.c_visc * v
-        pen_hi, pen_lo = x - p.x_max, p.x_min - x
-        stopf = (p.k_stop * (_softplus(pen_hi, p.stop_width) - _softplus(pen_lo, p.stop_width))
-                 + p.c_stop * v * (_step(pen_hi, p.stop_width) + _step(pen_lo, p.stop_width)))
-        dv = (p.area * p12 - load - fric - stopf) / p.mass
-        d_xl = _dead_zone(x - xl, p.backlash, bl_w) / p.tau_backlash
-        return np.array([d_if, vs, d_vs, v, dv, d_xl]) * inv
-
-    return rhs
-
-
-def check_same_equations(eha, rhs, n=200, seed=1):
-    """Max relative difference between the numpy rhs and the CasADi ODE."""
-    f = eha.dae().function()
-    rng = np.random.default_rng(seed)
-    worst = 0.0
-    for _ in range(n):
-        y = rng.uniform(-1.2, 1.2, 6)
-        u = [rng.uniform(-0.04, 0.04), rng.uniform(-15e3, 15e3), rng.uniform(5e6, 25e6)]
-        ref = np.asarray(f(y, np.zeros(0), u)[0]).ravel()
-        got = rhs(0.0, y, *u)
-        worst = max(worst, float(np.max(np.abs(got - ref) / (np.abs(ref) + 1e-9))))
-    return worst
-
-
-def scipy_run(eha, scenario, grid, rtol, atol, kind="numpy", method="LSODA"):
-    """solve_ivp over the scenario, restarted at every switch time; x_J on ``grid``."""
-    from scipy.integrate import solve_ivp
-    rhs = make_numpy_rhs(eha, kind)
-    y0, _ = eha.initial_state(scenario.x0, *_inputs(scenario, 0.0)[1:])
-    cuts = [0.0] + [s for s in sorted(scenario.switch_times) if 0 < s < grid[-1]] + [grid[-1]]
-    xs_out = np.empty_like(grid)
-    y = np.asarray(y0, dtype=float)
-    for a, b in zip(cuts[:-1], cuts[1:]):
-        u = _inputs(scenario, 0.5 * (a + b))
-        sel = (grid >= a - 1e-12) & (grid <= b + 1e-12)
-        sol = solve_ivp(rhs, (a, b), y, method=method, t_eval=grid[sel], args=u,
-                        rtol=rtol, atol=atol)
-        if not sol.success:
-            raise RuntimeError(f"{method} failed: {sol.message}")
-        xs_out[sel] = sol.y[3] * eha.x_scale()[3]
-        y = sol.y[:, -1]
-    return xs_out
-
-
-def _inputs(scenario, t):
-    """(com, load, psr) at time t."""
-    ins = scenario.inputs_at(t)
-    return tuple(float(ins[n]) for n in ("com", "load", "psr"))
+#: tolerance factors of the work-precision sweep (rtol and atol scaled together)
+SWEEP = tuple(float(f) for f in 2.0 ** np.arange(-3.0, 2.01, 0.5))
 
 
 def _times(fn, repeat):
@@ -234,6 +129,59 @@ def _interleaved(fns: dict, rounds: int, inner: dict) -> dict:
     return out
 
 
+def _fit_loglog(err, t):
+    """Least-squares log10 t = a + b log10 err; returns (a, b)."""
+    b, a = np.polyfit(np.log10(err), np.log10(t), 1)
+    return float(a), float(b)
+
+
+def work_precision(c5, sc, grid, x_ref, rtol, atol, jit, runs=5) -> dict:
+    """Both solvers over the tolerance sweep ``SWEEP`` x (rtol, atol): error and time.
+
+    The error of either solver is not monotone in the tolerance (stick-slip makes
+    the step sequence, and so the error, jump), so one lucky or unlucky tolerance
+    must not decide "equal accuracy".  Each solver's points get a least-squares
+    line log t = a + b log err (a work-precision curve); the ratio of the two lines
+    at LSODA's error at the baseline tolerance is the equal-accuracy ratio.  The
+    model-free check beside it: for each LSODA point, the fastest ehsvctl point
+    that is at least as accurate.
+    """
+    pts = []
+    for f in SWEEP:
+        kw = dict(rtol=rtol * f, atol=atol * f)
+        r = c5.simulate(sc, jit=jit, **kw)
+        t_o = statistics.median(_times(lambda: c5.simulate(sc, jit=jit, **kw), runs))
+        x_l = scipy_run(c5, sc, grid, **kw)
+        t_l = statistics.median(_times(lambda: scipy_run(c5, sc, grid, **kw), 2))
+        pts.append(dict(factor=f, **kw, ehsvctl_s=t_o, ehsvctl_nsteps=int(r.stats["nsteps"]),
+                        ehsvctl_max_abs_x_m=float(np.max(np.abs(np.asarray(r["x"]) - x_ref))),
+                        lsoda_s=t_l,
+                        lsoda_max_abs_x_m=float(np.max(np.abs(x_l - x_ref)))))
+    e_o = np.array([p["ehsvctl_max_abs_x_m"] for p in pts])
+    e_l = np.array([p["lsoda_max_abs_x_m"] for p in pts])
+    fo = _fit_loglog(e_o, [p["ehsvctl_s"] for p in pts])
+    fl = _fit_loglog(e_l, [p["lsoda_s"] for p in pts])
+    e_star = float(e_l[SWEEP.index(1.0)])
+
+    def at(fit, e):
+        return 10.0 ** (fit[0] + fit[1] * np.log10(e))
+
+    pareto = []
+    for p in pts:
+        ok = [q["ehsvctl_s"] for q in pts if q["ehsvctl_max_abs_x_m"] <= p["lsoda_max_abs_x_m"]]
+        pareto.append(p["lsoda_s"] / min(ok) if ok else None)
+    found = [r for r in pareto if r is not None]
+    return dict(
+        method="least-squares work-precision lines log10 t = a + b log10(max|x_J error|), "
+               "one per solver, over rtol/atol x " + ", ".join(f"{f:g}" for f in SWEEP),
+        points=pts, fit_ehsvctl=dict(a=fo[0], b=fo[1]), fit_lsoda=dict(a=fl[0], b=fl[1]),
+        baseline_error_m=e_star, ehsvctl_s_at_baseline_error=float(at(fo, e_star)),
+        lsoda_s_at_baseline_error=float(at(fl, e_star)),
+        speed_ratio_at_baseline_error=float(at(fl, e_star) / at(fo, e_star)),
+        pareto_ratio_per_lsoda_point=pareto,
+        pareto_ratio_median=float(np.median(found)) if found else None)
+
+
 def main(repeat: int = 20) -> dict:
     repeat = max(int(repeat), 20)
     sc = ehsvctl.seed_scenario()
@@ -275,15 +223,8 @@ def main(repeat: int = 20) -> dict:
     err_lsoda = _errors(x_lsoda, x_ref)
     err_math = _errors(scipy_run(c5, sc, grid, rtol, atol, "math"), x_ref)
 
-    # equal accuracy: loosest tolerance on the ladder with error <= LSODA's
-    ladder, matched = [], None
-    for f in LADDER:
-        r = c5.simulate(sc, rtol=rtol * f, atol=atol * f, jit=jit)
-        e = _errors(np.asarray(r["x"], dtype=float), x_ref)
-        ladder.append(dict(factor=f, rtol=rtol * f, atol=atol * f, nsteps=r.stats["nsteps"],
-                           build_s=r.stats["build_time"], **e))
-        if matched is None and e["max_abs_x_m"] <= err_lsoda["max_abs_x_m"]:
-            matched = ladder[-1]
+    # equal accuracy from both solvers' work-precision curves (see work_precision)
+    wp = work_precision(c5, sc, grid, x_ref, rtol, atol, jit)
     # --- every timing interleaved in rounds, so all see the same machine load ---------
     walls = {k: [] for k in models}
 
@@ -295,9 +236,6 @@ def main(repeat: int = 20) -> dict:
     fns = {k: ours(k) for k in models}
     fns.update(lsoda_numpy=lambda: scipy_run(c5, sc, grid, rtol, atol),
                lsoda_math=lambda: scipy_run(c5, sc, grid, rtol, atol, "math"))
-    if matched is not None:
-        fns["ehsvctl_c5_equal_accuracy"] = lambda: c5.simulate(
-            sc, rtol=matched["rtol"], atol=matched["atol"], jit=jit)
     inner = {k: 3 for k in fns if not k.startswith("lsoda")}
     T = _interleaved(fns, repeat, inner)
     for k in models:
@@ -306,8 +244,7 @@ def main(repeat: int = 20) -> dict:
                        - statistics.median(walls[k]))
     med = {k: statistics.median(v) for k, v in T.items()}
     ratio = med["lsoda_numpy"] / med[c5_label]
-    ratio_eq = (med["lsoda_numpy"] / med["ehsvctl_c5_equal_accuracy"]
-                if matched is not None else None)
+    ratio_eq = wp["speed_ratio_at_baseline_error"]
     acc_ok = err_ours["max_abs_x_m"] <= err_lsoda["max_abs_x_m"]
 
     # --- where the time goes: CasADi's per-callback timer (a process-CPU-clock read) ---
@@ -330,9 +267,7 @@ def main(repeat: int = 20) -> dict:
                                    scipy_lsoda_c5_math_variant=err_math),
         speed_ratio_lsoda_over_ehsvctl=ratio,
         speed_ratio_lsoda_math_over_ehsvctl=med["lsoda_math"] / med[c5_label],
-        equal_accuracy=dict(ladder=ladder, matched=matched,
-                            run_median_s=med.get("ehsvctl_c5_equal_accuracy"),
-                            speed_ratio_lsoda_over_ehsvctl=ratio_eq),
+        equal_accuracy=wp,
         time_breakdown_c5=dict(
             run_median_s=runs[c5_label]["run"]["median_s"], integrate_only_median_s=integ,
             python_overhead_median_s=runs[c5_label]["python_overhead_median_s"],
@@ -349,7 +284,7 @@ def main(repeat: int = 20) -> dict:
             ratio_ge_30_same_tolerances=ratio >= TARGET_RATIO,
             accuracy_equal_or_better_same_tolerances=acc_ok,
             ratio_ge_30_same_tolerances_and_accuracy=bool(ratio >= TARGET_RATIO and acc_ok),
-            ratio_ge_30_at_equal_accuracy=bool(ratio_eq is not None and ratio_eq >= TARGET_RATIO),
+            ratio_ge_30_at_equal_accuracy=bool(ratio_eq >= TARGET_RATIO),
             jit_used=jit,
         ),
     )

@@ -1,0 +1,50 @@
+"""The speed benchmark's fairness claims, checked (its timings never are).
+
+The baseline must be the same equations as ehsvctl's graph, and the
+equal-accuracy method must recover a known work-precision line.
+"""
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ehsvctl
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import _baseline  # noqa: E402
+import bench_speed  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def c5():
+    return ehsvctl.EHA("C5")
+
+
+@pytest.mark.parametrize("kind", ["numpy", "math"])
+def test_baseline_rhs_is_the_casadi_rhs(c5, kind):
+    rhs = _baseline.make_numpy_rhs(c5, kind)
+    assert _baseline.check_same_equations(c5, rhs, n=100) < 1e-9
+
+
+def test_baseline_rhs_differs_when_a_parameter_does(c5):
+    # the equality check above can fail: a different mass is caught
+    other = _baseline.make_numpy_rhs(ehsvctl.EHA("C5", mass=310.0))
+    assert _baseline.check_same_equations(c5, other, n=50) > 1e-3
+
+
+def test_lsoda_baseline_tracks_cvodes(c5):
+    sc = ehsvctl.seed_scenario()
+    grid = np.round(np.arange(0.0, sc.t_end + 0.5e-3, 1e-3), 12)
+    x_ref = np.asarray(c5.simulate(sc, rtol=1e-9, atol=1e-11)["x"])
+    x_lsoda = _baseline.scipy_run(c5, sc, grid, 1e-7, 1e-9)
+    assert x_lsoda.shape == x_ref.shape
+    assert np.max(np.abs(x_lsoda - x_ref)) < 1e-8        # m, over a 30 mm stroke
+
+
+def test_loglog_fit_recovers_a_power_law():
+    err = np.geomspace(1e-9, 1e-7, 9)
+    t = 10.0 ** (-3.0 - 0.15 * np.log10(err))
+    a, b = bench_speed._fit_loglog(err, t)
+    assert a == pytest.approx(-3.0, abs=1e-9)
+    assert b == pytest.approx(-0.15, abs=1e-9)
