@@ -1,0 +1,125 @@
+"""What bounds the C5 speed ratio: the same timing in child processes that differ
+only in their environment.  Prints one JSON object.
+
+Each child builds the C5 simulator (JIT where a compiler works) and times it
+interleaved with the numpy + scipy LSODA baseline (``_baseline.py``) at the
+simulator's default tolerances, so each child's ratio is measured under one load.
+The children:
+
+``as_is``
+    the inherited environment, as a user runs it;
+``blas_1_thread``
+    ``OPENBLAS_NUM_THREADS=1``: no idle BLAS worker threads (each
+    process-CPU-clock read sums over the process's threads);
+``no_casadi_timer``  (diagnostic only, needs gcc)
+    as ``blas_1_thread`` plus ``LD_PRELOAD`` of a two-line shim whose ``clock()``
+    returns 0.  CasADi's ``OracleFunction::calc_function`` reads ``std::clock()``
+    (a system call) before and after every rhs and Jacobian callback, with no
+    option to turn it off; the shim removes that cost and nothing else, which
+    the child proves by returning the same trajectory to the last bit.  This is
+    a measurement of CasADi's overhead, never a way to run ehsvctl.
+
+    python benchmarks/bench_bounds.py [--rounds N]
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+SHIM = "#include <time.h>\nclock_t clock(void) { return 0; }\n"
+
+
+def child(rounds: int) -> dict:
+    """Run in a child: interleaved C5 / LSODA timing, trajectory digest."""
+    import numpy as np
+
+    import ehsvctl
+    from _baseline import scipy_run
+    from bench_speed import jit_available
+
+    sc = ehsvctl.seed_scenario()
+    eha = ehsvctl.EHA("C5")
+    jit = jit_available()[0]
+    res = eha.simulate(sc, jit=jit)
+    rtol, atol = float(res.stats["rtol"]), float(res.stats["atol"])
+    grid = np.round(np.arange(0.0, float(sc.t_end) + 0.5e-3, 1e-3), 12)
+    ours, lsoda, walls = [], [], []
+    for _ in range(rounds):
+        for _ in range(3):
+            t0 = time.perf_counter()
+            walls.append(eha.simulate(sc, jit=jit).stats["wall_time"])
+            ours.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        scipy_run(eha, sc, grid, rtol, atol)
+        lsoda.append(time.perf_counter() - t0)
+    x = np.ascontiguousarray(res["x"], dtype=float)
+    return dict(jit=jit, threads=len(os.listdir("/proc/self/task")),
+                nsteps=int(res.stats["nsteps"]),
+                callbacks=int(res.stats["nfevals"] + res.stats["nlinsetups"]),
+                c5_run_median_s=statistics.median(ours),
+                c5_integrate_median_s=statistics.median(walls),
+                lsoda_median_s=statistics.median(lsoda),
+                speed_ratio=statistics.median(lsoda) / statistics.median(ours),
+                x_sha256=hashlib.sha256(x.tobytes()).hexdigest())
+
+
+def _shim(tmp: str) -> str | None:
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        return None
+    src, lib = os.path.join(tmp, "clock_shim.c"), os.path.join(tmp, "clock_shim.so")
+    with open(src, "w") as fh:
+        fh.write(SHIM)
+    ok = subprocess.run([cc, "-O2", "-shared", "-fPIC", src, "-o", lib],
+                        capture_output=True).returncode == 0
+    return lib if ok else None
+
+
+def main(rounds: int = 15) -> dict:
+    report = dict(benchmark="what bounds the C5 speed ratio", rounds=rounds, children={})
+    with tempfile.TemporaryDirectory() as tmp:
+        shim = _shim(tmp)
+        base = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
+        one = dict(base, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+        envs = dict(as_is=base, blas_1_thread=one)
+        if shim:
+            envs["no_casadi_timer"] = dict(one, LD_PRELOAD=shim)
+        else:
+            report["no_casadi_timer"] = "skipped: no working C compiler for the shim"
+        for name, env in envs.items():
+            out = subprocess.run([sys.executable, os.path.abspath(__file__), "--child",
+                                  "--rounds", str(rounds)], env=env, cwd=tmp,
+                                 capture_output=True, text=True)
+            if out.returncode != 0:
+                report["children"][name] = dict(error=out.stderr.strip()[-300:])
+                continue
+            report["children"][name] = json.loads(out.stdout)
+    kids = report["children"]
+    digests = {k: v.get("x_sha256") for k, v in kids.items()}
+    report["same_trajectory_in_every_child"] = len(set(digests.values())) == 1
+    if "as_is" in kids and "no_casadi_timer" in kids and "error" not in kids["no_casadi_timer"]:
+        a, b = kids["as_is"], kids["no_casadi_timer"]
+        report["casadi_timer_share_of_run"] = 1.0 - b["c5_run_median_s"] / a["c5_run_median_s"]
+    print(json.dumps(report, indent=2))
+    return report
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=15, help="timing rounds per child")
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        sys.path.insert(0, HERE)
+        print(json.dumps(child(args.rounds)))
+    else:
+        main(args.rounds)

@@ -1,0 +1,63 @@
+"""Work-precision figure from a ``bench_speed.py`` JSON report.
+
+    python benchmarks/bench_speed.py > speed.json
+    python benchmarks/plot_work_precision.py speed.json docs/img/work_precision.png
+
+Refuses to overwrite an existing figure unless ``--force``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def plot(report: dict):
+    wp = report["equal_accuracy"]
+    pts = wp["points"]
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for key, fit, label, mark in (("ehsvctl", wp["fit_ehsvctl"], "ehsvctl C5 (CVODES, JIT)", "o"),
+                                  ("lsoda", wp["fit_lsoda"], "numpy + scipy LSODA", "s")):
+        err = np.array([p[f"{key}_max_abs_x_m"] for p in pts])
+        t = np.array([p[f"{key}_s"] for p in pts])
+        line = ax.loglog(1e6 * err, 1e3 * t, mark, label=label)[0]
+        e = np.geomspace(err.min(), err.max(), 20)
+        ax.loglog(1e6 * e, 1e3 * 10.0 ** (fit["a"] + fit["b"] * np.log10(e)), "-",
+                  color=line.get_color(), alpha=0.6)
+        if key == "lsoda":                      # the issue's target: 30x below LSODA
+            ax.loglog(1e6 * e, 1e3 / 30.0 * 10.0 ** (fit["a"] + fit["b"] * np.log10(e)),
+                      "--", color="0.4", lw=1, label="LSODA / 30 (target)")
+    e0 = wp["baseline_error_m"]
+    ax.axvline(1e6 * e0, color="0.5", ls=":", lw=1)
+    ax.set_title(f"Seed bench, rtol/atol x 1/8..4: {wp['speed_ratio_at_baseline_error']:.1f}x "
+                 "at LSODA's baseline error", fontsize=10)
+    ax.set_xlabel("max |x_J error| vs reference [µm]")
+    ax.set_ylabel("run time [ms]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("report", type=Path)
+    ap.add_argument("out", type=Path)
+    ap.add_argument("--force", action="store_true")
+    a = ap.parse_args(argv)
+    if a.out.exists() and not a.force:
+        sys.exit(f"{a.out} exists; pass --force to overwrite")
+    fig = plot(json.loads(a.report.read_text()))
+    tmp = a.out.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=80, bbox_inches="tight")
+    tmp.replace(a.out)
+
+
+if __name__ == "__main__":
+    main()
