@@ -13,7 +13,7 @@ The children:
     process-CPU-clock read sums over the process's threads);
 ``no_casadi_timer``  (diagnostic only, needs gcc)
     as ``blas_1_thread`` plus ``LD_PRELOAD`` of a two-line shim whose ``clock()``
-    returns 0.  CasADi's ``OracleFunction::calc_function`` reads ``std::clock()``
+    returns 0 (and counts the calls).  CasADi's ``OracleFunction::calc_function`` reads ``std::clock()``
     (a system call) before and after every rhs and Jacobian callback, with no
     option to turn it off; the shim removes that cost and nothing else, which
     the child proves by returning the same trajectory to the last bit.  This is
@@ -35,7 +35,11 @@ import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-SHIM = "#include <time.h>\nclock_t clock(void) { return 0; }\n"
+SHIM = """#include <time.h>
+static long calls = 0;
+clock_t clock(void) { ++calls; return 0; }
+long clock_shim_calls(void) { return calls; }
+"""
 
 
 def child(rounds: int) -> dict:
@@ -62,7 +66,16 @@ def child(rounds: int) -> dict:
         scipy_run(eha, sc, grid, rtol, atol)
         lsoda.append(time.perf_counter() - t0)
     x = np.ascontiguousarray(res["x"], dtype=float)
-    return dict(jit=jit, threads=len(os.listdir("/proc/self/task")),
+    reads = None
+    if os.environ.get("LD_PRELOAD", "").endswith("clock_shim.so"):
+        import ctypes
+        count = ctypes.CDLL(os.environ["LD_PRELOAD"]).clock_shim_calls
+        count.restype = ctypes.c_long
+        before = count()
+        eha.simulate(sc, jit=jit)
+        reads = dict(per_run=count() - before,
+                     with_timing_options_off=_toy_reads_per_callback(count))
+    return dict(clock_reads=reads,jit=jit, threads=len(os.listdir("/proc/self/task")),
                 nsteps=int(res.stats["nsteps"]),
                 callbacks=int(res.stats["nfevals"] + res.stats["nlinsetups"]),
                 c5_run_median_s=statistics.median(ours),
@@ -70,6 +83,21 @@ def child(rounds: int) -> dict:
                 lsoda_median_s=statistics.median(lsoda),
                 speed_ratio=statistics.median(lsoda) / statistics.median(ours),
                 x_sha256=hashlib.sha256(x.tobytes()).hexdigest())
+
+
+def _toy_reads_per_callback(count) -> float:
+    """clock() reads per callback of a toy CVODES integrator built with CasADi's
+    timing options off (``record_time``, ``print_time``): they do not gate it."""
+    import casadi as ca
+    import numpy as np
+    x = ca.SX.sym("x", 2)
+    F = ca.integrator("toy", "cvodes", {"x": x, "ode": ca.vertcat(x[1], -1e3 * x[0] - 10 * x[1])},
+                      0.0, np.linspace(0.0, 1.0, 11),
+                      dict(record_time=False, print_time=False))
+    before = count()
+    F(x0=[1.0, 0.0])
+    st = F.stats()
+    return (count() - before) / (st["nfevals"] + st["nlinsetups"])
 
 
 def _shim(tmp: str) -> str | None:
