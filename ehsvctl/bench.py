@@ -167,7 +167,8 @@ class BenchResult:
 
 def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
               progress: bool = True, dt: float = 1e-3, keep_going: bool = False,
-              valve_params: dict | None = None, jit: bool = False) -> BenchResult:
+              valve_params: dict | None = None, jit: bool = False,
+              solver: str = "auto") -> BenchResult:
     """Run the EHA test bench with every model; HF is always run as the reference.
 
     Parameters
@@ -195,6 +196,9 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
         Compile each model with the C compiler (see :meth:`ehsvctl.EHA.simulate`);
         falls back with a warning where there is none.  Off by default: the
         compilation (~1 s per model) outweighs the gain on one scenario.
+    solver : {"auto", "rosenbrock"}
+        Integrator (see :meth:`ehsvctl.EHA.simulate`): CVODES/IDAS by default;
+        ``"rosenbrock"`` fails on C2 at the seed bench (use ``keep_going``).
 
     Returns
     -------
@@ -226,7 +230,7 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
     t_end = float(getattr(sc, "t_end"))
     grid = np.round(np.arange(0.0, t_end + 0.5 * dt, dt), 12)
 
-    tables, results, solver, walls, valve_records, failures = [], {}, {}, {}, {}, {}
+    tables, results, solver_stats, walls, valve_records, failures = [], {}, {}, {}, {}, {}
     eha_record = None
     t_all = time.perf_counter()
     bar = tqdm(names, desc="ehsvctl bench", unit="model", file=sys.stderr,
@@ -238,7 +242,7 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
                   valve_params=None if name == REFERENCE else valve_params)
         t1 = time.perf_counter()
         try:
-            res = eha.simulate(sc, t_end=t_end, dt=dt, jit=bool(jit))
+            res = eha.simulate(sc, t_end=t_end, dt=dt, jit=bool(jit), solver=solver)
         except SimulationError as exc:
             if name == REFERENCE or not keep_going:
                 raise
@@ -249,7 +253,7 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
         df.insert(0, "model", name)
         tables.append(df)
         results[name] = res
-        solver[name] = jsonable(getattr(res, "stats", {}))
+        solver_stats[name] = jsonable(getattr(res, "stats", {}))
         walls[name] = dict(build_s=t1 - t0, simulate_s=t2 - t1)
         valve_records[name] = jsonable(eha.valve.params)
         if eha_record is None:
@@ -269,7 +273,7 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
         scenario=jsonable(sc), versions=versions("pandas"),
         machine=dict(platform=platform.platform(), processor=platform.processor(),
                      python=sys.version.split()[0]),
-        solver_stats=solver, wall_time_s=dict(per_model=walls,
+        solver_stats=solver_stats, wall_time_s=dict(per_model=walls,
                                               total=time.perf_counter() - t_all),
         nrmse_pct={f"{r.model}/{r.signal}": r.nrmse_pct for r in scores.itertuples()},
         failures=failures,

@@ -257,3 +257,30 @@ def test_keep_going_skips_failed_model_but_never_hf(monkeypatch):
     monkeypatch.setattr(ehsvctl.EHA, "simulate", _failing_simulate({"HF"}))
     with pytest.raises(ehsvctl.SimulationError, match="model HF"):
         ehsvctl.run_bench(models=["C3"], progress=False, keep_going=True)
+
+
+def _default_bench_nrmse():
+    import ehsvctl
+    b = ehsvctl.run_bench(models=["C5"], progress=False)
+    return b.nrmse.set_index(["model", "signal"]).nrmse_pct
+
+
+def test_cli_rosenbrock_bench_matches_default_and_skips_c2(tmp_path, capsys):
+    out = tmp_path / "o"
+    code, stdout, err = _cli(["bench", "--out", str(out), "--models", "C2,C5", "--no-progress",
+                              "--solver", "rosenbrock", "--keep-going"], capsys)
+    assert code == 0
+    assert "warning: model C2 skipped: model C2: Rosenbrock failed between" in err
+    info = json.loads((out / "run.json").read_text())
+    assert {m: s["solver"] for m, s in info["solver_stats"].items()} == {
+        "HF": "rosenbrock", "C5": "rosenbrock"}
+    tab = pd.read_csv(out / "nrmse.csv").set_index(["model", "signal"]).nrmse_pct
+    ref = _default_bench_nrmse()
+    for sig in ("x", "v", "xs", "p12"):
+        assert tab["C5", sig] == pytest.approx(ref["C5", sig], abs=0.01)   # % points
+
+
+def test_cli_bad_solver_exit_2(tmp_path, capsys):
+    code, _, err = _cli(["bench", "--out", str(tmp_path / "o"), "--no-progress",
+                         "--solver", "rk4"], capsys)
+    assert code == 2 and "rk4" in err

@@ -19,10 +19,15 @@ from ._common import force_option, main_group, models_option, out_option, parse_
               help="Show a progress bar on stderr.")
 @click.option("--jit/--no-jit", default=False, show_default=True,
               help="Compile the models with the C compiler (falls back with a message).")
+@click.option("--solver", default="auto", show_default=True,
+              type=click.Choice(["auto", "rosenbrock"]),
+              help="auto: CVODES (compact laws) and IDAS (HF); rosenbrock: CasADi's "
+                   "Rosenbrock-Wanner method, fastest with --jit (fails on C2: add --keep-going).")
 @click.option("--keep-going", is_flag=True, default=False,
               help="If a compact model's simulation fails, report it and go on without it.")
 @force_option
-def bench(out, models, params_file, scenario_file, dt, progress, jit, keep_going, force):
+def bench(out, models, params_file, scenario_file, dt, progress, jit, solver, keep_going,
+          force):
     """Run the seed test bench (Figures 7-9) with every model against HF.
 
     HF is always run as the reference, even if --models omits it. Writes
@@ -36,7 +41,8 @@ def bench(out, models, params_file, scenario_file, dt, progress, jit, keep_going
     # Fail before the simulation if the outputs exist (no wasted run).
     check_outputs(out, OUTPUT_NAMES, force)
     result = run_bench(models=names, params=params_file, scenario=scenario_file,
-                       progress=progress, dt=dt, keep_going=keep_going, jit=jit)
+                       progress=progress, dt=dt, keep_going=keep_going, jit=jit,
+                       solver=solver)
     path = result.save(out, force=force)
     table = result.nrmse_wide()
     click.echo(f"NRMSE % against HF (files in {path}):")

@@ -1,13 +1,14 @@
-"""Simulator: CVODES (explicit laws) or IDAS (HF) over a scenario.
+"""Simulator: a scenario through CasADi's CVODES/IDAS or Rosenbrock integrator.
 
-The scenario is cut at its switch times into segments of constant inputs;
-each segment is integrated by a fresh solver start (BDF history discarded),
-so no step straddles an input discontinuity.  One integrator is built per
-(model, parameters, segment output grid, options) and cached, so repeated
-runs only integrate (segments of equal length share one).  A cached
-``_Runner`` per (model, scenario grid, options) chains the segment
-integrators and the output map through preallocated buffers, so a repeated
-run does no per-segment allocation or DM conversion.
+The scenario is cut at its switch times into segments of constant inputs,
+and each segment is integrated by a fresh solver start (BDF history
+discarded, or a new Rosenbrock control group), so no step straddles an input
+discontinuity.  CVODES/IDAS get one integrator per segment (segments of equal
+length share one); Rosenbrock gets one integrator whose control groups are
+the segments (see :mod:`.integrators`).  Integrators are built once per
+(model, parameters, grid, options) and cached.  A cached ``_Runner`` per
+(model, scenario grid, options) chains them and the output map through
+preallocated buffers, so a repeated run does no allocation or DM conversion.
 """
 from __future__ import annotations
 
@@ -15,28 +16,24 @@ import os
 import re
 import tempfile
 import time
-from collections import OrderedDict
 from dataclasses import dataclass
 from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 
+from . import integrators as ig
 from .results import SimResult
 
 __all__ = ["simulate", "SimulationError", "DEFAULT_OPTIONS", "clear_cache"]
 
 #: Integrator defaults (tolerances apply to the scaled, O(1) states).
-DEFAULT_OPTIONS = dict(rtol=1e-5, atol=1e-7, max_num_steps=20000, jit=False)
-
-_CACHE: OrderedDict = OrderedDict()
-_CACHE_SIZE = 256
-_COUNTERS = ("nsteps", "nfevals", "nlinsetups", "netfails", "nniters", "nncfails")
+DEFAULT_OPTIONS = dict(rtol=1e-5, atol=1e-7, max_num_steps=20000, jit=False, solver="auto")
 
 
 def clear_cache() -> None:
     """Drop every cached integrator and plan (e.g. to time a cold build)."""
-    _CACHE.clear()
+    ig.clear()
     _plan.cache_clear()
 
 
@@ -60,112 +57,15 @@ def _grid(scenario, t_end: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return grid, mask
 
 
-def _jit_options() -> dict:
-    """CasADi JIT through gcc (``shell`` compiler, ``-O2``).
-
-    No ``directory`` option: with it, CasADi 3.8 still writes an integrator's
-    generated C file to the working directory but deletes it from the other
-    place, so the file would be left behind; without it every temporary is
-    in the working directory and removed at exit.
-    """
-    return dict(jit=True, compiler="shell", jit_options={"flags": ["-O2"], "verbose": False})
-
-
-def _solver_options(eha, opts: dict) -> dict:
-    # Dense LAPACK LU: the system is small, and CasADi's sparse LU (csparse,
-    # qr) stalled Newton on grid corners where Jacobian entries span 1e-150..1e4.
-    o = {"reltol": opts["rtol"], "abstol": opts["atol"],
-         "max_num_steps": int(opts["max_num_steps"]), "linear_solver": "lapacklu"}
-    if opts.get("jit"):
-        o.update(_jit_options())
-    if eha.implicit:
-        o["calc_ic"] = True
-    return o
-
-
-class _Buffered:
-    """A casadi.Function evaluated through persistent zero-copy numpy buffers.
-
-    Converting DM results to numpy costs more than integrating a short
-    segment; ``Function.buffer`` writes straight into these arrays
-    (``args``/``res``: name -> (flat array, shape), column-major).
-    """
-
-    def __init__(self, f: ca.Function, names_in, names_out):
-        self.f = f
-        self.buf, self._eval = f.buffer()
-        self.args, self.res = {}, {}
-        for n in names_in:
-            i = f.index_in(n)
-            a = np.zeros(f.nnz_in(i))
-            self.buf.set_arg(i, memoryview(a))
-            self.args[n] = (a, f.size_in(i))
-        for n in names_out:
-            i = f.index_out(n)
-            a = np.zeros(f.nnz_out(i))
-            self.buf.set_res(i, memoryview(a))
-            self.res[n] = (a, f.size_out(i))
-
-    def stats(self) -> dict:
-        return self.buf.stats()
-
-
-#: set once a JIT compilation failed (no working C compiler): warn once, then skip
-_JIT = {"broken": False}
-
-
-def _no_jit(sopts: dict) -> dict:
-    return {k: v for k, v in sopts.items() if k not in ("jit", "compiler", "jit_options")}
-
-
-def _remember(key, value):
-    """Store in the bounded LRU cache; returns ``value``."""
-    _CACHE[key] = value
-    while len(_CACHE) > _CACHE_SIZE:
-        _CACHE.popitem(last=False)
-    return value
-
-
-def _build(eha, grid: np.ndarray, opts: dict):
-    """Integrator over one segment's relative output times ``grid`` (cached)."""
-    key = (eha.cache_key, grid.tobytes(), tuple(sorted(opts.items())))
-    hit = _CACHE.get(key)
-    if hit is not None:
-        _CACHE.move_to_end(key)
-        return hit, 0.0
-    t0 = time.perf_counter()
-    m = eha.dae("closed")
-    plugin = "idas" if eha.implicit else "cvodes"
-    sopts = _solver_options(eha, opts)
-    if opts.get("jit") and _JIT["broken"]:
-        sopts = _no_jit(sopts)
-    try:
-        F = ca.integrator(f"eha_{eha.name}", plugin, m.dae_dict(), 0.0, grid, sopts)
-    except RuntimeError as exc:
-        if "jit" not in sopts:
-            raise
-        import warnings
-        _JIT["broken"] = True
-        warnings.warn(f"JIT compilation unavailable ({str(exc).splitlines()[-1]}); "
-                      "using the CasADi virtual machine from now on", RuntimeWarning,
-                      stacklevel=3)
-        sopts = _no_jit(sopts)
-        F = ca.integrator(f"eha_{eha.name}", plugin, m.dae_dict(), 0.0, grid, sopts)
-    names_in = ("x0", "u", "z0") if eha.implicit else ("x0", "u")
-    names_out = ("xf", "zf") if eha.implicit else ("xf",)
-    B = _remember(key, _Buffered(F, names_in, names_out))
-    return B, time.perf_counter() - t0
-
-
 def _outputs(eha, n: int, jit: bool = False):
     """Output function mapped over ``n`` samples, and the output names (cached).
 
     With ``jit`` the whole map (loop included) is compiled, so one call
     evaluates every sample; the VM evaluates the map sample by sample.
     """
-    jit = jit and not _JIT["broken"]
+    jit = jit and not ig.jit_broken()
     key = ("out", eha.cache_key, n, jit)
-    hit = _CACHE.get(key)
+    hit = ig.cached(key)
     if hit is None:
         m = eha.dae("closed")
         f = m.output_function().map(n)
@@ -173,10 +73,10 @@ def _outputs(eha, n: int, jit: bool = False):
             X, Z, U = (ca.MX.sym(k, f.size1_in(i), n) for i, k in enumerate("xzu"))
             try:
                 f = ca.Function("eha_out_jit", [X, Z, U], [f(X, Z, U)], ["x", "z", "u"],
-                                ["y"], _jit_options())
+                                ["y"], ig.jit_options())
             except RuntimeError:
-                _JIT["broken"] = True
-        hit = _remember(key, (_Buffered(f, ("x", "z", "u"), ("y",)), m.output_names))
+                ig.mark_jit_broken()
+        hit = ig.remember(key, (ig.Buffered(f, ("x", "z", "u"), ("y",)), m.output_names))
     return hit
 
 
@@ -217,58 +117,125 @@ def _plan(scenario, t_end: float, dt: float) -> _Plan:
 
 
 class _Runner:
-    """One scenario grid's segment integrators and output map, chained.
+    """One scenario grid's integrators and output map, chained.
 
-    The state at each segment end is written straight into the next
-    integrator's input buffer and the kept samples into the output map's
-    input buffer, so a run is a few numpy slice copies between CasADi calls.
+    Per segment (CVODES, IDAS, and Rosenbrock on the HF DAE): the state at
+    each segment end is written straight into the next segment integrator's
+    input buffer, and each segment outputs its start, where IDAS/Rosenbrock
+    have made the algebraic states consistent with the new inputs.  Grouped
+    (Rosenbrock on an ODE): one integrator over the whole grid, a control group
+    per segment; the state is continuous, so the sample at a switch time is
+    the end of one group.  (A zero-length interval opening a control group, the
+    grouped way to output a DAE's right limit, derails CasADi 3.8's Rosenbrock
+    by ~1 mm in x_J on HF, so DAEs stay per segment.)  Either way the kept
+    samples go into the output map's input buffer.
     """
 
     def __init__(self, eha, plan: _Plan, opts: dict):
+        self.plugin = ig.resolve_solver(eha, opts["solver"])
+        self.max_steps = int(opts["max_num_steps"])
         self.build_time = 0.0
         self.segments = []
-        offset = 0
-        for a, rel, u, keep in plan.segments:
-            F, tb = _build(eha, rel, opts)
-            self.build_time += tb
-            shape = F.args["u"][1]                  # u on every grid column
-            u_cols = np.broadcast_to(u[:, None], shape).ravel(order="F").copy()
-            self.segments.append((F, a, u, u_cols, keep, offset))
-            offset += keep
+        n_kept = sum(keep for *_, keep in plan.segments)
+        self.grouped = None
+        if self.plugin == "rosenbrock" and not eha.implicit:
+            groups = [len(rel) - 1 for _, rel, _, _ in plan.segments]
+            F, self.build_time = ig.build(eha, self.plugin, plan.grid[1:], opts, groups)
+            F.args["u"][0][:] = np.column_stack([u for _, _, u, _ in plan.segments]).ravel("F")
+            self.grouped, self.tout = F, plan.grid[1:]
+        else:
+            offset = 0
+            for a, rel, u, keep in plan.segments:
+                groups = [len(rel)] if self.plugin == "rosenbrock" else None
+                F, tb = ig.build(eha, self.plugin, rel, opts, groups)
+                self.build_time += tb
+                shape = F.args["u"][1]                  # u on every grid column
+                u_cols = np.broadcast_to(u[:, None], shape).ravel(order="F").copy()
+                self.segments.append((F, a, rel, u_cols, keep, offset))
+                offset += keep
         t0 = time.perf_counter()
-        self.out, self.names = _outputs(eha, offset, bool(opts["jit"]))
+        self.out, self.names = _outputs(eha, n_kept, bool(opts["jit"]))
         self.build_time += time.perf_counter() - t0
         n_x = len(eha.state_names())
-        self.X = self.out.args["x"][0].reshape((n_x, offset), order="F")   # views
-        self.Z = self.out.args["z"][0].reshape((-1, offset), order="F")
+        self.X = self.out.args["x"][0].reshape((n_x, n_kept), order="F")   # views
+        self.Z = self.out.args["z"][0].reshape((-1, n_kept), order="F")
         self.U = plan.U.ravel(order="F")
 
     def run(self, eha, x0, z0, t_end, solver):
-        """Integrate every segment from (x0, z0); returns (outputs, counters, wall)."""
-        counters = dict.fromkeys(_COUNTERS, 0)
+        """Integrate the scenario from (x0, z0); returns (outputs, counters, wall)."""
+        if self.grouped is not None:
+            counters, wall = self._run_grouped(eha, x0, t_end, solver)
+        else:
+            counters, wall = self._run_segments(eha, x0, z0, t_end, solver)
+        self.out.args["u"][0][:] = self.U     # the map may be shared by other grids
+        self.out._eval()
+        if self.out.buf.ret():
+            raise SimulationError(f"model {eha.name}: the output map failed after {solver}")
+        return self.out.res["y"][0].reshape(self.out.res["y"][1], order="F"), counters, wall
+
+    def _call(self, eha, F, args_now, a, t_end, solver, tout):
+        """Evaluate integrator ``F`` (outputs at ``a + tout``); SimulationError on failure."""
+        xf = F.res["xf"][0]
+        if self.plugin == "rosenbrock":
+            xf[:] = np.nan      # it fails by return code: unfilled outputs date the failure
+        t0 = time.perf_counter()
+        try:
+            F._eval()
+        except RuntimeError as exc:
+            raise _failure(eha, F.f, args_now(), a, t_end, exc, solver) from None
+        if F.buf.ret():
+            cols = np.isnan(xf.reshape(F.res["xf"][1], order="F")).any(axis=0)
+            k = int(np.argmax(cols))
+            lo = tout[k - 1] if k > 0 else 0.0
+            span = (f"between t = {a + lo:.6g} and {a + tout[k]:.6g} s" if tout[k] > lo
+                    else f"at t = {a + lo:.6g} s")
+            raise SimulationError(
+                f"model {eha.name}: {solver} failed {span} (scenario end {t_end:g} s): a step "
+                f"was rejected down to the minimum size or more than max_num_steps="
+                f"{self.max_steps} steps fell in one output interval (CasADi's Rosenbrock "
+                "reports no reason); try solver='auto' or tighter rtol/atol")
+        return time.perf_counter() - t0
+
+    def _run_grouped(self, eha, x0, t_end, solver):
+        F = self.grouped
+        F.args["x0"][0][:] = x0
+
+        def args_now():
+            return {"x0": np.array(x0), "u": F.args["u"][0].reshape(F.args["u"][1], order="F")}
+
+        wall = self._call(eha, F, args_now, 0.0, t_end, solver, self.tout)
+        self.X[:, 0] = x0
+        self.X[:, 1:] = F.res["xf"][0].reshape(F.res["xf"][1], order="F")
+        return ig.counters(F, self.plugin), wall
+
+    def _run_segments(self, eha, x0, z0, t_end, solver):
+        counters = dict.fromkeys(ig.COUNTERS, 0)
         wall = 0.0
         nz = len(z0)
         xcur, zcur = x0, z0
         X, Z = self.X, self.Z
-        for F, a, u, u_cols, keep, off in self.segments:
+        for F, a, rel, u_cols, keep, off in self.segments:
+            u = u_cols[:3]
             F.args["x0"][0][:] = xcur
             F.args["u"][0][:] = u_cols
             if nz:
                 # after an input step the old z is far from consistent (P_SR can
                 # halve): start IDAS's calc_ic from the valve's closed-form guess
                 F.args["z0"][0][:] = eha.alg_guess(xcur, u) if a > 0 else zcur
-            t0 = time.perf_counter()
-            try:
-                F._eval()
-            except RuntimeError as exc:
+
+            def args_now(xcur=xcur, u=u, F=F):
                 args = {"x0": np.array(xcur), "u": np.array(u)}
                 if nz:
                     args["z0"] = F.args["z0"][0].copy()
-                raise _failure(eha, F.f, args, a, t_end, exc, solver) from None
-            wall += time.perf_counter() - t0
-            st = F.stats()
-            for k in _COUNTERS:
-                counters[k] += int(st.get(k, 0))
+                return args
+
+            wall += self._call(eha, F, args_now, a, t_end, solver, rel)
+            seg = ig.counters(F, self.plugin)
+            if seg is None:                 # compiled Rosenbrock: no counters
+                counters = None
+            elif counters is not None:
+                for k, v in seg.items():
+                    counters[k] += v
             xf = F.res["xf"][0].reshape(F.res["xf"][1], order="F")
             X[:, off:off + keep] = xf[:, :keep]
             xcur = xf[:, -1]
@@ -276,20 +243,17 @@ class _Runner:
                 zf = F.res["zf"][0].reshape(F.res["zf"][1], order="F")
                 Z[:, off:off + keep] = zf[:, :keep]
                 zcur = zf[:, -1]
-        self.out.args["u"][0][:] = self.U     # the map may be shared by other grids
-        self.out._eval()
-        return self.out.res["y"][0].reshape(self.out.res["y"][1], order="F"), counters, wall
+        return counters, wall
 
 
 def _runner(eha, scenario, t_end: float, dt: float, opts: dict) -> tuple[_Runner, float]:
     """The cached runner for (model, scenario grid, options) and its build time."""
     key = ("run", eha.cache_key, scenario, t_end, dt, tuple(sorted(opts.items())),
-           _JIT["broken"])
-    hit = _CACHE.get(key)
+           ig.jit_broken())
+    hit = ig.cached(key)
     if hit is not None:
-        _CACHE.move_to_end(key)
         return hit, 0.0
-    R = _remember(key, _Runner(eha, _plan(scenario, t_end, dt), opts))
+    R = ig.remember(key, _Runner(eha, _plan(scenario, t_end, dt), opts))
     return R, R.build_time
 
 
@@ -349,7 +313,11 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
         ``rtol`` (1e-5), ``atol`` (1e-7, on scaled states), ``max_num_steps``
         (20000 solver steps between two output samples), ``jit`` (False; True
         compiles the model with gcc through CasADi's ``shell`` compiler,
-        falling back with one warning where that fails).
+        falling back with one warning where that fails), ``solver``
+        (``"auto"``: CVODES for the explicit laws, IDAS for HF; ``"cvodes"``,
+        ``"idas"`` to insist on one; ``"rosenbrock"``: CasADi's L-stable
+        Rosenbrock-Wanner method, for either, fastest with ``jit=True``; see
+        :mod:`ehsvctl.eha.integrators`).
 
     Returns
     -------
@@ -376,6 +344,7 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
         raise ValueError(f"max_num_steps={opts['max_num_steps']!r}; allowed: integer >= 1")
     if not isinstance(opts["jit"], bool):
         raise ValueError(f"jit={opts['jit']!r}; allowed: True or False")
+    plugin = ig.resolve_solver(eha, opts["solver"])
     t_end = float(scenario.t_end if t_end is None else t_end)
     if not (np.isfinite(t_end) and t_end > 0):
         raise ValueError(f"t_end={t_end!r} s; allowed range (0, inf) s")
@@ -390,7 +359,7 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
                          f"{max(coms):g}] m leaves the stroke [{p.x_min:g}, {p.x_max:g}] m")
 
     plan = _plan(scenario, t_end, float(dt))
-    solver = "IDAS" if eha.implicit else "CVODES"
+    solver = dict(cvodes="CVODES", idas="IDAS", rosenbrock="Rosenbrock")[plugin]
     x0, z0 = eha.initial_state(scenario.x0, plan.u0[1], plan.u0[2])
     R, build = _runner(eha, scenario, t_end, float(dt), opts)
     y, counters, wall = R.run(eha, x0, z0, t_end, solver)
@@ -400,10 +369,11 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
     signals = {k: np.array(val) for k, val in plan.inputs.items()}  # own copies
     for k, n in enumerate(names):
         signals[n] = y[k, plan.mask]
-    stats = dict(counters)
-    stats.update(solver=solver.lower(), wall_time=wall, build_time=build,
+    # a compiled Rosenbrock integrator records no counters
+    stats = dict(counters) if counters is not None else dict.fromkeys(ig.COUNTERS)
+    stats.update(solver=plugin, wall_time=wall, build_time=build,
                  total_time=time.perf_counter() - t_call, n_grid=len(plan.grid),
                  n_segments=len(plan.segments), rtol=opts["rtol"], atol=opts["atol"],
-                 jit=bool(opts["jit"]) and not _JIT["broken"])
+                 jit=bool(opts["jit"]) and not ig.jit_broken())
     return SimResult(t=plan.grid[plan.mask], signals=signals, model=eha.name, stats=stats,
                      params=eha.params, scenario=scenario)

@@ -1,0 +1,185 @@
+"""The simulator's CasADi integrators: solver choice, options, JIT and cache.
+
+Solvers (``simulate(..., solver=...)``):
+
+``"auto"`` (default)
+    CVODES (BDF, Newton, dense LU) for the explicit laws, IDAS for HF with its
+    port pressures as algebraic states: one integrator per segment of constant
+    inputs.
+``"rosenbrock"``
+    CasADi's Rosenbrock-Wanner method: 8 stages, L-stable, stiffly accurate,
+    order 5 with an embedded order 4, linearly implicit (one Jacobian and one
+    sparse QR per step, no Newton iterations), for ODEs and semi-explicit
+    index-1 DAEs alike.  One integrator covers the whole scenario: each segment
+    is a *control group*, a run of steps that starts afresh at the switch time,
+    so no step straddles an input discontinuity.  With ``jit=True`` the whole
+    integrator is generated as C and compiled, so its rhs and Jacobian calls
+    cost no per-call overhead; step counters are then not recorded.
+"""
+from __future__ import annotations
+
+import time
+import warnings
+from collections import OrderedDict
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["SOLVERS", "resolve_solver", "build", "counters", "Buffered", "jit_options",
+           "jit_broken", "mark_jit_broken", "cached", "remember", "clear"]
+
+SOLVERS = ("auto", "cvodes", "idas", "rosenbrock")
+COUNTERS = ("nsteps", "nfevals", "nlinsetups", "netfails", "nniters", "nncfails")
+#: Rosenbrock statistics under the CVODES/IDAS counter names (no Newton iterations)
+_ROSENBROCK_NAMES = dict(nsteps="n_steps", nfevals="n_rhs", nlinsetups="n_jac",
+                         netfails="n_reject")
+
+_CACHE: OrderedDict = OrderedDict()
+_CACHE_SIZE = 256
+#: set once a JIT compilation failed (no working C compiler): warn once, then skip
+_JIT = {"broken": False}
+
+
+def clear() -> None:
+    _CACHE.clear()
+
+
+def cached(key):
+    """The cached value for ``key`` (marked recently used), or None."""
+    hit = _CACHE.get(key)
+    if hit is not None:
+        _CACHE.move_to_end(key)
+    return hit
+
+
+def remember(key, value):
+    """Store in the bounded LRU cache; returns ``value``."""
+    _CACHE[key] = value
+    while len(_CACHE) > _CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return value
+
+
+def jit_broken() -> bool:
+    return _JIT["broken"]
+
+
+def mark_jit_broken() -> None:
+    _JIT["broken"] = True
+
+
+def resolve_solver(eha, solver: str) -> str:
+    """The CasADi plugin for ``solver`` on this model (ValueError if it cannot run it)."""
+    if solver not in SOLVERS:
+        raise ValueError(f"solver={solver!r}; allowed: {', '.join(map(repr, SOLVERS))}")
+    if solver == "auto":
+        return "idas" if eha.implicit else "cvodes"
+    if solver == "cvodes" and eha.implicit:
+        raise ValueError(f"solver='cvodes' cannot integrate {eha.name} (a DAE: its port "
+                         "pressures are algebraic); allowed: 'auto', 'idas', 'rosenbrock'")
+    if solver == "idas" and not eha.implicit:
+        raise ValueError(f"solver='idas' is for the HF DAE; {eha.name} here is an ODE; "
+                         "allowed: 'auto', 'cvodes', 'rosenbrock'")
+    return solver
+
+
+def jit_options() -> dict:
+    """CasADi JIT through gcc (``shell`` compiler, ``-O2``).
+
+    No ``directory`` option: with it, CasADi 3.8 still writes an integrator's
+    generated C file to the working directory but deletes it from the other
+    place, so the file would be left behind; without it every temporary is
+    in the working directory and removed at exit.
+    """
+    return dict(jit=True, compiler="shell", jit_options={"flags": ["-O2"], "verbose": False})
+
+
+def _no_jit(sopts: dict) -> dict:
+    return {k: v for k, v in sopts.items() if k not in ("jit", "compiler", "jit_options")}
+
+
+def _options(eha, plugin: str, opts: dict, groups) -> dict:
+    if plugin == "rosenbrock":
+        o = {"reltol": opts["rtol"], "abstol": opts["atol"],
+             "max_num_steps": int(opts["max_num_steps"]),
+             "control_group_size": [int(g) for g in groups]}
+    else:
+        # Dense LAPACK LU: the system is small, and CasADi's sparse LU (csparse,
+        # qr) stalled Newton on grid corners where Jacobian entries span 1e-150..1e4.
+        o = {"reltol": opts["rtol"], "abstol": opts["atol"],
+             "max_num_steps": int(opts["max_num_steps"]), "linear_solver": "lapacklu"}
+        if eha.implicit:
+            o["calc_ic"] = True
+    if opts.get("jit") and not _JIT["broken"]:
+        o.update(jit_options())
+    return o
+
+
+class Buffered:
+    """A casadi.Function evaluated through persistent zero-copy numpy buffers.
+
+    Converting DM results to numpy costs more than integrating a short
+    segment; ``Function.buffer`` writes straight into these arrays
+    (``args``/``res``: name -> (flat array, shape), column-major).
+    """
+
+    def __init__(self, f: ca.Function, names_in, names_out):
+        self.f = f
+        self.buf, self._eval = f.buffer()
+        self.args, self.res = {}, {}
+        for n in names_in:
+            i = f.index_in(n)
+            a = np.zeros(f.nnz_in(i))
+            self.buf.set_arg(i, memoryview(a))
+            self.args[n] = (a, f.size_in(i))
+        for n in names_out:
+            i = f.index_out(n)
+            a = np.zeros(f.nnz_out(i))
+            self.buf.set_res(i, memoryview(a))
+            self.res[n] = (a, f.size_out(i))
+
+    def stats(self) -> dict:
+        return self.buf.stats()
+
+
+def build(eha, plugin: str, tout: np.ndarray, opts: dict, groups=None):
+    """Integrator over output times ``tout`` from t = 0 (cached): (Buffered, build s).
+
+    ``groups``: Rosenbrock control-group sizes (outputs per segment).
+    """
+    key = (eha.cache_key, plugin, tout.tobytes(), tuple(groups or ()),
+           tuple(sorted(opts.items())), _JIT["broken"])
+    hit = cached(key)
+    if hit is not None:
+        return hit, 0.0
+    t0 = time.perf_counter()
+    sopts = _options(eha, plugin, opts, groups)
+    dae = eha.dae("closed").dae_dict()
+    try:
+        F = ca.integrator(f"eha_{eha.name}", plugin, dae, 0.0, tout, sopts)
+    except RuntimeError as exc:
+        if "jit" not in sopts:
+            raise
+        mark_jit_broken()
+        warnings.warn(f"JIT compilation unavailable ({str(exc).splitlines()[-1]}); "
+                      "using the CasADi virtual machine from now on", RuntimeWarning,
+                      stacklevel=4)
+        F = ca.integrator(f"eha_{eha.name}", plugin, dae, 0.0, tout, _no_jit(sopts))
+    names_in = ("x0", "u", "z0") if eha.implicit else ("x0", "u")
+    names_out = ("xf", "zf") if eha.implicit else ("xf",)
+    return remember(key, Buffered(F, names_in, names_out)), time.perf_counter() - t0
+
+
+def counters(B: Buffered, plugin: str) -> dict | None:
+    """Step counters of the last run under CVODES names, or None where the
+    integrator is compiled (Rosenbrock with JIT records none)."""
+    try:
+        st = B.stats()
+    except RuntimeError:
+        return None
+    if plugin != "rosenbrock":
+        return {k: int(st.get(k, 0)) for k in COUNTERS}
+    out = {k: int(st.get(v, 0)) for k, v in _ROSENBROCK_NAMES.items()}
+    if out["nsteps"] == 0:
+        return None
+    return dict(out, nniters=0, nncfails=0)

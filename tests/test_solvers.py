@@ -1,0 +1,111 @@
+"""Solver choice: CasADi's Rosenbrock integrator against CVODES/IDAS.
+
+The reference is CVODES/IDAS at rtol 1e-10; "at least as accurate" compares
+errors against it at the same (default) tolerances.
+"""
+import itertools
+import shutil
+
+import numpy as np
+import pytest
+
+from ehsvctl import EHA, EHAParams, SimulationError, seed_scenario
+
+SC = seed_scenario()
+SMOOTH_ENOUGH = ["linear", "A", "C1", "C5", "HF"]     # C2 fails at the seed bench: below
+
+
+@pytest.fixture(scope="module")
+def refs():
+    return {}
+
+
+def _ref(refs, valve):
+    if valve not in refs:
+        refs[valve] = EHA(valve).simulate(SC, rtol=1e-10, atol=1e-12)
+    return refs[valve]
+
+
+@pytest.mark.parametrize("valve", SMOOTH_ENOUGH)
+def test_rosenbrock_is_at_least_as_accurate_as_the_default(refs, valve):
+    ref = _ref(refs, valve)
+    ros = EHA(valve).simulate(SC, solver="rosenbrock")
+    auto = EHA(valve).simulate(SC)
+    err_ros = np.max(np.abs(ros["x"] - ref["x"]))
+    err_auto = np.max(np.abs(auto["x"] - ref["x"]))
+    assert err_ros <= err_auto
+    assert err_ros < 2e-7                       # m, over a 30 mm command
+    assert ros.stats["solver"] == "rosenbrock"
+    assert auto.stats["solver"] == ("idas" if valve == "HF" else "cvodes")
+    # fewer steps than the BDF solvers: one-step restarts at the switch times are cheap
+    assert 0 < ros.stats["nsteps"] < auto.stats["nsteps"]
+    assert ros.stats["nniters"] == 0            # linearly implicit: no Newton iterations
+
+
+def test_rosenbrock_hf_samples_at_switch_times_are_right_limits(refs):
+    """At 0.35 s P_SR halves: the sample must be consistent with the new supply,
+    as IDAS's is (IDAS outputs each segment's start after calc_ic)."""
+    ref = _ref(refs, "HF")
+    ros = EHA("HF").simulate(SC, solver="rosenbrock")
+    for t in (0.2, 0.3, 0.35, 0.45, 0.75):
+        k = int(np.argmin(np.abs(ros.t - t)))
+        assert ros["psr"][k] == ref["psr"][k]
+        assert ros["p12"][k] == pytest.approx(ref["p12"][k], rel=1e-5, abs=1e3)
+    assert np.max(np.abs(ros["p12"] - ref["p12"])) < 5e3          # Pa, water hammer included
+
+
+@pytest.mark.parametrize("valve", ["C5", "HF"])
+def test_rosenbrock_failure_names_model_and_time_window(valve):
+    with pytest.raises(SimulationError) as info:
+        EHA(valve).simulate(SC, solver="rosenbrock", max_num_steps=1)
+    text = str(info.value)
+    assert f"model {valve}: Rosenbrock failed between t = 0 and 0.001 s" in text
+    assert "max_num_steps=1" in text and "solver='auto'" in text
+
+
+def test_c2_is_a_known_rosenbrock_failure_and_cvodes_is_not():
+    # documented in docs/eha.md: the compact laws' hard kinks defeat the
+    # linearly implicit steps; the default solver copes
+    with pytest.raises(SimulationError, match="model C2: Rosenbrock failed between"):
+        EHA("C2").simulate(SC, solver="rosenbrock")
+    assert EHA("C2").simulate(SC).t[-1] == pytest.approx(1.2)
+
+
+@pytest.mark.parametrize("valve, solver, words", [
+    ("C5", "rk4", "allowed: 'auto', 'cvodes', 'idas', 'rosenbrock'"),
+    ("HF", "cvodes", "HF .*a DAE"),
+    ("C5", "idas", "C5 here is an ODE"),
+    ("C5", 3, "solver=3"),
+])
+def test_bad_solver_raises_valueerror(valve, solver, words):
+    with pytest.raises(ValueError, match=words):
+        EHA(valve).simulate(SC, solver=solver)
+
+
+def test_rosenbrock_compressible_hf_runs_and_agrees():
+    e = EHA("HF", compressible=True)
+    ros = e.simulate(SC, t_end=0.4, solver="rosenbrock")
+    auto = e.simulate(SC, t_end=0.4)
+    assert np.max(np.abs(ros["x"] - auto["x"])) < 1e-6
+
+
+def test_rosenbrock_completes_the_hf_robustness_grid():
+    """HF (smooth orifices) passes the issue's full 3^4 grid with Rosenbrock too."""
+    p = EHAParams()
+    for mass, fric, gain, psr in itertools.product((0.1, 1, 100), (0, 1, 2), (0.5, 1, 2),
+                                                   (0.5, 1, 1.5)):
+        res = EHA("HF", mass=p.mass * mass, f_static=p.f_static * fric,
+                  f_dynamic=p.f_dynamic * fric, kp=p.kp * gain).simulate(
+            SC.scaled(psr=psr), solver="rosenbrock")
+        assert np.all(np.isfinite(res["x"])) and res.t[-1] == pytest.approx(1.2)
+        assert np.max(np.abs(res["xs"])) <= 1.01 * p.x_sm
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
+def test_rosenbrock_jit_same_trajectory_and_no_counters():
+    e = EHA("C5", mass=302.0)
+    vm = e.simulate(SC, t_end=0.25, solver="rosenbrock")
+    jit = e.simulate(SC, t_end=0.25, solver="rosenbrock", jit=True)
+    assert jit.stats["jit"] and not vm.stats["jit"]
+    np.testing.assert_allclose(jit["x"], vm["x"], rtol=0, atol=1e-12)
+    assert vm.stats["nsteps"] > 0 and jit.stats["nsteps"] is None
