@@ -1,4 +1,4 @@
-"""Speed of the seed bench: ehsvctl (CasADi CVODES/IDAS) against scipy LSODA.
+"""Speed of the seed bench: ehsvctl (CasADi CVODES/IDAS, Rosenbrock) against scipy LSODA.
 
 Measures, in one run on this machine, and prints one JSON object:
 
@@ -8,7 +8,8 @@ Measures, in one run on this machine, and prints one JSON object:
 * cold build time of the C5 and HF simulators (symbolic graph, integrators,
   JIT compilation) reported apart from the runs;
 * per-run time (median and min of ``--repeat`` >= 20 runs) of the seed
-  scenario for C5 and HF, with and without JIT, and the integrate-only part;
+  scenario for C5 and HF, with and without JIT, with the default solver
+  (CVODES/IDAS) and with ``solver="rosenbrock"``, and the integrate-only part;
 * the CVODES/IDAS counters of one run (steps, rhs evaluations, Jacobians =
   LU factorisations, Newton iterations, error-test and convergence failures)
   and CasADi's own per-callback timers;
@@ -19,10 +20,11 @@ Measures, in one run on this machine, and prints one JSON object:
   load; a ``math``-module variant of the right-hand side is reported too;
 * accuracy of each against a tight reference (CVODES rtol 1e-10, cross-checked
   against scipy Radau at rtol 1e-10) as max |x_J error| and NRMSE%;
-* an equal-accuracy comparison from both solvers' work-precision curves over a
-  tolerance sweep (rtol, atol scaled together; see ``work_precision``);
-* the ratios and one boolean per target (C5 <= 5 ms, HF <= 50 ms, ratio >= 30
-  at the same tolerances with equal or better accuracy, or at equal accuracy).
+* an equal-accuracy comparison from the work-precision curves of each solver
+  and LSODA over a tolerance sweep (``_work_precision.py``);
+* the ratios and, per solver, one boolean per target (C5 <= 5 ms, HF <= 50 ms,
+  ratio >= 30 at the same tolerances with equal or better accuracy, or at
+  equal accuracy).
 
 Not a test: it never fails on time; it reports.
 
@@ -45,12 +47,13 @@ import ehsvctl
 from ehsvctl.metrics import nrmse
 
 from _baseline import check_same_equations, make_numpy_rhs, scipy_run
+from _work_precision import work_precision
 
 TARGET_C5_S = 5e-3
 TARGET_HF_S = 50e-3
 TARGET_RATIO = 30.0
-#: tolerance factors of the work-precision sweep (rtol and atol scaled together)
-SWEEP = tuple(float(f) for f in 2.0 ** np.arange(-3.0, 2.01, 0.5))
+#: ehsvctl solvers compared (``simulate(solver=...)``) and their report names
+SOLVERS = {"auto": "cvodes", "rosenbrock": "rosenbrock"}
 
 
 def _times(fn, repeat):
@@ -107,15 +110,20 @@ def _timer_cost(n=20000) -> float:
     return (time.perf_counter() - t0) / n
 
 
-def _build_model(name, jit, sc):
+def _label(name, solver, jit):
+    return f"{name}{'_rosenbrock' if solver == 'rosenbrock' else ''}{'_jit' if jit else ''}"
+
+
+def _build_model(name, jit, solver, sc):
     """A fresh EHA and its first run, which builds (and compiles) the simulator."""
     eha = ehsvctl.EHA(valve=name)
     t0 = time.perf_counter()
-    res = eha.simulate(sc, jit=jit)
+    res = eha.simulate(sc, jit=jit, solver=solver)
     first = time.perf_counter() - t0
     st = res.stats
     return eha, res, dict(
         build_s=float(st["build_time"]), first_run_incl_build_s=first, jit=bool(st["jit"]),
+        solver=solver,
         solver_stats={k: st[k] for k in ("solver", "nsteps", "nfevals", "nlinsetups",
                                          "nniters", "netfails", "nncfails", "n_segments")})
 
@@ -127,59 +135,6 @@ def _interleaved(fns: dict, rounds: int, inner: dict) -> dict:
         for k, fn in fns.items():
             out[k] += _times(fn, inner.get(k, 1))
     return out
-
-
-def _fit_loglog(err, t):
-    """Least-squares log10 t = a + b log10 err; returns (a, b)."""
-    b, a = np.polyfit(np.log10(err), np.log10(t), 1)
-    return float(a), float(b)
-
-
-def work_precision(c5, sc, grid, x_ref, rtol, atol, jit, runs=5) -> dict:
-    """Both solvers over the tolerance sweep ``SWEEP`` x (rtol, atol): error and time.
-
-    The error of either solver is not monotone in the tolerance (stick-slip makes
-    the step sequence, and so the error, jump), so one lucky or unlucky tolerance
-    must not decide "equal accuracy".  Each solver's points get a least-squares
-    line log t = a + b log err (a work-precision curve); the ratio of the two lines
-    at LSODA's error at the baseline tolerance is the equal-accuracy ratio.  The
-    model-free check beside it: for each LSODA point, the fastest ehsvctl point
-    that is at least as accurate.
-    """
-    pts = []
-    for f in SWEEP:
-        kw = dict(rtol=rtol * f, atol=atol * f)
-        r = c5.simulate(sc, jit=jit, **kw)
-        t_o = statistics.median(_times(lambda: c5.simulate(sc, jit=jit, **kw), runs))
-        x_l = scipy_run(c5, sc, grid, **kw)
-        t_l = statistics.median(_times(lambda: scipy_run(c5, sc, grid, **kw), 2))
-        pts.append(dict(factor=f, **kw, ehsvctl_s=t_o, ehsvctl_nsteps=int(r.stats["nsteps"]),
-                        ehsvctl_max_abs_x_m=float(np.max(np.abs(np.asarray(r["x"]) - x_ref))),
-                        lsoda_s=t_l,
-                        lsoda_max_abs_x_m=float(np.max(np.abs(x_l - x_ref)))))
-    e_o = np.array([p["ehsvctl_max_abs_x_m"] for p in pts])
-    e_l = np.array([p["lsoda_max_abs_x_m"] for p in pts])
-    fo = _fit_loglog(e_o, [p["ehsvctl_s"] for p in pts])
-    fl = _fit_loglog(e_l, [p["lsoda_s"] for p in pts])
-    e_star = float(e_l[SWEEP.index(1.0)])
-
-    def at(fit, e):
-        return 10.0 ** (fit[0] + fit[1] * np.log10(e))
-
-    pareto = []
-    for p in pts:
-        ok = [q["ehsvctl_s"] for q in pts if q["ehsvctl_max_abs_x_m"] <= p["lsoda_max_abs_x_m"]]
-        pareto.append(p["lsoda_s"] / min(ok) if ok else None)
-    found = [r for r in pareto if r is not None]
-    return dict(
-        method="least-squares work-precision lines log10 t = a + b log10(max|x_J error|), "
-               "one per solver, over rtol/atol x " + ", ".join(f"{f:g}" for f in SWEEP),
-        points=pts, fit_ehsvctl=dict(a=fo[0], b=fo[1]), fit_lsoda=dict(a=fl[0], b=fl[1]),
-        baseline_error_m=e_star, ehsvctl_s_at_baseline_error=float(at(fo, e_star)),
-        lsoda_s_at_baseline_error=float(at(fl, e_star)),
-        speed_ratio_at_baseline_error=float(at(fl, e_star) / at(fo, e_star)),
-        pareto_ratio_per_lsoda_point=pareto,
-        pareto_ratio_median=float(np.median(found)) if found else None)
 
 
 def main(repeat: int = 20) -> dict:
@@ -197,18 +152,18 @@ def main(repeat: int = 20) -> dict:
     # --- ehsvctl: cold build of each simulator (reported apart) -----------------------
     ehsvctl.eha.clear_cache()
     runs, models = {}, {}
-    for name in ("C5", "HF"):
-        for jit in ((False, True) if jit_ok else (False,)):
-            label = f"{name}{'_jit' if jit else ''}"
-            try:
-                models[label] = _build_model(name, jit, sc)
-                runs[label] = models[label][2]
-            except Exception as exc:                  # noqa: BLE001 - report, do not die
-                runs[label] = dict(error=" ".join(str(exc).split())[:300])
-    c5_label = "C5_jit" if "C5_jit" in models else "C5"
-    hf_label = "HF_jit" if "HF_jit" in models else "HF"
+    for solver in SOLVERS:
+        for name in ("C5", "HF"):
+            for jit in ((False, True) if jit_ok else (False,)):
+                label = _label(name, solver, jit)
+                try:
+                    models[label] = _build_model(name, jit, solver, sc)
+                    runs[label] = models[label][2]
+                except Exception as exc:              # noqa: BLE001 - report, do not die
+                    runs[label] = dict(error=" ".join(str(exc).split())[:300])
+    best = {s_: {n: _label(n, s_, jit_ok) for n in ("C5", "HF")} for s_ in SOLVERS}
+    c5_label = best["auto"]["C5"]
     c5, res_c5, _ = models[c5_label]
-    jit = c5_label.endswith("_jit")
     rtol, atol = float(res_c5.stats["rtol"]), float(res_c5.stats["atol"])
 
     # --- tight reference, cross-checked by Radau ---------------------------------------
@@ -218,20 +173,21 @@ def main(repeat: int = 20) -> dict:
 
     # --- LSODA baseline, same equations and tolerances, interleaved with ehsvctl -------
     rhs_diff = max(check_same_equations(c5, make_numpy_rhs(c5, k)) for k in ("numpy", "math"))
-    x_lsoda = scipy_run(c5, sc, grid, rtol, atol)
-    err_ours = _errors(np.asarray(res_c5["x"], dtype=float), x_ref)
-    err_lsoda = _errors(x_lsoda, x_ref)
+    err_lsoda = _errors(scipy_run(c5, sc, grid, rtol, atol), x_ref)
     err_math = _errors(scipy_run(c5, sc, grid, rtol, atol, "math"), x_ref)
+    err = {SOLVERS[s_]: _errors(np.asarray(models[best[s_]["C5"]][1]["x"], dtype=float), x_ref)
+           for s_ in SOLVERS}
 
-    # equal accuracy from both solvers' work-precision curves (see work_precision)
-    wp = work_precision(c5, sc, grid, x_ref, rtol, atol, jit)
+    # equal accuracy from every solver's work-precision curve
+    wp = work_precision(c5, sc, grid, x_ref, rtol, atol,
+                        {SOLVERS[s_]: dict(solver=s_, jit=jit_ok) for s_ in SOLVERS})
     # --- every timing interleaved in rounds, so all see the same machine load ---------
     walls = {k: [] for k in models}
 
-    def ours(label, **kw):
+    def ours(label):
         e, _, info = models[label]
         return lambda: walls[label].append(
-            e.simulate(sc, jit=info["jit"], **kw).stats["wall_time"])
+            e.simulate(sc, jit=info["jit"], solver=info["solver"]).stats["wall_time"])
 
     fns = {k: ours(k) for k in models}
     fns.update(lsoda_numpy=lambda: scipy_run(c5, sc, grid, rtol, atol),
@@ -243,9 +199,7 @@ def main(repeat: int = 20) -> dict:
                        python_overhead_median_s=statistics.median(T[k])
                        - statistics.median(walls[k]))
     med = {k: statistics.median(v) for k, v in T.items()}
-    ratio = med["lsoda_numpy"] / med[c5_label]
-    ratio_eq = wp["speed_ratio_at_baseline_error"]
-    acc_ok = err_ours["max_abs_x_m"] <= err_lsoda["max_abs_x_m"]
+    ratio = {SOLVERS[s_]: med["lsoda_numpy"] / med[best[s_]["C5"]] for s_ in SOLVERS}
 
     # --- where the time goes: CasADi's per-callback timer (a process-CPU-clock read) ---
     st = runs[c5_label]["solver_stats"]
@@ -253,22 +207,36 @@ def main(repeat: int = 20) -> dict:
     clock = _timer_cost()
     integ = runs[c5_label]["integrate_only_median_s"]
 
+    targets = {}
+    for s_, name in SOLVERS.items():
+        acc_ok = err[name]["max_abs_x_m"] <= err_lsoda["max_abs_x_m"]
+        eq = wp["solvers"][name]["speed_ratio_at_baseline_error"]
+        targets[name] = dict(
+            c5_run_le_5ms=runs[best[s_]["C5"]]["run"]["median_s"] <= TARGET_C5_S,
+            hf_run_le_50ms=runs[best[s_]["HF"]]["run"]["median_s"] <= TARGET_HF_S,
+            ratio_ge_30_same_tolerances=ratio[name] >= TARGET_RATIO,
+            accuracy_equal_or_better_same_tolerances=acc_ok,
+            ratio_ge_30_same_tolerances_and_accuracy=bool(ratio[name] >= TARGET_RATIO
+                                                          and acc_ok),
+            ratio_ge_30_at_equal_accuracy=bool(eq >= TARGET_RATIO))
     report.update(
         tolerances=dict(rtol=rtol, atol=atol, on="scaled O(1) states (same for LSODA)",
                         reference="CVODES rtol 1e-10 atol 1e-12, checked against scipy Radau rtol 1e-10 atol 1e-12",
                         reference_vs_radau_max_abs_x_m=ref_check),
         ehsvctl=runs,
-        compared=dict(ehsvctl_c5=c5_label, ehsvctl_hf=hf_label),
+        compared={SOLVERS[s_]: best[s_] for s_ in SOLVERS},
         interleaved_timing={k: _summary(v) for k, v in T.items()},
         scipy_lsoda_c5=dict(rhs_max_rel_diff_vs_casadi=rhs_diff, same_equations=rhs_diff < 1e-9,
                             numpy_run_median_s=med["lsoda_numpy"],
                             math_variant_run_median_s=med["lsoda_math"]),
-        accuracy_vs_reference=dict(ehsvctl_c5=err_ours, scipy_lsoda_c5=err_lsoda,
+        accuracy_vs_reference=dict(**{f"ehsvctl_c5_{k}": v for k, v in err.items()},
+                                   scipy_lsoda_c5=err_lsoda,
                                    scipy_lsoda_c5_math_variant=err_math),
         speed_ratio_lsoda_over_ehsvctl=ratio,
-        speed_ratio_lsoda_math_over_ehsvctl=med["lsoda_math"] / med[c5_label],
+        speed_ratio_lsoda_math_over_ehsvctl={
+            SOLVERS[s_]: med["lsoda_math"] / med[best[s_]["C5"]] for s_ in SOLVERS},
         equal_accuracy=wp,
-        time_breakdown_c5=dict(
+        time_breakdown_c5_cvodes=dict(
             run_median_s=runs[c5_label]["run"]["median_s"], integrate_only_median_s=integ,
             python_overhead_median_s=runs[c5_label]["python_overhead_median_s"],
             integrate_per_step_s=integ / st["nsteps"],
@@ -276,17 +244,11 @@ def main(repeat: int = 20) -> dict:
             casadi_timer_clock_reads_s_est=2 * n_cb * clock,
             note="CasADi's OracleFunction::calc_function times every rhs/Jacobian "
                  "callback with std::clock() (a process-CPU-clock syscall) at tic and "
-                 "toc; the estimate is 2 reads per callback at the cost measured here"),
+                 "toc; the estimate is 2 reads per callback at the cost measured here "
+                 "(benchmarks/bench_bounds.py measures it)"),
         peak_rss_this_process_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
-        targets=dict(
-            c5_run_le_5ms=runs[c5_label]["run"]["median_s"] <= TARGET_C5_S,
-            hf_run_le_50ms=runs[hf_label]["run"]["median_s"] <= TARGET_HF_S,
-            ratio_ge_30_same_tolerances=ratio >= TARGET_RATIO,
-            accuracy_equal_or_better_same_tolerances=acc_ok,
-            ratio_ge_30_same_tolerances_and_accuracy=bool(ratio >= TARGET_RATIO and acc_ok),
-            ratio_ge_30_at_equal_accuracy=bool(ratio_eq >= TARGET_RATIO),
-            jit_used=jit,
-        ),
+        targets=dict(jit_used=jit_ok, **targets,
+                     all_met_by=[k for k, v in targets.items() if all(v.values())]),
     )
     report["machine"]["load_average_end"] = list(os.getloadavg())
     print(json.dumps(report, indent=2, default=str))

@@ -19,25 +19,31 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+LABELS = dict(cvodes=("ehsvctl C5, CVODES", "o"), rosenbrock=("ehsvctl C5, Rosenbrock", "^"),
+              lsoda=("numpy + scipy LSODA", "s"))
+
+
 def plot(report: dict):
     wp = report["equal_accuracy"]
     pts = wp["points"]
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for key, fit, label, mark in (("ehsvctl", wp["fit_ehsvctl"], "ehsvctl C5 (CVODES, JIT)", "o"),
-                                  ("lsoda", wp["fit_lsoda"], "numpy + scipy LSODA", "s")):
+    jit = " (JIT)" if report["targets"]["jit_used"] else ""
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for key, fit in wp["fits"].items():
+        label, mark = LABELS.get(key, (key, "x"))
         err = np.array([p[f"{key}_max_abs_x_m"] for p in pts])
         t = np.array([p[f"{key}_s"] for p in pts])
-        line = ax.loglog(1e6 * err, 1e3 * t, mark, label=label)[0]
+        line = ax.loglog(1e6 * err, 1e3 * t, mark, label=label + ("" if key == "lsoda" else jit))[0]
         e = np.geomspace(err.min(), err.max(), 20)
         ax.loglog(1e6 * e, 1e3 * 10.0 ** (fit["a"] + fit["b"] * np.log10(e)), "-",
                   color=line.get_color(), alpha=0.6)
         if key == "lsoda":                      # the target: 30x below LSODA
             ax.loglog(1e6 * e, 1e3 / 30.0 * 10.0 ** (fit["a"] + fit["b"] * np.log10(e)),
                       "--", color="0.4", lw=1, label="LSODA / 30 (target)")
-    e0 = wp["baseline_error_m"]
-    ax.axvline(1e6 * e0, color="0.5", ls=":", lw=1)
-    ax.set_title(f"Seed bench, rtol/atol x 1/8..4: {wp['speed_ratio_at_baseline_error']:.1f}x "
-                 "at LSODA's baseline error", fontsize=10)
+    ax.axvline(1e6 * wp["baseline_error_m"], color="0.5", ls=":", lw=1)
+    ratios = ", ".join(f"{k} {v['speed_ratio_at_baseline_error']:.0f}x"
+                       for k, v in wp["solvers"].items())
+    ax.set_title(f"Seed bench, rtol/atol x 1/8..4; at LSODA's baseline error: {ratios}",
+                 fontsize=9)
     ax.set_xlabel("max |x_J error| vs reference [µm]")
     ax.set_ylabel("run time [ms]")
     ax.grid(True, which="both", alpha=0.3)

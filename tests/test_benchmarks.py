@@ -13,7 +13,7 @@ import ehsvctl
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import _baseline  # noqa: E402
-import bench_speed  # noqa: E402
+import _work_precision  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -45,6 +45,6 @@ def test_lsoda_baseline_tracks_cvodes(c5):
 def test_loglog_fit_recovers_a_power_law():
     err = np.geomspace(1e-9, 1e-7, 9)
     t = 10.0 ** (-3.0 - 0.15 * np.log10(err))
-    a, b = bench_speed._fit_loglog(err, t)
+    a, b = _work_precision.fit_loglog(err, t)
     assert a == pytest.approx(-3.0, abs=1e-9)
     assert b == pytest.approx(-0.15, abs=1e-9)

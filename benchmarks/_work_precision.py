@@ -1,0 +1,82 @@
+"""Work-precision comparison of ehsvctl solver configurations against LSODA.
+
+The error of every solver here is not monotone in the tolerance (stick-slip
+makes the step sequence, and so the error, jump), so one lucky or unlucky
+tolerance must not decide "equal accuracy".  Each solver's points over the
+tolerance sweep get a least-squares line log t = a + b log err (a
+work-precision curve); the ratio of LSODA's line to a solver's line at LSODA's
+error at the baseline tolerance is that solver's equal-accuracy ratio.  The
+model-free check beside it: for each LSODA point, the fastest point of the
+solver that is at least as accurate.
+"""
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+
+from _baseline import scipy_run
+
+#: tolerance factors of the sweep (rtol and atol scaled together)
+SWEEP = tuple(float(f) for f in 2.0 ** np.arange(-3.0, 2.01, 0.5))
+
+
+def median_time(fn, n: int) -> float:
+    ts = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts)
+
+
+def fit_loglog(err, t) -> tuple[float, float]:
+    """Least-squares log10 t = a + b log10 err; returns (a, b)."""
+    b, a = np.polyfit(np.log10(err), np.log10(t), 1)
+    return float(a), float(b)
+
+
+def work_precision(eha, sc, grid, x_ref, rtol, atol, configs: dict, runs: int = 5) -> dict:
+    """Every configuration (name -> ``simulate`` keywords) and LSODA over ``SWEEP``."""
+    pts = []
+    for f in SWEEP:
+        kw = dict(rtol=rtol * f, atol=atol * f)
+        p = dict(factor=f, **kw)
+        for name, cfg in configs.items():
+            r = eha.simulate(sc, **cfg, **kw)
+            p[f"{name}_s"] = median_time(lambda: eha.simulate(sc, **cfg, **kw), runs)
+            p[f"{name}_nsteps"] = r.stats["nsteps"]
+            p[f"{name}_max_abs_x_m"] = float(np.max(np.abs(np.asarray(r["x"]) - x_ref)))
+        x_l = scipy_run(eha, sc, grid, **kw)
+        p["lsoda_s"] = median_time(lambda: scipy_run(eha, sc, grid, **kw), 2)
+        p["lsoda_max_abs_x_m"] = float(np.max(np.abs(x_l - x_ref)))
+        pts.append(p)
+
+    def fit(name):
+        return fit_loglog([p[f"{name}_max_abs_x_m"] for p in pts], [p[f"{name}_s"] for p in pts])
+
+    def at(ab, e):
+        return float(10.0 ** (ab[0] + ab[1] * np.log10(e)))
+
+    fits = {name: fit(name) for name in (*configs, "lsoda")}
+    e_star = pts[SWEEP.index(1.0)]["lsoda_max_abs_x_m"]
+    t_lsoda = at(fits["lsoda"], e_star)
+    solvers = {}
+    for name in configs:
+        pareto = []
+        for p in pts:
+            ok = [q[f"{name}_s"] for q in pts
+                  if q[f"{name}_max_abs_x_m"] <= p["lsoda_max_abs_x_m"]]
+            pareto.append(p["lsoda_s"] / min(ok) if ok else None)
+        found = [r for r in pareto if r is not None]
+        solvers[name] = dict(
+            simulate_options=configs[name], s_at_baseline_error=at(fits[name], e_star),
+            speed_ratio_at_baseline_error=t_lsoda / at(fits[name], e_star),
+            pareto_ratio_per_lsoda_point=pareto,
+            pareto_ratio_median=float(np.median(found)) if found else None)
+    return dict(
+        method="least-squares work-precision lines log10 t = a + b log10(max|x_J error|), "
+               "one per solver, over rtol/atol x " + ", ".join(f"{f:g}" for f in SWEEP),
+        points=pts, fits={k: dict(a=a, b=b) for k, (a, b) in fits.items()},
+        baseline_error_m=e_star, lsoda_s_at_baseline_error=t_lsoda, solvers=solvers)
