@@ -37,20 +37,27 @@ def fit_loglog(err, t) -> tuple[float, float]:
     return float(a), float(b)
 
 
-def work_precision(eha, sc, grid, x_ref, rtol, atol, configs: dict, runs: int = 5) -> dict:
+def work_precision(eha, sc, grid, x_ref, rtol, atol, configs: dict, runs: int = 3,
+                   rounds: int = 3) -> dict:
     """Every configuration (name -> ``simulate`` keywords) and LSODA over ``SWEEP``."""
     pts = []
     for f in SWEEP:
         kw = dict(rtol=rtol * f, atol=atol * f)
         p = dict(factor=f, **kw)
-        for name, cfg in configs.items():
-            r = eha.simulate(sc, **cfg, **kw)
-            p[f"{name}_s"] = median_time(lambda: eha.simulate(sc, **cfg, **kw), runs)
+        fns = {name: (lambda cfg=cfg: eha.simulate(sc, **cfg, **kw))
+               for name, cfg in configs.items()}
+        fns["lsoda"] = lambda: scipy_run(eha, sc, grid, **kw)
+        for name in configs:
+            r = fns[name]()                                 # builds; its error
             p[f"{name}_nsteps"] = r.stats["nsteps"]
             p[f"{name}_max_abs_x_m"] = float(np.max(np.abs(np.asarray(r["x"]) - x_ref)))
-        x_l = scipy_run(eha, sc, grid, **kw)
-        p["lsoda_s"] = median_time(lambda: scipy_run(eha, sc, grid, **kw), 2)
-        p["lsoda_max_abs_x_m"] = float(np.max(np.abs(x_l - x_ref)))
+        p["lsoda_max_abs_x_m"] = float(np.max(np.abs(fns["lsoda"]() - x_ref)))
+        # interleaved rounds, so every solver at this tolerance sees the same load
+        ts = {name: [] for name in fns}
+        for _ in range(rounds):
+            for name, fn in fns.items():
+                ts[name].append(median_time(fn, 1 if name == "lsoda" else runs))
+        p.update({f"{name}_s": statistics.median(v) for name, v in ts.items()})
         pts.append(p)
 
     def fit(name):

@@ -358,13 +358,14 @@ def test_jit_gives_the_same_trajectory():
     np.testing.assert_allclose(jit["x"], vm["x"], rtol=0, atol=1e-12)
 
 
-def test_jit_without_compiler_falls_back_with_one_warning(tmp_path):
+@pytest.mark.parametrize("solver", ["auto", "rosenbrock"])
+def test_jit_without_compiler_falls_back_with_one_warning(tmp_path, solver):
     import subprocess
     import sys
     code = ("import warnings, ehsvctl\n"
             "with warnings.catch_warnings(record=True) as w:\n"
             "    warnings.simplefilter('always')\n"
-            "    r = ehsvctl.EHA('C5').simulate(t_end=0.4, jit=True)\n"
+            f"    r = ehsvctl.EHA('C5').simulate(t_end=0.4, jit=True, solver={solver!r})\n"
             "msgs = [str(x.message) for x in w if 'JIT' in str(x.message)]\n"
             "print(len(msgs), r.stats['jit'], r.t[-1])\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
