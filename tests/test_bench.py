@@ -271,6 +271,7 @@ def test_cli_rosenbrock_bench_matches_default_and_skips_c2(tmp_path, capsys):
                               "--solver", "rosenbrock", "--keep-going"], capsys)
     assert code == 0
     assert "warning: model C2 skipped: model C2: Rosenbrock failed between" in err
+    assert len(err.strip().splitlines()) == 1          # no CasADi chatter around it
     info = json.loads((out / "run.json").read_text())
     assert {m: s["solver"] for m, s in info["solver_stats"].items()} == {
         "HF": "rosenbrock", "C5": "rosenbrock"}

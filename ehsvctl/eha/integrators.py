@@ -102,7 +102,9 @@ def _options(eha, plugin: str, opts: dict, groups) -> dict:
     if plugin == "rosenbrock":
         o = {"reltol": opts["rtol"], "abstol": opts["atol"],
              "max_num_steps": int(opts["max_num_steps"]),
-             "control_group_size": [int(g) for g in groups]}
+             "control_group_size": [int(g) for g in groups],
+             # a trial stage that overflows is reported once, as our SimulationError
+             "show_eval_warnings": False}
     else:
         # Dense LAPACK LU: the system is small, and CasADi's sparse LU (csparse,
         # qr) stalled Newton on grid corners where Jacobian entries span 1e-150..1e4.
