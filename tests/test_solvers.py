@@ -109,3 +109,17 @@ def test_rosenbrock_jit_same_trajectory_and_no_counters():
     assert jit.stats["jit"] and not vm.stats["jit"]
     np.testing.assert_allclose(jit["x"], vm["x"], rtol=0, atol=1e-12)
     assert vm.stats["nsteps"] > 0 and jit.stats["nsteps"] is None
+
+
+@pytest.mark.parametrize("valve", ["linear", "A", "C5", "HF"])
+def test_rosenbrock_completes_the_compressible_one_factor_grid(valve):
+    p = EHAParams()
+    levels = dict(mass=(0.1, 100), fric=(0, 2), kp=(0.5, 2), psr=(0.5, 1.5))
+    cases = [{}] + [{k: v} for k, vs in levels.items() for v in vs]
+    for case in cases:
+        f = case.get("fric", 1)
+        res = EHA(valve, compressible=True, mass=p.mass * case.get("mass", 1),
+                  f_static=p.f_static * f, f_dynamic=p.f_dynamic * f,
+                  kp=p.kp * case.get("kp", 1)).simulate(
+            SC.scaled(psr=case.get("psr", 1)), solver="rosenbrock")
+        assert np.all(np.isfinite(res["p12"])) and res.t[-1] == pytest.approx(1.2), case
