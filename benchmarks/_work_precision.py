@@ -12,23 +12,14 @@ solver that is at least as accurate.
 from __future__ import annotations
 
 import statistics
-import time
 
 import numpy as np
 
 from _baseline import scipy_run
+from _timing import times
 
 #: tolerance factors of the sweep (rtol and atol scaled together)
 SWEEP = tuple(float(f) for f in 2.0 ** np.arange(-3.0, 2.01, 0.5))
-
-
-def median_time(fn, n: int) -> float:
-    ts = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts)
 
 
 def fit_loglog(err, t) -> tuple[float, float]:
@@ -56,7 +47,7 @@ def work_precision(eha, sc, grid, x_ref, rtol, atol, configs: dict, runs: int = 
         ts = {name: [] for name in fns}
         for _ in range(rounds):
             for name, fn in fns.items():
-                ts[name].append(median_time(fn, 1 if name == "lsoda" else runs))
+                ts[name].append(statistics.median(times(fn, 1 if name == "lsoda" else runs)))
         p.update({f"{name}_s": statistics.median(v) for name, v in ts.items()})
         pts.append(p)
 

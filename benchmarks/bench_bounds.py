@@ -12,9 +12,10 @@ The children:
     ``OPENBLAS_NUM_THREADS=1``: no idle BLAS worker threads (each
     process-CPU-clock read sums over the process's threads);
 ``no_casadi_timer``  (diagnostic only, needs gcc)
-    as ``blas_1_thread`` plus ``LD_PRELOAD`` of a two-line shim whose ``clock()``
-    returns 0 (and counts the calls).  CasADi's ``OracleFunction::calc_function`` reads ``std::clock()``
-    (a system call) before and after every rhs and Jacobian callback, with no
+    as ``blas_1_thread`` plus ``LD_PRELOAD`` of a small shim whose ``clock()``
+    returns 0 (and counts the calls).  CasADi's ``OracleFunction::calc_function``
+    reads ``std::clock()`` (a system call) before and after every rhs and
+    Jacobian callback, with no
     option to turn it off; the shim removes that cost and nothing else, which
     the child proves by returning the same trajectory to the last bit.  This is
     a measurement of CasADi's overhead, never a way to run ehsvctl.
@@ -32,7 +33,6 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SHIM = """#include <time.h>
@@ -48,6 +48,7 @@ def child(rounds: int) -> dict:
 
     import ehsvctl
     from _baseline import scipy_run
+    from _timing import interleaved
     from bench_speed import jit_available
 
     sc = ehsvctl.seed_scenario()
@@ -56,15 +57,11 @@ def child(rounds: int) -> dict:
     res = eha.simulate(sc, jit=jit)
     rtol, atol = float(res.stats["rtol"]), float(res.stats["atol"])
     grid = np.round(np.arange(0.0, float(sc.t_end) + 0.5e-3, 1e-3), 12)
-    ours, lsoda, walls = [], [], []
-    for _ in range(rounds):
-        for _ in range(3):
-            t0 = time.perf_counter()
-            walls.append(eha.simulate(sc, jit=jit).stats["wall_time"])
-            ours.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        scipy_run(eha, sc, grid, rtol, atol)
-        lsoda.append(time.perf_counter() - t0)
+    walls = []
+    T = interleaved(dict(ours=lambda: walls.append(eha.simulate(sc, jit=jit).stats["wall_time"]),
+                         lsoda=lambda: scipy_run(eha, sc, grid, rtol, atol)),
+                    rounds, dict(ours=3))
+    ours, lsoda = T["ours"], T["lsoda"]
     x = np.ascontiguousarray(res["x"], dtype=float)
     reads = None
     if os.environ.get("LD_PRELOAD", "").endswith("clock_shim.so"):
@@ -75,7 +72,7 @@ def child(rounds: int) -> dict:
         eha.simulate(sc, jit=jit)
         reads = dict(per_run=count() - before,
                      with_timing_options_off=_toy_reads_per_callback(count))
-    return dict(clock_reads=reads,jit=jit, threads=len(os.listdir("/proc/self/task")),
+    return dict(clock_reads=reads, jit=jit, threads=len(os.listdir("/proc/self/task")),
                 nsteps=int(res.stats["nsteps"]),
                 callbacks=int(res.stats["nfevals"] + res.stats["nlinsetups"]),
                 c5_run_median_s=statistics.median(ours),

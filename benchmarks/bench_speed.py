@@ -47,6 +47,7 @@ import ehsvctl
 from ehsvctl.metrics import nrmse
 
 from _baseline import check_same_equations, make_numpy_rhs, scipy_run
+from _timing import interleaved
 from _work_precision import work_precision
 
 TARGET_C5_S = 5e-3
@@ -54,15 +55,6 @@ TARGET_HF_S = 50e-3
 TARGET_RATIO = 30.0
 #: ehsvctl solvers compared (``simulate(solver=...)``) and their report names
 SOLVERS = {"auto": "cvodes", "rosenbrock": "rosenbrock"}
-
-
-def _times(fn, repeat):
-    out = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return out
 
 
 def _summary(ts):
@@ -128,15 +120,6 @@ def _build_model(name, jit, solver, sc):
                                          "nniters", "netfails", "nncfails", "n_segments")})
 
 
-def _interleaved(fns: dict, rounds: int, inner: dict) -> dict:
-    """Time each fn in rounds (``inner[k]`` calls per round) so all share the load."""
-    out = {k: [] for k in fns}
-    for _ in range(rounds):
-        for k, fn in fns.items():
-            out[k] += _times(fn, inner.get(k, 1))
-    return out
-
-
 def main(repeat: int = 20) -> dict:
     repeat = max(int(repeat), 20)
     sc = ehsvctl.seed_scenario()
@@ -193,7 +176,7 @@ def main(repeat: int = 20) -> dict:
     fns.update(lsoda_numpy=lambda: scipy_run(c5, sc, grid, rtol, atol),
                lsoda_math=lambda: scipy_run(c5, sc, grid, rtol, atol, "math"))
     inner = {k: 3 for k in fns if not k.startswith("lsoda")}
-    T = _interleaved(fns, repeat, inner)
+    T = interleaved(fns, repeat, inner)
     for k in models:
         runs[k].update(run=_summary(T[k]), integrate_only_median_s=statistics.median(walls[k]),
                        python_overhead_median_s=statistics.median(T[k])
@@ -221,7 +204,8 @@ def main(repeat: int = 20) -> dict:
             ratio_ge_30_at_equal_accuracy=bool(eq >= TARGET_RATIO))
     report.update(
         tolerances=dict(rtol=rtol, atol=atol, on="scaled O(1) states (same for LSODA)",
-                        reference="CVODES rtol 1e-10 atol 1e-12, checked against scipy Radau rtol 1e-10 atol 1e-12",
+                        reference="CVODES rtol 1e-10 atol 1e-12, checked against scipy "
+                                  "Radau rtol 1e-10 atol 1e-12",
                         reference_vs_radau_max_abs_x_m=ref_check),
         ehsvctl=runs,
         compared={SOLVERS[s_]: best[s_] for s_ in SOLVERS},

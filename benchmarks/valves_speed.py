@@ -30,6 +30,8 @@ import numpy as np
 import ehsvctl
 from ehsvctl.valves import X_SM
 
+from _timing import times
+
 TARGET_COMPACT_S = 10e-3
 TARGET_HF_S = 2.0
 COMPACT = ("linear", "A", "C1", "C2", "C3", "C5")
@@ -49,12 +51,8 @@ def _machine():
 
 
 def _best(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times), float(np.median(times))
+    ts = times(fn, repeat)
+    return min(ts), float(np.median(ts))
 
 
 def _points(n, seed=0):

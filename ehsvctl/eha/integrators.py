@@ -10,9 +10,10 @@ Solvers (``simulate(..., solver=...)``):
     CasADi's Rosenbrock-Wanner method: 8 stages, L-stable, stiffly accurate,
     order 5 with an embedded order 4, linearly implicit (one Jacobian and one
     sparse QR per step, no Newton iterations), for ODEs and semi-explicit
-    index-1 DAEs alike.  One integrator covers the whole scenario: each segment
-    is a *control group*, a run of steps that starts afresh at the switch time,
-    so no step straddles an input discontinuity.  With ``jit=True`` the whole
+    index-1 DAEs alike.  On an ODE one integrator covers the whole scenario:
+    each segment is a *control group*, a run of steps that starts afresh at the
+    switch time, so no step straddles an input discontinuity (the HF DAE keeps
+    one integrator per segment; see ``simulate._Runner``).  With ``jit=True`` the whole
     integrator is generated as C and compiled, so its rhs and Jacobian calls
     cost no per-call overhead; step counters are then not recorded.
 """
@@ -99,17 +100,16 @@ def _no_jit(sopts: dict) -> dict:
 
 
 def _options(eha, plugin: str, opts: dict, groups) -> dict:
+    o = {"reltol": opts["rtol"], "abstol": opts["atol"],
+         "max_num_steps": int(opts["max_num_steps"])}
     if plugin == "rosenbrock":
-        o = {"reltol": opts["rtol"], "abstol": opts["atol"],
-             "max_num_steps": int(opts["max_num_steps"]),
-             "control_group_size": [int(g) for g in groups],
-             # a trial stage that overflows is reported once, as our SimulationError
-             "show_eval_warnings": False}
+        o["control_group_size"] = [int(g) for g in groups]
+        # a trial stage that overflows is reported once, as our SimulationError
+        o["show_eval_warnings"] = False
     else:
         # Dense LAPACK LU: the system is small, and CasADi's sparse LU (csparse,
         # qr) stalled Newton on grid corners where Jacobian entries span 1e-150..1e4.
-        o = {"reltol": opts["rtol"], "abstol": opts["atol"],
-             "max_num_steps": int(opts["max_num_steps"]), "linear_solver": "lapacklu"}
+        o["linear_solver"] = "lapacklu"
         if eha.implicit:
             o["calc_ic"] = True
     if opts.get("jit") and not _JIT["broken"]:
