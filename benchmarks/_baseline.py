@@ -5,8 +5,10 @@ by line (``check_same_equations`` proves it against the CasADi graph), and
 ``scipy_run`` integrates it with ``solve_ivp`` restarted at the scenario's switch
 times, as ehsvctl does.
 """
+
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -45,11 +47,11 @@ def make_numpy_rhs(eha, kind="numpy"):
     p, vp = eha.params, eha.valve.params
     sc = eha.x_scale()
     inv = 1.0 / sc
-    w2, two_zw = p.wn_sv ** 2, 2.0 * p.zeta_sv * p.wn_sv
+    w2, two_zw = p.wn_sv**2, 2.0 * p.zeta_sv * p.wn_sv
     k_sv = p.x_sm / p.i_rated
     sat_w = p.sat_width * p.i_rated
     spool_w = p.spool_stop_width * p.x_sm
-    stop_damp = 2.0 * p.spool_stop_gain ** 0.5 / p.wn_sv
+    stop_damp = 2.0 * p.spool_stop_gain**0.5 / p.wn_sv
     bl_w = max(0.1 * p.backlash, 1e-7)
     leak = vp.gpq * vp.clk * vp.xss
 
@@ -58,17 +60,17 @@ def make_numpy_rhs(eha, kind="numpy"):
         i = _smooth_sat(p.kp * (com - x), p.i_rated, sat_w)
         d_if = (i - i_f) / p.tau_tm
         contact = _step(xs - p.x_sm, spool_w) + _step(-xs - p.x_sm, spool_w)
-        stop = (p.spool_stop_gain * _dead_zone(xs, p.x_sm, spool_w)
-                + stop_damp * vs * contact)
+        stop = p.spool_stop_gain * _dead_zone(xs, p.x_sm, spool_w) + stop_damp * vs * contact
         d_vs = w2 * (k_sv * i_f - xs - stop) - two_zw * vs
         q = p.area * v
         xst = xs - q * vp.gpq * vp.xss / L.max(psr, vp.pvap)
         p12 = xst * psr / (L.max(L.abs(xs), vp.xss) + leak)
-        level = p.f_dynamic + (p.f_static - p.f_dynamic) * L.exp(-(v / p.v_stribeck) ** 2)
+        level = p.f_dynamic + (p.f_static - p.f_dynamic) * L.exp(-((v / p.v_stribeck) ** 2))
         fric = level * L.tanh(v / p.v_eps) + p.c_visc * v
         pen_hi, pen_lo = x - p.x_max, p.x_min - x
-        stopf = (p.k_stop * (_softplus(pen_hi, p.stop_width) - _softplus(pen_lo, p.stop_width))
-                 + p.c_stop * v * (_step(pen_hi, p.stop_width) + _step(pen_lo, p.stop_width)))
+        stopf = p.k_stop * (
+            _softplus(pen_hi, p.stop_width) - _softplus(pen_lo, p.stop_width)
+        ) + p.c_stop * v * (_step(pen_hi, p.stop_width) + _step(pen_lo, p.stop_width))
         dv = (p.area * p12 - load - fric - stopf) / p.mass
         d_xl = _dead_zone(x - xl, p.backlash, bl_w) / p.tau_backlash
         return np.array([d_if, vs, d_vs, v, dv, d_xl]) * inv
@@ -93,16 +95,18 @@ def check_same_equations(eha, rhs, n=200, seed=1):
 def scipy_run(eha, scenario, grid, rtol, atol, kind="numpy", method="LSODA"):
     """solve_ivp over the scenario, restarted at every switch time; x_J on ``grid``."""
     from scipy.integrate import solve_ivp
+
     rhs = make_numpy_rhs(eha, kind)
     y0, _ = eha.initial_state(scenario.x0, *_inputs(scenario, 0.0)[1:])
     cuts = [0.0] + [s for s in sorted(scenario.switch_times) if 0 < s < grid[-1]] + [grid[-1]]
     xs_out = np.empty_like(grid)
     y = np.asarray(y0, dtype=float)
-    for a, b in zip(cuts[:-1], cuts[1:]):
+    for a, b in itertools.pairwise(cuts):
         u = _inputs(scenario, 0.5 * (a + b))
         sel = (grid >= a - 1e-12) & (grid <= b + 1e-12)
-        sol = solve_ivp(rhs, (a, b), y, method=method, t_eval=grid[sel], args=u,
-                        rtol=rtol, atol=atol)
+        sol = solve_ivp(
+            rhs, (a, b), y, method=method, t_eval=grid[sel], args=u, rtol=rtol, atol=atol
+        )
         if not sol.success:
             raise RuntimeError(f"{method} failed: {sol.message}")
         xs_out[sel] = sol.y[3] * eha.x_scale()[3]

@@ -1,4 +1,5 @@
 """Wall-clock helpers shared by the benchmark scripts."""
+
 from __future__ import annotations
 
 import time

@@ -9,12 +9,12 @@ error at the baseline tolerance is that solver's equal-accuracy ratio.  The
 model-free check beside it: for each LSODA point, the fastest point of the
 solver that is at least as accurate.
 """
+
 from __future__ import annotations
 
 import statistics
 
 import numpy as np
-
 from _baseline import scipy_run
 from _timing import times
 
@@ -28,18 +28,21 @@ def fit_loglog(err, t) -> tuple[float, float]:
     return float(a), float(b)
 
 
-def work_precision(eha, sc, grid, x_ref, rtol, atol, configs: dict, runs: int = 3,
-                   rounds: int = 3) -> dict:
+def work_precision(
+    eha, sc, grid, x_ref, rtol, atol, configs: dict, runs: int = 3, rounds: int = 3
+) -> dict:
     """Every configuration (name -> ``simulate`` keywords) and LSODA over ``SWEEP``."""
     pts = []
     for f in SWEEP:
         kw = dict(rtol=rtol * f, atol=atol * f)
         p = dict(factor=f, **kw)
-        fns = {name: (lambda cfg=cfg: eha.simulate(sc, **cfg, **kw))
-               for name, cfg in configs.items()}
-        fns["lsoda"] = lambda: scipy_run(eha, sc, grid, **kw)
+        fns = {
+            name: (lambda cfg=cfg, kw=kw: eha.simulate(sc, **cfg, **kw))
+            for name, cfg in configs.items()
+        }
+        fns["lsoda"] = lambda kw=kw: scipy_run(eha, sc, grid, **kw)
         for name in configs:
-            r = fns[name]()                                 # builds; its error
+            r = fns[name]()  # builds; its error
             p[f"{name}_nsteps"] = r.stats["nsteps"]
             p[f"{name}_max_abs_x_m"] = float(np.max(np.abs(np.asarray(r["x"]) - x_ref)))
         p["lsoda_max_abs_x_m"] = float(np.max(np.abs(fns["lsoda"]() - x_ref)))
@@ -64,17 +67,24 @@ def work_precision(eha, sc, grid, x_ref, rtol, atol, configs: dict, runs: int = 
     for name in configs:
         pareto = []
         for p in pts:
-            ok = [q[f"{name}_s"] for q in pts
-                  if q[f"{name}_max_abs_x_m"] <= p["lsoda_max_abs_x_m"]]
+            ok = [
+                q[f"{name}_s"] for q in pts if q[f"{name}_max_abs_x_m"] <= p["lsoda_max_abs_x_m"]
+            ]
             pareto.append(p["lsoda_s"] / min(ok) if ok else None)
         found = [r for r in pareto if r is not None]
         solvers[name] = dict(
-            simulate_options=configs[name], s_at_baseline_error=at(fits[name], e_star),
+            simulate_options=configs[name],
+            s_at_baseline_error=at(fits[name], e_star),
             speed_ratio_at_baseline_error=t_lsoda / at(fits[name], e_star),
             pareto_ratio_per_lsoda_point=pareto,
-            pareto_ratio_median=float(np.median(found)) if found else None)
+            pareto_ratio_median=float(np.median(found)) if found else None,
+        )
     return dict(
         method="least-squares work-precision lines log10 t = a + b log10(max|x_J error|), "
-               "one per solver, over rtol/atol x " + ", ".join(f"{f:g}" for f in SWEEP),
-        points=pts, fits={k: dict(a=a, b=b) for k, (a, b) in fits.items()},
-        baseline_error_m=e_star, lsoda_s_at_baseline_error=t_lsoda, solvers=solvers)
+        "one per solver, over rtol/atol x " + ", ".join(f"{f:g}" for f in SWEEP),
+        points=pts,
+        fits={k: dict(a=a, b=b) for k, (a, b) in fits.items()},
+        baseline_error_m=e_star,
+        lsoda_s_at_baseline_error=t_lsoda,
+        solvers=solvers,
+    )

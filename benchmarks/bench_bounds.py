@@ -22,6 +22,7 @@ The children:
 
     python benchmarks/bench_bounds.py [--rounds N]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -45,11 +46,11 @@ long clock_shim_calls(void) { return calls; }
 def child(rounds: int) -> dict:
     """Run in a child: interleaved C5 / LSODA timing, trajectory digest."""
     import numpy as np
-
-    import ehsvctl
     from _baseline import scipy_run
     from _timing import interleaved
     from bench_speed import jit_available
+
+    import ehsvctl
 
     sc = ehsvctl.seed_scenario()
     eha = ehsvctl.EHA("C5")
@@ -58,28 +59,39 @@ def child(rounds: int) -> dict:
     rtol, atol = float(res.stats["rtol"]), float(res.stats["atol"])
     grid = np.round(np.arange(0.0, float(sc.t_end) + 0.5e-3, 1e-3), 12)
     walls = []
-    T = interleaved(dict(ours=lambda: walls.append(eha.simulate(sc, jit=jit).stats["wall_time"]),
-                         lsoda=lambda: scipy_run(eha, sc, grid, rtol, atol)),
-                    rounds, dict(ours=3))
+    T = interleaved(
+        dict(
+            ours=lambda: walls.append(eha.simulate(sc, jit=jit).stats["wall_time"]),
+            lsoda=lambda: scipy_run(eha, sc, grid, rtol, atol),
+        ),
+        rounds,
+        dict(ours=3),
+    )
     ours, lsoda = T["ours"], T["lsoda"]
     x = np.ascontiguousarray(res["x"], dtype=float)
     reads = None
     if os.environ.get("LD_PRELOAD", "").endswith("clock_shim.so"):
         import ctypes
+
         count = ctypes.CDLL(os.environ["LD_PRELOAD"]).clock_shim_calls
         count.restype = ctypes.c_long
         before = count()
         eha.simulate(sc, jit=jit)
-        reads = dict(per_run=count() - before,
-                     with_timing_options_off=_toy_reads_per_callback(count))
-    return dict(clock_reads=reads, jit=jit, threads=len(os.listdir("/proc/self/task")),
-                nsteps=int(res.stats["nsteps"]),
-                callbacks=int(res.stats["nfevals"] + res.stats["nlinsetups"]),
-                c5_run_median_s=statistics.median(ours),
-                c5_integrate_median_s=statistics.median(walls),
-                lsoda_median_s=statistics.median(lsoda),
-                speed_ratio=statistics.median(lsoda) / statistics.median(ours),
-                x_sha256=hashlib.sha256(x.tobytes()).hexdigest())
+        reads = dict(
+            per_run=count() - before, with_timing_options_off=_toy_reads_per_callback(count)
+        )
+    return dict(
+        clock_reads=reads,
+        jit=jit,
+        threads=len(os.listdir("/proc/self/task")),
+        nsteps=int(res.stats["nsteps"]),
+        callbacks=int(res.stats["nfevals"] + res.stats["nlinsetups"]),
+        c5_run_median_s=statistics.median(ours),
+        c5_integrate_median_s=statistics.median(walls),
+        lsoda_median_s=statistics.median(lsoda),
+        speed_ratio=statistics.median(lsoda) / statistics.median(ours),
+        x_sha256=hashlib.sha256(x.tobytes()).hexdigest(),
+    )
 
 
 def _toy_reads_per_callback(count) -> float:
@@ -87,10 +99,16 @@ def _toy_reads_per_callback(count) -> float:
     timing options off (``record_time``, ``print_time``): they do not gate it."""
     import casadi as ca
     import numpy as np
+
     x = ca.SX.sym("x", 2)
-    F = ca.integrator("toy", "cvodes", {"x": x, "ode": ca.vertcat(x[1], -1e3 * x[0] - 10 * x[1])},
-                      0.0, np.linspace(0.0, 1.0, 11),
-                      dict(record_time=False, print_time=False))
+    F = ca.integrator(
+        "toy",
+        "cvodes",
+        {"x": x, "ode": ca.vertcat(x[1], -1e3 * x[0] - 10 * x[1])},
+        0.0,
+        np.linspace(0.0, 1.0, 11),
+        dict(record_time=False, print_time=False),
+    )
     before = count()
     F(x0=[1.0, 0.0])
     st = F.stats()
@@ -104,8 +122,12 @@ def _shim(tmp: str) -> str | None:
     src, lib = os.path.join(tmp, "clock_shim.c"), os.path.join(tmp, "clock_shim.so")
     with open(src, "w") as fh:
         fh.write(SHIM)
-    ok = subprocess.run([cc, "-O2", "-shared", "-fPIC", src, "-o", lib],
-                        capture_output=True).returncode == 0
+    ok = (
+        subprocess.run(
+            [cc, "-O2", "-shared", "-fPIC", src, "-o", lib], capture_output=True
+        ).returncode
+        == 0
+    )
     return lib if ok else None
 
 
@@ -121,9 +143,13 @@ def main(rounds: int = 15) -> dict:
         else:
             report["no_casadi_timer"] = "skipped: no working C compiler for the shim"
         for name, env in envs.items():
-            out = subprocess.run([sys.executable, os.path.abspath(__file__), "--child",
-                                  "--rounds", str(rounds)], env=env, cwd=tmp,
-                                 capture_output=True, text=True)
+            out = subprocess.run(
+                [sys.executable, os.path.abspath(__file__), "--child", "--rounds", str(rounds)],
+                env=env,
+                cwd=tmp,
+                capture_output=True,
+                text=True,
+            )
             if out.returncode != 0:
                 report["children"][name] = dict(error=out.stderr.strip()[-300:])
                 continue

@@ -5,6 +5,7 @@ Runs the CLI in a child process and reads the child's peak RSS from
 
     python benchmarks/bench_rss.py
 """
+
 from __future__ import annotations
 
 import json
@@ -31,8 +32,12 @@ def main() -> dict:
     try:
         env = dict(os.environ, MPLBACKEND="Agg")
         t0 = time.perf_counter()
-        proc = subprocess.run([*_exe(), "bench", "--out", str(out / "run"), "--no-progress"],
-                              env=env, capture_output=True, text=True)
+        proc = subprocess.run(
+            [*_exe(), "bench", "--out", str(out / "run"), "--no-progress"],
+            env=env,
+            capture_output=True,
+            text=True,
+        )
         wall = time.perf_counter() - t0
         ru = resource.getrusage(resource.RUSAGE_CHILDREN)
     finally:
@@ -41,10 +46,15 @@ def main() -> dict:
     peak_mb = ru.ru_maxrss / (1024.0 * 1024.0 if sys.platform == "darwin" else 1024.0)
     report = dict(
         benchmark="ehsvctl bench peak RSS",
-        machine=dict(platform=platform.platform(), cpu_count=os.cpu_count(),
-                     python=platform.python_version()),
-        returncode=proc.returncode, wall_s=round(wall, 3),
-        peak_rss_mb=round(peak_mb, 1), target_mb=TARGET_MB,
+        machine=dict(
+            platform=platform.platform(),
+            cpu_count=os.cpu_count(),
+            python=platform.python_version(),
+        ),
+        returncode=proc.returncode,
+        wall_s=round(wall, 3),
+        peak_rss_mb=round(peak_mb, 1),
+        target_mb=TARGET_MB,
         target_met=bool(proc.returncode == 0 and peak_mb <= TARGET_MB),
     )
     if proc.returncode != 0:

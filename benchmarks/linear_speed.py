@@ -8,6 +8,7 @@ wrapping the same CasADi right-hand side, and python-control's
 
     python benchmarks/linear_speed.py
 """
+
 from __future__ import annotations
 
 import json
@@ -71,22 +72,34 @@ def main() -> dict:
     loads = np.linspace(-5000.0, 5000.0, 40)
     ours, m_ours = _ours(eha, loads)
     base, m_base = _baseline(eha, loads)
-    env = Envelope(psr=(12e6, 16e6, 20e6, 24e6, 28e6), load=(-0.5, -0.25, 0.0, 0.25, 0.5),
-                   speed=(0.0, 0.25), models=("C5", "HF"))
+    env = Envelope(
+        psr=(12e6, 16e6, 20e6, 24e6, 28e6),
+        load=(-0.5, -0.25, 0.0, 0.25, 0.5),
+        speed=(0.0, 0.25),
+        models=("C5", "HF"),
+    )
     tune_gain(envelope=env, verify=False)  # build both models once
     t0 = time.perf_counter()
     res = tune_gain(envelope=env, verify=False)
     t_env = time.perf_counter() - t0
     report = dict(
         benchmark="trim + linearise + margins (C5, moving point) and 100-point envelope",
-        machine=dict(platform=platform.platform(), cpu_count=os.cpu_count(),
-                     python=platform.python_version(), casadi=__import__("casadi").__version__,
-                     control=ct.__version__),
+        machine=dict(
+            platform=platform.platform(),
+            cpu_count=os.cpu_count(),
+            python=platform.python_version(),
+            casadi=__import__("casadi").__version__,
+            control=ct.__version__,
+        ),
         build_s=round(build, 4),
-        per_point_s=round(ours, 5), per_point_target_s=TARGET_POINT_S,
-        per_point_baseline_s=round(base, 5), speedup_vs_baseline=round(base / ours, 2),
-        pm_deg_ours=round(m_ours.pm_deg, 4), pm_deg_baseline=round(m_base.pm_deg, 4),
-        envelope_points=len(res.points), envelope_s=round(t_env, 3),
+        per_point_s=round(ours, 5),
+        per_point_target_s=TARGET_POINT_S,
+        per_point_baseline_s=round(base, 5),
+        speedup_vs_baseline=round(base / ours, 2),
+        pm_deg_ours=round(m_ours.pm_deg, 4),
+        pm_deg_baseline=round(m_base.pm_deg, 4),
+        envelope_points=len(res.points),
+        envelope_s=round(t_env, 3),
         envelope_target_s=TARGET_ENVELOPE_S,
         target_met=bool(ours <= TARGET_POINT_S and t_env <= TARGET_ENVELOPE_S),
     )

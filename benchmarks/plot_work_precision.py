@@ -5,6 +5,7 @@
 
 Refuses to overwrite an existing figure unless ``--force``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -15,12 +16,14 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-
-LABELS = dict(cvodes=("ehsvctl C5, CVODES", "o"), rosenbrock=("ehsvctl C5, Rosenbrock", "^"),
-              lsoda=("numpy + scipy LSODA", "s"))
+LABELS = dict(
+    cvodes=("ehsvctl C5, CVODES", "o"),
+    rosenbrock=("ehsvctl C5, Rosenbrock", "^"),
+    lsoda=("numpy + scipy LSODA", "s"),
+)
 
 
 def plot(report: dict):
@@ -32,18 +35,33 @@ def plot(report: dict):
         label, mark = LABELS.get(key, (key, "x"))
         err = np.array([p[f"{key}_max_abs_x_m"] for p in pts])
         t = np.array([p[f"{key}_s"] for p in pts])
-        line = ax.loglog(1e6 * err, 1e3 * t, mark, label=label + ("" if key == "lsoda" else jit))[0]
+        line = ax.loglog(1e6 * err, 1e3 * t, mark, label=label + ("" if key == "lsoda" else jit))[
+            0
+        ]
         e = np.geomspace(err.min(), err.max(), 20)
-        ax.loglog(1e6 * e, 1e3 * 10.0 ** (fit["a"] + fit["b"] * np.log10(e)), "-",
-                  color=line.get_color(), alpha=0.6)
-        if key == "lsoda":                      # the issue's target: 30x below LSODA
-            ax.loglog(1e6 * e, 1e3 / 30.0 * 10.0 ** (fit["a"] + fit["b"] * np.log10(e)),
-                      "--", color="0.4", lw=1, label="LSODA / 30 (target)")
+        ax.loglog(
+            1e6 * e,
+            1e3 * 10.0 ** (fit["a"] + fit["b"] * np.log10(e)),
+            "-",
+            color=line.get_color(),
+            alpha=0.6,
+        )
+        if key == "lsoda":  # the issue's target: 30x below LSODA
+            ax.loglog(
+                1e6 * e,
+                1e3 / 30.0 * 10.0 ** (fit["a"] + fit["b"] * np.log10(e)),
+                "--",
+                color="0.4",
+                lw=1,
+                label="LSODA / 30 (target)",
+            )
     ax.axvline(1e6 * wp["baseline_error_m"], color="0.5", ls=":", lw=1)
-    ratios = ", ".join(f"{k} {v['speed_ratio_at_baseline_error']:.0f}x"
-                       for k, v in wp["solvers"].items())
-    ax.set_title(f"Seed bench, rtol/atol x 1/8..4; at LSODA's baseline error: {ratios}",
-                 fontsize=9)
+    ratios = ", ".join(
+        f"{k} {v['speed_ratio_at_baseline_error']:.0f}x" for k, v in wp["solvers"].items()
+    )
+    ax.set_title(
+        f"Seed bench, rtol/atol x 1/8..4; at LSODA's baseline error: {ratios}", fontsize=9
+    )
     ax.set_xlabel("max |x_J error| vs reference [µm]")
     ax.set_ylabel("run time [ms]")
     ax.grid(True, which="both", alpha=0.3)

@@ -16,6 +16,7 @@ Not a test: it never fails on time; it reports.
 
     python benchmarks/valves_speed.py [--repeat N] [--points N]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -26,11 +27,10 @@ import time
 
 import casadi as ca
 import numpy as np
+from _timing import times
 
 import ehsvctl
 from ehsvctl.valves import X_SM
-
-from _timing import times
 
 TARGET_COMPACT_S = 10e-3
 TARGET_HF_S = 2.0
@@ -41,13 +41,21 @@ def _machine():
     cpu = platform.processor() or ""
     try:
         with open("/proc/cpuinfo") as fh:
-            cpu = next((ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")),
-                       cpu)
+            cpu = next(
+                (ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")), cpu
+            )
     except OSError:
         pass
     import numpy
-    return dict(cpu=cpu, cores=os.cpu_count(), python=platform.python_version(),
-                numpy=numpy.__version__, casadi=ca.__version__, system=platform.platform())
+
+    return dict(
+        cpu=cpu,
+        cores=os.cpu_count(),
+        python=platform.python_version(),
+        numpy=numpy.__version__,
+        casadi=ca.__version__,
+        system=platform.platform(),
+    )
 
 
 def _best(fn, repeat):
@@ -58,7 +66,7 @@ def _best(fn, repeat):
 def _points(n, seed=0):
     rng = np.random.default_rng(seed)
     xs = rng.uniform(-X_SM, X_SM, n)
-    q = rng.uniform(-1e-4, 1e-4, n)          # +-6 L/min
+    q = rng.uniform(-1e-4, 1e-4, n)  # +-6 L/min
     psr = rng.uniform(5e6, 28e6, n)
     return xs, q, psr
 
@@ -66,7 +74,7 @@ def _points(n, seed=0):
 def bench_law(name, xs, q, psr, repeat, n_loop):
     law = ehsvctl.valve(name)
     n = xs.size
-    law.p12(xs, q, psr)                      # warm-up (allocations, caches)
+    law.p12(xs, q, psr)  # warm-up (allocations, caches)
     t_np, t_np_med = _best(lambda: law.p12(xs, q, psr), repeat)
     fmap = law.function.map(n)
     args = [ca.DM(a.reshape(1, -1)) for a in (xs, q, psr)]
@@ -74,18 +82,25 @@ def bench_law(name, xs, q, psr, repeat, n_loop):
     ref = law.p12(xs, q, psr)
     map_err = float(np.max(np.abs(np.asarray(fmap(*args)).ravel() - ref)))
     # Baseline: the law point by point in plain Python (scalars), on a subset.
-    pts = list(zip(xs[:n_loop].tolist(), q[:n_loop].tolist(), psr[:n_loop].tolist()))
+    pts = list(zip(xs[:n_loop].tolist(), q[:n_loop].tolist(), psr[:n_loop].tolist(), strict=True))
     point = law.law if law.explicit else (lambda a, b, c: float(law.function(a, b, c)))
     t0 = time.perf_counter()
     for a, b, c in pts:
         point(a, b, c)
     t_loop = (time.perf_counter() - t0) * n / n_loop
     target = TARGET_COMPACT_S if law.explicit else TARGET_HF_S
-    return dict(numpy_s=t_np, numpy_median_s=t_np_med, casadi_map_s=t_map,
-                python_loop_s=t_loop, python_loop_points_timed=n_loop,
-                ratio_loop_over_numpy=t_loop / t_np, ratio_casadi_map_over_numpy=t_map / t_np,
-                casadi_map_max_abs_diff_pa=map_err, target_s=target,
-                meets_target=bool(t_np <= target))
+    return dict(
+        numpy_s=t_np,
+        numpy_median_s=t_np_med,
+        casadi_map_s=t_map,
+        python_loop_s=t_loop,
+        python_loop_points_timed=n_loop,
+        ratio_loop_over_numpy=t_loop / t_np,
+        ratio_casadi_map_over_numpy=t_map / t_np,
+        casadi_map_max_abs_diff_pa=map_err,
+        target_s=target,
+        meets_target=bool(t_np <= target),
+    )
 
 
 def main(argv=None):
@@ -94,9 +109,14 @@ def main(argv=None):
     ap.add_argument("--points", type=int, default=200_000)
     args = ap.parse_args(argv)
     xs, q, psr = _points(args.points)
-    out = dict(benchmark="valve P12 evaluation", points=args.points, machine=_machine(),
-               baseline="plain Python loop over points (same law, scalar calls), "
-                        "timed on a subset and scaled", laws={})
+    out = dict(
+        benchmark="valve P12 evaluation",
+        points=args.points,
+        machine=_machine(),
+        baseline="plain Python loop over points (same law, scalar calls), "
+        "timed on a subset and scaled",
+        laws={},
+    )
     for name in COMPACT:
         out["laws"][name] = bench_law(name, xs, q, psr, args.repeat, n_loop=20_000)
     out["laws"]["HF"] = bench_law("HF", xs, q, psr, max(1, min(args.repeat, 3)), n_loop=2_000)

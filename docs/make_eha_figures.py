@@ -1,14 +1,15 @@
 """Figures of docs/eha.md: the seed scenario with C5 and HF, and the
 compressible-chamber resonance.  Run: python docs/make_eha_figures.py"""
+
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-import ehsvctl  # noqa: E402
+import ehsvctl
 
 OUT = Path(__file__).resolve().parent / "img"
 
@@ -23,17 +24,22 @@ def seed_run():
 
 
 def resonance():
-    sc = ehsvctl.Scenario(com=[(0.0, 0.0)], load=[(0.0, 0.0), (0.01, 2000.0)],
-                          psr=[(0.0, 20e6)], t_end=0.12)
+    sc = ehsvctl.Scenario(
+        com=[(0.0, 0.0)], load=[(0.0, 0.0), (0.01, 2000.0)], psr=[(0.0, 20e6)], t_end=0.12
+    )
     kw = dict(f_static=0.0, f_dynamic=0.0, c_visc=0.0, kp=1e-6)
     fig, ax = plt.subplots(figsize=(7, 3))
     for comp, style in ((True, "-"), (False, "--")):
         res = ehsvctl.EHA("C5", compressible=comp, **kw).simulate(sc, dt=2e-5)
-        ax.plot(1e3 * res.t, 1e3 * res["v"], style,
-                label="compressible" if comp else "incompressible (seed bench)")
+        ax.plot(
+            1e3 * res.t,
+            1e3 * res["v"],
+            style,
+            label="compressible" if comp else "incompressible (seed bench)",
+        )
     p = ehsvctl.EHAParams()
     vol = 2 * p.v_dead + p.area * (p.x_max - p.x_min)
-    f_h = np.sqrt(4 * p.beta * p.area ** 2 / (vol * p.mass)) / (2 * np.pi)
+    f_h = np.sqrt(4 * p.beta * p.area**2 / (vol * p.mass)) / (2 * np.pi)
     ax.set_title(f"2 kN load step, valve at null: hydraulic mode, analytic {f_h:.0f} Hz")
     ax.set_xlabel("t [ms]")
     ax.set_ylabel("v [mm/s]")

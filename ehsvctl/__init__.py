@@ -1,25 +1,39 @@
 """ehsvctl: servovalve laws, EHA test bench and loop design with CasADi and python-control."""
-from .valves import VALVE_MODELS, valve
+
 from .characterise import Characterisation, characterise
 from .maps import PressureFlowMap, pressure_flow_map
+from .valves import VALVE_MODELS, valve
 
 __version__ = "0.1.0"
 __all__ = ["VALVE_MODELS", "valve", "__version__"]
 __all__ += ["characterise", "Characterisation", "pressure_flow_map", "PressureFlowMap"]
 
 from .eha import EHA, EHAParams, Scenario, SimResult, SimulationError, seed_scenario  # noqa: E402
+
 __all__ += ["EHA", "EHAParams", "Scenario", "SimResult", "SimulationError", "seed_scenario"]
 
 from .bench import BenchResult, run_bench  # noqa: E402
 from .metrics import nrmse  # noqa: E402
+
 __all__ += ["run_bench", "BenchResult", "nrmse"]
 
 # Loop design (issue 4) pulls in python-control (~1 s to import), so it is
 # loaded on first use rather than with every CLI call.
-_LAZY = {n: "ehsvctl.linear" for n in (
-    "trim", "OperatingPoint", "linearize", "loop_transfer", "LinearizationWarning",
-    "estimate_frequency_response", "loop_metrics", "LoopMetrics", "stall_force")}
-_LAZY.update({n: "ehsvctl.linear.tune" for n in ("tune_gain", "Envelope", "TuneResult")})
+_LAZY = dict.fromkeys(
+    (
+        "trim",
+        "OperatingPoint",
+        "linearize",
+        "loop_transfer",
+        "LinearizationWarning",
+        "estimate_frequency_response",
+        "loop_metrics",
+        "LoopMetrics",
+        "stall_force",
+    ),
+    "ehsvctl.linear",
+)
+_LAZY.update(dict.fromkeys(("tune_gain", "Envelope", "TuneResult"), "ehsvctl.linear.tune"))
 _LAZY["write_report"] = "ehsvctl.linear.report"
 __all__ += list(_LAZY)
 
@@ -27,5 +41,6 @@ __all__ += list(_LAZY)
 def __getattr__(name):
     if name in _LAZY:
         import importlib
+
         return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'ehsvctl' has no attribute {name!r}")

@@ -5,29 +5,42 @@ unit, allowed range and provenance in ``metadata``.  Validation lives here, in
 one place: :class:`Params.__post_init__` checks every field, so a bad value can
 never reach a model.
 """
+
 from __future__ import annotations
 
 import dataclasses
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 __all__ = ["Params", "param", "load_toml", "dumps_toml", "read_table", "write_table"]
 
 
-def param(default: float, unit: str, doc: str, *, lo: float = -math.inf,
-          hi: float = math.inf, lo_open: bool = False, hi_open: bool = False,
-          source: str = "chosen"):
+def param(
+    default: float,
+    unit: str,
+    doc: str,
+    *,
+    lo: float = -math.inf,
+    hi: float = math.inf,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    source: str = "chosen",
+):
     """A float field with unit, allowed range and provenance.
 
     ``lo_open``/``hi_open`` make the bound strict (``lo < value``).
     ``source`` is ``"seed"``, ``"textbook"`` or ``"chosen"`` (docs list it).
     """
-    return field(default=default, metadata=dict(
-        unit=unit, doc=doc, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open,
-        source=source))
+    return field(
+        default=default,
+        metadata=dict(
+            unit=unit, doc=doc, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, source=source
+        ),
+    )
 
 
 def _range_text(m: Mapping[str, Any]) -> str:
@@ -41,14 +54,18 @@ def check_value(name: str, value: Any, m: Mapping[str, Any]) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"parameter {name}={value!r} is not a number; "
-                         f"allowed range {_range_text(m)}") from None
-    bad = (not math.isfinite(v)
-           or (v <= m["lo"] if m["lo_open"] else v < m["lo"])
-           or (v >= m["hi"] if m["hi_open"] else v > m["hi"]))
+        raise ValueError(
+            f"parameter {name}={value!r} is not a number; allowed range {_range_text(m)}"
+        ) from None
+    bad = (
+        not math.isfinite(v)
+        or (v <= m["lo"] if m["lo_open"] else v < m["lo"])
+        or (v >= m["hi"] if m["hi_open"] else v > m["hi"])
+    )
     if bad:
-        raise ValueError(f"parameter {name}={value!r} is out of range; "
-                         f"allowed range {_range_text(m)}")
+        raise ValueError(
+            f"parameter {name}={value!r} is out of range; allowed range {_range_text(m)}"
+        )
     return v
 
 
@@ -59,8 +76,9 @@ class Params:
     def __post_init__(self):
         for f in fields(self):
             if "unit" in f.metadata:
-                object.__setattr__(self, f.name,
-                                   check_value(f.name, getattr(self, f.name), f.metadata))
+                object.__setattr__(
+                    self, f.name, check_value(f.name, getattr(self, f.name), f.metadata)
+                )
         self._check()
 
     def _check(self):
@@ -72,8 +90,10 @@ class Params:
         known = {f.name for f in fields(cls) if f.init}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise ValueError(f"unknown parameter(s) {', '.join(unknown)}{where}; "
-                             f"allowed: {', '.join(sorted(known))}")
+            raise ValueError(
+                f"unknown parameter(s) {', '.join(unknown)}{where}; "
+                f"allowed: {', '.join(sorted(known))}"
+            )
         return cls(**dict(data))
 
     def replace(self, **changes):
@@ -82,8 +102,10 @@ class Params:
         known = {f.name for f in fields(cls) if f.init}
         unknown = sorted(set(changes) - known)
         if unknown:
-            raise ValueError(f"unknown parameter(s) {', '.join(unknown)} for "
-                             f"{cls.__name__}; allowed: {', '.join(sorted(known))}")
+            raise ValueError(
+                f"unknown parameter(s) {', '.join(unknown)} for "
+                f"{cls.__name__}; allowed: {', '.join(sorted(known))}"
+            )
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
@@ -96,8 +118,16 @@ class Params:
         for f in fields(cls):
             if "unit" in f.metadata:
                 m = f.metadata
-                rows.append(dict(name=f.name, default=f.default, unit=m["unit"],
-                                 range=_range_text(m), source=m["source"], doc=m["doc"]))
+                rows.append(
+                    dict(
+                        name=f.name,
+                        default=f.default,
+                        unit=m["unit"],
+                        range=_range_text(m),
+                        source=m["source"],
+                        doc=m["doc"],
+                    )
+                )
         return rows
 
 
@@ -115,6 +145,7 @@ def load_toml(path: str | Path) -> dict[str, Any]:
 
 def dumps_toml(data: Mapping[str, Any]) -> str:
     import tomli_w
+
     return tomli_w.dumps(dict(data))
 
 
@@ -123,17 +154,20 @@ def read_table(path: str | Path, name: str, *, bare_ok: bool = False) -> dict[st
     data = load_toml(path)
     table = data.get(name, data if bare_ok else None)
     if not isinstance(table, dict):
-        raise ValueError(f"{path}: no [{name}] table of key = value pairs "
-                         "(see docs/eha.md for the format)")
+        raise ValueError(
+            f"{path}: no [{name}] table of key = value pairs (see docs/eha.md for the format)"
+        )
     return table
 
 
-def write_table(name: str, data: Mapping[str, Any], path: str | Path | None = None,
-                force: bool = False) -> str:
+def write_table(
+    name: str, data: Mapping[str, Any], path: str | Path | None = None, force: bool = False
+) -> str:
     """TOML text of one ``[name]`` table; written atomically to ``path`` if given
     (an existing file needs ``force``)."""
     text = dumps_toml({name: dict(data)})
     if path is not None:
         from .io import write_text
+
         write_text(path, text, force=force)
     return text

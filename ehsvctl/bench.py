@@ -5,6 +5,7 @@ every requested valve model and always with HF, the reference; it returns a
 :class:`BenchResult` with the tidy trajectories on a common grid, the NRMSE
 table of seed Figure 9, figures and the run record written to ``run.json``.
 """
+
 from __future__ import annotations
 
 import json
@@ -12,9 +13,10 @@ import math
 import platform
 import sys
 import time
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -22,8 +24,15 @@ from .io import jsonable, versions
 from .metrics import NRMSE_SIGNALS, nrmse_table
 from .valves import VALVE_MODELS
 
-__all__ = ["run_bench", "BenchResult", "plot_bench", "plot_nrmse", "REFERENCE",
-           "OUTPUT_NAMES", "SIGNALS"]
+__all__ = [
+    "run_bench",
+    "BenchResult",
+    "plot_bench",
+    "plot_nrmse",
+    "REFERENCE",
+    "OUTPUT_NAMES",
+    "SIGNALS",
+]
 
 #: The reference model every other model is scored against.
 REFERENCE = "HF"
@@ -32,8 +41,15 @@ SIGNALS = ("t", "com", "x", "v", "xs", "p12", "q", "i", "psr", "load")
 #: Files written by :meth:`BenchResult.save`.
 OUTPUT_NAMES = ("trajectories.csv", "nrmse.csv", "bench.png", "nrmse.png", "run.json")
 
-_COLORS = {"linear": "tab:purple", "A": "tab:red", "C1": "tab:orange", "C2": "tab:olive",
-           "C3": "tab:green", "C5": "tab:blue", "HF": "black"}
+_COLORS = {
+    "linear": "tab:purple",
+    "A": "tab:red",
+    "C1": "tab:orange",
+    "C2": "tab:olive",
+    "C3": "tab:green",
+    "C5": "tab:blue",
+    "HF": "black",
+}
 
 
 def _order(models: Iterable[str] | None) -> tuple[str, ...]:
@@ -46,8 +62,10 @@ def _order(models: Iterable[str] | None) -> tuple[str, ...]:
         names = set(models)
         bad = sorted(n for n in names if n not in VALVE_MODELS)
         if bad:
-            raise ValueError(f"unknown valve model(s) {', '.join(map(str, bad))}; "
-                             f"allowed: {', '.join(VALVE_MODELS)}")
+            raise ValueError(
+                f"unknown valve model(s) {', '.join(map(str, bad))}; "
+                f"allowed: {', '.join(VALVE_MODELS)}"
+            )
     names.add(REFERENCE)
     # HF first: it is the reference, so fail fast if it cannot run.
     return (REFERENCE,) + tuple(m for m in VALVE_MODELS if m in names and m != REFERENCE)
@@ -55,29 +73,34 @@ def _order(models: Iterable[str] | None) -> tuple[str, ...]:
 
 def _load_params(params):
     from .eha import EHAParams
+
     if params is None or isinstance(params, EHAParams):
         return params
     if isinstance(params, (str, Path)):
         return EHAParams.from_toml(params)
-    raise ValueError(f"params must be an EHAParams, a TOML path or None, "
-                     f"got {type(params).__name__}")
+    raise ValueError(
+        f"params must be an EHAParams, a TOML path or None, got {type(params).__name__}"
+    )
 
 
 def _load_scenario(scenario):
     from .eha import Scenario, seed_scenario
+
     if scenario is None:
         return seed_scenario()
     if isinstance(scenario, Scenario):
         return scenario
     if isinstance(scenario, (str, Path)):
         return Scenario.from_toml(scenario)
-    raise ValueError(f"scenario must be a Scenario, a TOML path or None, "
-                     f"got {type(scenario).__name__}")
+    raise ValueError(
+        f"scenario must be a Scenario, a TOML path or None, got {type(scenario).__name__}"
+    )
 
 
 def _on_grid(df, grid: np.ndarray):
     """The simulator's table sampled on ``grid`` (it normally is already)."""
     import pandas as pd
+
     t = df["t"].to_numpy()
     if len(t) == len(grid) and np.allclose(t, grid, rtol=0.0, atol=1e-9):
         out = df.copy()
@@ -125,7 +148,9 @@ class BenchResult:
     def model(self, name: str):
         """Trajectory table of one model (SI columns)."""
         if name not in self.models:
-            raise ValueError(f"model {name!r} not in this bench; present: {', '.join(self.models)}")
+            raise ValueError(
+                f"model {name!r} not in this bench; present: {', '.join(self.models)}"
+            )
         g = self.trajectories[self.trajectories["model"] == name]
         return g.drop(columns="model").reset_index(drop=True)
 
@@ -155,6 +180,7 @@ class BenchResult:
         import matplotlib.pyplot as plt
 
         from .io import output_dir
+
         with output_dir(out, OUTPUT_NAMES, force=force) as tmp:
             self.trajectories.to_csv(tmp / "trajectories.csv", index=False, float_format="%.9g")
             self.nrmse.to_csv(tmp / "nrmse.csv", index=False, float_format="%.6g")
@@ -165,10 +191,17 @@ class BenchResult:
         return Path(out)
 
 
-def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
-              progress: bool = True, dt: float = 1e-3, keep_going: bool = False,
-              valve_params: dict | None = None, jit: bool = False,
-              solver: str = "auto") -> BenchResult:
+def run_bench(
+    models: Iterable[str] | None = None,
+    params=None,
+    scenario=None,
+    progress: bool = True,
+    dt: float = 1e-3,
+    keep_going: bool = False,
+    valve_params: dict | None = None,
+    jit: bool = False,
+    solver: str = "auto",
+) -> BenchResult:
     """Run the EHA test bench with every model; HF is always run as the reference.
 
     Parameters
@@ -227,19 +260,26 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
     names = _order(models)
     eha_params = _load_params(params)
     sc = _load_scenario(scenario)
-    t_end = float(getattr(sc, "t_end"))
+    t_end = float(sc.t_end)
     grid = np.round(np.arange(0.0, t_end + 0.5 * dt, dt), 12)
 
     tables, results, solver_stats, walls, valve_records, failures = [], {}, {}, {}, {}, {}
     eha_record = None
     t_all = time.perf_counter()
-    bar = tqdm(names, desc="ehsvctl bench", unit="model", file=sys.stderr,
-               disable=not progress, leave=False)
+    bar = tqdm(
+        names,
+        desc="ehsvctl bench",
+        unit="model",
+        file=sys.stderr,
+        disable=not progress,
+        leave=False,
+    )
     for name in bar:
         bar.set_postfix_str(name)
         t0 = time.perf_counter()
-        eha = EHA(valve=name, params=eha_params,
-                  valve_params=None if name == REFERENCE else valve_params)
+        eha = EHA(
+            valve=name, params=eha_params, valve_params=None if name == REFERENCE else valve_params
+        )
         t1 = time.perf_counter()
         try:
             res = eha.simulate(sc, t_end=t_end, dt=dt, jit=bool(jit), solver=solver)
@@ -267,14 +307,23 @@ def run_bench(models: Iterable[str] | None = None, params=None, scenario=None,
     scores = nrmse_table(traj, reference=REFERENCE)
 
     run_info = dict(
-        tool="ehsvctl bench", created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        models=list(order), reference=REFERENCE, dt=dt, t_end=t_end, jit=bool(jit),
+        tool="ehsvctl bench",
+        created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        models=list(order),
+        reference=REFERENCE,
+        dt=dt,
+        t_end=t_end,
+        jit=bool(jit),
         parameters=dict(eha=eha_record, valves=valve_records),
-        scenario=jsonable(sc), versions=versions("pandas"),
-        machine=dict(platform=platform.platform(), processor=platform.processor(),
-                     python=sys.version.split()[0]),
-        solver_stats=solver_stats, wall_time_s=dict(per_model=walls,
-                                              total=time.perf_counter() - t_all),
+        scenario=jsonable(sc),
+        versions=versions("pandas"),
+        machine=dict(
+            platform=platform.platform(),
+            processor=platform.processor(),
+            python=sys.version.split()[0],
+        ),
+        solver_stats=solver_stats,
+        wall_time_s=dict(per_model=walls, total=time.perf_counter() - t_all),
         nrmse_pct={f"{r.model}/{r.signal}": r.nrmse_pct for r in scores.itertuples()},
         failures=failures,
     )
@@ -304,24 +353,32 @@ def plot_bench(trajectories, models: Sequence[str] | None = None, ncols: int = 3
     models = present if models is None else list(models)
     bad = [m for m in models if m not in present]
     if bad:
-        raise ValueError(f"model(s) {', '.join(bad)} not in trajectories; "
-                         f"present: {', '.join(present)}")
-    by = {m: g for m, g in trajectories.groupby("model", sort=False)}
+        raise ValueError(
+            f"model(s) {', '.join(bad)} not in trajectories; present: {', '.join(present)}"
+        )
+    by = dict(tuple(trajectories.groupby("model", sort=False)))
     ref = by.get(REFERENCE)
     n = len(models) + 2
     ncols = max(1, min(int(ncols), n))
     nrows = math.ceil(n / ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(3.6 * ncols, 2.5 * nrows),
-                             sharex=True, squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(
+        nrows,
+        ncols,
+        figsize=(3.6 * ncols, 2.5 * nrows),
+        sharex=True,
+        squeeze=False,
+        layout="constrained",
+    )
     flat = list(axes.ravel())
-    for ax, m in zip(flat, models):
+    for ax, m in zip(flat, models, strict=False):
         g = by[m]
         t = g["t"].to_numpy()
         ax.plot(t, 1e3 * g["com"].to_numpy(), "k--", lw=0.9, label="Com")
         if ref is not None and m != REFERENCE:
             ax.plot(ref["t"], 1e3 * ref["x"].to_numpy(), color="0.6", lw=1.6, label="x_J HF")
-        ax.plot(t, 1e3 * g["x"].to_numpy(), color=_COLORS.get(m, "tab:blue"), lw=1.1,
-                label=f"x_J {m}")
+        ax.plot(
+            t, 1e3 * g["x"].to_numpy(), color=_COLORS.get(m, "tab:blue"), lw=1.1, label=f"x_J {m}"
+        )
         ax.set_title(f"model {m}", fontsize=9)
         ax.set_ylabel("x_J [mm]")
         ax.grid(alpha=0.3)
@@ -341,7 +398,7 @@ def plot_bench(trajectories, models: Sequence[str] | None = None, ncols: int = 3
         ax.set_visible(False)
     for ax in flat[:n]:
         ax.tick_params(labelbottom=True, labelsize=8)
-    for ax in flat[n - ncols:n]:
+    for ax in flat[n - ncols : n]:
         ax.set_xlabel("time [s]")
     return fig
 

@@ -36,6 +36,7 @@ A law whose tail reaches P_SR (C2) or exceeds it (linear, A) shows no leakage
 signature: C_Lk = 0 and (x_SS, G_PQ) are the equivalent leak-free pair
 (x_SS (1 + k), G_PQ / (1 + k)), which gives the identical law.
 """
+
 from __future__ import annotations
 
 import math
@@ -45,7 +46,8 @@ import casadi as ca
 import numpy as np
 
 from ._params import check_value
-from .valves import X_SM, valve as make_valve
+from .valves import X_SM
+from .valves import valve as make_valve
 from .valves.base import ValveLaw
 
 __all__ = ["characterise", "Characterisation"]
@@ -54,8 +56,9 @@ _M3S_TO_LPM = 6e4
 
 
 def _positive(name, value, unit):
-    return check_value(name, value, dict(lo=0.0, hi=math.inf, lo_open=True, hi_open=True,
-                                         unit=unit))
+    return check_value(
+        name, value, dict(lo=0.0, hi=math.inf, lo_open=True, hi_open=True, unit=unit)
+    )
 
 
 @dataclass(frozen=True)
@@ -118,8 +121,15 @@ class Characterisation:
     p12_null: np.ndarray = field(repr=False)
     q_supply: np.ndarray = field(repr=False)
 
-    _CURVES = ("xs_blocked", "p12_blocked", "xs_noload", "q_noload", "q_null",
-               "p12_null", "q_supply")
+    _CURVES = (
+        "xs_blocked",
+        "p12_blocked",
+        "xs_noload",
+        "q_noload",
+        "q_null",
+        "p12_null",
+        "q_supply",
+    )
 
     def to_dict(self) -> dict:
         """Scalar results (SI), without the curves."""
@@ -131,21 +141,44 @@ class Characterisation:
     def to_pandas(self):
         """Tidy curves: columns ``test, xs, q, p12, q_supply`` (SI)."""
         import pandas as pd
+
         n1, n2, n3 = len(self.xs_blocked), len(self.xs_noload), len(self.q_null)
         qs = self.q_supply if self.q_supply.size else np.full(n1, np.nan)
         frames = [
-            pd.DataFrame(dict(test="blocked_port", xs=self.xs_blocked, q=np.zeros(n1),
-                              p12=self.p12_blocked, q_supply=qs)),
-            pd.DataFrame(dict(test="no_load", xs=self.xs_noload, q=self.q_noload,
-                              p12=np.zeros(n2), q_supply=np.nan)),
-            pd.DataFrame(dict(test="null_leakage", xs=np.zeros(n3), q=self.q_null,
-                              p12=self.p12_null, q_supply=np.nan)),
+            pd.DataFrame(
+                dict(
+                    test="blocked_port",
+                    xs=self.xs_blocked,
+                    q=np.zeros(n1),
+                    p12=self.p12_blocked,
+                    q_supply=qs,
+                )
+            ),
+            pd.DataFrame(
+                dict(
+                    test="no_load",
+                    xs=self.xs_noload,
+                    q=self.q_noload,
+                    p12=np.zeros(n2),
+                    q_supply=np.nan,
+                )
+            ),
+            pd.DataFrame(
+                dict(
+                    test="null_leakage",
+                    xs=np.zeros(n3),
+                    q=self.q_null,
+                    p12=self.p12_null,
+                    q_supply=np.nan,
+                )
+            ),
         ]
         return pd.concat(frames, ignore_index=True)
 
     def params(self, **extra):
         """The equivalent :class:`SemiEmpiricalParams` (``extra`` e.g. ``pvap``)."""
         from .valves import SemiEmpiricalParams
+
         return SemiEmpiricalParams(xss=self.x_SS, gpq=self.G_PQ, clk=self.C_Lk, **extra)
 
     def valve(self, name: str = "C5") -> ValveLaw:
@@ -156,6 +189,7 @@ class Characterisation:
         """Figure of the three tests; ``compare`` overlays that compact law
         built from the equivalent parameters (dashed)."""
         import matplotlib.pyplot as plt
+
         n = 4 if self.q_supply.size else 3
         fig, ax = plt.subplots(1, n, figsize=(3.6 * n, 3.4), layout="constrained")
         ref = self.valve(compare) if compare else None
@@ -173,14 +207,20 @@ class Characterisation:
             ax[2].plot(self.q_null * lpm, ref.p12(0.0, self.q_null, self.psr) * mpa, **kw)
         if n == 4:
             ax[3].plot(self.xs_blocked * mm, self.q_supply * lpm)
-            ax[3].set(xlabel="x_S [mm]", ylabel="Q_SR [L/min]",
-                      title="supply-to-return leakage (Q_J = 0)")
+            ax[3].set(
+                xlabel="x_S [mm]",
+                ylabel="Q_SR [L/min]",
+                title="supply-to-return leakage (Q_J = 0)",
+            )
         for a in ax:
             a.grid(alpha=0.3)
         ax[0].legend(fontsize=7)
-        fig.suptitle(f"Valve {self.model} characterisation, P_SR = {self.psr * mpa:g} MPa: "
-                     f"x_SS = {self.x_SS * mm:.4g} mm, G_PQ = {self.G_PQ:.3g} Pa s/m^3, "
-                     f"C_Lk = {self.C_Lk:.3g} m^3/s/Pa", fontsize=9)
+        fig.suptitle(
+            f"Valve {self.model} characterisation, P_SR = {self.psr * mpa:g} MPa: "
+            f"x_SS = {self.x_SS * mm:.4g} mm, G_PQ = {self.G_PQ:.3g} Pa s/m^3, "
+            f"C_Lk = {self.C_Lk:.3g} m^3/s/Pa",
+            fontsize=9,
+        )
         return fig
 
 
@@ -191,15 +231,18 @@ def _null_slopes(law: ValveLaw, psr: float):
     jac = ca.Function("null_slopes", [xs, q], [ca.jacobian(p, ca.vertcat(xs, q))])
     j = np.asarray(jac(0.0, 0.0), dtype=float).ravel()
     if not np.all(np.isfinite(j)) or j[0] <= 0 or j[1] >= 0:
-        raise ValueError(f"valve {law.name}: null slopes dP12/dx_S={j[0]:g}, "
-                         f"dP12/dQ_J={j[1]:g} are not a valve's (need > 0 and < 0)")
+        raise ValueError(
+            f"valve {law.name}: null slopes dP12/dx_S={j[0]:g}, "
+            f"dP12/dQ_J={j[1]:g} are not a valve's (need > 0 and < 0)"
+        )
     return float(j[0]), float(j[1])
 
 
-def _no_load_flows(law: ValveLaw, xs_grid: np.ndarray, psr: float, k_q: float,
-                   x_max: float) -> np.ndarray:
+def _no_load_flows(
+    law: ValveLaw, xs_grid: np.ndarray, psr: float, k_q: float, x_max: float
+) -> np.ndarray:
     """Q_J with P12(x_S, Q_J) = 0 on ``xs_grid`` (sorted, containing 0)."""
-    q_ref = k_q * x_max                       # scale: O(1) unknown, O(1) residual
+    q_ref = k_q * x_max  # scale: O(1) unknown, O(1) residual
     qs, xs = ca.MX.sym("q"), ca.MX.sym("xs")
     g = ca.Function("g", [qs, xs], [law.function(xs, qs * q_ref, psr) / psr])
     rf = ca.rootfinder("no_load", "newton", g, {"abstol": 1e-12, "max_iter": 50})
@@ -215,8 +258,9 @@ def _no_load_flows(law: ValveLaw, xs_grid: np.ndarray, psr: float, k_q: float,
             sol = float(rf(guess, x))
             res = float(g(sol, x)) if math.isfinite(sol) else math.inf
             if not abs(res) < 1e-9:
-                raise ValueError(f"valve {law.name}: no-load flow not found at "
-                                 f"x_S={x:g} m (residual {res:g})")
+                raise ValueError(
+                    f"valve {law.name}: no-load flow not found at x_S={x:g} m (residual {res:g})"
+                )
             out[i] = sol * q_ref
             prev_x, prev_q = x, sol
     return out
@@ -225,16 +269,23 @@ def _no_load_flows(law: ValveLaw, xs_grid: np.ndarray, psr: float, k_q: float,
 def _tail_fit(xs, p12, psr, x_max):
     """Non-negative least squares (a, b) of P_SR/|P12| - 1 = a + b/|x| over the tail."""
     from scipy.optimize import nnls
+
     tail = np.abs(xs) >= 0.5 * x_max
     y = psr / np.abs(p12[tail]) - 1.0
     u = 1.0 / np.abs(xs[tail])
-    scale = 0.5 * x_max                     # fit b / scale: both unknowns O(k)
+    scale = 0.5 * x_max  # fit b / scale: both unknowns O(k)
     (a, b), _ = nnls(np.column_stack([np.ones_like(u), u * scale]), y)
     return float(a), float(b * scale)
 
 
-def characterise(valve, psr: float = 20e6, *, x_max: float | None = None,
-                 q_max: float | None = None, n: int = 201) -> Characterisation:
+def characterise(
+    valve,
+    psr: float = 20e6,
+    *,
+    x_max: float | None = None,
+    q_max: float | None = None,
+    n: int = 201,
+) -> Characterisation:
     """Run the blocked-port, no-load and null-leakage tests on a valve law.
 
     Parameters
@@ -277,7 +328,7 @@ def characterise(valve, psr: float = 20e6, *, x_max: float | None = None,
 
     dp_dx, dp_dq = _null_slopes(law, psr)
     k_p, k_pq = dp_dx, -dp_dq
-    k_q = k_p / k_pq                        # implicit-function slope at P12 = 0
+    k_q = k_p / k_pq  # implicit-function slope at P12 = 0
     q_max = 2.0 * psr / k_pq if q_max is None else _positive("q_max", q_max, "m^3/s")
 
     # Test 1: blocked ports.
@@ -297,10 +348,12 @@ def characterise(valve, psr: float = 20e6, *, x_max: float | None = None,
         q_sup, q_leak, c_sr = np.empty(0), None, None
 
     if 0.5 * x_max * k_p <= psr:
-        raise ValueError(f"x_max={x_max:g} m is too small for valve {law.name}: the "
-                         f"blocked-port tail |x_S| >= x_max/2 must lie beyond the null "
-                         f"linear range P_SR/K_P = {psr / k_p:g} m; allowed x_max > "
-                         f"{2 * psr / k_p:g} m")
+        raise ValueError(
+            f"x_max={x_max:g} m is too small for valve {law.name}: the "
+            f"blocked-port tail |x_S| >= x_max/2 must lie beyond the null "
+            f"linear range P_SR/K_P = {psr / k_p:g} m; allowed x_max > "
+            f"{2 * psr / k_p:g} m"
+        )
     g_q = float(0.5 * (q_nl[-1] - q_nl[0]) / x_max)
     if not g_q > 0:
         raise ValueError(f"valve {law.name}: no-load flow gain {g_q:g} m^2/s is not positive")
@@ -316,22 +369,45 @@ def characterise(valve, psr: float = 20e6, *, x_max: float | None = None,
             # Critical-centre or underlapped valves leak supply-to-return
             # through open metering edges, more than the C5 structure's
             # port-to-port leakage can carry at this null pressure gain.
-            note = (f"supply leakage Q_leak/P_SR = {c_sr:.3g} m^3/s/Pa exceeds "
-                    f"G_Q/K_P = {g_q / k_p:.3g} (C5 structure): C_Lk from the blocked-port tail")
+            note = (
+                f"supply leakage Q_leak/P_SR = {c_sr:.3g} m^3/s/Pa exceeds "
+                f"G_Q/K_P = {g_q / k_p:.3g} (C5 structure): C_Lk from the blocked-port tail"
+            )
         leak_test = "blocked_tail"
         x_ss = (psr / k_p - b) / (1.0 + a)
     if not x_ss > 0:
-        raise ValueError(f"valve {law.name}: the tests give x_SS={x_ss:g} m "
-                         f"({leak_test} leakage test); the law does not fit the compact "
-                         f"structure over x_max={x_max:g} m")
+        raise ValueError(
+            f"valve {law.name}: the tests give x_SS={x_ss:g} m "
+            f"({leak_test} leakage test); the law does not fit the compact "
+            f"structure over x_max={x_max:g} m"
+        )
     g_p = psr / x_ss
     g_pq = g_p / g_q
     if leak_test == "blocked_tail":
         c_lk = (a + b / x_ss) / g_pq
     return Characterisation(
-        model=law.name, psr=psr, G_P=g_p, G_Q=g_q, G_PQ=g_pq, x_SS=x_ss,
-        C_Lk=c_lk, K_P=k_p, K_Q=k_q, K_PQ=k_pq, tail_a=a, tail_b=b,
-        saturates=saturates, q_leak=q_leak, C_Lk_sr=c_sr,
-        leak_test=leak_test, note=note,
-        xs_blocked=xs, p12_blocked=p_blk, xs_noload=xs, q_noload=q_nl,
-        q_null=q_null, p12_null=p_null, q_supply=q_sup)
+        model=law.name,
+        psr=psr,
+        G_P=g_p,
+        G_Q=g_q,
+        G_PQ=g_pq,
+        x_SS=x_ss,
+        C_Lk=c_lk,
+        K_P=k_p,
+        K_Q=k_q,
+        K_PQ=k_pq,
+        tail_a=a,
+        tail_b=b,
+        saturates=saturates,
+        q_leak=q_leak,
+        C_Lk_sr=c_sr,
+        leak_test=leak_test,
+        note=note,
+        xs_blocked=xs,
+        p12_blocked=p_blk,
+        xs_noload=xs,
+        q_noload=q_nl,
+        q_null=q_null,
+        p12_null=p_null,
+        q_supply=q_sup,
+    )

@@ -1,13 +1,14 @@
 """Safe output writing: temporary path then rename, never a silent overwrite."""
+
 from __future__ import annotations
 
 import math
 import os
 import shutil
 import tempfile
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterable, Iterator
 
 __all__ = ["check_outputs", "output_dir", "write_text", "jsonable", "versions"]
 
@@ -19,8 +20,10 @@ def check_outputs(out: str | Path, names: Iterable[str], force: bool) -> Path:
         raise ValueError(f"output path {out} exists and is not a directory")
     existing = [n for n in names if (out / n).exists()]
     if existing and not force:
-        raise ValueError(f"{out}: would overwrite {', '.join(existing)}; "
-                         "use --force to replace existing outputs")
+        raise ValueError(
+            f"{out}: would overwrite {', '.join(existing)}; "
+            "use --force to replace existing outputs"
+        )
     return out
 
 
@@ -69,6 +72,7 @@ def jsonable(obj):
     Non-finite floats become ``None``: JSON has no infinity or NaN.
     """
     import numpy as np
+
     if isinstance(obj, dict):
         return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -93,6 +97,7 @@ def versions(*extra: str) -> dict[str, str]:
     import platform
 
     from . import __version__
+
     out = {"ehsvctl": __version__, "python": platform.python_version()}
     for name in ("numpy", "scipy", "casadi", "matplotlib") + extra:
         out[name] = importlib.import_module(name).__version__

@@ -4,13 +4,15 @@ One panel per valve law: P12 against x_S for a symmetric family of flows Q_J,
 on common scales, at one supply pressure.  Data stay SI (tidy DataFrame);
 only the figure converts to mm, MPa and L/min.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from .valves import VALVE_MODELS, law_class, valve as make_valve
+from .valves import VALVE_MODELS, law_class
+from .valves import valve as make_valve
 
 __all__ = ["pressure_flow_map", "PressureFlowMap", "SEED_Q_FAMILY_LPM", "SEED_XS_RANGE"]
 
@@ -58,9 +60,14 @@ class PressureFlowMap:
     def to_pandas(self):
         """Tidy table, columns ``model, xs, q, psr, p12`` (SI)."""
         import pandas as pd
+
         xx, qq = np.meshgrid(self.xs, self.q)
-        frames = [pd.DataFrame(dict(model=m, xs=xx.ravel(), q=qq.ravel(), psr=self.psr,
-                                    p12=self.p12[m].ravel())) for m in self.models]
+        frames = [
+            pd.DataFrame(
+                dict(model=m, xs=xx.ravel(), q=qq.ravel(), psr=self.psr, p12=self.p12[m].ravel())
+            )
+            for m in self.models
+        ]
         return pd.concat(frames, ignore_index=True)
 
     def plot(self, clip: float | None = 40e6, ncols: int = 4):
@@ -70,18 +77,31 @@ class PressureFlowMap:
         changed); the figure says so when some curve leaves that range.
         """
         import matplotlib.pyplot as plt
+
         n = len(self.models)
         ncols = min(ncols, n)
         nrows = -(-n // ncols)
-        fig, axes = plt.subplots(nrows, ncols, figsize=(3.1 * ncols, 2.7 * nrows),
-                                 sharex=True, sharey=True, squeeze=False, layout="constrained")
+        fig, axes = plt.subplots(
+            nrows,
+            ncols,
+            figsize=(3.1 * ncols, 2.7 * nrows),
+            sharex=True,
+            sharey=True,
+            squeeze=False,
+            layout="constrained",
+        )
         colors = plt.cm.coolwarm(np.linspace(0, 1, len(self.q)))
         pmax = max(float(np.max(np.abs(v))) for v in self.p12.values())
         lim = pmax if clip is None else min(clip, pmax)
-        for ax, m in zip(axes.flat, self.models):
-            for c, qv, row in zip(colors, self.q, self.p12[m]):
-                ax.plot(self.xs * 1e3, row * 1e-6, color=c if qv else "k", lw=1.2,
-                        label=f"{qv * _LPM:+g}" if qv else "0")
+        for ax, m in zip(axes.flat, self.models, strict=False):
+            for c, qv, row in zip(colors, self.q, self.p12[m], strict=True):
+                ax.plot(
+                    self.xs * 1e3,
+                    row * 1e-6,
+                    color=c if qv else "k",
+                    lw=1.2,
+                    label=f"{qv * _LPM:+g}" if qv else "0",
+                )
             for s in (1, -1):
                 ax.axhline(s * self.psr * 1e-6, color="k", ls=":", lw=0.8)
             ax.set_title(m, fontsize=10)
@@ -100,8 +120,9 @@ class PressureFlowMap:
             note += f"\ndisplay clipped at +-{clip * 1e-6:g} MPa"
         if n < nrows * ncols:
             spare = axes.flat[n]
-            spare.legend(handles, labels, title="Q_J [L/min]", loc="upper left", fontsize=8,
-                         ncols=2)
+            spare.legend(
+                handles, labels, title="Q_J [L/min]", loc="upper left", fontsize=8, ncols=2
+            )
             spare.text(0.0, 0.05, note, transform=spare.transAxes, fontsize=8)
         else:
             fig.legend(handles, labels, title="Q_J [L/min]", loc="outside right", fontsize=8)
@@ -112,8 +133,9 @@ class PressureFlowMap:
         return fig
 
 
-def pressure_flow_map(models=VALVE_MODELS, psr: float = 20e6, xs=None, q=None,
-                      **params) -> PressureFlowMap:
+def pressure_flow_map(
+    models=VALVE_MODELS, psr: float = 20e6, xs=None, q=None, **params
+) -> PressureFlowMap:
     """Compute P12 over a spool grid for a flow family, for several laws.
 
     Parameters
@@ -149,23 +171,28 @@ def pressure_flow_map(models=VALVE_MODELS, psr: float = 20e6, xs=None, q=None,
     models = tuple(models)
     if not models:
         raise ValueError("models is empty; allowed: one or more of " + ", ".join(VALVE_MODELS))
-    classes = [law_class(m) for m in models]          # unknown name -> ValueError
+    classes = [law_class(m) for m in models]  # unknown name -> ValueError
     try:
         psr_f = float(psr)
     except (TypeError, ValueError):
         raise ValueError(f"psr={psr!r} is not a number; allowed range (0, inf) Pa") from None
     if not np.isfinite(psr_f) or psr_f <= 0:
         raise ValueError(f"psr={psr!r} is out of range; allowed range (0, inf) Pa")
-    xs = (np.linspace(-SEED_XS_RANGE, SEED_XS_RANGE, 241) if xs is None
-          else _check_grid("xs", xs, "m"))
-    q = (np.asarray(SEED_Q_FAMILY_LPM) / _LPM if q is None else _check_grid("q", q, "m^3/s"))
+    xs = (
+        np.linspace(-SEED_XS_RANGE, SEED_XS_RANGE, 241)
+        if xs is None
+        else _check_grid("xs", xs, "m")
+    )
+    q = np.asarray(SEED_Q_FAMILY_LPM) / _LPM if q is None else _check_grid("q", q, "m^3/s")
     known = set().union(*({f.name for f in fields(c.Params)} for c in classes))
     unknown = sorted(set(params) - known)
     if unknown:
-        raise ValueError(f"unknown parameter(s) {', '.join(unknown)} for models "
-                         f"{', '.join(models)}; allowed: {', '.join(sorted(known))}")
+        raise ValueError(
+            f"unknown parameter(s) {', '.join(unknown)} for models "
+            f"{', '.join(models)}; allowed: {', '.join(sorted(known))}"
+        )
     out = {}
-    for name, cls in zip(models, classes):
+    for name, cls in zip(models, classes, strict=True):
         own = {f.name for f in fields(cls.Params)}
         law = make_valve(name, **{k: v for k, v in params.items() if k in own})
         out[name] = law.p12(xs[None, :], q[:, None], psr_f)

@@ -1,7 +1,8 @@
 """Trajectory metrics: the seed's NRMSE against a reference model (Figure 9)."""
+
 from __future__ import annotations
 
-from typing import Iterable
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -41,8 +42,10 @@ def nrmse(y, y_ref) -> float:
     y = np.asarray(y, dtype=float)
     y_ref = np.asarray(y_ref, dtype=float)
     if y.shape != y_ref.shape:
-        raise ValueError(f"nrmse: shapes differ ({y.shape} vs reference {y_ref.shape}); "
-                         "sample both on the same grid")
+        raise ValueError(
+            f"nrmse: shapes differ ({y.shape} vs reference {y_ref.shape}); "
+            "sample both on the same grid"
+        )
     if y.size == 0:
         raise ValueError("nrmse: no samples")
     if not (np.all(np.isfinite(y)) and np.all(np.isfinite(y_ref))):
@@ -53,8 +56,7 @@ def nrmse(y, y_ref) -> float:
     return float(100.0 * np.sqrt(np.mean((y - y_ref) ** 2)) / span)
 
 
-def nrmse_table(trajectories, reference: str = "HF",
-                signals: Iterable[str] = NRMSE_SIGNALS):
+def nrmse_table(trajectories, reference: str = "HF", signals: Iterable[str] = NRMSE_SIGNALS):
     """NRMSE% of every model against ``reference`` from a tidy trajectory table.
 
     Parameters
@@ -79,19 +81,23 @@ def nrmse_table(trajectories, reference: str = "HF",
     missing = [s for s in ("model", "t", *signals) if s not in trajectories.columns]
     if missing:
         raise ValueError(f"nrmse_table: trajectories lack column(s) {', '.join(missing)}")
-    groups = {m: g for m, g in trajectories.groupby("model", sort=False)}
+    groups = dict(tuple(trajectories.groupby("model", sort=False)))
     if reference not in groups:
-        raise ValueError(f"nrmse_table: reference model {reference!r} not in trajectories; "
-                         f"present: {', '.join(groups)}")
+        raise ValueError(
+            f"nrmse_table: reference model {reference!r} not in trajectories; "
+            f"present: {', '.join(groups)}"
+        )
     ref = groups[reference]
     rows = []
     for model, g in groups.items():
         if model == reference:
             continue
-        if len(g) != len(ref) or not np.allclose(g["t"].to_numpy(), ref["t"].to_numpy(),
-                                                 rtol=0.0, atol=1e-9):
+        if len(g) != len(ref) or not np.allclose(
+            g["t"].to_numpy(), ref["t"].to_numpy(), rtol=0.0, atol=1e-9
+        ):
             raise ValueError(f"nrmse_table: model {model!r} is not on the reference's time grid")
         for s in signals:
-            rows.append(dict(model=model, signal=s,
-                             nrmse_pct=nrmse(g[s].to_numpy(), ref[s].to_numpy())))
+            rows.append(
+                dict(model=model, signal=s, nrmse_pct=nrmse(g[s].to_numpy(), ref[s].to_numpy()))
+            )
     return pd.DataFrame(rows, columns=["model", "signal", "nrmse_pct"])

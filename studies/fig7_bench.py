@@ -8,6 +8,7 @@ command, the model's jack position and the HF reference.
 
     python studies/fig7_bench.py [OUT.png]     (default docs/img/bench_fig7.png)
 """
+
 import sys
 from pathlib import Path
 
@@ -15,7 +16,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import ehsvctl  # noqa: E402
+import ehsvctl
 
 MODELS = ["A", "C1", "C3", "C5"]
 

@@ -7,6 +7,7 @@ and jack position, the load and the supply pressure timelines.
 
     python studies/fig8_hf.py [OUT.png]        (default docs/img/bench_fig8.png)
 """
+
 import sys
 from pathlib import Path
 
@@ -14,7 +15,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import ehsvctl  # noqa: E402
+import ehsvctl
 
 
 def main(out=None):
@@ -25,8 +26,10 @@ def main(out=None):
     fig.savefig(out, dpi=100)
     hf = bench.model("HF")
     drop = hf[(hf.t >= 0.35) & (hf.t <= 0.45)]
-    print(f"HF: max x {1e3 * hf.x.max():.2f} mm, min v during the supply drop "
-          f"{drop.v.min():.4f} m/s, stats {bench.run_info['solver_stats'].get('HF')}")
+    print(
+        f"HF: max x {1e3 * hf.x.max():.2f} mm, min v during the supply drop "
+        f"{drop.v.min():.4f} m/s, stats {bench.run_info['solver_stats'].get('HF')}"
+    )
     print(f"wrote {out}")
 
 

@@ -9,6 +9,7 @@ findings over a grid of plausible EHA parameters (one changed at a time).
 
     python studies/fig9_nrmse.py [OUTDIR] [--sensitivity]   (default docs/img)
 """
+
 import argparse
 from pathlib import Path
 
@@ -16,10 +17,10 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-import ehsvctl  # noqa: E402
-from ehsvctl.metrics import nrmse  # noqa: E402
+import ehsvctl
+from ehsvctl.metrics import nrmse
 
 DROP, STEADY = (0.35, 0.45), (0.43, 0.45)
 
@@ -36,9 +37,14 @@ def finding_metrics(bench) -> dict:
     ref0 = _win(bench, "HF", 0.0, 0.2).x.to_numpy()
     out["1 unloaded NRMSE_x(0-0.2 s) %"] = {
         m: round(nrmse(_win(bench, m, 0.0, 0.2).x.to_numpy(), ref0), 2)
-        for m in ("C1", "C2", "C3", "C5") if m in have}
-    out["2 min v in drop [m/s]"] = {m: round(float(_win(bench, m, *DROP).v.min()), 4)
-                                    for m in ("A", "C1", "C5", "HF") if m in have}
+        for m in ("C1", "C2", "C3", "C5")
+        if m in have
+    }
+    out["2 min v in drop [m/s]"] = {
+        m: round(float(_win(bench, m, *DROP).v.min()), 4)
+        for m in ("A", "C1", "C5", "HF")
+        if m in have
+    }
     if "C1" in have:
         c1 = _win(bench, "C1", *DROP)
         t0 = c1.t[c1.v < 0].iloc[0] + 5e-3 if (c1.v < 0).any() else DROP[1]
@@ -48,14 +54,21 @@ def finding_metrics(bench) -> dict:
             a = np.gradient(g.v.to_numpy(), g.t.to_numpy())[g.t.to_numpy() >= t0]
             cv[m] = round(float(np.std(a) / abs(np.mean(a))), 3) if a.size else None
         out["3 CV of backward acceleration (C1 reversal+5 ms .. 0.45 s)"] = cv
-    out["4 mean v 0.43-0.45 s [m/s]"] = {m: round(float(_win(bench, m, *STEADY).v.mean()), 4)
-                                          for m in ("C5", "HF") if m in have}
+    out["4 mean v 0.43-0.45 s [m/s]"] = {
+        m: round(float(_win(bench, m, *STEADY).v.mean()), 4) for m in ("C5", "HF") if m in have
+    }
     out["5a overshoot of 30 mm, 0.45-0.75 s [mm]"] = {
         m: round(1e3 * (_win(bench, m, 0.45, 0.75).x.max() - 0.03), 2)
-        for m in ("C3", "C5", "HF") if m in have}
+        for m in ("C3", "C5", "HF")
+        if m in have
+    }
     out["5b peak x_J 0.3-0.45 s minus HF's [mm]"] = {
-        m: round(1e3 * (_win(bench, m, 0.3, 0.45).x.max() - _win(bench, "HF", 0.3, 0.45).x.max()), 2)
-        for m in ("C3", "C5") if m in have}
+        m: round(
+            1e3 * (_win(bench, m, 0.3, 0.45).x.max() - _win(bench, "HF", 0.3, 0.45).x.max()), 2
+        )
+        for m in ("C3", "C5")
+        if m in have
+    }
     w = bench.nrmse_wide()["x"]
     cand = [m for m in ("A", "C1", "C2", "C3", "C5") if m in w.index]
     out["6 lowest NRMSE_x"] = w.loc[cand].idxmin() if cand else None
@@ -74,14 +87,18 @@ def markdown_table(wide) -> str:
 
 def sensitivity():
     """Findings over one-at-a-time changes of plausible EHA parameters."""
-    grid = ([dict()] + [dict(kp=k) for k in (1.0, 5.0, 10.0)]
-            + [dict(x_sm=x) for x in (3e-4, 1e-3)]
-            + [dict(mass=m) for m in (100.0, 500.0, 2000.0)]
-            + [dict(c_visc=c) for c in (500.0, 8000.0)])
+    grid = (
+        [dict()]
+        + [dict(kp=k) for k in (1.0, 5.0, 10.0)]
+        + [dict(x_sm=x) for x in (3e-4, 1e-3)]
+        + [dict(mass=m) for m in (100.0, 500.0, 2000.0)]
+        + [dict(c_visc=c) for c in (500.0, 8000.0)]
+    )
     for change in grid:
         try:
-            b = ehsvctl.run_bench(params=ehsvctl.EHAParams(**change), progress=False,
-                                  keep_going=True)
+            b = ehsvctl.run_bench(
+                params=ehsvctl.EHAParams(**change), progress=False, keep_going=True
+            )
         except (ehsvctl.SimulationError, ValueError) as exc:
             print(change or "defaults", "FAILED:", " ".join(str(exc).split())[:160])
             continue

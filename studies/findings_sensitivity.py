@@ -24,6 +24,7 @@ is at rest (no limit cycle).
                                            [--centres "kp=6.8,mass=300;kp=tuned,mass=300"]
     python studies/findings_sensitivity.py --check-tests   # predicates == test functions
 """
+
 from __future__ import annotations
 
 import argparse
@@ -38,12 +39,12 @@ import ehsvctl
 from ehsvctl.metrics import nrmse
 
 # -- the criteria of tests/test_findings.py ------------------------------------
-DROP = (0.35, 0.45)          # supply at 12 MPa
-STEADY = (0.43, 0.45)        # last 20 ms of the drop
+DROP = (0.35, 0.45)  # supply at 12 MPa
+STEADY = (0.43, 0.45)  # last 20 ms of the drop
 COMPACT_C = ("C1", "C2", "C3", "C5")
 CANDIDATES = ("A", "C1", "C2", "C3", "C5")
-TAIL = (1.0, 1.2)            # limit-cycle check: last 0.2 s
-KP_TUNED = 6.8               # ehsvctl tune at 500 kg (7.26 at 300 kg): margins held at all masses
+TAIL = (1.0, 1.2)  # limit-cycle check: last 0.2 s
+KP_TUNED = 6.8  # ehsvctl tune at 500 kg (7.26 at 300 kg): margins held at all masses
 
 
 def _win(bench, model, t0, t1):
@@ -88,8 +89,13 @@ def f3_c1_back(bench):
     a1 = np.gradient(c1.v.to_numpy(), c1.t.to_numpy())[c1.t.to_numpy() >= t0]
     ah = np.gradient(hf.v.to_numpy(), hf.t.to_numpy())[hf.t.to_numpy() >= t0]
     cv1, cvh = _cv(a1), _cv(ah)
-    ok = (c1.v.min() < hf.v.min() < 0.0 and a1.size > 0 and np.mean(a1) < 0.0
-          and cv1 < 0.25 and cv1 < cvh)
+    ok = (
+        c1.v.min() < hf.v.min() < 0.0
+        and a1.size > 0
+        and np.mean(a1) < 0.0
+        and cv1 < 0.25
+        and cv1 < cvh
+    )
     return bool(ok), dict(cv_c1=cv1, cv_hf=cvh, vmin_c1=float(c1.v.min()))
 
 
@@ -154,12 +160,22 @@ def tail_rest(bench):
         s = np.sign(v[np.abs(v) > 1e-5])
         ptp[m], flips[m] = float(np.ptp(g.x.to_numpy())), int(np.sum(s[1:] != s[:-1]))
     steady = all(n == 0 for n in flips.values())
-    return steady, dict(ptp=max(ptp.values()), worst=max(ptp, key=ptp.get),
-                        flips=sum(flips.values()), settled=steady and max(ptp.values()) < 1e-5)
+    return steady, dict(
+        ptp=max(ptp.values()),
+        worst=max(ptp, key=ptp.get),
+        flips=sum(flips.values()),
+        settled=steady and max(ptp.values()) < 1e-5,
+    )
 
 
-FINDINGS = (("F1", f1_unloaded), ("F2", f2_a_no_back), ("F3", f3_c1_back),
-            ("F4", f4_c5_slower), ("F5", f5_overshoot), ("F6", f6_c5_best))
+FINDINGS = (
+    ("F1", f1_unloaded),
+    ("F2", f2_a_no_back),
+    ("F3", f3_c1_back),
+    ("F4", f4_c5_slower),
+    ("F5", f5_overshoot),
+    ("F6", f6_c5_best),
+)
 
 
 # -- margins over the tuner's envelope -----------------------------------------------
@@ -179,6 +195,7 @@ def margins(params, kp):
     """
     from ehsvctl.linear.analysis import crossing_gain_limits, loop_metrics
     from ehsvctl.linear.tune import Envelope, _point_loops
+
     key = params.replace(kp=2.0)
     if key not in _LOOPS:
         loops = [L0 for _, _, L0 in _point_loops(key, Envelope(), "viscous")]
@@ -198,9 +215,14 @@ def evaluate(label, **change) -> dict:
     kp_set = change.get("kp", ehsvctl.EHAParams().kp)
     if kp_set == "tuned":
         change["kp"] = round(margins(ehsvctl.EHAParams(**dict(change, kp=2.0)), 2.0)[2], 3)
-    row = dict(set=label, kp_set=str(kp_set), **{k: change.get(k, getattr(ehsvctl.EHAParams(), k))
-                             for k in ("kp", "mass", "c_visc", "f_static", "f_dynamic",
-                                       "tau_tm", "wn_sv")})
+    row = dict(
+        set=label,
+        kp_set=str(kp_set),
+        **{
+            k: change.get(k, getattr(ehsvctl.EHAParams(), k))
+            for k in ("kp", "mass", "c_visc", "f_static", "f_dynamic", "tau_tm", "wn_sv")
+        },
+    )
     p = ehsvctl.EHAParams(**change)
     try:
         b = ehsvctl.run_bench(params=p, progress=False, keep_going=True)
@@ -233,8 +255,9 @@ def evaluate(label, **change) -> dict:
     row["F5b"], d = f5b_runs_past(b)
     row.update(past_hf_c3=d["c3"], past_hf_c5=d["c5"])
     row["steady"], tr = tail_rest(b)
-    row.update(settled=tr["settled"], tail_ptp=tr["ptp"], tail_worst=tr["worst"],
-               tail_flips=tr["flips"])
+    row.update(
+        settled=tr["settled"], tail_ptp=tr["ptp"], tail_worst=tr["worst"], tail_flips=tr["flips"]
+    )
     try:
         row["gm_db"], row["pm_deg"], row["kp_tuned"] = margins(p, p.kp)
     except ValueError as exc:
@@ -260,21 +283,27 @@ def grid_sets(centres, quick=False):
     masses = (100.0, 300.0) if quick else (50.0, 100.0, 300.0, 500.0)
     sets = [(f"grid kp={k} m={m:g}", dict(kp=k, mass=m)) for k in kps for m in masses]
     if not quick:  # the narrow band where F2 and F5 both hold
-        sets += [(f"band kp={k:g} m={m:g}", dict(kp=k, mass=m))
-                 for m in (200.0, 250.0, 400.0, 450.0) for k in (7.264, 7.6, 8.0)]
+        sets += [
+            (f"band kp={k:g} m={m:g}", dict(kp=k, mass=m))
+            for m in (200.0, 250.0, 400.0, 450.0)
+            for k in (7.264, 7.6, 8.0)
+        ]
         sets += [(f"band kp={k:g} m=300", dict(kp=k, mass=300.0)) for k in (7.6, 7.8, 8.2, 8.4)]
     base = ehsvctl.EHAParams()
     one = [("c_visc", dict(c_visc=c)) for c in (500.0, 5000.0)]
-    one += [("dry x0", dict(f_static=0.0, f_dynamic=0.0)),
-            ("dry x2", dict(f_static=2 * base.f_static, f_dynamic=2 * base.f_dynamic))]
+    one += [
+        ("dry x0", dict(f_static=0.0, f_dynamic=0.0)),
+        ("dry x2", dict(f_static=2 * base.f_static, f_dynamic=2 * base.f_dynamic)),
+    ]
     one += [("tau_tm", dict(tau_tm=t)) for t in (1e-3, 4e-3)]
     one += [("wn_sv", dict(wn_sv=w)) for w in (2 * math.pi * 80, 2 * math.pi * 200)]
     if quick:
         one = one[:2]
     for centre in centres:
-        tag = ",".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
-                       for k, v in centre.items())
-        for name, ch in one:
+        tag = ",".join(
+            f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in centre.items()
+        )
+        for _name, ch in one:
             what = ",".join(f"{k}={v:.4g}" for k, v in ch.items() if k != "f_dynamic")
             sets.append((f"[{tag}] {what}", dict(centre, **ch)))
     return sets
@@ -290,20 +319,29 @@ def compressible_check(kps=(2.0, 4.0, KP_TUNED), mass=300.0):
     """
     from ehsvctl.linear.analysis import loop_metrics
     from ehsvctl.linear.tune import Envelope, _point_loops
+
     p0 = ehsvctl.EHAParams(kp=2.0, mass=mass, compressible=True)
     loops = _point_loops(p0, Envelope(), "viscous")
     rows = []
     for kp in kps:
         ms = [(w, loop_metrics((kp / 2.0) * L0)) for w, _, L0 in loops]
         worst = min(ms, key=lambda wm: wm[1].gm_db)
-        row = dict(kp=kp, mass=mass, gm_db=worst[1].gm_db,
-                   pm_deg=min(m.pm_deg for _, m in ms),
-                   n_unstable=sum(not m.stable for _, m in ms),
-                   worst=f"{worst[0]['model']} {worst[0]['psr'] / 1e6:g} MPa "
-                         f"F={worst[0]['load']:.0f} N v={worst[0]['v']:.3f} m/s")
+        row = dict(
+            kp=kp,
+            mass=mass,
+            gm_db=worst[1].gm_db,
+            pm_deg=min(m.pm_deg for _, m in ms),
+            n_unstable=sum(not m.stable for _, m in ms),
+            worst=f"{worst[0]['model']} {worst[0]['psr'] / 1e6:g} MPa "
+            f"F={worst[0]['load']:.0f} N v={worst[0]['v']:.3f} m/s",
+        )
         try:
-            b = ehsvctl.run_bench(models=["linear", "A", "C5"], params=p0.replace(kp=kp),
-                                  progress=False, keep_going=True)
+            b = ehsvctl.run_bench(
+                models=["linear", "A", "C5"],
+                params=p0.replace(kp=kp),
+                progress=False,
+                keep_going=True,
+            )
             for m in b.models:
                 g = _win(b, m, *TAIL)
                 v = g.v.to_numpy()
@@ -322,12 +360,14 @@ def check_against_tests():
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     import test_findings as T
 
-    tests = {"F1": [lambda b, m=m: T.test_unloaded_run_close_to_hf(b, m) for m in COMPACT_C],
-             "F2": [T.test_model_a_has_no_backward_movement],
-             "F3": [T.test_c1_backward_faster_with_constant_acceleration],
-             "F4": [T.test_c5_backward_slower_than_hf],
-             "F5": [T.test_c3_overshoots_command_more_than_c5],
-             "F6": [T.test_c5_lowest_nrmse_on_position]}
+    tests = {
+        "F1": [lambda b, m=m: T.test_unloaded_run_close_to_hf(b, m) for m in COMPACT_C],
+        "F2": [T.test_model_a_has_no_backward_movement],
+        "F3": [T.test_c1_backward_faster_with_constant_acceleration],
+        "F4": [T.test_c5_backward_slower_than_hf],
+        "F5": [T.test_c3_overshoots_command_more_than_c5],
+        "F6": [T.test_c5_lowest_nrmse_on_position],
+    }
 
     def passes(fns, b):
         try:
@@ -338,8 +378,15 @@ def check_against_tests():
             return False
 
     n_bad = 0
-    for ch in (dict(), dict(kp=8.0), dict(kp=10.0), dict(mass=100.0), dict(mass=500.0),
-               dict(kp=6.8, wn_sv=502.655), dict(kp=6.8, c_visc=5000.0)):
+    for ch in (
+        dict(),
+        dict(kp=8.0),
+        dict(kp=10.0),
+        dict(mass=100.0),
+        dict(mass=500.0),
+        dict(kp=6.8, wn_sv=502.655),
+        dict(kp=6.8, c_visc=5000.0),
+    ):
         b = ehsvctl.run_bench(params=ehsvctl.EHAParams(**ch), progress=False)
         mine = {n: fn(b)[0] for n, fn in FINDINGS}
         theirs = {n: passes(f, b) for n, f in tests.items()}
@@ -354,9 +401,11 @@ def _mark(v):
 
 
 def print_table(df, file=sys.stdout):
-    hdr = (f"{'set':<40} {'kp':>6} {'m':>4} F1 F2 F3 F4 F5 F6 |n| 5b tail| GM dB PM deg |"
-           f" NRMSE_x %: A     C1     C2     C3     C5 | ov C3/C5 [mm] own C3 | "
-           f"v C5/HF [mm/s]")
+    hdr = (
+        f"{'set':<40} {'kp':>6} {'m':>4} F1 F2 F3 F4 F5 F6 |n| 5b tail| GM dB PM deg |"
+        f" NRMSE_x %: A     C1     C2     C3     C5 | ov C3/C5 [mm] own C3 | "
+        f"v C5/HF [mm/s]"
+    )
     print(hdr, file=file)
     print("-" * len(hdr), file=file)
     for r in df.to_dict("records"):
@@ -365,25 +414,29 @@ def print_table(df, file=sys.stdout):
             print(f"{head} ERROR {r['error'][:120]}", file=file)
             continue
         flags = " ".join(f"{_mark(r[n]):>2}" for n, _ in FINDINGS)
-        print(f"{head} {flags} |{int(r['n_hold'])}| {_mark(r['F5b']):>2} "
-              f"{_mark(r['steady']):>3}{_mark(r['settled'])} | {r['gm_db']:5.1f} "
-              f"{r['pm_deg']:6.1f} |     "
-              + " ".join(f"{r[f'nrmse_x_{m}']:6.2f}" for m in CANDIDATES)
-              + f" | {1e3 * r['ov_c3']:+6.2f} {1e3 * r['ov_c5']:+6.2f} "
-              f"{1e3 * r['ovown_C3']:+5.2f} | {1e3 * r['v_c5']:6.1f} {1e3 * r['v_hf']:6.1f}",
-              file=file)
+        print(
+            f"{head} {flags} |{int(r['n_hold'])}| {_mark(r['F5b']):>2} "
+            f"{_mark(r['steady']):>3}{_mark(r['settled'])} | {r['gm_db']:5.1f} "
+            f"{r['pm_deg']:6.1f} |     "
+            + " ".join(f"{r[f'nrmse_x_{m}']:6.2f}" for m in CANDIDATES)
+            + f" | {1e3 * r['ov_c3']:+6.2f} {1e3 * r['ov_c5']:+6.2f} "
+            f"{1e3 * r['ovown_C3']:+5.2f} | {1e3 * r['v_c5']:6.1f} {1e3 * r['v_hf']:6.1f}",
+            file=file,
+        )
 
 
 def plot(df, out):
     """Which findings hold over the kp x mass grid (one panel per finding)."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     g = df[df["set"].str.startswith("grid")]
     kps = sorted(g.kp_set.unique(), key=lambda k: math.inf if k == "tuned" else float(k))
     ms = sorted(g.mass.unique())
     fig, axes = plt.subplots(1, 7, figsize=(13, 2.6), layout="constrained", sharey=True)
-    for ax, name in zip(axes, [n for n, _ in FINDINGS] + ["n_hold"]):
+    for ax, name in zip(axes, [n for n, _ in FINDINGS] + ["n_hold"], strict=True):
         z = np.full((len(ms), len(kps)), np.nan)
         for r in g.to_dict("records"):
             if name in r and not (isinstance(r[name], float) and math.isnan(r[name])):
@@ -395,8 +448,9 @@ def plot(df, out):
                 if not np.isnan(z[i, j]):
                     txt = f"{int(z[i, j])}" if name == "n_hold" else ("Y" if z[i, j] else "n")
                     ax.text(j, i, txt, ha="center", va="center", fontsize=8)
-        ax.set_xticks(range(len(kps)), [k if k == "tuned" else f"{float(k):g}" for k in kps],
-                      fontsize=7)
+        ax.set_xticks(
+            range(len(kps)), [k if k == "tuned" else f"{float(k):g}" for k in kps], fontsize=7
+        )
         ax.set_yticks(range(len(ms)), [f"{m:g}" for m in ms], fontsize=7)
         ax.set_title("findings holding" if name == "n_hold" else f"finding {name[1]}", fontsize=9)
         ax.set_xlabel("kp [A/m]", fontsize=8)
@@ -407,17 +461,23 @@ def plot(df, out):
 
 def main(argv=None):
     import pandas as pd
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", help="write the table as CSV here (default: print only)")
-    ap.add_argument("--centres", default=f"kp={KP_TUNED},mass=300;kp=tuned,mass=300;"
-                                         f"kp=8,mass=300",
-                    help="centres of the one-factor changes, ';'-separated, e.g. "
-                         "kp=6.8,mass=300;kp=tuned,mass=300 (tuned: the tuner's gain "
-                         "for each changed set)")
+    ap.add_argument(
+        "--centres",
+        default=f"kp={KP_TUNED},mass=300;kp=tuned,mass=300;kp=8,mass=300",
+        help="centres of the one-factor changes, ';'-separated, e.g. "
+        "kp=6.8,mass=300;kp=tuned,mass=300 (tuned: the tuner's gain "
+        "for each changed set)",
+    )
     ap.add_argument("--plot", help="write the grid figure (PNG) here")
     ap.add_argument("--quick", action="store_true", help="a few sets only (smoke test)")
-    ap.add_argument("--check-tests", action="store_true",
-                    help="only compare the predicates with tests/test_findings.py")
+    ap.add_argument(
+        "--check-tests",
+        action="store_true",
+        help="only compare the predicates with tests/test_findings.py",
+    )
     args = ap.parse_args(argv)
     if args.check_tests:
         raise SystemExit(1 if check_against_tests() else 0)
@@ -428,19 +488,26 @@ def main(argv=None):
     rows = []
     for label, change in grid_sets(centres, args.quick):
         rows.append(evaluate(label, **change))
-        print(f"  {label}: {rows[-1].get('n_hold', 'error')} "
-              f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+        print(
+            f"  {label}: {rows[-1].get('n_hold', 'error')} ({time.perf_counter() - t0:.0f} s)",
+            file=sys.stderr,
+        )
     df = pd.DataFrame(rows)
     print_table(df)
-    print(f"\n{len(df)} sets in {time.perf_counter() - t0:.0f} s.  n: findings 1-6 holding; "
-          f"5b: C3 runs past HF in the drop; tail: Y. if no model's v changes sign over "
-          f"{TAIL[0]}-{TAIL[1]} s, YY if also every x_J spans < 10 um; GM/PM: worst over the "
-          f"tuner's 24-point envelope at that kp (specs 6 dB / 45 deg); ov: max x_J - 30 mm "
-          f"over 0.45-0.75 s; own C3: C3's peak above its own x_J(0.749 s)")
+    print(
+        f"\n{len(df)} sets in {time.perf_counter() - t0:.0f} s.  n: findings 1-6 holding; "
+        f"5b: C3 runs past HF in the drop; tail: Y. if no model's v changes sign over "
+        f"{TAIL[0]}-{TAIL[1]} s, YY if also every x_J spans < 10 um; GM/PM: worst over the "
+        f"tuner's 24-point envelope at that kp (specs 6 dB / 45 deg); ov: max x_J - 30 mm "
+        f"over 0.45-0.75 s; own C3: C3's peak above its own x_J(0.749 s)"
+    )
     if not args.quick:
         import pandas as pd
-        print("\nCompressible chambers (not the seed bench), 300 kg: worst margins over "
-              "the envelope, v sign changes and P12 span over 1.0-1.2 s")
+
+        print(
+            "\nCompressible chambers (not the seed bench), 300 kg: worst margins over "
+            "the envelope, v sign changes and P12 span over 1.0-1.2 s"
+        )
         comp = pd.DataFrame(compressible_check())
         print(comp.round(4).to_string(index=False))
     if args.out:

@@ -1,4 +1,5 @@
 """NRMSE (hand-checked), bench tables/figures on synthetic data, CLI bad input."""
+
 from __future__ import annotations
 
 import json
@@ -20,8 +21,8 @@ def test_nrmse_hand_value():
 
 def test_nrmse_offset_and_scale():
     t = np.linspace(0, 1, 1001)
-    ref = 3.0 * np.sin(2 * np.pi * t)           # range 6
-    assert nrmse(ref + 0.06, ref) == pytest.approx(1.0, rel=1e-12)   # RMS 0.06 / 6
+    ref = 3.0 * np.sin(2 * np.pi * t)  # range 6
+    assert nrmse(ref + 0.06, ref) == pytest.approx(1.0, rel=1e-12)  # RMS 0.06 / 6
     # normalised: scaling both signals leaves the score unchanged
     assert nrmse(1e6 * (ref + 0.06), 1e6 * ref) == pytest.approx(1.0, rel=1e-12)
     # sine error of amplitude a has RMS a/sqrt(2)
@@ -37,13 +38,16 @@ def test_nrmse_identical_is_zero_and_not_symmetric():
     assert nrmse(b, a) == pytest.approx(2 * nrmse(a, b))
 
 
-@pytest.mark.parametrize("y, ref, match", [
-    ([1.0, 2.0], [1.0, 2.0, 3.0], "shapes differ"),
-    ([], [], "no samples"),
-    ([1.0, np.nan], [0.0, 1.0], "NaN or inf"),
-    ([1.0, 2.0], [0.0, np.inf], "NaN or inf"),
-    ([1.0, 2.0], [5.0, 5.0], "constant"),
-])
+@pytest.mark.parametrize(
+    "y, ref, match",
+    [
+        ([1.0, 2.0], [1.0, 2.0, 3.0], "shapes differ"),
+        ([], [], "no samples"),
+        ([1.0, np.nan], [0.0, 1.0], "NaN or inf"),
+        ([1.0, 2.0], [0.0, np.inf], "NaN or inf"),
+        ([1.0, 2.0], [5.0, 5.0], "constant"),
+    ],
+)
 def test_nrmse_bad_input(y, ref, match):
     with pytest.raises(ValueError, match=match):
         nrmse(y, ref)
@@ -55,12 +59,23 @@ def _synthetic(models=("A", "C5", "HF"), n=301):
     for k, m in enumerate(models):
         off = 0.0 if m == "HF" else 1e-4 * (k + 1)
         x = 0.02 * (1 - np.exp(-t / 0.03)) + off
-        rows.append(pd.DataFrame(dict(
-            model=m, t=t, com=np.where(t >= 0, 0.02, 0.0), x=x, v=np.gradient(x, t) + off,
-            xs=1e-4 * np.exp(-t / 0.03) + 1e-6 * k, p12=1e6 * np.sin(20 * t) + 1e4 * k,
-            q=1e-4 * np.exp(-t / 0.03), i=0.01 * np.exp(-t / 0.03),
-            psr=np.where((t > 0.1) & (t < 0.2), 12e6, 20e6),
-            load=np.where(t > 0.05, 10400.0, 0.0))))
+        rows.append(
+            pd.DataFrame(
+                dict(
+                    model=m,
+                    t=t,
+                    com=np.where(t >= 0, 0.02, 0.0),
+                    x=x,
+                    v=np.gradient(x, t) + off,
+                    xs=1e-4 * np.exp(-t / 0.03) + 1e-6 * k,
+                    p12=1e6 * np.sin(20 * t) + 1e4 * k,
+                    q=1e-4 * np.exp(-t / 0.03),
+                    i=0.01 * np.exp(-t / 0.03),
+                    psr=np.where((t > 0.1) & (t < 0.2), 12e6, 20e6),
+                    load=np.where(t > 0.05, 10400.0, 0.0),
+                )
+            )
+        )
     return pd.concat(rows, ignore_index=True)
 
 
@@ -68,7 +83,7 @@ def test_nrmse_table_matches_function():
     df = _synthetic()
     tab = nrmse_table(df)
     assert list(tab.columns) == ["model", "signal", "nrmse_pct"]
-    assert set(tab["model"]) == {"A", "C5"}            # reference excluded
+    assert set(tab["model"]) == {"A", "C5"}  # reference excluded
     assert len(tab) == 2 * 4
     hf, a = df[df.model == "HF"], df[df.model == "A"]
     got = tab.set_index(["model", "signal"]).loc[("A", "x"), "nrmse_pct"]
@@ -106,9 +121,10 @@ def _result():
 
 def test_plot_bench_layout():
     import matplotlib.pyplot as plt
+
     fig = plot_bench(_synthetic())
     visible = [ax for ax in fig.axes if ax.get_visible()]
-    assert len(visible) == 3 + 2                      # 3 models + F_R + P_SR
+    assert len(visible) == 3 + 2  # 3 models + F_R + P_SR
     labels = [ax.get_ylabel() for ax in visible]
     assert labels[-2:] == ["F_R [kN]", "P_SR [MPa]"]
     # x_J shown in mm: synthetic HF settles near 20 mm
@@ -123,6 +139,7 @@ def test_plot_bench_layout():
 
 def test_plot_nrmse_bars():
     import matplotlib.pyplot as plt
+
     tab = nrmse_table(_synthetic())
     fig = plot_nrmse(tab)
     ax = fig.axes[0]
@@ -137,8 +154,19 @@ def test_save_writes_all_and_refuses_overwrite(tmp_path):
     r.save(out)
     assert sorted(p.name for p in out.iterdir()) == sorted(OUTPUT_NAMES)
     back = pd.read_csv(out / "trajectories.csv")
-    assert list(back.columns) == ["model", "t", "com", "x", "v", "xs", "p12", "q", "i",
-                                  "psr", "load"]
+    assert list(back.columns) == [
+        "model",
+        "t",
+        "com",
+        "x",
+        "v",
+        "xs",
+        "p12",
+        "q",
+        "i",
+        "psr",
+        "load",
+    ]
     assert json.loads((out / "run.json").read_text()) == {"a": 1.5}
     before = (out / "nrmse.csv").read_text()
     with pytest.raises(ValueError, match="--force"):
@@ -153,6 +181,7 @@ def test_save_failure_leaves_nothing(tmp_path, monkeypatch):
 
     def boom(self):
         raise RuntimeError("figure failed")
+
     monkeypatch.setattr(BenchResult, "plot_nrmse", boom)
     with pytest.raises(RuntimeError, match="figure failed"):
         r.save(tmp_path / "o")
@@ -162,16 +191,20 @@ def test_save_failure_leaves_nothing(tmp_path, monkeypatch):
 # -- CLI: bad input and safe outputs -----------------------------------------
 def _cli(args, capsys):
     from ehsvctl.cli import main
+
     with pytest.raises(SystemExit) as exc:
         main(args)
     cap = capsys.readouterr()
     return exc.value.code, cap.out, cap.err
 
 
-@pytest.mark.parametrize("extra, match", [
-    (["--models", "C5,C4"], "unknown valve model(s) C4; allowed"),
-    (["--dt", "0"], "dt=0"),
-])
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["--models", "C5,C4"], "unknown valve model(s) C4; allowed"),
+        (["--dt", "0"], "dt=0"),
+    ],
+)
 def test_cli_bad_options_exit_2(tmp_path, capsys, extra, match):
     code, _, err = _cli(["bench", "--out", str(tmp_path / "o"), "--no-progress", *extra], capsys)
     assert code == 2
@@ -179,36 +212,51 @@ def test_cli_bad_options_exit_2(tmp_path, capsys, extra, match):
     assert not (tmp_path / "o" / "run.json").exists()
 
 
-@pytest.mark.parametrize("kind, text, match", [
-    ("params", "[eha]\nkp = \n", "malformed TOML"),
-    ("params", "[eha]\nkp = -1.0\n", "kp"),
-    ("params", "[eha]\nkpp = 1.0\n", "unknown parameter(s) kpp"),
-    ("scenario", "[scenario]\nt_end = 1.0\ncom = [[0.0, 0.01]]\nload = [[0.0, 0.0]]\n",
-     "lacks psr"),
-    ("scenario", "[scenario\n", "malformed TOML"),
-])
+@pytest.mark.parametrize(
+    "kind, text, match",
+    [
+        ("params", "[eha]\nkp = \n", "malformed TOML"),
+        ("params", "[eha]\nkp = -1.0\n", "kp"),
+        ("params", "[eha]\nkpp = 1.0\n", "unknown parameter(s) kpp"),
+        (
+            "scenario",
+            "[scenario]\nt_end = 1.0\ncom = [[0.0, 0.01]]\nload = [[0.0, 0.0]]\n",
+            "lacks psr",
+        ),
+        ("scenario", "[scenario\n", "malformed TOML"),
+    ],
+)
 def test_cli_bad_toml_exit_2(tmp_path, capsys, kind, text, match):
     f = tmp_path / f"{kind}.toml"
     f.write_text(text)
-    code, _, err = _cli(["bench", "--out", str(tmp_path / "o"), "--no-progress",
-                         f"--{kind}", str(f)], capsys)
+    code, _, err = _cli(
+        ["bench", "--out", str(tmp_path / "o"), "--no-progress", f"--{kind}", str(f)], capsys
+    )
     assert code == 2
     assert match in err and len(err.strip().splitlines()) == 1
 
 
 def test_cli_missing_file_exit_2(tmp_path, capsys):
-    code, _, err = _cli(["bench", "--out", str(tmp_path / "o"), "--no-progress",
-                         "--params", str(tmp_path / "nope.toml")], capsys)
+    code, _, err = _cli(
+        [
+            "bench",
+            "--out",
+            str(tmp_path / "o"),
+            "--no-progress",
+            "--params",
+            str(tmp_path / "nope.toml"),
+        ],
+        capsys,
+    )
     assert code == 2 and "not found" in err
 
 
 def test_cli_runs_adds_hf_and_refuses_overwrite(tmp_path, capsys):
     out = tmp_path / "o"
-    code, stdout, _ = _cli(["bench", "--out", str(out), "--models", "C5", "--no-progress"],
-                           capsys)
+    code, stdout, _ = _cli(["bench", "--out", str(out), "--models", "C5", "--no-progress"], capsys)
     assert code == 0
     traj = pd.read_csv(out / "trajectories.csv")
-    assert list(dict.fromkeys(traj["model"])) == ["C5", "HF"]     # HF always run
+    assert list(dict.fromkeys(traj["model"])) == ["C5", "HF"]  # HF always run
     tab = pd.read_csv(out / "nrmse.csv")
     assert set(tab["signal"]) == {"x", "v", "xs", "p12"} and set(tab["model"]) == {"C5"}
     info = json.loads((out / "run.json").read_text())
@@ -221,28 +269,31 @@ def test_cli_runs_adds_hf_and_refuses_overwrite(tmp_path, capsys):
     row = tab[(tab.model == "C5") & (tab.signal == "v")].nrmse_pct.iloc[0]
     assert row == pytest.approx(nrmse(c5.v.to_numpy(), hf.v.to_numpy()), rel=1e-5)
     stamp = (out / "trajectories.csv").stat().st_mtime_ns
-    code, _, err = _cli(["bench", "--out", str(out), "--models", "C5", "--no-progress"],
-                        capsys)
+    code, _, err = _cli(["bench", "--out", str(out), "--models", "C5", "--no-progress"], capsys)
     assert code == 2 and "--force" in err
     assert (out / "trajectories.csv").stat().st_mtime_ns == stamp
 
 
 def _failing_simulate(fail_on):
     import ehsvctl
+
     real = ehsvctl.EHA.simulate
 
     def simulate(self, *a, **k):
         if self.name in fail_on:
             raise ehsvctl.SimulationError(f"model {self.name}: CVODES failed at t = 0.4 s")
         return real(self, *a, **k)
+
     return simulate
 
 
 def test_cli_solver_failure_one_line_exit_1(tmp_path, capsys, monkeypatch):
     import ehsvctl
+
     monkeypatch.setattr(ehsvctl.EHA, "simulate", _failing_simulate({"C5"}))
-    code, _, err = _cli(["bench", "--out", str(tmp_path / "o"), "--models", "C5",
-                         "--no-progress"], capsys)
+    code, _, err = _cli(
+        ["bench", "--out", str(tmp_path / "o"), "--models", "C5", "--no-progress"], capsys
+    )
     assert code == 1
     assert "simulation failed: model C5" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "o" / "trajectories.csv").exists()
@@ -250,6 +301,7 @@ def test_cli_solver_failure_one_line_exit_1(tmp_path, capsys, monkeypatch):
 
 def test_keep_going_skips_failed_model_but_never_hf(monkeypatch):
     import ehsvctl
+
     monkeypatch.setattr(ehsvctl.EHA, "simulate", _failing_simulate({"C5"}))
     b = ehsvctl.run_bench(models=["C3", "C5"], progress=False, keep_going=True)
     assert b.models == ("C3", "HF")
@@ -261,27 +313,43 @@ def test_keep_going_skips_failed_model_but_never_hf(monkeypatch):
 
 def _default_bench_nrmse():
     import ehsvctl
+
     b = ehsvctl.run_bench(models=["C5"], progress=False)
     return b.nrmse.set_index(["model", "signal"]).nrmse_pct
 
 
 def test_cli_rosenbrock_bench_matches_default_and_skips_c2(tmp_path, capsys):
     out = tmp_path / "o"
-    code, stdout, err = _cli(["bench", "--out", str(out), "--models", "C2,C5", "--no-progress",
-                              "--solver", "rosenbrock", "--keep-going"], capsys)
+    code, stdout, err = _cli(
+        [
+            "bench",
+            "--out",
+            str(out),
+            "--models",
+            "C2,C5",
+            "--no-progress",
+            "--solver",
+            "rosenbrock",
+            "--keep-going",
+        ],
+        capsys,
+    )
     assert code == 0
     assert "warning: model C2 skipped: model C2: Rosenbrock failed between" in err
-    assert len(err.strip().splitlines()) == 1          # no CasADi chatter around it
+    assert len(err.strip().splitlines()) == 1  # no CasADi chatter around it
     info = json.loads((out / "run.json").read_text())
     assert {m: s["solver"] for m, s in info["solver_stats"].items()} == {
-        "HF": "rosenbrock", "C5": "rosenbrock"}
+        "HF": "rosenbrock",
+        "C5": "rosenbrock",
+    }
     tab = pd.read_csv(out / "nrmse.csv").set_index(["model", "signal"]).nrmse_pct
     ref = _default_bench_nrmse()
     for sig in ("x", "v", "xs", "p12"):
-        assert tab["C5", sig] == pytest.approx(ref["C5", sig], abs=0.01)   # % points
+        assert tab["C5", sig] == pytest.approx(ref["C5", sig], abs=0.01)  # % points
 
 
 def test_cli_bad_solver_exit_2(tmp_path, capsys):
-    code, _, err = _cli(["bench", "--out", str(tmp_path / "o"), "--no-progress",
-                         "--solver", "rk4"], capsys)
+    code, _, err = _cli(
+        ["bench", "--out", str(tmp_path / "o"), "--no-progress", "--solver", "rk4"], capsys
+    )
     assert code == 2 and "rk4" in err

@@ -3,6 +3,7 @@
 The baseline must be the same equations as ehsvctl's graph, and the
 equal-accuracy method must recover a known work-precision line.
 """
+
 import sys
 from pathlib import Path
 
@@ -12,8 +13,8 @@ import pytest
 import ehsvctl
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import _baseline  # noqa: E402
-import _work_precision  # noqa: E402
+import _baseline
+import _work_precision
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +40,7 @@ def test_lsoda_baseline_tracks_cvodes(c5):
     x_ref = np.asarray(c5.simulate(sc, rtol=1e-9, atol=1e-11)["x"])
     x_lsoda = _baseline.scipy_run(c5, sc, grid, 1e-7, 1e-9)
     assert x_lsoda.shape == x_ref.shape
-    assert np.max(np.abs(x_lsoda - x_ref)) < 1e-8        # m, over a 30 mm stroke
+    assert np.max(np.abs(x_lsoda - x_ref)) < 1e-8  # m, over a 30 mm stroke
 
 
 def test_loglog_fit_recovers_a_power_law():

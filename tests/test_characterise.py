@@ -1,4 +1,5 @@
 """Virtual valve tests: round trips, hand values, identifiability, bad input."""
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -21,7 +22,6 @@ SETS = [dict(xss=1e-4, gpq=7.4e11, clk=2e-13), dict(xss=6e-5, gpq=3e11, clk=1.2e
 RTOL = 1e-8
 
 
-
 @pytest.mark.parametrize("name", ["C1", "C3", "C5"])
 @pytest.mark.parametrize("pset", SETS)
 def test_round_trip_identifiable_laws(name, pset):
@@ -39,15 +39,16 @@ def test_round_trip_identifiable_laws(name, pset):
 def test_non_identifiable_laws_give_equivalent_leak_free_law(name, pset):
     law = ehsvctl.valve(name, **pset)
     r = characterise(law, psr=PSR)
-    k = 0.0 if name == "linear" else pset["gpq"] * pset["clk"]   # linear ignores C_Lk
+    k = 0.0 if name == "linear" else pset["gpq"] * pset["clk"]  # linear ignores C_Lk
     # Only G_P/(1+k) and G_PQ/(1+k) are observable: the equivalent valve is leak-free.
     assert r.C_Lk == 0.0
     assert r.x_SS == pytest.approx(pset["xss"] * (1 + k), rel=RTOL)
     assert r.G_PQ == pytest.approx(pset["gpq"] / (1 + k), rel=RTOL)
     # ... and reproduces the original law everywhere on the envelope.
     xs, q = np.meshgrid(np.linspace(-5e-4, 5e-4, 41), np.linspace(-1e-4, 1e-4, 21))
-    assert np.allclose(r.valve(name).p12(xs, q, PSR), law.p12(xs, q, PSR),
-                       rtol=1e-9, atol=1e-6 * PSR)
+    assert np.allclose(
+        r.valve(name).p12(xs, q, PSR), law.p12(xs, q, PSR), rtol=1e-9, atol=1e-6 * PSR
+    )
     assert r.saturates == (name == "C2")
 
 
@@ -55,19 +56,20 @@ def test_c2_leakage_really_is_invisible():
     """Two different C2 valves with the same G_P/(1+k), G_PQ/(1+k) test identically."""
     k = 7.4e11 * 2e-13
     a = characterise(ehsvctl.valve("C2"), psr=PSR)
-    b = characterise(ehsvctl.valve("C2", xss=1e-4 * (1 + k), gpq=7.4e11 / (1 + k), clk=0.0),
-                     psr=PSR)
+    b = characterise(
+        ehsvctl.valve("C2", xss=1e-4 * (1 + k), gpq=7.4e11 / (1 + k), clk=0.0), psr=PSR
+    )
     for f in ("x_SS", "G_PQ", "C_Lk", "G_Q", "K_P", "K_PQ"):
         assert getattr(a, f) == pytest.approx(getattr(b, f), rel=1e-12, abs=1e-30)
 
 
 def test_c5_seed_hand_values():
     r = characterise("C5", psr=PSR)
-    k = 7.4e11 * 2e-13                                  # 0.148
-    assert r.K_P == pytest.approx(PSR / (1e-4 * (1 + k)), rel=1e-12)      # 1.742e11 Pa/m
+    k = 7.4e11 * 2e-13  # 0.148
+    assert r.K_P == pytest.approx(PSR / (1e-4 * (1 + k)), rel=1e-12)  # 1.742e11 Pa/m
     assert r.K_PQ == pytest.approx(7.4e11 / (1 + k), rel=1e-12)
-    assert r.G_Q == pytest.approx(2e11 / 7.4e11, rel=1e-12)               # 0.270 m^2/s
-    assert r.tail_b == pytest.approx(k * 1e-4, rel=RTOL)                  # fading leakage
+    assert r.G_Q == pytest.approx(2e11 / 7.4e11, rel=1e-12)  # 0.270 m^2/s
+    assert r.tail_b == pytest.approx(k * 1e-4, rel=RTOL)  # fading leakage
     assert r.tail_a == pytest.approx(0.0, abs=1e-9)
     # Blocked port at x_SM = 5 x_SS: P_SR / (1 + k/5).
     assert r.p12_blocked[-1] == pytest.approx(PSR / (1 + k / 5), rel=1e-12)
@@ -136,9 +138,11 @@ def test_supply_leakage_path_round_trip(pset):
 def test_supply_leakage_rating_differs_from_port_leakage():
     """A supply leakage of 3e-13 P_SR on the seed's C5: C_Lk follows the
     supply test and x_SS absorbs the rest of the null pressure gain."""
+
     class Leaky(ModelC5):
         def supply_flow(self, xs, q, psr):
             return 3e-13 * psr * np.ones_like(np.asarray(xs, dtype=float))
+
     r = characterise(Leaky(), psr=PSR, n=41)
     k_p = PSR / (1e-4 * (1 + 7.4e11 * 2e-13))
     assert r.C_Lk == pytest.approx(3e-13)
@@ -161,17 +165,26 @@ def test_outputs_and_plot():
     x, y = fig.axes[0].lines[1].get_data()
     assert np.allclose(y, r.p12_blocked * 1e-6, rtol=1e-9)
     import matplotlib.pyplot as plt
+
     plt.close(fig)
     assert len(characterise("C1", n=21).plot().axes) == 3
     plt.close("all")
 
 
-@pytest.mark.parametrize("kw, word", [
-    (dict(psr=0.0), "psr"), (dict(psr=-1e6), "psr"), (dict(psr=float("nan")), "psr"),
-    (dict(psr=float("inf")), "psr"), (dict(x_max=0.0), "x_max"),
-    (dict(x_max=float("nan")), "x_max"), (dict(q_max=-1.0), "q_max"), (dict(n=5), "n="),
-    (dict(n=2.5), "n="),
-])
+@pytest.mark.parametrize(
+    "kw, word",
+    [
+        (dict(psr=0.0), "psr"),
+        (dict(psr=-1e6), "psr"),
+        (dict(psr=float("nan")), "psr"),
+        (dict(psr=float("inf")), "psr"),
+        (dict(x_max=0.0), "x_max"),
+        (dict(x_max=float("nan")), "x_max"),
+        (dict(q_max=-1.0), "q_max"),
+        (dict(n=5), "n="),
+        (dict(n=2.5), "n="),
+    ],
+)
 def test_bad_input(kw, word):
     with pytest.raises(ValueError, match=word):
         characterise("C5", **kw)
@@ -237,8 +250,13 @@ def test_critical_centre_hf_falls_back_to_tail(lap):
 
 
 @settings(max_examples=25, deadline=None)
-@given(name=st.sampled_from(["C1", "C3", "C5"]), xss=st.floats(2e-5, 1.5e-4),
-       gpq=st.floats(1e11, 5e12), k=st.floats(0.0, 0.5), psr=st.floats(3e6, 35e6))
+@given(
+    name=st.sampled_from(["C1", "C3", "C5"]),
+    xss=st.floats(2e-5, 1.5e-4),
+    gpq=st.floats(1e11, 5e12),
+    k=st.floats(0.0, 0.5),
+    psr=st.floats(3e6, 35e6),
+)
 def test_round_trip_property(name, xss, gpq, k, psr):
     """Any C1/C3/C5 valve whose tail (x_max/2 = 0.25 mm) is saturated,
     i.e. x_SS (1 + k) < 0.25 mm, is recovered; k = G_PQ C_Lk up to 0.5."""

@@ -1,4 +1,5 @@
 """EHA components, CasADi graph and simulator against hand calculations."""
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -14,7 +15,7 @@ P = EHAParams()
 
 # -- smooth primitives ------------------------------------------------------------
 def test_smooth_primitives_exact_away_from_corners_and_finite_everywhere():
-    u = np.array([-1.0, -0.05, 0.05, 1.0])    # |u| / w >= 50: rounding < w e^-50
+    u = np.array([-1.0, -0.05, 0.05, 1.0])  # |u| / w >= 50: rounding < w e^-50
     w = 1e-3
     np.testing.assert_allclose(cp.softplus(u, w), np.maximum(u, 0.0), atol=1e-12)
     np.testing.assert_allclose(cp.smooth_sat(u, 0.5, w), np.clip(u, -0.5, 0.5), atol=1e-12)
@@ -69,6 +70,7 @@ def test_spool_stays_within_end_of_travel():
 def test_ehsv_third_order_step_response_matches_its_transfer_function():
     """Spool response to a small current step vs the analytic 3rd-order model."""
     import control
+
     eha = EHA("C5")
     m = eha.dae(loop="open")
     t = np.linspace(0, 0.02, 201)
@@ -78,14 +80,14 @@ def test_ehsv_third_order_step_response_matches_its_transfer_function():
     xs = np.asarray(F(x0=x0, u=[err, 0.0, 20e6])["xf"])[m.state_names.index("xs")]
     xs = xs * m.x_scale[m.state_names.index("xs")]
     wn, z, tau = P.wn_sv, P.zeta_sv, P.tau_tm
-    G = control.tf([P.k_sv * wn ** 2], np.polymul([tau, 1], [1, 2 * z * wn, wn ** 2]))
+    G = control.tf([P.k_sv * wn**2], np.polymul([tau, 1], [1, 2 * z * wn, wn**2]))
     _, ref = control.step_response(G * P.kp * err, t)
     np.testing.assert_allclose(xs, ref, atol=1e-4 * P.k_sv * P.kp * err)
 
 
 # -- jack mechanics ------------------------------------------------------------------
 def test_dry_friction_sticks_below_static_level_and_slips_above():
-    f = lambda v: float(cp.friction_force(v, P))  # noqa: E731
+    f = lambda v: float(cp.friction_force(v, P))
     # steady sliding under 0.9 F_s: only the regularisation creep, a few v_eps
     v_stick = brentq(lambda v: f(v) - 0.9 * P.f_static, 0.0, 10 * P.v_eps)
     assert v_stick < 3 * P.v_eps
@@ -103,13 +105,16 @@ def test_end_stops_zero_inside_stroke_stiff_outside():
     x = np.array([P.x_min + 1e-3, 0.0, P.x_max - 1e-3])
     np.testing.assert_allclose(cp.end_stop_force(x, 0.0 * x, P), 0.0, atol=1e-6)
     pen = 1e-3
-    assert float(cp.end_stop_force(P.x_max + pen, 0.0, P)) == pytest.approx(P.k_stop * pen,
-                                                                           rel=1e-3)
-    assert float(cp.end_stop_force(P.x_min - pen, 0.0, P)) == pytest.approx(-P.k_stop * pen,
-                                                                           rel=1e-3)
+    assert float(cp.end_stop_force(P.x_max + pen, 0.0, P)) == pytest.approx(
+        P.k_stop * pen, rel=1e-3
+    )
+    assert float(cp.end_stop_force(P.x_min - pen, 0.0, P)) == pytest.approx(
+        -P.k_stop * pen, rel=1e-3
+    )
     # contact damping only in contact
     assert float(cp.end_stop_force(P.x_max + pen, 0.1, P)) == pytest.approx(
-        P.k_stop * pen + P.c_stop * 0.1, rel=1e-3)
+        P.k_stop * pen + P.c_stop * 0.1, rel=1e-3
+    )
 
 
 def test_backlash_load_side_lags_inside_the_play():
@@ -117,25 +122,30 @@ def test_backlash_load_side_lags_inside_the_play():
     assert abs(float(cp.backlash_rate(0.0, 0.0, P))) < 1e-3 * P.backlash / P.tau_backlash
     d = 2 * P.backlash
     assert float(cp.backlash_rate(d, 0.0, P)) == pytest.approx(
-        (d - P.backlash) / P.tau_backlash, rel=1e-4)
+        (d - P.backlash) / P.tau_backlash, rel=1e-4
+    )
     res = EHA("C5").simulate(seed_scenario(), t_end=0.3)
     gap = res["x"] - res["x_load"]
     assert np.max(np.abs(gap)) < P.backlash + 0.3 * P.tau_backlash + 2e-5
-    assert np.max(np.abs(gap)) > 0.9 * P.backlash      # the play is taken up
+    assert np.max(np.abs(gap)) > 0.9 * P.backlash  # the play is taken up
 
 
 # -- force balance, stall and no-load velocity -----------------------------------------
 def _stall_run(valve, load):
     eha = EHA(valve, f_static=0.0, f_dynamic=0.0)
-    sc = Scenario(com=[(0.0, 0.04)], load=[(0.0, 0.0), (0.05, load)], psr=[(0.0, 20e6)],
-                  t_end=0.2, x0=0.0)
+    sc = Scenario(
+        com=[(0.0, 0.04)], load=[(0.0, 0.0), (0.05, load)], psr=[(0.0, 20e6)], t_end=0.2, x0=0.0
+    )
     return eha.simulate(sc, dt=5e-4)
 
 
-@pytest.mark.parametrize("valve, stall", [
-    ("C2", 7.05e-4 * 20e6),                                     # P12 saturates at P_SR
-    ("C5", 7.05e-4 * 20e6 * 5e-4 / (5e-4 + 7.4e11 * 2e-13 * 1e-4)),   # eq (4), x_S = x_SM
-])
+@pytest.mark.parametrize(
+    "valve, stall",
+    [
+        ("C2", 7.05e-4 * 20e6),  # P12 saturates at P_SR
+        ("C5", 7.05e-4 * 20e6 * 5e-4 / (5e-4 + 7.4e11 * 2e-13 * 1e-4)),  # eq (4), x_S = x_SM
+    ],
+)
 def test_stall_force_balance_at_full_opening(valve, stall):
     """At x_S = x_SM and zero flow, A P12 equals the hand stall load; loads 3 %
     below/above it push the jack forward/backward (spool held at x_SM)."""
@@ -169,12 +179,12 @@ def test_no_load_velocity_from_the_c5_inverse_law():
     xs, v = res["xs"][k], res["v"][k]
     vp = ehsvctl.valve("C5").params
     den = abs(xs) + vp.gpq * vp.clk * vp.xss
-    g = 20e6 / (vp.gpq * vp.xss)                # flow per equivalent opening
+    g = 20e6 / (vp.gpq * vp.xss)  # flow per equivalent opening
     # A v = g (xs - (Fd + c v) den / (A P_SR))
     a_coef = P.area + g * P.c_visc * den / (P.area * 20e6)
     v_hand = g * (xs - P.f_dynamic * den / (P.area * 20e6)) / a_coef
     assert v == pytest.approx(v_hand, rel=2e-3)
-    assert 0.15 < v < 0.19     # ~ G_Q x_SM / A = 0.19 m/s
+    assert 0.15 < v < 0.19  # ~ G_Q x_SM / A = 0.19 m/s
 
 
 def test_unloaded_run_settles_before_the_load_arrives():
@@ -203,7 +213,7 @@ def test_dae_names_scales_and_outputs():
     assert m.state_names == ("i_f", "xs", "vs", "x", "v", "x_load")
     assert m.input_names == ("com", "load", "psr")
     assert m.x.numel() == 6 and m.u.numel() == 3 and m.z.numel() == 0
-    assert set(("x", "v", "xs", "p12", "q", "i")) <= set(m.outputs)
+    assert {"x", "v", "xs", "p12", "q", "i"} <= set(m.outputs)
     assert m.x_scale.shape == (6,)
     mc = EHA("C5", compressible=True).dae()
     assert mc.state_names[-1] == "p12" and mc.x_scale[-1] == 1e7
@@ -213,11 +223,15 @@ def test_dae_names_scales_and_outputs():
 
 def test_simulate_result_columns_stats_and_plot(tmp_path):
     import matplotlib
+
     matplotlib.use("Agg")
     res = EHA("C5").simulate(seed_scenario(), t_end=0.4, dt=2e-3)
     df = res.to_pandas()
-    assert tuple(df.columns) == COLUMNS == ("t", "com", "x", "v", "xs", "p12", "q", "i",
-                                            "psr", "load")
+    assert (
+        tuple(df.columns)
+        == COLUMNS
+        == ("t", "com", "x", "v", "xs", "p12", "q", "i", "psr", "load")
+    )
     assert len(df) == 201 and np.all(np.isfinite(df.to_numpy()))
     assert "x_load" in res.to_pandas(extra=True).columns
     np.testing.assert_allclose(res["q"], P.area * res["v"], rtol=1e-12)
@@ -244,26 +258,36 @@ def test_integrators_are_cached_between_runs():
 
 
 # -- bad input and failures ---------------------------------------------------------------
-@pytest.mark.parametrize("kwargs, words", [
-    (dict(valve="C9"), "unknown valve model"),
-    (dict(valve="C5", mass=-1.0), "mass"),
-    (dict(valve="C5", masss=1.0), "unknown parameter"),
-    (dict(valve="C5", f_static=100.0, f_dynamic=200.0), "f_dynamic"),
-    (dict(valve="C5", x_min=0.01), "stroke"),
-    (dict(valve="C1", compressible=True), "no flow form"),
-    (dict(valve="C3", compressible=True), "no flow form"),
-    (dict(valve="C5", compressible="yes"), "boolean"),
-])
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        (dict(valve="C9"), "unknown valve model"),
+        (dict(valve="C5", mass=-1.0), "mass"),
+        (dict(valve="C5", masss=1.0), "unknown parameter"),
+        (dict(valve="C5", f_static=100.0, f_dynamic=200.0), "f_dynamic"),
+        (dict(valve="C5", x_min=0.01), "stroke"),
+        (dict(valve="C1", compressible=True), "no flow form"),
+        (dict(valve="C3", compressible=True), "no flow form"),
+        (dict(valve="C5", compressible="yes"), "boolean"),
+    ],
+)
 def test_bad_parameters_raise_valueerror(kwargs, words):
     with pytest.raises(ValueError, match=words):
         EHA(**kwargs)
 
 
-@pytest.mark.parametrize("opts, words", [
-    (dict(dt=0.0), "dt"), (dict(t_end=-1.0), "t_end"), (dict(rtoll=1e-3), "unknown simulate"),
-    (dict(rtol=0.0), "rtol"), (dict(atol=float("nan")), "atol"),
-    (dict(max_num_steps=0), "max_num_steps"), (dict(jit="yes"), "jit"),
-])
+@pytest.mark.parametrize(
+    "opts, words",
+    [
+        (dict(dt=0.0), "dt"),
+        (dict(t_end=-1.0), "t_end"),
+        (dict(rtoll=1e-3), "unknown simulate"),
+        (dict(rtol=0.0), "rtol"),
+        (dict(atol=float("nan")), "atol"),
+        (dict(max_num_steps=0), "max_num_steps"),
+        (dict(jit="yes"), "jit"),
+    ],
+)
 def test_bad_simulate_arguments(opts, words):
     with pytest.raises(ValueError, match=words):
         EHA("C5").simulate(seed_scenario(), **opts)
@@ -299,6 +323,7 @@ def test_params_toml_round_trip_and_errors(tmp_path):
 
 def test_cli_params_show_and_bad_file(tmp_path, capsys):
     from ehsvctl.cli import main
+
     with pytest.raises(SystemExit) as ex:
         main(["params", "--show"])
     assert ex.value.code == 0
@@ -327,12 +352,13 @@ def test_compressible_mode_shows_the_hydraulic_resonance(valve):
     rings at wn_h = sqrt(4 beta A^2 / (V m)), V = total chamber volume."""
     eha = EHA(valve, compressible=True, f_static=0.0, f_dynamic=0.0, c_visc=0.0, kp=1e-6)
     p = eha.params
-    sc = Scenario(com=[(0.0, 0.0)], load=[(0.0, 0.0), (0.01, 2000.0)], psr=[(0.0, 20e6)],
-                  t_end=0.25)
+    sc = Scenario(
+        com=[(0.0, 0.0)], load=[(0.0, 0.0), (0.01, 2000.0)], psr=[(0.0, 20e6)], t_end=0.25
+    )
     dt = 2e-5
     res = eha.simulate(sc, dt=dt)
     vol = 2 * p.v_dead + p.area * (p.x_max - p.x_min)
-    f_h = np.sqrt(4 * p.beta * p.area ** 2 / (vol * p.mass)) / (2 * np.pi)
+    f_h = np.sqrt(4 * p.beta * p.area**2 / (vol * p.mass)) / (2 * np.pi)
     sel = res.t > 0.012
     t, v = res.t[sel], res["v"][sel]
     v = v - np.polyval(np.polyfit(t, v, 3), t)
@@ -349,6 +375,7 @@ def test_compressible_mode_shows_the_hydraulic_resonance(valve):
 # -- JIT ----------------------------------------------------------------------------------------
 def test_jit_gives_the_same_trajectory():
     import shutil
+
     if shutil.which("gcc") is None:
         pytest.skip("no gcc")
     sc = seed_scenario()
@@ -362,26 +389,39 @@ def test_jit_gives_the_same_trajectory():
 def test_jit_without_compiler_falls_back_with_one_warning(tmp_path, solver):
     import subprocess
     import sys
-    code = ("import warnings, ehsvctl\n"
-            "with warnings.catch_warnings(record=True) as w:\n"
-            "    warnings.simplefilter('always')\n"
-            f"    r = ehsvctl.EHA('C5').simulate(t_end=0.4, jit=True, solver={solver!r})\n"
-            "msgs = [str(x.message) for x in w if 'JIT' in str(x.message)]\n"
-            "print(len(msgs), r.stats['jit'], r.t[-1])\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env={"PATH": str(tmp_path), "HOME": str(tmp_path)}, timeout=120)
+
+    code = (
+        "import warnings, ehsvctl\n"
+        "with warnings.catch_warnings(record=True) as w:\n"
+        "    warnings.simplefilter('always')\n"
+        f"    r = ehsvctl.EHA('C5').simulate(t_end=0.4, jit=True, solver={solver!r})\n"
+        "msgs = [str(x.message) for x in w if 'JIT' in str(x.message)]\n"
+        "print(len(msgs), r.stats['jit'], r.t[-1])\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env={"PATH": str(tmp_path), "HOME": str(tmp_path)},
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split()[-3:] == ["1", "False", "0.4"]
 
 
-@pytest.mark.parametrize("valve, compressible", [
-    (v, c) for v in ehsvctl.VALVE_MODELS for c in (False, True)
-    if not (c and v in ("C1", "C2", "C3"))])
+@pytest.mark.parametrize(
+    "valve, compressible",
+    [
+        (v, c)
+        for v in ehsvctl.VALVE_MODELS
+        for c in (False, True)
+        if not (c and v in ("C1", "C2", "C3"))
+    ],
+)
 def test_rest_state_stays_at_rest(valve, compressible):
     """Command equal to the initial position, no load: the initial state is an
     exact equilibrium (valve at null, P12 = 0), so nothing moves."""
-    sc = Scenario(com=[(0.0, 0.01)], load=[(0.0, 0.0)], psr=[(0.0, 20e6)], t_end=0.2,
-                  x0=0.01)
+    sc = Scenario(com=[(0.0, 0.01)], load=[(0.0, 0.0)], psr=[(0.0, 20e6)], t_end=0.2, x0=0.01)
     res = EHA(valve, compressible=compressible).simulate(sc)
     assert np.max(np.abs(res["x"] - 0.01)) < 1e-12
     assert np.max(np.abs(res["v"])) < 1e-12 and np.max(np.abs(res["p12"])) < 1e-3
@@ -412,6 +452,7 @@ def test_casadi_model_matches_scipy_radau_on_the_same_equations(valve):
     for HF) against scipy's Radau on the physical, unscaled equations written
     here from the components and the valve's numpy law (HF: closed form)."""
     from scipy.integrate import solve_ivp
+
     law = ehsvctl.valve(valve)
     sc = seed_scenario()
 
@@ -428,9 +469,16 @@ def test_casadi_model_matches_scipy_radau_on_the_same_equations(valve):
     for a, b in ((0.0, 0.2), (0.2, 0.3)):
         u = sc.inputs_at(0.5 * (a + b))
         t_eval = np.linspace(a, b, int(round((b - a) / 1e-3)) + 1)
-        sol = solve_ivp(rhs, (a, b), s, method="Radau", t_eval=t_eval, rtol=1e-9,
-                        atol=[1e-14, 1e-12, 1e-10, 1e-12, 1e-11, 1e-12],
-                        args=(float(u["com"]), float(u["load"]), float(u["psr"])))
+        sol = solve_ivp(
+            rhs,
+            (a, b),
+            s,
+            method="Radau",
+            t_eval=t_eval,
+            rtol=1e-9,
+            atol=[1e-14, 1e-12, 1e-10, 1e-12, 1e-11, 1e-12],
+            args=(float(u["com"]), float(u["load"]), float(u["psr"])),
+        )
         assert sol.status == 0
         xs_ref.append(sol.y[3][:-1])
         s = sol.y[:, -1]

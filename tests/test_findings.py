@@ -6,6 +6,7 @@ the criteria were fixed from the physics before looking at the results (see
 docs/bench.md, "Findings").  Scenario: Com 0 -> 20 mm at 0 s, 30 mm at 0.3 s,
 20 mm at 0.75 s; F_R = 10.4 kN from 0.2 s; P_SR 20 MPa, 12 MPa in 0.35-0.45 s.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -14,8 +15,8 @@ import pytest
 import ehsvctl
 from ehsvctl.metrics import nrmse
 
-DROP = (0.35, 0.45)          # supply at 12 MPa
-STEADY = (0.43, 0.45)        # last 20 ms of the drop: steady backward motion
+DROP = (0.35, 0.45)  # supply at 12 MPa
+STEADY = (0.43, 0.45)  # last 20 ms of the drop: steady backward motion
 COMPACT_C = ("C1", "C2", "C3", "C5")
 
 
@@ -99,7 +100,7 @@ def test_c5_backward_slower_than_hf(bench):
 
 def _friction(v, p):
     """Jack friction [N] as in docs/eha.md: Stribeck level x tanh(v/v_eps) + viscous."""
-    level = p.f_dynamic + (p.f_static - p.f_dynamic) * np.exp(-(v / p.v_stribeck) ** 2)
+    level = p.f_dynamic + (p.f_static - p.f_dynamic) * np.exp(-((v / p.v_stribeck) ** 2))
     return level * np.tanh(v / p.v_eps) + p.c_visc * v
 
 
@@ -134,6 +135,7 @@ def test_steady_backward_velocity_matches_quasi_static_balance(bench, model):
     carry the same load (HF is still converging: time constant ~15 ms).
     """
     from scipy.optimize import brentq
+
     p = ehsvctl.EHAParams()
     law = ehsvctl.valve(model)
     w = _win(bench, model, *STEADY)
@@ -142,16 +144,21 @@ def test_steady_backward_velocity_matches_quasi_static_balance(bench, model):
 
     def balance(v):
         return p.area * float(law.p12(xs, p.area * v, 12e6)) - 10400.0 - _friction(v, p)
+
     v_hand = brentq(balance, -1.0, -1e-4)
     v_end = float(w.v[w.t <= 0.449 + 1e-9].iloc[-1])
     assert v_end == pytest.approx(v_hand, rel=1e-2)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "no model overshoots the 30 mm command: the default EHA is an overdamped velocity "
-    "servo (flow-feedback damping A^2 |dP12/dQ_J| ~ 0.7-3e5 N s/m, m/c ~ 1-4 ms; loop "
-    "K_v ~ 38 1/s far below the EHSV lags) with a ~0.9 mm static error under the 10.4 kN "
-    "opposing load; see docs/bench.md, finding 5"))
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "no model overshoots the 30 mm command: the default EHA is an overdamped velocity "
+        "servo (flow-feedback damping A^2 |dP12/dQ_J| ~ 0.7-3e5 N s/m, m/c ~ 1-4 ms; loop "
+        "K_v ~ 38 1/s far below the EHSV lags) with a ~0.9 mm static error under the 10.4 kN "
+        "opposing load; see docs/bench.md, finding 5"
+    ),
+)
 def test_c3_overshoots_command_more_than_c5(bench):
     """After the drop (0.45-0.75 s), C3's overshoot of the 30 mm command exceeds C5's.
 
@@ -200,8 +207,9 @@ def test_c5_rates_unloaded_opposing_aiding(bench):
     (0.3-0.35 s) below HF's; aiding-load run (0.75-0.9 s, moving toward -x)
     larger in magnitude than HF's.
     """
-    assert _peak_v(bench, "C5", 0.0, 0.2) == pytest.approx(_peak_v(bench, "HF", 0.0, 0.2),
-                                                           rel=0.05)
+    assert _peak_v(bench, "C5", 0.0, 0.2) == pytest.approx(
+        _peak_v(bench, "HF", 0.0, 0.2), rel=0.05
+    )
     assert _peak_v(bench, "C5", 0.3, 0.35) < _peak_v(bench, "HF", 0.3, 0.35)
     aid = {m: float(_win(bench, m, 0.75, 0.9).v.min()) for m in ("C5", "HF")}
     assert aid["C5"] < aid["HF"] < 0.0

@@ -5,6 +5,7 @@ w_leak = pi * 5 mm, w = 3.62 mm, mu = 0.0125 Pa s, rho = 850 kg/m^3,
 Cd = 0.61, delta = 0.2, P_R = 0.3 MPa; compact defaults x_SS = 0.1 mm,
 G_PQ = 7.4e11 Pa s/m^3, C_Lk = 2e-13 m^3/s/Pa, P_SR = 20 MPa.
 """
+
 import math
 
 import casadi as ca
@@ -20,8 +21,8 @@ from ehsvctl.valves.hf import HF, P_REF, Q_REF, HFParams, passage_flow
 
 PSR = 20e6
 XSS, GPQ, CLK = 1e-4, 7.4e11, 2e-13
-G_Q = PSR / XSS / GPQ                 # 0.27 m^2/s
-RATED_Q = G_Q * X_SM                  # 1.35e-4 m^3/s
+G_Q = PSR / XSS / GPQ  # 0.27 m^2/s
+RATED_Q = G_Q * X_SM  # 1.35e-4 m^3/s
 
 env_x = st.floats(-X_SM, X_SM, allow_nan=False)
 env_q = st.floats(-5 * RATED_Q, 5 * RATED_Q, allow_nan=False)
@@ -44,8 +45,8 @@ def _coeffs(p, u):
     so, sl = _sp(u, eps), _sp(-u, eps)
     area = math.hypot(p.w * so, p.w_leak * p.c)
     dh = 2.0 * math.hypot(so, p.c)
-    k_ch = 12.0 * p.mu / (p.w_leak * p.c ** 3)
-    return k_ch * sl + p.mu / (2 * p.delta ** 2 * dh * area), p.rho / (2 * p.cd ** 2 * area ** 2)
+    k_ch = 12.0 * p.mu / (p.w_leak * p.c**3)
+    return k_ch * sl + p.mu / (2 * p.delta**2 * dh * area), p.rho / (2 * p.cd**2 * area**2)
 
 
 def _q(dp, rl, rt):
@@ -58,7 +59,7 @@ def _port_brentq(p, u_in, u_out, q_out, psr):
     ps, pr = p.pr + psr, p.pr
     a, b = _coeffs(p, u_in), _coeffs(p, u_out)
 
-    def cont(P):       # inflow from S minus outflow to R and to the jack: decreasing in P
+    def cont(P):  # inflow from S minus outflow to R and to the jack: decreasing in P
         return _q(ps - P, *a) - _q(P - pr, *b) - q_out
 
     return brentq(cont, pr - 1e12, ps + 1e12, xtol=1e-7, rtol=1e-15, maxiter=500)
@@ -83,11 +84,18 @@ def test_registry_and_flags(hf):
     assert hf.function.name() == "p12_HF"
 
 
-@pytest.mark.parametrize("bad,match", [
-    (dict(c=0.0), "c=0"), (dict(lap_s=6e-4), "lap_s"), (dict(lap_r=X_SM), "lap_r"),
-    (dict(pr=1e3), "pr"), (dict(cd=1.5), "cd"), (dict(mu=-1.0), "mu"),
-    (dict(foo=1.0), "unknown parameter"),
-])
+@pytest.mark.parametrize(
+    "bad,match",
+    [
+        (dict(c=0.0), "c=0"),
+        (dict(lap_s=6e-4), "lap_s"),
+        (dict(lap_r=X_SM), "lap_r"),
+        (dict(pr=1e3), "pr"),
+        (dict(cd=1.5), "cd"),
+        (dict(mu=-1.0), "mu"),
+        (dict(foo=1.0), "unknown parameter"),
+    ],
+)
 def test_bad_parameters_raise(bad, match):
     with pytest.raises(ValueError, match=match):
         ehsvctl.valve("HF", **bad)
@@ -110,13 +118,14 @@ def test_laminar_limit_blocked_port_by_hand():
     series: P12 = P_SR (L_b - L_a) / (L_a + L_b), Q_S = P_SR / R(L0 + dL) at null."""
     v = ehsvctl.valve("HF", mu=1.0)
     p = v.params
-    eps, dl = p.eps_c * p.c, p.c / (48 * p.delta ** 2)
+    eps, dl = p.eps_c * p.c, p.c / (48 * p.delta**2)
     x = 3e-5
     la, lb = _sp(p.lap_s - x, eps) + dl, _sp(p.lap_r + x, eps) + dl
     assert v.p12(x, 0.0, PSR) == pytest.approx(PSR * (lb - la) / (la + lb), rel=1e-4)
-    k = 12 * p.mu / (p.w_leak * p.c ** 3)
-    assert v.supply_flow(0.0, 0.0, PSR) == pytest.approx(PSR / (k * (_sp(p.lap_s, eps) + dl)),
-                                                        rel=1e-4)
+    k = 12 * p.mu / (p.w_leak * p.c**3)
+    assert v.supply_flow(0.0, 0.0, PSR) == pytest.approx(
+        PSR / (k * (_sp(p.lap_s, eps) + dl)), rel=1e-4
+    )
 
 
 def test_no_load_flow_at_rated_opening_by_hand(hf):
@@ -147,12 +156,11 @@ def test_overlap_flow_deadband(hf):
     lengths of test_laminar_limit_blocked_port_by_hand."""
     v = ehsvctl.valve("HF", mu=1.0)
     p = v.params
-    eps, dl = p.eps_c * p.c, p.c / (48 * p.delta ** 2)
-    k = 12 * p.mu / (p.w_leak * p.c ** 3)
+    eps, dl = p.eps_c * p.c, p.c / (48 * p.delta**2)
+    k = 12 * p.mu / (p.w_leak * p.c**3)
     x = 0.5 * XSS
     la, lb = _sp(p.lap_s - x, eps) + dl, _sp(p.lap_r + x, eps) + dl
-    assert float(v.flow(x, 0.0, PSR)) == pytest.approx(PSR / (2 * k) * (1 / la - 1 / lb),
-                                                       rel=1e-3)
+    assert float(v.flow(x, 0.0, PSR)) == pytest.approx(PSR / (2 * k) * (1 / la - 1 / lb), rel=1e-3)
     # default fluid: a leaky deadband, well below the compact laws' G_Q x_S
     assert 0 < float(hf.flow(x, 0.0, PSR)) < 0.2 * G_Q * x
     assert float(hf.flow(3 * XSS, 0.0, PSR)) > 0.5 * G_Q * 3 * XSS
@@ -173,7 +181,7 @@ def test_water_hammer_exceeds_supply(hf, mult):
     for psr in (2e6, PSR, 35e6):
         assert hf.p12(0.0, mult * RATED_Q, psr) < -psr
         assert hf.p12(0.0, -mult * RATED_Q, psr) > psr
-    assert abs(hf.p12(0.0, 5 * RATED_Q, PSR)) > 1e9      # incompressible closed valve
+    assert abs(hf.p12(0.0, 5 * RATED_Q, PSR)) > 1e9  # incompressible closed valve
 
 
 def test_cavitation_floor(hf):
@@ -182,7 +190,7 @@ def test_cavitation_floor(hf):
     assert hf.params.pvap <= p1 < hf.params.pvap + hf.params.p_eps
     assert p2 > PSR
     z = hf.alg_guess(0.0, 2 * RATED_Q, PSR)
-    assert z[0] * P_REF < 0       # the unconstrained root lies below vacuum
+    assert z[0] * P_REF < 0  # the unconstrained root lies below vacuum
 
 
 # -- symmetry and monotonicity -----------------------------------------------------------
@@ -208,7 +216,7 @@ def test_non_decreasing_in_spool_at_zero_flow(p, ls):
     v = ehsvctl.valve("HF", lap_s=ls)
     p12 = v.p12(np.linspace(-X_SM, X_SM, 401), 0.0, p)
     assert np.all(np.diff(p12) >= -1e-12 * p)
-    assert np.all(np.abs(p12) <= p * (1 + 1e-12))    # no flow: never beyond the supply
+    assert np.all(np.abs(p12) <= p * (1 + 1e-12))  # no flow: never beyond the supply
 
 
 # -- envelope: finite values and Jacobians ------------------------------------------------
@@ -218,7 +226,7 @@ def test_finite_values_and_jacobians(hf, x, q, p):
     assert np.isfinite(hf.p12(x, q, p))
     jac = np.asarray(hf.jacobian_function(x, q, p))
     assert np.all(np.isfinite(jac))
-    assert jac[0, 1] < 0           # dP12/dQ_J < 0 everywhere (unique inverse law)
+    assert jac[0, 1] < 0  # dP12/dQ_J < 0 everywhere (unique inverse law)
 
 
 @pytest.mark.parametrize("x", [0.0, XSS, -X_SM, X_SM])
@@ -259,8 +267,12 @@ def test_numpy_and_casadi_agree(hf):
 def test_agrees_with_independent_brentq(ls, lr):
     v = ehsvctl.valve("HF", lap_s=ls, lap_r=lr)
     xs, q, p = _grid(60, seed=7)
-    pts = list(zip(xs, q, p)) + [(0.0, 5 * RATED_Q, PSR), (0.0, 0.0, P_VAP),
-                                 (X_SM, -5 * RATED_Q, 35e6), (2e-5, RATED_Q, 1e5)]
+    pts = list(zip(xs, q, p, strict=True)) + [
+        (0.0, 5 * RATED_Q, PSR),
+        (0.0, 0.0, P_VAP),
+        (X_SM, -5 * RATED_Q, 35e6),
+        (2e-5, RATED_Q, 1e5),
+    ]
     for x, qq, pp in pts:
         ref = _p12_brentq(v.params, x, qq, pp)
         assert v.p12(x, qq, pp) == pytest.approx(ref, rel=1e-9, abs=1e-6)
@@ -275,9 +287,15 @@ def test_algebraic_form_consistent(hf):
     ulps = np.asarray(hf.alg_residual(z + 8 * np.spacing(big), xs, q, p)) - r
     s1, r1, s2, r2 = hf._passages(xs)
     pr, ps = hf.params.pr, hf.params.pr + p
-    gross = np.abs(q) + sum(np.abs(passage_flow(dp, *rr)) for dp, rr in [
-        (ps - P_REF * z[0], s1), (P_REF * z[0] - pr, r1),
-        (ps - P_REF * z[1], s2), (P_REF * z[1] - pr, r2)])
+    gross = np.abs(q) + sum(
+        np.abs(passage_flow(dp, *rr))
+        for dp, rr in [
+            (ps - P_REF * z[0], s1),
+            (P_REF * z[0] - pr, r1),
+            (ps - P_REF * z[1], s2),
+            (P_REF * z[1] - pr, r2),
+        ]
+    )
     assert np.all(np.abs(r) <= np.abs(ulps) + 1e-12 * gross / Q_REF)
     assert np.max(np.abs(r)) < 1e-9
     np.testing.assert_allclose(hf.p12_from_alg(z, p), hf.p12(xs, q, p), rtol=1e-14)
@@ -325,8 +343,9 @@ def test_alg_residual_is_index_one(hf, x, q, p, z):
     and ignores the other one, at any z (not only at the root), so d res/dz is a
     nonsingular diagonal."""
     zz, prm = ca.SX.sym("z", 2), ca.SX.sym("u", 3)
-    jz = ca.Function("jz", [zz, prm], [ca.jacobian(
-        hf.alg_residual(zz, prm[0], prm[1], prm[2]), zz)])
+    jz = ca.Function(
+        "jz", [zz, prm], [ca.jacobian(hf.alg_residual(zz, prm[0], prm[1], prm[2]), zz)]
+    )
     j = np.asarray(jz(list(z), [x, q, p]))
     assert j[0, 0] < 0 and j[1, 1] < 0
     assert j[0, 1] == 0 and j[1, 0] == 0

@@ -1,4 +1,5 @@
 """Safe writing: atomic outputs, no silent overwrite, JSON conversion."""
+
 import json
 import math
 
@@ -52,8 +53,13 @@ def test_output_dir_needs_force_to_replace(tmp_path):
 
 
 def test_jsonable_is_strict_json():
-    data = {"a": np.float64(1.5), "b": np.arange(3), "c": math.inf, "d": (np.int64(2), None),
-            "p": ehsvctl.EHAParams()}
+    data = {
+        "a": np.float64(1.5),
+        "b": np.arange(3),
+        "c": math.inf,
+        "d": (np.int64(2), None),
+        "p": ehsvctl.EHAParams(),
+    }
     text = json.dumps(jsonable(data), allow_nan=False)
     back = json.loads(text)
     assert back["a"] == 1.5 and back["b"] == [0, 1, 2] and back["c"] is None

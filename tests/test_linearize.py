@@ -1,5 +1,6 @@
 """Exact linearisation: hand-derived entries, AD vs finite differences, flags,
 and the validation of the linear model against the nonlinear simulation."""
+
 import warnings
 
 import casadi as ca
@@ -8,8 +9,14 @@ import numpy as np
 import pytest
 
 import ehsvctl
-from ehsvctl.linear import (LinearizationWarning, estimate_frequency_response, first_harmonic,
-                            linearize, loop_transfer, trim)
+from ehsvctl.linear import (
+    LinearizationWarning,
+    estimate_frequency_response,
+    first_harmonic,
+    linearize,
+    loop_transfer,
+    trim,
+)
 from ehsvctl.linear._model import compiled
 from ehsvctl.linear.figures import step_comparison
 
@@ -34,14 +41,14 @@ def test_c5_entries_match_hand_derivation():
     s = {n: k for k, n in enumerate(sys.state_labels)}
     A, B, C = sys.A, sys.B, sys.C
     kx = P.area * 20e6 / (VP.xss * (1 + G)) / P.mass
-    kv = -(P.c_visc + P.area ** 2 * VP.gpq / (1 + G)) / P.mass
+    kv = -(P.c_visc + P.area**2 * VP.gpq / (1 + G)) / P.mass
     assert A[s["v"], s["xs"]] == pytest.approx(kx, rel=1e-12)
     assert A[s["v"], s["v"]] == pytest.approx(kv, rel=1e-12)
     assert A[s["x"], s["v"]] == pytest.approx(1.0, rel=1e-12)
     assert A[s["i_f"], s["x"]] == pytest.approx(-P.kp / P.tau_tm, rel=1e-9)
     assert B[s["i_f"], 0] == pytest.approx(P.kp / P.tau_tm, rel=1e-9)
     assert B[s["v"], 1] == pytest.approx(-1 / P.mass, rel=1e-12)
-    assert A[s["vs"], s["xs"]] == pytest.approx(-P.wn_sv ** 2, rel=1e-9)
+    assert A[s["vs"], s["xs"]] == pytest.approx(-(P.wn_sv**2), rel=1e-9)
     y = {n: k for k, n in enumerate(sys.output_labels)}
     assert C[y["p12"], s["xs"]] == pytest.approx(20e6 / (VP.xss * (1 + G)), rel=1e-12)
     assert C[y["q"], s["v"]] == pytest.approx(P.area, rel=1e-12)
@@ -112,7 +119,7 @@ def test_stick_point_warns_and_friction_modes_differ():
         visc = linearize(eha, op)
     reg = lin(eha, op, friction="regularised")
     k = visc.state_labels.index("v")
-    kv = -(P.c_visc + P.area ** 2 * VP.gpq / (1 + G)) / P.mass
+    kv = -(P.c_visc + P.area**2 * VP.gpq / (1 + G)) / P.mass
     assert visc.A[k, k] == pytest.approx(kv, rel=1e-12)
     assert reg.A[k, k] == pytest.approx(kv - P.f_static / P.v_eps / P.mass, rel=1e-9)
     assert "dry-friction stick" in visc.flags and visc.friction == "viscous"
@@ -126,9 +133,14 @@ def test_kink_point_warns():
     assert sys.flags
 
 
-@pytest.mark.parametrize("kw, match", [(dict(loop="half"), "loop"),
-                                       (dict(friction="coulomb"), "friction"),
-                                       (dict(outputs=["x", "speed"]), "unknown output signal")])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(loop="half"), "loop"),
+        (dict(friction="coulomb"), "friction"),
+        (dict(outputs=["x", "speed"]), "unknown output signal"),
+    ],
+)
 def test_bad_arguments(kw, match):
     eha = ehsvctl.EHA("C5", **NOFRIC)
     op = trim(eha)
@@ -230,7 +242,6 @@ def test_validation_a_small_step_matches_linear(law):
 def test_validation_a_small_sine_in_time_domain():
     """Issue 4 (3a): the steady small-sine response of the nonlinear simulation is the
     linear one, sample by sample: |x_nl - Im(G a e^{jwt})| < 2 % of the amplitude."""
-    from ehsvctl.linear.sinedwell import _integrator
     eha = ehsvctl.EHA("C5", **NOFRIC)
     op = trim(eha, load=3000.0)
     a, w = 1e-5, 80.0

@@ -1,4 +1,5 @@
 """The README's Python tour runs as written."""
+
 import re
 import warnings
 from pathlib import Path
@@ -17,5 +18,5 @@ def test_readme_python_block_runs():
         warnings.simplefilter("ignore")
         for code in blocks:
             exec(compile(code, "README.md", "exec"), ns)
-    assert ns["res"].to_pandas().shape[0] > 1000       # 1.2 s on a 1 ms grid
+    assert ns["res"].to_pandas().shape[0] > 1000  # 1.2 s on a 1 ms grid
     assert ns["sys"].ninputs == 3 and "x" in ns["sys"].output_labels

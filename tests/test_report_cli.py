@@ -1,4 +1,5 @@
 """`ehsvctl tune` and `ehsvctl report`: outputs, reproducibility from TOML, bad input."""
+
 import base64
 import json
 
@@ -53,24 +54,30 @@ def test_tune_text_with_verification(capsys):
     assert "seed scenario C5: tracking NRMSE" in out
 
 
-@pytest.mark.parametrize("argv, match", [
-    (["tune", "--pm", "95"], "pm=95.0 deg is out of range"),
-    (["tune", "--gm", "-3"], "gm=-3.0 dB is out of range"),
-    (["tune", "--models", "C5,Q7"], "unknown valve model"),
-])
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["tune", "--pm", "95"], "pm=95.0 deg is out of range"),
+        (["tune", "--gm", "-3"], "gm=-3.0 dB is out of range"),
+        (["tune", "--models", "C5,Q7"], "unknown valve model"),
+    ],
+)
 def test_tune_bad_input_exit_2(argv, match, capsys):
     code, out, err = run(argv, capsys)
     assert code == 2
     assert match in err and err.count("\n") == 1
 
 
-@pytest.mark.parametrize("text, match", [
-    ("[eha]\nkp = -1.0\n", "kp=-1.0 is out of range"),
-    ("[eha]\nkp = 2.0\n[envelope]\nspeeds = [0.0]\n", "unknown envelope key"),
-    ("[eha]\nkp = 2.0\n[tuning]\ngm = 6\n", "unknown table"),
-    ("[eha\nkp = ", "malformed TOML"),
-    ("[envelope]\nmodels = ['XX']\n", "unknown valve model"),
-])
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("[eha]\nkp = -1.0\n", "kp=-1.0 is out of range"),
+        ("[eha]\nkp = 2.0\n[envelope]\nspeeds = [0.0]\n", "unknown envelope key"),
+        ("[eha]\nkp = 2.0\n[tuning]\ngm = 6\n", "unknown table"),
+        ("[eha\nkp = ", "malformed TOML"),
+        ("[envelope]\nmodels = ['XX']\n", "unknown valve model"),
+    ],
+)
 def test_bad_toml_exit_2(tmp_path, text, match, capsys):
     p = tmp_path / "bad.toml"
     p.write_text(text)
@@ -82,8 +89,15 @@ def test_report_writes_everything_and_refuses_overwrite(tmp_path, toml_file, cap
     out = tmp_path / "rep"
     code, so, err = run(["report", "--out", str(out), "--params", str(toml_file)], capsys)
     assert code == 0, err
-    for name in ("report.html", "report.md", "margins.json", "bode.png", "root_locus.png",
-                 "margin_map.png", "steps.png"):
+    for name in (
+        "report.html",
+        "report.md",
+        "margins.json",
+        "bode.png",
+        "root_locus.png",
+        "margin_map.png",
+        "steps.png",
+    ):
         assert (out / name).stat().st_size > 0, name
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == 4
@@ -102,6 +116,7 @@ def test_report_writes_everything_and_refuses_overwrite(tmp_path, toml_file, cap
     assert not list(out.glob(".ehsvctl-*"))  # temporary directory cleaned up
     code, so, err = run(["report", "--out", str(out), "--params", str(toml_file)], capsys)
     assert code == 2 and "--force" in err
-    code, so, err = run(["report", "--out", str(out), "--params", str(toml_file), "--force"],
-                        capsys)
+    code, so, err = run(
+        ["report", "--out", str(out), "--params", str(toml_file), "--force"], capsys
+    )
     assert code == 0, err

@@ -17,6 +17,7 @@ Compressible chambers (laws with a flow form) get a one-factor-at-a-time
 design around the nominal point, since their extra pressure states make the
 runs a little longer.
 """
+
 import itertools
 
 import numpy as np
@@ -24,7 +25,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ehsvctl import VALVE_MODELS, EHA, EHAParams, Scenario, seed_scenario
+from ehsvctl import EHA, VALVE_MODELS, EHAParams, Scenario, seed_scenario
 
 P = EHAParams()
 MASS = (0.1, 1.0, 100.0)
@@ -35,8 +36,14 @@ FULL = list(itertools.product(MASS, FRICTION, GAIN, PSR))
 
 
 def _eha(valve, mass, friction, gain, **kw):
-    return EHA(valve, mass=P.mass * mass, f_static=P.f_static * friction,
-               f_dynamic=P.f_dynamic * friction, kp=P.kp * gain, **kw)
+    return EHA(
+        valve,
+        mass=P.mass * mass,
+        f_static=P.f_static * friction,
+        f_dynamic=P.f_dynamic * friction,
+        kp=P.kp * gain,
+        **kw,
+    )
 
 
 def _check(res, case):
@@ -65,7 +72,10 @@ def test_full_factorial_grid_completes(valve):
 
 ONE_FACTOR = [(1.0, 1.0, 1.0, 1.0)] + [
     tuple(level if k == j else 1.0 for k in range(4))
-    for j, levels in enumerate((MASS, FRICTION, GAIN, PSR)) for level in levels if level != 1.0]
+    for j, levels in enumerate((MASS, FRICTION, GAIN, PSR))
+    for level in levels
+    if level != 1.0
+]
 
 
 @pytest.mark.slow
@@ -73,8 +83,7 @@ ONE_FACTOR = [(1.0, 1.0, 1.0, 1.0)] + [
 def test_compressible_one_factor_grid_completes(valve):
     base = seed_scenario()
     for mass, friction, gain, psr in ONE_FACTOR:
-        res = _eha(valve, mass, friction, gain, compressible=True).simulate(
-            base.scaled(psr=psr))
+        res = _eha(valve, mass, friction, gain, compressible=True).simulate(base.scaled(psr=psr))
         _check(res, ("compressible", valve, mass, friction, gain, psr))
 
 
@@ -88,6 +97,7 @@ def test_grid_design_covers_the_issue_ranges():
 
 # -- random scenarios: switch times off the output grid, loads and supplies over the envelope
 
+
 def _timeline(draw, lo, hi, t_end):
     n = draw(st.integers(1, 4))
     times = sorted({0.0, *(round(draw(st.floats(1e-3, t_end - 1e-3)), 5) for _ in range(n - 1))})
@@ -97,10 +107,13 @@ def _timeline(draw, lo, hi, t_end):
 @st.composite
 def scenarios(draw):
     t_end = draw(st.floats(0.1, 0.8))
-    return Scenario(com=_timeline(draw, -0.045, 0.045, t_end),
-                    load=_timeline(draw, -15e3, 15e3, t_end),
-                    psr=_timeline(draw, 3e6, 30e6, t_end),
-                    t_end=t_end, x0=draw(st.floats(-0.04, 0.04)))
+    return Scenario(
+        com=_timeline(draw, -0.045, 0.045, t_end),
+        load=_timeline(draw, -15e3, 15e3, t_end),
+        psr=_timeline(draw, 3e6, 30e6, t_end),
+        t_end=t_end,
+        x0=draw(st.floats(-0.04, 0.04)),
+    )
 
 
 @pytest.mark.slow
@@ -121,10 +134,13 @@ def test_hf_supply_drop_under_load_restarts_consistently():
     under 8.8 kN made IDAS's consistent-initialisation fail when started from
     the previous segment's z; the valve's closed-form guess at the new P_SR
     fixes it."""
-    sc = Scenario(com=[(0.0, 0.0)],
-                  load=[(0.0, 0.0), (0.03125, 8808.0), (0.125, 0.0), (0.25, 0.0)],
-                  psr=[(0.0, 24505616.0), (0.0625, 6671899.0), (0.25, 3000000.0)],
-                  t_end=0.5, x0=0.03125)
+    sc = Scenario(
+        com=[(0.0, 0.0)],
+        load=[(0.0, 0.0), (0.03125, 8808.0), (0.125, 0.0), (0.25, 0.0)],
+        psr=[(0.0, 24505616.0), (0.0625, 6671899.0), (0.25, 3000000.0)],
+        t_end=0.5,
+        x0=0.03125,
+    )
     res = EHA("HF").simulate(sc)
     hf = EHA("HF").valve
     p12 = hf.p12(res["xs"], P.area * res["v"], res["psr"])

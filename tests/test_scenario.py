@@ -1,4 +1,5 @@
 """Scenario timelines: the seed sequence, TOML round trip, bad input."""
+
 import numpy as np
 import pytest
 
@@ -29,8 +30,13 @@ def test_seed_stall_loads_match_the_jack_area():
 
 
 def test_toml_round_trip(tmp_path):
-    sc = Scenario(com=[(0.0, 0.01), (0.05, -0.02)], load=[(0.0, 500.0)],
-                  psr=[(0.0, 21e6), (0.1, 3e6)], t_end=0.3, x0=0.005)
+    sc = Scenario(
+        com=[(0.0, 0.01), (0.05, -0.02)],
+        load=[(0.0, 500.0)],
+        psr=[(0.0, 21e6), (0.1, 3e6)],
+        t_end=0.3,
+        x0=0.005,
+    )
     path = tmp_path / "sc.toml"
     sc.to_toml(path)
     back = Scenario.from_toml(path)
@@ -45,26 +51,50 @@ def _write(tmp_path, text, name="x.toml"):
     return p
 
 
-@pytest.mark.parametrize("text, words", [
-    ("[scenario]\nt_end = 1.0\ncom = [[0.0, 0.0], [0.5, 0.01], [0.4, 0.0]]\n"
-     "load = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n", "strictly increasing"),
-    ("[scenario]\nt_end = 1.0\ncom = [[0.1, 0.0]]\nload = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n",
-     "t = 0"),
-    ("[scenario]\nt_end = 1.0\ncom = [[0.0, 0.0]]\nload = [[0.0, 0.0]]\npsr = [[0.0, 0.0]]\n",
-     "> 0 Pa"),
-    ("[scenario]\nt_end = 1.0\ncom = [[0.0, nan]]\nload = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n",
-     "non-finite"),
-    ("[scenario]\nt_end = 1.0\ncom = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n", "lacks load"),
-    ("[scenario]\nt_end = 1.0\ncom = [[0.0, 0.0]]\nload = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n"
-     "speed = 3\n", "unknown scenario key"),
-    ("[scenario]\nt_end = -1.0\ncom = [[0.0, 0.0]]\nload = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n",
-     "t_end"),
-    ("[scenario]\nt_end = 1.0\ncom = [[0.0]]\nload = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n",
-     "pairs"),
-    ("[scenario]\nt_end = 1.0\ncom = []\nload = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n", "empty"),
-    ("[scenario\nt_end = 1.0\n", "malformed TOML"),
-    ("[other]\nx = 1\n", "no [scenario] table"),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        (
+            "[scenario]\nt_end = 1.0\ncom = [[0.0, 0.0], [0.5, 0.01], [0.4, 0.0]]\n"
+            "load = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n",
+            "strictly increasing",
+        ),
+        (
+            "[scenario]\nt_end = 1.0\ncom = [[0.1, 0.0]]"
+            "\nload = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n",
+            "t = 0",
+        ),
+        (
+            "[scenario]\nt_end = 1.0\ncom = [[0.0, 0.0]]"
+            "\nload = [[0.0, 0.0]]\npsr = [[0.0, 0.0]]\n",
+            "> 0 Pa",
+        ),
+        (
+            "[scenario]\nt_end = 1.0\ncom = [[0.0, nan]]"
+            "\nload = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n",
+            "non-finite",
+        ),
+        ("[scenario]\nt_end = 1.0\ncom = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n", "lacks load"),
+        (
+            "[scenario]\nt_end = 1.0\ncom = [[0.0, 0.0]]"
+            "\nload = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n"
+            "speed = 3\n",
+            "unknown scenario key",
+        ),
+        (
+            "[scenario]\nt_end = -1.0\ncom = [[0.0, 0.0]]"
+            "\nload = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n",
+            "t_end",
+        ),
+        (
+            "[scenario]\nt_end = 1.0\ncom = [[0.0]]\nload = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n",
+            "pairs",
+        ),
+        ("[scenario]\nt_end = 1.0\ncom = []\nload = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n", "empty"),
+        ("[scenario\nt_end = 1.0\n", "malformed TOML"),
+        ("[other]\nx = 1\n", "no [scenario] table"),
+    ],
+)
 def test_malformed_scenario_raises_clear_valueerror(tmp_path, text, words):
     with pytest.raises(ValueError, match=words.replace("[", r"\[")):
         Scenario.from_toml(_write(tmp_path, text))

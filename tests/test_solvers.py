@@ -3,6 +3,7 @@
 The reference is CVODES/IDAS at rtol 1e-10; "at least as accurate" compares
 errors against it at the same (default) tolerances.
 """
+
 import itertools
 import shutil
 
@@ -12,7 +13,7 @@ import pytest
 from ehsvctl import EHA, EHAParams, SimulationError, seed_scenario
 
 SC = seed_scenario()
-SMOOTH_ENOUGH = ["linear", "A", "C1", "C5", "HF"]     # C2 fails at the seed bench: below
+SMOOTH_ENOUGH = ["linear", "A", "C1", "C5", "HF"]  # C2 fails at the seed bench: below
 
 
 @pytest.fixture(scope="module")
@@ -34,12 +35,12 @@ def test_rosenbrock_is_at_least_as_accurate_as_the_default(refs, valve):
     err_ros = np.max(np.abs(ros["x"] - ref["x"]))
     err_auto = np.max(np.abs(auto["x"] - ref["x"]))
     assert err_ros <= err_auto
-    assert err_ros < 2e-7                       # m, over a 30 mm command
+    assert err_ros < 2e-7  # m, over a 30 mm command
     assert ros.stats["solver"] == "rosenbrock"
     assert auto.stats["solver"] == ("idas" if valve == "HF" else "cvodes")
     # fewer steps than the BDF solvers: one-step restarts at the switch times are cheap
     assert 0 < ros.stats["nsteps"] < auto.stats["nsteps"]
-    assert ros.stats["nniters"] == 0            # linearly implicit: no Newton iterations
+    assert ros.stats["nniters"] == 0  # linearly implicit: no Newton iterations
 
 
 def test_rosenbrock_hf_samples_at_switch_times_are_right_limits(refs):
@@ -51,7 +52,7 @@ def test_rosenbrock_hf_samples_at_switch_times_are_right_limits(refs):
         k = int(np.argmin(np.abs(ros.t - t)))
         assert ros["psr"][k] == ref["psr"][k]
         assert ros["p12"][k] == pytest.approx(ref["p12"][k], rel=1e-5, abs=1e3)
-    assert np.max(np.abs(ros["p12"] - ref["p12"])) < 5e3          # Pa, water hammer included
+    assert np.max(np.abs(ros["p12"] - ref["p12"])) < 5e3  # Pa, water hammer included
 
 
 @pytest.mark.parametrize("valve", ["C5", "HF"])
@@ -71,12 +72,15 @@ def test_c2_is_a_known_rosenbrock_failure_and_cvodes_is_not():
     assert EHA("C2").simulate(SC).t[-1] == pytest.approx(1.2)
 
 
-@pytest.mark.parametrize("valve, solver, words", [
-    ("C5", "rk4", "allowed: 'auto', 'cvodes', 'idas', 'rosenbrock'"),
-    ("HF", "cvodes", "HF .*a DAE"),
-    ("C5", "idas", "C5 here is an ODE"),
-    ("C5", 3, "solver=3"),
-])
+@pytest.mark.parametrize(
+    "valve, solver, words",
+    [
+        ("C5", "rk4", "allowed: 'auto', 'cvodes', 'idas', 'rosenbrock'"),
+        ("HF", "cvodes", "HF .*a DAE"),
+        ("C5", "idas", "C5 here is an ODE"),
+        ("C5", 3, "solver=3"),
+    ],
+)
 def test_bad_solver_raises_valueerror(valve, solver, words):
     with pytest.raises(ValueError, match=words):
         EHA(valve).simulate(SC, solver=solver)
@@ -92,11 +96,16 @@ def test_rosenbrock_compressible_hf_runs_and_agrees():
 def test_rosenbrock_completes_the_hf_robustness_grid():
     """HF (smooth orifices) passes the issue's full 3^4 grid with Rosenbrock too."""
     p = EHAParams()
-    for mass, fric, gain, psr in itertools.product((0.1, 1, 100), (0, 1, 2), (0.5, 1, 2),
-                                                   (0.5, 1, 1.5)):
-        res = EHA("HF", mass=p.mass * mass, f_static=p.f_static * fric,
-                  f_dynamic=p.f_dynamic * fric, kp=p.kp * gain).simulate(
-            SC.scaled(psr=psr), solver="rosenbrock")
+    for mass, fric, gain, psr in itertools.product(
+        (0.1, 1, 100), (0, 1, 2), (0.5, 1, 2), (0.5, 1, 1.5)
+    ):
+        res = EHA(
+            "HF",
+            mass=p.mass * mass,
+            f_static=p.f_static * fric,
+            f_dynamic=p.f_dynamic * fric,
+            kp=p.kp * gain,
+        ).simulate(SC.scaled(psr=psr), solver="rosenbrock")
         assert np.all(np.isfinite(res["x"])) and res.t[-1] == pytest.approx(1.2)
         assert np.max(np.abs(res["xs"])) <= 1.01 * p.x_sm
 
@@ -118,8 +127,12 @@ def test_rosenbrock_completes_the_compressible_one_factor_grid(valve):
     cases = [{}] + [{k: v} for k, vs in levels.items() for v in vs]
     for case in cases:
         f = case.get("fric", 1)
-        res = EHA(valve, compressible=True, mass=p.mass * case.get("mass", 1),
-                  f_static=p.f_static * f, f_dynamic=p.f_dynamic * f,
-                  kp=p.kp * case.get("kp", 1)).simulate(
-            SC.scaled(psr=case.get("psr", 1)), solver="rosenbrock")
+        res = EHA(
+            valve,
+            compressible=True,
+            mass=p.mass * case.get("mass", 1),
+            f_static=p.f_static * f,
+            f_dynamic=p.f_dynamic * f,
+            kp=p.kp * case.get("kp", 1),
+        ).simulate(SC.scaled(psr=case.get("psr", 1)), solver="rosenbrock")
         assert np.all(np.isfinite(res["p12"])) and res.t[-1] == pytest.approx(1.2), case

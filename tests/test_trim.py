@@ -1,4 +1,5 @@
 """Operating points: hand-calculated steady states, feasibility, flags."""
+
 import math
 
 import numpy as np
@@ -24,7 +25,7 @@ def test_c5_hold_point_matches_hand_calculation(c5):
     load, psr, com = 5000.0, 20e6, 0.01
     op = trim(c5, com=com, load=load, psr=psr)
     p12 = load / P.area
-    xs = p12 * VP.xss * (1 + G) / psr           # |x_S| < x_SS branch of eq 4
+    xs = p12 * VP.xss * (1 + G) / psr  # |x_S| < x_SS branch of eq 4
     i = xs / P.k_sv
     assert op.residual < 1e-8
     assert op["p12"] == pytest.approx(p12, rel=1e-9)
@@ -53,13 +54,15 @@ def test_steady_motion_balances_friction_and_flow(c5):
     v, load = 0.05, 2000.0
     op = trim(c5, com=0.0, load=load, v=v)
     assert op["q"] == pytest.approx(P.area * v, rel=1e-12)
-    f_dry = (P.f_dynamic + (P.f_static - P.f_dynamic) * math.exp(-(v / P.v_stribeck) ** 2)) \
-        * math.tanh(v / P.v_eps)
+    f_dry = (
+        P.f_dynamic + (P.f_static - P.f_dynamic) * math.exp(-((v / P.v_stribeck) ** 2))
+    ) * math.tanh(v / P.v_eps)
     assert P.area * op["p12"] == pytest.approx(load + P.c_visc * v + f_dry, rel=1e-9)
     lag = op["x"] - op.states["x_load"]
     w = 0.1 * P.backlash
-    assert lag == pytest.approx(P.backlash + w * math.log(math.expm1(P.tau_backlash * v / w)),
-                                rel=1e-6)
+    assert lag == pytest.approx(
+        P.backlash + w * math.log(math.expm1(P.tau_backlash * v / w)), rel=1e-6
+    )
     assert STICK not in op.flags
 
 
@@ -77,16 +80,19 @@ def test_stall_force_is_eq4_at_full_spool_travel(c5):
 
 def test_load_above_stall_raises_with_reason(c5):
     with pytest.raises(ValueError, match=r"load F = 10400 N exceeds stall .* P_SR = 12 MPa"):
-        trim(c5, load=10400.0, psr=12e6)   # the seed's over-stall condition
+        trim(c5, load=10400.0, psr=12e6)  # the seed's over-stall condition
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(com=0.06), "outside the stroke"),
-    (dict(com=-0.05), "outside the stroke"),
-    (dict(psr=0.0), "not positive"),
-    (dict(load=float("nan")), "finite"),
-    (dict(com="abc"), "not a number"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(com=0.06), "outside the stroke"),
+        (dict(com=-0.05), "outside the stroke"),
+        (dict(psr=0.0), "not positive"),
+        (dict(load=float("nan")), "finite"),
+        (dict(com="abc"), "not a number"),
+    ],
+)
 def test_bad_conditions_raise(c5, kwargs, match):
     with pytest.raises(ValueError, match=match):
         trim(c5, **kwargs)
@@ -94,7 +100,7 @@ def test_bad_conditions_raise(c5, kwargs, match):
 
 def test_c5_corner_is_flagged(c5):
     """Load putting x_S exactly at x_SS sits on the max(|x_S|, x_SS) kink of eq 4."""
-    load = P.area * 20e6 / (1 + G)       # P12 at x_S = x_SS, Q = 0
+    load = P.area * 20e6 / (1 + G)  # P12 at x_S = x_SS, Q = 0
     op = trim(c5, load=load)
     assert op["xs"] == pytest.approx(VP.xss, rel=1e-9)
     assert "C5 max(|x_S|, x_SS) corner" in op.flags
@@ -128,8 +134,7 @@ def test_smoothed_corners_flagged_within_three_widths(c5):
     assert any("current-saturation corner" in s for s in f)
     f = kink_flags(c5, _outputs(0.0, x=-(err - 4 * w_i), v=1.0), com=0.0, psr=20e6)
     assert not any("current" in s for s in f)
-    f = kink_flags(c5, _outputs(P.x_sm * (1 - 2 * P.spool_stop_width), v=1.0), com=0.0,
-                   psr=20e6)
+    f = kink_flags(c5, _outputs(P.x_sm * (1 - 2 * P.spool_stop_width), v=1.0), com=0.0, psr=20e6)
     assert any("spool end-of-travel" in s for s in f)
     f = kink_flags(c5, _outputs(P.x_sm * 0.9, v=1.0), com=0.0, psr=20e6)
     assert not any("spool" in s for s in f)
@@ -146,7 +151,7 @@ def test_operating_point_dict_and_lookup(c5):
     op = trim(c5, load=1000.0)
     d = op.to_dict()
     assert d["valve"] == "C5" and d["flags"] == list(op.flags)
-    assert set(["x", "v", "xs", "p12", "i", "q"]) <= set(d["outputs"])
+    assert {"x", "v", "xs", "p12", "i", "q"} <= set(d["outputs"])
     with pytest.raises(KeyError, match="unknown signal 'nope'; allowed: "):
         op["nope"]
     with pytest.raises(ValueError, match="unknown signal"):

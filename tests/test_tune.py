@@ -1,4 +1,6 @@
 """Loop analysis on hand-made systems with known answers, and the gain tuning."""
+
+import itertools
 import math
 
 import control as ct
@@ -7,9 +9,15 @@ import pytest
 
 import ehsvctl
 from ehsvctl.linear import loop_transfer, trim
-from ehsvctl.linear.analysis import (bandwidth_vs_gain, closed_loop, crossing_gain_limits,
-                                     dynamic_stiffness, fast_bandwidth, loop_metrics,
-                                     step_metrics)
+from ehsvctl.linear.analysis import (
+    bandwidth_vs_gain,
+    closed_loop,
+    crossing_gain_limits,
+    dynamic_stiffness,
+    fast_bandwidth,
+    loop_metrics,
+    step_metrics,
+)
 from ehsvctl.linear.tune import Envelope, check_specs, tune_gain
 
 # L = K / (s (s+1) (s+10)): phase -180 at w = sqrt(10), |L| there = K / 110
@@ -21,8 +29,11 @@ def test_margins_of_a_third_order_type1_loop():
     assert m.wcg == pytest.approx(math.sqrt(10), rel=1e-9)
     assert m.gm_db == pytest.approx(20 * math.log10(110), rel=1e-9)
     # gain crossover: w^2 (w^2+1)(w^2+100) = 1
-    wc = [r for r in np.sqrt(np.roots([1, 101, 100, -1]).astype(complex)) if abs(r.imag) < 1e-12
-          and r.real > 0][0].real
+    wc = [
+        r
+        for r in np.sqrt(np.roots([1, 101, 100, -1]).astype(complex))
+        if abs(r.imag) < 1e-12 and r.real > 0
+    ][0].real
     assert m.wcp == pytest.approx(wc, rel=1e-7)
     pm = 180 - 90 - math.degrees(math.atan(wc)) - math.degrees(math.atan(wc / 10))
     assert m.pm_deg == pytest.approx(pm, rel=1e-7)
@@ -34,8 +45,9 @@ def test_unstable_gain_reported_unstable():
     assert not m.stable and m.gm_db < 0
 
 
-@pytest.mark.parametrize("sys", [closed_loop(5 * L1), ct.tf([4.0], [1.0, 0.8, 4.0]),
-                                 ct.tf([1.0], [0.01, 1.0])])
+@pytest.mark.parametrize(
+    "sys", [closed_loop(5 * L1), ct.tf([4.0], [1.0, 0.8, 4.0]), ct.tf([1.0], [0.01, 1.0])]
+)
 def test_fast_bandwidth_equals_python_control(sys):
     assert fast_bandwidth(sys) == pytest.approx(float(ct.bandwidth(sys)), rel=1e-8)
 
@@ -43,14 +55,14 @@ def test_fast_bandwidth_equals_python_control(sys):
 def test_bandwidth_vs_gain_equals_closed_loop_bandwidth():
     ks = [0.5, 5.0, 40.0]
     got = bandwidth_vs_gain(L1, ks)
-    for k, b in zip(ks, got):
+    for k, b in zip(ks, got, strict=True):
         assert b == pytest.approx(float(ct.bandwidth(closed_loop(k * L1))), rel=1e-8)
 
 
 def test_first_order_bandwidth_is_at_minus_3_db():
     """1/(tau s + 1) falls to 10^(-3/20) of DC at w = sqrt(10^0.3 - 1)/tau (-3 dB, not
     the -3.01 dB corner)."""
-    w3 = 100.0 * math.sqrt(10 ** 0.3 - 1)
+    w3 = 100.0 * math.sqrt(10**0.3 - 1)
     assert fast_bandwidth(ct.tf([1.0], [0.01, 1.0])) == pytest.approx(w3, rel=1e-9)
 
 
@@ -69,7 +81,7 @@ def test_gain_limits_set_by_a_resonance_above_crossover():
     crossover near 400 rad/s for GM, a second gain crossing at the peak for PM), not
     from the low-frequency crossover, which alone would allow a 10x larger gain."""
     base = ct.tf([50.0], [1.0, 0.0]) * ct.tf([1.0], [1 / 2000.0, 1.0])
-    L = base * ct.tf([1.0], [1 / 400.0 ** 2, 2 * 0.02 / 400.0, 1.0])
+    L = base * ct.tf([1.0], [1 / 400.0**2, 2 * 0.02 / 400.0, 1.0])
     k_gm, k_pm = crossing_gain_limits(L, 6.0, 45.0)
     k = min(k_gm, k_pm)
     assert k < 0.1 * min(crossing_gain_limits(base, 6.0, 45.0))
@@ -83,11 +95,13 @@ def test_gain_limits_set_by_a_resonance_above_crossover():
 
 def test_step_metrics_of_a_second_order_system():
     z, wn = 0.3, 10.0
-    info = step_metrics(ct.tf([wn ** 2], [1, 2 * z * wn, wn ** 2]),
-                        timepts=np.linspace(0.0, 3.0, 30001))
-    assert info["Overshoot"] == pytest.approx(100 * math.exp(-z * math.pi / math.sqrt(1 - z ** 2)),
-                                              rel=1e-3)
-    assert info["PeakTime"] == pytest.approx(math.pi / (wn * math.sqrt(1 - z ** 2)), rel=1e-3)
+    info = step_metrics(
+        ct.tf([wn**2], [1, 2 * z * wn, wn**2]), timepts=np.linspace(0.0, 3.0, 30001)
+    )
+    assert info["Overshoot"] == pytest.approx(
+        100 * math.exp(-z * math.pi / math.sqrt(1 - z**2)), rel=1e-3
+    )
+    assert info["PeakTime"] == pytest.approx(math.pi / (wn * math.sqrt(1 - z**2)), rel=1e-3)
 
 
 def test_dynamic_stiffness_of_a_mass_spring_damper():
@@ -111,16 +125,24 @@ def test_eha_static_stiffness_is_the_servo_chain():
     assert dynamic_stiffness(G, [0.0])[0] == pytest.approx(k_hand, rel=1e-9)
 
 
-@pytest.mark.parametrize("gm, pm", [(-1.0, 45.0), (6.0, 90.0), (6.0, -5.0), (70.0, 45.0),
-                                    ("x", 45.0), (float("nan"), 45.0)])
+@pytest.mark.parametrize(
+    "gm, pm",
+    [(-1.0, 45.0), (6.0, 90.0), (6.0, -5.0), (70.0, 45.0), ("x", 45.0), (float("nan"), 45.0)],
+)
 def test_bad_specs(gm, pm):
     with pytest.raises(ValueError, match="out of range|not a number"):
         check_specs(gm, pm)
 
 
-@pytest.mark.parametrize("kw, match", [(dict(psr=(0.0,)), "psr"), (dict(load=(1.2,)), "load"),
-                                       (dict(models=("C9",)), "unknown valve model"),
-                                       (dict(speed=()), "empty")])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(psr=(0.0,)), "psr"),
+        (dict(load=(1.2,)), "load"),
+        (dict(models=("C9",)), "unknown valve model"),
+        (dict(speed=()), "empty"),
+    ],
+)
 def test_bad_envelopes(kw, match):
     with pytest.raises(ValueError, match=match):
         Envelope(**kw)
@@ -128,8 +150,7 @@ def test_bad_envelopes(kw, match):
 
 @pytest.fixture(scope="module")
 def tuned():
-    env = Envelope(psr=(12e6, 20e6), load=(-0.5, 0.0, 0.5), speed=(0.0, 0.25),
-                   models=("C5",))
+    env = Envelope(psr=(12e6, 20e6), load=(-0.5, 0.0, 0.5), speed=(0.0, 0.25), models=("C5",))
     return tune_gain(envelope=env, verify=True)
 
 
@@ -156,7 +177,7 @@ def test_tuned_gain_relinearised_at_that_gain(tuned):
 
 def test_bandwidth_grows_with_gain_up_to_the_limit(tuned):
     worst = tuned.bandwidth_scan["worst_bandwidth"]
-    assert all(b2 > b1 for b1, b2 in zip(worst, worst[1:]))
+    assert all(b2 > b1 for b1, b2 in itertools.pairwise(worst))
     kp0 = tuned.to_pandas()["bandwidth"].min()
     assert tuned.gain > tuned.kp0 and kp0 > 0
 
@@ -170,6 +191,7 @@ def test_verification_by_nonlinear_simulation(tuned):
     # 0.02 sqrt(0.105 / (3 * 1.2)) = 3.4 mm over 1.2 s, 11 % of the 30 mm excursion
     assert 11.0 < v["tracking_nrmse"] < 30.0
     from ehsvctl.linear.tune import verify_gain
+
     base = verify_gain(tuned.params, tuned.kp0, ("C5",))["C5"]
     assert v["tracking_nrmse"] <= base["tracking_nrmse"]
     d = tuned.to_dict()
@@ -186,7 +208,9 @@ def test_modal_response_defective_system_with_integrator():
     """A repeated pole (critically damped spool, zeta = 1) makes A defective; the
     direct-solve path must match python-control and give inf on the s = 0 pole."""
     import control as ct
+
     from ehsvctl.linear.analysis import modal_response
+
     G = ct.tf([1.0], [1.0, 2.0, 1.0, 0.0])  # 1 / (s (s + 1)^2): defective after ss()
     H = modal_response(ct.ss(G))
     s = np.array([0.5j, 2j, 10j])

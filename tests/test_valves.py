@@ -4,6 +4,9 @@ Hand values use the seed's section-6 valve: x_SS = 0.1 mm, G_PQ = 7.4e11 Pa s/m^
 C_Lk = 2e-13 m^3/s/Pa, so G_PQ C_Lk = 0.148, and P_SR = 20 MPa, G_P = 2e11 Pa/m.
 Q = 1 L/min = 1.6667e-5 m^3/s, so Q G_PQ = 1.23333e7 Pa.
 """
+
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -192,16 +195,19 @@ def test_no_flow_form(name):
         ehsvctl.valve(name).flow(1e-4, 1e6, PSR)
 
 
-@pytest.mark.parametrize("kw,match", [
-    (dict(xss=0.0), r"xss=0\.0 .*\(0, 0\.01\] m"),
-    (dict(xss=-1e-4), "xss"),
-    (dict(gpq=-1.0), "gpq"),
-    (dict(clk=-1e-13), r"clk=.*\[0, 1e-06\]"),
-    (dict(clk=float("nan")), "clk"),
-    (dict(xss=float("inf")), "xss"),
-    (dict(pvap="abc"), "not a number"),
-    (dict(nope=1.0), "unknown parameter"),
-])
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        (dict(xss=0.0), r"xss=0\.0 .*\(0, 0\.01\] m"),
+        (dict(xss=-1e-4), "xss"),
+        (dict(gpq=-1.0), "gpq"),
+        (dict(clk=-1e-13), r"clk=.*\[0, 1e-06\]"),
+        (dict(clk=float("nan")), "clk"),
+        (dict(xss=float("inf")), "xss"),
+        (dict(pvap="abc"), "not a number"),
+        (dict(nope=1.0), "unknown parameter"),
+    ],
+)
 def test_bad_parameters(kw, match):
     with pytest.raises(ValueError, match=match):
         ehsvctl.valve("C5", **kw)
@@ -212,12 +218,15 @@ def test_unknown_model():
         ehsvctl.valve("C4")
 
 
-@pytest.mark.parametrize("args,match", [
-    ((1e-4, 0.0, 0.0), "P_SR=0 Pa is not positive"),
-    ((1e-4, 0.0, -1e6), "P_SR"),
-    ((np.nan, 0.0, 2e7), "x_S contains NaN"),
-    ((0.0, np.inf, 2e7), "Q_J"),
-])
+@pytest.mark.parametrize(
+    "args,match",
+    [
+        ((1e-4, 0.0, 0.0), "P_SR=0 Pa is not positive"),
+        ((1e-4, 0.0, -1e6), "P_SR"),
+        ((np.nan, 0.0, 2e7), "x_S contains NaN"),
+        ((0.0, np.inf, 2e7), "Q_J"),
+    ],
+)
 def test_bad_operating_inputs(args, match):
     with pytest.raises(ValueError, match=match):
         ehsvctl.valve("A").p12(*args)
@@ -225,7 +234,7 @@ def test_bad_operating_inputs(args, match):
 
 def test_params_are_frozen_and_documented():
     v = ehsvctl.valve("C5")
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError, match="cannot assign to field 'xss'"):
         v.params.xss = 1.0
     rows = {r["name"]: r for r in type(v.params).describe()}
     assert rows["gpq"]["source"] == "seed" and rows["gpq"]["unit"] == "Pa s/m^3"

@@ -5,6 +5,7 @@ TOML, existing output) into one line on stderr and exit code 2, and a
 ``SimulationError`` (solver failure: model, time, solver message) into one
 line and exit code 1.
 """
+
 from __future__ import annotations
 
 import sys
@@ -16,8 +17,9 @@ from ._common import main_group
 
 def main(argv=None):
     """Console-script entry point."""
-    from . import bench_cmd, map_cmd, params_cmd, report_cmd, tune_cmd  # noqa: F401  (registers)
     from ..eha import SimulationError
+    from . import bench_cmd, map_cmd, params_cmd, report_cmd, tune_cmd  # noqa: F401  (registers)
+
     try:
         main_group.main(args=argv, prog_name="ehsvctl", standalone_mode=False)
     except click.exceptions.Abort:

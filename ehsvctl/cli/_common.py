@@ -1,4 +1,5 @@
 """Shared CLI pieces: the group and common options."""
+
 from __future__ import annotations
 
 import click
@@ -23,15 +24,24 @@ def parse_models(text: str | None, default=VALVE_MODELS) -> tuple[str, ...]:
     names = tuple(n.strip() for n in text.split(",") if n.strip())
     bad = [n for n in names if n not in VALVE_MODELS]
     if bad:
-        raise ValueError(f"unknown valve model(s) {', '.join(bad)}; "
-                         f"allowed: {', '.join(VALVE_MODELS)}")
+        raise ValueError(
+            f"unknown valve model(s) {', '.join(bad)}; allowed: {', '.join(VALVE_MODELS)}"
+        )
     return names
 
 
-out_option = click.option("--out", "out", required=True, type=click.Path(file_okay=False),
-                          help="Output directory (created if missing).")
-force_option = click.option("--force", is_flag=True, default=False,
-                            help="Replace existing output files.")
-models_option = click.option("--models", default=None,
-                             help=f"Comma-separated models (default: all of "
-                                  f"{','.join(VALVE_MODELS)}).")
+out_option = click.option(
+    "--out",
+    "out",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Output directory (created if missing).",
+)
+force_option = click.option(
+    "--force", is_flag=True, default=False, help="Replace existing output files."
+)
+models_option = click.option(
+    "--models",
+    default=None,
+    help=f"Comma-separated models (default: all of {','.join(VALVE_MODELS)}).",
+)

@@ -1,4 +1,5 @@
 """`ehsvctl bench`: the seed's EHA test bench over every valve model."""
+
 from __future__ import annotations
 
 import click
@@ -9,25 +10,49 @@ from ._common import force_option, main_group, models_option, out_option, parse_
 @main_group.command("bench")
 @out_option
 @models_option
-@click.option("--params", "params_file", default=None, type=click.Path(dir_okay=False),
-              help="EHA parameter TOML (default: built-in parameters).")
-@click.option("--scenario", "scenario_file", default=None, type=click.Path(dir_okay=False),
-              help="Scenario TOML with com/load/psr timelines (default: seed section 7).")
-@click.option("--dt", default=1e-3, show_default=True, type=float,
-              help="Output grid step [s].")
-@click.option("--progress/--no-progress", default=True, show_default=True,
-              help="Show a progress bar on stderr.")
-@click.option("--jit/--no-jit", default=False, show_default=True,
-              help="Compile the models with the C compiler (falls back with a message).")
-@click.option("--solver", default="auto", show_default=True,
-              type=click.Choice(["auto", "rosenbrock"]),
-              help="auto: CVODES (compact laws) and IDAS (HF); rosenbrock: CasADi's "
-                   "Rosenbrock-Wanner method, fastest with --jit (fails on C2: add --keep-going).")
-@click.option("--keep-going", is_flag=True, default=False,
-              help="If a compact model's simulation fails, report it and go on without it.")
+@click.option(
+    "--params",
+    "params_file",
+    default=None,
+    type=click.Path(dir_okay=False),
+    help="EHA parameter TOML (default: built-in parameters).",
+)
+@click.option(
+    "--scenario",
+    "scenario_file",
+    default=None,
+    type=click.Path(dir_okay=False),
+    help="Scenario TOML with com/load/psr timelines (default: seed section 7).",
+)
+@click.option("--dt", default=1e-3, show_default=True, type=float, help="Output grid step [s].")
+@click.option(
+    "--progress/--no-progress",
+    default=True,
+    show_default=True,
+    help="Show a progress bar on stderr.",
+)
+@click.option(
+    "--jit/--no-jit",
+    default=False,
+    show_default=True,
+    help="Compile the models with the C compiler (falls back with a message).",
+)
+@click.option(
+    "--solver",
+    default="auto",
+    show_default=True,
+    type=click.Choice(["auto", "rosenbrock"]),
+    help="auto: CVODES (compact laws) and IDAS (HF); rosenbrock: CasADi's "
+    "Rosenbrock-Wanner method, fastest with --jit (fails on C2: add --keep-going).",
+)
+@click.option(
+    "--keep-going",
+    is_flag=True,
+    default=False,
+    help="If a compact model's simulation fails, report it and go on without it.",
+)
 @force_option
-def bench(out, models, params_file, scenario_file, dt, progress, jit, solver, keep_going,
-          force):
+def bench(out, models, params_file, scenario_file, dt, progress, jit, solver, keep_going, force):
     """Run the seed test bench (Figures 7-9) with every model against HF.
 
     HF is always run as the reference, even if --models omits it. Writes
@@ -40,9 +65,16 @@ def bench(out, models, params_file, scenario_file, dt, progress, jit, solver, ke
     names = parse_models(models)
     # Fail before the simulation if the outputs exist (no wasted run).
     check_outputs(out, OUTPUT_NAMES, force)
-    result = run_bench(models=names, params=params_file, scenario=scenario_file,
-                       progress=progress, dt=dt, keep_going=keep_going, jit=jit,
-                       solver=solver)
+    result = run_bench(
+        models=names,
+        params=params_file,
+        scenario=scenario_file,
+        progress=progress,
+        dt=dt,
+        keep_going=keep_going,
+        jit=jit,
+        solver=solver,
+    )
     path = result.save(out, force=force)
     table = result.nrmse_wide()
     click.echo(f"NRMSE % against HF (files in {path}):")
@@ -50,5 +82,6 @@ def bench(out, models, params_file, scenario_file, dt, progress, jit, solver, ke
     for m, msg in result.run_info["failures"].items():
         click.echo(f"warning: model {m} skipped: {msg}", err=True)
     walls = result.run_info["wall_time_s"]["per_model"]
-    click.echo("simulate [s]: " + ", ".join(f"{m} {w['simulate_s']:.3f}"
-                                          for m, w in walls.items()))
+    click.echo(
+        "simulate [s]: " + ", ".join(f"{m} {w['simulate_s']:.3f}" for m, w in walls.items())
+    )

@@ -1,4 +1,5 @@
 """`ehsvctl map`: seed Figure 6 pressure-flow-spool position maps."""
+
 from __future__ import annotations
 
 import click
@@ -12,14 +13,28 @@ _NAMES = ("map.csv", "map.png")
 @main_group.command("map")
 @out_option
 @models_option
-@click.option("--psr", type=float, default=20e6, show_default=True,
-              help="Supply-return pressure P_SR [Pa], e.g. 20e6.")
-@click.option("--xss", type=float, default=None,
-              help="x_SS [m] for the compact laws (default 1e-4, seed).")
-@click.option("--gpq", type=float, default=None,
-              help="G_PQ [Pa s/m^3] for the compact laws (default 7.4e11, seed).")
-@click.option("--clk", type=float, default=None,
-              help="C_Lk [m^3/s/Pa] for the compact laws (default 2e-13, seed).")
+@click.option(
+    "--psr",
+    type=float,
+    default=20e6,
+    show_default=True,
+    help="Supply-return pressure P_SR [Pa], e.g. 20e6.",
+)
+@click.option(
+    "--xss", type=float, default=None, help="x_SS [m] for the compact laws (default 1e-4, seed)."
+)
+@click.option(
+    "--gpq",
+    type=float,
+    default=None,
+    help="G_PQ [Pa s/m^3] for the compact laws (default 7.4e11, seed).",
+)
+@click.option(
+    "--clk",
+    type=float,
+    default=None,
+    help="C_Lk [m^3/s/Pa] for the compact laws (default 2e-13, seed).",
+)
 @force_option
 def map_cmd(out, models, psr, xss, gpq, clk, force):
     """Write DIR/map.csv (model,xs,q,psr,p12 in SI) and DIR/map.png.
@@ -30,12 +45,14 @@ def map_cmd(out, models, psr, xss, gpq, clk, force):
     from ..maps import pressure_flow_map
 
     names = parse_models(models)
-    check_outputs(out, _NAMES, force)          # fail before computing anything
+    check_outputs(out, _NAMES, force)  # fail before computing anything
     overrides = {k: v for k, v in dict(xss=xss, gpq=gpq, clk=clk).items() if v is not None}
     result = pressure_flow_map(names, psr=psr, **overrides)
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     with output_dir(out, _NAMES, force) as tmp:
         result.to_pandas().to_csv(tmp / "map.csv", index=False)
         fig = result.plot()

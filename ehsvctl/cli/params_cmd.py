@@ -1,4 +1,5 @@
 """`ehsvctl params`: show, check and save EHA parameter sets (TOML)."""
+
 from __future__ import annotations
 
 import click
@@ -14,20 +15,40 @@ def _table(params: EHAParams) -> str:
     for r in rows:
         val = values[r["name"]]
         text = str(val).lower() if isinstance(val, bool) else f"{val:.6g}"
-        lines.append(f"{r['name']:<17} {text:>12} {r['unit']:<9} {r['source']:<9} "
-                     f"{r['doc']} (range {r['range']})")
+        lines.append(
+            f"{r['name']:<17} {text:>12} {r['unit']:<9} {r['source']:<9} "
+            f"{r['doc']} (range {r['range']})"
+        )
     return "\n".join(lines)
 
 
 @main_group.command("params")
-@click.option("--show", is_flag=True, default=False,
-              help="Print the parameter table (defaults, or FILE's values).")
-@click.option("--toml", "as_toml", is_flag=True, default=False,
-              help="Print the parameters as TOML ([eha] table).")
-@click.option("--file", "path", type=click.Path(dir_okay=False), default=None,
-              help="Load and validate an [eha] TOML file instead of the defaults.")
-@click.option("--save", type=click.Path(dir_okay=False), default=None,
-              help="Write the parameters to this TOML file.")
+@click.option(
+    "--show",
+    is_flag=True,
+    default=False,
+    help="Print the parameter table (defaults, or FILE's values).",
+)
+@click.option(
+    "--toml",
+    "as_toml",
+    is_flag=True,
+    default=False,
+    help="Print the parameters as TOML ([eha] table).",
+)
+@click.option(
+    "--file",
+    "path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Load and validate an [eha] TOML file instead of the defaults.",
+)
+@click.option(
+    "--save",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Write the parameters to this TOML file.",
+)
 @click.option("--force", is_flag=True, default=False, help="Replace an existing --save file.")
 def params_cmd(show, as_toml, path, save, force):
     """EHA parameter set: defaults with unit, range and provenance (SI units)."""

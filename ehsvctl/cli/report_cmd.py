@@ -1,11 +1,19 @@
 """`ehsvctl report`: linearised stability report (HTML, Markdown, JSON, PNG)."""
+
 from __future__ import annotations
 
 import click
 
 from ._common import force_option, main_group, out_option
-from .tune_cmd import (_envelope, _specs, friction_option, gm_option, models_opt,
-                       params_option, pm_option)
+from .tune_cmd import (
+    _envelope,
+    _specs,
+    friction_option,
+    gm_option,
+    models_opt,
+    params_option,
+    pm_option,
+)
 
 
 @main_group.command("report")
@@ -27,11 +35,21 @@ def report_cmd(out, params_file, gm, pm, models, friction, force):
     from ..linear.config import load_config
     from ..linear.report import REPORT_FILES, write_report
     from ..linear.tune import check_specs
+
     check_outputs(out, REPORT_FILES, force)
     params, envelope, tune = load_config(params_file)
     gm, pm = check_specs(*_specs(gm, pm, tune))
-    _, res = write_report(out, params, params_file=params_file, gm=gm, pm=pm,
-                          envelope=_envelope(envelope, models), friction=friction,
-                          force=force)
-    click.echo(f"wrote {out}/report.html, report.md, margins.json "
-               f"(kp = {res.gain:.4g} A/m, {len(res.points)} operating points)")
+    _, res = write_report(
+        out,
+        params,
+        params_file=params_file,
+        gm=gm,
+        pm=pm,
+        envelope=_envelope(envelope, models),
+        friction=friction,
+        force=force,
+    )
+    click.echo(
+        f"wrote {out}/report.html, report.md, margins.json "
+        f"(kp = {res.gain:.4g} A/m, {len(res.points)} operating points)"
+    )

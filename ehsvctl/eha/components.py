@@ -9,13 +9,23 @@ IDAS neither stall nor settle on a kink:
 * ``smooth_sat(u, L, w) = u - softplus(u - L, w) + softplus(-u - L, w)``.
 * ``dead_zone(u, b, w) = softplus(u - b, w) - softplus(-u - b, w)``.
 """
+
 from __future__ import annotations
 
 from ..valves import _ops as op
 
-__all__ = ["softplus", "smooth_sat", "dead_zone", "step", "control_current",
-           "ehsv_rhs", "friction_force", "end_stop_force", "backlash_rate",
-           "chamber_rate"]
+__all__ = [
+    "softplus",
+    "smooth_sat",
+    "dead_zone",
+    "step",
+    "control_current",
+    "ehsv_rhs",
+    "friction_force",
+    "end_stop_force",
+    "backlash_rate",
+    "chamber_rate",
+]
 
 
 # the exponentially exact ramp and its corner live with the other backend ops
@@ -58,12 +68,12 @@ def ehsv_rhs(i, i_f, xs, vs, p):
     towards ``k_sv i_f``, and a stiff smooth end-stop at +-x_SM.
     """
     di = (i - i_f) / p.tau_tm
-    w2 = p.wn_sv ** 2
+    w2 = p.wn_sv**2
     w = p.spool_stop_width * p.x_sm
     g = p.spool_stop_gain
     # stop spring g wn^2 and critical contact damping 2 sqrt(g) wn
     contact = step(xs - p.x_sm, w) + step(-xs - p.x_sm, w)
-    stop = g * dead_zone(xs, p.x_sm, w) + 2.0 * g ** 0.5 * vs / p.wn_sv * contact
+    stop = g * dead_zone(xs, p.x_sm, w) + 2.0 * g**0.5 * vs / p.wn_sv * contact
     dvs = w2 * (p.k_sv * i_f - xs - stop) - 2.0 * p.zeta_sv * p.wn_sv * vs
     return di, vs, dvs
 
@@ -74,7 +84,7 @@ def friction_force(v, p):
 
     F = (F_d + (F_s - F_d) exp(-(v/v_St)^2)) tanh(v / v_eps) + c v.
     """
-    level = p.f_dynamic + (p.f_static - p.f_dynamic) * op.exp(-(v / p.v_stribeck) ** 2)
+    level = p.f_dynamic + (p.f_static - p.f_dynamic) * op.exp(-((v / p.v_stribeck) ** 2))
     return level * op.tanh(v / p.v_eps) + p.c_visc * v
 
 

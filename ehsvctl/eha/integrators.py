@@ -17,6 +17,7 @@ Solvers (``simulate(..., solver=...)``):
     integrator is generated as C and compiled, so its rhs and Jacobian calls
     cost no per-call overhead; step counters are then not recorded.
 """
+
 from __future__ import annotations
 
 import time
@@ -26,14 +27,26 @@ from collections import OrderedDict
 import casadi as ca
 import numpy as np
 
-__all__ = ["SOLVERS", "resolve_solver", "build", "counters", "Buffered", "jit_options",
-           "jit_broken", "mark_jit_broken", "cached", "remember", "clear"]
+__all__ = [
+    "SOLVERS",
+    "resolve_solver",
+    "build",
+    "counters",
+    "Buffered",
+    "jit_options",
+    "jit_broken",
+    "mark_jit_broken",
+    "cached",
+    "remember",
+    "clear",
+]
 
 SOLVERS = ("auto", "cvodes", "idas", "rosenbrock")
 COUNTERS = ("nsteps", "nfevals", "nlinsetups", "netfails", "nniters", "nncfails")
 #: Rosenbrock statistics under the CVODES/IDAS counter names (no Newton iterations)
-_ROSENBROCK_NAMES = dict(nsteps="n_steps", nfevals="n_rhs", nlinsetups="n_jac",
-                         netfails="n_reject")
+_ROSENBROCK_NAMES = dict(
+    nsteps="n_steps", nfevals="n_rhs", nlinsetups="n_jac", netfails="n_reject"
+)
 
 _CACHE: OrderedDict = OrderedDict()
 _CACHE_SIZE = 256
@@ -76,11 +89,15 @@ def resolve_solver(eha, solver: str) -> str:
     if solver == "auto":
         return "idas" if eha.implicit else "cvodes"
     if solver == "cvodes" and eha.implicit:
-        raise ValueError(f"solver='cvodes' cannot integrate {eha.name} (a DAE: its port "
-                         "pressures are algebraic); allowed: 'auto', 'idas', 'rosenbrock'")
+        raise ValueError(
+            f"solver='cvodes' cannot integrate {eha.name} (a DAE: its port "
+            "pressures are algebraic); allowed: 'auto', 'idas', 'rosenbrock'"
+        )
     if solver == "idas" and not eha.implicit:
-        raise ValueError(f"solver='idas' is for the HF DAE; {eha.name} here is an ODE; "
-                         "allowed: 'auto', 'cvodes', 'rosenbrock'")
+        raise ValueError(
+            f"solver='idas' is for the HF DAE; {eha.name} here is an ODE; "
+            "allowed: 'auto', 'cvodes', 'rosenbrock'"
+        )
     return solver
 
 
@@ -100,8 +117,11 @@ def _no_jit(sopts: dict) -> dict:
 
 
 def _options(eha, plugin: str, opts: dict, groups) -> dict:
-    o = {"reltol": opts["rtol"], "abstol": opts["atol"],
-         "max_num_steps": int(opts["max_num_steps"])}
+    o = {
+        "reltol": opts["rtol"],
+        "abstol": opts["atol"],
+        "max_num_steps": int(opts["max_num_steps"]),
+    }
     if plugin == "rosenbrock":
         o["control_group_size"] = [int(g) for g in groups]
         # a trial stage that overflows is reported once, as our SimulationError
@@ -149,8 +169,14 @@ def build(eha, plugin: str, tout: np.ndarray, opts: dict, groups=None):
 
     ``groups``: Rosenbrock control-group sizes (outputs per segment).
     """
-    key = (eha.cache_key, plugin, tout.tobytes(), tuple(groups or ()),
-           tuple(sorted(opts.items())), _JIT["broken"])
+    key = (
+        eha.cache_key,
+        plugin,
+        tout.tobytes(),
+        tuple(groups or ()),
+        tuple(sorted(opts.items())),
+        _JIT["broken"],
+    )
     hit = cached(key)
     if hit is not None:
         return hit, 0.0
@@ -163,9 +189,12 @@ def build(eha, plugin: str, tout: np.ndarray, opts: dict, groups=None):
         if "jit" not in sopts:
             raise
         mark_jit_broken()
-        warnings.warn(f"JIT compilation unavailable ({str(exc).splitlines()[-1]}); "
-                      "using the CasADi virtual machine from now on", RuntimeWarning,
-                      stacklevel=4)
+        warnings.warn(
+            f"JIT compilation unavailable ({str(exc).splitlines()[-1]}); "
+            "using the CasADi virtual machine from now on",
+            RuntimeWarning,
+            stacklevel=4,
+        )
         F = ca.integrator(f"eha_{eha.name}", plugin, dae, 0.0, tout, _no_jit(sopts))
     names_in = ("x0", "u", "z0") if eha.implicit else ("x0", "u")
     names_out = ("xf", "zf") if eha.implicit else ("xf",)

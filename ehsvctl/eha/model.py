@@ -20,6 +20,7 @@ p1, p2    chamber pressures [Pa] (HF,            1e7 Pa
 HF, incompressible, adds the valve's algebraic unknowns ``z`` (scaled port
 pressures) and is integrated with IDAS; everything else is an ODE (CVODES).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -27,14 +28,15 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..valves import ValveLaw, valve as make_valve
+from ..valves import ValveLaw
+from ..valves import valve as make_valve
 from . import components as cp
 from .params import EHAParams
 
 __all__ = ["EHA", "EHADae", "P_SCALE", "V_SCALE"]
 
-P_SCALE = 1e7   # Pa, pressure-state scale
-V_SCALE = 0.1   # m/s, jack-velocity scale
+P_SCALE = 1e7  # Pa, pressure-state scale
+V_SCALE = 0.1  # m/s, jack-velocity scale
 
 
 @dataclass
@@ -62,8 +64,9 @@ class EHADae:
 
     def function(self) -> ca.Function:
         """``Function('eha', [x, z, u], [ode, alg])``."""
-        return ca.Function("eha", [self.x, self.z, self.u], [self.ode, self.alg],
-                           ["x", "z", "u"], ["ode", "alg"])
+        return ca.Function(
+            "eha", [self.x, self.z, self.u], [self.ode, self.alg], ["x", "z", "u"], ["ode", "alg"]
+        )
 
     def output_function(self) -> ca.Function:
         """``Function('eha_out', [x, z, u], [y])``, y stacked in ``output_names``."""
@@ -100,8 +103,13 @@ class EHA:
     ['t', 'com', 'x', 'v']
     """
 
-    def __init__(self, valve: str | ValveLaw = "C5", params: EHAParams | None = None,
-                 valve_params: dict | None = None, **overrides):
+    def __init__(
+        self,
+        valve: str | ValveLaw = "C5",
+        params: EHAParams | None = None,
+        valve_params: dict | None = None,
+        **overrides,
+    ):
         if isinstance(valve, ValveLaw):
             if valve_params:
                 valve = type(valve)(valve.params, **valve_params)
@@ -137,16 +145,23 @@ class EHA:
         v, p = self.valve, self.params
         if v.explicit:
             if p.compressible and not v.has_flow_form:
-                raise ValueError(f"valve law {v.name} has no flow form (its P12 saturates "
-                                 "independently of flow), so it cannot drive compressible "
-                                 "chambers; use linear, A, C5 or HF, or compressible=false")
+                raise ValueError(
+                    f"valve law {v.name} has no flow form (its P12 saturates "
+                    "independently of flow), so it cannot drive compressible "
+                    "chambers; use linear, A, C5 or HF, or compressible=false"
+                )
             return
-        needed = ("chamber_flows",) if p.compressible else (
-            "n_alg", "alg_residual", "p12_from_alg", "alg_guess")
+        needed = (
+            ("chamber_flows",)
+            if p.compressible
+            else ("n_alg", "alg_residual", "p12_from_alg", "alg_guess")
+        )
         missing = [n for n in needed if not hasattr(v, n)]
         if missing:
-            raise ValueError(f"valve law {v.name} lacks {', '.join(missing)} needed by the "
-                             "EHA; it is not usable in this mode yet")
+            raise ValueError(
+                f"valve law {v.name} lacks {', '.join(missing)} needed by the "
+                "EHA; it is not usable in this mode yet"
+            )
 
     # -- the graph ---------------------------------------------------------------
     def x_scale(self) -> np.ndarray:
@@ -219,25 +234,45 @@ class EHA:
                 q1, q2 = v.chamber_flows(p1, p2, X["xs"], psr)
                 p12 = p1 - p2
                 q = 0.5 * (q1 + q2)
-                extra_rates = [cp.chamber_rate(q1, vj, v1, p, 1.0),
-                               cp.chamber_rate(-q2, vj, v2, p, -1.0)]
+                extra_rates = [
+                    cp.chamber_rate(q1, vj, v1, p, 1.0),
+                    cp.chamber_rate(-q2, vj, v2, p, -1.0),
+                ]
                 extra_out = {"p1": p1, "p2": p2}
-        force = (p.area * p12 - load - cp.friction_force(vj, p)
-                 - cp.end_stop_force(xj, vj, p))
+        force = p.area * p12 - load - cp.friction_force(vj, p) - cp.end_stop_force(xj, vj, p)
         rates = [d_if, d_xs, d_vs, vj, force / p.mass, cp.backlash_rate(xj, X["x_load"], p)]
         rates += extra_rates
         ode = ca.vertcat(*[r / xsc[k] for k, r in enumerate(rates)])
-        outputs = {"x": xj, "v": vj, "xs": X["xs"], "p12": p12, "q": q, "i": i,
-                   "i_f": X["i_f"], "vs": X["vs"], "x_load": X["x_load"],
-                   "f_fric": cp.friction_force(vj, p)}
+        outputs = {
+            "x": xj,
+            "v": vj,
+            "xs": X["xs"],
+            "p12": p12,
+            "q": q,
+            "i": i,
+            "i_f": X["i_f"],
+            "vs": X["vs"],
+            "x_load": X["x_load"],
+            "f_fric": cp.friction_force(vj, p),
+        }
         outputs.update(extra_out)
-        return EHADae(x=xs_sym, z=z, u=u, ode=ode, alg=alg, state_names=names,
-                      alg_names=alg_names, input_names=u_names, outputs=outputs,
-                      x_scale=xsc)
+        return EHADae(
+            x=xs_sym,
+            z=z,
+            u=u,
+            ode=ode,
+            alg=alg,
+            state_names=names,
+            alg_names=alg_names,
+            input_names=u_names,
+            outputs=outputs,
+            x_scale=xsc,
+        )
 
     # -- initial values ------------------------------------------------------------
-    def initial_state(self, x0: float = 0.0, load0: float = 0.0,
-                      psr0: float = 20e6) -> tuple[np.ndarray, np.ndarray]:
+    def initial_state(
+        self, x0: float = 0.0, load0: float = 0.0, psr0: float = 20e6
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Scaled (x, z) at rest at jack position ``x0``, valve at null.
 
         Pressure states start at the force balance P12 = F_R / A (bounded by
@@ -266,8 +301,9 @@ class EHA:
         names = self.state_names()
         xs = float(x_scaled[names.index("xs")] * xsc[names.index("xs")])
         v = float(x_scaled[names.index("v")] * xsc[names.index("v")])
-        return np.asarray(self.valve.alg_guess(xs, self.params.area * v, float(u[2])),
-                          dtype=float).ravel()
+        return np.asarray(
+            self.valve.alg_guess(xs, self.params.area * v, float(u[2])), dtype=float
+        ).ravel()
 
     def _rest_chamber_pressures(self, p12_0, psr0):
         """(P1, P2) at null spool with P1 - P2 = P12_0 and zero net valve flow."""
@@ -279,11 +315,12 @@ class EHA:
         return mean + 0.5 * p12_0, mean - 0.5 * p12_0
 
     # -- simulation -------------------------------------------------------------------
-    def simulate(self, scenario=None, t_end: float | None = None, dt: float = 1e-3,
-                 **options):
+    def simulate(self, scenario=None, t_end: float | None = None, dt: float = 1e-3, **options):
         """Simulate a scenario; see :func:`ehsvctl.eha.simulate.simulate`."""
         from .simulate import simulate
+
         if scenario is None:
             from .scenario import seed_scenario
+
             scenario = seed_scenario()
         return simulate(self, scenario, t_end=t_end, dt=dt, **options)

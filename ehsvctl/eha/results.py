@@ -1,4 +1,5 @@
 """Simulation result: time, named signals (SI), solver statistics, plot."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -42,8 +43,9 @@ class SimResult:
         try:
             return self.signals[name]
         except KeyError:
-            raise KeyError(f"no signal {name!r}; available: "
-                           f"{', '.join(['t', *self.signals])}") from None
+            raise KeyError(
+                f"no signal {name!r}; available: {', '.join(['t', *self.signals])}"
+            ) from None
 
     def __getattr__(self, name):
         sig = self.__dict__.get("signals")
@@ -61,6 +63,7 @@ class SimResult:
         ``extra=True`` appends the other signals (``i_f``, ``x_load``, ...).
         """
         import pandas as pd
+
         cols = {"t": self.t}
         cols.update({n: self.signals[n] for n in COLUMNS[1:]})
         if extra:
@@ -74,6 +77,7 @@ class SimResult:
         several models.
         """
         import matplotlib.pyplot as plt
+
         if axes is None:
             fig, axes = plt.subplots(4, 1, sharex=True, figsize=(7, 8))
         else:

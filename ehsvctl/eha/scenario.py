@@ -10,12 +10,15 @@ until the next time (right-continuous steps).  TOML format::
     load = [[0.0, 0.0], [0.2, 10400.0]]                 # N, + opposes +x
     psr = [[0.0, 20e6], [0.35, 12e6], [0.45, 20e6]]     # Pa
 """
+
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -33,23 +36,29 @@ def _timeline(name: str, data: Any) -> Timeline:
     try:
         pairs = tuple((float(t), float(val)) for t, val in data)
     except (TypeError, ValueError):
-        raise ValueError(f"scenario {name} must be a list of [time_s, value_{_UNITS[name]}] "
-                         f"pairs of numbers, got {data!r}") from None
+        raise ValueError(
+            f"scenario {name} must be a list of [time_s, value_{_UNITS[name]}] "
+            f"pairs of numbers, got {data!r}"
+        ) from None
     if not pairs:
         raise ValueError(f"scenario {name} is empty; give at least [[0.0, value]]")
     for t, val in pairs:
         if not (math.isfinite(t) and math.isfinite(val)):
-            raise ValueError(f"scenario {name} has a non-finite entry ({t!r}, {val!r}); "
-                             "allowed: finite numbers")
+            raise ValueError(
+                f"scenario {name} has a non-finite entry ({t!r}, {val!r}); allowed: finite numbers"
+            )
     if pairs[0][0] != 0.0:
-        raise ValueError(f"scenario {name} starts at t={pairs[0][0]:g} s; "
-                         "the first entry must be at t = 0")
+        raise ValueError(
+            f"scenario {name} starts at t={pairs[0][0]:g} s; the first entry must be at t = 0"
+        )
     times = [t for t, _ in pairs]
-    if any(b <= a for a, b in zip(times, times[1:])):
+    if any(b <= a for a, b in itertools.pairwise(times)):
         raise ValueError(f"scenario {name} times {times} are not strictly increasing")
     if name == "psr" and any(val <= 0 for _, val in pairs):
-        raise ValueError(f"scenario psr values {[v for _, v in pairs]} must be > 0 Pa; "
-                         "allowed range (0, inf) Pa")
+        raise ValueError(
+            f"scenario psr values {[v for _, v in pairs]} must be > 0 Pa; "
+            "allowed range (0, inf) Pa"
+        )
     return pairs
 
 
@@ -80,8 +89,9 @@ class Scenario:
         try:
             t_end, x0 = float(self.t_end), float(self.x0)
         except (TypeError, ValueError):
-            raise ValueError(f"scenario t_end={self.t_end!r} and x0={self.x0!r} "
-                             "must be numbers") from None
+            raise ValueError(
+                f"scenario t_end={self.t_end!r} and x0={self.x0!r} must be numbers"
+            ) from None
         if not (math.isfinite(t_end) and t_end > 0):
             raise ValueError(f"scenario t_end={self.t_end!r} s; allowed range (0, inf) s")
         if not math.isfinite(x0):
@@ -110,12 +120,15 @@ class Scenario:
         ts = {t for n in _SIGNALS for t, _ in getattr(self, n) if 0.0 < t < self.t_end}
         return tuple(sorted(ts))
 
-    def scaled(self, com: float = 1.0, load: float = 1.0, psr: float = 1.0) -> "Scenario":
+    def scaled(self, com: float = 1.0, load: float = 1.0, psr: float = 1.0) -> Scenario:
         """Copy with every value of each timeline multiplied by a factor."""
+
         def sc(line, k):
             return tuple((t, k * val) for t, val in line)
-        return Scenario(sc(self.com, com), sc(self.load, load), sc(self.psr, psr),
-                        self.t_end, self.x0)
+
+        return Scenario(
+            sc(self.com, com), sc(self.load, load), sc(self.psr, psr), self.t_end, self.x0
+        )
 
     # -- TOML -------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -124,19 +137,21 @@ class Scenario:
         return d
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], where: str = "") -> "Scenario":
+    def from_dict(cls, data: Mapping[str, Any], where: str = "") -> Scenario:
         allowed = {"t_end", "x0", *_SIGNALS}
         unknown = sorted(set(data) - allowed)
         if unknown:
-            raise ValueError(f"unknown scenario key(s) {', '.join(unknown)}{where}; "
-                             f"allowed: {', '.join(sorted(allowed))}")
+            raise ValueError(
+                f"unknown scenario key(s) {', '.join(unknown)}{where}; "
+                f"allowed: {', '.join(sorted(allowed))}"
+            )
         missing = [k for k in ("t_end", *_SIGNALS) if k not in data]
         if missing:
             raise ValueError(f"scenario{where} lacks {', '.join(missing)}")
         return cls(**dict(data))
 
     @classmethod
-    def from_toml(cls, path: str | Path) -> "Scenario":
+    def from_toml(cls, path: str | Path) -> Scenario:
         """Load the ``[scenario]`` table of a TOML file."""
         return cls.from_dict(read_table(path, "scenario"), where=f" in {path}")
 
@@ -153,7 +168,10 @@ def seed_scenario() -> Scenario:
     until 0.2 s then 10.4 kN (opposing the second run, aiding the third);
     P_SR = 20 MPa, 12 MPa from 0.35 s to 0.45 s, then 20 MPa.
     """
-    return Scenario(com=((0.0, 0.02), (0.3, 0.03), (0.75, 0.02)),
-                    load=((0.0, 0.0), (0.2, 10400.0)),
-                    psr=((0.0, 20e6), (0.35, 12e6), (0.45, 20e6)),
-                    t_end=1.2, x0=0.0)
+    return Scenario(
+        com=((0.0, 0.02), (0.3, 0.03), (0.75, 0.02)),
+        load=((0.0, 0.0), (0.2, 10400.0)),
+        psr=((0.0, 20e6), (0.35, 12e6), (0.45, 20e6)),
+        t_end=1.2,
+        x0=0.0,
+    )

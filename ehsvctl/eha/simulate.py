@@ -10,8 +10,10 @@ the segments (see :mod:`.integrators`).  Integrators are built once per
 (model, scenario grid, options) chains them and the output map through
 preallocated buffers, so a repeated run does no allocation or DM conversion.
 """
+
 from __future__ import annotations
 
+import itertools
 import os
 import re
 import tempfile
@@ -72,8 +74,14 @@ def _outputs(eha, n: int, jit: bool = False):
         if jit:
             X, Z, U = (ca.MX.sym(k, f.size1_in(i), n) for i, k in enumerate("xzu"))
             try:
-                f = ca.Function("eha_out_jit", [X, Z, U], [f(X, Z, U)], ["x", "z", "u"],
-                                ["y"], ig.jit_options())
+                f = ca.Function(
+                    "eha_out_jit",
+                    [X, Z, U],
+                    [f(X, Z, U)],
+                    ["x", "z", "u"],
+                    ["y"],
+                    ig.jit_options(),
+                )
             except RuntimeError:
                 ig.mark_jit_broken()
         hit = ig.remember(key, (ig.Buffered(f, ("x", "z", "u"), ("y",)), m.output_names))
@@ -84,10 +92,10 @@ def _outputs(eha, n: int, jit: bool = False):
 class _Plan:
     grid: np.ndarray
     mask: np.ndarray
-    segments: tuple      # (start time, relative times incl. 0 and the end, inputs, n kept)
-    u0: np.ndarray       # inputs at t = 0
-    U: np.ndarray        # inputs on the grid columns (3 x len(grid))
-    inputs: dict         # com, load, psr at the output instants
+    segments: tuple  # (start time, relative times incl. 0 and the end, inputs, n kept)
+    u0: np.ndarray  # inputs at t = 0
+    U: np.ndarray  # inputs on the grid columns (3 x len(grid))
+    inputs: dict  # com, load, psr at the output instants
 
 
 @lru_cache(maxsize=64)
@@ -104,7 +112,7 @@ def _plan(scenario, t_end: float, dt: float) -> _Plan:
     segs, cols = [], []
     u0 = np.array([float(scenario.value(n, 0.0)) for n in ("com", "load", "psr")])
     last = len(bounds) - 2
-    for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+    for k, (a, b) in enumerate(itertools.pairwise(bounds)):
         sel = (grid > a - 1e-12) & (grid <= b + 1e-12)
         rel = np.round(grid[sel] - a, 12)
         ins = scenario.inputs_at(0.5 * (a + b))
@@ -149,7 +157,7 @@ class _Runner:
                 groups = [len(rel)] if self.plugin == "rosenbrock" else None
                 F, tb = ig.build(eha, self.plugin, rel, opts, groups)
                 self.build_time += tb
-                shape = F.args["u"][1]                  # u on every grid column
+                shape = F.args["u"][1]  # u on every grid column
                 u_cols = np.broadcast_to(u[:, None], shape).ravel(order="F").copy()
                 self.segments.append((F, a, rel, u_cols, keep, offset))
                 offset += keep
@@ -157,7 +165,7 @@ class _Runner:
         self.out, self.names = _outputs(eha, n_kept, bool(opts["jit"]))
         self.build_time += time.perf_counter() - t0
         n_x = len(eha.state_names())
-        self.X = self.out.args["x"][0].reshape((n_x, n_kept), order="F")   # views
+        self.X = self.out.args["x"][0].reshape((n_x, n_kept), order="F")  # views
         self.Z = self.out.args["z"][0].reshape((-1, n_kept), order="F")
         self.U = plan.U.ravel(order="F")
 
@@ -167,7 +175,7 @@ class _Runner:
             counters, wall = self._run_grouped(eha, x0, t_end, solver)
         else:
             counters, wall = self._run_segments(eha, x0, z0, t_end, solver)
-        self.out.args["u"][0][:] = self.U     # the map may be shared by other grids
+        self.out.args["u"][0][:] = self.U  # the map may be shared by other grids
         self.out._eval()
         if self.out.buf.ret():
             raise SimulationError(f"model {eha.name}: the output map failed after {solver}")
@@ -177,7 +185,7 @@ class _Runner:
         """Evaluate integrator ``F`` (outputs at ``a + tout``); SimulationError on failure."""
         xf = F.res["xf"][0]
         if self.plugin == "rosenbrock":
-            xf[:] = np.nan      # it fails by return code: unfilled outputs date the failure
+            xf[:] = np.nan  # it fails by return code: unfilled outputs date the failure
         t0 = time.perf_counter()
         try:
             F._eval()
@@ -187,13 +195,17 @@ class _Runner:
             cols = np.isnan(xf.reshape(F.res["xf"][1], order="F")).any(axis=0)
             k = int(np.argmax(cols))
             lo = tout[k - 1] if k > 0 else 0.0
-            span = (f"between t = {a + lo:.6g} and {a + tout[k]:.6g} s" if tout[k] > lo
-                    else f"at t = {a + lo:.6g} s")
+            span = (
+                f"between t = {a + lo:.6g} and {a + tout[k]:.6g} s"
+                if tout[k] > lo
+                else f"at t = {a + lo:.6g} s"
+            )
             raise SimulationError(
                 f"model {eha.name}: {solver} failed {span} (scenario end {t_end:g} s): a step "
                 f"was rejected down to the minimum size or more than max_num_steps="
                 f"{self.max_steps} steps fell in one output interval (CasADi's Rosenbrock "
-                "reports no reason); try solver='auto' or tighter rtol/atol")
+                "reports no reason); try solver='auto' or tighter rtol/atol"
+            )
         return time.perf_counter() - t0
 
     def _run_grouped(self, eha, x0, t_end, solver):
@@ -231,25 +243,24 @@ class _Runner:
 
             wall += self._call(eha, F, args_now, a, t_end, solver, rel)
             seg = ig.counters(F, self.plugin)
-            if seg is None:                 # compiled Rosenbrock: no counters
+            if seg is None:  # compiled Rosenbrock: no counters
                 counters = None
             elif counters is not None:
                 for k, v in seg.items():
                     counters[k] += v
             xf = F.res["xf"][0].reshape(F.res["xf"][1], order="F")
-            X[:, off:off + keep] = xf[:, :keep]
+            X[:, off : off + keep] = xf[:, :keep]
             xcur = xf[:, -1]
             if nz:
                 zf = F.res["zf"][0].reshape(F.res["zf"][1], order="F")
-                Z[:, off:off + keep] = zf[:, :keep]
+                Z[:, off : off + keep] = zf[:, :keep]
                 zcur = zf[:, -1]
         return counters, wall
 
 
 def _runner(eha, scenario, t_end: float, dt: float, opts: dict) -> tuple[_Runner, float]:
     """The cached runner for (model, scenario grid, options) and its build time."""
-    key = ("run", eha.cache_key, scenario, t_end, dt, tuple(sorted(opts.items())),
-           ig.jit_broken())
+    key = ("run", eha.cache_key, scenario, t_end, dt, tuple(sorted(opts.items())), ig.jit_broken())
     hit = ig.cached(key)
     if hit is not None:
         return hit, 0.0
@@ -265,6 +276,7 @@ def _failure_text(F, args) -> tuple[str, str]:
     """
     import contextlib
     import io
+
     fd = 2
     saved = os.dup(fd)
     py = io.StringIO()
@@ -293,12 +305,13 @@ def _failure(eha, F, args, a, t_end, exc, solver) -> SimulationError:
     except ValueError:
         when = f"{when} (segment from {a:g} s)"
     core = str(exc).strip().splitlines()[-1]
-    return SimulationError(f"model {eha.name}: {solver} failed at t = {when} s "
-                           f"(scenario end {t_end:g} s): {core} {msg}".strip())
+    return SimulationError(
+        f"model {eha.name}: {solver} failed at t = {when} s "
+        f"(scenario end {t_end:g} s): {core} {msg}".strip()
+    )
 
 
-def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
-             **options) -> SimResult:
+def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3, **options) -> SimResult:
     """Simulate ``eha`` over ``scenario``.
 
     Parameters
@@ -333,8 +346,10 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
     t_call = time.perf_counter()
     unknown = sorted(set(options) - set(DEFAULT_OPTIONS))
     if unknown:
-        raise ValueError(f"unknown simulate option(s) {', '.join(unknown)}; "
-                         f"allowed: {', '.join(DEFAULT_OPTIONS)}")
+        raise ValueError(
+            f"unknown simulate option(s) {', '.join(unknown)}; "
+            f"allowed: {', '.join(DEFAULT_OPTIONS)}"
+        )
     opts = {**DEFAULT_OPTIONS, **options}
     for name in ("rtol", "atol"):
         val = opts[name]
@@ -355,8 +370,10 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
     p = eha.params
     coms = [c for _, c in scenario.com] + [scenario.x0]
     if min(coms) < p.x_min or max(coms) > p.x_max:
-        raise ValueError(f"scenario command/initial position range [{min(coms):g}, "
-                         f"{max(coms):g}] m leaves the stroke [{p.x_min:g}, {p.x_max:g}] m")
+        raise ValueError(
+            f"scenario command/initial position range [{min(coms):g}, "
+            f"{max(coms):g}] m leaves the stroke [{p.x_min:g}, {p.x_max:g}] m"
+        )
 
     plan = _plan(scenario, t_end, float(dt))
     solver = dict(cvodes="CVODES", idas="IDAS", rosenbrock="Rosenbrock")[plugin]
@@ -371,9 +388,22 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3,
         signals[n] = y[k, plan.mask]
     # a compiled Rosenbrock integrator records no counters
     stats = dict(counters) if counters is not None else dict.fromkeys(ig.COUNTERS)
-    stats.update(solver=plugin, wall_time=wall, build_time=build,
-                 total_time=time.perf_counter() - t_call, n_grid=len(plan.grid),
-                 n_segments=len(plan.segments), rtol=opts["rtol"], atol=opts["atol"],
-                 jit=bool(opts["jit"]) and not ig.jit_broken())
-    return SimResult(t=plan.grid[plan.mask], signals=signals, model=eha.name, stats=stats,
-                     params=eha.params, scenario=scenario)
+    stats.update(
+        solver=plugin,
+        wall_time=wall,
+        build_time=build,
+        total_time=time.perf_counter() - t_call,
+        n_grid=len(plan.grid),
+        n_segments=len(plan.segments),
+        rtol=opts["rtol"],
+        atol=opts["atol"],
+        jit=bool(opts["jit"]) and not ig.jit_broken(),
+    )
+    return SimResult(
+        t=plan.grid[plan.mask],
+        signals=signals,
+        model=eha.name,
+        stats=stats,
+        params=eha.params,
+        scenario=scenario,
+    )

@@ -6,6 +6,7 @@ algebraic unknowns, ``m.u`` inputs, ``m.ode``, ``m.alg``, ``m.outputs``,
 outputs.  Building them costs milliseconds; evaluating them microseconds, so
 trim/linearise reuse the cache.
 """
+
 from __future__ import annotations
 
 from collections import OrderedDict
@@ -20,7 +21,7 @@ OUTPUTS = ("x", "v", "xs", "p12", "i", "q")
 
 #: compiled models by (EHA class, law, valve params, EHA params, loop): equal
 #: EHAs built again (as tuning does per call) reuse the Functions.  LRU-bounded.
-_CACHE: "OrderedDict" = OrderedDict()
+_CACHE: OrderedDict = OrderedDict()
 _CACHE_SIZE = 64
 
 
@@ -46,8 +47,7 @@ class CompiledDAE:
         self.output_names = tuple(n for n in OUTPUTS if n in m.outputs)
         self.x_scale = np.asarray(m.x_scale, dtype=float).ravel()
         if self.x_scale.size != self.nx:
-            raise ValueError(f"EHA x_scale has {self.x_scale.size} entries for "
-                             f"{self.nx} states")
+            raise ValueError(f"EHA x_scale has {self.x_scale.size} entries for {self.nx} states")
         alg = m.alg if self.nz else (ca.MX(0, 1) if isinstance(x, ca.MX) else ca.SX(0, 1))
         y = ca.vertcat(*[m.outputs[n] for n in self.output_names])
         self.f = ca.Function("f", [x, z, u], [m.ode])
@@ -60,28 +60,40 @@ class CompiledDAE:
         self.x_sym, self.z_sym, self.u_sym = x, z, u
         self.ode, self.alg, self.yexpr = m.ode, alg, y
         # which scaled state is the jack position (for steady motion at v)
-        dx = np.asarray(ca.Function("dydx", [x, z, u], [ca.jacobian(m.outputs["x"], x)])(
-            np.ones(self.nx), np.zeros(self.nz), np.ones(self.nu))).ravel()
+        dx = np.asarray(
+            ca.Function("dydx", [x, z, u], [ca.jacobian(m.outputs["x"], x)])(
+                np.ones(self.nx), np.zeros(self.nz), np.ones(self.nu)
+            )
+        ).ravel()
         self.ix = int(np.argmax(np.abs(dx)))
         #: states that translate with the jack in steady motion (rod and load side)
-        self.moving = tuple(sorted({self.ix} | {k for k, n in enumerate(self.state_names)
-                                                if n in ("x", "x_load")}))
+        self.moving = tuple(
+            sorted({self.ix} | {k for k, n in enumerate(self.state_names) if n in ("x", "x_load")})
+        )
         self._sim = {}
 
     def index(self, name: str, kind: str = "input") -> int:
-        names = {"input": self.input_names, "output": self.output_names,
-                 "state": self.state_names}[kind]
+        names = {
+            "input": self.input_names,
+            "output": self.output_names,
+            "state": self.state_names,
+        }[kind]
         if name not in names:
             raise ValueError(f"unknown {kind} signal {name!r}; allowed: {', '.join(names)}")
         return names.index(name)
 
     def check_op(self, eha, op):
         """Raise ValueError if ``op`` was not trimmed on a model like ``eha``."""
-        if op.valve != eha.valve.name or np.size(op.x_scaled) != self.nx \
-                or np.size(op.z_scaled) != self.nz:
-            raise ValueError(f"operating point of valve law {op.valve} with "
-                             f"{np.size(op.x_scaled)} states does not belong to this EHA "
-                             f"({eha.valve.name}, {self.nx} states); trim this EHA first")
+        if (
+            op.valve != eha.valve.name
+            or np.size(op.x_scaled) != self.nx
+            or np.size(op.z_scaled) != self.nz
+        ):
+            raise ValueError(
+                f"operating point of valve law {op.valve} with "
+                f"{np.size(op.x_scaled)} states does not belong to this EHA "
+                f"({eha.valve.name}, {self.nx} states); trim this EHA first"
+            )
 
     def u_vector(self, **values) -> np.ndarray:
         u = np.zeros(self.nu)
@@ -92,8 +104,7 @@ class CompiledDAE:
 
 def compiled(eha, loop: str = "closed") -> CompiledDAE:
     """The cached :class:`CompiledDAE` of ``eha`` for ``loop``."""
-    key = (type(eha).__qualname__, eha.valve.name, repr(eha.valve.params),
-           repr(eha.params), loop)
+    key = (type(eha).__qualname__, eha.valve.name, repr(eha.valve.params), repr(eha.params), loop)
     cm = _CACHE.get(key)
     if cm is None:
         cm = CompiledDAE(eha, loop)

@@ -9,6 +9,7 @@ where |T| falls 3 dB below its DC gain), but it is evaluated on the modal
 system ~40 times and costs ~20 ms, which alone would blow the 10 ms budget of
 one operating point.  Tests check both agree.
 """
+
 from __future__ import annotations
 
 import math
@@ -18,9 +19,17 @@ import control as ct
 import numpy as np
 from scipy.optimize import brentq
 
-__all__ = ["LoopMetrics", "loop_metrics", "closed_loop", "modal_response",
-           "fast_bandwidth", "bandwidth_vs_gain", "step_metrics", "dynamic_stiffness",
-           "crossing_gain_limits"]
+__all__ = [
+    "LoopMetrics",
+    "loop_metrics",
+    "closed_loop",
+    "modal_response",
+    "fast_bandwidth",
+    "bandwidth_vs_gain",
+    "step_metrics",
+    "dynamic_stiffness",
+    "crossing_gain_limits",
+]
 
 
 @dataclass(frozen=True)
@@ -42,15 +51,19 @@ class LoopMetrics:
 
     def to_dict(self):
         """JSON-ready dict (inf/nan become None)."""
-        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                for k, v in asdict(self).items()}
+        return {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in asdict(self).items()
+        }
 
 
 def _siso(sys, what="system"):
     sys = ct.ss(sys)
     if sys.ninputs != 1 or sys.noutputs != 1:
-        raise ValueError(f"{what} must be SISO, got {sys.ninputs} inputs and "
-                         f"{sys.noutputs} outputs; select one with sys[out, in]")
+        raise ValueError(
+            f"{what} must be SISO, got {sys.ninputs} inputs and "
+            f"{sys.noutputs} outputs; select one with sys[out, in]"
+        )
     return sys
 
 
@@ -73,8 +86,12 @@ def modal_response(sys):
     lam, V = np.linalg.eig(A)
     if np.linalg.cond(V) < 1e10:
         r = (C @ V).ravel() * np.linalg.solve(V, B).ravel()
-        return lambda s: (r[None, :] / (np.asarray(s, complex).reshape(-1, 1)
-                                         - lam[None, :])).sum(1).reshape(np.shape(s)) + d
+        return lambda s: (
+            (r[None, :] / (np.asarray(s, complex).reshape(-1, 1) - lam[None, :]))
+            .sum(1)
+            .reshape(np.shape(s))
+            + d
+        )
     eye = np.eye(A.shape[0])
 
     def at(si):
@@ -86,6 +103,7 @@ def modal_response(sys):
     def H(s):
         s = np.asarray(s, complex)
         return np.array([at(si) for si in s.ravel()], dtype=complex).reshape(s.shape)
+
     return H
 
 
@@ -101,14 +119,17 @@ def _grid(sys, n=400):
 def fast_bandwidth(T, dbdrop=-3.0):
     """Same definition as :func:`control.bandwidth`, evaluated in modal form."""
     H = modal_response(T)
-    dc = abs(complex(H(np.array([0j]))[0])) if np.all(np.abs(np.linalg.eigvals(
-        ct.ss(T).A)) > 1e-12) else math.inf
+    dc = (
+        abs(complex(H(np.array([0j]))[0]))
+        if np.all(np.abs(np.linalg.eigvals(ct.ss(T).A)) > 1e-12)
+        else math.inf
+    )
     if not math.isfinite(dc):
         return math.nan
     level = dc * 10 ** (dbdrop / 20)
     w = _grid(T)
     mag = np.abs(H(1j * w))
-    f = lambda x: abs(complex(H(np.array([1j * x]))[0])) - level  # noqa: E731
+    f = lambda x: abs(complex(H(np.array([1j * x]))[0])) - level
     return _first_crossing(f, w, mag < level)
 
 
@@ -147,9 +168,10 @@ def bandwidth_vs_gain(L0, gains, dbdrop=-3.0):
         level = t0 * 10 ** (dbdrop / 20)
         mag = np.abs(k * h / (1 + k * h))
 
-        def f(x, k=k):
+        def f(x, k=k, level=level):
             hx = complex(H(np.array([1j * x]))[0])
             return abs(k * hx / (1 + k * hx)) - level
+
         out.append(_first_crossing(f, w, mag < level))
     return np.array(out)
 
@@ -171,10 +193,19 @@ def loop_metrics(L, *, fast=True) -> LoopMetrics:
     stable = bool(np.all(poles.real < 0))
     bw = fast_bandwidth(T) if fast else float(ct.bandwidth(T))
     gm = float(gm)
-    gm_db = 20 * math.log10(gm) if (math.isfinite(gm) and gm > 0) else (
-        math.inf if not math.isfinite(gm) else -math.inf)
-    return LoopMetrics(gm_db=gm_db, pm_deg=float(pm), wcg=float(wpc), wcp=float(wgc),
-                       bandwidth=float(bw), stable=stable)
+    gm_db = (
+        20 * math.log10(gm)
+        if (math.isfinite(gm) and gm > 0)
+        else (math.inf if not math.isfinite(gm) else -math.inf)
+    )
+    return LoopMetrics(
+        gm_db=gm_db,
+        pm_deg=float(pm),
+        wcg=float(wpc),
+        wcp=float(wgc),
+        bandwidth=float(bw),
+        stable=stable,
+    )
 
 
 def crossing_gain_limits(L0, gm_db, pm_deg, omega=None):
@@ -205,11 +236,13 @@ def crossing_gain_limits(L0, gm_db, pm_deg, omega=None):
         elif i + 1 < w.size and not bad[i + 1]:
             j = i + 1
         if j is not None:
+
             def g(x):
                 hx = complex(H(np.array([1j * x]))[0])
                 phx = math.degrees(math.atan2(hx.imag, hx.real))
                 phx += 360.0 * round((ph[i] - phx) / 360.0)
                 return phx - (-180.0 + pm_deg)
+
             try:
                 wx = brentq(g, min(w[i], w[j]), max(w[i], w[j]), xtol=1e-12)
                 k_pm = 1.0 / abs(complex(H(np.array([1j * wx]))[0]))
@@ -227,6 +260,7 @@ def crossing_gain_limits(L0, gm_db, pm_deg, omega=None):
             phx = math.degrees(math.atan2(hx.imag, hx.real))
             phx += 360.0 * round((ref - phx) / 360.0)
             return phx - target
+
         try:
             w180 = brentq(g180, w[c], w[c + 1], xtol=1e-12)
         except ValueError:

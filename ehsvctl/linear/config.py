@@ -19,6 +19,7 @@ Example::
 Tables other commands read (``[scenario]``, ``[valve]``, ``[bench]``) are
 ignored here; any other top-level key is an error.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -35,6 +36,7 @@ def load_config(path: str | Path | None):
     """``(EHAParams, Envelope or None, {"gm":..., "pm":...})`` from a TOML file."""
     from ..eha import EHAParams
     from .tune import Envelope
+
     if path is None:
         return EHAParams(), None, {}
     data = load_toml(path)
@@ -43,8 +45,10 @@ def load_config(path: str | Path | None):
         return EHAParams.from_dict(data, where=f" in {path}"), None, {}
     unknown = sorted(set(data) - set(_OURS) - set(_OTHERS))
     if unknown:
-        raise ValueError(f"unknown table(s)/key(s) {', '.join(unknown)} in {path}; "
-                         f"allowed: {', '.join(_OURS + _OTHERS)}")
+        raise ValueError(
+            f"unknown table(s)/key(s) {', '.join(unknown)} in {path}; "
+            f"allowed: {', '.join(_OURS + _OTHERS)}"
+        )
     params = EHAParams.from_dict(data.get("eha", {}), where=f" in {path} [eha]")
     env = data.get("envelope")
     try:

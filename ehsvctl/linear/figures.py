@@ -2,23 +2,25 @@
 
 Axes are labelled in display units (mm, MPa, Hz where stated); data stay SI.
 """
+
 from __future__ import annotations
 
 import control as ct
 import numpy as np
 
-__all__ = ["plot_loop_bode", "plot_root_locus", "plot_margin_map", "plot_steps",
-           "step_comparison"]
+__all__ = ["plot_loop_bode", "plot_root_locus", "plot_margin_map", "plot_steps", "step_comparison"]
 
 
 def _plt():
     import matplotlib
+
     if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "cairo"):
         try:
             matplotlib.use("Agg")
         except Exception:  # pragma: no cover - backend already fixed
             pass
     import matplotlib.pyplot as plt
+
     return plt
 
 
@@ -27,13 +29,13 @@ def plot_loop_bode(L, title="Loop transfer L = x_J / err"):
     plt = _plt()
     plt.figure(figsize=(7, 5.5))
     w = np.logspace(0, 4, 600)
-    cplt = ct.bode_plot(ct.frequency_response(L, w), display_margins=True,
-                        title=title, dB=True)
+    cplt = ct.bode_plot(ct.frequency_response(L, w), display_margins=True, title=title, dB=True)
     # python-control's subtitle quotes the absolute gain margin; state it in dB
     gm, pm, _, wcg, wcp, _ = ct.stability_margins(L)
     gm_text = f"{20 * np.log10(gm):.2f} dB at {wcg:.1f} rad/s" if np.isfinite(gm) else "inf"
-    cplt.axes[0, 0].set_title(f"GM = {gm_text}, PM = {pm:.2f} deg at {wcp:.1f} rad/s",
-                              fontsize="small")
+    cplt.axes[0, 0].set_title(
+        f"GM = {gm_text}, PM = {pm:.2f} deg at {wcp:.1f} rad/s", fontsize="small"
+    )
     fig = cplt.figure
     fig.set_size_inches(7, 5.5)
     return fig
@@ -51,11 +53,25 @@ def plot_root_locus(L0, kp0, gain, title=None):
     pol = ct.ss(L0).poles()
     ax.plot(pol.real, pol.imag, "x", color="k", label="open-loop poles")
     pcl = ct.feedback((gain / kp0) * L0, 1).poles()
-    ax.plot(pcl.real, pcl.imag, "o", mfc="none", mec="r", ms=9,
-            label=f"closed loop at kp = {gain:.3g} A/m")
+    ax.plot(
+        pcl.real,
+        pcl.imag,
+        "o",
+        mfc="none",
+        mec="r",
+        ms=9,
+        label=f"closed loop at kp = {gain:.3g} A/m",
+    )
     p0 = ct.feedback(L0, 1).poles()
-    ax.plot(p0.real, p0.imag, "s", mfc="none", mec="0.4", ms=7,
-            label=f"closed loop at kp0 = {kp0:.3g} A/m")
+    ax.plot(
+        p0.real,
+        p0.imag,
+        "s",
+        mfc="none",
+        mec="0.4",
+        ms=7,
+        label=f"closed loop at kp0 = {kp0:.3g} A/m",
+    )
     span = max(np.abs(pcl).max(), np.abs(p0).max()) * 1.5
     ax.set_xlim(-span, 0.25 * span)
     ax.set_ylim(-span, span)
@@ -83,7 +99,7 @@ def plot_margin_map(result):
         axes[2].plot(g["load_fraction"], g["bandwidth"] / (2 * np.pi), style, label=lab)
     axes[0].axhline(result.gm_spec, color="r", lw=1, ls=":", label="spec")
     axes[1].axhline(result.pm_spec, color="r", lw=1, ls=":", label="spec")
-    for ax, lab in zip(axes, ("GM [dB]", "PM [deg]", "closed-loop bandwidth [Hz]")):
+    for ax, lab in zip(axes, ("GM [dB]", "PM [deg]", "closed-loop bandwidth [Hz]"), strict=True):
         ax.set_xlabel("load / stall force [-]")
         ax.set_ylabel(lab)
         ax.grid(True, alpha=0.3)
@@ -100,8 +116,10 @@ def step_comparison(eha, sys_cl, h, psr=20e6, t_step=0.01, t_end=0.15, dt=2e-4):
     model).  Returns ``(t, x_linear, x_nonlinear)``.
     """
     from ..eha import Scenario
-    sc = Scenario(com=((0.0, 0.0), (t_step, h)), load=((0.0, 0.0),),
-                  psr=((0.0, psr),), t_end=t_end, x0=0.0)
+
+    sc = Scenario(
+        com=((0.0, 0.0), (t_step, h)), load=((0.0, 0.0),), psr=((0.0, psr),), t_end=t_end, x0=0.0
+    )
     r = eha.simulate(sc, dt=dt, rtol=1e-8, atol=1e-10)
     df = r.to_pandas()
     t = df["t"].to_numpy()

@@ -15,6 +15,7 @@ Each check measures the distance of a switching argument to its kink:
   F / v_eps (4e6 N s/m by default) dwarfs the viscous 2e3 N s/m: the "stick"
   linearisation.
 """
+
 from __future__ import annotations
 
 __all__ = ["kink_flags", "KINK_RTOL", "CORNER_WIDTHS", "STICK"]

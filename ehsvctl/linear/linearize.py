@@ -16,6 +16,7 @@ the actuator while it moves; ``friction="regularised"`` gives the exact
 Jacobian of the regularised model.  Either way the result carries the flag
 and a warning is issued.
 """
+
 from __future__ import annotations
 
 import warnings
@@ -26,8 +27,13 @@ import numpy as np
 from ._model import compiled
 from .flags import STICK
 
-__all__ = ["linearize", "loop_transfer", "drop_unobservable", "LinearizationWarning",
-           "FRICTION_MODES"]
+__all__ = [
+    "linearize",
+    "loop_transfer",
+    "drop_unobservable",
+    "LinearizationWarning",
+    "FRICTION_MODES",
+]
 
 FRICTION_MODES = ("viscous", "regularised")
 
@@ -46,8 +52,9 @@ def _viscous_twin(eha):
     return twin
 
 
-def linearize(eha, op, loop: str = "closed", *, friction: str = "viscous",
-              outputs=None, warn: bool = True) -> ct.StateSpace:
+def linearize(
+    eha, op, loop: str = "closed", *, friction: str = "viscous", outputs=None, warn: bool = True
+) -> ct.StateSpace:
     """Linear model of the EHA at an operating point.
 
     Parameters
@@ -94,8 +101,10 @@ def linearize(eha, op, loop: str = "closed", *, friction: str = "viscous",
             Zx = -np.linalg.solve(gz, gx)
             Zu = -np.linalg.solve(gz, gu)
         except np.linalg.LinAlgError:
-            raise ValueError("the algebraic Jacobian dg/dz is singular at this operating "
-                             "point; the port pressures are not locally unique") from None
+            raise ValueError(
+                "the algebraic Jacobian dg/dz is singular at this operating "
+                "point; the port pressures are not locally unique"
+            ) from None
         fx, fu = fx + fz @ Zx, fu + fz @ Zu
         yx, yu = yx + yz @ Zx, yu + yz @ Zu
     S = cm.x_scale
@@ -110,18 +119,33 @@ def linearize(eha, op, loop: str = "closed", *, friction: str = "viscous",
         C, D, names = C[idx], D[idx], outputs
     for M in (A, B, C, D):
         if not np.all(np.isfinite(M)):
-            raise ValueError("non-finite Jacobian at this operating point; "
-                             f"flags: {', '.join(flags) or 'none'}")
-    sys = ct.ss(A, B, C, D, inputs=list(cm.input_names), outputs=names,
-                states=list(cm.state_names), name=f"eha_{eha.valve.name}_{loop}")
+            raise ValueError(
+                f"non-finite Jacobian at this operating point; flags: {', '.join(flags) or 'none'}"
+            )
+    sys = ct.ss(
+        A,
+        B,
+        C,
+        D,
+        inputs=list(cm.input_names),
+        outputs=names,
+        states=list(cm.state_names),
+        name=f"eha_{eha.valve.name}_{loop}",
+    )
     sys.flags = flags
     sys.op = op
     sys.friction = friction
     if flags and warn:
-        how = (" (dry friction linearised as viscous only)" if STICK in flags
-               and friction == "viscous" else "")
-        warnings.warn(f"linearising at a non-smooth point: {'; '.join(flags)}{how}",
-                      LinearizationWarning, stacklevel=2)
+        how = (
+            " (dry friction linearised as viscous only)"
+            if STICK in flags and friction == "viscous"
+            else ""
+        )
+        warnings.warn(
+            f"linearising at a non-smooth point: {'; '.join(flags)}{how}",
+            LinearizationWarning,
+            stacklevel=2,
+        )
     return sys
 
 
@@ -142,8 +166,16 @@ def drop_unobservable(sys) -> ct.StateSpace:
                 keep.remove(j)
                 changed = True
     names = [sys.state_labels[k] for k in keep]
-    return ct.ss(A[np.ix_(keep, keep)], B[keep], C[:, keep], D, inputs=sys.input_labels,
-                 outputs=sys.output_labels, states=names, name=sys.name)
+    return ct.ss(
+        A[np.ix_(keep, keep)],
+        B[keep],
+        C[:, keep],
+        D,
+        inputs=sys.input_labels,
+        outputs=sys.output_labels,
+        states=names,
+        name=sys.name,
+    )
 
 
 def loop_transfer(eha, op, **kwargs) -> ct.StateSpace:
@@ -152,8 +184,17 @@ def loop_transfer(eha, op, **kwargs) -> ct.StateSpace:
     Structurally unobservable states are dropped (:func:`drop_unobservable`).
     """
     sys = linearize(eha, op, loop="open", outputs=["x"], **kwargs)
-    L = drop_unobservable(ct.ss(sys.A, sys.B[:, :1], sys.C, sys.D[:, :1], inputs=["err"],
-                                outputs=["x"], states=sys.state_labels,
-                                name=f"L_{eha.valve.name}"))
+    L = drop_unobservable(
+        ct.ss(
+            sys.A,
+            sys.B[:, :1],
+            sys.C,
+            sys.D[:, :1],
+            inputs=["err"],
+            outputs=["x"],
+            states=sys.state_labels,
+            name=f"L_{eha.valve.name}",
+        )
+    )
     L.flags, L.op, L.friction = sys.flags, sys.op, sys.friction
     return L

@@ -10,6 +10,7 @@ rescaled to the phase tau = w t, so dx/dtau = f(x, z, u(tau)) / w with
 u(tau) = com0 + a sin(tau).  One integrator (with w, a and the inputs as
 parameters) then serves every frequency and amplitude.
 """
+
 from __future__ import annotations
 
 import math
@@ -37,7 +38,7 @@ def first_harmonic(t, y, omega):
     coef, *_ = np.linalg.lstsq(M, y, rcond=None)
     res = y - M @ coef
     amp = math.hypot(coef[0], coef[1])
-    rel = float(np.sqrt(np.mean(res ** 2)) / amp) if amp > 0 else math.inf
+    rel = float(np.sqrt(np.mean(res**2)) / amp) if amp > 0 else math.inf
     return complex(coef[0], coef[1]), rel
 
 
@@ -61,15 +62,24 @@ def _integrator(cm, samples: int, periods: int, opts_key):
     reltol, abstol = opts_key
     # dense LU as in the simulator (sparse LU stalls Newton at saturation corners)
     opts = dict(reltol=reltol, abstol=abstol, max_num_steps=200000, linear_solver="lapacklu")
-    F = ca.integrator("sine_dwell", "idas" if cm.nz else "cvodes", dae,
-                      0.0, grid[1:], opts)
+    F = ca.integrator("sine_dwell", "idas" if cm.nz else "cvodes", dae, 0.0, grid[1:], opts)
     cm._sim[key] = (F, grid)
     return cm._sim[key]
 
 
-def estimate_frequency_response(eha, op, omega, amplitude, *, periods_fit=3,
-                                settle=None, samples=48, reltol=1e-9, abstol=1e-11,
-                                return_fit=False):
+def estimate_frequency_response(
+    eha,
+    op,
+    omega,
+    amplitude,
+    *,
+    periods_fit=3,
+    settle=None,
+    samples=48,
+    reltol=1e-9,
+    abstol=1e-11,
+    return_fit=False,
+):
     """Frequency response com -> x_J of the nonlinear EHA by sine dwell.
 
     Parameters
@@ -112,12 +122,13 @@ def estimate_frequency_response(eha, op, omega, amplitude, *, periods_fit=3,
     cm.drive_index = cm.index("com")
     if settle is None:
         from .linearize import drop_unobservable, linearize
+
         # the exact (regularised) Jacobian: from rest a dry-friction point starts stuck
-        sysl = linearize(eha, op, loop="closed", outputs=["x"], warn=False,
-                         friction="regularised")
+        sysl = linearize(eha, op, loop="closed", outputs=["x"], warn=False, friction="regularised")
         # modes com cannot reach x through (the play's load side) do not matter
-        G = drop_unobservable(ct.ss(sysl.A, sysl.B[:, :1], sysl.C, sysl.D[:, :1],
-                                    states=sysl.state_labels))
+        G = drop_unobservable(
+            ct.ss(sysl.A, sysl.B[:, :1], sysl.C, sysl.D[:, :1], states=sysl.state_labels)
+        )
         poles = G.poles() if G.nstates else np.array([-1.0])
         rates = -poles.real[poles.real < -1e-9]
         settle = 12.0 / rates.min() if rates.size else 0.3  # transient e^-12
@@ -147,6 +158,7 @@ def estimate_frequency_response(eha, op, omega, amplitude, *, periods_fit=3,
         X1, rel = first_harmonic(t, Y[ix, keep], w)
         H[k] = X1 / a
         fit[k] = rel
-    frd = ct.FrequencyResponseData(H.reshape(1, 1, -1), omega, inputs=["com"],
-                                   outputs=["x"], name="sine_dwell")
+    frd = ct.FrequencyResponseData(
+        H.reshape(1, 1, -1), omega, inputs=["com"], outputs=["x"], name="sine_dwell"
+    )
     return (frd, fit) if return_fit else frd

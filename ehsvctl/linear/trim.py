@@ -9,6 +9,7 @@ before solving (load beyond stall, command outside the stroke) and the
 residual after, so a condition with no steady state raises a ValueError
 saying why instead of returning a non-converged number.
 """
+
 from __future__ import annotations
 
 import math
@@ -21,6 +22,7 @@ from ._model import compiled
 from .flags import kink_flags
 
 __all__ = ["OperatingPoint", "trim", "stall_force"]
+
 
 class UnknownSignal(KeyError, ValueError):
     """An unknown signal name (a KeyError for mapping use, a ValueError for the CLI)."""
@@ -79,12 +81,15 @@ class OperatingPoint:
             return self.outputs[name]
         if name in self.states:
             return self.states[name]
-        raise UnknownSignal(f"unknown signal {name!r}; allowed: "
-                       f"{', '.join(sorted(set(self.outputs) | set(self.states)))}")
+        raise UnknownSignal(
+            f"unknown signal {name!r}; allowed: "
+            f"{', '.join(sorted(set(self.outputs) | set(self.states)))}"
+        )
 
     def to_pandas(self):
         """``pandas.Series`` of inputs, states and outputs by name (SI units)."""
         import pandas as pd
+
         data = dict(com=self.com, load=self.load, psr=self.psr)
         data.update({f"state.{k}": v for k, v in self.states.items()})
         data.update(self.outputs)
@@ -92,9 +97,18 @@ class OperatingPoint:
 
     def to_dict(self) -> dict:
         """JSON-ready summary (SI units)."""
-        return dict(valve=self.valve, com=self.com, load=self.load, psr=self.psr, v=self.v,
-                    err=self.err, residual=self.residual, flags=list(self.flags),
-                    states=dict(self.states), outputs=dict(self.outputs))
+        return dict(
+            valve=self.valve,
+            com=self.com,
+            load=self.load,
+            psr=self.psr,
+            v=self.v,
+            err=self.err,
+            residual=self.residual,
+            flags=list(self.flags),
+            states=dict(self.states),
+            outputs=dict(self.outputs),
+        )
 
 
 def _num(name, value, unit):
@@ -112,6 +126,7 @@ def _force_curve(eha, psr, v, n=801):
     p = eha.params
     xs = np.linspace(-p.x_sm, p.x_sm, n)
     from ..eha.components import friction_force
+
     p12 = np.asarray(eha.valve.p12(xs, np.full(n, p.area * v), np.full(n, psr)), float)
     return xs, p.area * p12 - float(friction_force(v, p))
 
@@ -133,8 +148,9 @@ def _guess(eha, cm, com, load, psr, v):
     order = np.argsort(f)
     xs0 = float(np.interp(load + p.c_visc * v, f[order], xs_grid[order]))
     i_f = float(np.clip(xs0 / p.k_sv, -p.i_rated, p.i_rated))
-    err = i_f / p.kp if abs(i_f) < 0.999 * p.i_rated else math.copysign(
-        1.0 * p.i_rated / p.kp, i_f)
+    err = (
+        i_f / p.kp if abs(i_f) < 0.999 * p.i_rated else math.copysign(1.0 * p.i_rated / p.kp, i_f)
+    )
     x0 = com - err
     w = max(0.1 * p.backlash, 1e-7)
     lag = 0.0 if v == 0 else math.copysign(p.backlash + p.tau_backlash * abs(v) + w, v)
@@ -159,20 +175,28 @@ def _solver(cm):
     sym = ca.MX
     w = sym.sym("w", n)
     par = sym.sym("par", cm.nu + 1 + n)  # u, jack velocity (scaled), row scales
-    x, z = w[:cm.nx], w[cm.nx:]
-    u, vs, D = par[:cm.nu], par[cm.nu], par[cm.nu + 1:]
+    x, z = w[: cm.nx], w[cm.nx :]
+    u, vs, D = par[: cm.nu], par[cm.nu], par[cm.nu + 1 :]
     target = ca.DM.zeros(cm.nx, 1)
     for k in cm.moving:  # positions translate at v in steady motion
         target[k] = 1.0
-    r = ca.vertcat(cm.f(x, z, u) - vs * target, cm.g(x, z, u)) if cm.nz else \
-        cm.f(x, z, u) - vs * target
+    r = (
+        ca.vertcat(cm.f(x, z, u) - vs * target, cm.g(x, z, u))
+        if cm.nz
+        else cm.f(x, z, u) - vs * target
+    )
     F = ca.Function("steady", [w, par], [D * r])
     J = ca.Function("steady_jac", [w, par], [ca.jacobian(r, w)])
     opts = {"error_on_fail": False, "abstol": 1e-12, "abstolStep": 1e-14, "max_iter": 60}
-    solvers = (ca.rootfinder("trim", "newton", F, opts),
-               ca.rootfinder("trim_ls", "kinsol", F, {"error_on_fail": False,
-                                                      "strategy": "linesearch",
-                                                      "abstol": 1e-12, "max_iter": 200}))
+    solvers = (
+        ca.rootfinder("trim", "newton", F, opts),
+        ca.rootfinder(
+            "trim_ls",
+            "kinsol",
+            F,
+            {"error_on_fail": False, "strategy": "linesearch", "abstol": 1e-12, "max_iter": 200},
+        ),
+    )
     cm._sim["trim"] = (solvers, F, J)
     return cm._sim["trim"]
 
@@ -209,14 +233,17 @@ def trim(eha, com=None, load=0.0, psr=20e6, v=0.0) -> OperatingPoint:
     if psr <= 0:
         raise ValueError(f"psr={psr:g} Pa is not positive; allowed range (0, inf) Pa")
     if not p.x_min < com < p.x_max:
-        raise ValueError(f"com={com:g} m is outside the stroke ({p.x_min:g}, {p.x_max:g}) m; "
-                         "no steady state off the end-stops")
+        raise ValueError(
+            f"com={com:g} m is outside the stroke ({p.x_min:g}, {p.x_max:g}) m; "
+            "no steady state off the end-stops"
+        )
     fmin, fmax = stall_force(eha, psr, v)
     if not fmin <= load <= fmax:
         what = "stall" if v == 0 else f"the force available at v = {v:g} m/s"
         raise ValueError(
             f"load F = {load:g} N exceeds {what} A*P12max = {fmin:g} .. {fmax:g} N at "
-            f"P_SR = {psr / 1e6:g} MPa for valve law {eha.valve.name}; no steady state")
+            f"P_SR = {psr / 1e6:g} MPa for valve law {eha.valve.name}; no steady state"
+        )
     cm = compiled(eha, "closed")
     (newton, kinsol), F, J = _solver(cm)
     x0, z0 = _guess(eha, cm, com, load, psr, v)
@@ -231,8 +258,7 @@ def trim(eha, com=None, load=0.0, psr=20e6, v=0.0) -> OperatingPoint:
     best = None
     for solver in (newton, kinsol):
         w = np.asarray(solver(w0, par)).ravel()
-        res = float(np.max(np.abs(np.asarray(F(w, par))))) if np.all(np.isfinite(w)) \
-            else math.inf
+        res = float(np.max(np.abs(np.asarray(F(w, par))))) if np.all(np.isfinite(w)) else math.inf
         if best is None or res < best[1]:
             best = (w, res)
         if res < TRIM_TOL:
@@ -242,12 +268,24 @@ def trim(eha, com=None, load=0.0, psr=20e6, v=0.0) -> OperatingPoint:
         raise ValueError(
             f"no steady state found at com={com:g} m, load={load:g} N, "
             f"P_SR={psr / 1e6:g} MPa, v={v:g} m/s for valve law {eha.valve.name}: "
-            f"Newton residual {res:.3g} > {TRIM_TOL:g}")
-    xsc, zsc = w[:cm.nx], w[cm.nx:]
+            f"Newton residual {res:.3g} > {TRIM_TOL:g}"
+        )
+    xsc, zsc = w[: cm.nx], w[cm.nx :]
     y = np.asarray(cm.y_all(xsc, zsc, u)).ravel()
     outputs = {n: float(y[k]) for k, n in enumerate(cm.all_output_names)}
     states = {n: float(xsc[k] * cm.x_scale[k]) for k, n in enumerate(cm.state_names)}
     flags = kink_flags(eha, outputs, com, psr)
-    return OperatingPoint(valve=eha.valve.name, com=com, load=load, psr=psr, v=v,
-                          states=states, outputs=outputs, x_scaled=xsc, z_scaled=zsc,
-                          u=u, residual=res, flags=flags)
+    return OperatingPoint(
+        valve=eha.valve.name,
+        com=com,
+        load=load,
+        psr=psr,
+        v=v,
+        states=states,
+        outputs=outputs,
+        x_scaled=xsc,
+        z_scaled=zsc,
+        u=u,
+        residual=res,
+        flags=flags,
+    )

@@ -12,6 +12,7 @@ that limit (it is checked, not assumed, to grow with kp), margins are
 recomputed with python-control at every point, and the tuned gain is
 verified by nonlinear simulation of the seed scenario.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -37,9 +38,14 @@ def check_specs(gm_db: float, pm_deg: float) -> tuple[float, float]:
         except (TypeError, ValueError):
             raise ValueError(f"{name}={val!r} is not a number [{unit}]") from None
         if not (math.isfinite(v) and 0.0 <= v < hi):
-            raise ValueError(f"{name}={val!r} {unit} is out of range; allowed [0, {hi:g}) {unit}"
-                             + (" (a type-1 loop never has PM >= 90 deg at a finite "
-                                "crossover)" if name == "pm" else ""))
+            raise ValueError(
+                f"{name}={val!r} {unit} is out of range; allowed [0, {hi:g}) {unit}"
+                + (
+                    " (a type-1 loop never has PM >= 90 deg at a finite crossover)"
+                    if name == "pm"
+                    else ""
+                )
+            )
     return float(gm_db), float(pm_deg)
 
 
@@ -63,6 +69,7 @@ class Envelope:
 
     def __post_init__(self):
         from ..valves import VALVE_MODELS
+
         for name in ("psr", "load", "speed", "com", "models"):
             val = getattr(self, name)
             val = (val,) if isinstance(val, (int, float, str)) else tuple(val)
@@ -76,25 +83,29 @@ class Envelope:
             for v in getattr(self, name):
                 if not (isinstance(v, (int, float)) and -1.0 < v < 1.0):
                     ref = "stall force" if name == "load" else "no-load speed"
-                    raise ValueError(f"envelope {name} fraction {v!r}; allowed (-1, 1) "
-                                     f"of the {ref}")
+                    raise ValueError(
+                        f"envelope {name} fraction {v!r}; allowed (-1, 1) of the {ref}"
+                    )
         bad = [m for m in self.models if m not in VALVE_MODELS]
         if bad:
-            raise ValueError(f"unknown valve model(s) {', '.join(map(str, bad))} in envelope; "
-                             f"allowed: {', '.join(VALVE_MODELS)}")
+            raise ValueError(
+                f"unknown valve model(s) {', '.join(map(str, bad))} in envelope; "
+                f"allowed: {', '.join(VALVE_MODELS)}"
+            )
 
     @classmethod
-    def from_dict(cls, data: dict) -> "Envelope":
+    def from_dict(cls, data: dict) -> Envelope:
         known = {"psr", "load", "speed", "com", "models"}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise ValueError(f"unknown envelope key(s) {', '.join(unknown)}; "
-                             f"allowed: {', '.join(sorted(known))}")
+            raise ValueError(
+                f"unknown envelope key(s) {', '.join(unknown)}; "
+                f"allowed: {', '.join(sorted(known))}"
+            )
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
     def __len__(self):
-        return (len(self.psr) * len(self.load) * len(self.speed) * len(self.com)
-                * len(self.models))
+        return len(self.psr) * len(self.load) * len(self.speed) * len(self.com) * len(self.models)
 
     def points(self):
         """(model, com, psr, load_fraction, speed_fraction) tuples."""
@@ -143,50 +154,75 @@ class TuneResult:
 
     def to_pandas(self):
         import pandas as pd
+
         return pd.DataFrame(self.points)
 
     def to_dict(self) -> dict:
         from ..io import jsonable
-        return jsonable(dict(gain=self.gain, kp0=self.kp0, gm_spec=self.gm_spec,
-                             pm_spec=self.pm_spec, binding=self.binding, points=self.points,
-                             verification=self.verification))
+
+        return jsonable(
+            dict(
+                gain=self.gain,
+                kp0=self.kp0,
+                gm_spec=self.gm_spec,
+                pm_spec=self.pm_spec,
+                binding=self.binding,
+                points=self.points,
+                verification=self.verification,
+            )
+        )
 
     def plot(self):
         """Margin maps over the envelope (see :func:`ehsvctl.linear.figures.plot_margin_map`)."""
         from .figures import plot_margin_map
+
         return plot_margin_map(self)
 
 
 def _point_loops(params, envelope, friction):
     from ..eha import EHA
+
     out = []
     for model in envelope.models:
         eha = EHA(model, params=params)
-        for com, psr, lf, sf in itertools.product(envelope.com, envelope.psr,
-                                                  envelope.load, envelope.speed):
+        for com, psr, lf, sf in itertools.product(
+            envelope.com, envelope.psr, envelope.load, envelope.speed
+        ):
             v = sf * no_load_speed(eha, psr)
             fmin, fmax = stall_force(eha, psr, 0.0)
             load = lf * (fmax if lf >= 0 else -fmin)
-            where = dict(model=model, com=com, psr=psr, load=load, v=v,
-                         load_fraction=lf, speed_fraction=sf)
+            where = dict(
+                model=model, com=com, psr=psr, load=load, v=v, load_fraction=lf, speed_fraction=sf
+            )
             try:
                 op = trim(eha, com=com, load=load, psr=psr, v=v)
             except ValueError as exc:
-                raise ValueError(f"envelope point {_label(where)} has no operating point: "
-                                 f"{exc}") from None
+                raise ValueError(
+                    f"envelope point {_label(where)} has no operating point: {exc}"
+                ) from None
             L0 = loop_transfer(eha, op, friction=friction, warn=False)
             out.append((where, op, L0))
     return out
 
 
 def _label(w):
-    return (f"{w['model']} P_SR={w['psr'] / 1e6:g} MPa load={w['load']:.0f} N "
-            f"v={w['v']:.3g} m/s com={w['com']:g} m")
+    return (
+        f"{w['model']} P_SR={w['psr'] / 1e6:g} MPa load={w['load']:.0f} N "
+        f"v={w['v']:.3g} m/s com={w['com']:g} m"
+    )
 
 
-def tune_gain(params=None, *, envelope: Envelope | None = None, gm: float = 6.0,
-              pm: float = 45.0, friction: str = "viscous", verify: bool = True,
-              kp_range=(1e-3, 1e3), scenario=None) -> TuneResult:
+def tune_gain(
+    params=None,
+    *,
+    envelope: Envelope | None = None,
+    gm: float = 6.0,
+    pm: float = 45.0,
+    friction: str = "viscous",
+    verify: bool = True,
+    kp_range=(1e-3, 1e3),
+    scenario=None,
+) -> TuneResult:
     """Position-loop gain maximising bandwidth under GM/PM specs on an envelope.
 
     Parameters
@@ -216,41 +252,55 @@ def tune_gain(params=None, *, envelope: Envelope | None = None, gm: float = 6.0,
     """
     from ..bench import _load_params
     from ..eha import EHAParams
+
     gm, pm = check_specs(gm, pm)
     params = _load_params(params) or EHAParams()
     envelope = envelope or Envelope()
     kp0 = params.kp
     loops = _point_loops(params, envelope, friction)
     limits = []
-    for where, op, L0 in loops:
+    for where, _op, L0 in loops:
         k_gm, k_pm = crossing_gain_limits(L0, gm, pm)
         limits.append(kp0 * min(k_gm, k_pm))
         where.update(kp_max=limits[-1], limit_by="GM" if k_gm <= k_pm else "PM")
     ib = int(np.argmin(limits))
     k_star = min(limits[ib], kp_range[1])
     if limits[ib] < kp_range[0]:
-        raise ValueError(f"no feasible gain: envelope point {_label(loops[ib][0])} "
-                         f"allows kp <= {limits[ib]:.3g} A/m "
-                         f"(GM >= {gm:g} dB, PM >= {pm:g} deg), below the smallest allowed "
-                         f"kp {kp_range[0]:g} A/m")
+        raise ValueError(
+            f"no feasible gain: envelope point {_label(loops[ib][0])} "
+            f"allows kp <= {limits[ib]:.3g} A/m "
+            f"(GM >= {gm:g} dB, PM >= {pm:g} deg), below the smallest allowed "
+            f"kp {kp_range[0]:g} A/m"
+        )
     # maximise the worst bandwidth over gains up to the limit (checked, not assumed)
     ks = k_star * np.linspace(0.1, 1.0, 10)
     bw = np.array([bandwidth_vs_gain(L0, ks / kp0) for _, _, L0 in loops])
     worst = bw.min(axis=0).tolist()
     gain = float(ks[int(np.argmax(worst))])
     points = []
-    for (where, op, L0) in loops:
+    for where, op, L0 in loops:
         m = loop_metrics((gain / kp0) * L0)
         points.append(dict(where, **m.to_dict(), flags="; ".join(op.flags)))
     unstable = [p for p in points if not p["stable"]]
     if unstable:  # margins met yet unstable: only for an open-loop unstable L0
-        raise ValueError(f"kp = {gain:.4g} A/m meets the margins but the closed loop is "
-                         f"unstable at envelope point {_label(unstable[0])}")
+        raise ValueError(
+            f"kp = {gain:.4g} A/m meets the margins but the closed loop is "
+            f"unstable at envelope point {_label(unstable[0])}"
+        )
     binding = dict(points[ib])
-    res = TuneResult(gain=gain, kp0=kp0, gm_spec=gm, pm_spec=pm, binding=binding,
-                     points=points, envelope=envelope, loops=loops, binding_index=ib,
-                     params=params,
-                     bandwidth_scan=dict(gain=ks.tolist(), worst_bandwidth=worst))
+    res = TuneResult(
+        gain=gain,
+        kp0=kp0,
+        gm_spec=gm,
+        pm_spec=pm,
+        binding=binding,
+        points=points,
+        envelope=envelope,
+        loops=loops,
+        binding_index=ib,
+        params=params,
+        bandwidth_scan=dict(gain=ks.tolist(), worst_bandwidth=worst),
+    )
     if verify:
         res.verification = verify_gain(params, gain, envelope.models, scenario)
     return res
@@ -268,6 +318,7 @@ def verify_gain(params, gain, models, scenario=None) -> dict:
     is reported with ``error`` (the solver message) instead of numbers.
     """
     from ..eha import EHA, SimulationError, seed_scenario
+
     sc = scenario or seed_scenario()
     out = {}
     for model in models:
@@ -287,13 +338,19 @@ def verify_gain(params, gain, models, scenario=None) -> dict:
         switch = [s for s in sc.switch_times if s > 0] + [sc.t_end]
         first = t < switch[0]
         c0, c1 = sc.x0, float(com[first][-1])
-        over = (np.max(x[first]) - c1) / (c1 - c0) * 100 if c1 > c0 else \
-            (c1 - np.min(x[first])) / (c0 - c1) * 100
+        over = (
+            (np.max(x[first]) - c1) / (c1 - c0) * 100
+            if c1 > c0
+            else (c1 - np.min(x[first])) / (c0 - c1) * 100
+        )
         # normalise by the whole command excursion, x0 included (the first
         # step is at t = 0, so the sampled Com alone misses its start)
         span = max(np.max(com), c0) - min(np.min(com), c0)
         track = 100.0 * float(np.sqrt(np.mean((x - com) ** 2)) / span)
-        out[model] = dict(tracking_nrmse=track,
-                          overshoot_pct=float(max(over, 0.0)), first_step_end=switch[0],
-                          sim_options=dict(opts))
+        out[model] = dict(
+            tracking_nrmse=track,
+            overshoot_pct=float(max(over, 0.0)),
+            first_step_end=switch[0],
+            sim_options=dict(opts),
+        )
     return out

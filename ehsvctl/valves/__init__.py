@@ -1,5 +1,14 @@
 """Servovalve second-stage laws P12 = f(x_S, Q_J, P_SR)."""
+
 from .base import P_VAP, X_SM, SemiEmpiricalParams, ValveLaw
 from .registry import VALVE_MODELS, law_class, valve
 
-__all__ = ["VALVE_MODELS", "valve", "law_class", "ValveLaw", "SemiEmpiricalParams", "P_VAP", "X_SM"]
+__all__ = [
+    "VALVE_MODELS",
+    "valve",
+    "law_class",
+    "ValveLaw",
+    "SemiEmpiricalParams",
+    "P_VAP",
+    "X_SM",
+]

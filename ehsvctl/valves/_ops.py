@@ -4,6 +4,7 @@ A valve law is written once with these functions; they dispatch to numpy for
 arrays and scalars and to CasADi for SX/MX/DM symbols, so the same lines give
 both the vectorised evaluation and the symbolic graph.
 """
+
 from __future__ import annotations
 
 import casadi as ca

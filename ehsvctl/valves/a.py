@@ -1,4 +1,5 @@
 """Model A (Borello and Villero 1991; seed eq 2)."""
+
 from .base import ValveLaw
 
 

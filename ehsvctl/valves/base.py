@@ -1,4 +1,5 @@
 """Valve-law base classes: one law, numpy and CasADi from the same lines."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -28,14 +29,41 @@ X_SM = 5.0e-4
 class SemiEmpiricalParams(Params):
     """Parameters of the compact laws (seed section 6 defaults)."""
 
-    xss: float = param(1e-4, "m", "spool displacement saturating P12 at zero flow, x_SS",
-                       lo=0.0, lo_open=True, hi=0.01, source="seed")
-    gpq: float = param(7.4e11, "Pa s/m^3", "pressure-to-flow gain ratio G_PQ = G_P/G_Q",
-                       lo=0.0, lo_open=True, hi=1e16, source="seed")
-    clk: float = param(2e-13, "m^3/s/Pa", "leakage coefficient C_Lk (Q_Lk = C_Lk P12)",
-                       lo=0.0, hi=1e-6, source="seed")
-    pvap: float = param(P_VAP, "Pa", "fluid vapour pressure P_vap (floor of P_SR in C5)",
-                        lo=0.0, lo_open=True, hi=1e5, source="textbook")
+    xss: float = param(
+        1e-4,
+        "m",
+        "spool displacement saturating P12 at zero flow, x_SS",
+        lo=0.0,
+        lo_open=True,
+        hi=0.01,
+        source="seed",
+    )
+    gpq: float = param(
+        7.4e11,
+        "Pa s/m^3",
+        "pressure-to-flow gain ratio G_PQ = G_P/G_Q",
+        lo=0.0,
+        lo_open=True,
+        hi=1e16,
+        source="seed",
+    )
+    clk: float = param(
+        2e-13,
+        "m^3/s/Pa",
+        "leakage coefficient C_Lk (Q_Lk = C_Lk P12)",
+        lo=0.0,
+        hi=1e-6,
+        source="seed",
+    )
+    pvap: float = param(
+        P_VAP,
+        "Pa",
+        "fluid vapour pressure P_vap (floor of P_SR in C5)",
+        lo=0.0,
+        lo_open=True,
+        hi=1e5,
+        source="textbook",
+    )
 
 
 def check_operating_inputs(xs, q, psr):
@@ -45,8 +73,9 @@ def check_operating_inputs(xs, q, psr):
         if not np.all(np.isfinite(a)):
             raise ValueError(f"{name} contains NaN or inf; allowed: finite values in SI units")
     if np.any(psr <= 0):
-        raise ValueError(f"P_SR={float(np.min(psr)):g} Pa is not positive; "
-                         "allowed range (0, inf) Pa")
+        raise ValueError(
+            f"P_SR={float(np.min(psr)):g} Pa is not positive; allowed range (0, inf) Pa"
+        )
     return xs, q, psr
 
 
@@ -77,8 +106,9 @@ class ValveLaw:
         elif overrides:
             params = params.replace(**overrides)
         if not isinstance(params, self.Params):
-            raise ValueError(f"valve {self.name} takes {self.Params.__name__}, "
-                             f"got {type(params).__name__}")
+            raise ValueError(
+                f"valve {self.name} takes {self.Params.__name__}, got {type(params).__name__}"
+            )
         self.params = params
 
     def __repr__(self):
@@ -91,9 +121,11 @@ class ValveLaw:
 
     def flow(self, xs, p12, psr):
         """Inverse law Q_J = g(x_S, P12, P_SR) for the compressible jack."""
-        raise ValueError(f"valve law {self.name} has no flow form (its P12 saturates "
-                         "independently of flow); use linear, A, C5 or HF with "
-                         "compressible chambers")
+        raise ValueError(
+            f"valve law {self.name} has no flow form (its P12 saturates "
+            "independently of flow); use linear, A, C5 or HF with "
+            "compressible chambers"
+        )
 
     # -- evaluation -----------------------------------------------------
     def p12(self, xs, q, psr):
@@ -109,14 +141,19 @@ class ValveLaw:
     def function(self) -> ca.Function:
         """``casadi.Function`` p12(xs, q, psr) -> p12 (SX graph)."""
         xs, q, psr = (ca.SX.sym(n) for n in ("xs", "q", "psr"))
-        return ca.Function(f"p12_{self.name}", [xs, q, psr], [self.expr(xs, q, psr)],
-                           ["xs", "q", "psr"], ["p12"])
+        return ca.Function(
+            f"p12_{self.name}", [xs, q, psr], [self.expr(xs, q, psr)], ["xs", "q", "psr"], ["p12"]
+        )
 
     @cached_property
     def jacobian_function(self) -> ca.Function:
         """``casadi.Function`` returning d P12 / d(xs, q, psr) by AD."""
         xs, q, psr = (ca.SX.sym(n) for n in ("xs", "q", "psr"))
         e = self.expr(xs, q, psr)
-        return ca.Function(f"dp12_{self.name}", [xs, q, psr],
-                           [ca.jacobian(e, ca.vertcat(xs, q, psr))],
-                           ["xs", "q", "psr"], ["jac"])
+        return ca.Function(
+            f"dp12_{self.name}",
+            [xs, q, psr],
+            [ca.jacobian(e, ca.vertcat(xs, q, psr))],
+            ["xs", "q", "psr"],
+            ["jac"],
+        )

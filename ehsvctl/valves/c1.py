@@ -1,4 +1,5 @@
 """Model C1 (Alimhillaj et al. 2013; seed section 4.2)."""
+
 from . import _ops as op
 from .base import ValveLaw
 

@@ -1,4 +1,5 @@
 """Model C3 (Alimhillaj and Dalla Vedova 2018; seed section 4.4)."""
+
 from . import _ops as op
 from .base import ValveLaw
 

@@ -1,4 +1,5 @@
 """Model C5, the seed's proposed law (eqs 3-4)."""
+
 from . import _ops as op
 from .base import ValveLaw
 

@@ -22,6 +22,7 @@ Two ways to the same port pressures:
   derivatives by the implicit function theorem; the EHA uses the same residual
   as algebraic equations of its DAE.
 """
+
 from __future__ import annotations
 
 from functools import cached_property
@@ -146,15 +147,18 @@ class HF(ValveLaw):
         s_open, s_lap = op.smooth_ramp(u, eps), op.smooth_ramp(-u, eps)
         area = op.sqrt((p.w * s_open) ** 2 + (p.w_leak * p.c) ** 2)
         d_h = 2.0 * op.sqrt(s_open * s_open + p.c * p.c)
-        r_lam = (12.0 * p.mu * s_lap / (p.w_leak * p.c ** 3)
-                 + p.mu / (2.0 * p.delta ** 2 * d_h * area))
-        r_turb = p.rho / (2.0 * p.cd ** 2 * area * area)
+        r_lam = 12.0 * p.mu * s_lap / (p.w_leak * p.c**3) + p.mu / (2.0 * p.delta**2 * d_h * area)
+        r_turb = p.rho / (2.0 * p.cd**2 * area * area)
         return r_lam, r_turb
 
     def _passages(self, xs):
         p = self.params
-        return (self.passage(xs - p.lap_s), self.passage(-xs - p.lap_r),
-                self.passage(-xs - p.lap_s), self.passage(xs - p.lap_r))
+        return (
+            self.passage(xs - p.lap_s),
+            self.passage(-xs - p.lap_r),
+            self.passage(-xs - p.lap_s),
+            self.passage(xs - p.lap_r),
+        )
 
     def _floor(self, pa):
         """Smooth max(P, P_vap) = P_vap + p_eps ln(1 + exp((P - P_vap) / p_eps)).
@@ -250,8 +254,9 @@ class HF(ValveLaw):
     @cached_property
     def _rootfinder(self) -> ca.Function:
         z, prm = ca.SX.sym("z", 2), ca.SX.sym("p", 3)
-        res = ca.Function("hf_continuity", [z, prm],
-                          [self.alg_residual(z, prm[0], prm[1], prm[2])])
+        res = ca.Function(
+            "hf_continuity", [z, prm], [self.alg_residual(z, prm[0], prm[1], prm[2])]
+        )
         return ca.rootfinder("hf_ports", "newton", res, _ROOT_OPTS)
 
     def solve_alg(self, xs, q, psr):
@@ -269,9 +274,11 @@ class HF(ValveLaw):
     def expr(self, xs, q, psr):
         """P12 for MX (or numeric) inputs; SX cannot carry the rootfinder."""
         if any(isinstance(a, ca.SX) for a in (xs, q, psr)):
-            raise ValueError("HF.expr needs casadi.MX (or numeric) inputs: its P12 comes "
-                             "from a rootfinder; with SX use alg_residual/p12_from_alg "
-                             "(DAE) or chamber_flows (compressible chambers)")
+            raise ValueError(
+                "HF.expr needs casadi.MX (or numeric) inputs: its P12 comes "
+                "from a rootfinder; with SX use alg_residual/p12_from_alg "
+                "(DAE) or chamber_flows (compressible chambers)"
+            )
         return self.function(xs, q, psr)
 
     @cached_property
@@ -279,8 +286,13 @@ class HF(ValveLaw):
         """``casadi.Function`` d P12 / d(xs, q, psr) (implicit function theorem)."""
         xs, q, psr = (ca.MX.sym(n) for n in ("xs", "q", "psr"))
         e = self.function(xs, q, psr)
-        return ca.Function("dp12_HF", [xs, q, psr], [ca.jacobian(e, ca.vertcat(xs, q, psr))],
-                           ["xs", "q", "psr"], ["jac"])
+        return ca.Function(
+            "dp12_HF",
+            [xs, q, psr],
+            [ca.jacobian(e, ca.vertcat(xs, q, psr))],
+            ["xs", "q", "psr"],
+            ["jac"],
+        )
 
     # -- inverse law ---------------------------------------------------------------
     @cached_property
@@ -288,20 +300,23 @@ class HF(ValveLaw):
         # unknowns (z1, z2, Q_J / Q_REF): continuity at both ports + the P12 target
         w, prm = ca.SX.sym("w", 3), ca.SX.sym("p", 3)
         xs, p12, psr = prm[0], prm[1], prm[2]
-        res = ca.vertcat(self.alg_residual(w[:2], xs, Q_REF * w[2], psr),
-                         (self.p12_from_alg(w[:2], psr) - p12) / P_REF)
-        rf = ca.rootfinder("hf_flow", "newton", ca.Function("hf_flow_res", [w, prm], [res]),
-                           _ROOT_OPTS)
+        res = ca.vertcat(
+            self.alg_residual(w[:2], xs, Q_REF * w[2], psr),
+            (self.p12_from_alg(w[:2], psr) - p12) / P_REF,
+        )
+        rf = ca.rootfinder(
+            "hf_flow", "newton", ca.Function("hf_flow_res", [w, prm], [res]), _ROOT_OPTS
+        )
         # guess: symmetric-valve estimate P1 = (P_S + P_R + P12) / 2, then exact ports
         p1 = self.params.pr + 0.5 * (psr + p12)
         qg = self.chamber_flows(p1, p1 - p12, xs, psr)[0]
         z1, z2, _, _ = self._solve(xs, qg, psr)
-        g_fn = ca.Function("hf_flow_guess", [prm], [ca.vertcat(z1 / P_REF, z2 / P_REF,
-                                                              qg / Q_REF)])
+        g_fn = ca.Function(
+            "hf_flow_guess", [prm], [ca.vertcat(z1 / P_REF, z2 / P_REF, qg / Q_REF)]
+        )
         x_, p_, s_ = (ca.MX.sym(n) for n in ("xs", "p12", "psr"))
         sol = rf(_no_diff(g_fn(ca.vertcat(x_, p_, s_))), ca.vertcat(x_, p_, s_))
-        return ca.Function("flow_HF", [x_, p_, s_], [Q_REF * sol[2]], ["xs", "p12", "psr"],
-                           ["q"])
+        return ca.Function("flow_HF", [x_, p_, s_], [Q_REF * sol[2]], ["xs", "p12", "psr"], ["q"])
 
     def flow(self, xs, p12, psr):
         """Inverse law Q_J [m^3/s] with P1(Q_J) - P2(Q_J) = P12 (CasADi Newton).

@@ -1,4 +1,5 @@
 """Linear two-gain law (seed eq 1)."""
+
 from .base import ValveLaw
 
 

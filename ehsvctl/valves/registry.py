@@ -1,4 +1,5 @@
 """The valve-law registry: adding a law is one file and one entry here."""
+
 from __future__ import annotations
 
 from .a import ModelA
@@ -29,8 +30,9 @@ def law_class(name: str) -> type[ValveLaw]:
     try:
         return _LAWS[name]
     except (KeyError, TypeError):
-        raise ValueError(f"unknown valve model {name!r}; allowed: "
-                         f"{', '.join(VALVE_MODELS)}") from None
+        raise ValueError(
+            f"unknown valve model {name!r}; allowed: {', '.join(VALVE_MODELS)}"
+        ) from None
 
 
 def valve(name: str, params=None, **overrides) -> ValveLaw:
