@@ -26,126 +26,61 @@ class EHAParams(Params):
     seed bench, whose laws are incompressible by construction).
     """
 
+    # parameter tables stay compact records (value, unit, doc, range, source)
+    # fmt: off
     # -- control unit (servo-amplifier) -----------------------------------
-    kp: float = param(
-        2.0, "A/m", "position-loop gain, i = kp (Com - x_J)", lo=0.0, lo_open=True, hi=1e3
-    )
-    i_rated: float = param(
-        0.01,
-        "A",
-        "rated (saturation) current of the EHSV",
-        lo=0.0,
-        lo_open=True,
-        hi=1.0,
-        source="textbook",
-    )
+    kp: float = param(2.0, "A/m", "position-loop gain, i = kp (Com - x_J)",
+                      lo=0.0, lo_open=True, hi=1e3)
+    i_rated: float = param(0.01, "A", "rated (saturation) current of the EHSV",
+                           lo=0.0, lo_open=True, hi=1.0, source="textbook")
     # -- third-order EHSV --------------------------------------------------
-    tau_tm: float = param(
-        2e-3,
-        "s",
-        "torque-motor / flapper-nozzle first-stage time constant",
-        lo=1e-5,
-        hi=0.1,
-        source="textbook",
-    )
-    wn_sv: float = param(
-        754.0,
-        "rad/s",
-        "spool-stage natural frequency (2 pi 120 Hz)",
-        lo=10.0,
-        hi=1e5,
-        source="textbook",
-    )
-    zeta_sv: float = param(
-        0.7, "1", "spool-stage damping ratio", lo=0.05, hi=5.0, source="textbook"
-    )
-    x_sm: float = param(
-        X_SM,
-        "m",
-        "spool end of travel x_SM (k_sv = x_SM / i_rated)",
-        lo=0.0,
-        lo_open=True,
-        hi=0.01,
-        source="seed",
-    )
+    tau_tm: float = param(2e-3, "s", "torque-motor / flapper-nozzle first-stage time constant",
+                          lo=1e-5, hi=0.1, source="textbook")
+    wn_sv: float = param(754.0, "rad/s", "spool-stage natural frequency (2 pi 120 Hz)",
+                         lo=10.0, hi=1e5, source="textbook")
+    zeta_sv: float = param(0.7, "1", "spool-stage damping ratio",
+                           lo=0.05, hi=5.0, source="textbook")
+    x_sm: float = param(X_SM, "m", "spool end of travel x_SM (k_sv = x_SM / i_rated)",
+                        lo=0.0, lo_open=True, hi=0.01, source="seed")
     # -- hydraulic jack ----------------------------------------------------
-    area: float = param(
-        7.05e-4,
-        "m^2",
-        "jack active area A (seed stall 14.1 kN at 20 MPa)",
-        lo=0.0,
-        lo_open=True,
-        hi=1.0,
-        source="seed",
-    )
-    mass: float = param(
-        300.0,
-        "kg",
-        "moving mass: piston, rod and reflected surface inertia",
-        lo=0.0,
-        lo_open=True,
-        hi=1e6,
-    )
-    c_visc: float = param(
-        2000.0,
-        "N s/m",
-        "viscous friction coefficient of the jack",
-        lo=0.0,
-        hi=1e8,
-        source="textbook",
-    )
-    f_static: float = param(
-        400.0, "N", "static (breakaway) dry friction", lo=0.0, hi=1e6, source="textbook"
-    )
-    f_dynamic: float = param(
-        300.0, "N", "dynamic (Coulomb) dry friction, <= static", lo=0.0, hi=1e6, source="textbook"
-    )
-    v_stribeck: float = param(
-        5e-3,
-        "m/s",
-        "Stribeck velocity (static -> dynamic level)",
-        lo=0.0,
-        lo_open=True,
-        hi=10.0,
-        source="textbook",
-    )
-    v_eps: float = param(
-        1e-4,
-        "m/s",
-        "dry-friction regularisation velocity, tanh(v/v_eps)",
-        lo=0.0,
-        lo_open=True,
-        hi=0.1,
-    )
+    area: float = param(7.05e-4, "m^2", "jack active area A (seed stall 14.1 kN at 20 MPa)",
+                        lo=0.0, lo_open=True, hi=1.0, source="seed")
+    mass: float = param(300.0, "kg", "moving mass: piston, rod and reflected surface inertia",
+                        lo=0.0, lo_open=True, hi=1e6)
+    c_visc: float = param(2000.0, "N s/m", "viscous friction coefficient of the jack",
+                          lo=0.0, hi=1e8, source="textbook")
+    f_static: float = param(400.0, "N", "static (breakaway) dry friction",
+                            lo=0.0, hi=1e6, source="textbook")
+    f_dynamic: float = param(300.0, "N", "dynamic (Coulomb) dry friction, <= static",
+                             lo=0.0, hi=1e6, source="textbook")
+    v_stribeck: float = param(5e-3, "m/s", "Stribeck velocity (static -> dynamic level)",
+                              lo=0.0, lo_open=True, hi=10.0, source="textbook")
+    v_eps: float = param(1e-4, "m/s", "dry-friction regularisation velocity, tanh(v/v_eps)",
+                         lo=0.0, lo_open=True, hi=0.1)
     x_min: float = param(-0.05, "m", "retracted end-stop position", lo=-10.0, hi=10.0)
     x_max: float = param(0.05, "m", "extended end-stop position", lo=-10.0, hi=10.0)
-    k_stop: float = param(1e8, "N/m", "end-stop contact stiffness", lo=0.0, lo_open=True, hi=1e12)
+    k_stop: float = param(1e8, "N/m", "end-stop contact stiffness", lo=0.0, lo_open=True,
+                          hi=1e12)
     c_stop: float = param(2e5, "N s/m", "end-stop contact damping", lo=0.0, hi=1e10)
-    stop_width: float = param(
-        1e-5, "m", "end-stop contact regularisation length", lo=0.0, lo_open=True, hi=1e-2
-    )
-    backlash: float = param(5e-5, "m", "half play between rod and load linkage", lo=0.0, hi=1e-2)
-    tau_backlash: float = param(1e-4, "s", "load-linkage take-up time constant", lo=1e-7, hi=1.0)
+    stop_width: float = param(1e-5, "m", "end-stop contact regularisation length",
+                              lo=0.0, lo_open=True, hi=1e-2)
+    backlash: float = param(5e-5, "m", "half play between rod and load linkage",
+                            lo=0.0, hi=1e-2)
+    tau_backlash: float = param(1e-4, "s", "load-linkage take-up time constant",
+                                lo=1e-7, hi=1.0)
     # -- smoothing of the saturations --------------------------------------
-    sat_width: float = param(
-        0.01, "1", "current-saturation corner width / i_rated", lo=1e-6, hi=0.2
-    )
-    spool_stop_gain: float = param(
-        100.0, "1", "spool end-stop stiffness / spool stiffness", lo=1.0, hi=1e6
-    )
-    spool_stop_width: float = param(
-        0.001, "1", "spool end-stop regularisation / x_SM", lo=1e-6, hi=0.2
-    )
+    sat_width: float = param(0.01, "1", "current-saturation corner width / i_rated",
+                             lo=1e-6, hi=0.2)
+    spool_stop_gain: float = param(100.0, "1", "spool end-stop stiffness / spool stiffness",
+                                   lo=1.0, hi=1e6)
+    spool_stop_width: float = param(0.001, "1", "spool end-stop regularisation / x_SM",
+                                    lo=1e-6, hi=0.2)
     # -- optional chamber compressibility ----------------------------------
-    beta: float = param(
-        1.2e9,
-        "Pa",
-        "effective bulk modulus (fluid, entrained air, hoses)",
-        lo=1e6,
-        hi=1e11,
-        source="textbook",
-    )
-    v_dead: float = param(2e-5, "m^3", "dead plus line volume of each chamber", lo=1e-9, hi=1.0)
+    beta: float = param(1.2e9, "Pa", "effective bulk modulus (fluid, entrained air, hoses)",
+                        lo=1e6, hi=1e11, source="textbook")
+    v_dead: float = param(2e-5, "m^3", "dead plus line volume of each chamber",
+                          lo=1e-9, hi=1.0)
+    # fmt: on
     compressible: bool = False
 
     def _check(self):

@@ -29,41 +29,17 @@ X_SM = 5.0e-4
 class SemiEmpiricalParams(Params):
     """Parameters of the compact laws (seed section 6 defaults)."""
 
-    xss: float = param(
-        1e-4,
-        "m",
-        "spool displacement saturating P12 at zero flow, x_SS",
-        lo=0.0,
-        lo_open=True,
-        hi=0.01,
-        source="seed",
-    )
-    gpq: float = param(
-        7.4e11,
-        "Pa s/m^3",
-        "pressure-to-flow gain ratio G_PQ = G_P/G_Q",
-        lo=0.0,
-        lo_open=True,
-        hi=1e16,
-        source="seed",
-    )
-    clk: float = param(
-        2e-13,
-        "m^3/s/Pa",
-        "leakage coefficient C_Lk (Q_Lk = C_Lk P12)",
-        lo=0.0,
-        hi=1e-6,
-        source="seed",
-    )
-    pvap: float = param(
-        P_VAP,
-        "Pa",
-        "fluid vapour pressure P_vap (floor of P_SR in C5)",
-        lo=0.0,
-        lo_open=True,
-        hi=1e5,
-        source="textbook",
-    )
+    # parameter tables stay compact records (value, unit, doc, range, source)
+    # fmt: off
+    xss: float = param(1e-4, "m", "spool displacement saturating P12 at zero flow, x_SS",
+                       lo=0.0, lo_open=True, hi=0.01, source="seed")
+    gpq: float = param(7.4e11, "Pa s/m^3", "pressure-to-flow gain ratio G_PQ = G_P/G_Q",
+                       lo=0.0, lo_open=True, hi=1e16, source="seed")
+    clk: float = param(2e-13, "m^3/s/Pa", "leakage coefficient C_Lk (Q_Lk = C_Lk P12)",
+                       lo=0.0, hi=1e-6, source="seed")
+    pvap: float = param(P_VAP, "Pa", "fluid vapour pressure P_vap (floor of P_SR in C5)",
+                        lo=0.0, lo_open=True, hi=1e5, source="textbook")
+    # fmt: on
 
 
 def check_operating_inputs(xs, q, psr):

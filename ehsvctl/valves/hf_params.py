@@ -20,131 +20,40 @@ __all__ = ["HFParams"]
 class HFParams(Params):
     """Parameters of :class:`ehsvctl.valves.hf.HF` (SI units, absolute pressures)."""
 
-    pr: float = param(
-        0.3e6,
-        "Pa",
-        "return pressure P_R (absolute); supply P_S = P_R + P_SR",
-        lo=0.0,
-        lo_open=True,
-        hi=5e6,
-        source="textbook",
-    )
-    lap_s: float = param(
-        1e-4,
-        "m",
-        "supply-side lap (+ overlap, - underlap); "
-        "= x_SS of the seed (blocked-port saturation opening)",
-        lo=-1e-3,
-        hi=1e-3,
-        source="seed",
-    )
-    lap_r: float = param(
-        1e-4,
-        "m",
-        "return-side lap (+ overlap, - underlap); = x_SS",
-        lo=-1e-3,
-        hi=1e-3,
-        source="seed",
-    )
-    c: float = param(
-        6e-6,
-        "m",
-        "spool-sleeve radial clearance; chosen so the null leakage is ~C_Lk P_SR",
-        lo=0.0,
-        lo_open=True,
-        hi=5e-5,
-        source="chosen",
-    )
-    w: float = param(
-        3.62e-3,
-        "m",
-        "port (circumferential) width = area gradient; chosen so "
-        "the no-load flow at x_SM is G_Q x_SM",
-        lo=0.0,
-        lo_open=True,
-        hi=0.05,
-        source="chosen",
-    )
-    w_leak: float = param(
-        math.pi * 5e-3,
-        "m",
-        "width of the laminar leakage path across an "
-        "overlapped land: circumference of a 5 mm land",
-        lo=0.0,
-        lo_open=True,
-        hi=0.2,
-        source="chosen",
-    )
-    cd: float = param(
-        0.61,
-        "-",
-        "turbulent discharge coefficient of a sharp-edged orifice",
-        lo=0.0,
-        lo_open=True,
-        hi=1.0,
-        source="textbook",
-    )
-    delta: float = param(
-        0.2,
-        "-",
-        "laminar flow coefficient (Cd = delta sqrt(Re) at low Re)",
-        lo=0.0,
-        lo_open=True,
-        hi=1.0,
-        source="textbook",
-    )
-    rho: float = param(
-        850.0,
-        "kg/m^3",
-        "fluid density (MIL-PRF-5606/83282 near 40 degC)",
-        lo=500.0,
-        hi=2000.0,
-        source="textbook",
-    )
-    mu: float = param(
-        0.0125,
-        "Pa s",
-        "fluid dynamic viscosity (~14.7 cSt at 850 kg/m^3)",
-        lo=1e-4,
-        hi=1.0,
-        source="textbook",
-    )
-    pvap: float = param(
-        P_VAP,
-        "Pa",
-        "vapour pressure: floor of the port pressures",
-        lo=0.0,
-        lo_open=True,
-        hi=1e5,
-        source="textbook",
-    )
-    xsm: float = param(
-        X_SM,
-        "m",
-        "spool end of travel x_SM (valve envelope, rated opening)",
-        lo=0.0,
-        lo_open=True,
-        hi=0.01,
-        source="chosen",
-    )
-    eps_c: float = param(
-        0.5,
-        "-",
-        "opening regularisation scale / c (softplus of the signed opening)",
-        lo=0.0,
-        lo_open=True,
-        hi=10.0,
-        source="chosen",
-    )
-    p_eps: float = param(
-        1e3,
-        "Pa",
-        "smoothing scale of the cavitation floor",
-        lo=0.0,
-        lo_open=True,
-        hi=1e5,
-        source="chosen",
-    )
+    # parameter tables stay compact records (value, unit, doc, range, source)
+    # fmt: off
+    pr: float = param(0.3e6, "Pa", "return pressure P_R (absolute); supply P_S = P_R + P_SR",
+                      lo=0.0, lo_open=True, hi=5e6, source="textbook")
+    lap_s: float = param(1e-4, "m", "supply-side lap (+ overlap, - underlap); "
+                         "= x_SS of the seed (blocked-port saturation opening)",
+                         lo=-1e-3, hi=1e-3, source="seed")
+    lap_r: float = param(1e-4, "m", "return-side lap (+ overlap, - underlap); = x_SS",
+                         lo=-1e-3, hi=1e-3, source="seed")
+    c: float = param(6e-6, "m", "spool-sleeve radial clearance; chosen so the null "
+                     "leakage is ~C_Lk P_SR", lo=0.0, lo_open=True, hi=5e-5, source="chosen")
+    w: float = param(3.62e-3, "m", "port (circumferential) width = area gradient; chosen so "
+                     "the no-load flow at x_SM is G_Q x_SM", lo=0.0, lo_open=True, hi=0.05,
+                     source="chosen")
+    w_leak: float = param(math.pi * 5e-3, "m", "width of the laminar leakage path across an "
+                          "overlapped land: circumference of a 5 mm land",
+                          lo=0.0, lo_open=True, hi=0.2, source="chosen")
+    cd: float = param(0.61, "-", "turbulent discharge coefficient of a sharp-edged orifice",
+                      lo=0.0, lo_open=True, hi=1.0, source="textbook")
+    delta: float = param(0.2, "-", "laminar flow coefficient (Cd = delta sqrt(Re) at low Re)",
+                         lo=0.0, lo_open=True, hi=1.0, source="textbook")
+    rho: float = param(850.0, "kg/m^3", "fluid density (MIL-PRF-5606/83282 near 40 degC)",
+                       lo=500.0, hi=2000.0, source="textbook")
+    mu: float = param(0.0125, "Pa s", "fluid dynamic viscosity (~14.7 cSt at 850 kg/m^3)",
+                      lo=1e-4, hi=1.0, source="textbook")
+    pvap: float = param(P_VAP, "Pa", "vapour pressure: floor of the port pressures",
+                        lo=0.0, lo_open=True, hi=1e5, source="textbook")
+    xsm: float = param(X_SM, "m", "spool end of travel x_SM (valve envelope, rated opening)",
+                       lo=0.0, lo_open=True, hi=0.01, source="chosen")
+    eps_c: float = param(0.5, "-", "opening regularisation scale / c (softplus of the "
+                         "signed opening)", lo=0.0, lo_open=True, hi=10.0, source="chosen")
+    p_eps: float = param(1e3, "Pa", "smoothing scale of the cavitation floor",
+                         lo=0.0, lo_open=True, hi=1e5, source="chosen")
+    # fmt: on
 
     def _check(self):
         for name in ("lap_s", "lap_r"):
