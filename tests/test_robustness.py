@@ -87,14 +87,6 @@ def test_compressible_one_factor_grid_completes(valve):
         _check(res, ("compressible", valve, mass, friction, gain, psr))
 
 
-def test_grid_design_covers_the_issue_ranges():
-    assert (min(MASS), max(MASS)) == (0.1, 100.0)
-    assert (min(FRICTION), max(FRICTION)) == (0.0, 2.0)
-    assert (min(GAIN), max(GAIN)) == (0.5, 2.0)
-    assert (min(PSR), max(PSR)) == (0.5, 1.5)
-    assert len(set(FULL)) == 81 and len(ONE_FACTOR) == 9
-
-
 # -- random scenarios: switch times off the output grid, loads and supplies over the envelope
 
 

@@ -43,7 +43,7 @@ HAND = [
     ("C5", 5e-5, LPM, PSR, -2.032520325e6),
     # water hammer at the closed valve: -6.1667e-5 * 2e7 / 1.148e-4
     ("C5", 0.0, LPM, PSR, -1.074332172e7),
-    # P_SR below P_vap = 2 kPa: x_St = 1e-5 - 1.6667e-5*7.4e11*1e-4/2e3 = -0.6166657 m
+    # P_SR below P_vap = 2 kPa: x_St = 1e-5 - 1.6667e-5*7.4e11*1e-4/2e3 = -0.6166567 m
     # P12 = -0.6166657 * 1e3 / 1.148e-4
     ("C5", 1e-5, LPM, 1e3, -5.371573751e6),
 ]
@@ -187,6 +187,30 @@ def test_flow_form_inverts_law(name):
     q = np.array([1e-5, -3e-5, 2e-5, 0.0, 5e-5])
     p12 = v.p12(x, q, PSR)
     assert np.allclose(v.flow(x, p12, PSR), q, rtol=1e-10, atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    "xs, q, psr",
+    [
+        (1e-5, LPM, 1e3),  # the hand row above: P_SR below P_vap, x_St from P_vap
+        (-2e-4, -3 * LPM, 500.0),
+        (5e-5, LPM, P_VAP),  # at the switch of max(P_SR, P_vap)
+    ],
+)
+def test_c5_flow_form_below_vapour_pressure(xs, q, psr):
+    """C5's flow form Q_J = (x_S - x_St) max(P_SR, P_vap) / (G_PQ x_SS), with
+    x_St = P12 (max(|x_S|, x_SS) + G_PQ C_Lk x_SS) / P_SR, inverts eq 3-4 also where
+    the supply has collapsed below P_vap (the floor acts on the flow term only).
+    Hand, first row: x_St = -5.371573751e6 * 1.148e-4 / 1e3 = -0.6166566 m, so
+    Q_J = (1e-5 + 0.6166566) * 2e3 / 7.4e7 = 1.6667e-5 m^3/s (1 L/min)."""
+    v = ehsvctl.valve("C5")
+    p12 = v.p12(xs, q, psr)
+    assert float(v.flow(xs, p12, psr)) == pytest.approx(q, rel=1e-9)
+    if psr == 1e3:
+        assert float(v.flow(1e-5, -5.371573751e6, 1e3)) == pytest.approx(LPM, rel=1e-9)
+    sym = [ca.SX.sym(n) for n in ("xs", "p12", "psr")]
+    f = ca.Function("flow", sym, [v.flow(*sym)])
+    assert float(f(xs, p12, psr)) == pytest.approx(q, rel=1e-9)
 
 
 @pytest.mark.parametrize("name", ["C1", "C2", "C3"])

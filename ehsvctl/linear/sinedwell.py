@@ -1,9 +1,11 @@
-"""Sine-dwell frequency response of the nonlinear EHA (com -> x_J).
+"""Sine-dwell frequency response of the nonlinear EHA (default com -> x_J).
 
 From a trimmed operating point the nonlinear DAE is driven with
-``com = com0 + a sin(w t)`` and integrated with CVODES (IDAS for HF) for a
-whole number of periods; after the transient has settled, the first harmonic
-of x_J is fitted by least squares on (sin, cos, 1, t) and divided by ``a``.
+``u_k = u_k0 + a sin(w t)`` on one input (``com`` by default; ``load`` or
+``psr`` too) and integrated with CVODES (IDAS for HF) for a whole number of
+periods; after the transient has settled, the first harmonic of the chosen
+output (``x`` by default; any linearisation output, e.g. ``p12``) is fitted by
+least squares on (sin, cos, 1, t) and divided by ``a``.
 
 The sine enters the CasADi DAE exactly, not as a sampled input: time is
 rescaled to the phase tau = w t, so dx/dtau = f(x, z, u(tau)) / w with
@@ -42,8 +44,8 @@ def first_harmonic(t, y, omega):
     return complex(coef[0], coef[1]), rel
 
 
-def _integrator(cm, samples: int, periods: int, opts_key):
-    key = ("sine", samples, periods, opts_key)
+def _integrator(cm, samples: int, periods: int, opts_key, drive: int):
+    key = ("sine", samples, periods, opts_key, drive)
     if key in cm._sim:
         return cm._sim[key]
     MXs = ca.MX.sym
@@ -52,7 +54,7 @@ def _integrator(cm, samples: int, periods: int, opts_key):
     p = MXs("p", 2 + cm.nu)  # amplitude, omega, then the trimmed inputs u0
     amp, w, u0 = p[0], p[1], p[2:]
     sel = np.zeros(cm.nu)
-    sel[cm.drive_index] = 1.0
+    sel[drive] = 1.0
     u = u0 + amp * ca.sin(tau) * ca.DM(sel)
     dae = {"x": x, "p": p, "t": tau, "ode": cm.f(x, z, u) / w}
     if cm.nz:
@@ -79,8 +81,10 @@ def estimate_frequency_response(
     reltol=1e-9,
     abstol=1e-11,
     return_fit=False,
+    input="com",
+    output="x",
 ):
-    """Frequency response com -> x_J of the nonlinear EHA by sine dwell.
+    """Frequency response of the nonlinear EHA by sine dwell (default com -> x_J).
 
     Parameters
     ----------
@@ -91,44 +95,51 @@ def estimate_frequency_response(
     omega : array_like
         Frequencies [rad/s].
     amplitude : float
-        Command amplitude [m]; small for a linear-like answer, larger to see
+        Amplitude of the driven input in its SI unit (command [m], load [N],
+        supply pressure [Pa]); small for a linear-like answer, larger to see
         how the nonlinear laws change the response with amplitude.
     periods_fit : int
         Number of whole periods used for the fit (after settling).
     settle : float, optional
         Settling time [s] before the fit window; default: 12 / (slowest
-        decay rate of com -> x_J in the exact linearisation at ``op``), clipped
+        decay rate of input -> output in the exact linearisation at ``op``), clipped
         to [0.05, 2] s, and never less than two periods.
     samples : int
         Samples per period.
     return_fit : bool
         Also return the per-frequency relative fit residual.
+    input : {"com", "load", "psr"}
+        The input driven by the sine.
+    output : str
+        The output fitted: one of the linearisation outputs (x, v, xs, p12, i, q).
 
     Returns
     -------
     control.FrequencyResponseData
-        Complex response x_J/com at ``omega`` with input ``com`` and output ``x``.
+        Complex response output/input at ``omega``, named by ``input`` and ``output``.
     """
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
     if omega.ndim != 1 or omega.size == 0 or np.any(~np.isfinite(omega)) or np.any(omega <= 0):
         raise ValueError("omega must be positive finite frequencies [rad/s]")
     a = float(amplitude)
     if not (math.isfinite(a) and a > 0):
-        raise ValueError(f"amplitude={amplitude!r} must be a positive command amplitude [m]")
+        raise ValueError(f"amplitude={amplitude!r} must be a positive input amplitude (SI)")
     if int(periods_fit) < 1 or int(samples) < 8:
         raise ValueError("periods_fit must be >= 1 and samples >= 8 per period")
     cm = compiled(eha, "closed")
     cm.check_op(eha, op)
-    cm.drive_index = cm.index("com")
+    drive = cm.index(input)
+    iy = cm.index(output, "output")
     if settle is None:
         from .linearize import drop_unobservable, linearize
 
         # the exact (regularised) Jacobian: from rest a dry-friction point starts stuck
-        sysl = linearize(eha, op, loop="closed", outputs=["x"], warn=False, friction="regularised")
-        # modes com cannot reach x through (the play's load side) do not matter
-        G = drop_unobservable(
-            ct.ss(sysl.A, sysl.B[:, :1], sysl.C, sysl.D[:, :1], states=sysl.state_labels)
+        sysl = linearize(
+            eha, op, loop="closed", outputs=[output], warn=False, friction="regularised"
         )
+        # modes the input cannot reach the output through (the play's load side) do not matter
+        B, D = sysl.B[:, drive : drive + 1], sysl.D[:, drive : drive + 1]
+        G = drop_unobservable(ct.ss(sysl.A, B, sysl.C, D, states=sysl.state_labels))
         poles = G.poles() if G.nstates else np.array([-1.0])
         rates = -poles.real[poles.real < -1e-9]
         settle = 12.0 / rates.min() if rates.size else 0.3  # transient e^-12
@@ -136,13 +147,12 @@ def estimate_frequency_response(
     x0 = np.asarray(op.x_scaled, float)
     z0 = np.asarray(op.z_scaled, float) if cm.nz else np.zeros(0)
     u0 = np.asarray(op.u, float)
-    ix = cm.output_names.index("x")
     H = np.empty(omega.size, complex)
     fit = np.empty(omega.size)
     for k, w in enumerate(omega):
         n_settle = max(2, math.ceil(settle * w / (2 * math.pi)))
         periods = n_settle + int(periods_fit)
-        F, grid = _integrator(cm, int(samples), periods, (reltol, abstol))
+        F, grid = _integrator(cm, int(samples), periods, (reltol, abstol), drive)
         p = np.concatenate([[a, w], u0])
         args = dict(x0=x0, p=p)
         if cm.nz:
@@ -151,14 +161,14 @@ def estimate_frequency_response(
         X = np.asarray(r["xf"])
         Z = np.asarray(r["zf"]) if cm.nz else np.zeros((0, X.shape[1]))
         tau = grid[1:]
-        U = u0[:, None] + np.outer(np.eye(cm.nu)[cm.drive_index], a * np.sin(tau))
+        U = u0[:, None] + np.outer(np.eye(cm.nu)[drive], a * np.sin(tau))
         Y = np.asarray(cm.y.map(X.shape[1])(X, Z, U))
         keep = tau >= 2 * math.pi * n_settle - 1e-12
         t = tau[keep] / w
-        X1, rel = first_harmonic(t, Y[ix, keep], w)
+        X1, rel = first_harmonic(t, Y[iy, keep], w)
         H[k] = X1 / a
         fit[k] = rel
     frd = ct.FrequencyResponseData(
-        H.reshape(1, 1, -1), omega, inputs=["com"], outputs=["x"], name="sine_dwell"
+        H.reshape(1, 1, -1), omega, inputs=[input], outputs=[output], name="sine_dwell"
     )
     return (frd, fit) if return_fit else frd

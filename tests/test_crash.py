@@ -1,0 +1,81 @@
+"""Crash injection: a writer killed at any step, or failing in the middle of a
+write, leaves the old file whole (or the new one whole), never a mixture."""
+
+import signal
+import sys
+
+import pytest
+from _crash import killed_at_step, killed_mid_write, snapshot
+
+pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals and rlimits")
+
+OLD = "# the user's own file\nmass = 1.0\n"
+#: 200 kB: larger than any stdio buffer, so the kernel sees several writes
+NEW = "x = 1\n" * 34000
+WRITE_TEXT = """
+from ehsvctl.io import write_text
+# -- write --
+write_text("f.toml", "x = 1\\n" * 34000, force=True)
+print("done")
+"""
+
+
+def _fresh(tmp_path, name="f.toml"):
+    (tmp_path / name).write_text(OLD)
+    return tmp_path / name
+
+
+def _non_hidden(tmp_path):
+    return sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith("."))
+
+
+def test_write_text_killed_at_every_step_keeps_old_or_new(tmp_path):
+    """SIGKILL before each file-system step of write_text: the target is always
+    the old text or the whole new text; the last run completes."""
+    seen = []
+    for k in range(1, 20):
+        f = _fresh(tmp_path)
+        out = killed_at_step(WRITE_TEXT, k, tmp_path)
+        body = f.read_text()
+        assert body in (OLD, NEW), (k, len(body))
+        assert _non_hidden(tmp_path) == ["f.toml"]
+        if out.returncode == 0:
+            assert "done" in out.stdout and body == NEW
+            break
+        assert out.returncode == -signal.SIGKILL, out.stderr
+        assert body == OLD  # killed before the commit: nothing of the new text
+        seen.append(k)
+    else:
+        pytest.fail("write_text never completed")
+    assert seen  # at least one step was interrupted
+
+
+@pytest.mark.parametrize("ignore", [False, True], ids=["killed", "disk-full"])
+def test_write_text_crashing_mid_write_keeps_the_old_file(tmp_path, ignore):
+    """The kernel stops the writer inside a write (SIGXFSZ at a 64 kB file-size
+    limit), or the write fails as on a full disk (EFBIG): the old file is intact;
+    a failure the writer sees raises and leaves no temporary file behind."""
+    f = _fresh(tmp_path)
+    out = killed_mid_write(WRITE_TEXT, 64 * 1024, tmp_path, ignore=ignore)
+    assert f.read_text() == OLD
+    if ignore:
+        assert out.returncode == 1 and "File too large" in out.stderr, out.stderr
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["f.toml"]
+    else:
+        assert out.returncode == -signal.SIGXFSZ, out.stderr
+        assert "done" not in out.stdout
+
+
+def test_to_toml_crashing_mid_write_keeps_the_old_file(tmp_path):
+    """Parameter files go through the same atomic writer (256 B limit, ~450 B of TOML)."""
+    f = _fresh(tmp_path, "eha.toml")
+    code = """
+    from ehsvctl import EHAParams
+    p = EHAParams(mass=50.0)
+    # -- write --
+    p.to_toml("eha.toml", force=True)
+    """
+    out = killed_mid_write(code, 256, tmp_path, ignore=True)
+    assert out.returncode == 1 and "File too large" in out.stderr, out.stderr
+    assert f.read_text() == OLD
+    assert snapshot(tmp_path) == {"eha.toml": OLD.encode()}
