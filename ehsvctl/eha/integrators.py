@@ -31,6 +31,7 @@ __all__ = [
     "SOLVERS",
     "resolve_solver",
     "build",
+    "ramped",
     "counters",
     "Buffered",
     "jit_options",
@@ -164,10 +165,29 @@ class Buffered:
         return self.buf.stats()
 
 
-def build(eha, plugin: str, tout: np.ndarray, opts: dict, groups=None):
+def ramped(dae: dict) -> dict:
+    """The DAE with inputs ``u(t) = a + b t`` on each control interval.
+
+    The integrator's controls become ``(a, b)`` (twice the model's inputs) and
+    the right-hand sides see ``a + b t``, with ``t`` the integrator's time, so
+    the model keeps its own input contract.
+    """
+    u = dae["u"]
+    sym = type(u)
+    t, w = sym.sym("t"), sym.sym("w", 2 * u.numel())
+    n = u.numel()
+    out = dict(dae, t=t, u=w)
+    for k in ("ode", "alg"):
+        if k in dae:
+            out[k] = ca.substitute(dae[k], u, w[:n] + w[n:] * t)
+    return out
+
+
+def build(eha, plugin: str, tout: np.ndarray, opts: dict, groups=None, ramp: bool = False):
     """Integrator over output times ``tout`` from t = 0 (cached): (Buffered, build s).
 
     ``groups``: Rosenbrock control-group sizes (outputs per segment).
+    ``ramp``: controls are (a, b) with inputs a + b t (:func:`ramped`).
     """
     key = (
         eha.cache_key,
@@ -176,6 +196,7 @@ def build(eha, plugin: str, tout: np.ndarray, opts: dict, groups=None):
         tuple(groups or ()),
         tuple(sorted(opts.items())),
         _JIT["broken"],
+        ramp,
     )
     hit = cached(key)
     if hit is not None:
@@ -183,6 +204,8 @@ def build(eha, plugin: str, tout: np.ndarray, opts: dict, groups=None):
     t0 = time.perf_counter()
     sopts = _options(eha, plugin, opts, groups)
     dae = eha.dae("closed").dae_dict()
+    if ramp:
+        dae = ramped(dae)
     try:
         F = ca.integrator(f"eha_{eha.name}", plugin, dae, 0.0, tout, sopts)
     except RuntimeError as exc:

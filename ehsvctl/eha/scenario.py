@@ -1,22 +1,35 @@
-"""Scenarios: piecewise-constant timelines of Com, F_R and P_SR.
+"""Scenarios: timelines of Com, F_R and P_SR, as steps or sampled series.
 
-A timeline is a tuple of ``(t, value)`` pairs; the value holds from ``t``
-until the next time (right-continuous steps).  TOML format::
+Each signal is a tuple of ``(t, value)`` pairs read one of two ways:
+
+``"step"`` (default)
+    the value holds from ``t`` until the next time (right-continuous steps);
+    times strictly increasing.
+``"linear"``
+    samples joined by straight lines (a measured series); a time given twice
+    is a jump from the first value to the second; the last value holds.
+
+The simulator restarts its integrator at every discontinuity (a step, a jump)
+and puts every sample time of a linear signal on its integration grid, where
+the input on each interval is exactly ``a + b t``.  TOML format::
 
     [scenario]
     t_end = 1.2
     x0 = 0.0                                  # initial jack position [m]
-    com = [[0.0, 0.02], [0.3, 0.03], [0.75, 0.02]]      # m
+    com = [[0.0, 0.02], [0.3, 0.03], [0.75, 0.02]]      # m, steps
     load = [[0.0, 0.0], [0.2, 10400.0]]                 # N, + opposes +x
-    psr = [[0.0, 20e6], [0.35, 12e6], [0.45, 20e6]]     # Pa
+    psr = {interp = "linear", points = [[0.0, 20e6], [0.3, 20e6], [0.4, 12e6]]}  # Pa
+
+A CSV of measured inputs (``t, com, load, psr`` in SI) loads with
+:meth:`Scenario.from_csv`.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -24,15 +37,17 @@ import numpy as np
 
 from .._params import read_table, write_table
 
-__all__ = ["Scenario", "seed_scenario"]
+__all__ = ["Scenario", "seed_scenario", "SIGNALS", "INTERP"]
 
 Timeline = tuple[tuple[float, float], ...]
-_SIGNALS = ("com", "load", "psr")
+SIGNALS = ("com", "load", "psr")
+#: How a timeline is read between its samples.
+INTERP = ("step", "linear")
 _UNITS = {"com": "m", "load": "N", "psr": "Pa"}
 
 
-def _timeline(name: str, data: Any) -> Timeline:
-    """Validate one timeline: pairs, first time 0, times increasing, finite."""
+def _timeline(name: str, data: Any, mode: str) -> Timeline:
+    """Validate one timeline: pairs, first time 0, finite, times in order."""
     try:
         pairs = tuple((float(t), float(val)) for t, val in data)
     except (TypeError, ValueError):
@@ -51,20 +66,58 @@ def _timeline(name: str, data: Any) -> Timeline:
         raise ValueError(
             f"scenario {name} starts at t={pairs[0][0]:g} s; the first entry must be at t = 0"
         )
-    times = [t for t, _ in pairs]
-    if any(b <= a for a, b in itertools.pairwise(times)):
-        raise ValueError(f"scenario {name} times {times} are not strictly increasing")
-    if name == "psr" and any(val <= 0 for _, val in pairs):
+    times = np.array([t for t, _ in pairs])
+    dt = np.diff(times)
+    if mode == "step" and np.any(dt <= 0):
+        k = int(np.argmax(dt <= 0)) + 1
         raise ValueError(
-            f"scenario psr values {[v for _, v in pairs]} must be > 0 Pa; "
-            "allowed range (0, inf) Pa"
+            f"scenario {name} times are not strictly increasing at entry {k} "
+            f"(t = {times[k]:g} s after {times[k - 1]:g} s)"
+        )
+    if mode == "linear":
+        if np.any(dt < 0):
+            k = int(np.argmax(dt < 0)) + 1
+            raise ValueError(
+                f"scenario {name} times decrease at entry {k} "
+                f"(t = {times[k]:g} s after {times[k - 1]:g} s)"
+            )
+        if np.any((dt[1:] == 0) & (dt[:-1] == 0)):
+            k = int(np.argmax((dt[1:] == 0) & (dt[:-1] == 0))) + 2
+            raise ValueError(
+                f"scenario {name} gives t = {times[k]:g} s three times (entry {k}); "
+                "a jump is one time given twice"
+            )
+    if name == "psr" and any(val <= 0 for _, val in pairs):
+        bad = min(val for _, val in pairs)
+        raise ValueError(
+            f"scenario psr value {bad:g} Pa must be > 0 Pa; allowed range (0, inf) Pa"
         )
     return pairs
 
 
+def _modes(interp) -> tuple[str, str, str]:
+    """``interp`` as one mode per signal: a mode name, a mapping or a 3-tuple."""
+    if isinstance(interp, str):
+        interp = dict.fromkeys(SIGNALS, interp)
+    elif isinstance(interp, Mapping):
+        unknown = sorted(set(interp) - set(SIGNALS))
+        if unknown:
+            raise ValueError(
+                f"scenario interp names unknown signal(s) {', '.join(unknown)}; "
+                f"allowed: {', '.join(SIGNALS)}"
+            )
+        interp = {n: interp.get(n, "step") for n in SIGNALS}
+    else:
+        interp = dict(zip(SIGNALS, tuple(interp), strict=True))
+    for n, m in interp.items():
+        if m not in INTERP:
+            raise ValueError(f"scenario {n} interp={m!r}; allowed: {', '.join(INTERP)}")
+    return tuple(interp[n] for n in SIGNALS)
+
+
 @dataclass(frozen=True)
 class Scenario:
-    """Piecewise-constant inputs of the EHA test bench (SI units).
+    """Inputs of the EHA test bench (SI units): steps or sampled series.
 
     Parameters
     ----------
@@ -75,6 +128,9 @@ class Scenario:
         End of the simulation [s].
     x0 : float
         Initial jack position [m] (at rest, valve at null).
+    interp : str, mapping or 3-tuple
+        ``"step"`` (default) or ``"linear"`` for all signals, or per signal,
+        e.g. ``{"psr": "linear"}`` (the others stay steps).
     """
 
     com: Timeline
@@ -82,10 +138,13 @@ class Scenario:
     psr: Timeline
     t_end: float
     x0: float = 0.0
+    interp: tuple[str, str, str] = ("step", "step", "step")
 
     def __post_init__(self):
-        for name in _SIGNALS:
-            object.__setattr__(self, name, _timeline(name, getattr(self, name)))
+        modes = _modes(self.interp)
+        object.__setattr__(self, "interp", modes)
+        for name, mode in zip(SIGNALS, modes, strict=True):
+            object.__setattr__(self, name, _timeline(name, getattr(self, name), mode))
         try:
             t_end, x0 = float(self.t_end), float(self.x0)
         except (TypeError, ValueError):
@@ -99,26 +158,98 @@ class Scenario:
         object.__setattr__(self, "t_end", t_end)
         object.__setattr__(self, "x0", x0)
 
+    @classmethod
+    def from_series(cls, t, com, load, psr, x0: float = 0.0, t_end: float | None = None):
+        """Sampled series on one time base, linear between samples.
+
+        ``t`` [s] must start at 0 and increase; ``t_end`` defaults to its last
+        sample.
+        """
+        t = np.asarray(t, dtype=float)
+        lines = {}
+        for name, val in (("com", com), ("load", load), ("psr", psr)):
+            val = np.broadcast_to(np.asarray(val, dtype=float), t.shape)
+            lines[name] = tuple(zip(t.tolist(), val.tolist(), strict=True))
+        t_end = float(t[-1]) if t_end is None else t_end
+        return cls(**lines, t_end=t_end, x0=x0, interp="linear")
+
+    @classmethod
+    def from_csv(cls, path: str | Path, x0: float | None = None, t_end: float | None = None):
+        """Measured inputs from a CSV with columns ``t, com, load, psr`` (SI).
+
+        Other columns (e.g. a measured ``x``) are ignored.  Times are shifted
+        so that the first row is t = 0.  ``x0`` defaults to the first ``x``
+        if the file has that column, else to the first ``com`` (at rest on
+        the command).  Bad files raise ValueError naming the column and line.
+        """
+        from .series_csv import read_series
+
+        d = read_series(path, required=("t", *SIGNALS), optional=("x",))
+        if x0 is None:
+            x0 = float(d["x"][0]) if "x" in d else float(d["com"][0])
+        return cls.from_series(d["t"], d["com"], d["load"], d["psr"], x0=x0, t_end=t_end)
+
     # -- evaluation ----------------------------------------------------------------
+    @cached_property
+    def _arrays(self) -> dict:
+        return {
+            n: (np.array([a for a, _ in line]), np.array([b for _, b in line]))
+            for n, line in zip(SIGNALS, (self.com, self.load, self.psr), strict=True)
+        }
+
+    def _check_name(self, name):
+        if name not in SIGNALS:
+            raise ValueError(f"unknown scenario signal {name!r}; allowed: {', '.join(SIGNALS)}")
+
+    def _piece(self, name, t):
+        """Index of the last sample at or before ``t`` (right limit), arrays, mode."""
+        self._check_name(name)
+        times, vals = self._arrays[name]
+        t = np.asarray(t, dtype=float)
+        idx = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(vals) - 1)
+        return idx, times, vals, self.interp[SIGNALS.index(name)], t
+
     def value(self, name: str, t):
         """Value of timeline ``name`` at time(s) ``t`` (right-continuous)."""
-        if name not in _SIGNALS:
-            raise ValueError(f"unknown scenario signal {name!r}; allowed: {', '.join(_SIGNALS)}")
-        line = getattr(self, name)
-        times = np.array([a for a, _ in line])
-        vals = np.array([b for _, b in line])
-        idx = np.searchsorted(times, np.asarray(t, dtype=float), side="right") - 1
-        return vals[np.clip(idx, 0, len(vals) - 1)]
+        idx, times, vals, mode, t = self._piece(name, t)
+        if mode == "step" or len(vals) == 1:
+            return vals[idx]
+        return vals[idx] + self.slope(name, t) * (t - times[idx])
+
+    def slope(self, name: str, t):
+        """Time derivative of timeline ``name`` at ``t`` (right limit; 0 for steps)."""
+        idx, times, vals, mode, t = self._piece(name, t)
+        if mode == "step" or len(vals) == 1:
+            return np.zeros_like(vals[idx], dtype=float)
+        nxt = np.minimum(idx + 1, len(vals) - 1)
+        span = times[nxt] - times[idx]
+        safe = np.where(span > 0, span, 1.0)
+        return np.where(span > 0, (vals[nxt] - vals[idx]) / safe, 0.0)
 
     def inputs_at(self, t) -> dict[str, np.ndarray]:
         """``{"com", "load", "psr"}`` at time(s) ``t``."""
-        return {n: self.value(n, t) for n in _SIGNALS}
+        return {n: self.value(n, t) for n in SIGNALS}
 
     @property
     def switch_times(self) -> tuple[float, ...]:
-        """Sorted times in (0, t_end) where any input steps."""
-        ts = {t for n in _SIGNALS for t, _ in getattr(self, n) if 0.0 < t < self.t_end}
-        return tuple(sorted(ts))
+        """Sorted times in (0, t_end) where an input jumps (steps and repeated times)."""
+        ts = set()
+        for name, mode in zip(SIGNALS, self.interp, strict=True):
+            times = self._arrays[name][0]
+            if mode == "step":
+                ts.update(times.tolist())
+            else:
+                ts.update(times[1:][np.diff(times) == 0].tolist())
+        return tuple(sorted(t for t in ts if 0.0 < t < self.t_end))
+
+    @property
+    def knots(self) -> tuple[float, ...]:
+        """Sorted sample times in (0, t_end) of the linear signals (slope changes)."""
+        ts = set()
+        for name, mode in zip(SIGNALS, self.interp, strict=True):
+            if mode == "linear":
+                ts.update(self._arrays[name][0].tolist())
+        return tuple(sorted(t for t in ts if 0.0 < t < self.t_end))
 
     def scaled(self, com: float = 1.0, load: float = 1.0, psr: float = 1.0) -> Scenario:
         """Copy with every value of each timeline multiplied by a factor."""
@@ -127,28 +258,48 @@ class Scenario:
             return tuple((t, k * val) for t, val in line)
 
         return Scenario(
-            sc(self.com, com), sc(self.load, load), sc(self.psr, psr), self.t_end, self.x0
+            sc(self.com, com),
+            sc(self.load, load),
+            sc(self.psr, psr),
+            self.t_end,
+            self.x0,
+            self.interp,
         )
 
     # -- TOML -------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         d = {"t_end": self.t_end, "x0": self.x0}
-        d.update({n: [list(p) for p in getattr(self, n)] for n in _SIGNALS})
+        for n, mode in zip(SIGNALS, self.interp, strict=True):
+            points = [list(p) for p in getattr(self, n)]
+            d[n] = points if mode == "step" else {"interp": mode, "points": points}
         return d
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], where: str = "") -> Scenario:
-        allowed = {"t_end", "x0", *_SIGNALS}
+        allowed = {"t_end", "x0", *SIGNALS}
         unknown = sorted(set(data) - allowed)
         if unknown:
             raise ValueError(
                 f"unknown scenario key(s) {', '.join(unknown)}{where}; "
                 f"allowed: {', '.join(sorted(allowed))}"
             )
-        missing = [k for k in ("t_end", *_SIGNALS) if k not in data]
+        missing = [k for k in ("t_end", *SIGNALS) if k not in data]
         if missing:
             raise ValueError(f"scenario{where} lacks {', '.join(missing)}")
-        return cls(**dict(data))
+        kw = {k: data[k] for k in ("t_end", "x0") if k in data}
+        modes = {}
+        for n in SIGNALS:
+            line = data[n]
+            if isinstance(line, Mapping):
+                bad = sorted(set(line) - {"interp", "points"})
+                if bad or "points" not in line:
+                    raise ValueError(
+                        f"scenario {n}{where} table must have keys points (and interp); "
+                        f"got {', '.join(sorted(line)) or 'none'}"
+                    )
+                modes[n], line = line.get("interp", "step"), line["points"]
+            kw[n] = line
+        return cls(**kw, interp=modes)
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Scenario:

@@ -50,7 +50,8 @@ def _grid(scenario, t_end: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     if out[-1] < t_end - 1e-12:
         out = np.append(out, t_end)
     out[-1] = min(out[-1], t_end)
-    sw = np.array([t for t in scenario.switch_times if t < t_end])
+    # switch times (restarts) and the sample times of linear signals (slope changes)
+    sw = np.array([t for t in (*scenario.switch_times, *scenario.knots) if t < t_end])
     grid = np.unique(np.concatenate([out, sw]))
     # merge near-duplicates created by rounding
     keep = np.concatenate([[True], np.diff(grid) > 1e-12])
@@ -92,15 +93,42 @@ def _outputs(eha, n: int, jit: bool = False):
 class _Plan:
     grid: np.ndarray
     mask: np.ndarray
-    segments: tuple  # (start time, relative times incl. 0 and the end, inputs, n kept)
+    # (start time, relative times incl. 0 and the end, inputs, n kept, ramp):
+    # ramp is None where the inputs are constant, else (intercepts, slopes), each
+    # 3 x len(rel), u = intercept + slope * t (t absolute) on the interval
+    # ending at that column
+    segments: tuple
     u0: np.ndarray  # inputs at t = 0
     U: np.ndarray  # inputs on the grid columns (3 x len(grid))
     inputs: dict  # com, load, psr at the output instants
 
+    @property
+    def ramped(self) -> bool:
+        return any(s[4] is not None for s in self.segments)
+
+
+_NAMES = ("com", "load", "psr")
+
+
+def _ramp(scenario, a, rel):
+    """(intercepts, slopes) per grid column of a segment, or None if constant.
+
+    Every sample time of a linear signal is on the grid, so the input is
+    exactly linear on each interval; it is read at the interval's midpoint.
+    Column 0 (the zero-length start) repeats column 1.
+    """
+    tm = a + 0.5 * (rel[:-1] + rel[1:])
+    slope = np.array([scenario.slope(n, tm) for n in _NAMES], dtype=float)
+    if not np.any(slope):
+        return None
+    val = np.array([scenario.value(n, tm) for n in _NAMES], dtype=float)
+    icpt = val - slope * tm
+    return np.hstack([icpt[:, :1], icpt]), np.hstack([slope[:, :1], slope])
+
 
 @lru_cache(maxsize=64)
 def _plan(scenario, t_end: float, dt: float) -> _Plan:
-    """Segments of constant inputs between switch times, on the output grid.
+    """Segments between switch times (constant or linear inputs), on the output grid.
 
     Each segment's integrator outputs its start (t = 0, where IDAS has made the
     algebraic variables consistent with the new inputs) through its end; the
@@ -110,16 +138,21 @@ def _plan(scenario, t_end: float, dt: float) -> _Plan:
     grid, mask = _grid(scenario, t_end, dt)
     bounds = [0.0, *[t for t in scenario.switch_times if t < t_end], t_end]
     segs, cols = [], []
-    u0 = np.array([float(scenario.value(n, 0.0)) for n in ("com", "load", "psr")])
+    u0 = np.array([float(scenario.value(n, 0.0)) for n in _NAMES])
     last = len(bounds) - 2
     for k, (a, b) in enumerate(itertools.pairwise(bounds)):
         sel = (grid > a - 1e-12) & (grid <= b + 1e-12)
         rel = np.round(grid[sel] - a, 12)
         ins = scenario.inputs_at(0.5 * (a + b))
-        u = np.array([float(ins[n]) for n in ("com", "load", "psr")])
+        u = np.array([float(ins[n]) for n in _NAMES])
         keep = len(rel) if k == last else len(rel) - 1
-        segs.append((a, rel, u, keep))
-        cols.append(np.repeat(u[:, None], keep, axis=1))
+        ramp = _ramp(scenario, a, rel)
+        segs.append((a, rel, u, keep, ramp))
+        if ramp is None:
+            cols.append(np.repeat(u[:, None], keep, axis=1))
+        else:
+            at = scenario.inputs_at(a + rel[:keep])
+            cols.append(np.array([at[n] for n in _NAMES], dtype=float).reshape(3, keep))
     inputs = scenario.inputs_at(grid[mask])
     return _Plan(grid, mask, tuple(segs), u0, np.hstack(cols), inputs)
 
@@ -144,21 +177,45 @@ class _Runner:
         self.max_steps = int(opts["max_num_steps"])
         self.build_time = 0.0
         self.segments = []
-        n_kept = sum(keep for *_, keep in plan.segments)
+        n_kept = sum(seg[3] for seg in plan.segments)
         self.grouped = None
+        ramp = plan.ramped
         if self.plugin == "rosenbrock" and not eha.implicit:
-            groups = [len(rel) - 1 for _, rel, _, _ in plan.segments]
-            F, self.build_time = ig.build(eha, self.plugin, plan.grid[1:], opts, groups)
-            F.args["u"][0][:] = np.column_stack([u for _, _, u, _ in plan.segments]).ravel("F")
+            # a control group holds its u constant: one per constant segment,
+            # one per grid interval where the inputs are ramps
+            groups, cols = [], []
+            for _, rel, u, _, rp in plan.segments:
+                if rp is None:
+                    groups.append(len(rel) - 1)
+                    cols.append(np.concatenate([u, np.zeros(3)])[:, None] if ramp else u[:, None])
+                else:
+                    groups += [1] * (len(rel) - 1)
+                    cols.append(np.vstack([rp[0][:, 1:], rp[1][:, 1:]]))
+            F, self.build_time = ig.build(eha, self.plugin, plan.grid[1:], opts, groups, ramp)
+            F.args["u"][0][:] = np.hstack(cols).ravel("F")
             self.grouped, self.tout = F, plan.grid[1:]
         else:
             offset = 0
-            for a, rel, u, keep in plan.segments:
-                groups = [len(rel)] if self.plugin == "rosenbrock" else None
-                F, tb = ig.build(eha, self.plugin, rel, opts, groups)
+            for a, rel, u, keep, rp in plan.segments:
+                if rp is None:
+                    groups = [len(rel)] if self.plugin == "rosenbrock" else None
+                    F, tb = ig.build(eha, self.plugin, rel, opts, groups)
+                    shape = F.args["u"][1]  # u on every grid column
+                    u_cols = np.broadcast_to(u[:, None], shape).ravel(order="F").copy()
+                else:
+                    # segment-relative time: u = (intercept + slope a) + slope t
+                    cols = np.vstack([rp[0] + rp[1] * a, rp[1]])
+                    groups = None
+                    if self.plugin == "rosenbrock":  # constant u per group
+                        groups = [min(2, len(rel))] + [1] * (len(rel) - 2)
+                        cols = (
+                            cols[:, [0] + list(range(2, len(rel)))]
+                            if len(rel) > 2
+                            else cols[:, :1]
+                        )
+                    F, tb = ig.build(eha, self.plugin, rel, opts, groups, True)
+                    u_cols = cols.ravel(order="F").copy()
                 self.build_time += tb
-                shape = F.args["u"][1]  # u on every grid column
-                u_cols = np.broadcast_to(u[:, None], shape).ravel(order="F").copy()
                 self.segments.append((F, a, rel, u_cols, keep, offset))
                 offset += keep
         t0 = time.perf_counter()

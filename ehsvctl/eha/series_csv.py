@@ -1,0 +1,194 @@
+"""Reading measured time series from CSV: SI columns, checked line by line.
+
+One reader serves measured scenario inputs (``t, com, load, psr``) and the
+time-series data of :func:`ehsvctl.fit` (plus ``x``, and optionally ``xs``,
+``p12``).  A header may carry its unit in brackets (``psr [Pa]``); a unit
+other than the SI one is refused.  Lines starting with ``#`` are comments.
+Every problem raises a ValueError that names the file, the column and the
+line: a missing column, a cell that is not a number, a NaN or empty cell,
+time that does not increase, and values whose size says they are in other
+units (P_SR in MPa or bar, positions in mm).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["read_series", "COLUMN_UNITS", "PLAUSIBLE"]
+
+#: SI unit of every known column.
+COLUMN_UNITS = {
+    "t": "s",
+    "com": "m",
+    "load": "N",
+    "psr": "Pa",
+    "x": "m",
+    "xs": "m",
+    "p12": "Pa",
+    "v": "m/s",
+    "q": "m^3/s",
+}
+
+#: Magnitudes outside which a column is taken to be in other units (SI
+#: bounds, with the likely mistake).  A flight-control jack strokes well under
+#: 1 m, its spool under 1 cm; supply pressures lie in 0.1-100 MPa.
+PLAUSIBLE = {
+    "com": (1.0, "mm"),
+    "x": (1.0, "mm"),
+    "xs": (0.01, "mm or um"),
+    "load": (1e7, "a wrong unit"),
+    "p12": (1e9, "a wrong unit"),
+}
+_PSR_MIN, _PSR_MAX = 1e5, 1e9
+
+
+def _header(path, raw: list[str]) -> list[str]:
+    names = []
+    for cell in raw:
+        m = re.fullmatch(r"\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[\s*([^\]]*?)\s*\])?\s*", cell)
+        if not m:
+            raise ValueError(f"{path}: header cell {cell!r} is not a column name")
+        name, unit = m.group(1), m.group(2)
+        want = COLUMN_UNITS.get(name)
+        if unit is not None and want is not None and unit != want:
+            raise ValueError(f"{path}: column {name} is in [{unit}]; give it in SI, [{want}]")
+        names.append(name)
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ValueError(f"{path}: column(s) {', '.join(dup)} appear more than once")
+    return names
+
+
+def _rows(path):
+    """(line number, cells) of the non-comment, non-blank lines."""
+    with open(path, newline="") as fh:
+        for lineno, cells in enumerate(csv.reader(fh), start=1):
+            if not cells or all(not c.strip() for c in cells):
+                continue
+            if cells[0].lstrip().startswith("#"):
+                continue
+            yield lineno, cells
+
+
+def read_series(
+    path: str | Path, required=("t",), optional=(), shift_time: bool = True
+) -> dict[str, np.ndarray]:
+    """Columns ``required`` (and those of ``optional`` present) of a CSV, SI floats.
+
+    Parameters
+    ----------
+    path : str or Path
+    required, optional : sequence of str
+        Column names; other columns are ignored.
+    shift_time : bool
+        Shift ``t`` so that the first row is t = 0.
+
+    Returns
+    -------
+    dict of ndarray
+        One array per column read, plus ``"lines"``: the file line of each row.
+
+    Raises
+    ------
+    ValueError
+        Missing file or columns, non-numeric or NaN cells, time not strictly
+        increasing, implausible units (each naming column and line).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"CSV file not found: {path}")
+    rows = _rows(path)
+    try:
+        _, head = next(rows)
+    except StopIteration:
+        raise ValueError(f"{path}: empty file; expected a header {', '.join(required)}") from None
+    names = _header(path, head)
+    missing = [c for c in required if c not in names]
+    if missing:
+        units = ", ".join(f"{c} [{COLUMN_UNITS.get(c, '?')}]" for c in required)
+        raise ValueError(
+            f"{path}: missing column(s) {', '.join(missing)}; required: {units} "
+            f"(found: {', '.join(names)})"
+        )
+    cols = [c for c in (*required, *optional) if c in names]
+    idx = {c: names.index(c) for c in cols}
+    data = {c: [] for c in cols}
+    lines = []
+    for lineno, cells in rows:
+        if len(cells) != len(names):
+            raise ValueError(
+                f"{path} line {lineno}: {len(cells)} cells, the header has {len(names)}"
+            )
+        for c in cols:
+            cell = cells[idx[c]].strip()
+            if not cell:
+                raise ValueError(
+                    f"{path} line {lineno}: column {c} is empty; "
+                    "allowed: finite numbers (drop or fill the row)"
+                )
+            try:
+                v = float(cell)
+            except ValueError:
+                raise ValueError(
+                    f"{path} line {lineno}: column {c} value {cell!r} is not a number"
+                ) from None
+            if not math.isfinite(v):
+                raise ValueError(
+                    f"{path} line {lineno}: column {c} is {cell}; "
+                    "allowed: finite numbers (drop or fill the row)"
+                )
+            data[c].append(v)
+        lines.append(lineno)
+    if len(lines) < 2:
+        raise ValueError(f"{path}: {len(lines)} data row(s); a series needs at least 2")
+    out = {c: np.array(v) for c, v in data.items()}
+    out["lines"] = np.array(lines)
+    _check(path, out)
+    if shift_time and "t" in out:
+        out["t"] = out["t"] - out["t"][0]
+    return out
+
+
+def _check(path, d):
+    lines = d["lines"]
+    if "t" in d:
+        bad = np.flatnonzero(np.diff(d["t"]) <= 0)
+        if bad.size:
+            k = int(bad[0]) + 1
+            raise ValueError(
+                f"{path} line {lines[k]}: column t does not increase "
+                f"({d['t'][k]:g} s after {d['t'][k - 1]:g} s); allowed: strictly increasing"
+            )
+    if "psr" in d:
+        p = d["psr"]
+        if np.any(p <= 0):
+            k = int(np.argmax(p <= 0))
+            raise ValueError(
+                f"{path} line {lines[k]}: column psr = {p[k]:g} Pa is not positive; "
+                "allowed range (0, inf) Pa"
+            )
+        if p.max() < _PSR_MIN:
+            k = int(np.argmax(p))
+            raise ValueError(
+                f"{path} line {lines[k]}: column psr peaks at {p[k]:g} Pa, below "
+                f"{_PSR_MIN:g} Pa: it looks like MPa or bar; give P_SR in Pa (e.g. 2e7)"
+            )
+        if p.max() > _PSR_MAX:
+            k = int(np.argmax(p))
+            raise ValueError(
+                f"{path} line {lines[k]}: column psr = {p[k]:g} Pa exceeds "
+                f"{_PSR_MAX:g} Pa; give P_SR in Pa"
+            )
+    for c, (limit, unit) in PLAUSIBLE.items():
+        if c in d and np.max(np.abs(d[c])) > limit:
+            k = int(np.argmax(np.abs(d[c])))
+            raise ValueError(
+                f"{path} line {lines[k]}: column {c} = {d[c][k]:g} {COLUMN_UNITS[c]} "
+                f"exceeds {limit:g} {COLUMN_UNITS[c]}: it looks like {unit}; give it in "
+                f"{COLUMN_UNITS[c]}"
+            )
