@@ -125,7 +125,9 @@ class PressureFlowMap:
             )
             spare.text(0.0, 0.05, note, transform=spare.transAxes, fontsize=8)
         else:
-            fig.legend(handles, labels, title="Q_J [L/min]", loc="outside right", fontsize=8)
+            fig.legend(
+                handles, labels, title="Q_J [L/min]", loc="outside right center", fontsize=8
+            )
         title = "Pressure-flow-spool position maps P12 = f(x_S, Q_J)"
         if n == nrows * ncols:
             title += "; " + note.replace("\n", "; ")

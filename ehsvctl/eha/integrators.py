@@ -149,16 +149,19 @@ class Buffered:
     def __init__(self, f: ca.Function, names_in, names_out):
         self.f = f
         self.buf, self._eval = f.buffer()
+        # CasADi 3.8's stub declares set_arg/set_res(i, a, size); the binding takes
+        # (i, a) only and reads the size off the buffer (a third argument raises).
+        # warn_unused_ignores flags the ignores once a CasADi release fixes the stub.
         self.args, self.res = {}, {}
         for n in names_in:
             i = f.index_in(n)
             a = np.zeros(f.nnz_in(i))
-            self.buf.set_arg(i, memoryview(a))
+            self.buf.set_arg(i, a.data)  # type: ignore[call-arg]  # stub: see above
             self.args[n] = (a, f.size_in(i))
         for n in names_out:
             i = f.index_out(n)
             a = np.zeros(f.nnz_out(i))
-            self.buf.set_res(i, memoryview(a))
+            self.buf.set_res(i, a.data)  # type: ignore[call-arg]  # stub: see above
             self.res[n] = (a, f.size_out(i))
 
     def stats(self) -> dict:

@@ -23,7 +23,8 @@ pressures) and is integrated with IDAS; everything else is an ODE (CVODES).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -55,8 +56,8 @@ class EHADae:
     state_names: tuple[str, ...]
     alg_names: tuple[str, ...]
     input_names: tuple[str, ...]
-    outputs: dict = field(default_factory=dict)
-    x_scale: np.ndarray = None
+    outputs: dict[str, Any]
+    x_scale: np.ndarray
 
     @property
     def output_names(self) -> tuple[str, ...]:
@@ -173,7 +174,7 @@ class EHA:
         return np.array(s, dtype=float)
 
     def state_names(self) -> tuple[str, ...]:
-        names = ("i_f", "xs", "vs", "x", "v", "x_load")
+        names: tuple[str, ...] = ("i_f", "xs", "vs", "x", "v", "x_load")
         if self.params.compressible:
             names += ("p12",) if self.valve.explicit else ("p1", "p2")
         return names

@@ -171,7 +171,7 @@ class Scenario:
             val = np.broadcast_to(np.asarray(val, dtype=float), t.shape)
             lines[name] = tuple(zip(t.tolist(), val.tolist(), strict=True))
         t_end = float(t[-1]) if t_end is None else t_end
-        return cls(**lines, t_end=t_end, x0=x0, interp="linear")
+        return cls(**lines, t_end=t_end, x0=x0, interp=_modes("linear"))
 
     @classmethod
     def from_csv(cls, path: str | Path, x0: float | None = None, t_end: float | None = None):
@@ -268,7 +268,7 @@ class Scenario:
 
     # -- TOML -------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        d = {"t_end": self.t_end, "x0": self.x0}
+        d: dict[str, Any] = {"t_end": self.t_end, "x0": self.x0}
         for n, mode in zip(SIGNALS, self.interp, strict=True):
             points = [list(p) for p in getattr(self, n)]
             d[n] = points if mode == "step" else {"interp": mode, "points": points}
@@ -299,7 +299,7 @@ class Scenario:
                     )
                 modes[n], line = line.get("interp", "step"), line["points"]
             kw[n] = line
-        return cls(**kw, interp=modes)
+        return cls(**kw, interp=_modes(modes))
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Scenario:

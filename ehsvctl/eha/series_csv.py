@@ -117,7 +117,7 @@ def read_series(
         )
     cols = [c for c in (*required, *optional) if c in names]
     idx = {c: names.index(c) for c in cols}
-    data = {c: [] for c in cols}
+    data: dict[str, list[float]] = {c: [] for c in cols}
     lines = []
     for lineno, cells in rows:
         if len(cells) != len(names):

@@ -197,24 +197,25 @@ class _Runner:
         else:
             offset = 0
             for a, rel, u, keep, rp in plan.segments:
+                seg_groups: list[int] | None = None
                 if rp is None:
-                    groups = [len(rel)] if self.plugin == "rosenbrock" else None
-                    F, tb = ig.build(eha, self.plugin, rel, opts, groups)
+                    if self.plugin == "rosenbrock":
+                        seg_groups = [len(rel)]
+                    F, tb = ig.build(eha, self.plugin, rel, opts, seg_groups)
                     shape = F.args["u"][1]  # u on every grid column
                     u_cols = np.broadcast_to(u[:, None], shape).ravel(order="F").copy()
                 else:
                     # segment-relative time: u = (intercept + slope a) + slope t
-                    cols = np.vstack([rp[0] + rp[1] * a, rp[1]])
-                    groups = None
+                    seg_cols = np.vstack([rp[0] + rp[1] * a, rp[1]])
                     if self.plugin == "rosenbrock":  # constant u per group
-                        groups = [min(2, len(rel))] + [1] * (len(rel) - 2)
-                        cols = (
-                            cols[:, [0] + list(range(2, len(rel)))]
+                        seg_groups = [min(2, len(rel))] + [1] * (len(rel) - 2)
+                        seg_cols = (
+                            seg_cols[:, [0] + list(range(2, len(rel)))]
                             if len(rel) > 2
-                            else cols[:, :1]
+                            else seg_cols[:, :1]
                         )
-                    F, tb = ig.build(eha, self.plugin, rel, opts, groups, True)
-                    u_cols = cols.ravel(order="F").copy()
+                    F, tb = ig.build(eha, self.plugin, rel, opts, seg_groups, True)
+                    u_cols = seg_cols.ravel(order="F").copy()
                 self.build_time += tb
                 self.segments.append((F, a, rel, u_cols, keep, offset))
                 offset += keep
@@ -267,6 +268,7 @@ class _Runner:
 
     def _run_grouped(self, eha, x0, t_end, solver):
         F = self.grouped
+        assert F is not None  # called only for a grouped plan
         F.args["x0"][0][:] = x0
 
         def args_now():
@@ -278,7 +280,7 @@ class _Runner:
         return ig.counters(F, self.plugin), wall
 
     def _run_segments(self, eha, x0, z0, t_end, solver):
-        counters = dict.fromkeys(ig.COUNTERS, 0)
+        counters: dict[str, int] | None = dict.fromkeys(ig.COUNTERS, 0)
         wall = 0.0
         nz = len(z0)
         xcur, zcur = x0, z0

@@ -10,6 +10,7 @@ trim/linearise reuse the cache.
 from __future__ import annotations
 
 from collections import OrderedDict
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -48,7 +49,7 @@ class CompiledDAE:
         self.x_scale = np.asarray(m.x_scale, dtype=float).ravel()
         if self.x_scale.size != self.nx:
             raise ValueError(f"EHA x_scale has {self.x_scale.size} entries for {self.nx} states")
-        alg = m.alg if self.nz else (ca.MX(0, 1) if isinstance(x, ca.MX) else ca.SX(0, 1))
+        alg = m.alg if self.nz else type(x)(0, 1)
         y = ca.vertcat(*[m.outputs[n] for n in self.output_names])
         self.f = ca.Function("f", [x, z, u], [m.ode])
         self.g = ca.Function("g", [x, z, u], [alg])
@@ -70,7 +71,8 @@ class CompiledDAE:
         self.moving = tuple(
             sorted({self.ix} | {k for k, n in enumerate(self.state_names) if n in ("x", "x_load")})
         )
-        self._sim = {}
+        #: per-model cache of derived integrators and helpers (trim, sine dwell, ...)
+        self._sim: dict[Any, Any] = {}
 
     def index(self, name: str, kind: str = "input") -> int:
         names = {

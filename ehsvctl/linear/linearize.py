@@ -45,11 +45,10 @@ class LinearizationWarning(UserWarning):
 def _viscous_twin(eha):
     """The same EHA with dry friction removed (cached on its compiled model)."""
     cm = compiled(eha, "closed")
-    twin = getattr(cm, "_viscous_twin", None)
-    if twin is None:
-        twin = type(eha)(eha.valve, params=eha.params.replace(f_static=0.0, f_dynamic=0.0))
-        cm._viscous_twin = twin
-    return twin
+    if "viscous_twin" not in cm._sim:
+        p = eha.params.replace(f_static=0.0, f_dynamic=0.0)
+        cm._sim["viscous_twin"] = type(eha)(eha.valve, params=p)
+    return cm._sim["viscous_twin"]
 
 
 def linearize(

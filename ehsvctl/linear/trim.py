@@ -255,7 +255,7 @@ def trim(eha, com=None, load=0.0, psr=20e6, v=0.0) -> OperatingPoint:
     J0 = np.asarray(J(w0, np.concatenate([u, [vs], np.ones(w0.size)])))
     D = 1.0 / np.maximum(np.abs(J0).max(axis=1), 1e-12)
     par = np.concatenate([u, [vs], D])
-    best = None
+    best: tuple[np.ndarray, float] | None = None
     for solver in (newton, kinsol):
         w = np.asarray(solver(w0, par)).ravel()
         res = float(np.max(np.abs(np.asarray(F(w, par))))) if np.all(np.isfinite(w)) else math.inf
@@ -263,6 +263,7 @@ def trim(eha, com=None, load=0.0, psr=20e6, v=0.0) -> OperatingPoint:
             best = (w, res)
         if res < TRIM_TOL:
             break
+    assert best is not None  # the first solver always sets it
     w, res = best
     if not res < TRIM_TOL:
         raise ValueError(

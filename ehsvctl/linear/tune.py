@@ -18,12 +18,16 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .analysis import bandwidth_vs_gain, crossing_gain_limits, loop_metrics
 from .linearize import loop_transfer
 from .trim import stall_force, trim
+
+if TYPE_CHECKING:
+    from ..eha import EHAParams
 
 __all__ = ["Envelope", "TuneResult", "tune_gain", "check_specs", "DEFAULT_MODELS"]
 
@@ -145,10 +149,10 @@ class TuneResult:
     pm_spec: float
     binding: dict
     points: list
+    envelope: Envelope
+    params: EHAParams
     verification: dict = field(default_factory=dict)
-    envelope: Envelope = None
     binding_index: int = 0
-    params: object = None
     loops: list = field(default_factory=list, repr=False)
     bandwidth_scan: dict = field(default_factory=dict, repr=False)
 
@@ -308,7 +312,11 @@ def tune_gain(
 
 #: simulator options tried in turn: CVODES on this bench occasionally stops
 #: (CV_TOO_MUCH_WORK) at a step for one tolerance and not another.
-SIM_RETRIES = ({}, {"rtol": 1e-8, "atol": 1e-10}, {"rtol": 1e-7, "atol": 1e-9})
+SIM_RETRIES: tuple[dict[str, float], ...] = (
+    {},
+    {"rtol": 1e-8, "atol": 1e-10},
+    {"rtol": 1e-7, "atol": 1e-9},
+)
 
 
 def verify_gain(params, gain, models, scenario=None) -> dict:
@@ -320,7 +328,7 @@ def verify_gain(params, gain, models, scenario=None) -> dict:
     from ..eha import EHA, SimulationError, seed_scenario
 
     sc = scenario or seed_scenario()
-    out = {}
+    out: dict[str, dict[str, Any]] = {}
     for model in models:
         eha = EHA(model, params=params.replace(kp=gain))
         r, err = None, None

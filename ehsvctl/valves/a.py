@@ -1,9 +1,9 @@
 """Model A (Borello and Villero 1991; seed eq 2)."""
 
-from .base import ValveLaw
+from .base import SemiEmpiricalParams, ValveLaw
 
 
-class ModelA(ValveLaw):
+class ModelA(ValveLaw[SemiEmpiricalParams]):
     """P12 = (G_P x_S - Q_J G_PQ) / (1 + G_PQ C_Lk), G_P = P_SR / x_SS.
 
     Leakage loop pre-solved; linear, so no pressure saturation.

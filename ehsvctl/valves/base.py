@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import ClassVar
+from typing import Any, ClassVar, Generic, TypeVar, cast
 
 import casadi as ca
 import numpy as np
 
 from .._params import Params, param
+
+P = TypeVar("P", bound=Params)
 
 __all__ = ["P_VAP", "X_SM", "SemiEmpiricalParams", "ValveLaw", "check_operating_inputs"]
 
@@ -55,11 +57,13 @@ def check_operating_inputs(xs, q, psr):
     return xs, q, psr
 
 
-class ValveLaw:
+class ValveLaw(Generic[P]):
     """A servovalve second-stage law P12 = f(x_S, Q_J, P_SR).
 
     Subclasses set ``name``, ``Params`` and implement :meth:`law` with
-    :mod:`ehsvctl.valves._ops` so it serves numpy and CasADi alike.
+    :mod:`ehsvctl.valves._ops` so it serves numpy and CasADi alike.  The type
+    argument is the parameter class (``ValveLaw[SemiEmpiricalParams]``), so
+    ``self.params`` is typed per law.
 
     Parameters
     ----------
@@ -76,16 +80,19 @@ class ValveLaw:
     #: True where the law can be inverted for Q_J given P12 (compressible mode).
     has_flow_form: ClassVar[bool] = False
 
-    def __init__(self, params: Params | None = None, **overrides):
+    def __init__(self, params: P | None = None, **overrides: Any) -> None:
         if params is None:
-            params = self.Params.from_dict(overrides, where=f" for valve {self.name}")
+            new = self.Params.from_dict(overrides, where=f" for valve {self.name}")
         elif overrides:
-            params = params.replace(**overrides)
-        if not isinstance(params, self.Params):
+            new = params.replace(**overrides)
+        else:
+            new = params
+        if not isinstance(new, self.Params):
             raise ValueError(
-                f"valve {self.name} takes {self.Params.__name__}, got {type(params).__name__}"
+                f"valve {self.name} takes {self.Params.__name__}, got {type(new).__name__}"
             )
-        self.params = params
+        # ``Params`` is P at run time (a ClassVar cannot name a type variable)
+        self.params: P = cast(P, new)
 
     def __repr__(self):
         return f"{type(self).__name__}({self.params!r})"
@@ -102,6 +109,31 @@ class ValveLaw:
             "independently of flow); use linear, A, C5 or HF with "
             "compressible chambers"
         )
+
+    # -- implicit laws (HF) override these: the EHA's DAE interface -------
+    #: number of algebraic unknowns z (0 for explicit laws)
+    n_alg: ClassVar[int] = 0
+
+    def _explicit_only(self, member: str) -> ValueError:
+        return ValueError(
+            f"valve law {self.name} is explicit; {member} exists only for implicit laws (HF)"
+        )
+
+    def alg_residual(self, z, xs, q, psr):
+        """Scaled algebraic residuals of the DAE (implicit laws)."""
+        raise self._explicit_only("alg_residual")
+
+    def p12_from_alg(self, z, psr):
+        """P12 [Pa] from the algebraic unknowns z (implicit laws)."""
+        raise self._explicit_only("p12_from_alg")
+
+    def alg_guess(self, xs, q, psr):
+        """Numeric initial guess of z (implicit laws)."""
+        raise self._explicit_only("alg_guess")
+
+    def chamber_flows(self, p1, p2, xs, psr):
+        """(q1, q2) [m^3/s] at absolute port pressures (implicit laws)."""
+        raise self._explicit_only("chamber_flows")
 
     # -- evaluation -----------------------------------------------------
     def p12(self, xs, q, psr):

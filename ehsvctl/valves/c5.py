@@ -1,10 +1,10 @@
 """Model C5, the seed's proposed law (eqs 3-4)."""
 
 from . import _ops as op
-from .base import ValveLaw
+from .base import SemiEmpiricalParams, ValveLaw
 
 
-class ModelC5(ValveLaw):
+class ModelC5(ValveLaw[SemiEmpiricalParams]):
     """x_St = x_S - Q_J G_PQ x_SS / max(P_SR, P_vap)                  (3)
 
     P12 = x_St P_SR / (max(|x_S|, x_SS) + G_PQ C_Lk x_SS)              (4)

@@ -109,7 +109,7 @@ def _port_supply_flow(ra, rb, j, psr):
     return _where(psr >= h_hi, hi + y_hi, _where(psr <= h_lo, lo - y_lo, lo + y_mid))
 
 
-class HF(ValveLaw):
+class HF(ValveLaw[HFParams]):
     """Physics-based four-way spool valve, P12 from port-flow continuity.
 
     Parameters

@@ -1,9 +1,9 @@
 """Linear two-gain law (seed eq 1)."""
 
-from .base import ValveLaw
+from .base import SemiEmpiricalParams, ValveLaw
 
 
-class Linear(ValveLaw):
+class Linear(ValveLaw[SemiEmpiricalParams]):
     """P12 = G_P (x_S - Q_J G_PQ / G_P), with G_P = P_SR / x_SS.
 
     Valid only near the origin of the map: no saturation, no leakage,
