@@ -201,6 +201,7 @@ def run_bench(
     valve_params: dict | None = None,
     jit: bool = False,
     solver: str = "auto",
+    hf_params: dict | None = None,
 ) -> BenchResult:
     """Run the EHA test bench with every model; HF is always run as the reference.
 
@@ -232,6 +233,9 @@ def run_bench(
     solver : {"auto", "rosenbrock"}
         Integrator (see :meth:`ehsvctl.EHA.simulate`): CVODES/IDAS by default;
         ``"rosenbrock"`` fails on C2 at the seed bench (use ``keep_going``).
+    hf_params : dict, optional
+        Overrides of the reference HF valve's parameters, e.g.
+        ``HFParams.preset("near-zero-lap")`` (``docs/hf.md``).
 
     Returns
     -------
@@ -278,7 +282,9 @@ def run_bench(
         bar.set_postfix_str(name)
         t0 = time.perf_counter()
         eha = EHA(
-            valve=name, params=eha_params, valve_params=None if name == REFERENCE else valve_params
+            valve=name,
+            params=eha_params,
+            valve_params=hf_params if name == REFERENCE else valve_params,
         )
         t1 = time.perf_counter()
         try:

@@ -6,11 +6,11 @@ exactly the criteria of ``tests/test_findings.py`` (re-stated below as
 predicates, one per test), over
 
 * a grid kp in {2, 4, 6.8, 10} A/m x mass in {50, 100, 300, 500} kg
-  (6.8 A/m: the tuner's gain at the earlier 500 kg default, which keeps
-  GM >= 6 dB and PM >= 45 deg at every mass of the grid; "tuned" re-runs
-  ``ehsvctl tune`` for each set: 7.26 A/m at the 300 kg default), and
-* the narrow band of kp (phase margin ~40-44 deg) where findings 2 and 5 both
-  hold, at 250-450 kg, and
+  (6.8 A/m: the rigid tuner's gain with the first EHSV defaults at 500 kg;
+  "tuned" is the rigid-oil tuner's gain limit for each set: 14.5 A/m at the
+  300 kg default), and
+* the narrow band of kp (phase margin ~42-44 deg) where findings 2 and 5 both
+  hold, at 200-450 kg, and
 * one-factor changes around centre points (``--centres``; default kp = 6.8 A/m,
   the tuner's gain re-computed for each changed set, and 8 A/m, all at 300 kg):
   viscous friction, dry friction, torque-motor lag and spool-stage frequency.
@@ -44,7 +44,7 @@ STEADY = (0.43, 0.45)  # last 20 ms of the drop
 COMPACT_C = ("C1", "C2", "C3", "C5")
 CANDIDATES = ("A", "C1", "C2", "C3", "C5")
 TAIL = (1.0, 1.2)  # limit-cycle check: last 0.2 s
-KP_TUNED = 6.8  # ehsvctl tune at 500 kg (7.26 at 300 kg): margins held at all masses
+KP_TUNED = 6.8  # rigid tuner at 500 kg with the first EHSV defaults (a grid value now)
 
 
 def _win(bench, model, t0, t1):
@@ -188,7 +188,7 @@ def margins(params, kp):
     The loops are linearised once per parameter set (at kp0 = 2 A/m) and
     scaled, L(s; kp) = (kp / kp0) L0(s), as ``ehsvctl.tune_gain`` does; the
     tuned kp is the envelope's gain limit (GM >= 6 dB, PM >= 45 deg), which is
-    what ``tune_gain`` returns where bandwidth grows with kp (7.264 A/m at the
+    what ``tune_gain`` returns where bandwidth grows with kp (14.5 A/m at the
     defaults, both ways).  ``tune_gain`` itself is not called because its
     bandwidth scan evaluates L0(0) of these type-1 loops and can raise
     ``LinAlgError: Singular matrix`` (e.g. at zeta_sv = 1 or compressible=True).
@@ -286,9 +286,11 @@ def grid_sets(centres, quick=False):
         sets += [
             (f"band kp={k:g} m={m:g}", dict(kp=k, mass=m))
             for m in (200.0, 250.0, 400.0, 450.0)
-            for k in (7.264, 7.6, 8.0)
+            for k in (12.0, 16.0, 18.0)
         ]
-        sets += [(f"band kp={k:g} m=300", dict(kp=k, mass=300.0)) for k in (7.6, 7.8, 8.2, 8.4)]
+        sets += [
+            (f"band kp={k:g} m=300", dict(kp=k, mass=300.0)) for k in (14.0, 15.0, 15.5, 17.0)
+        ]
     base = ehsvctl.EHAParams()
     one = [("c_visc", dict(c_visc=c)) for c in (500.0, 5000.0)]
     one += [

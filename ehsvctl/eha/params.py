@@ -34,9 +34,9 @@ class EHAParams(Params):
     i_rated: float = param(0.01, "A", "rated (saturation) current of the EHSV",
                            lo=0.0, lo_open=True, hi=1.0, source="textbook")
     # -- third-order EHSV --------------------------------------------------
-    tau_tm: float = param(2e-3, "s", "torque-motor / flapper-nozzle first-stage time constant",
+    tau_tm: float = param(5e-4, "s", "torque-motor / flapper-nozzle first-stage time constant",
                           lo=1e-5, hi=0.1, source="textbook")
-    wn_sv: float = param(754.0, "rad/s", "spool-stage natural frequency (2 pi 120 Hz)",
+    wn_sv: float = param(1256.6, "rad/s", "spool-stage natural frequency (2 pi 200 Hz)",
                          lo=10.0, hi=1e5, source="textbook")
     zeta_sv: float = param(0.7, "1", "spool-stage damping ratio",
                            lo=0.05, hi=5.0, source="textbook")

@@ -13,7 +13,15 @@ from dataclasses import dataclass
 from .._params import Params, param
 from .base import P_VAP, X_SM
 
-__all__ = ["HFParams"]
+__all__ = ["HFParams", "PRESETS"]
+
+#: Named alternative HF geometries (field overrides, SI), see ``docs/hf.md``.
+#: ``near-zero-lap``: a flight-control valve lapped to 1 um overlap with a 2 um
+#: radial clearance; the port width keeps the rated no-load flow G_Q x_SM and
+#: the null leakage comes out at the seed's C_Lk P_SR (4.0e-6 m^3/s at 20 MPa).
+PRESETS: dict[str, dict[str, float]] = {
+    "near-zero-lap": {"lap_s": 1e-6, "lap_r": 1e-6, "c": 2e-6, "w": 2.91e-3},
+}
 
 
 @dataclass(frozen=True)
@@ -54,6 +62,17 @@ class HFParams(Params):
     p_eps: float = param(1e3, "Pa", "smoothing scale of the cavitation floor",
                          lo=0.0, lo_open=True, hi=1e5, source="chosen")
     # fmt: on
+
+    @classmethod
+    def preset(cls, name: str) -> dict[str, float]:
+        """Field overrides of the named geometry in :data:`PRESETS` (a copy).
+
+        ``ehsvctl.valve("HF", **HFParams.preset("near-zero-lap"))``; unknown
+        names raise ValueError listing the presets.
+        """
+        if name not in PRESETS:
+            raise ValueError(f"unknown HF preset {name!r}; allowed: {', '.join(PRESETS)}")
+        return dict(PRESETS[name])
 
     def _check(self):
         for name in ("lap_s", "lap_r"):

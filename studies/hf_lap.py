@@ -1,0 +1,66 @@
+"""HF's lap: the default 0.1 mm overlap against a near-zero-lap flight-control valve.
+
+The default HF valve is overlapped by x_SS = 0.1 mm (20 % of the spool stroke), the
+geometry that makes the seed's compact-law parameters (x_SS = 0.1 mm) physical.
+Flight-control servovalves are lapped close to zero.  This study characterises the
+``near-zero-lap`` preset (``HFParams.preset``), then re-runs the seed bench with it
+as the reference, first against the compact laws at the seed's parameters and then
+against compact laws re-identified on that valve (``ehsvctl.characterise``), and
+prints the seed findings' numbers for each (criteria of tests/test_findings.py).
+
+    python studies/hf_lap.py
+"""
+
+import warnings
+
+from fig9_nrmse import finding_metrics
+
+import ehsvctl
+from ehsvctl.valves.hf_params import HFParams
+
+
+def characterisation_table():
+    rows = {}
+    for name, kw in (
+        ("default (0.1 mm lap)", {}),
+        ("near-zero-lap", HFParams.preset("near-zero-lap")),
+    ):
+        ch = ehsvctl.characterise(ehsvctl.valve("HF", **kw))
+        rows[name] = dict(
+            x_SS_um=ch.x_SS * 1e6,
+            K_P=ch.K_P,
+            K_Q=ch.K_Q,
+            G_Q=ch.G_Q,
+            q_leak_lpm=ch.q_leak * 6e4,
+            C_Lk=ch.C_Lk,
+            G_PQ=ch.G_PQ,
+        )
+    return rows
+
+
+def bench_cases():
+    pre = HFParams.preset("near-zero-lap")
+    ch = ehsvctl.characterise(ehsvctl.valve("HF", **pre))
+    ident = dict(xss=ch.x_SS, gpq=ch.G_PQ, clk=ch.C_Lk)
+    yield "default HF, seed compact laws", {}
+    yield "near-zero-lap HF, seed compact laws", dict(hf_params=pre)
+    yield (
+        "near-zero-lap HF, compact laws identified on it",
+        dict(hf_params=pre, valve_params=ident),
+    )
+
+
+def main():
+    warnings.simplefilter("ignore")
+    for name, row in characterisation_table().items():
+        print(name, {k: f"{v:.4g}" for k, v in row.items()})
+    for label, kw in bench_cases():
+        b = ehsvctl.run_bench(progress=False, **kw)
+        print(f"\n{label}: NRMSE % against HF")
+        print(b.nrmse_wide().round(2).to_string())
+        for k, v in finding_metrics(b).items():
+            print(f"  {k}: {v}")
+
+
+if __name__ == "__main__":
+    main()
