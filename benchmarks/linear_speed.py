@@ -45,10 +45,10 @@ def _baseline(eha, loads):
     ix = cm.output_names.index("x")
 
     def upd(t, x, u, params):
-        return S * np.asarray(cm.f(x / S, np.zeros(0), u)).ravel()
+        return S * np.asarray(cm.f(x / S, np.zeros(0), u, np.zeros(0))).ravel()
 
     def out(t, x, u, params):
-        return [float(np.asarray(cm.y(x / S, np.zeros(0), u))[ix, 0])]
+        return [float(np.asarray(cm.y(x / S, np.zeros(0), u, np.zeros(0)))[ix, 0])]
 
     sysn = ct.nlsys(upd, out, states=cm.nx, inputs=["err", "load", "psr"], outputs=["x"])
     t0 = time.perf_counter()

@@ -8,9 +8,19 @@ __version__ = "0.1.0"
 __all__ = ["VALVE_MODELS", "valve", "__version__"]
 __all__ += ["characterise", "Characterisation", "pressure_flow_map", "PressureFlowMap"]
 
-from .eha import EHA, EHAParams, Scenario, SimResult, SimulationError, seed_scenario  # noqa: E402
+from .eha import (  # noqa: E402
+    EHA,
+    EHAParams,
+    EHAPoint,
+    ParametricEHA,
+    Scenario,
+    SimResult,
+    SimulationError,
+    seed_scenario,
+)
 
 __all__ += ["EHA", "EHAParams", "Scenario", "SimResult", "SimulationError", "seed_scenario"]
+__all__ += ["ParametricEHA", "EHAPoint"]
 
 from .bench import BenchResult, run_bench  # noqa: E402
 from .metrics import nrmse  # noqa: E402

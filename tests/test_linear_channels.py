@@ -36,15 +36,15 @@ def _nonlinear(eha, cm):
             return np.zeros(0)
         xs, v = x[names.index("xs")], x[names.index("v")]
         z = np.asarray(eha.valve.alg_guess(xs, P.area * v, u[2]), float).ravel()
-        res = np.asarray(cm.g(x / S, z, u)).ravel()
+        res = np.asarray(cm.g(x / S, z, u, eha.p_values)).ravel()
         assert np.max(np.abs(res)) < 1e-9  # the closed form solves the DAE's continuity
         return z
 
     def f(x, u):
-        return S * np.asarray(cm.f(x / S, z_of(x, u), u)).ravel()
+        return S * np.asarray(cm.f(x / S, z_of(x, u), u, eha.p_values)).ravel()
 
     def y(x, u):
-        return np.asarray(cm.y(x / S, z_of(x, u), u)).ravel()
+        return np.asarray(cm.y(x / S, z_of(x, u), u, eha.p_values)).ravel()
 
     return f, y
 

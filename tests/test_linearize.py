@@ -72,9 +72,9 @@ def test_ad_jacobian_matches_central_differences(law):
         xs = xphys / S
         z = op.z_scaled
         if cm.nz:  # re-solve the algebraic port pressures
-            gz = ca.Function("gz", [cm.z_sym], [cm.g(xs, cm.z_sym, op.u)])
+            gz = ca.Function("gz", [cm.z_sym], [cm.g(xs, cm.z_sym, op.u, op.p)])
             z = np.asarray(ca.rootfinder("rz", "newton", gz, {"abstol": 1e-14})(op.z_scaled))
-        return S * np.asarray(cm.f(xs, z, op.u)).ravel()
+        return S * np.asarray(cm.f(xs, z, op.u, op.p)).ravel()
 
     x0 = op.x_scaled * S
     J = np.zeros((cm.nx, cm.nx))

@@ -1,6 +1,7 @@
 """The EHA test bench: components, CasADi model, scenario, simulator, results."""
 
 from .model import EHA, EHADae
+from .parametric import EHAPoint, ParametricEHA
 from .params import EHAParams
 from .results import COLUMNS, SimResult
 from .scenario import Scenario, seed_scenario
@@ -10,6 +11,8 @@ __all__ = [
     "EHA",
     "EHADae",
     "EHAParams",
+    "ParametricEHA",
+    "EHAPoint",
     "SimResult",
     "COLUMNS",
     "Scenario",

@@ -106,7 +106,7 @@ def backlash_rate(x, y, p):
     The linkage takes up the play within ``tau_backlash``; inside the play
     the load side does not move.
     """
-    w = max(0.1 * p.backlash, 1e-7)
+    w = op.fmax(0.1 * p.backlash, 1e-7)
     return dead_zone(x - y, p.backlash, w) / p.tau_backlash
 
 

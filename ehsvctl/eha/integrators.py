@@ -222,7 +222,9 @@ def build(eha, plugin: str, tout: np.ndarray, opts: dict, groups=None, ramp: boo
             stacklevel=4,
         )
         F = ca.integrator(f"eha_{eha.name}", plugin, dae, 0.0, tout, _no_jit(sopts))
-    names_in = ("x0", "u", "z0") if eha.implicit else ("x0", "u")
+    names_in: tuple[str, ...] = ("x0", "u", "z0") if eha.implicit else ("x0", "u")
+    if "p" in dae:
+        names_in += ("p",)
     names_out = ("xf", "zf") if eha.implicit else ("xf",)
     return remember(key, Buffered(F, names_in, names_out)), time.perf_counter() - t0
 

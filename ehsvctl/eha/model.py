@@ -19,22 +19,30 @@ p1, p2    chamber pressures [Pa] (HF,            1e7 Pa
 
 HF, incompressible, adds the valve's algebraic unknowns ``z`` (scaled port
 pressures) and is integrated with IDAS; everything else is an ODE (CVODES).
+
+The graph is built from a parameter *view* ``p`` and a valve law ``v``: for a
+plain :class:`EHA` these are its frozen parameters (floats), for a
+:class:`~ehsvctl.eha.parametric.ParametricEHA` a proxy that returns a CasADi
+symbol for each free parameter.  Component code therefore uses
+:mod:`ehsvctl.valves._ops` (``fmax``, ``fabs``...), never Python ``max`` or
+``if`` on a parameter value, so any field can be symbolic.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from ..valves import ValveLaw
+from ..valves import _ops as op
 from ..valves import valve as make_valve
 from . import components as cp
 from .params import EHAParams
 
-__all__ = ["EHA", "EHADae", "P_SCALE", "V_SCALE"]
+__all__ = ["EHA", "EHADae", "P_SCALE", "V_SCALE", "build_dae", "x_scales"]
 
 P_SCALE = 1e7  # Pa, pressure-state scale
 V_SCALE = 0.1  # m/s, jack-velocity scale
@@ -56,28 +64,42 @@ class EHADae:
     state_names: tuple[str, ...]
     alg_names: tuple[str, ...]
     input_names: tuple[str, ...]
-    outputs: dict[str, Any]
-    x_scale: np.ndarray
+    outputs: dict[str, Any] = field(default_factory=dict)
+    x_scale: Any = None
+    #: model parameters as symbols (empty column for a plain EHA)
+    p: Any = None
+    param_names: tuple[str, ...] = ()
+    #: the state scales as an expression of ``p`` (numeric for a plain EHA)
+    x_scale_expr: Any = None
 
     @property
     def output_names(self) -> tuple[str, ...]:
         return tuple(self.outputs)
 
-    def function(self) -> ca.Function:
-        """``Function('eha', [x, z, u], [ode, alg])``."""
-        return ca.Function(
-            "eha", [self.x, self.z, self.u], [self.ode, self.alg], ["x", "z", "u"], ["ode", "alg"]
-        )
+    def _args(self, with_p):
+        names = ["x", "z", "u"] + (["p"] if with_p or self.param_names else [])
+        syms = [self.x, self.z, self.u, self.p][: len(names)]
+        return syms, names
 
-    def output_function(self) -> ca.Function:
-        """``Function('eha_out', [x, z, u], [y])``, y stacked in ``output_names``."""
+    def function(self, with_p: bool = False) -> ca.Function:
+        """``Function('eha', [x, z, u(, p)], [ode, alg])``; ``p`` is an input when
+        the model has parameters or ``with_p``."""
+        syms, names = self._args(with_p)
+        return ca.Function("eha", syms, [self.ode, self.alg], names, ["ode", "alg"])
+
+    def output_function(self, with_p: bool = False) -> ca.Function:
+        """``Function('eha_out', [x, z, u(, p)], [y])``, y stacked in ``output_names``."""
         y = ca.vertcat(*self.outputs.values())
-        return ca.Function("eha_out", [self.x, self.z, self.u], [y], ["x", "z", "u"], ["y"])
+        syms, names = self._args(with_p)
+        return ca.Function("eha_out", syms, [y], names, ["y"])
 
     def dae_dict(self) -> dict:
+        """The ``casadi.integrator`` problem: x, u (, z, alg) (, p)."""
         d = {"x": self.x, "u": self.u, "ode": self.ode}
         if self.z.numel():
             d.update(z=self.z, alg=self.alg)
+        if self.param_names:
+            d["p"] = self.p
         return d
 
 
@@ -104,6 +126,10 @@ class EHA:
     ['t', 'com', 'x', 'v']
     """
 
+    #: numeric values of the model parameters (none for a plain EHA; a point of
+    #: a ParametricEHA carries its vector here)
+    p_values = np.zeros(0)
+
     def __init__(
         self,
         valve: str | ValveLaw = "C5",
@@ -126,7 +152,7 @@ class EHA:
         self.params = params
         self._check_valve()
         #: identifies (law, valve params, EHA params) in the integrator cache
-        self.cache_key = (self.valve.name, repr(self.valve.params), repr(self.params))
+        self.cache_key: tuple = (self.valve.name, repr(self.valve.params), repr(self.params))
         self._dae: dict = {}
 
     @property
@@ -166,18 +192,11 @@ class EHA:
 
     # -- the graph ---------------------------------------------------------------
     def x_scale(self) -> np.ndarray:
-        p = self.params
-        stroke = max(abs(p.x_min), abs(p.x_max))
-        s = [p.i_rated, p.x_sm, p.x_sm * p.wn_sv, stroke, V_SCALE, stroke]
-        if p.compressible:
-            s += [P_SCALE] if self.valve.explicit else [P_SCALE, P_SCALE]
-        return np.array(s, dtype=float)
+        """Physical state = x_scale * scaled state (see the module table)."""
+        return np.array(x_scales(self.params, self.valve), dtype=float)
 
     def state_names(self) -> tuple[str, ...]:
-        names: tuple[str, ...] = ("i_f", "xs", "vs", "x", "v", "x_load")
-        if self.params.compressible:
-            names += ("p12",) if self.valve.explicit else ("p1", "p2")
-        return names
+        return state_names(self.params, self.valve)
 
     def dae(self, loop: str = "closed", sym=ca.SX) -> EHADae:
         """The symbolic model (built once per loop and symbol type, then cached).
@@ -193,82 +212,8 @@ class EHA:
             raise ValueError(f"loop={loop!r}; allowed: 'closed' or 'open'")
         key = (loop, sym.__name__)
         if key not in self._dae:
-            self._dae[key] = self._build_dae(loop, sym)
+            self._dae[key] = build_dae(self.params, self.valve, loop, sym)
         return self._dae[key]
-
-    def _build_dae(self, loop, sym) -> EHADae:
-        p, v = self.params, self.valve
-        names = self.state_names()
-        xsc = self.x_scale()
-        xs_sym = sym.sym("x", len(names))
-        X = {n: xsc[k] * xs_sym[k] for k, n in enumerate(names)}
-        u_names = ("com", "load", "psr") if loop == "closed" else ("err", "load", "psr")
-        u = sym.sym("u", 3)
-        first, load, psr = u[0], u[1], u[2]
-        err = first - X["x"] if loop == "closed" else first
-
-        i = cp.control_current(err, p)
-        d_if, d_xs, d_vs = cp.ehsv_rhs(i, X["i_f"], X["xs"], X["vs"], p)
-        xj, vj = X["x"], X["v"]
-        z = sym(0, 1)
-        alg = sym(0, 1)
-        alg_names: tuple[str, ...] = ()
-        extra_rates = []
-        extra_out = {}
-        if not p.compressible:
-            q = p.area * vj
-            if v.explicit:
-                p12 = v.expr(X["xs"], q, psr)
-            else:
-                z = sym.sym("z", v.n_alg)
-                alg = v.alg_residual(z, X["xs"], q, psr)
-                p12 = v.p12_from_alg(z, psr)
-                alg_names = tuple(f"z{k + 1}" for k in range(v.n_alg))
-        else:
-            v1, v2 = (ca.fmax(vol, 0.1 * p.v_dead) for vol in p.chamber_volumes(xj))
-            if v.explicit:
-                p12 = X["p12"]
-                q = v.flow(X["xs"], p12, psr)
-                extra_rates = [p.beta * (1.0 / v1 + 1.0 / v2) * (q - p.area * vj)]
-            else:
-                p1, p2 = X["p1"], X["p2"]
-                q1, q2 = v.chamber_flows(p1, p2, X["xs"], psr)
-                p12 = p1 - p2
-                q = 0.5 * (q1 + q2)
-                extra_rates = [
-                    cp.chamber_rate(q1, vj, v1, p, 1.0),
-                    cp.chamber_rate(-q2, vj, v2, p, -1.0),
-                ]
-                extra_out = {"p1": p1, "p2": p2}
-        force = p.area * p12 - load - cp.friction_force(vj, p) - cp.end_stop_force(xj, vj, p)
-        rates = [d_if, d_xs, d_vs, vj, force / p.mass, cp.backlash_rate(xj, X["x_load"], p)]
-        rates += extra_rates
-        ode = ca.vertcat(*[r / xsc[k] for k, r in enumerate(rates)])
-        outputs = {
-            "x": xj,
-            "v": vj,
-            "xs": X["xs"],
-            "p12": p12,
-            "q": q,
-            "i": i,
-            "i_f": X["i_f"],
-            "vs": X["vs"],
-            "x_load": X["x_load"],
-            "f_fric": cp.friction_force(vj, p),
-        }
-        outputs.update(extra_out)
-        return EHADae(
-            x=xs_sym,
-            z=z,
-            u=u,
-            ode=ode,
-            alg=alg,
-            state_names=names,
-            alg_names=alg_names,
-            input_names=u_names,
-            outputs=outputs,
-            x_scale=xsc,
-        )
 
     # -- initial values ------------------------------------------------------------
     def initial_state(
@@ -308,12 +253,14 @@ class EHA:
 
     def _rest_chamber_pressures(self, p12_0, psr0):
         """(P1, P2) at null spool with P1 - P2 = P12_0 and zero net valve flow."""
-        pm = ca.SX.sym("pm")
-        q1, q2 = self.valve.chamber_flows(pm + 0.5 * p12_0, pm - 0.5 * p12_0, 0.0, psr0)
-        res = ca.Function("r", [pm], [(q1 - q2) * 1e4])
-        solver = ca.rootfinder("rest", "newton", res, {"error_on_fail": False})
-        mean = float(solver(0.5 * psr0))
+        if "rest" not in self._dae:
+            self._dae["rest"] = rest_rootfinder(self.valve, ca.SX(0, 1))
+        mean = float(self._dae["rest"](0.5 * psr0, [p12_0, psr0]))
         return mean + 0.5 * p12_0, mean - 0.5 * p12_0
+
+    def with_params(self, **changes) -> EHA:
+        """The same actuator with some EHAParams fields changed (validated)."""
+        return type(self)(self.valve, params=self.params.replace(**changes))
 
     # -- simulation -------------------------------------------------------------------
     def simulate(self, scenario=None, t_end: float | None = None, dt: float = 1e-3, **options):
@@ -325,3 +272,118 @@ class EHA:
 
             scenario = seed_scenario()
         return simulate(self, scenario, t_end=t_end, dt=dt, **options)
+
+
+def x_scales(p, v) -> list:
+    """State scales of an EHA with parameters ``p`` and valve law ``v`` (floats,
+    or CasADi expressions where ``p`` holds symbols)."""
+    stroke = op.fmax(op.fabs(p.x_min), op.fabs(p.x_max))
+    s = [p.i_rated, p.x_sm, p.x_sm * p.wn_sv, stroke, V_SCALE, stroke]
+    if p.compressible:
+        s += [P_SCALE] if v.explicit else [P_SCALE, P_SCALE]
+    return s
+
+
+def state_names(p, v) -> tuple[str, ...]:
+    names: tuple[str, ...] = ("i_f", "xs", "vs", "x", "v", "x_load")
+    if p.compressible:
+        names += ("p12",) if v.explicit else ("p1", "p2")
+    return names
+
+
+def build_dae(p, v, loop: str, sym=ca.SX, psym=None, param_names=()) -> EHADae:
+    """The EHA graph for parameter view ``p`` and valve law ``v``.
+
+    ``psym`` is the column of parameter symbols ``p`` refers to (None: a plain
+    EHA, no parameters).
+    """
+    names = state_names(p, v)
+    xsc = [s if op.is_symbolic(s) else float(s) for s in x_scales(p, v)]
+    xs_sym = sym.sym("x", len(names))
+    X = {n: xsc[k] * xs_sym[k] for k, n in enumerate(names)}
+    u_names = ("com", "load", "psr") if loop == "closed" else ("err", "load", "psr")
+    u = sym.sym("u", 3)
+    first, load, psr = u[0], u[1], u[2]
+    err = first - X["x"] if loop == "closed" else first
+
+    i = cp.control_current(err, p)
+    d_if, d_xs, d_vs = cp.ehsv_rhs(i, X["i_f"], X["xs"], X["vs"], p)
+    xj, vj = X["x"], X["v"]
+    z = sym(0, 1)
+    alg = sym(0, 1)
+    alg_names: tuple[str, ...] = ()
+    extra_rates = []
+    extra_out = {}
+    if not p.compressible:
+        q = p.area * vj
+        if v.explicit:
+            p12 = v.expr(X["xs"], q, psr)
+        else:
+            z = sym.sym("z", v.n_alg)
+            alg = v.alg_residual(z, X["xs"], q, psr)
+            p12 = v.p12_from_alg(z, psr)
+            alg_names = tuple(f"z{k + 1}" for k in range(v.n_alg))
+    else:
+        v1, v2 = (ca.fmax(vol, 0.1 * p.v_dead) for vol in p.chamber_volumes(xj))
+        if v.explicit:
+            p12 = X["p12"]
+            q = v.flow(X["xs"], p12, psr)
+            extra_rates = [p.beta * (1.0 / v1 + 1.0 / v2) * (q - p.area * vj)]
+        else:
+            p1, p2 = X["p1"], X["p2"]
+            q1, q2 = v.chamber_flows(p1, p2, X["xs"], psr)
+            p12 = p1 - p2
+            q = 0.5 * (q1 + q2)
+            extra_rates = [
+                cp.chamber_rate(q1, vj, v1, p, 1.0),
+                cp.chamber_rate(-q2, vj, v2, p, -1.0),
+            ]
+            extra_out = {"p1": p1, "p2": p2}
+    force = p.area * p12 - load - cp.friction_force(vj, p) - cp.end_stop_force(xj, vj, p)
+    rates = [d_if, d_xs, d_vs, vj, force / p.mass, cp.backlash_rate(xj, X["x_load"], p)]
+    rates += extra_rates
+    ode = ca.vertcat(*[r / xsc[k] for k, r in enumerate(rates)])
+    outputs = {
+        "x": xj,
+        "v": vj,
+        "xs": X["xs"],
+        "p12": p12,
+        "q": q,
+        "i": i,
+        "i_f": X["i_f"],
+        "vs": X["vs"],
+        "x_load": X["x_load"],
+        "f_fric": cp.friction_force(vj, p),
+    }
+    outputs.update(extra_out)
+    if psym is None:
+        psym = sym(0, 1)
+        x_scale = np.array(xsc, dtype=float)
+        scale_expr = x_scale
+    else:
+        scale_expr = ca.vertcat(*xsc)
+        x_scale = None
+    return EHADae(
+        x=xs_sym,
+        z=z,
+        u=u,
+        ode=ode,
+        alg=alg,
+        state_names=names,
+        alg_names=alg_names,
+        input_names=u_names,
+        outputs=outputs,
+        x_scale=x_scale,
+        p=psym,
+        param_names=tuple(param_names),
+        x_scale_expr=scale_expr,
+    )
+
+
+def rest_rootfinder(law, psym) -> ca.Function:
+    """Newton on zero net valve flow at null spool: the mean chamber pressure
+    ``pm`` (P1, P2 = pm +- p12_0 / 2) from parameters ``[p12_0, psr0, psym]``."""
+    pm, a = ca.SX.sym("pm"), ca.SX.sym("a", 2)
+    q1, q2 = law.chamber_flows(pm + 0.5 * a[0], pm - 0.5 * a[0], 0.0, a[1])
+    res = ca.Function("rest_res", [pm, ca.vertcat(a, psym)], [(q1 - q2) * 1e4])
+    return ca.rootfinder("rest", "newton", res, {"error_on_fail": False})

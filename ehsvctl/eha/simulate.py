@@ -63,29 +63,31 @@ def _grid(scenario, t_end: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
 def _outputs(eha, n: int, jit: bool = False):
     """Output function mapped over ``n`` samples, and the output names (cached).
 
-    With ``jit`` the whole map (loop included) is compiled, so one call
-    evaluates every sample; the VM evaluates the map sample by sample.
+    The model parameters ``p`` are one shared (not mapped) input.  With
+    ``jit`` the whole map (loop included) is compiled, so one call evaluates
+    every sample; the VM evaluates the map sample by sample.
     """
     jit = jit and not ig.jit_broken()
     key = ("out", eha.cache_key, n, jit)
     hit = ig.cached(key)
     if hit is None:
         m = eha.dae("closed")
-        f = m.output_function().map(n)
+        f = m.output_function(with_p=True).map("eha_out_map", "serial", n, [3], [])
         if jit:
             X, Z, U = (ca.MX.sym(k, f.size1_in(i), n) for i, k in enumerate("xzu"))
+            P = ca.MX.sym("p", f.size_in(3))
             try:
                 f = ca.Function(
                     "eha_out_jit",
-                    [X, Z, U],
-                    [f(X, Z, U)],
-                    ["x", "z", "u"],
+                    [X, Z, U, P],
+                    [f(X, Z, U, P)],
+                    ["x", "z", "u", "p"],
                     ["y"],
                     ig.jit_options(),
                 )
             except RuntimeError:
                 ig.mark_jit_broken()
-        hit = ig.remember(key, (ig.Buffered(f, ("x", "z", "u"), ("y",)), m.output_names))
+        hit = ig.remember(key, (ig.Buffered(f, ("x", "z", "u", "p"), ("y",)), m.output_names))
     return hit
 
 
@@ -96,7 +98,9 @@ class _Plan:
     # (start time, relative times incl. 0 and the end, inputs, n kept, ramp):
     # ramp is None where the inputs are constant, else (intercepts, slopes), each
     # 3 x len(rel), u = intercept + slope * t (t absolute) on the interval
-    # ending at that column
+    # ending at that column.  Parameters are not part of the plan: the runner
+    # takes one parameter vector per segment (rows of P in _Runner.run), so a
+    # value may switch at a segment boundary (a fault onset) within one run.
     segments: tuple
     u0: np.ndarray  # inputs at t = 0
     U: np.ndarray  # inputs on the grid columns (3 x len(grid))
@@ -177,6 +181,7 @@ class _Runner:
         self.max_steps = int(opts["max_num_steps"])
         self.build_time = 0.0
         self.segments = []
+        self.n_segments = len(plan.segments)
         n_kept = sum(seg[3] for seg in plan.segments)
         self.grouped = None
         ramp = plan.ramped
@@ -227,13 +232,22 @@ class _Runner:
         self.Z = self.out.args["z"][0].reshape((-1, n_kept), order="F")
         self.U = plan.U.ravel(order="F")
 
-    def run(self, eha, x0, z0, t_end, solver):
-        """Integrate the scenario from (x0, z0); returns (outputs, counters, wall)."""
+    def run(self, eha, x0, z0, t_end, solver, P=None):
+        """Integrate the scenario from (x0, z0); returns (outputs, counters, wall).
+
+        ``P``: model parameters, one row per segment (n_segments x n_p); None for
+        a model without parameters.  Outputs are evaluated with the last row.
+        """
+        n_p = len(eha.p_values)
+        if P is None:
+            P = np.broadcast_to(eha.p_values, (self.n_segments, n_p))
         if self.grouped is not None:
-            counters, wall = self._run_grouped(eha, x0, t_end, solver)
+            counters, wall = self._run_grouped(eha, x0, t_end, solver, P)
         else:
-            counters, wall = self._run_segments(eha, x0, z0, t_end, solver)
+            counters, wall = self._run_segments(eha, x0, z0, t_end, solver, P)
         self.out.args["u"][0][:] = self.U  # the map may be shared by other grids
+        if n_p:
+            self.out.args["p"][0][:] = P[-1]
         self.out._eval()
         if self.out.buf.ret():
             raise SimulationError(f"model {eha.name}: the output map failed after {solver}")
@@ -266,36 +280,50 @@ class _Runner:
             )
         return time.perf_counter() - t0
 
-    def _run_grouped(self, eha, x0, t_end, solver):
+    def _run_grouped(self, eha, x0, t_end, solver, P):
         F = self.grouped
         assert F is not None  # called only for a grouped plan
         F.args["x0"][0][:] = x0
+        if P.shape[1]:
+            if np.any(P != P[0]):
+                raise ValueError(
+                    "parameters that switch between segments need one integrator per "
+                    "segment; the grouped Rosenbrock integrator takes one vector"
+                )
+            F.args["p"][0][:] = P[0]
 
         def args_now():
-            return {"x0": np.array(x0), "u": F.args["u"][0].reshape(F.args["u"][1], order="F")}
+            args = {"x0": np.array(x0), "u": F.args["u"][0].reshape(F.args["u"][1], order="F")}
+            if P.shape[1]:
+                args["p"] = np.array(P[0])
+            return args
 
         wall = self._call(eha, F, args_now, 0.0, t_end, solver, self.tout)
         self.X[:, 0] = x0
         self.X[:, 1:] = F.res["xf"][0].reshape(F.res["xf"][1], order="F")
         return ig.counters(F, self.plugin), wall
 
-    def _run_segments(self, eha, x0, z0, t_end, solver):
+    def _run_segments(self, eha, x0, z0, t_end, solver, P):
         counters: dict[str, int] | None = dict.fromkeys(ig.COUNTERS, 0)
         wall = 0.0
         nz = len(z0)
         xcur, zcur = x0, z0
         X, Z = self.X, self.Z
-        for F, a, rel, u_cols, keep, off in self.segments:
+        for k, (F, a, rel, u_cols, keep, off) in enumerate(self.segments):
             u = u_cols[:3]
             F.args["x0"][0][:] = xcur
             F.args["u"][0][:] = u_cols
+            if P.shape[1]:
+                F.args["p"][0][:] = P[k]
             if nz:
                 # after an input step the old z is far from consistent (P_SR can
                 # halve): start IDAS's calc_ic from the valve's closed-form guess
                 F.args["z0"][0][:] = eha.alg_guess(xcur, u) if a > 0 else zcur
 
-            def args_now(xcur=xcur, u=u, F=F):
+            def args_now(xcur=xcur, u=u, F=F, pk=P[k]):
                 args = {"x0": np.array(xcur), "u": np.array(u)}
+                if pk.size:
+                    args["p"] = np.array(pk)
                 if nz:
                     args["z0"] = F.args["z0"][0].copy()
                 return args
@@ -370,7 +398,15 @@ def _failure(eha, F, args, a, t_end, exc, solver) -> SimulationError:
     )
 
 
-def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3, **options) -> SimResult:
+def simulate(
+    eha,
+    scenario,
+    t_end: float | None = None,
+    dt: float = 1e-3,
+    *,
+    segment_params=None,
+    **options,
+) -> SimResult:
     """Simulate ``eha`` over ``scenario``.
 
     Parameters
@@ -390,6 +426,12 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3, **opti
         ``"idas"`` to insist on one; ``"rosenbrock"``: CasADi's L-stable
         Rosenbrock-Wanner method, for either, fastest with ``jit=True``; see
         :mod:`ehsvctl.eha.integrators`).
+    segment_params : array_like, optional
+        For a point of a :class:`~ehsvctl.eha.parametric.ParametricEHA`: one
+        parameter vector per segment of constant inputs (n_segments x
+        n_free, segments cut at ``scenario.switch_times`` below ``t_end``), so
+        parameters can switch at a known time within one run; default: the
+        point's ``p_values`` throughout.
 
     Returns
     -------
@@ -438,7 +480,16 @@ def simulate(eha, scenario, t_end: float | None = None, dt: float = 1e-3, **opti
     solver = dict(cvodes="CVODES", idas="IDAS", rosenbrock="Rosenbrock")[plugin]
     x0, z0 = eha.initial_state(scenario.x0, plan.u0[1], plan.u0[2])
     R, build = _runner(eha, scenario, t_end, float(dt), opts)
-    y, counters, wall = R.run(eha, x0, z0, t_end, solver)
+    P = None
+    if segment_params is not None:
+        P = np.asarray(segment_params, dtype=float)
+        shape = (len(plan.segments), len(eha.p_values))
+        if P.shape != shape or not np.all(np.isfinite(P)):
+            raise ValueError(
+                f"segment_params must be finite with shape {shape} (segments x free "
+                f"parameters), got shape {P.shape}"
+            )
+    y, counters, wall = R.run(eha, x0, z0, t_end, solver, P)
     names = R.names
     if not np.all(np.isfinite(y)):
         raise SimulationError(f"model {eha.name}: non-finite trajectory from {solver}")

@@ -5,6 +5,12 @@ algebraic unknowns, ``m.u`` inputs, ``m.ode``, ``m.alg``, ``m.outputs``,
 ``m.x_scale``) into CasADi Functions: right-hand sides, AD Jacobians and
 outputs.  Building them costs milliseconds; evaluating them microseconds, so
 trim/linearise reuse the cache.
+
+Every Function takes the model parameters ``p`` as a fourth input (an empty
+column for a plain EHA; a :class:`~ehsvctl.eha.parametric.EHAPoint` passes its
+``p_values``), so one compiled model serves every design point of a
+parametric EHA.  The state scales are the point's: use ``eha.x_scale()``
+(``cm.x_scale`` is the one of the EHA the model was compiled from).
 """
 
 from __future__ import annotations
@@ -41,7 +47,9 @@ class CompiledDAE:
         self.loop = loop
         x, u = m.x, m.u
         z = m.z if (m.z is not None and m.z.numel() > 0) else _sym_like(x, 0, "z")
-        self.nx, self.nz, self.nu = x.numel(), z.numel(), u.numel()
+        p = m.p if m.p is not None else _sym_like(x, 0, "p")
+        self.nx, self.nz, self.nu, self.np = x.numel(), z.numel(), u.numel(), p.numel()
+        self.param_names = tuple(m.param_names)
         self.state_names = tuple(m.state_names)
         self.alg_names = tuple(getattr(m, "alg_names", ()) or ())
         self.input_names = tuple(m.input_names)
@@ -51,19 +59,20 @@ class CompiledDAE:
             raise ValueError(f"EHA x_scale has {self.x_scale.size} entries for {self.nx} states")
         alg = m.alg if self.nz else type(x)(0, 1)
         y = ca.vertcat(*[m.outputs[n] for n in self.output_names])
-        self.f = ca.Function("f", [x, z, u], [m.ode])
-        self.g = ca.Function("g", [x, z, u], [alg])
-        self.y = ca.Function("y", [x, z, u], [y])
+        args = [x, z, u, p]
+        self.f = ca.Function("f", args, [m.ode])
+        self.g = ca.Function("g", args, [alg])
+        self.y = ca.Function("y", args, [y])
         self.all_output_names = tuple(m.outputs)
-        self.y_all = ca.Function("y_all", [x, z, u], [ca.vertcat(*m.outputs.values())])
+        self.y_all = ca.Function("y_all", args, [ca.vertcat(*m.outputs.values())])
         jac = [ca.jacobian(e, v) for e in (m.ode, alg, y) for v in (x, z, u)]
-        self.jac = ca.Function("dae_jac", [x, z, u], jac)
-        self.x_sym, self.z_sym, self.u_sym = x, z, u
+        self.jac = ca.Function("dae_jac", args, jac)
+        self.x_sym, self.z_sym, self.u_sym, self.p_sym = x, z, u, p
         self.ode, self.alg, self.yexpr = m.ode, alg, y
         # which scaled state is the jack position (for steady motion at v)
         dx = np.asarray(
-            ca.Function("dydx", [x, z, u], [ca.jacobian(m.outputs["x"], x)])(
-                np.ones(self.nx), np.zeros(self.nz), np.ones(self.nu)
+            ca.Function("dydx", args, [ca.jacobian(m.outputs["x"], x)])(
+                np.ones(self.nx), np.zeros(self.nz), np.ones(self.nu), eha.p_values
             )
         ).ravel()
         self.ix = int(np.argmax(np.abs(dx)))
@@ -85,7 +94,8 @@ class CompiledDAE:
         return names.index(name)
 
     def check_op(self, eha, op):
-        """Raise ValueError if ``op`` was not trimmed on a model like ``eha``."""
+        """Raise ValueError if ``op`` was not trimmed on a model like ``eha``
+        (for a parametric point: at the same parameter values)."""
         if (
             op.valve != eha.valve.name
             or np.size(op.x_scaled) != self.nx
@@ -96,6 +106,11 @@ class CompiledDAE:
                 f"{np.size(op.x_scaled)} states does not belong to this EHA "
                 f"({eha.valve.name}, {self.nx} states); trim this EHA first"
             )
+        if not np.array_equal(np.asarray(op.p, float), np.asarray(eha.p_values, float)):
+            raise ValueError(
+                "operating point was trimmed at other parameter values than this "
+                "design point; trim this point first"
+            )
 
     def u_vector(self, **values) -> np.ndarray:
         u = np.zeros(self.nu)
@@ -105,8 +120,9 @@ class CompiledDAE:
 
 
 def compiled(eha, loop: str = "closed") -> CompiledDAE:
-    """The cached :class:`CompiledDAE` of ``eha`` for ``loop``."""
-    key = (type(eha).__qualname__, eha.valve.name, repr(eha.valve.params), repr(eha.params), loop)
+    """The cached :class:`CompiledDAE` of ``eha`` for ``loop`` (shared by every
+    point of a parametric EHA)."""
+    key = (type(eha).__qualname__, eha.cache_key, loop)
     cm = _CACHE.get(key)
     if cm is None:
         cm = CompiledDAE(eha, loop)

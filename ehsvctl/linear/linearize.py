@@ -43,11 +43,13 @@ class LinearizationWarning(UserWarning):
 
 
 def _viscous_twin(eha):
-    """The same EHA with dry friction removed (cached on its compiled model)."""
+    """The same EHA with dry friction removed (cached on its compiled model; a
+    parametric point with free friction stays a point of the same model)."""
+    if eha.p_values.size:
+        return eha.with_params(f_static=0.0, f_dynamic=0.0)
     cm = compiled(eha, "closed")
     if "viscous_twin" not in cm._sim:
-        p = eha.params.replace(f_static=0.0, f_dynamic=0.0)
-        cm._sim["viscous_twin"] = type(eha)(eha.valve, params=p)
+        cm._sim["viscous_twin"] = eha.with_params(f_static=0.0, f_dynamic=0.0)
     return cm._sim["viscous_twin"]
 
 
@@ -92,7 +94,7 @@ def linearize(
     u = np.array(op.u, float)
     if loop == "open":
         u[0] = op.com - op.outputs["x"]
-    J = [np.asarray(j) for j in cm.jac(op.x_scaled, op.z_scaled, u)]
+    J = [np.asarray(j) for j in cm.jac(op.x_scaled, op.z_scaled, u, source.p_values)]
     fx, fz, fu, gx, gz, gu, yx, yz, yu = J
     if cm.nz:
         # implicit-function theorem: dz = -gz^-1 (gx dx + gu du)
@@ -106,7 +108,7 @@ def linearize(
             ) from None
         fx, fu = fx + fz @ Zx, fu + fz @ Zu
         yx, yu = yx + yz @ Zx, yu + yz @ Zu
-    S = cm.x_scale
+    S = eha.x_scale()
     A = (S[:, None] * fx) / S[None, :]
     B = S[:, None] * fu
     C = yx / S[None, :]

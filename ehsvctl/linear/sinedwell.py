@@ -51,15 +51,15 @@ def _integrator(cm, samples: int, periods: int, opts_key, drive: int):
     MXs = ca.MX.sym
     x, z = MXs("x", cm.nx), MXs("z", cm.nz)
     tau = MXs("tau")
-    p = MXs("p", 2 + cm.nu)  # amplitude, omega, then the trimmed inputs u0
-    amp, w, u0 = p[0], p[1], p[2:]
+    p = MXs("p", 2 + cm.nu + cm.np)  # amplitude, omega, trimmed inputs u0, model parameters
+    amp, w, u0, pm = p[0], p[1], p[2 : 2 + cm.nu], p[2 + cm.nu :]
     sel = np.zeros(cm.nu)
     sel[drive] = 1.0
     u = u0 + amp * ca.sin(tau) * ca.DM(sel)
-    dae = {"x": x, "p": p, "t": tau, "ode": cm.f(x, z, u) / w}
+    dae = {"x": x, "p": p, "t": tau, "ode": cm.f(x, z, u, pm) / w}
     if cm.nz:
         dae["z"] = z
-        dae["alg"] = cm.g(x, z, u)
+        dae["alg"] = cm.g(x, z, u, pm)
     grid = np.linspace(0.0, 2 * math.pi * periods, samples * periods + 1)
     reltol, abstol = opts_key
     # dense LU as in the simulator (sparse LU stalls Newton at saturation corners)
@@ -153,7 +153,7 @@ def estimate_frequency_response(
         n_settle = max(2, math.ceil(settle * w / (2 * math.pi)))
         periods = n_settle + int(periods_fit)
         F, grid = _integrator(cm, int(samples), periods, (reltol, abstol), drive)
-        p = np.concatenate([[a, w], u0])
+        p = np.concatenate([[a, w], u0, eha.p_values])
         args = dict(x0=x0, p=p)
         if cm.nz:
             args["z0"] = z0
@@ -162,7 +162,7 @@ def estimate_frequency_response(
         Z = np.asarray(r["zf"]) if cm.nz else np.zeros((0, X.shape[1]))
         tau = grid[1:]
         U = u0[:, None] + np.outer(np.eye(cm.nu)[drive], a * np.sin(tau))
-        Y = np.asarray(cm.y.map(X.shape[1])(X, Z, U))
+        Y = np.asarray(cm.y.map(X.shape[1])(X, Z, U, eha.p_values))
         keep = tau >= 2 * math.pi * n_settle - 1e-12
         t = tau[keep] / w
         X1, rel = first_harmonic(t, Y[iy, keep], w)

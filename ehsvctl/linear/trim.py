@@ -56,6 +56,9 @@ class OperatingPoint:
         Max row-normalised residual of the steady-state equations.
     flags : tuple of str
         Non-smooth features the point sits on (see ``docs/linearisation.md``).
+    p : numpy.ndarray
+        Model parameter values the point was trimmed at (empty for a plain EHA;
+        a parametric point's ``p_values``).
     """
 
     valve: str
@@ -70,6 +73,7 @@ class OperatingPoint:
     u: np.ndarray = field(repr=False)
     residual: float = 0.0
     flags: tuple = ()
+    p: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
 
     @property
     def err(self) -> float:
@@ -160,7 +164,7 @@ def _guess(eha, cm, com, load, psr, v):
     if "p1" in cm.state_names:
         p12 = float(np.clip(load / p.area, -0.9 * psr, 0.9 * psr))
         phys["p1"], phys["p2"] = 0.5 * (psr + p12), 0.5 * (psr - p12)
-    x = np.array([phys.get(n, 0.0) for n in cm.state_names]) / cm.x_scale
+    x = np.array([phys.get(n, 0.0) for n in cm.state_names]) / eha.x_scale()
     z = np.zeros(cm.nz)
     if cm.nz:
         z = np.asarray(eha.valve.alg_guess(xs0, p.area * v, psr), float).ravel()
@@ -174,16 +178,17 @@ def _solver(cm):
     n = cm.nx + cm.nz
     sym = ca.MX
     w = sym.sym("w", n)
-    par = sym.sym("par", cm.nu + 1 + n)  # u, jack velocity (scaled), row scales
+    par = sym.sym("par", cm.nu + 1 + n + cm.np)  # u, jack velocity (scaled), row scales, p
     x, z = w[: cm.nx], w[cm.nx :]
-    u, vs, D = par[: cm.nu], par[cm.nu], par[cm.nu + 1 :]
+    u, vs = par[: cm.nu], par[cm.nu]
+    D, pm = par[cm.nu + 1 : cm.nu + 1 + n], par[cm.nu + 1 + n :]
     target = ca.DM.zeros(cm.nx, 1)
     for k in cm.moving:  # positions translate at v in steady motion
         target[k] = 1.0
     r = (
-        ca.vertcat(cm.f(x, z, u) - vs * target, cm.g(x, z, u))
+        ca.vertcat(cm.f(x, z, u, pm) - vs * target, cm.g(x, z, u, pm))
         if cm.nz
-        else cm.f(x, z, u) - vs * target
+        else cm.f(x, z, u, pm) - vs * target
     )
     F = ca.Function("steady", [w, par], [D * r])
     J = ca.Function("steady_jac", [w, par], [ca.jacobian(r, w)])
@@ -249,12 +254,13 @@ def trim(eha, com=None, load=0.0, psr=20e6, v=0.0) -> OperatingPoint:
     x0, z0 = _guess(eha, cm, com, load, psr, v)
     w0 = np.concatenate([x0, z0])
     u = cm.u_vector(com=com, load=load, psr=psr)
-    vs = v / cm.x_scale[cm.ix]
-    if any(abs(cm.x_scale[k] - cm.x_scale[cm.ix]) > 0 for k in cm.moving):
+    S, pv = eha.x_scale(), np.asarray(eha.p_values, float)
+    vs = v / S[cm.ix]
+    if any(abs(S[k] - S[cm.ix]) > 0 for k in cm.moving):
         raise ValueError("moving position states must share the jack-position scale")
-    J0 = np.asarray(J(w0, np.concatenate([u, [vs], np.ones(w0.size)])))
+    J0 = np.asarray(J(w0, np.concatenate([u, [vs], np.ones(w0.size), pv])))
     D = 1.0 / np.maximum(np.abs(J0).max(axis=1), 1e-12)
-    par = np.concatenate([u, [vs], D])
+    par = np.concatenate([u, [vs], D, pv])
     best: tuple[np.ndarray, float] | None = None
     for solver in (newton, kinsol):
         w = np.asarray(solver(w0, par)).ravel()
@@ -272,9 +278,9 @@ def trim(eha, com=None, load=0.0, psr=20e6, v=0.0) -> OperatingPoint:
             f"Newton residual {res:.3g} > {TRIM_TOL:g}"
         )
     xsc, zsc = w[: cm.nx], w[cm.nx :]
-    y = np.asarray(cm.y_all(xsc, zsc, u)).ravel()
+    y = np.asarray(cm.y_all(xsc, zsc, u, pv)).ravel()
     outputs = {n: float(y[k]) for k, n in enumerate(cm.all_output_names)}
-    states = {n: float(xsc[k] * cm.x_scale[k]) for k, n in enumerate(cm.state_names)}
+    states = {n: float(xsc[k] * S[k]) for k, n in enumerate(cm.state_names)}
     flags = kink_flags(eha, outputs, com, psr)
     return OperatingPoint(
         valve=eha.valve.name,
@@ -289,4 +295,5 @@ def trim(eha, com=None, load=0.0, psr=20e6, v=0.0) -> OperatingPoint:
         u=u,
         residual=res,
         flags=flags,
+        p=pv.copy(),
     )
