@@ -18,7 +18,14 @@ from ._common import main_group
 def main(argv=None):
     """Console-script entry point."""
     from ..eha import SimulationError
-    from . import bench_cmd, map_cmd, params_cmd, report_cmd, tune_cmd  # noqa: F401  (registers)
+    from . import (  # noqa: F401  (registers)
+        bench_cmd,
+        export_cmd,
+        map_cmd,
+        params_cmd,
+        report_cmd,
+        tune_cmd,
+    )
 
     try:
         main_group.main(args=argv, prog_name="ehsvctl", standalone_mode=False)

@@ -1,0 +1,160 @@
+"""Fixed-step integration of the EHA for real-time use (and its export to C).
+
+A real-time target advances the model by one fixed step per frame, so the
+step must stay stable at the actuator's stiffness (dry friction regularised
+over v_eps = 0.1 mm/s, the play's 0.1 ms take-up, the spool end-stops: real
+eigenvalues down to about -1e4 1/s) with a step of milliseconds.  Explicit
+methods would need h < ~0.2 ms.  Here the step is implicit:
+
+``"sdirk2"`` (default)
+    Alexander's two-stage, L-stable, stiffly accurate singly diagonally
+    implicit Runge-Kutta method of order 2, gamma = 1 - 1/sqrt(2)::
+
+        Y1 = x + gamma h f(Y1)
+        Y2 = x + (1 - gamma) h f(Y1) + gamma h f(Y2),     x_next = Y2
+
+``"euler"``
+    Backward (implicit) Euler, order 1, L-stable.
+
+Each stage equation is solved by a fixed number of Newton iterations with the
+exact AD Jacobian evaluated at every iterate and a symbolic QR solve, all
+inside one CasADi SX graph, so the generated C step has no loop, no branch
+and no allocation: its cost is the same every frame (what a real-time
+scheduler needs).  The step also returns the max-norm of the last stage
+residual (scaled states) so a caller can see a step that did not converge.
+
+Inputs are held over each step at their value at its start (zero-order
+hold, right-continuous like :class:`~ehsvctl.eha.Scenario`); with the
+scenario's switch times on the step grid this is exact.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["METHODS", "step_function", "FixedStepResult", "simulate_fixed", "input_samples"]
+
+#: fixed-step methods and their order
+METHODS = {"sdirk2": 2, "euler": 1}
+_GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
+
+
+def _newton(f, J, x, y0, c, h, gamma, n_iter):
+    """Solve y = x + c + gamma h f(y) from y0 by ``n_iter`` Newton iterations.
+
+    Returns the iterate and the residual at it (both SX).
+    """
+    n = x.numel()
+    eye = ca.SX.eye(n)
+    y = y0
+    for _ in range(n_iter):
+        r = y - x - c - gamma * h * f(y)
+        y = y - ca.solve(eye - gamma * h * J(y), r)
+    return y, y - x - c - gamma * h * f(y)
+
+
+def step_function(eha, method: str = "sdirk2", n_newton: int = 2, name: str = "eha_step"):
+    """``Function(name, [x, u, h], [x_next, resid])`` for the closed-loop EHA.
+
+    Parameters
+    ----------
+    eha : EHA
+        An explicit-law EHA (the HF DAE needs its port-pressure solve).
+    method : {"sdirk2", "euler"}
+    n_newton : int
+        Newton iterations per implicit stage (>= 1).
+    name : str
+        Function name (the C symbol after code generation).
+
+    Returns
+    -------
+    casadi.Function
+        Scaled state ``x`` (see ``eha.x_scale()``), inputs ``u`` = (com, load,
+        psr) held over the step, step ``h`` [s] -> next scaled state and the
+        max-norm of the final stage residual.
+    """
+    if method not in METHODS:
+        raise ValueError(f"method={method!r}; allowed: {', '.join(map(repr, METHODS))}")
+    if not (isinstance(n_newton, int) and 1 <= n_newton <= 10):
+        raise ValueError(f"n_newton={n_newton!r}; allowed: integer in [1, 10]")
+    if eha.implicit:
+        raise ValueError(
+            f"fixed-step export needs an explicit valve law; {eha.name} (incompressible) "
+            "is a DAE; use linear, A, C1, C2, C3 or C5"
+        )
+    m = eha.dae("closed")
+    x, u = m.x, m.u
+    h = ca.SX.sym("h")
+    ode = ca.Function("rhs", [x, u], [m.ode])
+    jac = ca.Function("jac_x", [x, u], [ca.jacobian(m.ode, x)])
+
+    def f(y):
+        return ode(y, u)
+
+    def J(y):
+        return jac(y, u)
+
+    zero = ca.SX.zeros(x.numel())
+    if method == "euler":
+        y, r = _newton(f, J, x, x, zero, h, 1.0, n_newton)
+    else:
+        y1, r1 = _newton(f, J, x, x, zero, h, _GAMMA, n_newton)
+        c2 = (1.0 - _GAMMA) * h * f(y1)
+        y, r = _newton(f, J, x, y1, c2, h, _GAMMA, n_newton)
+        r = ca.fmax(ca.norm_inf(r1), ca.norm_inf(r))
+    resid = ca.norm_inf(r)
+    return ca.Function(name, [x, u, h], [y, resid], ["x", "u", "h"], ["x_next", "resid"])
+
+
+def input_samples(scenario, times) -> np.ndarray:
+    """Inputs (3 x n: com, load, psr) held from each time of ``times``."""
+    ins = scenario.inputs_at(np.asarray(times, dtype=float))
+    return np.vstack([np.asarray(ins[k], dtype=float) for k in ("com", "load", "psr")])
+
+
+@dataclass
+class FixedStepResult:
+    """Trajectory of a fixed-step run: ``t`` and physical outputs by name."""
+
+    t: np.ndarray
+    signals: dict
+    h: float
+    method: str
+    max_resid: float
+
+    def __getitem__(self, name):
+        return self.t if name == "t" else self.signals[name]
+
+
+def simulate_fixed(eha, scenario, h: float, method: str = "sdirk2", n_newton: int = 2):
+    """Run the fixed-step method over ``scenario`` in CasADi (no compiler needed).
+
+    The same Function the C export generates, evaluated by CasADi's virtual
+    machine with ``mapaccum``: the reference for the compiled harness and the
+    tool to choose a step size.
+
+    Returns
+    -------
+    FixedStepResult
+        Outputs ``x, v, xs, p12, q, i`` (SI) at t = k h, k = 0..N.
+    """
+    if not (np.isfinite(h) and 0.0 < h <= scenario.t_end):
+        raise ValueError(f"step h={h!r} s; allowed range (0, t_end={scenario.t_end:g}] s")
+    n = int(round(scenario.t_end / h))
+    if n > 2_000_000:
+        raise ValueError(f"t_end / h = {n} steps; allowed <= 2e6")
+    t = np.arange(n + 1) * h
+    U = input_samples(scenario, t)
+    x0, _ = eha.initial_state(scenario.x0, float(U[1, 0]), float(U[2, 0]))
+    S = step_function(eha, method, n_newton)
+    run = S.mapaccum("run", n, [0], [0])
+    X, R = run(x0, U[:, :-1], h)
+    X = np.hstack([np.asarray(x0, dtype=float)[:, None], np.asarray(X)])
+    m = eha.dae("closed")
+    Y = np.asarray(m.output_function().map(n + 1)(X, np.zeros((0, n + 1)), U))
+    signals = {k: Y[i] for i, k in enumerate(m.output_names)}
+    return FixedStepResult(t, signals, float(h), method, float(np.max(np.asarray(R))))

@@ -1,0 +1,242 @@
+"""Real-time export: the fixed step, the generated C and its harness, the FMU under FMPy."""
+
+import json
+import subprocess
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import ehsvctl
+from ehsvctl.cli import main
+from ehsvctl.metrics import nrmse
+from ehsvctl.twin import fixed_step as fs
+from ehsvctl.twin.export import H_DOC, export, scenario_csv
+from ehsvctl.twin.harness import build_harness, c_compiler, run_harness
+
+NO_CC = "no C compiler (cc/gcc) on PATH: the generated sources cannot be built here"
+
+
+@pytest.fixture(scope="module")
+def c5():
+    return ehsvctl.EHA("C5")
+
+
+@pytest.fixture(scope="module")
+def seed():
+    return ehsvctl.seed_scenario()
+
+
+@pytest.fixture(scope="module")
+def c5_seed(c5, seed):
+    """ehsvctl's own C5 trajectory (default solver settings) on the 2 ms grid."""
+    return c5.simulate(seed, dt=H_DOC)
+
+
+@pytest.fixture(scope="module")
+def c_export(tmp_path_factory):
+    """The C export of C5, built once (skips without a compiler)."""
+    if c_compiler() is None:
+        pytest.skip(NO_CC)
+    out = tmp_path_factory.mktemp("c_export")
+    res = export("C5", "c", out=out, build=True)
+    return res
+
+
+@pytest.fixture(scope="module")
+def fmu_export(tmp_path_factory):
+    pytest.importorskip("fmpy", reason="FMPy is not installed (pip install 'ehsvctl[fmu]')")
+    if c_compiler() is None:
+        pytest.skip(NO_CC)
+    out = tmp_path_factory.mktemp("fmu_export")
+    return export("C5", "fmu", out=out)
+
+
+# -- the fixed step (CasADi evaluation, no compiler) -----------------------------------------
+def test_sdirk2_at_documented_step_matches_adaptive_run(c5, seed, c5_seed):
+    run = fs.simulate_fixed(c5, seed, H_DOC)
+    np.testing.assert_allclose(run.t, c5_seed.t, atol=1e-12)
+    assert nrmse(run["x"], c5_seed["x"]) <= 0.1
+    assert nrmse(run["p12"], c5_seed["p12"]) <= 2.0
+    assert run.max_resid < 0.05
+
+
+def test_step_is_stable_far_beyond_the_explicit_limit(c5, seed, c5_seed):
+    # the stiffest eigenvalue at stick is about -1.3e4 1/s (friction F_s / v_eps / m):
+    # explicit Euler is unstable above ~0.15 ms; it explodes at 2 ms
+    m = c5.dae("closed")
+    h = ca.SX.sym("h")
+    explicit = ca.Function("e", [m.x, m.u, h], [m.x + h * m.ode])
+    n = int(round(seed.t_end / H_DOC))
+    t = np.arange(n + 1) * H_DOC
+    x0, _ = c5.initial_state()
+    with np.errstate(all="ignore"):
+        X = np.asarray(explicit.mapaccum(n)(x0, fs.input_samples(seed, t)[:, :-1], H_DOC))
+    assert not np.all(np.abs(X[3]) < 1.0)  # left the +-50 mm stroke or overflowed
+    # the L-stable implicit step at 10 ms (60x the explicit limit) stays accurate
+    run = fs.simulate_fixed(c5, seed, 10e-3)
+    ref = np.interp(run.t, c5_seed.t, c5_seed["x"])
+    assert nrmse(run["x"], ref) <= 0.5
+
+
+def test_backward_euler_is_first_order_sdirk2_higher(c5, seed):
+    ref = c5.simulate(seed, dt=1e-4, rtol=1e-9, atol=1e-11)
+
+    def err(method, h):
+        run = fs.simulate_fixed(c5, seed, h, method)
+        return nrmse(run["x"], np.interp(run.t, ref.t, ref["x"]))
+
+    e1, e2 = err("euler", 2e-3), err("euler", 1e-3)
+    assert 1.5 < e1 / e2 < 2.5
+    assert err("sdirk2", 1e-3) < 0.1 * e2
+
+
+def test_step_rejects_dae_bad_method_and_newton_count():
+    with pytest.raises(ValueError, match="explicit valve law"):
+        fs.step_function(ehsvctl.EHA("HF"))
+    with pytest.raises(ValueError, match="method='rk4'"):
+        fs.step_function(ehsvctl.EHA("C5"), method="rk4")
+    with pytest.raises(ValueError, match="n_newton"):
+        fs.step_function(ehsvctl.EHA("C5"), n_newton=0)
+
+
+def test_scenario_csv_encodes_steps_as_repeated_times(seed):
+    lines = scenario_csv(seed).splitlines()
+    assert lines[0] == "t,com,load,psr"
+    rows = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]])
+    at_03 = rows[rows[:, 0] == 0.3]
+    np.testing.assert_allclose(at_03[:, 1], [0.02, 0.03])  # left, then right value
+    assert rows[0, 0] == 0.0 and rows[-1, 0] == seed.t_end
+
+
+# -- the generated C -------------------------------------------------------------------------
+def test_c_header_documents_inputs_outputs_states_and_every_parameter(c_export):
+    text = (c_export.out / "eha.h").read_text()
+    for token in ("u[0] com   [m]", "u[2] psr   [Pa]", "y[3] p12   [Pa]", "x[3] x "):
+        assert token in text
+    for row in ehsvctl.EHAParams.describe():
+        assert f"*   {row['name']} " in text, row["name"]
+    assert "valve.clk" in text and "m^3/s/Pa" in text
+    assert f"#define EHA_H_DOC {H_DOC!r}" in text
+    rec = json.loads((c_export.out / "export.json").read_text())
+    assert rec["accuracy"]["x_nrmse_pct"] <= 0.1 and rec["method"] == "sdirk2"
+
+
+def test_c_harness_equals_casadi_step_and_ehsvctl_trajectory(c_export, c5, seed, c5_seed):
+    exe = c_export.out / "harness"
+    df, summary = run_harness(exe, c_export.out / "scenario.csv")
+    vm = fs.simulate_fixed(c5, seed, H_DOC)
+    for k in ("x", "v", "xs", "p12"):  # the compiled step is the CasADi step
+        np.testing.assert_allclose(df[k], vm[k], rtol=1e-9, atol=1e-12 * np.ptp(vm[k]))
+    assert nrmse(df["x"].to_numpy(), c5_seed["x"]) <= 0.1
+    assert summary["steps"] == 600 and summary["max_resid"] == pytest.approx(vm.max_resid)
+    # inputs replayed: the command step at 0.3 s and the supply drop at 0.35 s
+    np.testing.assert_allclose(df["com"], c5_seed["com"])
+    np.testing.assert_allclose(df["psr"], c5_seed["psr"])
+
+
+def test_c_harness_reads_linear_segments_and_rejects_bad_csv(c_export, tmp_path):
+    exe = c_export.out / "harness"
+    ramp = tmp_path / "ramp.csv"
+    ramp.write_text("t,psr,load,com\n0,2e7,0,0\n0.2,2e7,0,0.01\n0.4,2e7,0,0.01\n")
+    df, _ = run_harness(exe, ramp, h=1e-3)
+    np.testing.assert_allclose(df["com"].iloc[100], 0.005, rtol=1e-9)  # halfway up the ramp
+    assert df["x"].iloc[-1] == pytest.approx(0.01, abs=2e-4)  # tracks it
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,com,load\n0,0,0\n")
+    proc = subprocess.run([str(exe), str(bad)], capture_output=True, text=True)
+    assert proc.returncode == 2 and "missing column psr" in proc.stderr
+    back = tmp_path / "back.csv"
+    back.write_text("t,com,load,psr\n0,0,0,2e7\n0.2,0,0,2e7\n0.1,0,0,2e7\n")
+    proc = subprocess.run([str(exe), str(back)], capture_output=True, text=True)
+    assert proc.returncode == 2 and "time decreases" in proc.stderr
+
+
+def test_c_export_of_compressible_linear_law_builds_and_matches(tmp_path):
+    if c_compiler() is None:
+        pytest.skip(NO_CC)
+    params = ehsvctl.EHAParams(compressible=True)
+    res = export("linear", "c", out=tmp_path, params=params, check=True)
+    assert res.info["check"]["x_nrmse_pct"] <= 0.1
+    assert "#define EHA_NX 7" in (tmp_path / "eha.h").read_text()
+
+
+def test_build_without_compiler_is_a_clear_error(tmp_path, monkeypatch):
+    import ehsvctl.twin.harness as hz
+
+    monkeypatch.setattr(hz, "c_compiler", lambda: None)
+    with pytest.raises(ValueError, match="no C compiler"):
+        build_harness(tmp_path)
+
+
+# -- the FMU -----------------------------------------------------------------------------------
+def test_fmu_validates_and_declares_the_interface(fmu_export):
+    import fmpy
+
+    from ehsvctl.twin.fmu import validate
+
+    path = fmu_export.out / "eha_C5.fmu"
+    assert validate(path) == []
+    md = fmpy.read_model_description(str(path))
+    assert md.fmiVersion == "3.0" and md.modelExchange is not None
+    var = {v.name: v for v in md.modelVariables}
+    assert [n for n, v in var.items() if v.causality == "input"] == ["com", "load", "psr"]
+    outs = [n for n, v in var.items() if v.causality == "output"]
+    assert outs[:4] == ["x", "v", "xs", "p12"]
+    assert var["p12"].unit == "Pa" and var["psr"].unit == "Pa" and var["v"].unit == "m/s"
+    assert len(md.derivatives) == 6
+
+
+def test_fmu_under_fmpy_matches_ehsvctl_c5(fmu_export, c5, seed):
+    from ehsvctl.twin.fmu import check_fmu
+
+    rec = check_fmu(fmu_export.out / "eha_C5.fmu", c5, seed)
+    assert rec["x_nrmse_pct"] <= 0.1
+    assert rec["p12_nrmse_pct"] <= 0.1
+
+
+def test_fmu_differs_from_another_parameter_set(fmu_export, seed):
+    # the check can fail: the FMU is C5 at 300 kg, not at 600 kg
+    from ehsvctl.twin.fmu import check_fmu
+
+    rec = check_fmu(fmu_export.out / "eha_C5.fmu", ehsvctl.EHA("C5", mass=600.0), seed)
+    assert rec["x_nrmse_pct"] > 0.5
+
+
+def test_unit_exponents_by_hand():
+    from ehsvctl.twin.fmu import unit_exponents, unit_xml
+
+    assert unit_exponents("N s/m") == (1, 0, -1, 0, 0)  # kg m s^-2 s m^-1
+    assert unit_exponents("m^3/s/Pa") == (-1, 4, 1, 0, 0)
+    assert unit_exponents("rad/s") == (0, 0, -1, 0, 1)
+    assert '<Unit name="Pa"><BaseUnit kg="1" m="-1" s="-2"/></Unit>' in unit_xml(["Pa"])
+    with pytest.raises(ValueError, match="unknown symbol 'furlong'"):
+        unit_exponents("furlong/s")
+
+
+# -- CLI ---------------------------------------------------------------------------------------
+def test_cli_export_bad_input_exits_2(tmp_path, capsys):
+    for args, msg in (
+        (["export", "--law", "HF", "--out", str(tmp_path / "a")], "explicit valve law"),
+        (["export", "--law", "C9", "--out", str(tmp_path / "b")], "unknown valve model"),
+        (["export", "--h", "-1", "--out", str(tmp_path / "c")], "step h=-1"),
+    ):
+        with pytest.raises(SystemExit) as exc:
+            main(args)
+        assert exc.value.code == 2
+        err = capsys.readouterr().err
+        assert msg in err and len(err.strip().splitlines()) == 1
+    assert not any(tmp_path.iterdir())
+
+
+def test_cli_export_c_json_and_no_silent_overwrite(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["export", "--format", "c", "--out", str(tmp_path), "--json"])
+    assert exc.value.code == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert rec["law"] == "C5" and rec["h"] == H_DOC and "eha.h" in rec["files"]
+    before = (tmp_path / "eha.h").read_text()
+    with pytest.raises(SystemExit) as exc:
+        main(["export", "--format", "c", "--out", str(tmp_path), "--h", "1e-3"])
+    assert exc.value.code == 2 and "--force" in capsys.readouterr().err
+    assert (tmp_path / "eha.h").read_text() == before
