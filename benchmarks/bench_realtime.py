@@ -43,7 +43,7 @@ from ehsvctl.twin.export import H_DOC, export
 from ehsvctl.twin.harness import c_compiler, run_harness
 
 #: steps that divide the seed's switch times (multiples of 50 ms)
-LADDER = (5e-4, 1e-3, 2e-3, 2.5e-3, 5e-3, 1e-2, 1.25e-2, 2.5e-2)
+LADDER = (5e-4, 1e-3, 2e-3, 2.5e-3, 5e-3, 1e-2, 1.25e-2, 2.5e-2, 5e-2)
 BOUND_PCT = 0.5
 TARGET_RTF = 1000.0
 
@@ -56,14 +56,21 @@ def ladder(eha, sc, ref, method):
     rows = []
     for h in LADDER:
         run = fs.simulate_fixed(eha, sc, h, method)
-        x_ref = np.interp(run.t, ref.t, ref["x"])
-        rows.append(dict(h=h, x_nrmse_pct=nrmse(run["x"], x_ref), max_resid=run.max_resid))
+        row = dict(h=h, max_resid=run.max_resid, share_resid_above_1e_3=np.mean(run.resid > 1e-3))
+        for k in ("x", "v", "p12"):
+            row[f"{k}_nrmse_pct"] = nrmse(run[k], np.interp(run.t, ref.t, ref[k]))
+        rows.append(row)
     return rows
 
 
 def largest(rows):
-    ok = [r["h"] for r in rows if r["x_nrmse_pct"] <= BOUND_PCT]
-    return max(ok) if ok else None
+    """The largest ladder step at which x NRMSE <= bound, as at every smaller step."""
+    best = None
+    for r in rows:
+        if r["x_nrmse_pct"] > BOUND_PCT:
+            break
+        best = r["h"]
+    return best
 
 
 def fmu_part(eha, sc, ref, h_c, out, rounds):

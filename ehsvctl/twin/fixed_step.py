@@ -118,13 +118,18 @@ def input_samples(scenario, times) -> np.ndarray:
 
 @dataclass
 class FixedStepResult:
-    """Trajectory of a fixed-step run: ``t`` and physical outputs by name."""
+    """Trajectory of a fixed-step run: ``t``, physical outputs by name and the
+    final stage residual of each step (``resid[k]``: step from ``t[k]``)."""
 
     t: np.ndarray
     signals: dict
     h: float
     method: str
-    max_resid: float
+    resid: np.ndarray
+
+    @property
+    def max_resid(self) -> float:
+        return float(np.max(self.resid))
 
     def __getitem__(self, name):
         return self.t if name == "t" else self.signals[name]
@@ -157,4 +162,4 @@ def simulate_fixed(eha, scenario, h: float, method: str = "sdirk2", n_newton: in
     m = eha.dae("closed")
     Y = np.asarray(m.output_function().map(n + 1)(X, np.zeros((0, n + 1)), U))
     signals = {k: Y[i] for i, k in enumerate(m.output_names)}
-    return FixedStepResult(t, signals, float(h), method, float(np.max(np.asarray(R))))
+    return FixedStepResult(t, signals, float(h), method, np.asarray(R, dtype=float).ravel())
