@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from . import guard
 from .io import jsonable, versions
 from .metrics import NRMSE_SIGNALS, nrmse_table
 from .valves import VALVE_MODELS
@@ -202,6 +203,7 @@ def run_bench(
     jit: bool = False,
     solver: str = "auto",
     hf_params: dict | None = None,
+    max_wall_time: float | None = None,
 ) -> BenchResult:
     """Run the EHA test bench with every model; HF is always run as the reference.
 
@@ -236,6 +238,10 @@ def run_bench(
     hf_params : dict, optional
         Overrides of the reference HF valve's parameters, e.g.
         ``HFParams.preset("near-zero-lap")`` (``docs/hf.md``).
+    max_wall_time : float, optional
+        Wall-clock budget [s] of the whole bench; default: the enclosing one,
+        else 900 s (:mod:`ehsvctl.guard`).  Past it: BudgetExceeded (never
+        skipped by ``keep_going``).
 
     Returns
     -------
@@ -258,6 +264,7 @@ def run_bench(
     from tqdm.auto import tqdm
 
     from .eha import EHA, SimulationError
+    from .errors import BudgetExceeded
 
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= 0.1):
         raise ValueError(f"dt={dt!r} is out of range; allowed range (0, 0.1] s")
@@ -265,6 +272,7 @@ def run_bench(
     eha_params = _load_params(params)
     sc = _load_scenario(scenario)
     t_end = float(sc.t_end)
+    guard.check_count("t_end/dt", t_end / dt, guard.MAX_SAMPLES, "output samples")
     grid = np.round(np.arange(0.0, t_end + 0.5 * dt, dt), 12)
 
     tables, results, solver_stats, walls, valve_records, failures = [], {}, {}, {}, {}, {}
@@ -278,32 +286,33 @@ def run_bench(
         disable=not progress,
         leave=False,
     )
-    for name in bar:
-        bar.set_postfix_str(name)
-        t0 = time.perf_counter()
-        eha = EHA(
-            valve=name,
-            params=eha_params,
-            valve_params=hf_params if name == REFERENCE else valve_params,
-        )
-        t1 = time.perf_counter()
-        try:
-            res = eha.simulate(sc, t_end=t_end, dt=dt, jit=bool(jit), solver=solver)
-        except SimulationError as exc:
-            if name == REFERENCE or not keep_going:
-                raise
-            failures[name] = " ".join(str(exc).split())
-            continue
-        t2 = time.perf_counter()
-        df = _on_grid(res.to_pandas(), grid)
-        df.insert(0, "model", name)
-        tables.append(df)
-        results[name] = res
-        solver_stats[name] = jsonable(getattr(res, "stats", {}))
-        walls[name] = dict(build_s=t1 - t0, simulate_s=t2 - t1)
-        valve_records[name] = jsonable(eha.valve.params)
-        if eha_record is None:
-            eha_record = jsonable(eha.params)
+    with guard.budget("bench", "bench", max_wall_time):
+        for name in bar:
+            bar.set_postfix_str(name)
+            t0 = time.perf_counter()
+            eha = EHA(
+                valve=name,
+                params=eha_params,
+                valve_params=hf_params if name == REFERENCE else valve_params,
+            )
+            t1 = time.perf_counter()
+            try:
+                res = eha.simulate(sc, t_end=t_end, dt=dt, jit=bool(jit), solver=solver)
+            except SimulationError as exc:
+                if name == REFERENCE or not keep_going or isinstance(exc, BudgetExceeded):
+                    raise
+                failures[name] = " ".join(str(exc).split())
+                continue
+            t2 = time.perf_counter()
+            df = _on_grid(res.to_pandas(), grid)
+            df.insert(0, "model", name)
+            tables.append(df)
+            results[name] = res
+            solver_stats[name] = jsonable(getattr(res, "stats", {}))
+            walls[name] = dict(build_s=t1 - t0, simulate_s=t2 - t1)
+            valve_records[name] = jsonable(eha.valve.params)
+            if eha_record is None:
+                eha_record = jsonable(eha.params)
     bar.close()
     traj = pd.concat(tables, ignore_index=True)
     order = [m for m in names if m != REFERENCE and m not in failures] + [REFERENCE]

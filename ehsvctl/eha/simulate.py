@@ -14,9 +14,7 @@ preallocated buffers, so a repeated run does no allocation or DM conversion.
 from __future__ import annotations
 
 import itertools
-import os
 import re
-import tempfile
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -24,10 +22,12 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from .. import guard
+from ..errors import BudgetExceeded, SimulationError
 from . import integrators as ig
 from .results import SimResult
 
-__all__ = ["simulate", "SimulationError", "DEFAULT_OPTIONS", "clear_cache"]
+__all__ = ["simulate", "SimulationError", "BudgetExceeded", "DEFAULT_OPTIONS", "clear_cache"]
 
 #: Integrator defaults (tolerances apply to the scaled, O(1) states).
 DEFAULT_OPTIONS = dict(rtol=1e-5, atol=1e-7, max_num_steps=20000, jit=False, solver="auto")
@@ -37,10 +37,6 @@ def clear_cache() -> None:
     """Drop every cached integrator and plan (e.g. to time a cold build)."""
     ig.clear()
     _plan.cache_clear()
-
-
-class SimulationError(RuntimeError):
-    """The integrator failed; the message names model, time and solver message."""
 
 
 def _grid(scenario, t_end: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -232,8 +228,9 @@ class _Runner:
         self.Z = self.out.args["z"][0].reshape((-1, n_kept), order="F")
         self.U = plan.U.ravel(order="F")
 
-    def run(self, eha, x0, z0, t_end, solver, P=None):
-        """Integrate the scenario from (x0, z0); returns (outputs, counters, wall).
+    def run(self, eha, x0, z0, t_end, solver, b, P=None):
+        """Integrate the scenario from (x0, z0) within budget ``b`` (:mod:`ehsvctl.guard`);
+        returns (outputs, counters, wall).
 
         ``P``: model parameters, one row per segment (n_segments x n_p); None for
         a model without parameters.  Outputs are evaluated with the last row.
@@ -242,30 +239,36 @@ class _Runner:
         if P is None:
             P = np.broadcast_to(eha.p_values, (self.n_segments, n_p))
         if self.grouped is not None:
-            counters, wall = self._run_grouped(eha, x0, t_end, solver, P)
+            counters, wall = self._run_grouped(eha, x0, t_end, solver, P, b)
         else:
-            counters, wall = self._run_segments(eha, x0, z0, t_end, solver, P)
+            counters, wall = self._run_segments(eha, x0, z0, t_end, solver, P, b)
+        b.check(t_end)
         self.out.args["u"][0][:] = self.U  # the map may be shared by other grids
         if n_p:
             self.out.args["p"][0][:] = P[-1]
-        self.out._eval()
+        with b.native():
+            self.out._eval()
         if self.out.buf.ret():
             raise SimulationError(f"model {eha.name}: the output map failed after {solver}")
         return self.out.res["y"][0].reshape(self.out.res["y"][1], order="F"), counters, wall
 
-    def _call(self, eha, F, args_now, a, t_end, solver, tout):
-        """Evaluate integrator ``F`` (outputs at ``a + tout``); SimulationError on failure."""
-        xf = F.res["xf"][0]
-        if self.plugin == "rosenbrock":
-            xf[:] = np.nan  # it fails by return code: unfilled outputs date the failure
+    def _call(self, eha, F, a, t_end, solver, tout, b):
+        """Evaluate integrator ``F`` (outputs at ``a + tout``) within budget ``b``;
+        SimulationError on failure (BudgetExceeded past the deadline)."""
+        # unfilled outputs date a failure (Rosenbrock reports by return code
+        # only) and the time a budget stopped the call at
+        F.res["xf"][0][:] = np.nan
         t0 = time.perf_counter()
         try:
-            F._eval()
+            with b.native() as cap:
+                F._eval()
+        except BudgetExceeded:
+            k = _first_unfilled(F)
+            raise b.exceeded(a + (tout[k - 1] if k > 0 else 0.0)) from None
         except RuntimeError as exc:
-            raise _failure(eha, F.f, args_now(), a, t_end, exc, solver) from None
+            raise _failure(eha, a, t_end, exc, solver, cap.text) from None
         if F.buf.ret():
-            cols = np.isnan(xf.reshape(F.res["xf"][1], order="F")).any(axis=0)
-            k = int(np.argmax(cols))
+            k = _first_unfilled(F)
             lo = tout[k - 1] if k > 0 else 0.0
             span = (
                 f"between t = {a + lo:.6g} and {a + tout[k]:.6g} s"
@@ -280,7 +283,7 @@ class _Runner:
             )
         return time.perf_counter() - t0
 
-    def _run_grouped(self, eha, x0, t_end, solver, P):
+    def _run_grouped(self, eha, x0, t_end, solver, P, b):
         F = self.grouped
         assert F is not None  # called only for a grouped plan
         F.args["x0"][0][:] = x0
@@ -291,25 +294,19 @@ class _Runner:
                     "segment; the grouped Rosenbrock integrator takes one vector"
                 )
             F.args["p"][0][:] = P[0]
-
-        def args_now():
-            args = {"x0": np.array(x0), "u": F.args["u"][0].reshape(F.args["u"][1], order="F")}
-            if P.shape[1]:
-                args["p"] = np.array(P[0])
-            return args
-
-        wall = self._call(eha, F, args_now, 0.0, t_end, solver, self.tout)
+        wall = self._call(eha, F, 0.0, t_end, solver, self.tout, b)
         self.X[:, 0] = x0
         self.X[:, 1:] = F.res["xf"][0].reshape(F.res["xf"][1], order="F")
         return ig.counters(F, self.plugin), wall
 
-    def _run_segments(self, eha, x0, z0, t_end, solver, P):
+    def _run_segments(self, eha, x0, z0, t_end, solver, P, b):
         counters: dict[str, int] | None = dict.fromkeys(ig.COUNTERS, 0)
         wall = 0.0
         nz = len(z0)
         xcur, zcur = x0, z0
         X, Z = self.X, self.Z
         for k, (F, a, rel, u_cols, keep, off) in enumerate(self.segments):
+            b.check(a)
             u = u_cols[:3]
             F.args["x0"][0][:] = xcur
             F.args["u"][0][:] = u_cols
@@ -319,16 +316,7 @@ class _Runner:
                 # after an input step the old z is far from consistent (P_SR can
                 # halve): start IDAS's calc_ic from the valve's closed-form guess
                 F.args["z0"][0][:] = eha.alg_guess(xcur, u) if a > 0 else zcur
-
-            def args_now(xcur=xcur, u=u, F=F, pk=P[k]):
-                args = {"x0": np.array(xcur), "u": np.array(u)}
-                if pk.size:
-                    args["p"] = np.array(pk)
-                if nz:
-                    args["z0"] = F.args["z0"][0].copy()
-                return args
-
-            wall += self._call(eha, F, args_now, a, t_end, solver, rel)
+            wall += self._call(eha, F, a, t_end, solver, rel, b)
             seg = ig.counters(F, self.plugin)
             if seg is None:  # compiled Rosenbrock: no counters
                 counters = None
@@ -355,42 +343,26 @@ def _runner(eha, scenario, t_end: float, dt: float, opts: dict) -> tuple[_Runner
     return R, R.build_time
 
 
-def _failure_text(F, args) -> tuple[str, str]:
-    """Re-run the failing call capturing the solver's report: (time, message).
+def _first_unfilled(F) -> int:
+    """Index of the first output column the integrator did not reach (NaN-prefilled)."""
+    cols = np.isnan(F.res["xf"][0].reshape(F.res["xf"][1], order="F")).any(axis=0)
+    return int(np.argmax(cols)) if cols.any() else cols.size - 1
 
-    SUNDIALS reports through CasADi to Python's ``sys.stderr`` (or straight to
-    file descriptor 2), so both are captured.
+
+def _failure(eha, a, t_end, exc, solver, text) -> SimulationError:
+    """SimulationError from a failed call and what the solver printed during it.
+
+    SUNDIALS reports through CasADi to ``sys.stderr``, captured during the
+    call (:meth:`ehsvctl.guard.Budget.native`), so nothing is run twice.
     """
-    import contextlib
-    import io
-
-    fd = 2
-    saved = os.dup(fd)
-    py = io.StringIO()
-    with tempfile.TemporaryFile(mode="w+b") as tmp:
-        os.dup2(tmp.fileno(), fd)
-        try:
-            with contextlib.redirect_stderr(py):
-                F(**args)
-        except RuntimeError:
-            pass
-        finally:
-            os.dup2(saved, fd)
-            os.close(saved)
-        tmp.seek(0)
-        text = tmp.read().decode(errors="replace") + "\n" + py.getvalue()
     lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
     msg = lines[-1] if lines else ""
     m = re.search(r"t\s*=\s*([-+0-9.eE]+)", text)
-    return (m.group(1).rstrip(",") if m else "unknown"), msg
-
-
-def _failure(eha, F, args, a, t_end, exc, solver) -> SimulationError:
-    when, msg = _failure_text(F, args)
     try:
-        when = f"{a + float(when):.6g}"
+        when = f"{a + float(m.group(1).rstrip(',')):.6g}" if m else ""
     except ValueError:
-        when = f"{when} (segment from {a:g} s)"
+        when = ""
+    when = when or f"unknown (segment from {a:g} s)"
     core = str(exc).strip().splitlines()[-1]
     return SimulationError(
         f"model {eha.name}: {solver} failed at t = {when} s "
@@ -405,6 +377,7 @@ def simulate(
     dt: float = 1e-3,
     *,
     segment_params=None,
+    max_wall_time: float | None = None,
     **options,
 ) -> SimResult:
     """Simulate ``eha`` over ``scenario``.
@@ -432,6 +405,9 @@ def simulate(
         n_free, segments cut at ``scenario.switch_times`` below ``t_end``), so
         parameters can switch at a known time within one run; default: the
         point's ``p_values`` throughout.
+    max_wall_time : float, optional
+        Wall-clock budget [s] (``math.inf``: none); default: the enclosing
+        budget, else 120 s (:data:`ehsvctl.guard.DEFAULT_WALL_TIME`).
 
     Returns
     -------
@@ -443,6 +419,9 @@ def simulate(
         Bad ``t_end``/``dt``/option or a command outside the stroke.
     SimulationError
         The integrator failed (message names model, time, solver message).
+    BudgetExceeded
+        Past ``max_wall_time`` (a SimulationError naming model, time reached
+        and budget).  Ctrl-C raises KeyboardInterrupt, also inside SUNDIALS.
     """
     t_call = time.perf_counter()
     unknown = sorted(set(options) - set(DEFAULT_OPTIONS))
@@ -466,8 +445,7 @@ def simulate(
         raise ValueError(f"t_end={t_end!r} s; allowed range (0, inf) s")
     if not (np.isfinite(dt) and 0 < dt <= t_end):
         raise ValueError(f"dt={dt!r} s; allowed range (0, t_end={t_end:g}] s")
-    if t_end / dt > 1e6:
-        raise ValueError(f"t_end/dt = {t_end / dt:.3g} output samples; allowed <= 1e6")
+    guard.check_count("t_end/dt", t_end / dt, guard.MAX_SAMPLES, "output samples")
     p = eha.params
     coms = [c for _, c in scenario.com] + [scenario.x0]
     if min(coms) < p.x_min or max(coms) > p.x_max:
@@ -476,20 +454,21 @@ def simulate(
             f"{max(coms):g}] m leaves the stroke [{p.x_min:g}, {p.x_max:g}] m"
         )
 
-    plan = _plan(scenario, t_end, float(dt))
-    solver = dict(cvodes="CVODES", idas="IDAS", rosenbrock="Rosenbrock")[plugin]
-    x0, z0 = eha.initial_state(scenario.x0, plan.u0[1], plan.u0[2])
-    R, build = _runner(eha, scenario, t_end, float(dt), opts)
-    P = None
-    if segment_params is not None:
-        P = np.asarray(segment_params, dtype=float)
-        shape = (len(plan.segments), len(eha.p_values))
-        if P.shape != shape or not np.all(np.isfinite(P)):
-            raise ValueError(
-                f"segment_params must be finite with shape {shape} (segments x free "
-                f"parameters), got shape {P.shape}"
-            )
-    y, counters, wall = R.run(eha, x0, z0, t_end, solver, P)
+    with guard.budget("simulate", eha.name, max_wall_time, horizon=t_end) as b:
+        plan = _plan(scenario, t_end, float(dt))
+        solver = dict(cvodes="CVODES", idas="IDAS", rosenbrock="Rosenbrock")[plugin]
+        x0, z0 = eha.initial_state(scenario.x0, plan.u0[1], plan.u0[2])
+        R, build = _runner(eha, scenario, t_end, float(dt), opts)
+        P = None
+        if segment_params is not None:
+            P = np.asarray(segment_params, dtype=float)
+            shape = (len(plan.segments), len(eha.p_values))
+            if P.shape != shape or not np.all(np.isfinite(P)):
+                raise ValueError(
+                    f"segment_params must be finite with shape {shape} (segments x free "
+                    f"parameters), got shape {P.shape}"
+                )
+        y, counters, wall = R.run(eha, x0, z0, t_end, solver, b, P)
     names = R.names
     if not np.all(np.isfinite(y)):
         raise SimulationError(f"model {eha.name}: non-finite trajectory from {solver}")

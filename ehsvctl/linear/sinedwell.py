@@ -21,6 +21,8 @@ import casadi as ca
 import control as ct
 import numpy as np
 
+from .. import guard
+from ..errors import SimulationError
 from ._model import compiled
 
 __all__ = ["estimate_frequency_response", "first_harmonic"]
@@ -69,6 +71,19 @@ def _integrator(cm, samples: int, periods: int, opts_key, drive: int):
     return cm._sim[key]
 
 
+def _run(b, F, args, w):
+    """One dwell integration under budget ``b``; a solver failure is a SimulationError."""
+    try:
+        return b.call(F, **args)
+    except SimulationError:
+        raise
+    except RuntimeError as exc:
+        raise SimulationError(
+            f"model {b.model}: sine dwell at omega = {w:g} rad/s failed: "
+            f"{str(exc).strip().splitlines()[-1]}"
+        ) from None
+
+
 def estimate_frequency_response(
     eha,
     op,
@@ -83,6 +98,7 @@ def estimate_frequency_response(
     return_fit=False,
     input="com",
     output="x",
+    max_wall_time=None,
 ):
     """Frequency response of the nonlinear EHA by sine dwell (default com -> x_J).
 
@@ -112,6 +128,9 @@ def estimate_frequency_response(
         The input driven by the sine.
     output : str
         The output fitted: one of the linearisation outputs (x, v, xs, p12, i, q).
+    max_wall_time : float, optional
+        Wall-clock budget [s] for all frequencies; default: the enclosing one,
+        else 300 s (:mod:`ehsvctl.guard`).  Past it: BudgetExceeded.
 
     Returns
     -------
@@ -149,25 +168,28 @@ def estimate_frequency_response(
     u0 = np.asarray(op.u, float)
     H = np.empty(omega.size, complex)
     fit = np.empty(omega.size)
-    for k, w in enumerate(omega):
-        n_settle = max(2, math.ceil(settle * w / (2 * math.pi)))
-        periods = n_settle + int(periods_fit)
-        F, grid = _integrator(cm, int(samples), periods, (reltol, abstol), drive)
-        p = np.concatenate([[a, w], u0, eha.p_values])
-        args = dict(x0=x0, p=p)
-        if cm.nz:
-            args["z0"] = z0
-        r = F(**args)
-        X = np.asarray(r["xf"])
-        Z = np.asarray(r["zf"]) if cm.nz else np.zeros((0, X.shape[1]))
-        tau = grid[1:]
-        U = u0[:, None] + np.outer(np.eye(cm.nu)[drive], a * np.sin(tau))
-        Y = np.asarray(cm.y.map(X.shape[1])(X, Z, U, eha.p_values))
-        keep = tau >= 2 * math.pi * n_settle - 1e-12
-        t = tau[keep] / w
-        X1, rel = first_harmonic(t, Y[iy, keep], w)
-        H[k] = X1 / a
-        fit[k] = rel
+    with guard.budget("sine dwell", eha.valve.name, max_wall_time) as b:
+        for k, w in enumerate(omega):
+            b.check()
+            n_settle = max(2, math.ceil(settle * w / (2 * math.pi)))
+            periods = n_settle + int(periods_fit)
+            guard.check_count("sine-dwell samples (periods x samples)", periods * samples, 2e6)
+            F, grid = _integrator(cm, int(samples), periods, (reltol, abstol), drive)
+            p = np.concatenate([[a, w], u0, eha.p_values])
+            args = dict(x0=x0, p=p)
+            if cm.nz:
+                args["z0"] = z0
+            r = _run(b, F, args, w)
+            X = np.asarray(r["xf"])
+            Z = np.asarray(r["zf"]) if cm.nz else np.zeros((0, X.shape[1]))
+            tau = grid[1:]
+            U = u0[:, None] + np.outer(np.eye(cm.nu)[drive], a * np.sin(tau))
+            Y = np.asarray(cm.y.map(X.shape[1])(X, Z, U, eha.p_values))
+            keep = tau >= 2 * math.pi * n_settle - 1e-12
+            t = tau[keep] / w
+            X1, rel = first_harmonic(t, Y[iy, keep], w)
+            H[k] = X1 / a
+            fit[k] = rel
     frd = ct.FrequencyResponseData(
         H.reshape(1, 1, -1), omega, inputs=[input], outputs=[output], name="sine_dwell"
     )

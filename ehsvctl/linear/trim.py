@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .. import guard
 from ._model import compiled
 from .flags import kink_flags
 
@@ -206,7 +207,7 @@ def _solver(cm):
     return cm._sim["trim"]
 
 
-def trim(eha, com=None, load=0.0, psr=20e6, v=0.0) -> OperatingPoint:
+def trim(eha, com=None, load=0.0, psr=20e6, v=0.0, *, max_wall_time=None) -> OperatingPoint:
     """Steady state of the EHA at constant inputs.
 
     Parameters
@@ -221,6 +222,9 @@ def trim(eha, com=None, load=0.0, psr=20e6, v=0.0) -> OperatingPoint:
         Supply-return pressure P_SR [Pa].
     v : float
         Jack velocity [m/s]: 0 holds position; non-zero trims steady motion.
+    max_wall_time : float, optional
+        Wall-clock budget [s]; default: the enclosing one, else 30 s
+        (:mod:`ehsvctl.guard`).  Past it: BudgetExceeded.
 
     Returns
     -------
@@ -262,13 +266,16 @@ def trim(eha, com=None, load=0.0, psr=20e6, v=0.0) -> OperatingPoint:
     D = 1.0 / np.maximum(np.abs(J0).max(axis=1), 1e-12)
     par = np.concatenate([u, [vs], D, pv])
     best: tuple[np.ndarray, float] | None = None
-    for solver in (newton, kinsol):
-        w = np.asarray(solver(w0, par)).ravel()
-        res = float(np.max(np.abs(np.asarray(F(w, par))))) if np.all(np.isfinite(w)) else math.inf
-        if best is None or res < best[1]:
-            best = (w, res)
-        if res < TRIM_TOL:
-            break
+    with guard.budget("trim", eha.valve.name, max_wall_time) as b:
+        for solver in (newton, kinsol):
+            b.check()
+            w = np.asarray(b.call(solver, w0, par)).ravel()
+            finite = np.all(np.isfinite(w))
+            res = float(np.max(np.abs(np.asarray(F(w, par))))) if finite else math.inf
+            if best is None or res < best[1]:
+                best = (w, res)
+            if res < TRIM_TOL:
+                break
     assert best is not None  # the first solver always sets it
     w, res = best
     if not res < TRIM_TOL:

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .. import guard
 from .analysis import bandwidth_vs_gain, crossing_gain_limits, loop_metrics
 from .linearize import loop_transfer
 from .trim import stall_force, trim
@@ -226,6 +227,7 @@ def tune_gain(
     verify: bool = True,
     kp_range=(1e-3, 1e3),
     scenario=None,
+    max_wall_time=None,
 ) -> TuneResult:
     """Position-loop gain maximising bandwidth under GM/PM specs on an envelope.
 
@@ -243,6 +245,10 @@ def tune_gain(
         Simulate the seed scenario (or ``scenario``) with the tuned gain.
     kp_range : (float, float)
         Allowed gains [A/m].
+    max_wall_time : float, optional
+        Wall-clock budget [s] of the whole tuning (trims, linearisations,
+        verification runs); default: the enclosing one, else 900 s
+        (:mod:`ehsvctl.guard`).  Past it: BudgetExceeded.
 
     Returns
     -------
@@ -260,6 +266,11 @@ def tune_gain(
     gm, pm = check_specs(gm, pm)
     params = _load_params(params) or EHAParams()
     envelope = envelope or Envelope()
+    with guard.budget("tune", ",".join(envelope.models), max_wall_time):
+        return _tune(params, envelope, gm, pm, friction, verify, kp_range, scenario)
+
+
+def _tune(params, envelope, gm, pm, friction, verify, kp_range, scenario) -> TuneResult:
     kp0 = params.kp
     loops = _point_loops(params, envelope, friction)
     limits = []
@@ -326,6 +337,7 @@ def verify_gain(params, gain, models, scenario=None) -> dict:
     is reported with ``error`` (the solver message) instead of numbers.
     """
     from ..eha import EHA, SimulationError, seed_scenario
+    from ..errors import BudgetExceeded
 
     sc = scenario or seed_scenario()
     out: dict[str, dict[str, Any]] = {}
@@ -336,6 +348,8 @@ def verify_gain(params, gain, models, scenario=None) -> dict:
             try:
                 r = eha.simulate(sc, **opts)
                 break
+            except BudgetExceeded:
+                raise  # the budget is spent: no retry
             except SimulationError as exc:
                 err = str(exc)
         if r is None:

@@ -1,0 +1,23 @@
+"""Exceptions shared across ehsvctl (one place, so low-level modules can raise them).
+
+``ValueError`` (bad input, named with its allowed range) and ``TypeError``
+(wrong argument type, named) are Python's own; the solver-side failures are:
+"""
+
+from __future__ import annotations
+
+__all__ = ["SimulationError", "BudgetExceeded"]
+
+
+class SimulationError(RuntimeError):
+    """The integrator failed; the message names model, time and solver message."""
+
+
+class BudgetExceeded(SimulationError):
+    """A run passed its wall-clock budget (``max_wall_time`` / ``--max-time``).
+
+    The message names the model, the work (simulate, trim, tune, sine dwell),
+    the simulated time reached where there is one, and the budget.  Callers
+    that retry or skip on :class:`SimulationError` must re-raise this one: the
+    budget is spent.
+    """
