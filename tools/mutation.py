@@ -1,0 +1,163 @@
+"""Mutation testing of the physics core with mutmut 3 (never part of CI).
+
+    pip install -e '.[test,mutation]'
+    python tools/mutation.py                      # every module below
+    python tools/mutation.py valves io            # some of them
+    python tools/mutation.py --report-only        # re-read the last run's results
+
+Runs ``nice -n 19 mutmut run`` (the machine may be shared) on the modules'
+mutants, from the repository root with the ``[tool.mutmut]`` settings of
+pyproject.toml.  mutmut runs, for each mutant, only the tests that call the
+mutated function (recorded once in its stats pass), slow grids excluded, and
+stops at the first failure, so each module is its own targeted subset.
+
+Then it classifies every mutant: killed, survived, timeout, no tests, and
+*equivalent*: a survivor whose diff matches an entry of
+``tools/mutation_equivalent.toml`` (function, removed line, added line and
+the reason it cannot change a result).  Score = killed / (all - equivalent).
+Prints a Markdown table per module and the survivors not argued, and writes
+``mutants/report.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+EQUIVALENT = ROOT / "tools" / "mutation_equivalent.toml"
+
+#: report name -> mutmut name glob (dotted module path, functions and methods)
+MODULES = {
+    "valves": "ehsvctl.valves.*",
+    "components": "ehsvctl.eha.components.*",
+    "model": "ehsvctl.eha.model.*",
+    "linearize": "ehsvctl.linear.linearize.*",
+    "trim": "ehsvctl.linear.trim.*",
+    "metrics": "ehsvctl.metrics.*",
+    "io": "ehsvctl.io.*",
+}
+
+
+def _status(code) -> str:
+    from mutmut.stats import status_by_exit_code
+
+    return status_by_exit_code[code]
+
+
+def _module_of(key: str) -> str | None:
+    for name, glob in MODULES.items():
+        if key.startswith(glob[:-1]):
+            return name
+    return None
+
+
+def _results() -> dict[str, int | None]:
+    out = {}
+    for meta in (ROOT / "mutants" / "ehsvctl").rglob("*.py.meta"):
+        out.update(json.loads(meta.read_text())["exit_code_by_key"])
+    return out
+
+
+def _diff_lines(name: str) -> tuple[str, str, str]:
+    """(function, removed line, added line) of a mutant, whitespace-stripped."""
+    from mutmut.__main__ import find_mutant, get_diff_for_mutant
+
+    m = find_mutant(name)
+    diff = get_diff_for_mutant(name, path=m.path)
+    minus = [ln[1:].strip() for ln in diff.splitlines() if ln[:1] == "-" and ln[:3] != "---"]
+    plus = [ln[1:].strip() for ln in diff.splitlines() if ln[:1] == "+" and ln[:3] != "+++"]
+    func = name.split("__mutmut_")[0].rsplit(".", 1)[-1].lstrip("x").replace("ǁ", ".").strip(".")
+    return func, " / ".join(minus), " / ".join(plus)
+
+
+def _equivalents() -> list[dict]:
+    if not EQUIVALENT.exists():
+        return []
+    return tomllib.loads(EQUIVALENT.read_text()).get("equivalent", [])
+
+
+def report(names: list[str]) -> dict:
+    os.chdir(ROOT)
+    eq = _equivalents()
+    per = {n: dict(total=0, killed=0, survived=0, equivalent=0, timeout=0, other=0) for n in names}
+    survivors, argued = [], []
+    for key, code in sorted(_results().items()):
+        mod = _module_of(key)
+        if mod not in per:
+            continue
+        st = _status(code)
+        row = per[mod]
+        row["total"] += 1
+        if st in ("killed", "caught by type check"):
+            row["killed"] += 1
+        elif st == "timeout":
+            # a mutant that makes the tests hang is caught (the run would not finish)
+            row["timeout"] += 1
+        elif st == "not checked":
+            row["other"] += 1
+        else:
+            func, old, new = _diff_lines(key)
+            hit = next(
+                (e for e in eq if e["function"] == func and e["old"] == old and e["new"] == new),
+                None,
+            )
+            if hit is not None:
+                row["equivalent"] += 1
+                argued.append(dict(mutant=key, reason=hit["reason"]))
+            else:
+                row["survived"] += 1
+                survivors.append(dict(mutant=key, status=st, function=func, old=old, new=new))
+    keys = list(next(iter(per.values())))
+    tot = {k: sum(r[k] for r in per.values()) for k in keys}
+    for row in (*per.values(), tot):
+        live = row["total"] - row["equivalent"] - row["other"]
+        caught = row["killed"] + row["timeout"]
+        row["score_pct"] = round(100.0 * caught / live, 1) if live else None
+    commit = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
+    ).stdout.strip()
+    out = dict(commit=commit, modules=per, total=tot, survivors=survivors, equivalent=argued)
+    (ROOT / "mutants" / "report.json").write_text(json.dumps(out, indent=2, ensure_ascii=False))
+    print(f"mutation score at {commit} (killed + timeout) / (all - equivalent - not checked)\n")
+    print("| module | mutants | killed | timeout | equivalent | survived | score |")
+    print("|---|---|---|---|---|---|---|")
+    for n, r in {**per, "all": tot}.items():
+        print(
+            f"| {n} | {r['total']} | {r['killed']} | {r['timeout']} | {r['equivalent']} | "
+            f"{r['survived']} | {r['score_pct']} % |"
+        )
+    print(f"\n{len(survivors)} survivors not argued:")
+    for s in survivors:
+        print(f"  {s['mutant']} [{s['status']}]\n      - {s['old']}\n      + {s['new']}")
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("modules", nargs="*", choices=[*MODULES, []], help="default: all")
+    ap.add_argument("--max-children", type=int, default=2, help="parallel mutant runs")
+    ap.add_argument("--report-only", action="store_true", help="summarise the last run")
+    args = ap.parse_args(argv)
+    names = args.modules or list(MODULES)
+    if not args.report_only:
+        t0 = time.time()
+        cmd = ["nice", "-n", "19", sys.executable, "-m", "mutmut", "run"]
+        cmd += ["--max-children", str(args.max_children), *(MODULES[n] for n in names)]
+        log = ROOT / "mutants" / "run.log"
+        log.parent.mkdir(exist_ok=True)
+        with open(log, "w") as fh:
+            rc = subprocess.run(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT).returncode
+        print(f"mutmut run: exit {rc}, {time.time() - t0:.0f} s (log: {log})", file=sys.stderr)
+    report(names)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
