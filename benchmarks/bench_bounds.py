@@ -2,8 +2,10 @@
 only in their environment.  Prints one JSON object.
 
 Each child builds the C5 simulator (JIT where a compiler works) and times it
-interleaved with the numpy + scipy LSODA baseline (``_baseline.py``) at the
-simulator's default tolerances, so each child's ratio is measured under one load.
+interleaved with the strongest plain-Python baseline (``_baseline.py``: scipy
+``odeint`` with a ``math``-module rhs and its analytic Jacobian) at the
+simulator's default tolerances, one call of each per round, so each child's
+ratio is measured under one load.
 The children:
 
 ``as_is``
@@ -62,12 +64,11 @@ def child(rounds: int) -> dict:
     T = interleaved(
         dict(
             ours=lambda: walls.append(eha.simulate(sc, jit=jit).stats["wall_time"]),
-            lsoda=lambda: scipy_run(eha, sc, grid, rtol, atol),
+            baseline=lambda: scipy_run(eha, sc, grid, rtol, atol, "math", "odeint", jac=True),
         ),
         rounds,
-        dict(ours=3),
     )
-    ours, lsoda = T["ours"], T["lsoda"]
+    ours, base = T["ours"], T["baseline"]
     x = np.ascontiguousarray(res["x"], dtype=float)
     reads = None
     if os.environ.get("LD_PRELOAD", "").endswith("clock_shim.so"):
@@ -88,8 +89,8 @@ def child(rounds: int) -> dict:
         callbacks=int(res.stats["nfevals"] + res.stats["nlinsetups"]),
         c5_run_median_s=statistics.median(ours),
         c5_integrate_median_s=statistics.median(walls),
-        lsoda_median_s=statistics.median(lsoda),
-        speed_ratio=statistics.median(lsoda) / statistics.median(ours),
+        baseline_odeint_math_jac_median_s=statistics.median(base),
+        speed_ratio=statistics.median(base) / statistics.median(ours),
         x_sha256=hashlib.sha256(x.tobytes()).hexdigest(),
     )
 

@@ -1,4 +1,5 @@
-"""Speed of the seed bench: ehsvctl (CasADi CVODES/IDAS, Rosenbrock) against scipy LSODA.
+"""Speed of the seed bench: ehsvctl (CasADi CVODES/IDAS, Rosenbrock) against the
+strongest plain-Python competitors.
 
 Measures, in one run on this machine, and prints one JSON object:
 
@@ -7,24 +8,31 @@ Measures, in one run on this machine, and prints one JSON object:
   benchmark uses JIT when it does and says so when it does not;
 * cold build time of the C5 and HF simulators (symbolic graph, integrators,
   JIT compilation) reported apart from the runs;
-* per-run time (median and min of ``--repeat`` >= 20 runs) of the seed
-  scenario for C5 and HF, with and without JIT, with the default solver
+* per-run time (median, quartiles, min, max of ``--repeat`` >= 20 runs) of the
+  seed scenario for C5 and HF, with and without JIT, with the default solver
   (CVODES/IDAS) and with ``solver="rosenbrock"``, and the integrate-only part;
-* the CVODES/IDAS counters of one run (steps, rhs evaluations, Jacobians =
-  LU factorisations, Newton iterations, error-test and convergence failures)
-  and CasADi's own per-callback timers;
-* the same C5 EHA equations written in numpy and integrated by
-  ``scipy.integrate.solve_ivp(method="LSODA")`` with the same rtol/atol on
-  the same scaled states, restarted at the same switch times (the issue's
-  baseline), timed interleaved with ehsvctl so both see the same machine
-  load; a ``math``-module variant of the right-hand side is reported too;
+* the CVODES/IDAS counters of one run and CasADi's own per-callback timers;
+* the baselines (``_baseline.py``): the same C5 EHA equations written by hand,
+  restarted at the same switch times, at the same rtol/atol on the same scaled
+  states.  Headline competitors, what a careful user would write:
+  ``scipy.integrate.odeint`` and ``solve_ivp(method="LSODA")`` with a
+  ``math``-module right-hand side and its analytic Jacobian, and python-control's
+  ``input_output_response`` on an equivalent ``nlsys`` (LSODA with the same
+  Jacobian: its best method here; the RK45 default is explicit and crawls on
+  this stiff plant).  The *strongest* is the fastest of the scipy ones in this
+  run.  Labelled extras: the earlier baselines (numpy-on-scalars rhs, no
+  Jacobian; ``math`` rhs without Jacobian);
+* every timing interleaved in rounds, one call of each per round, so ehsvctl
+  and every baseline get the same repeats under the same load; ratios are
+  reported as the ratio of medians and as quartiles of the per-round ratios;
 * accuracy of each against a tight reference (CVODES rtol 1e-10, cross-checked
   against scipy Radau at rtol 1e-10) as max |x_J error| and NRMSE%;
 * an equal-accuracy comparison from the work-precision curves of each solver
-  and LSODA over a tolerance sweep (``_work_precision.py``);
-* the ratios and, per solver, one boolean per target (C5 <= 5 ms, HF <= 50 ms,
-  ratio >= 30 at the same tolerances with equal or better accuracy, or at
-  equal accuracy).
+  and the strongest baseline over a tolerance sweep (``_work_precision.py``),
+  read only inside both solvers' measured error ranges;
+* per solver, one boolean per target (C5 <= 5 ms, HF <= 50 ms, C5 >= 20x the
+  strongest baseline at the same tolerances and at equal accuracy, issue 15;
+  the >= 50x goal is reported beside it).
 
 Not a test: it never fails on time; it reports.
 
@@ -43,7 +51,14 @@ import sys
 import time
 
 import numpy as np
-from _baseline import check_same_equations, make_numpy_rhs, scipy_run
+from _baseline import (
+    check_same_equations,
+    check_same_jacobian,
+    control_run,
+    make_math_jacobian,
+    make_numpy_rhs,
+    scipy_run,
+)
 from _timing import interleaved
 from _work_precision import work_precision
 
@@ -52,13 +67,56 @@ from ehsvctl.metrics import nrmse
 
 TARGET_C5_S = 5e-3
 TARGET_HF_S = 50e-3
-TARGET_RATIO = 30.0
+TARGET_RATIO = 20.0  # issue 15: against the strongest baseline
+GOAL_RATIO = 50.0
 #: ehsvctl solvers compared (``simulate(solver=...)``) and their report names
 SOLVERS = {"auto": "cvodes", "rosenbrock": "rosenbrock"}
+#: name -> (runner, keywords); runner(eha, scenario, grid, rtol, atol, **keywords)
+BASELINES = {
+    "odeint_math_jac": (scipy_run, dict(kind="math", method="odeint", jac=True)),
+    "solve_ivp_lsoda_math_jac": (scipy_run, dict(kind="math", method="LSODA", jac=True)),
+    "control_lsoda_jac": (control_run, dict(method="LSODA", jac=True)),
+    "odeint_math": (scipy_run, dict(kind="math", method="odeint")),
+    "solve_ivp_lsoda_math": (scipy_run, dict(kind="math", method="LSODA")),
+    "solve_ivp_lsoda_numpy": (scipy_run, dict(kind="numpy", method="LSODA")),
+}
+BASELINE_LABELS = {
+    "odeint_math_jac": "scipy odeint (ODEPACK LSODA), math rhs + analytic Jacobian",
+    "solve_ivp_lsoda_math_jac": "scipy solve_ivp LSODA, math rhs + analytic Jacobian",
+    "control_lsoda_jac": "python-control input_output_response (nlsys), solve_ivp LSODA, "
+    "math rhs + analytic Jacobian (best of LSODA/BDF/Radau; RK45 default is explicit)",
+    "odeint_math": "extra: scipy odeint, math rhs, finite-difference Jacobian",
+    "solve_ivp_lsoda_math": "extra: solve_ivp LSODA, math rhs, no Jacobian",
+    "solve_ivp_lsoda_numpy": "extra (the earlier headline): solve_ivp LSODA, "
+    "numpy-on-scalars rhs, no Jacobian",
+}
+#: the strongest baseline is the fastest of these in the run
+SCIPY_HEADLINE = ("odeint_math_jac", "solve_ivp_lsoda_math_jac")
+HEADLINE = (*SCIPY_HEADLINE, "control_lsoda_jac")
 
 
 def _summary(ts):
-    return dict(median_s=statistics.median(ts), min_s=min(ts), max_s=max(ts), n=len(ts))
+    q = np.quantile(ts, [0.25, 0.75])
+    return dict(
+        median_s=statistics.median(ts),
+        q25_s=float(q[0]),
+        q75_s=float(q[1]),
+        min_s=min(ts),
+        max_s=max(ts),
+        n=len(ts),
+    )
+
+
+def _ratio(num, den) -> dict:
+    """Ratio of medians and quartiles of the per-round ratios (interleaved rounds)."""
+    per = np.asarray(num) / np.asarray(den)
+    q = np.quantile(per, [0.25, 0.5, 0.75])
+    return dict(
+        of_medians=statistics.median(num) / statistics.median(den),
+        per_round_q25=float(q[0]),
+        per_round_median=float(q[1]),
+        per_round_q75=float(q[2]),
+    )
 
 
 def _errors(x, x_ref):
@@ -186,26 +244,19 @@ def main(repeat: int = 20) -> dict:
     x_radau = scipy_run(c5, sc, grid, 1e-10, 1e-12, "math", "Radau")
     ref_check = float(np.max(np.abs(x_radau - x_ref)))
 
-    # --- LSODA baseline, same equations and tolerances, interleaved with ehsvctl -------
+    # --- baselines: same equations and tolerances, interleaved with ehsvctl -----------
     rhs_diff = max(check_same_equations(c5, make_numpy_rhs(c5, k)) for k in ("numpy", "math"))
-    err_lsoda = _errors(scipy_run(c5, sc, grid, rtol, atol), x_ref)
-    err_math = _errors(scipy_run(c5, sc, grid, rtol, atol, "math"), x_ref)
+    jac_diff = check_same_jacobian(c5, make_math_jacobian(c5))
+    runs_of = {
+        name: (lambda rt, at, fn=fn, kw=kw: fn(c5, sc, grid, rt, at, **kw))
+        for name, (fn, kw) in BASELINES.items()
+    }
+    err_base = {name: _errors(f(rtol, atol), x_ref) for name, f in runs_of.items()}
     err = {
         SOLVERS[s_]: _errors(np.asarray(models[best[s_]["C5"]][1]["x"], dtype=float), x_ref)
         for s_ in SOLVERS
     }
-
-    # equal accuracy from every solver's work-precision curve
-    wp = work_precision(
-        c5,
-        sc,
-        grid,
-        x_ref,
-        rtol,
-        atol,
-        {SOLVERS[s_]: dict(solver=s_, jit=jit_ok) for s_ in SOLVERS},
-    )
-    # --- every timing interleaved in rounds, so all see the same machine load ---------
+    # --- every timing interleaved in rounds (one call each), the same load for all ----
     walls = {k: [] for k in models}
 
     def ours(label):
@@ -215,12 +266,8 @@ def main(repeat: int = 20) -> dict:
         )
 
     fns = {k: ours(k) for k in models}
-    fns.update(
-        lsoda_numpy=lambda: scipy_run(c5, sc, grid, rtol, atol),
-        lsoda_math=lambda: scipy_run(c5, sc, grid, rtol, atol, "math"),
-    )
-    inner = {k: 3 for k in fns if not k.startswith("lsoda")}
-    T = interleaved(fns, repeat, inner)
+    fns.update({name: (lambda f=f: f(rtol, atol)) for name, f in runs_of.items()})
+    T = interleaved(fns, repeat)
     for k in models:
         runs[k].update(
             run=_summary(T[k]),
@@ -228,7 +275,25 @@ def main(repeat: int = 20) -> dict:
             python_overhead_median_s=statistics.median(T[k]) - statistics.median(walls[k]),
         )
     med = {k: statistics.median(v) for k, v in T.items()}
-    ratio = {SOLVERS[s_]: med["lsoda_numpy"] / med[best[s_]["C5"]] for s_ in SOLVERS}
+    strongest = min(SCIPY_HEADLINE, key=lambda k: med[k])
+    ratios = {
+        name: {SOLVERS[s_]: _ratio(T[name], T[best[s_]["C5"]]) for s_ in SOLVERS}
+        for name in BASELINES
+    }
+    ratio = {n: ratios[strongest][n]["of_medians"] for n in SOLVERS.values()}
+
+    # equal accuracy from every solver's work-precision curve against the strongest
+    wp = work_precision(
+        c5,
+        sc,
+        grid,
+        x_ref,
+        rtol,
+        atol,
+        {SOLVERS[s_]: dict(solver=s_, jit=jit_ok) for s_ in SOLVERS},
+        runs_of[strongest],
+    )
+    wp["baseline"] = strongest
 
     # --- where the time goes: CasADi's per-callback timer (a process-CPU-clock read) ---
     st = runs[c5_label]["solver_stats"]
@@ -238,21 +303,26 @@ def main(repeat: int = 20) -> dict:
 
     targets = {}
     for s_, name in SOLVERS.items():
-        acc_ok = err[name]["max_abs_x_m"] <= err_lsoda["max_abs_x_m"]
+        acc_ok = err[name]["max_abs_x_m"] <= err_base[strongest]["max_abs_x_m"]
         eq = wp["solvers"][name]["speed_ratio_at_baseline_error"]
         targets[name] = dict(
             c5_run_le_5ms=runs[best[s_]["C5"]]["run"]["median_s"] <= TARGET_C5_S,
             hf_run_le_50ms=runs[best[s_]["HF"]]["run"]["median_s"] <= TARGET_HF_S,
-            ratio_ge_30_same_tolerances=ratio[name] >= TARGET_RATIO,
+            ratio_ge_20_same_tolerances=ratio[name] >= TARGET_RATIO,
             accuracy_equal_or_better_same_tolerances=acc_ok,
-            ratio_ge_30_same_tolerances_and_accuracy=bool(ratio[name] >= TARGET_RATIO and acc_ok),
-            ratio_ge_30_at_equal_accuracy=bool(eq >= TARGET_RATIO),
+            ratio_ge_20_same_tolerances_and_accuracy=bool(ratio[name] >= TARGET_RATIO and acc_ok),
+            ratio_ge_20_at_equal_accuracy=bool(eq is not None and eq >= TARGET_RATIO),
         )
+    goal_50x = dict(
+        c5_run_s_needed=med[strongest] / GOAL_RATIO,
+        met_same_tolerances={n: bool(r >= GOAL_RATIO) for n, r in ratio.items()},
+        note="the path to it is measured by benchmarks/bench_path.py",
+    )
     report.update(
         tolerances=dict(
             rtol=rtol,
             atol=atol,
-            on="scaled O(1) states (same for LSODA)",
+            on="scaled O(1) states (same for every baseline)",
             reference="CVODES rtol 1e-10 atol 1e-12, checked against scipy "
             "Radau rtol 1e-10 atol 1e-12",
             reference_vs_radau_max_abs_x_m=ref_check,
@@ -260,21 +330,22 @@ def main(repeat: int = 20) -> dict:
         ehsvctl=runs,
         compared={SOLVERS[s_]: best[s_] for s_ in SOLVERS},
         interleaved_timing={k: _summary(v) for k, v in T.items()},
-        scipy_lsoda_c5=dict(
+        baselines=dict(
+            strongest=strongest,
+            labels={k: BASELINE_LABELS[k] for k in BASELINES},
+            headline=[*SCIPY_HEADLINE, "control_lsoda_jac"],
+            extras_earlier_baselines=[k for k in BASELINES if k not in HEADLINE],
             rhs_max_rel_diff_vs_casadi=rhs_diff,
-            same_equations=rhs_diff < 1e-9,
-            numpy_run_median_s=med["lsoda_numpy"],
-            math_variant_run_median_s=med["lsoda_math"],
+            jacobian_max_rel_diff_vs_casadi_ad=jac_diff,
+            same_equations=bool(rhs_diff < 1e-9 and jac_diff < 1e-9),
+            run_median_s={k: med[k] for k in BASELINES},
         ),
         accuracy_vs_reference=dict(
             **{f"ehsvctl_c5_{k}": v for k, v in err.items()},
-            scipy_lsoda_c5=err_lsoda,
-            scipy_lsoda_c5_math_variant=err_math,
+            **{f"baseline_{k}": v for k, v in err_base.items()},
         ),
-        speed_ratio_lsoda_over_ehsvctl=ratio,
-        speed_ratio_lsoda_math_over_ehsvctl={
-            SOLVERS[s_]: med["lsoda_math"] / med[best[s_]["C5"]] for s_ in SOLVERS
-        },
+        speed_ratio_strongest_baseline_over_ehsvctl=ratio,
+        speed_ratios_per_baseline=ratios,
         equal_accuracy=wp,
         time_breakdown_c5_cvodes=dict(
             run_median_s=runs[c5_label]["run"]["median_s"],
@@ -295,6 +366,7 @@ def main(repeat: int = 20) -> dict:
             **targets,
             all_met_by=[k for k, v in targets.items() if all(v.values())],
         ),
+        goal_50x=goal_50x,
     )
     report["machine"]["load_average_end"] = list(os.getloadavg())
     print(json.dumps(report, indent=2, default=str))

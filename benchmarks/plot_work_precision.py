@@ -22,7 +22,7 @@ import numpy as np
 LABELS = dict(
     cvodes=("ehsvctl C5, CVODES", "o"),
     rosenbrock=("ehsvctl C5, Rosenbrock", "^"),
-    lsoda=("numpy + scipy LSODA", "s"),
+    baseline=("strongest baseline", "s"),
 )
 
 
@@ -31,13 +31,16 @@ def plot(report: dict):
     pts = wp["points"]
     jit = " (JIT)" if report["targets"]["jit_used"] else ""
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    base = report["baselines"]["labels"][wp["baseline"]].split(",")[0]
     for key, fit in wp["fits"].items():
         label, mark = LABELS.get(key, (key, "x"))
+        if key == "baseline":
+            label = f"{base} + Jacobian ({wp['baseline']})"
         err = np.array([p[f"{key}_max_abs_x_m"] for p in pts])
         t = np.array([p[f"{key}_s"] for p in pts])
-        line = ax.loglog(1e6 * err, 1e3 * t, mark, label=label + ("" if key == "lsoda" else jit))[
-            0
-        ]
+        line = ax.loglog(
+            1e6 * err, 1e3 * t, mark, label=label + ("" if key == "baseline" else jit)
+        )[0]
         e = np.geomspace(err.min(), err.max(), 20)
         ax.loglog(
             1e6 * e,
@@ -46,21 +49,23 @@ def plot(report: dict):
             color=line.get_color(),
             alpha=0.6,
         )
-        if key == "lsoda":  # the issue's target: 30x below LSODA
-            ax.loglog(
-                1e6 * e,
-                1e3 / 30.0 * 10.0 ** (fit["a"] + fit["b"] * np.log10(e)),
-                "--",
-                color="0.4",
-                lw=1,
-                label="LSODA / 30 (target)",
-            )
+        if key == "baseline":  # issue 15: 20x below the strongest baseline (goal 50x)
+            for k, ls in ((20.0, "--"), (50.0, ":")):
+                ax.loglog(
+                    1e6 * e,
+                    1e3 / k * 10.0 ** (fit["a"] + fit["b"] * np.log10(e)),
+                    ls,
+                    color="0.4",
+                    lw=1,
+                    label=f"baseline / {k:.0f}" + (" (target)" if k == 20 else " (goal)"),
+                )
     ax.axvline(1e6 * wp["baseline_error_m"], color="0.5", ls=":", lw=1)
     ratios = ", ".join(
-        f"{k} {v['speed_ratio_at_baseline_error']:.0f}x" for k, v in wp["solvers"].items()
+        f"{k} {r:.0f}x" if (r := v["speed_ratio_at_baseline_error"]) else f"{k} out of range"
+        for k, v in wp["solvers"].items()
     )
     ax.set_title(
-        f"Seed bench, rtol/atol x 1/8..4; at LSODA's baseline error: {ratios}", fontsize=9
+        f"Seed bench C5, rtol/atol x 1/8..4; at the baseline's error: {ratios}", fontsize=9
     )
     ax.set_xlabel("max |x_J error| vs reference [µm]")
     ax.set_ylabel("run time [ms]")
