@@ -35,7 +35,7 @@ def work_precision(
 ) -> dict:
     """Every configuration (name -> ``simulate`` keywords) and ``baseline`` over ``SWEEP``.
 
-    ``baseline(rtol, atol)`` returns x_J on ``grid`` (the strongest plain-Python
+    ``baseline(rtol, atol)`` (positional) returns x_J on ``grid`` (the strongest plain-Python
     competitor); it is reported under the name ``"baseline"``.
     """
     pts = []
@@ -46,7 +46,7 @@ def work_precision(
             name: (lambda cfg=cfg, kw=kw: eha.simulate(sc, **cfg, **kw))
             for name, cfg in configs.items()
         }
-        fns["baseline"] = lambda kw=kw: baseline(**kw)
+        fns["baseline"] = lambda kw=kw: baseline(kw["rtol"], kw["atol"])
         for name in configs:
             r = fns[name]()  # builds; its error
             p[f"{name}_nsteps"] = r.stats["nsteps"]

@@ -53,7 +53,12 @@ import resource, signal
 
 
 def _run(prelude: str, code: str, cwd) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
+    import ehsvctl
+
+    # the child imports the very ehsvctl this process runs (a mutation tool's copy too)
+    root = os.path.dirname(os.path.dirname(os.path.abspath(ehsvctl.__file__)))
+    path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)
+    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", PYTHONPATH=path)
     return subprocess.run(
         [sys.executable, "-c", prelude + "\n" + textwrap.dedent(code)],
         cwd=cwd,

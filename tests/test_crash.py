@@ -7,6 +7,8 @@ import sys
 import pytest
 from _crash import killed_at_step, killed_mid_write, snapshot
 
+from ehsvctl.io import write_text
+
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals and rlimits")
 
 OLD = "# the user's own file\nmass = 1.0\n"
@@ -32,6 +34,8 @@ def _non_hidden(tmp_path):
 def test_write_text_killed_at_every_step_keeps_old_or_new(tmp_path):
     """SIGKILL before each file-system step of write_text: the target is always
     the old text or the whole new text; the last run completes."""
+    write_text(_fresh(tmp_path), NEW, force=True)  # the same call, in this process
+    assert (tmp_path / "f.toml").read_text() == NEW
     seen = []
     for k in range(1, 20):
         f = _fresh(tmp_path)
@@ -50,12 +54,40 @@ def test_write_text_killed_at_every_step_keeps_old_or_new(tmp_path):
     assert seen  # at least one step was interrupted
 
 
+def test_write_text_stages_a_hidden_temporary_beside_the_target(tmp_path):
+    """Killed just before its commit (the last step), write_text has put the whole
+    new text in a hidden ``.f.toml.*`` file in the target's own directory (so the
+    final rename stays on one file system), not in the working directory."""
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    (sub / "f.toml").write_text(OLD)
+    code = WRITE_TEXT.replace('"f.toml"', '"sub/f.toml"')
+    last = None
+    for k in range(1, 20):
+        out = killed_at_step(code, k, tmp_path)
+        if out.returncode == 0:
+            break
+        last = snapshot(tmp_path)
+        for p in list(sub.iterdir()):
+            if p.name != "f.toml":
+                p.unlink()
+        (sub / "f.toml").write_text(OLD)
+    assert last is not None
+    staged = {k: v for k, v in last.items() if k != "sub/f.toml"}
+    assert len(staged) == 1, sorted(last)
+    ((name, body),) = staged.items()
+    assert name.startswith("sub/.f.toml.") and body == NEW.encode()
+    assert last["sub/f.toml"] == OLD.encode()
+
+
 @pytest.mark.parametrize("ignore", [False, True], ids=["killed", "disk-full"])
 def test_write_text_crashing_mid_write_keeps_the_old_file(tmp_path, ignore):
     """The kernel stops the writer inside a write (SIGXFSZ at a 64 kB file-size
     limit), or the write fails as on a full disk (EFBIG): the old file is intact;
     a failure the writer sees raises and leaves no temporary file behind."""
     f = _fresh(tmp_path)
+    with pytest.raises(ValueError, match="exists; use force"):
+        write_text(f, NEW)  # in this process: the refusal comes before any write
     out = killed_mid_write(WRITE_TEXT, 64 * 1024, tmp_path, ignore=ignore)
     assert f.read_text() == OLD
     if ignore:
