@@ -257,8 +257,11 @@ def run_bench(
     Examples
     --------
     >>> import ehsvctl
-    >>> b = ehsvctl.run_bench(models=["C5"], progress=False)   # doctest: +SKIP
-    >>> b.nrmse_wide()                                          # doctest: +SKIP
+    >>> b = ehsvctl.run_bench(models=["C5"], progress=False)
+    >>> b.models
+    ('C5', 'HF')
+    >>> round(float(b.nrmse_wide().loc["C5", "x"]), 1)  # x_J NRMSE against HF [%]
+    4.5
     """
     import pandas as pd
     from tqdm.auto import tqdm

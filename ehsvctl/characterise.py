@@ -79,7 +79,7 @@ class Characterisation:
         For the compact laws K_Q = G_Q and K_PQ = G_PQ / (1 + G_PQ C_Lk); an
         overlapped valve (HF) departs from both at null.
     tail_a, tail_b : float
-        Tail fit P_SR/P12 - 1 = a + b/|x_S| (b in m); 0 where no leakage shows.
+        Tail fit ``P_SR/P12 - 1 = a + b/|x_S|`` (b in m); 0 where no leakage shows.
     saturates : bool
         False where the blocked-port P12 exceeds P_SR (no pressure saturation).
     q_leak : float or None
@@ -296,7 +296,7 @@ def characterise(
         Supply-return pressure P_SR [Pa], > 0.
     x_max : float, optional
         Half-range of the spool sweeps [m]; default ``X_SM`` (0.5 mm).  The
-        blocked-port tail fit uses x_max/2 <= |x_S| <= x_max, so x_max must be
+        blocked-port tail fit uses ``x_max/2 <= |x_S| <= x_max``, so x_max must be
         at least twice the valve's x_SS for the leakage to be identified.
     q_max : float, optional
         Half-range of the null flow sweep [m^3/s]; default 2 P_SR / K_PQ (the

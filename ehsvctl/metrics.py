@@ -37,7 +37,7 @@ def nrmse(y, y_ref) -> float:
     Examples
     --------
     >>> nrmse([0.0, 1.0, 2.0], [0.0, 1.0, 1.0])
-    57.73502691896258
+    57.735
     """
     y = np.asarray(y, dtype=float)
     y_ref = np.asarray(y_ref, dtype=float)

@@ -121,8 +121,8 @@ class EHA:
     --------
     >>> import ehsvctl
     >>> eha = ehsvctl.EHA("C5", mass=200.0)
-    >>> res = eha.simulate(ehsvctl.seed_scenario())      # doctest: +SKIP
-    >>> res.to_pandas().columns[:4].tolist()             # doctest: +SKIP
+    >>> res = eha.simulate(ehsvctl.seed_scenario())
+    >>> res.to_pandas().columns[:4].tolist()
     ['t', 'com', 'x', 'v']
     """
 

@@ -141,7 +141,7 @@ def stall_force(eha, psr: float, v: float = 0.0) -> tuple[float, float]:
 
     The spool's steady travel is +-x_SM (end of travel, reached at rated
     current), so the achievable force is A P12(x_S, A v, P_SR) - friction(v)
-    for |x_S| <= x_SM.
+    for ``|x_S| <= x_SM``.
     """
     _, f = _force_curve(eha, psr, v)
     return float(f.min()), float(f.max())
