@@ -100,8 +100,12 @@ class ParametricEHA:
     >>> pm = ehsvctl.ParametricEHA(ehsvctl.EHA("C5"), ["mass", "kp", "clk"])
     >>> pm.free
     ('mass', 'kp', 'clk')
-    >>> res = pm.simulate(dict(mass=450.0, clk=1e-12))   # doctest: +SKIP
-    >>> op = ehsvctl.trim(pm.at(mass=450.0), com=0.01)     # doctest: +SKIP
+    >>> res = pm.simulate(dict(mass=450.0, clk=1e-12))
+    >>> round(float(res["x"][-1]) * 1e3, 1)  # x_J at the end of the seed scenario [mm]
+    18.2
+    >>> op = ehsvctl.trim(pm.at(mass=450.0), com=0.01)
+    >>> round(float(op["x"]) * 1e3, 3)  # held at the command [mm]
+    10.0
     """
 
     def __init__(self, eha: EHA | str = "C5", free: Iterable[str] = (), **kwargs):
