@@ -114,10 +114,12 @@ def test_c_header_documents_inputs_outputs_states_and_every_parameter(c_export):
     text = (c_export.out / "eha.h").read_text()
     for token in ("u[0] com   [m]", "u[2] psr   [Pa]", "y[3] p12   [Pa]", "x[3] x "):
         assert token in text
-    for row in ehsvctl.EHAParams.describe():
-        assert f"*   {row['name']} " in text, row["name"]
-    assert "valve.clk" in text and "m^3/s/Pa" in text
-    assert f"#define EHA_H_DOC {H_DOC!r}" in text
+    names = [r["name"] for r in ehsvctl.EHAParams.describe()]
+    names += [r["name"] for r in type(ehsvctl.EHA("C5").valve.params).describe()]
+    for k, name in enumerate(names):  # every parameter, in p order, with unit and range
+        assert f"*   p[{k:>2}] {name} " in text, name
+    assert "m^3/s/Pa" in text and "(0, 1e+06]" in text  # C_Lk's unit, the mass range
+    assert f"#define EHA_H_DOC {H_DOC!r}" in text and f"#define EHA_NP {len(names)}" in text
     rec = json.loads((c_export.out / "export.json").read_text())
     assert rec["accuracy"]["x_nrmse_pct"] <= 0.1 and rec["method"] == "sdirk2"
 
@@ -133,6 +135,20 @@ def test_c_harness_equals_casadi_step_and_ehsvctl_trajectory(c_export, c5, seed,
     # inputs replayed: the command step at 0.3 s and the supply drop at 0.35 s
     np.testing.assert_allclose(df["com"], c5_seed["com"])
     np.testing.assert_allclose(df["psr"], c5_seed["psr"])
+
+
+def test_c_parameters_are_runtime_inputs(c_export, seed):
+    # one build, another design and fault point: --p sets parameters by name
+    exe = c_export.out / "harness"
+    df, _ = run_harness(exe, c_export.out / "scenario.csv", params=dict(mass=600.0, tm_gain=0.5))
+    vm = fs.simulate_fixed(ehsvctl.EHA("C5", mass=600.0, tm_gain=0.5), seed, H_DOC)
+    np.testing.assert_allclose(df["x"], vm["x"], rtol=1e-9, atol=1e-12)
+    nominal = fs.simulate_fixed(ehsvctl.EHA("C5"), seed, H_DOC)
+    assert nrmse(df["x"].to_numpy(), nominal["x"]) > 1.0
+    proc = subprocess.run(
+        [str(exe), str(c_export.out / "scenario.csv"), "--p", "masss=1"], capture_output=True
+    )
+    assert proc.returncode == 2
 
 
 def test_c_harness_reads_linear_segments_and_rejects_bad_csv(c_export, tmp_path):
@@ -155,10 +171,13 @@ def test_c_harness_reads_linear_segments_and_rejects_bad_csv(c_export, tmp_path)
 def test_c_export_of_compressible_linear_law_builds_and_matches(tmp_path):
     if c_compiler() is None:
         pytest.skip(NO_CC)
-    params = ehsvctl.EHAParams(compressible=True)
-    res = export("linear", "c", out=tmp_path, params=params, check=True)
-    assert res.info["check"]["x_nrmse_pct"] <= 0.1
+    eha = ehsvctl.EHA("linear", compressible=True)
+    export("linear", "c", out=tmp_path, params=eha.params)
     assert "#define EHA_NX 7" in (tmp_path / "eha.h").read_text()
+    exe = build_harness(tmp_path, flags=("-O0",))  # the sources compile; -O0 builds fastest
+    df, _ = run_harness(exe, tmp_path / "scenario.csv")
+    ref = eha.simulate(ehsvctl.seed_scenario(), dt=H_DOC)
+    assert nrmse(df["x"].to_numpy(), ref["x"]) <= 0.1
 
 
 def test_build_without_compiler_is_a_clear_error(tmp_path, monkeypatch):
@@ -195,12 +214,16 @@ def test_fmu_under_fmpy_matches_ehsvctl_c5(fmu_export, c5, seed):
     assert rec["p12_nrmse_pct"] <= 0.1
 
 
-def test_fmu_differs_from_another_parameter_set(fmu_export, seed):
-    # the check can fail: the FMU is C5 at 300 kg, not at 600 kg
+def test_fmu_parameters_are_fmu_parameters(fmu_export, seed):
     from ehsvctl.twin.fmu import check_fmu
 
-    rec = check_fmu(fmu_export.out / "eha_C5.fmu", ehsvctl.EHA("C5", mass=600.0), seed)
-    assert rec["x_nrmse_pct"] > 0.5
+    path = fmu_export.out / "eha_C5.fmu"
+    other = ehsvctl.EHA("C5", mass=600.0, tm_gain=0.5)
+    # the check can fail: by default the FMU is C5 at 300 kg and full gain ...
+    assert check_fmu(path, other, seed)["x_nrmse_pct"] > 0.5
+    # ... and its parameters, set as FMU start values, make it the other point
+    rec = check_fmu(path, other, seed, start_values=dict(mass=600.0, tm_gain=0.5))
+    assert rec["x_nrmse_pct"] <= 0.1
 
 
 def test_unit_exponents_by_hand():

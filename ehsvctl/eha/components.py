@@ -63,11 +63,13 @@ def ehsv_rhs(i, i_f, xs, vs, p):
     """Derivatives of the EHSV states (i_f, x_S, v_S).
 
     First stage (torque motor and flapper-nozzle): first-order lag ``tau_tm``
-    from the coil current ``i`` to the equivalent current ``i_f``.  Second
+    from the coil current ``i`` to the equivalent current ``i_f``, through the
+    torque-motor gain factor and the null bias (health terms, 1 and 0 when
+    healthy: then the expression is exactly today's).  Second
     stage: spool with feedback spring, second order (``wn_sv``, ``zeta_sv``)
     towards ``k_sv i_f``, and a stiff smooth end-stop at +-x_SM.
     """
-    di = (i - i_f) / p.tau_tm
+    di = (p.tm_gain * i + p.i_null - i_f) / p.tau_tm
     w2 = p.wn_sv**2
     w = p.spool_stop_width * p.x_sm
     g = p.spool_stop_gain

@@ -44,6 +44,8 @@ from .params import EHAParams
 
 __all__ = ["EHA", "EHADae", "P_SCALE", "V_SCALE", "build_dae", "x_scales"]
 
+#: ways to close the loop (see EHA.dae)
+LOOPS = ("closed", "open", "current")
 P_SCALE = 1e7  # Pa, pressure-state scale
 V_SCALE = 0.1  # m/s, jack-velocity scale
 
@@ -203,13 +205,15 @@ class EHA:
 
         Parameters
         ----------
-        loop : {"closed", "open"}
+        loop : {"closed", "open", "current"}
             ``"closed"``: inputs (com, load, psr), current from Com - x_J.
             ``"open"``: inputs (err, load, psr), ``err`` replaces Com - x_J.
+            ``"current"``: inputs (i, load, psr): the actuator driven by a given
+            servo current (a twin fed with the measured current).
         sym : casadi.SX or casadi.MX
         """
-        if loop not in ("closed", "open"):
-            raise ValueError(f"loop={loop!r}; allowed: 'closed' or 'open'")
+        if loop not in LOOPS:
+            raise ValueError(f"loop={loop!r}; allowed: 'closed', 'open' or 'current'")
         key = (loop, sym.__name__)
         if key not in self._dae:
             self._dae[key] = build_dae(self.params, self.valve, loop, sym)
@@ -301,12 +305,13 @@ def build_dae(p, v, loop: str, sym=ca.SX, psym=None, param_names=()) -> EHADae:
     xsc = [s if op.is_symbolic(s) else float(s) for s in x_scales(p, v)]
     xs_sym = sym.sym("x", len(names))
     X = {n: xsc[k] * xs_sym[k] for k, n in enumerate(names)}
-    u_names = ("com", "load", "psr") if loop == "closed" else ("err", "load", "psr")
+    u_names = (dict(closed="com", open="err", current="i")[loop], "load", "psr")
     u = sym.sym("u", 3)
     first, load, psr = u[0], u[1], u[2]
-    err = first - X["x"] if loop == "closed" else first
+    # the controller sees the position transducer: x_J plus its bias (0 when healthy)
+    err = first - (X["x"] + p.x_bias) if loop == "closed" else first
 
-    i = cp.control_current(err, p)
+    i = first if loop == "current" else cp.control_current(err, p)
     d_if, d_xs, d_vs = cp.ehsv_rhs(i, X["i_f"], X["xs"], X["vs"], p)
     xj, vj = X["x"], X["v"]
     z = sym(0, 1)

@@ -34,7 +34,7 @@ from collections.abc import Iterable, Mapping
 import casadi as ca
 import numpy as np
 
-from .model import EHA, build_dae, rest_rootfinder
+from .model import EHA, LOOPS, build_dae, rest_rootfinder
 
 __all__ = ["ParametricEHA", "EHAPoint", "free_names"]
 
@@ -205,8 +205,8 @@ class ParametricEHA:
         """The symbolic model with ``p`` (free parameters, in ``free`` order) as a
         column; ``x_scale_expr`` gives the state scales as an expression of ``p``
         (``x_scale`` is the nominal point's)."""
-        if loop not in ("closed", "open"):
-            raise ValueError(f"loop={loop!r}; allowed: 'closed' or 'open'")
+        if loop not in LOOPS:
+            raise ValueError(f"loop={loop!r}; allowed: 'closed', 'open' or 'current'")
         key = (loop, sym.__name__)
         if key not in self._dae:
             psym, view, law = self._views(sym)

@@ -80,6 +80,13 @@ class EHAParams(Params):
                         lo=1e6, hi=1e11, source="textbook")
     v_dead: float = param(2e-5, "m^3", "dead plus line volume of each chamber",
                           lo=1e-9, hi=1.0)
+    # -- health terms (fault injection, ehsvctl.twin.faults); healthy defaults ----
+    tm_gain: float = param(1.0, "1", "torque-motor gain factor: first stage driven by "
+                           "tm_gain i + i_null (healthy 1)", lo=0.0, lo_open=True, hi=2.0)
+    i_null: float = param(0.0, "A", "first-stage null bias as an equivalent current "
+                          "(healthy 0)", lo=-1.0, hi=1.0)
+    x_bias: float = param(0.0, "m", "position-sensor bias seen by the controller, "
+                          "err = Com - (x_J + x_bias) (healthy 0)", lo=-1.0, hi=1.0)
     # fmt: on
     compressible: bool = False
 

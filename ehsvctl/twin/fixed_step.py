@@ -36,7 +36,17 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-__all__ = ["METHODS", "step_function", "FixedStepResult", "simulate_fixed", "input_samples"]
+from ..eha import integrators as ig
+
+__all__ = [
+    "METHODS",
+    "step_function",
+    "run_fixed",
+    "FixedStepResult",
+    "simulate_fixed",
+    "input_samples",
+    "p_values",
+]
 
 #: fixed-step methods and their order
 METHODS = {"sdirk2": 2, "euler": 1}
@@ -57,24 +67,36 @@ def _newton(f, J, x, y0, c, h, gamma, n_iter):
     return y, y - x - c - gamma * h * f(y)
 
 
-def step_function(eha, method: str = "sdirk2", n_newton: int = 2, name: str = "eha_step"):
-    """``Function(name, [x, u, h], [x_next, resid])`` for the closed-loop EHA.
+def p_values(eha) -> np.ndarray:
+    """Parameter vector of an EHA point (empty for a plain EHA)."""
+    return np.asarray(getattr(eha, "p_values", np.zeros(0)), dtype=float)
+
+
+def step_function(
+    eha, method: str = "sdirk2", n_newton: int = 2, name: str = "eha_step", loop: str = "closed"
+):
+    """``Function(name, [x, u, p, h], [x_next, resid])`` for the EHA.
 
     Parameters
     ----------
-    eha : EHA
-        An explicit-law EHA (the HF DAE needs its port-pressure solve).
+    eha : EHA or EHAPoint
+        An explicit-law EHA (the HF DAE needs its port-pressure solve); for a
+        point of a :class:`~ehsvctl.eha.parametric.ParametricEHA` the free
+        parameters are the input ``p`` (empty otherwise).
     method : {"sdirk2", "euler"}
     n_newton : int
         Newton iterations per implicit stage (>= 1).
     name : str
         Function name (the C symbol after code generation).
+    loop : {"closed", "current"}
+        Inputs (com, load, psr), or (i, load, psr) for the actuator driven by
+        a given servo current (:meth:`ehsvctl.EHA.dae`).
 
     Returns
     -------
     casadi.Function
-        Scaled state ``x`` (see ``eha.x_scale()``), inputs ``u`` = (com, load,
-        psr) held over the step, step ``h`` [s] -> next scaled state and the
+        Scaled state ``x`` (see ``eha.x_scale()``), inputs ``u`` held over the
+        step, parameters ``p``, step ``h`` [s] -> next scaled state and the
         max-norm of the final stage residual.
     """
     if method not in METHODS:
@@ -86,17 +108,18 @@ def step_function(eha, method: str = "sdirk2", n_newton: int = 2, name: str = "e
             f"fixed-step export needs an explicit valve law; {eha.name} (incompressible) "
             "is a DAE; use linear, A, C1, C2, C3 or C5"
         )
-    m = eha.dae("closed")
+    m = eha.dae(loop)
     x, u = m.x, m.u
+    p = m.p if m.p is not None else ca.SX(0, 1)
     h = ca.SX.sym("h")
-    ode = ca.Function("rhs", [x, u], [m.ode])
-    jac = ca.Function("jac_x", [x, u], [ca.jacobian(m.ode, x)])
+    ode = ca.Function("rhs", [x, u, p], [m.ode])
+    jac = ca.Function("jac_x", [x, u, p], [ca.jacobian(m.ode, x)])
 
     def f(y):
-        return ode(y, u)
+        return ode(y, u, p)
 
     def J(y):
-        return jac(y, u)
+        return jac(y, u, p)
 
     zero = ca.SX.zeros(x.numel())
     if method == "euler":
@@ -107,7 +130,32 @@ def step_function(eha, method: str = "sdirk2", n_newton: int = 2, name: str = "e
         y, r = _newton(f, J, x, y1, c2, h, _GAMMA, n_newton)
         r = ca.fmax(ca.norm_inf(r1), ca.norm_inf(r))
     resid = ca.norm_inf(r)
-    return ca.Function(name, [x, u, h], [y, resid], ["x", "u", "h"], ["x_next", "resid"])
+    return ca.Function(name, [x, u, p, h], [y, resid], ["x", "u", "p", "h"], ["x_next", "resid"])
+
+
+def run_fixed(eha, x0, U, h: float, loop: str = "closed", method="sdirk2", n_newton=2):
+    """Integrate from scaled state ``x0`` with inputs ``U`` (3 x n, column k held
+    over step k); returns (states 6.. x n+1, outputs dict, residuals n).
+
+    The steps are CasADi's ``mapaccum`` of :func:`step_function` (cached per
+    model, loop, method, n and h).
+    """
+    U = np.asarray(U, dtype=float)
+    n = U.shape[1]
+    key = ("fixed", eha.cache_key, loop, method, n_newton, n)
+    hit = ig.cached(key)
+    if hit is None:
+        S = step_function(eha, method, n_newton, loop=loop)
+        m = eha.dae(loop)
+        out = m.output_function(with_p=True).map(n + 1)
+        hit = ig.remember(key, (S.mapaccum("run", n, [0], [0]), out, m.output_names))
+    run, out, names = hit
+    p = p_values(eha)
+    X, R = run(x0, U, p, h)
+    X = np.hstack([np.asarray(x0, dtype=float).reshape(-1, 1), np.asarray(X)])
+    Uo = np.hstack([U, U[:, -1:]])
+    Y = np.asarray(out(X, np.zeros((0, n + 1)), Uo, np.tile(p[:, None], (1, n + 1))))
+    return X, {k: Y[i] for i, k in enumerate(names)}, np.asarray(R, dtype=float).ravel()
 
 
 def input_samples(scenario, times) -> np.ndarray:
@@ -155,11 +203,5 @@ def simulate_fixed(eha, scenario, h: float, method: str = "sdirk2", n_newton: in
     t = np.arange(n + 1) * h
     U = input_samples(scenario, t)
     x0, _ = eha.initial_state(scenario.x0, float(U[1, 0]), float(U[2, 0]))
-    S = step_function(eha, method, n_newton)
-    run = S.mapaccum("run", n, [0], [0])
-    X, R = run(x0, U[:, :-1], h)
-    X = np.hstack([np.asarray(x0, dtype=float)[:, None], np.asarray(X)])
-    m = eha.dae("closed")
-    Y = np.asarray(m.output_function().map(n + 1)(X, np.zeros((0, n + 1)), U))
-    signals = {k: Y[i] for i, k in enumerate(m.output_names)}
-    return FixedStepResult(t, signals, float(h), method, np.asarray(R, dtype=float).ravel())
+    _, signals, resid = run_fixed(eha, x0, U[:, :-1], h, "closed", method, n_newton)
+    return FixedStepResult(t, signals, float(h), method, resid)

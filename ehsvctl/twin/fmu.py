@@ -32,6 +32,7 @@ import casadi as ca
 import numpy as np
 
 from ..metrics import nrmse
+from . import ccode
 from ._signals import INPUTS, STATE_UNITS
 from ._signals import OUTPUTS as _OUT
 
@@ -95,35 +96,58 @@ def unit_xml(units) -> str:
     return "    <UnitDefinitions>\n" + "\n".join(rows) + "\n    </UnitDefinitions>\n"
 
 
-def _builder(eha, scenario) -> ca.DaeBuilder:
-    m = eha.dae("closed")
-    name = f"eha_{eha.name}"
-    F = ca.Function("eha_dyn", [m.x, m.u], [m.ode, ca.vertcat(*[m.outputs[k] for k in OUTPUTS])])
-    d = ca.DaeBuilder(name)
+def _dimensionless(unit: str) -> bool:
+    return unit in ("", "1", "-")
+
+
+def _builder(point, scenario) -> tuple[ca.DaeBuilder, list[str]]:
+    """The DaeBuilder of a parametric point, and the units it uses."""
+    m = point.dae("closed")
+    F = ca.Function(
+        "eha_dyn", [m.x, m.u, m.p], [m.ode, ca.vertcat(*[m.outputs[k] for k in OUTPUTS])]
+    )
+    d = ca.DaeBuilder(f"eha_{point.name}")
+    units = []
+
+    def add(name, causality, unit, doc, variability=None, **kw):
+        opts = dict(description=doc, **kw)
+        if not _dimensionless(unit):
+            opts["unit"] = unit
+            units.append(unit)
+        if variability:
+            return d.add(name, causality, variability, opts)
+        return d.add(name, causality, opts)
+
     u0 = scenario.inputs_at(0.0)
-    us = [
-        d.add(n, "input", dict(unit=unit, description=doc, start=float(u0[n])))
-        for n, (unit, doc) in INPUTS.items()
-    ]
-    x0, _ = eha.initial_state(scenario.x0, float(u0["load"]), float(u0["psr"]))
+    us = [add(n, "input", unit, doc, start=float(u0[n])) for n, (unit, doc) in INPUTS.items()]
+    ps = []
+    for r in ccode.parameter_rows(point):
+        doc = f"{r['doc']}; allowed {ccode.range_text(r)}"
+        kw = {}
+        if not r["lo_open"] and np.isfinite(r["lo"]):
+            kw["min"] = r["lo"]
+        if not r["hi_open"] and np.isfinite(r["hi"]):
+            kw["max"] = r["hi"]
+        # tunable (CasADi category p): "fixed" parameters become compiled-in constants
+        ps.append(add(r["name"], "parameter", r["unit"], doc, "tunable", start=r["value"], **kw))
+    x0, _ = point.initial_state(scenario.x0, float(u0["load"]), float(u0["psr"]))
     xs = []
-    for n, s in zip(m.state_names, eha.x_scale(), strict=True):
-        desc = f"scaled state: {n} [{STATE_UNITS[n]}] / {s:.6g}"
+    for n, s in zip(m.state_names, point.x_scale(), strict=True):
+        desc = f"scaled state: {n} [{STATE_UNITS[n]}] / {s:.6g} (at the default parameters)"
         xs.append(d.add(f"{n}_scaled", dict(description=desc)))
-    ode, y = F(ca.vertcat(*xs), ca.vertcat(*us))
+    ode, y = F(ca.vertcat(*xs), ca.vertcat(*us), ca.vertcat(*ps))
     for k, xv in enumerate(xs):
         d.eq(d.der(xv), ode[k])
     for k, n in enumerate(OUTPUTS):
         unit, doc = _OUT[n]
-        yv = d.add(n, "output", dict(unit=unit, description=doc))
-        d.eq(yv, y[k])
+        d.eq(add(n, "output", unit, doc), y[k])
     for k, n in enumerate(m.state_names):
         d.set_start(f"{n}_scaled", float(x0[k]))
         d.set_initial(f"{n}_scaled", "exact")
     d.set_start_time(0.0)
     d.set_stop_time(float(scenario.t_end))
     d.set_tolerance(1e-6)
-    return d
+    return d, units
 
 
 def _patch_description(path: Path, units) -> None:
@@ -148,8 +172,7 @@ def build_fmu(eha, path, scenario) -> dict:
         )
     include = fmi_headers()
     path = Path(path).resolve()
-    d = _builder(eha, scenario)
-    units = [u for u, _ in (*INPUTS.values(), *_OUT.values())]
+    d, units = _builder(ccode.parametric_point(eha), scenario)
     with contextlib.chdir(path.parent):  # CasADi writes every file to the cwd
         files = d.export_fmu({"no_warning": True})
         _patch_description(Path("modelDescription.xml"), units)
@@ -195,7 +218,7 @@ def _input_row(t, ins):
     return (float(t), float(ins["com"]), float(ins["load"]), float(ins["psr"]))
 
 
-def simulate_fmu(path, scenario, output_interval=1e-3, rtol=1e-6):
+def simulate_fmu(path, scenario, output_interval=1e-3, rtol=1e-6, start_values=None):
     """FMPy (CVODE) simulation of the FMU over ``scenario``: structured array
     (time and the outputs; both sides of each input event are recorded).
 
@@ -214,13 +237,15 @@ def simulate_fmu(path, scenario, output_interval=1e-3, rtol=1e-6):
         relative_tolerance=rtol,
         solver="CVode",
         validate=False,
+        start_values=dict(start_values or {}),
     )
 
 
-def check_fmu(path, eha, scenario, output_interval=1e-3) -> dict:
-    """``validate_fmu`` messages and NRMSE [%] of FMPy's run against ``eha.simulate``."""
+def check_fmu(path, eha, scenario, output_interval=1e-3, start_values=None) -> dict:
+    """``validate_fmu`` messages and NRMSE [%] of FMPy's run (parameters set from
+    ``start_values``, by name) against ``eha.simulate``."""
     msgs = validate(path)
-    res = simulate_fmu(path, scenario, output_interval)
+    res = simulate_fmu(path, scenario, output_interval, start_values=start_values)
     ref = eha.simulate(scenario, dt=output_interval)
     t = res["time"]
     # FMPy records both sides of each input event; keep the right limits

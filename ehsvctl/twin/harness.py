@@ -33,8 +33,13 @@ def build_harness(directory, cc: str | None = None, flags=("-O2",)) -> Path:
     return exe
 
 
-def run_harness(exe, scenario_file, h: float | None = None, x0: float = 0.0, repeat: int = 0):
-    """Run a built harness; returns (DataFrame of its CSV, summary dict from stderr)."""
+def run_harness(
+    exe, scenario_file, h: float | None = None, x0: float = 0.0, repeat: int = 0, params=None
+):
+    """Run a built harness; returns (DataFrame of its CSV, summary dict from stderr).
+
+    ``params``: parameter values by name (``--p NAME=VALUE``; defaults otherwise).
+    """
     import io
 
     import pandas as pd
@@ -44,6 +49,8 @@ def run_harness(exe, scenario_file, h: float | None = None, x0: float = 0.0, rep
         cmd += ["--h", repr(float(h))]
     if repeat:
         cmd += ["--repeat", str(int(repeat))]
+    for name, value in (params or {}).items():
+        cmd += ["--p", f"{name}={float(value)!r}"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode:
         raise RuntimeError(f"harness failed ({proc.returncode}): {proc.stderr.strip()}")

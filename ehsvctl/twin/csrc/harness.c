@@ -1,7 +1,9 @@
 /* Replay a scenario CSV through the exported EHA, one fixed step per row of
  * the output grid, and print the trajectory as CSV (SI units).
  *
- *   harness SCENARIO.csv [--h SECONDS] [--x0 METRES] [--repeat N] > out.csv
+ *   harness SCENARIO.csv [--h SECONDS] [--x0 METRES] [--p NAME=VALUE]... [--repeat N]
+ *
+ * --p sets a model parameter by its name in eha.h (SI units), e.g. --p mass=450.
  *
  * SCENARIO.csv has a header naming at least t, com, load, psr (any order,
  * other columns ignored).  Between rows the inputs are linear in t; a time
@@ -17,6 +19,8 @@
 #include <time.h>
 
 #include "eha.h"
+
+#define USAGE "usage: harness SCENARIO.csv [--h S] [--x0 M] [--p NAME=VALUE]... [--repeat N]"
 
 typedef struct { double *t, *u[3]; int n, cap; } table;
 
@@ -80,16 +84,32 @@ static void inputs_at(const table* tab, double t, double u[3]) {
   }
 }
 
-static int run(double h, double x0, int n, const double* U, double* Y, double* max_resid,
-               eha_work* wk) {
+/* --p NAME=VALUE: set one parameter by its name in EHA_P_NAMES */
+static int set_param(double* P, const char* text) {
+  const char* eq = strchr(text, '=');
+  char* end;
+  int k;
+  if (!eq) return 1;
+  for (k = 0; k < EHA_NP; ++k) {
+    if (strlen(EHA_P_NAMES[k]) == (size_t)(eq - text) &&
+        !strncmp(EHA_P_NAMES[k], text, (size_t)(eq - text))) {
+      P[k] = strtod(eq + 1, &end);
+      return end == eq + 1 || *end != '\0';
+    }
+  }
+  return 1;
+}
+
+static int run(double h, double x0, int n, const double* U, const double* P, double* Y,
+               double* max_resid, eha_work* wk) {
   double x[EHA_NX], r;
   int k, flag;
-  if (eha_initial_state(x, x0, U[1], U[2], wk)) return -1;
+  if (eha_initial_state(x, x0, U[1], U[2], P, wk)) return -1;
   *max_resid = 0.0;
   for (k = 0; k <= n; ++k) {
-    if (eha_outputs(x, U + 3 * k, wk, Y + EHA_NY * k)) return -1;
+    if (eha_outputs(x, U + 3 * k, P, wk, Y + EHA_NY * k)) return -1;
     if (k == n) break;
-    flag = eha_step_fixed(x, U + 3 * k, h, wk, &r);
+    flag = eha_step_fixed(x, U + 3 * k, P, h, wk, &r);
     if (flag) return k + 1;
     if (r > *max_resid) *max_resid = r;
   }
@@ -102,14 +122,18 @@ int main(int argc, char** argv) {
   table tab = {0};
   eha_work wk;
   const char* path = NULL;
+  double P[EHA_NP > 0 ? EHA_NP : 1];
+  for (k = 0; k < EHA_NP; ++k) P[k] = EHA_P_DEFAULT[k];
   for (a = 1; a < argc; ++a) {
-    if (!strcmp(argv[a], "--h") && a + 1 < argc) h = atof(argv[++a]);
+    if (!strcmp(argv[a], "--p") && a + 1 < argc) {
+      if (set_param(P, argv[++a])) return fail("unknown parameter or bad value in --p ", argv[a]);
+    } else if (!strcmp(argv[a], "--h") && a + 1 < argc) h = atof(argv[++a]);
     else if (!strcmp(argv[a], "--x0") && a + 1 < argc) x0 = atof(argv[++a]);
     else if (!strcmp(argv[a], "--repeat") && a + 1 < argc) repeat = atoi(argv[++a]);
     else if (argv[a][0] != '-' && !path) path = argv[a];
-    else return fail("usage: harness SCENARIO.csv [--h S] [--x0 M] [--repeat N]", NULL);
+    else return fail(USAGE, NULL);
   }
-  if (!path) return fail("usage: harness SCENARIO.csv [--h S] [--x0 M] [--repeat N]", NULL);
+  if (!path) return fail(USAGE, NULL);
   if (!(h > 0.0)) return fail("--h must be > 0", NULL);
   if (read_csv(path, &tab)) return 2;
   n = (int)(tab.t[tab.n - 1] / h + 0.5);
@@ -117,7 +141,7 @@ int main(int argc, char** argv) {
   double* U = malloc(3 * (size_t)(n + 1) * sizeof(double));
   double* Y = malloc(EHA_NY * (size_t)(n + 1) * sizeof(double));
   for (k = 0; k <= n; ++k) inputs_at(&tab, k * h, U + 3 * k);
-  flag = run(h, x0, n, U, Y, &max_resid, &wk);
+  flag = run(h, x0, n, U, P, Y, &max_resid, &wk);
   if (flag) {
     fprintf(stderr, "harness: step %d failed (non-finite state)\n", flag);
     return 1;
@@ -136,7 +160,7 @@ int main(int argc, char** argv) {
     struct timespec t0, t1;
     double mr;
     clock_gettime(CLOCK_MONOTONIC, &t0);
-    for (a = 0; a < repeat; ++a) run(h, x0, n, U, Y, &mr, &wk);
+    for (a = 0; a < repeat; ++a) run(h, x0, n, U, P, Y, &mr, &wk);
     clock_gettime(CLOCK_MONOTONIC, &t1);
     us = ((t1.tv_sec - t0.tv_sec) * 1e6 + (t1.tv_nsec - t0.tv_nsec) * 1e-3) / ((double)repeat * n);
   }
