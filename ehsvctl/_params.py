@@ -13,8 +13,12 @@ import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
+from os import PathLike
 from pathlib import Path
 from typing import Any
+
+#: Largest TOML file read [bytes]: configs are a few kB; this bounds the parser.
+MAX_TOML_BYTES = 16 * 2**20
 
 __all__ = ["Params", "param", "load_toml", "dumps_toml", "read_table", "write_table"]
 
@@ -132,15 +136,30 @@ class Params:
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file; a missing or malformed file raises ValueError."""
+    """Read a TOML file; a missing, oversized or malformed file raises ValueError
+    naming it (also for non-UTF-8 bytes and nesting too deep for the parser)."""
+    if not isinstance(path, (str, PathLike)):
+        raise TypeError(f"path={path!r} must be a file path (str or os.PathLike)")
     p = Path(path)
     try:
         with p.open("rb") as fh:
-            return tomllib.load(fh)
+            data = fh.read(MAX_TOML_BYTES + 1)
     except FileNotFoundError:
         raise ValueError(f"TOML file not found: {p}") from None
+    except IsADirectoryError:
+        raise ValueError(f"{p} is a directory, not a TOML file") from None
+    if len(data) > MAX_TOML_BYTES:
+        raise ValueError(f"{p} is larger than {MAX_TOML_BYTES // 2**20} MiB; not a config file")
+    try:
+        return tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"{p} is not UTF-8 text (byte {exc.start}); TOML files must be UTF-8"
+        ) from None
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"malformed TOML in {p}: {exc}") from None
+    except RecursionError:
+        raise ValueError(f"{p}: TOML nested too deeply to parse") from None
 
 
 def dumps_toml(data: Mapping[str, Any]) -> str:

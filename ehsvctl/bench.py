@@ -23,7 +23,7 @@ import numpy as np
 from . import guard
 from .io import jsonable, versions
 from .metrics import NRMSE_SIGNALS, nrmse_table
-from .valves import VALVE_MODELS
+from .valves import VALVE_MODELS, check_models
 
 __all__ = [
     "run_bench",
@@ -58,15 +58,7 @@ def _order(models: Iterable[str] | None) -> tuple[str, ...]:
     if models is None:
         names = set(VALVE_MODELS)
     else:
-        if isinstance(models, str):
-            models = [models]
-        names = set(models)
-        bad = sorted(n for n in names if n not in VALVE_MODELS)
-        if bad:
-            raise ValueError(
-                f"unknown valve model(s) {', '.join(map(str, bad))}; "
-                f"allowed: {', '.join(VALVE_MODELS)}"
-            )
+        names = set(check_models(models, "models"))
     names.add(REFERENCE)
     # HF first: it is the reference, so fail fast if it cannot run.
     return (REFERENCE,) + tuple(m for m in VALVE_MODELS if m in names and m != REFERENCE)

@@ -1,24 +1,80 @@
-"""Safe output writing: temporary path then rename, never a silent overwrite."""
+"""Safe output writing: whole output sets committed at once, never a silent overwrite.
+
+Output sets (the contract every command that writes files follows)::
+
+    with io.reserve(out, NAMES, force):          # CLI, before any work: fail fast
+        result = compute()
+        with io.output_dir(out, NAMES, force) as tmp:
+            write every name into tmp            # then committed all at once
+
+``reserve`` validates OUT (not a file, no directory in the way of a name,
+existing names need ``force``), takes an exclusive lock on ``OUT/.ehsvctl.lock``
+(``flock``: released by the kernel even if the process is killed; the file is
+removed at the end), so a concurrent run fails at once with "OUT is in use",
+and cleans what killed runs left next to OUT.  ``output_dir`` (which reserves
+by itself when called alone) gives a temporary folder *next to* OUT; on
+success every name is moved in by renames: old files first into a backup
+folder with a manifest, then the new ones into place, then the backup
+dropped.  A failure, or Ctrl-C during the commit, puts the old set back; a
+process killed mid-commit is rolled back by the next run (:func:`recover`).
+Names not in the set are never touched.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import json
 import math
 import os
+import secrets
 import shutil
+import signal
 import tempfile
+import threading
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["check_outputs", "output_dir", "write_text", "jsonable", "versions"]
+__all__ = [
+    "check_outputs",
+    "reserve",
+    "output_dir",
+    "recover",
+    "write_text",
+    "jsonable",
+    "versions",
+    "LOCK_NAME",
+]
+
+#: Lock file inside OUT while a run holds it (removed when it ends; a killed
+#: run's file is harmless: the lock is the kernel's flock, not the file).
+LOCK_NAME = ".ehsvctl.lock"
+_HELD: dict[str, tuple[int, int, int]] = {}  # realpath -> (fd, depth, thread)
+_HELD_LOCK = threading.Lock()
+
+
+def _out_path(out) -> Path:
+    if not isinstance(out, (str, os.PathLike)):
+        raise TypeError(f"out={out!r} must be a path (str or os.PathLike)")
+    if str(out).strip() == "":
+        raise ValueError("output directory is empty ('--out \"\"'); give a directory path")
+    return Path(out)
 
 
 def check_outputs(out: str | Path, names: Iterable[str], force: bool) -> Path:
-    """Raise ValueError if any ``out/name`` exists and ``force`` is false."""
-    out = Path(out)
+    """Raise ValueError if OUT is a file, a name is a directory, or a name exists
+    and ``force`` is false (nothing is created)."""
+    out = _out_path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"output path {out} exists and is not a directory")
-    existing = [n for n in names if (out / n).exists()]
+    names = list(names)
+    blocked = [n for n in names if (out / n).is_dir()]
+    if blocked:
+        raise ValueError(
+            f"{out}: {', '.join(blocked)} is a directory in the way of an output file; "
+            "remove or rename it"
+        )
+    existing = [n for n in names if (out / n).exists() or (out / n).is_symlink()]
     if existing and not force:
         raise ValueError(
             f"{out}: would overwrite {', '.join(existing)}; "
@@ -27,34 +83,204 @@ def check_outputs(out: str | Path, names: Iterable[str], force: bool) -> Path:
     return out
 
 
-@contextmanager
-def output_dir(out: str | Path, names: Iterable[str], force: bool = False) -> Iterator[Path]:
-    """Yield a temporary directory; on success move ``names`` into ``out``.
+def _siblings(out: Path, kind: str) -> list[Path]:
+    parent = out.parent
+    prefix = f".{out.name}.ehsvctl-{kind}-"
+    try:
+        return [p for p in parent.iterdir() if p.name.startswith(prefix)]
+    except OSError:
+        return []
 
-    Every file is written under a temporary directory next to ``out`` and
-    renamed into place only when the whole job succeeded, so a failure
-    leaves nothing half-written.
+
+def recover(out) -> list[str]:
+    """Finish what a killed run left at OUT: roll back a half-done commit, remove
+    its temporary folders.  Needs OUT's lock (skipped, returning [], if held by a
+    live run).  Returns one note per action."""
+    out = Path(out)
+    if not out.is_dir():
+        return []
+    try:
+        with _locked(out, wait=False):
+            return _recover_locked(out)
+    except (OSError, ValueError):
+        return []
+
+
+def _recover_locked(out: Path) -> list[str]:
+    notes = []
+    for b in _siblings(out, "old"):
+        man = b / "MANIFEST.json"
+        if man.exists():  # the commit did not finish: put the old set back
+            data = json.loads(man.read_text())
+            for n in data["names"]:
+                if n in data["existed"]:
+                    if (b / n).exists():
+                        os.replace(b / n, out / n)
+                else:
+                    (out / n).unlink(missing_ok=True)
+            notes.append(f"restored the previous outputs in {out} (a run was killed committing)")
+        shutil.rmtree(b, ignore_errors=True)
+    stale = _siblings(out, "tmp") + [p for p in out.glob(".ehsvctl-*") if p.is_dir()]
+    for t in stale:
+        shutil.rmtree(t, ignore_errors=True)
+        notes.append(f"removed {t} left by a killed run")
+    return notes
+
+
+@contextmanager
+def _locked(out: Path, wait: bool = False) -> Iterator[None]:
+    """Exclusive lock on OUT (re-entrant within a thread); ValueError if in use."""
+    key = os.path.realpath(out)
+    me = threading.get_ident()
+    with _HELD_LOCK:
+        held = _HELD.get(key)
+        if held is not None:
+            if held[2] != me:
+                raise ValueError(f"{out} is in use by another thread of this process")
+            _HELD[key] = (held[0], held[1] + 1, me)
+    if held is not None:
+        try:
+            yield
+        finally:
+            with _HELD_LOCK:
+                fd, depth, _ = _HELD[key]
+                _HELD[key] = (fd, depth - 1, me)
+        return
+    try:
+        import fcntl
+    except ImportError:  # Windows: no advisory locks here (documented)
+        yield
+        return
+    path = out / LOCK_NAME
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            other = os.pread(fd, 32, 0).decode(errors="replace").strip()
+            os.close(fd)
+            raise ValueError(
+                f"{out} is in use by another ehsvctl run"
+                + (f" (pid {other})" if other.isdigit() else "")
+                + "; wait for it to finish or choose another output directory"
+            ) from None
+        # the holder before us may have removed the file after we opened it
+        with contextlib.suppress(FileNotFoundError):
+            if os.stat(path).st_ino == os.fstat(fd).st_ino:
+                break
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        with _HELD_LOCK:
+            _HELD[key] = (fd, 1, me)
+        try:
+            yield
+        finally:
+            with _HELD_LOCK:
+                del _HELD[key]
+            with contextlib.suppress(OSError):
+                os.unlink(path)  # while still locked: OUT keeps only the outputs
+    finally:
+        os.close(fd)  # releases the flock
+
+
+@contextmanager
+def reserve(out: str | Path, names: Iterable[str], force: bool = False) -> Iterator[Path]:
+    """Hold OUT for the whole run: checks, lock, stale clean-up (see the module doc).
+
+    Creates OUT (and missing parents).  Raises ValueError (OUT is a file, a name
+    is a directory, a name exists without ``force``, OUT is in use) or OSError
+    (permission, not a directory) before any work is done.
     """
     names = list(names)
     out = check_outputs(out, names, force)
+    made = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".ehsvctl-", dir=out))
     try:
-        yield tmp
-        missing = [n for n in names if not (tmp / n).exists()]
-        if missing:
-            raise RuntimeError(f"internal error: {', '.join(missing)} not produced")
-        for n in names:
-            os.replace(tmp / n, out / n)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        with _locked(out):
+            from . import _scratch
+
+            for note in _recover_locked(out):
+                import warnings
+
+                warnings.warn(note, RuntimeWarning, stacklevel=3)
+            check_outputs(out, names, force)  # the clean-up may have restored files
+            _scratch.note_output(out, made)
+            yield out
+    except BaseException:
+        if made:  # a failed first run leaves no empty OUT behind
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise
+
+
+@contextmanager
+def output_dir(out: str | Path, names: Iterable[str], force: bool = False) -> Iterator[Path]:
+    """Yield a temporary folder next to OUT; on success commit ``names`` into OUT.
+
+    Reserves OUT first if this thread does not hold it already.  Every name
+    must be written into the folder; the whole set is committed at once, and
+    a failure anywhere leaves OUT as it was.
+    """
+    names = list(names)
+    with reserve(out, names, force) as out_p:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out_p.name}.ehsvctl-tmp-", dir=out_p.parent))
+        try:
+            yield tmp
+            missing = [n for n in names if not (tmp / n).is_file()]
+            if missing:
+                raise RuntimeError(f"internal error: {', '.join(missing)} not produced")
+            _commit(tmp, out_p, names, force)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+@contextmanager
+def _no_sigint() -> Iterator[None]:
+    """Hold SIGINT back during a commit (main thread); the commit is undone if one came."""
+    main = threading.current_thread() is threading.main_thread()
+    if main and hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    else:
+        yield
+
+
+def _commit(tmp: Path, out: Path, names: list[str], force: bool) -> None:
+    existed = [n for n in names if (out / n).exists() or (out / n).is_symlink()]
+    if existed and not force:
+        raise ValueError(f"{out}: would overwrite {', '.join(existed)}; use --force")
+    bak = out.parent / f".{out.name}.ehsvctl-old-{os.getpid()}-{secrets.token_hex(4)}"
+    with _no_sigint():
+        bak.mkdir()
+        (bak / "MANIFEST.json").write_text(json.dumps(dict(names=names, existed=existed)))
+        try:
+            for n in existed:
+                os.replace(out / n, bak / n)
+            for n in names:
+                os.replace(tmp / n, out / n)
+            if hasattr(signal, "sigpending") and signal.SIGINT in signal.sigpending():
+                raise KeyboardInterrupt
+        except BaseException:
+            _recover_locked(out)  # the manifest is still there: roll back
+            raise
+        (bak / "MANIFEST.json").unlink()  # the commit point
+        shutil.rmtree(bak, ignore_errors=True)
 
 
 def write_text(path: str | Path, text: str, force: bool = False) -> Path:
     """Write ``text`` to ``path`` atomically; an existing file needs ``force``."""
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path} is a directory; give a file path")
     if path.exists() and not force:
         raise ValueError(f"{path} exists; use force=True (CLI: --force) to replace it")
+    if not path.parent.is_dir():
+        raise ValueError(f"directory {path.parent} does not exist; create it first")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
     try:
         with os.fdopen(fd, "w") as fh:

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from .valves import VALVE_MODELS, law_class
+from .valves import VALVE_MODELS, check_models, law_class
 from .valves import valve as make_valve
 
 __all__ = ["pressure_flow_map", "PressureFlowMap", "SEED_Q_FAMILY_LPM", "SEED_XS_RANGE"]
@@ -169,11 +169,9 @@ def pressure_flow_map(
     [0.0, 18.622]
     """
     if isinstance(models, str):
-        models = [models]
-    models = tuple(models)
-    if not models:
-        raise ValueError("models is empty; allowed: one or more of " + ", ".join(VALVE_MODELS))
+        models = (models,)
     classes = [law_class(m) for m in models]  # unknown name -> ValueError
+    models = check_models(models, "models")  # empty, repeated
     try:
         psr_f = float(psr)
     except (TypeError, ValueError):

@@ -185,7 +185,7 @@ def test_save_failure_leaves_nothing(tmp_path, monkeypatch):
     monkeypatch.setattr(BenchResult, "plot_nrmse", boom)
     with pytest.raises(RuntimeError, match="figure failed"):
         r.save(tmp_path / "o")
-    assert list((tmp_path / "o").iterdir()) == []
+    assert list(tmp_path.iterdir()) == []  # no OUT (this save made it), no temp folder
 
 
 # -- CLI: bad input and safe outputs -----------------------------------------
@@ -287,14 +287,14 @@ def _failing_simulate(fail_on):
     return simulate
 
 
-def test_cli_solver_failure_one_line_exit_1(tmp_path, capsys, monkeypatch):
+def test_cli_solver_failure_one_line_exit_2(tmp_path, capsys, monkeypatch):
     import ehsvctl
 
     monkeypatch.setattr(ehsvctl.EHA, "simulate", _failing_simulate({"C5"}))
     code, _, err = _cli(
         ["bench", "--out", str(tmp_path / "o"), "--models", "C5", "--no-progress"], capsys
     )
-    assert code == 1
+    assert code == 2  # the README's policy (issue 9): every failure exits 2
     assert "simulation failed: model C5" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "o" / "trajectories.csv").exists()
 

@@ -37,7 +37,8 @@ def test_output_dir_leaves_nothing_on_failure(tmp_path):
         with output_dir(tmp_path / "out", ["a.csv"]) as tmp:
             (tmp / "a.csv").write_text("half")
             raise RuntimeError("boom")
-    assert list((tmp_path / "out").iterdir()) == []
+    # nothing at all: no OUT (this run made it), no temporary folder next to it
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_output_dir_needs_force_to_replace(tmp_path):

@@ -1,44 +1,107 @@
 """Command-line interface: a thin layer over the public API.
 
-Every command turns a ``ValueError`` (bad parameter, unknown model, malformed
-TOML, existing output) into one line on stderr and exit code 2, and a
-``SimulationError`` (solver failure: model, time, solver message) into one
-line and exit code 1.
+Error policy (README "Command line"; walked for every command by
+``tests/test_cli_errors.py``): a failure is ONE line on stderr,
+``ehsvctl: error: ...`` (``ehsvctl: simulation failed: ...`` for a solver
+failure or an exceeded budget), and exit code 2: bad input (ValueError, a
+usage error), a file-system error (permission, not a directory, missing
+parent), a solver failure, a budget past ``--max-time``, a parser recursion
+or memory error, an invalid result without ``--allow-invalid``.  Ctrl-C
+(SIGINT) ends any command within 2 s with exit code 130 and nothing written.
+Anything else is a bug: one line ``ehsvctl: internal error: ...``, exit 2
+(``EHSVCTL_TRACEBACK=1`` shows the traceback).
+
+Run as ``ehsvctl`` (or ``python -m ehsvctl``) a command runs in a child
+process its parent stops on Ctrl-C or past the budget, even inside gcc or a
+compiled solver (:mod:`._supervise`); ``main(argv)`` from Python runs in-process.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 
 import click
 
 from ._common import main_group
 
+#: command modules, each registering one command on import (add yours here)
+COMMAND_MODULES = ("bench_cmd", "export_cmd", "map_cmd", "params_cmd", "report_cmd", "tune_cmd")
 
-def main(argv=None):
-    """Console-script entry point."""
-    from ..eha import SimulationError
-    from . import (  # noqa: F401  (registers)
-        bench_cmd,
-        export_cmd,
-        map_cmd,
-        params_cmd,
-        report_cmd,
-        tune_cmd,
+#: exit codes
+EXIT_OK, EXIT_FAIL, EXIT_INTERRUPT = 0, 2, 130
+
+
+def _register() -> None:
+    import importlib
+
+    for m in COMMAND_MODULES:
+        importlib.import_module(f"{__name__}.{m}")
+
+
+def _one_line(text) -> str:
+    return " ".join(str(text).split())
+
+
+def failure_line(exc: BaseException) -> tuple[int, str]:
+    """(exit code, stderr line) for an exception escaping a command."""
+    from ..errors import SimulationError
+
+    if isinstance(exc, KeyboardInterrupt) or (
+        isinstance(exc, click.exceptions.Abort) and isinstance(exc.__context__, KeyboardInterrupt)
+    ):
+        return EXIT_INTERRUPT, "ehsvctl: interrupted"
+    if isinstance(exc, click.ClickException):
+        return EXIT_FAIL, f"ehsvctl: error: {_one_line(exc.format_message())}"
+    if isinstance(exc, SimulationError):
+        return EXIT_FAIL, f"ehsvctl: simulation failed: {_one_line(exc)}"
+    if isinstance(exc, ValueError):
+        return EXIT_FAIL, f"ehsvctl: error: {_one_line(exc)}"
+    if isinstance(exc, OSError):
+        what = exc.strerror or type(exc).__name__
+        where = exc.filename if exc.filename is not None else ""
+        return EXIT_FAIL, _one_line(f"ehsvctl: error: {what}: {where}".rstrip(": "))
+    if isinstance(exc, RecursionError):
+        return EXIT_FAIL, "ehsvctl: error: input nested too deeply (RecursionError)"
+    if isinstance(exc, MemoryError):
+        return EXIT_FAIL, "ehsvctl: error: out of memory (the run asked for more than is free)"
+    return EXIT_FAIL, _one_line(
+        f"ehsvctl: internal error: {type(exc).__name__}: {exc} "
+        "(EHSVCTL_TRACEBACK=1 shows the traceback)"
     )
 
+
+def run(argv=None) -> int:
+    """Run one command in this process; returns the exit code (see the module doc)."""
+    _register()
+    args = list(sys.argv[1:] if argv is None else argv)
     try:
-        main_group.main(args=argv, prog_name="ehsvctl", standalone_mode=False)
-    except click.exceptions.Abort:
-        click.echo("ehsvctl: aborted", err=True)
-        sys.exit(1)
-    except click.ClickException as exc:
-        click.echo(f"ehsvctl: {exc.format_message()}", err=True)
-        sys.exit(2)
-    except SimulationError as exc:
-        click.echo(f"ehsvctl: simulation failed: {' '.join(str(exc).split())}", err=True)
-        sys.exit(1)
-    except ValueError as exc:
-        click.echo(f"ehsvctl: error: {' '.join(str(exc).split())}", err=True)
-        sys.exit(2)
-    sys.exit(0)
+        # not main_group.main(): it prints a blank line on Ctrl-C before raising Abort
+        with main_group.make_context("ehsvctl", args) as ctx:
+            main_group.invoke(ctx)
+    except click.exceptions.Exit as exc:
+        return int(exc.exit_code or 0)
+    except SystemExit:
+        raise
+    except BaseException as exc:  # the policy: one line per failure
+        code, line = failure_line(exc)
+        if os.environ.get("EHSVCTL_TRACEBACK") and code != EXIT_INTERRUPT:
+            import traceback
+
+            traceback.print_exc()
+        click.echo(line, err=True)
+        return code
+    return EXIT_OK
+
+
+def main(argv=None):
+    """Console-script entry point (``ehsvctl``, ``python -m ehsvctl``).
+
+    Without ``argv`` the command runs supervised in a child process; with it
+    (tests, scripts) in this process.  Exits with the command's code.
+    """
+    if argv is None:
+        from ._supervise import supervised
+
+        sys.exit(supervised(sys.argv[1:], run))
+    sys.exit(run(argv))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from .. import __version__
-from ..valves import VALVE_MODELS
+from ..valves import VALVE_MODELS, check_models
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -18,16 +18,16 @@ def main_group():
 
 
 def parse_models(text: str | None, default=VALVE_MODELS) -> tuple[str, ...]:
-    """Comma-separated model names, validated against the registry."""
-    if not text:
+    """Comma-separated model names, validated (known, distinct, at least one)."""
+    if text is None:
         return tuple(default)
-    names = tuple(n.strip() for n in text.split(",") if n.strip())
-    bad = [n for n in names if n not in VALVE_MODELS]
-    if bad:
-        raise ValueError(
-            f"unknown valve model(s) {', '.join(bad)}; allowed: {', '.join(VALVE_MODELS)}"
-        )
-    return names
+    return check_models([n.strip() for n in text.split(",") if n.strip()], "--models")
+
+
+def _nonempty_path(ctx, param, value):
+    if value is not None and not str(value).strip():
+        raise click.BadParameter("is empty; give a directory path", ctx=ctx, param=param)
+    return value
 
 
 out_option = click.option(
@@ -35,7 +35,9 @@ out_option = click.option(
     "out",
     required=True,
     type=click.Path(file_okay=False),
-    help="Output directory (created if missing).",
+    callback=_nonempty_path,
+    help="Output directory (created if missing; its whole output set is replaced "
+    "at once, with --force).",
 )
 force_option = click.option(
     "--force", is_flag=True, default=False, help="Replace existing output files."
@@ -45,3 +47,33 @@ models_option = click.option(
     default=None,
     help=f"Comma-separated models (default: all of {','.join(VALVE_MODELS)}).",
 )
+
+
+def max_time_option(f):
+    """``--max-time SECONDS``: the command's wall-clock budget (see :mod:`ehsvctl.guard`).
+
+    The command body runs inside the budget; every simulate/trim/tune/dwell in
+    it takes the rest of it.  Past it: one line, exit 2.
+    """
+    import functools
+
+    from ._supervise import DEFAULT_MAX_TIME
+
+    @click.option(
+        "--max-time",
+        "max_time",
+        type=click.FloatRange(min=0.0, min_open=True),
+        default=DEFAULT_MAX_TIME,
+        show_default=True,
+        help="Wall-clock budget of the whole command [s] (inf: none).",
+    )
+    @functools.wraps(f)
+    def wrapper(*args, max_time, **kwargs):
+        from .. import guard
+
+        ctx = click.get_current_context()
+        name = f"ehsvctl {ctx.info_name}"
+        with guard.budget("command", name, max_time, source=f"--max-time={max_time:g} s"):
+            return f(*args, **kwargs)
+
+    return wrapper

@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import click
 
-from ._common import force_option, main_group, models_option, out_option, parse_models
+from ._common import (
+    force_option,
+    main_group,
+    max_time_option,
+    models_option,
+    out_option,
+    parse_models,
+)
 
 
 @main_group.command("bench")
@@ -52,6 +59,7 @@ from ._common import force_option, main_group, models_option, out_option, parse_
     help="If a compact model's simulation fails, report it and go on without it.",
 )
 @force_option
+@max_time_option
 def bench(out, models, params_file, scenario_file, dt, progress, jit, solver, keep_going, force):
     """Run the seed test bench (Figures 7-9) with every model against HF.
 
@@ -60,22 +68,22 @@ def bench(out, models, params_file, scenario_file, dt, progress, jit, solver, ke
     p12 against HF), bench.png, nrmse.png and run.json into OUT.
     """
     from ..bench import OUTPUT_NAMES, run_bench
-    from ..io import check_outputs
+    from ..io import reserve
 
     names = parse_models(models)
-    # Fail before the simulation if the outputs exist (no wasted run).
-    check_outputs(out, OUTPUT_NAMES, force)
-    result = run_bench(
-        models=names,
-        params=params_file,
-        scenario=scenario_file,
-        progress=progress,
-        dt=dt,
-        keep_going=keep_going,
-        jit=jit,
-        solver=solver,
-    )
-    path = result.save(out, force=force)
+    # OUT checked and locked before the simulation (no wasted run, no concurrent writer)
+    with reserve(out, OUTPUT_NAMES, force):
+        result = run_bench(
+            models=names,
+            params=params_file,
+            scenario=scenario_file,
+            progress=progress,
+            dt=dt,
+            keep_going=keep_going,
+            jit=jit,
+            solver=solver,
+        )
+        path = result.save(out, force=force)
     table = result.nrmse_wide()
     click.echo(f"NRMSE % against HF (files in {path}):")
     click.echo(table.to_string(float_format=lambda v: f"{v:8.3f}"))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from ..io import check_outputs, output_dir
+from ..io import output_dir, reserve
 from ._common import force_option, main_group, models_option, out_option, parse_models
 
 _NAMES = ("map.csv", "map.png")
@@ -45,17 +45,17 @@ def map_cmd(out, models, psr, xss, gpq, clk, force):
     from ..maps import pressure_flow_map
 
     names = parse_models(models)
-    check_outputs(out, _NAMES, force)  # fail before computing anything
-    overrides = {k: v for k, v in dict(xss=xss, gpq=gpq, clk=clk).items() if v is not None}
-    result = pressure_flow_map(names, psr=psr, **overrides)
-    import matplotlib
+    with reserve(out, _NAMES, force):  # fail before computing anything
+        overrides = {k: v for k, v in dict(xss=xss, gpq=gpq, clk=clk).items() if v is not None}
+        result = pressure_flow_map(names, psr=psr, **overrides)
+        import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
 
-    with output_dir(out, _NAMES, force) as tmp:
-        result.to_pandas().to_csv(tmp / "map.csv", index=False)
-        fig = result.plot()
-        fig.savefig(tmp / "map.png", dpi=100)
-        plt.close(fig)
+        with output_dir(out, _NAMES, force) as tmp:
+            result.to_pandas().to_csv(tmp / "map.csv", index=False)
+            fig = result.plot()
+            fig.savefig(tmp / "map.png", dpi=100)
+            plt.close(fig)
     click.echo(f"wrote {out}/map.csv and {out}/map.png ({len(names)} models)")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from ._common import force_option, main_group, out_option
+from ._common import force_option, main_group, max_time_option, out_option
 from .tune_cmd import (
     _envelope,
     _specs,
@@ -24,6 +24,7 @@ from .tune_cmd import (
 @models_opt
 @friction_option
 @force_option
+@max_time_option
 def report_cmd(out, params_file, gm, pm, models, friction, force):
     """Tune the loop and write DIR/report.html, DIR/report.md, DIR/margins.json.
 
@@ -31,24 +32,24 @@ def report_cmd(out, params_file, gm, pm, models, friction, force):
     margins, root locus with the tuned gain, margin maps over the envelope,
     small-step responses linear versus nonlinear.
     """
-    from ..io import check_outputs
+    from ..io import reserve
     from ..linear.config import load_config
     from ..linear.report import REPORT_FILES, write_report
     from ..linear.tune import check_specs
 
-    check_outputs(out, REPORT_FILES, force)
-    params, envelope, tune = load_config(params_file)
-    gm, pm = check_specs(*_specs(gm, pm, tune))
-    _, res = write_report(
-        out,
-        params,
-        params_file=params_file,
-        gm=gm,
-        pm=pm,
-        envelope=_envelope(envelope, models),
-        friction=friction,
-        force=force,
-    )
+    with reserve(out, REPORT_FILES, force):  # checked and locked before the work
+        params, envelope, tune = load_config(params_file)
+        gm, pm = check_specs(*_specs(gm, pm, tune))
+        _, res = write_report(
+            out,
+            params,
+            params_file=params_file,
+            gm=gm,
+            pm=pm,
+            envelope=_envelope(envelope, models),
+            friction=friction,
+            force=force,
+        )
     click.echo(
         f"wrote {out}/report.html, report.md, margins.json "
         f"(kp = {res.gain:.4g} A/m, {len(res.points)} operating points)"

@@ -6,7 +6,7 @@ import json
 
 import click
 
-from ._common import main_group, parse_models
+from ._common import main_group, max_time_option, parse_models
 
 
 def _specs(gm, pm, tune):
@@ -65,6 +65,7 @@ friction_option = click.option(
     help="Skip the nonlinear seed-scenario verification.",
 )
 @click.option("--json", "as_json", is_flag=True, default=False, help="Print JSON.")
+@max_time_option
 def tune_cmd(params_file, gm, pm, models, friction, no_verify, as_json):
     """Pick the servo gain kp [A/m] maximising bandwidth with GM/PM held everywhere.
 

@@ -27,6 +27,8 @@ from collections import OrderedDict
 import casadi as ca
 import numpy as np
 
+from .._scratch import jit_workdir
+
 __all__ = [
     "SOLVERS",
     "resolve_solver",
@@ -107,10 +109,20 @@ def jit_options() -> dict:
 
     No ``directory`` option: with it, CasADi 3.8 still writes an integrator's
     generated C file to the working directory but deletes it from the other
-    place, so the file would be left behind; without it every temporary is
-    in the working directory and removed at exit.
+    place, so the file would be left behind.  Instead every JIT build runs in
+    :func:`ehsvctl._scratch.jit_workdir` (the process's private directory as
+    working directory): nothing lands in the user's folder, and what a killed
+    process leaves is removed by the next one.
     """
-    return dict(jit=True, compiler="shell", jit_options={"flags": ["-O2"], "verbose": False})
+    # CasADi would delete its files at unload, i.e. after our atexit removal of
+    # the whole scratch dir (a warning per file): we remove them instead
+    return dict(
+        jit=True,
+        compiler="shell",
+        jit_cleanup=False,
+        # -w: gcc's warnings on CasADi's generated code are noise on the user's stderr
+        jit_options={"flags": ["-O2", "-w"], "verbose": False, "cleanup": False},
+    )
 
 
 def _no_jit(sopts: dict) -> dict:
@@ -210,7 +222,11 @@ def build(eha, plugin: str, tout: np.ndarray, opts: dict, groups=None, ramp: boo
     if ramp:
         dae = ramped(dae)
     try:
-        F = ca.integrator(f"eha_{eha.name}", plugin, dae, 0.0, tout, sopts)
+        if "jit" in sopts:
+            with jit_workdir():  # gcc's temporaries in the private scratch dir
+                F = ca.integrator(f"eha_{eha.name}", plugin, dae, 0.0, tout, sopts)
+        else:
+            F = ca.integrator(f"eha_{eha.name}", plugin, dae, 0.0, tout, sopts)
     except RuntimeError as exc:
         if "jit" not in sopts:
             raise

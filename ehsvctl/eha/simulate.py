@@ -23,6 +23,7 @@ import casadi as ca
 import numpy as np
 
 from .. import guard
+from .._scratch import jit_workdir
 from ..errors import BudgetExceeded, SimulationError
 from . import integrators as ig
 from .results import SimResult
@@ -73,14 +74,15 @@ def _outputs(eha, n: int, jit: bool = False):
             X, Z, U = (ca.MX.sym(k, f.size1_in(i), n) for i, k in enumerate("xzu"))
             P = ca.MX.sym("p", f.size_in(3))
             try:
-                f = ca.Function(
-                    "eha_out_jit",
-                    [X, Z, U, P],
-                    [f(X, Z, U, P)],
-                    ["x", "z", "u", "p"],
-                    ["y"],
-                    ig.jit_options(),
-                )
+                with jit_workdir():
+                    f = ca.Function(
+                        "eha_out_jit",
+                        [X, Z, U, P],
+                        [f(X, Z, U, P)],
+                        ["x", "z", "u", "p"],
+                        ["y"],
+                        ig.jit_options(),
+                    )
             except RuntimeError:
                 ig.mark_jit_broken()
         hit = ig.remember(key, (ig.Buffered(f, ("x", "z", "u", "p"), ("y",)), m.output_names))

@@ -73,7 +73,7 @@ class Envelope:
     models: tuple = DEFAULT_MODELS
 
     def __post_init__(self):
-        from ..valves import VALVE_MODELS
+        from ..valves import check_models
 
         for name in ("psr", "load", "speed", "com", "models"):
             val = getattr(self, name)
@@ -91,12 +91,7 @@ class Envelope:
                     raise ValueError(
                         f"envelope {name} fraction {v!r}; allowed (-1, 1) of the {ref}"
                     )
-        bad = [m for m in self.models if m not in VALVE_MODELS]
-        if bad:
-            raise ValueError(
-                f"unknown valve model(s) {', '.join(map(str, bad))} in envelope; "
-                f"allowed: {', '.join(VALVE_MODELS)}"
-            )
+        object.__setattr__(self, "models", check_models(self.models, "envelope models"))
 
     @classmethod
     def from_dict(cls, data: dict) -> Envelope:

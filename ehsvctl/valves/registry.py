@@ -25,6 +25,32 @@ _LAWS: dict[str, type[ValveLaw]] = {
 VALVE_MODELS: tuple[str, ...] = tuple(_LAWS)
 
 
+def check_models(models, what: str = "models") -> tuple[str, ...]:
+    """A validated tuple of registry names: a non-empty sequence of known,
+    distinct names (a single name is accepted); ValueError/TypeError naming ``what``."""
+    if isinstance(models, str):
+        models = (models,)
+    try:
+        names = tuple(models)
+    except TypeError:
+        raise TypeError(
+            f"{what}={models!r} must be a sequence of valve-law names "
+            f"(allowed: {', '.join(VALVE_MODELS)})"
+        ) from None
+    if not names:
+        raise ValueError(f"{what} is empty; give at least one of {', '.join(VALVE_MODELS)}")
+    bad = [n for n in names if not isinstance(n, str) or n not in VALVE_MODELS]
+    if bad:
+        raise ValueError(
+            f"unknown valve model(s) {', '.join(map(str, bad))}; "
+            f"allowed: {', '.join(VALVE_MODELS)} (in {what})"
+        )
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ValueError(f"{what} lists {', '.join(dup)} more than once; give each model once")
+    return names
+
+
 def law_class(name: str) -> type[ValveLaw]:
     """The class registered under ``name``; unknown names raise ValueError."""
     try:

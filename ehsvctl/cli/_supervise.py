@@ -1,0 +1,162 @@
+"""The CLI's parent process: stops its command on Ctrl-C or past the budget.
+
+Inside Python and SUNDIALS a command stops by itself (:mod:`ehsvctl.guard`),
+but some native calls never look at signals: gcc run by CasADi's JIT (through
+``system()``, which ignores SIGINT), a compiled Rosenbrock integrator.  So
+``ehsvctl`` forks after start-up (~1 ms, the imports are shared) and the
+command runs in the child, the parent waiting:
+
+* SIGINT or SIGTERM to the parent: the child gets SIGINT (it also got the
+  terminal's), 0.8 s to stop cleanly, then SIGKILL with whatever it started
+  (gcc); the parent rolls back what
+  the child was writing and removes its scratch directory
+  (:func:`ehsvctl._scratch.sweep`), then exits 130 (143 for SIGTERM).
+* Past ``--max-time`` plus a grace of 5 s + 5 % (the command's own budget
+  fires first and exits 2 with its message): SIGKILL, clean-up, exit 2.
+
+Where there is no ``fork`` (Windows) or ``EHSVCTL_NO_SUPERVISE`` is set, the
+command runs in-process.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import sys
+import time
+
+__all__ = ["supervised", "DEFAULT_MAX_TIME", "backstop"]
+
+#: Default ``--max-time`` of a command [s].
+DEFAULT_MAX_TIME = 600.0
+_STOP_GRACE = 0.8  # s a stopping child gets before SIGKILL
+#: (fraction, seconds) the parent waits past --max-time before killing
+GRACE = (0.05, 5.0)
+
+
+class _Stop(BaseException):
+    def __init__(self, signum):
+        self.signum = signum
+
+
+def _raise_stop(signum, frame):
+    raise _Stop(signum)
+
+
+def backstop(argv) -> float:
+    """Seconds after which the parent kills the command: ``--max-time`` + grace."""
+    limit = DEFAULT_MAX_TIME
+    for k, a in enumerate(argv):
+        val = None
+        if a == "--max-time" and k + 1 < len(argv):
+            val = argv[k + 1]
+        elif a.startswith("--max-time="):
+            val = a.split("=", 1)[1]
+        if val is not None:
+            try:
+                limit = float(val)
+            except ValueError:
+                pass  # click reports the bad value
+    if not (limit > 0) or limit == float("inf"):
+        return 0.0  # no backstop (math.inf: unlimited, or a value click rejects)
+    return limit * (1.0 + GRACE[0]) + GRACE[1]
+
+
+def _reap(pid: int, grace: float) -> int | None:
+    """Wait up to ``grace`` s for the child; its wait status, or None if still running."""
+    end = time.monotonic() + grace
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            return status
+        if time.monotonic() >= end:
+            return None
+        time.sleep(0.01)
+
+
+def _descendants(pid: int) -> list[int]:
+    """Processes below ``pid`` (Linux /proc; empty elsewhere)."""
+    children: dict[int, list[int]] = {}
+    with contextlib.suppress(OSError):
+        for d in os.listdir("/proc"):
+            if d.isdigit():
+                with contextlib.suppress(OSError, ValueError, IndexError):
+                    with open(f"/proc/{d}/stat") as fh:
+                        ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
+                    children.setdefault(ppid, []).append(int(d))
+    out, todo = [], [pid]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            out.append(c)
+            todo.append(c)
+    return out
+
+
+def _clean(pid: int) -> None:
+    from .. import _scratch
+
+    for note in _scratch.sweep(pid):
+        print(f"ehsvctl: {note}", file=sys.stderr)
+
+
+def supervised(argv, run) -> int:
+    """Run ``run(argv)`` in a child process; returns the exit code (see module doc)."""
+    if not hasattr(os, "fork") or os.environ.get("EHSVCTL_NO_SUPERVISE"):
+        return run(argv)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    pid = os.fork()
+    if pid == 0:  # the command; its exit runs the usual clean-up (atexit)
+        code = run(argv)
+        if code == 130:  # interrupted: clean up and go, without the slow teardown
+            import atexit
+
+            sys.stdout.flush()
+            sys.stderr.flush()
+            atexit._run_exitfuncs()
+            os._exit(code)
+        return code
+    old = {s: signal.signal(s, _raise_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    old[signal.SIGALRM] = signal.signal(signal.SIGALRM, _raise_stop)
+    limit = backstop(argv)
+    if limit:
+        signal.setitimer(signal.ITIMER_REAL, limit)
+    try:
+        _, status = os.waitpid(pid, 0)
+    except _Stop as stop:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        for s in (signal.SIGINT, signal.SIGTERM, signal.SIGALRM):
+            signal.signal(s, signal.SIG_IGN)
+        if stop.signum != signal.SIGALRM:
+            time.sleep(0.05)  # a terminal's Ctrl-C reached the child as well
+        if _reap(pid, 0.0) is None:
+            os.kill(pid, signal.SIGINT)
+        killed = _reap(pid, _STOP_GRACE) is None
+        if killed:
+            for p in [pid, *_descendants(pid)]:  # gcc under system() ignores SIGINT
+                with contextlib.suppress(OSError):
+                    os.kill(p, signal.SIGKILL)
+            os.waitpid(pid, 0)
+        _clean(pid)
+        if killed and stop.signum != signal.SIGALRM:
+            print("ehsvctl: interrupted", file=sys.stderr)
+        if stop.signum == signal.SIGALRM:
+            print(
+                f"ehsvctl: error: the command ran {limit:.3g} s, past its --max-time budget "
+                "and the grace, without stopping (a native call with no signal check) "
+                "and was killed",
+                file=sys.stderr,
+            )
+            return 2
+        return 130 if stop.signum == signal.SIGINT else 143
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    signal.setitimer(signal.ITIMER_REAL, 0.0)
+    if os.WIFEXITED(status):
+        return os.WEXITSTATUS(status)
+    sig = os.WTERMSIG(status)
+    _clean(pid)
+    print(f"ehsvctl: error: the command was killed by signal {sig}", file=sys.stderr)
+    return 2

@@ -1,0 +1,511 @@
+"""The CLI error policy, walked through every command (README "Command line").
+
+Every failure is ONE line on stderr and exit code 2; Ctrl-C is exit code 130.
+The walk is a table: one row per (command, kind of failure).  A new command
+adds its rows here; ``test_every_command_is_walked`` fails until it has a row
+of every kind in ``KINDS`` that applies to it (and lists in ``NOT_APPLICABLE``
+the kinds that do not, with the reason).
+
+Placeholders in argv: {tmp} (a fresh directory), {file} (an existing plain
+file), {deep} (a TOML nested 100,000 levels), {binary} (non-UTF-8 bytes),
+{missing} (a path that does not exist), {full} (an OUT already holding the
+command's outputs), {blocked} (an OUT with a directory where an output file
+goes), {long} (a 200 s scenario).
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import re
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+import ehsvctl
+from ehsvctl.errors import SimulationError
+
+KINDS = (
+    "bad value",
+    "missing file",
+    "not a directory",
+    "permission",
+    "existing output",
+    "directory in the way",
+    "recursion",
+    "non-utf8",
+    "solver failure",
+    "budget",
+    "memory",
+    "interrupt",
+)
+
+# (command, kind, argv, stderr regex, patch) -- patch: None, or (target, exception)
+# raised by the named callable, for failures the test cannot cause for real
+WALK = [
+    # -- bench
+    (
+        "bench",
+        "bad value",
+        ["bench", "--out", "{tmp}/o", "--dt", "-1"],
+        r"dt=-1.0 is out of range",
+    ),
+    (
+        "bench",
+        "missing file",
+        ["bench", "--out", "{tmp}/o", "--params", "{missing}"],
+        r"TOML file not found",
+    ),
+    ("bench", "not a directory", ["bench", "--out", "{file}/o"], r"Not a directory: .*/o"),
+    (
+        "bench",
+        "permission",
+        ["bench", "--out", "{tmp}/o"],
+        r"Permission denied: .*o",
+        ("pathlib.Path.mkdir", PermissionError(13, "Permission denied", "o")),
+    ),
+    (
+        "bench",
+        "existing output",
+        ["bench", "--out", "{full}", "--models", "C5"],
+        r"would overwrite .*run\.json.*--force",
+    ),
+    (
+        "bench",
+        "directory in the way",
+        ["bench", "--out", "{blocked}", "--force"],
+        r"nrmse\.csv is a directory in the way",
+    ),
+    (
+        "bench",
+        "recursion",
+        ["bench", "--out", "{tmp}/o", "--params", "{deep}"],
+        r"nested too deeply",
+    ),
+    (
+        "bench",
+        "non-utf8",
+        ["bench", "--out", "{tmp}/o", "--params", "{binary}"],
+        r"binary\.toml is not UTF-8",
+    ),
+    (
+        "bench",
+        "solver failure",
+        ["bench", "--out", "{tmp}/o", "--models", "C5", "--no-progress"],
+        r"simulation failed: model HF: injected",
+        ("ehsvctl.EHA.simulate", SimulationError("model HF: injected")),
+    ),
+    (
+        "bench",
+        "budget",
+        [
+            "bench",
+            "--out",
+            "{tmp}/o",
+            "--scenario",
+            "{long}",
+            "--max-time",
+            "0.2",
+            "--no-progress",
+        ],
+        r"simulation failed: model HF: simulate stopped at simulated t = [0-9.e+-]+ s "
+        r"of 200 s .*budget --max-time=0.2 s exceeded",
+    ),
+    (
+        "bench",
+        "memory",
+        ["bench", "--out", "{tmp}/o", "--no-progress"],
+        r"out of memory",
+        ("ehsvctl.bench.run_bench", MemoryError()),
+    ),
+    (
+        "bench",
+        "interrupt",
+        ["bench", "--out", "{tmp}/o", "--no-progress"],
+        r"^ehsvctl: interrupted$",
+        ("ehsvctl.bench.run_bench", KeyboardInterrupt()),
+    ),
+    # -- map
+    ("map", "bad value", ["map", "--out", "{tmp}/o", "--psr", "-5"], r"P_SR|psr"),
+    ("map", "not a directory", ["map", "--out", "{file}/o"], r"Not a directory"),
+    (
+        "map",
+        "permission",
+        ["map", "--out", "{tmp}/o"],
+        r"Permission denied",
+        ("pathlib.Path.mkdir", PermissionError(13, "Permission denied", "o")),
+    ),
+    ("map", "existing output", ["map", "--out", "{full}"], r"would overwrite map\.csv"),
+    (
+        "map",
+        "directory in the way",
+        ["map", "--out", "{blocked}", "--force"],
+        r"map\.png is a directory in the way",
+    ),
+    (
+        "map",
+        "memory",
+        ["map", "--out", "{tmp}/o"],
+        r"out of memory",
+        ("ehsvctl.maps.pressure_flow_map", MemoryError()),
+    ),
+    (
+        "map",
+        "interrupt",
+        ["map", "--out", "{tmp}/o"],
+        r"^ehsvctl: interrupted$",
+        ("ehsvctl.maps.pressure_flow_map", KeyboardInterrupt()),
+    ),
+    # -- params
+    ("params", "missing file", ["params", "--file", "{missing}"], r"TOML file not found"),
+    (
+        "params",
+        "not a directory",
+        ["params", "--save", "{file}/x.toml"],
+        r"does not exist|Not a directory",
+    ),
+    (
+        "params",
+        "permission",
+        ["params", "--save", "{tmp}/x.toml"],
+        r"Permission denied",
+        ("tempfile.mkstemp", PermissionError(13, "Permission denied", "x.toml")),
+    ),
+    ("params", "existing output", ["params", "--save", "{file}"], r"exists; use force"),
+    ("params", "directory in the way", ["params", "--save", "{tmp}"], r"is a directory"),
+    (
+        "params",
+        "bad value",
+        ["params", "--file", "{badparam}"],
+        r"parameter mass=-1.0 is out of range",
+    ),
+    ("params", "recursion", ["params", "--file", "{deep}"], r"nested too deeply"),
+    ("params", "non-utf8", ["params", "--file", "{binary}"], r"not UTF-8"),
+    (
+        "params",
+        "interrupt",
+        ["params", "--show"],
+        r"^ehsvctl: interrupted$",
+        ("ehsvctl.cli.params_cmd._table", KeyboardInterrupt()),
+    ),
+    # -- tune
+    ("tune", "bad value", ["tune", "--gm", "100", "--no-verify"], r"gm=100.0 dB is out of range"),
+    ("tune", "missing file", ["tune", "--params", "{missing}"], r"TOML file not found"),
+    ("tune", "recursion", ["tune", "--params", "{deep}"], r"nested too deeply"),
+    ("tune", "non-utf8", ["tune", "--params", "{binary}"], r"not UTF-8"),
+    (
+        "tune",
+        "solver failure",
+        ["tune", "--no-verify"],
+        r"simulation failed: model C5: injected",
+        ("ehsvctl.linear.tune._tune", SimulationError("model C5: injected")),
+    ),
+    (
+        "tune",
+        "budget",
+        ["tune", "--max-time", "0.001"],
+        r"simulation failed: model .*stopped .*budget --max-time=0.001 s exceeded",
+    ),
+    (
+        "tune",
+        "memory",
+        ["tune", "--no-verify"],
+        r"out of memory",
+        ("ehsvctl.linear.tune._tune", MemoryError()),
+    ),
+    (
+        "tune",
+        "interrupt",
+        ["tune"],
+        r"^ehsvctl: interrupted$",
+        ("ehsvctl.linear.tune._tune", KeyboardInterrupt()),
+    ),
+    # -- report
+    (
+        "report",
+        "bad value",
+        ["report", "--out", "{tmp}/o", "--gm", "100"],
+        r"gm=100.0 dB is out of range",
+    ),
+    (
+        "report",
+        "missing file",
+        ["report", "--out", "{tmp}/o", "--params", "{missing}"],
+        r"TOML file not found",
+    ),
+    ("report", "not a directory", ["report", "--out", "{file}/o"], r"Not a directory"),
+    (
+        "report",
+        "permission",
+        ["report", "--out", "{tmp}/o"],
+        r"Permission denied",
+        ("pathlib.Path.mkdir", PermissionError(13, "Permission denied", "o")),
+    ),
+    ("report", "existing output", ["report", "--out", "{full}"], r"would overwrite report\.html"),
+    (
+        "report",
+        "directory in the way",
+        ["report", "--out", "{blocked}", "--force"],
+        r"report\.md is a directory in the way",
+    ),
+    (
+        "report",
+        "recursion",
+        ["report", "--out", "{tmp}/o", "--params", "{deep}"],
+        r"nested too deeply",
+    ),
+    ("report", "non-utf8", ["report", "--out", "{tmp}/o", "--params", "{binary}"], r"not UTF-8"),
+    (
+        "report",
+        "solver failure",
+        ["report", "--out", "{tmp}/o"],
+        r"simulation failed: model C5: injected",
+        ("ehsvctl.linear.tune._tune", SimulationError("model C5: injected")),
+    ),
+    (
+        "report",
+        "budget",
+        ["report", "--out", "{tmp}/o", "--max-time", "0.001"],
+        r"simulation failed: .*budget --max-time=0.001 s exceeded",
+    ),
+    (
+        "report",
+        "memory",
+        ["report", "--out", "{tmp}/o"],
+        r"out of memory",
+        ("ehsvctl.linear.tune._tune", MemoryError()),
+    ),
+    (
+        "report",
+        "interrupt",
+        ["report", "--out", "{tmp}/o"],
+        r"^ehsvctl: interrupted$",
+        ("ehsvctl.linear.tune._tune", KeyboardInterrupt()),
+    ),
+    # -- export
+    ("export", "bad value", ["export", "--out", "{tmp}/o", "--law", "HF"], r"explicit|HF"),
+    (
+        "export",
+        "missing file",
+        ["export", "--out", "{tmp}/o", "--params", "{missing}"],
+        r"TOML file not found",
+    ),
+    ("export", "not a directory", ["export", "--out", "{file}/o"], r"Not a directory"),
+    ("export", "existing output", ["export", "--out", "{full}"], r"would overwrite"),
+    (
+        "export",
+        "recursion",
+        ["export", "--out", "{tmp}/o", "--params", "{deep}"],
+        r"nested too deeply",
+    ),
+    ("export", "non-utf8", ["export", "--out", "{tmp}/o", "--params", "{binary}"], r"not UTF-8"),
+    (
+        "export",
+        "interrupt",
+        ["export", "--out", "{tmp}/o"],
+        r"^ehsvctl: interrupted$",
+        ("ehsvctl.twin.export.export", KeyboardInterrupt()),
+    ),
+]
+
+#: kinds that cannot happen for a command, with the reason
+NOT_APPLICABLE = {
+    "map": {
+        "missing file": "reads no file",
+        "recursion": "reads no file",
+        "non-utf8": "reads no file",
+        "solver failure": "no solver (closed-form laws)",
+        "budget": "closed-form evaluation, bounded by its grid size",
+    },
+    "params": {
+        "solver failure": "no solver",
+        "budget": "no solver",
+        "memory": "a parameter table",
+    },
+    "tune": {
+        "not a directory": "writes no file",
+        "permission": "writes no file",
+        "existing output": "writes no file",
+        "directory in the way": "writes no file",
+    },
+    "export": {
+        "permission": "same output-set path as bench (ehsvctl.io)",
+        "directory in the way": "same output-set path as bench (ehsvctl.io)",
+        "solver failure": "its check run is covered by tests/test_export.py",
+        "budget": "code generation; the check run is a simulate under the default budget",
+        "memory": "code generation",
+    },
+}
+
+LONG_SCENARIO = """[scenario]
+t_end = 200.0
+com = [[0.0, 0.02], [60.0, -0.02], [140.0, 0.01]]
+load = [[0.0, 0.0], [100.0, 5000.0]]
+psr = [[0.0, 20e6]]
+"""
+
+_OUTPUTS = {
+    "bench": ("run.json", "nrmse.csv"),
+    "map": ("map.csv", "map.png"),
+    "report": ("report.html", "report.md"),
+    "export": ("export.json", "scenario.csv", "eha.c", "eha.h"),
+}
+
+
+@pytest.fixture
+def places(tmp_path):
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "deep.toml").write_text("a = " + "[" * 100_000 + "]" * 100_000 + "\n")
+    (tmp_path / "binary.toml").write_bytes(b"\xff\xfe[eha]\nmass = 1.0\n")
+    (tmp_path / "bad.toml").write_text("[eha]\nmass = -1.0\n")
+    (tmp_path / "long.toml").write_text(LONG_SCENARIO)
+    return dict(
+        tmp=str(tmp_path),
+        file=str(tmp_path / "afile"),
+        deep=str(tmp_path / "deep.toml"),
+        binary=str(tmp_path / "binary.toml"),
+        badparam=str(tmp_path / "bad.toml"),
+        long=str(tmp_path / "long.toml"),
+        missing=str(tmp_path / "nothing.toml"),
+    )
+
+
+def _out_dirs(tmp_path, cmd):
+    full, blocked = tmp_path / "full", tmp_path / "blocked"
+    for d in (full, blocked):
+        d.mkdir()
+    for n in _OUTPUTS.get(cmd, ()):
+        (full / n).write_text("old")
+    names = _OUTPUTS.get(cmd, ("x",))
+    (blocked / names[-1]).mkdir()
+    return dict(full=str(full), blocked=str(blocked))
+
+
+def _patch(monkeypatch, target, exc):
+    def boom(*a, **k):
+        raise exc
+
+    if target.startswith("pathlib.Path."):
+        monkeypatch.setattr(pathlib.Path, target.rsplit(".", 1)[1], boom)
+        return
+    module, name = target.rsplit(".", 1)
+    if module == "ehsvctl.EHA":
+        monkeypatch.setattr(ehsvctl.EHA, name, boom)
+        return
+    __import__(module)
+    monkeypatch.setattr(sys.modules[module], name, boom)
+
+
+def run_cli(argv, capsys):
+    from ehsvctl.cli import main
+
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    out, err = capsys.readouterr()
+    return exc.value.code, out, err
+
+
+@pytest.mark.parametrize("row", WALK, ids=[f"{r[0]}-{r[1].replace(' ', '_')}" for r in WALK])
+def test_failure_is_one_line_exit_2(row, places, tmp_path, capsys, monkeypatch):
+    cmd, kind, argv, pattern, *patch = row
+    values = dict(places, **_out_dirs(tmp_path, cmd))
+    argv = [a.format(**values) for a in argv]
+    if patch:
+        _patch(monkeypatch, *patch[0])
+    if kind == "permission" and "mkdir" in patch[0][0]:
+        argv = [a.replace("/o", "/new/o") for a in argv]
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    code, out, err = run_cli(argv, capsys)
+    lines = err.strip().splitlines()
+    assert code == (130 if kind == "interrupt" else 2), (argv, err)
+    assert len(lines) == 1, err
+    assert re.search(pattern, lines[0]), lines[0]
+    assert lines[0].startswith("ehsvctl: ")
+    # nothing written: no new file or folder anywhere under tmp_path
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before
+
+
+def test_every_command_is_walked():
+    from ehsvctl.cli import _register
+    from ehsvctl.cli._common import main_group
+
+    _register()
+    covered: dict[str, set] = {}
+    for cmd, kind, *_ in WALK:
+        covered.setdefault(cmd, set()).add(kind)
+    for cmd in main_group.commands:
+        missing = set(KINDS) - covered.get(cmd, set()) - set(NOT_APPLICABLE.get(cmd, {}))
+        assert not missing, f"command {cmd!r} has no error-walk row for: {sorted(missing)}"
+
+
+# -- real signals through the supervised CLI (a child process, killed by its parent)
+def _start(args, cwd):
+    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
+    return subprocess.Popen(
+        [sys.executable, "-m", "ehsvctl", *args],
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _interrupt(proc, after):
+    time.sleep(after)
+    proc.send_signal(signal.SIGINT)
+    t0 = time.monotonic()
+    out, err = proc.communicate(timeout=60)
+    return proc.returncode, err, time.monotonic() - t0
+
+
+@pytest.mark.parametrize(
+    "args, where",
+    [
+        (["--scenario", "long.toml", "--models", "C5"], "sundials"),
+        (["--jit", "--models", "C5"], "gcc"),
+    ],
+    ids=["in-sundials", "in-gcc"],
+)
+def test_sigint_ends_the_command_with_130_and_writes_nothing(tmp_path, args, where):
+    """Ctrl-C while IDAS integrates a 200 s scenario, or while gcc compiles the
+    JIT model: exit 130, one line, no OUT, nothing in the working directory, the
+    child's scratch directory removed."""
+    from ehsvctl import _scratch
+
+    (tmp_path / "long.toml").write_text(LONG_SCENARIO)
+    proc = _start(["bench", "--out", "o", "--no-progress", *args], tmp_path)
+    code, err, took = _interrupt(proc, 2.0)
+    assert code == 130, err
+    assert err.strip().splitlines()[-1] == "ehsvctl: interrupted", err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["long.toml"]
+    left = [d for d in _scratch._base().iterdir() if _scratch._pid_of(d) == proc.pid]
+    assert not left
+    # (the 2 s bound is measured by benchmarks/robustness.py, not asserted here)
+    print(f"{where}: stopped {took:.2f} s after SIGINT")
+
+
+def test_parent_kills_a_command_that_ignores_its_budget(tmp_path):
+    """A native call with no signal check (here: SIGINT and SIGALRM blocked)
+    past --max-time plus the grace: the parent kills it, one line, exit 2."""
+    code = textwrap.dedent(
+        """
+        import signal, sys, time
+        from ehsvctl.cli import _supervise
+        _supervise.GRACE = (0.0, 0.3)
+        def stuck(argv):
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGALRM})
+            time.sleep(60)
+            return 0
+        sys.exit(_supervise.supervised(["bench", "--max-time", "0.2"], stuck))
+        """
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=90)
+    assert r.returncode == 2, r.stderr  # the 60 s sleep would have returned 0
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "past its --max-time budget" in lines[0], r.stderr
