@@ -3,6 +3,7 @@
     pip install -e '.[test,mutation]'
     python tools/mutation.py                      # every module below
     python tools/mutation.py valves io            # some of them
+    python tools/mutation.py --sample 60          # 60 random mutants per module
     python tools/mutation.py --report-only        # re-read the last run's results
 
 Runs ``nice -n 19 mutmut run`` (the machine may be shared) on the modules'
@@ -11,10 +12,16 @@ pyproject.toml.  mutmut runs, for each mutant, only the tests that call the
 mutated function (recorded once in its stats pass), slow grids excluded, and
 stops at the first failure, so each module is its own targeted subset.
 
+A full run of every module takes hours on a shared two-core machine; with
+``--sample N`` it generates all mutants (and mutmut's stats pass), then runs N
+of each module drawn at random (``--seed``), and reports the score with a 95 %
+Wilson interval; the sample is a fair estimate of the module's score.
+
 Then it classifies every mutant: killed, survived, timeout, no tests, and
 *equivalent*: a survivor whose diff matches an entry of
 ``tools/mutation_equivalent.toml`` (function, removed line, added line and
-the reason it cannot change a result).  Score = killed / (all - equivalent).
+the reason it cannot change a result).  Score = killed / (all - equivalent),
+strict: timeouts are reported apart and not counted as kills.
 Prints a Markdown table per module and the survivors not argued, and writes
 ``mutants/report.json``.
 """
@@ -23,7 +30,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import random
 import subprocess
 import sys
 import time
@@ -83,14 +92,42 @@ def _equivalents() -> list[dict]:
     return tomllib.loads(EQUIVALENT.read_text()).get("equivalent", [])
 
 
-def report(names: list[str]) -> dict:
+def _wilson(k: int, n: int, z: float = 1.96) -> list[float] | None:
+    """95 % Wilson score interval of a proportion k / n, in percent."""
+    if n == 0:
+        return None
+    p = k / n
+    c = (p + z * z / (2 * n)) / (1 + z * z / n)
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return [round(100 * (c - h), 1), round(100 * (c + h), 1)]
+
+
+def _mutmut(args: list[str], log: Path) -> int:
+    cmd = ["nice", "-n", "19", sys.executable, "-m", "mutmut", "run", *args]
+    log.parent.mkdir(exist_ok=True)
+    with open(log, "a") as fh:
+        return subprocess.run(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT).returncode
+
+
+def sample(names: list[str], n: int, seed: int) -> list[str]:
+    """n mutant names per module, drawn at random (all of a smaller module)."""
+    rng = random.Random(seed)
+    keys = sorted(_results())
+    out = []
+    for mod in names:
+        mine = [k for k in keys if _module_of(k) == mod]
+        out += mine if len(mine) <= n else rng.sample(mine, n)
+    return out
+
+
+def report(names: list[str], only: set[str] | None = None) -> dict:
     os.chdir(ROOT)
     eq = _equivalents()
     per = {n: dict(total=0, killed=0, survived=0, equivalent=0, timeout=0, other=0) for n in names}
     survivors, argued = [], []
     for key, code in sorted(_results().items()):
         mod = _module_of(key)
-        if mod not in per:
+        if mod not in per or (only is not None and key not in only):
             continue
         st = _status(code)
         row = per[mod]
@@ -98,7 +135,6 @@ def report(names: list[str]) -> dict:
         if st in ("killed", "caught by type check"):
             row["killed"] += 1
         elif st == "timeout":
-            # a mutant that makes the tests hang is caught (the run would not finish)
             row["timeout"] += 1
         elif st == "not checked":
             row["other"] += 1
@@ -118,20 +154,31 @@ def report(names: list[str]) -> dict:
     tot = {k: sum(r[k] for r in per.values()) for k in keys}
     for row in (*per.values(), tot):
         live = row["total"] - row["equivalent"] - row["other"]
-        caught = row["killed"] + row["timeout"]
+        # strict: a timeout is not counted as a kill (on a loaded machine it may be
+        # the load, not the mutant); it is reported in its own column
+        caught = row["killed"]
         row["score_pct"] = round(100.0 * caught / live, 1) if live else None
+        row["ci95_pct"] = _wilson(caught, live)
     commit = subprocess.run(
         ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
     ).stdout.strip()
-    out = dict(commit=commit, modules=per, total=tot, survivors=survivors, equivalent=argued)
+    out = dict(
+        commit=commit,
+        sampled=only is not None,
+        modules=per,
+        total=tot,
+        survivors=survivors,
+        equivalent=argued,
+    )
     (ROOT / "mutants" / "report.json").write_text(json.dumps(out, indent=2, ensure_ascii=False))
-    print(f"mutation score at {commit} (killed + timeout) / (all - equivalent - not checked)\n")
-    print("| module | mutants | killed | timeout | equivalent | survived | score |")
-    print("|---|---|---|---|---|---|---|")
+    print(f"mutation score at {commit}: killed / (all - equivalent - not checked)\n")
+    print("| module | mutants | killed | timeout | equivalent | survived | score | 95 % CI |")
+    print("|---|---|---|---|---|---|---|---|")
     for n, r in {**per, "all": tot}.items():
+        ci = "-" if r["ci95_pct"] is None else f"{r['ci95_pct'][0]}-{r['ci95_pct'][1]} %"
         print(
             f"| {n} | {r['total']} | {r['killed']} | {r['timeout']} | {r['equivalent']} | "
-            f"{r['survived']} | {r['score_pct']} % |"
+            f"{r['survived']} | {r['score_pct']} % | {ci} |"
         )
     print(f"\n{len(survivors)} survivors not argued:")
     for s in survivors:
@@ -141,21 +188,31 @@ def report(names: list[str]) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("modules", nargs="*", choices=[*MODULES, []], help="default: all")
+    ap.add_argument("modules", nargs="*", help=f"default: all of {', '.join(MODULES)}")
     ap.add_argument("--max-children", type=int, default=2, help="parallel mutant runs")
+    ap.add_argument("--sample", type=int, default=0, help="mutants per module (0: all)")
+    ap.add_argument("--seed", type=int, default=1, help="seed of the sample")
     ap.add_argument("--report-only", action="store_true", help="summarise the last run")
     args = ap.parse_args(argv)
     names = args.modules or list(MODULES)
+    unknown = sorted(set(names) - set(MODULES))
+    if unknown:
+        ap.error(f"unknown module(s) {', '.join(unknown)}; allowed: {', '.join(MODULES)}")
+    log = ROOT / "mutants" / "run.log"
+    jobs = ["--max-children", str(args.max_children)]
+    chosen = None
+    if args.sample and not args.report_only:
+        _mutmut([*jobs, "no-such-mutant"], log)  # generate mutants and the stats only
+        chosen = sample(names, args.sample, args.seed)
+        (ROOT / "mutants" / "sample.json").write_text(json.dumps(chosen, indent=0))
+    elif args.sample:
+        chosen = json.loads((ROOT / "mutants" / "sample.json").read_text())
     if not args.report_only:
         t0 = time.time()
-        cmd = ["nice", "-n", "19", sys.executable, "-m", "mutmut", "run"]
-        cmd += ["--max-children", str(args.max_children), *(MODULES[n] for n in names)]
-        log = ROOT / "mutants" / "run.log"
-        log.parent.mkdir(exist_ok=True)
-        with open(log, "w") as fh:
-            rc = subprocess.run(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT).returncode
+        targets = chosen if chosen is not None else [MODULES[n] for n in names]
+        rc = _mutmut([*jobs, *targets], log)
         print(f"mutmut run: exit {rc}, {time.time() - t0:.0f} s (log: {log})", file=sys.stderr)
-    report(names)
+    report(names, None if chosen is None else set(chosen))
     return 0
 
 

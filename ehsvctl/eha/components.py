@@ -113,7 +113,7 @@ def backlash_rate(x, y, p):
 
 
 # -- compressible chambers ----------------------------------------------------------
-def chamber_rate(q_in, v, volume, p, sign=1.0):
+def chamber_rate(q_in, v, volume, p, sign):
     """dP/dt [Pa/s] of a chamber of ``volume`` receiving ``q_in`` [m^3/s].
 
     ``sign`` = +1 for chamber 1 (grows with x), -1 for chamber 2.

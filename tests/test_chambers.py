@@ -1,0 +1,71 @@
+"""Compressible chambers against hand calculations: the oil spring of the jack.
+
+dP1/dt = beta / V1 (q1 - A v),  dP2/dt = beta / V2 (A v - q2),
+V1 = V_dead + A (x - x_min),   V2 = V_dead + A (x_max - x);
+blocked valve: hydraulic stiffness k_h = beta A^2 (1/V1 + 1/V2), natural
+frequency w_h = sqrt(k_h / m) (defaults at mid-stroke: 268 rad/s, 42.7 Hz).
+"""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+import ehsvctl
+from ehsvctl.eha import components as cp
+from ehsvctl.linear import LinearizationWarning, linearize, trim
+
+P = ehsvctl.EHAParams()
+
+
+def test_chamber_rate_hand_values():
+    """beta / V (q_in -+ A v): chamber 1 fills with q_in and empties as the rod
+    extends; chamber 2 (sign -1) is compressed by the extending rod."""
+    q, v, vol = 1e-4, 0.1, 5e-5
+    k = P.beta / vol
+    assert cp.chamber_rate(q, v, vol, P, 1.0) == pytest.approx(k * (q - P.area * v), rel=1e-15)
+    assert cp.chamber_rate(q, v, vol, P, -1.0) == pytest.approx(k * (q + P.area * v), rel=1e-15)
+    # 1 L/min into 20 cm^3 at rest: 1.2e9 / 2e-5 * 1.6667e-5 = 1e9 Pa/s
+    assert cp.chamber_rate(1 / 60000, 0.0, 2e-5, P, 1.0) == pytest.approx(1e9, rel=1e-12)
+
+
+def _lin(eha, op, loop="open"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LinearizationWarning)
+        return linearize(eha, op, loop=loop)
+
+
+@pytest.mark.parametrize("x0", [0.0, 0.03])
+def test_hf_chamber_rows_are_the_oil_spring(x0):
+    """Linearised HF with chambers, friction off, holding at x0: the pressure rows'
+    velocity entries are -beta A / V1 and +beta A / V2, the jack row's pressure
+    entries +-A / m (hand, from the chamber volumes at x0)."""
+    eha = ehsvctl.EHA("HF", compressible=True, f_static=0.0, f_dynamic=0.0)
+    op = trim(eha, com=x0)
+    sys = _lin(eha, op, loop="closed")
+    s = {n: k for k, n in enumerate(sys.state_labels)}
+    v1, v2 = P.chamber_volumes(x0)
+    A = sys.A
+    assert A[s["p1"], s["v"]] == pytest.approx(-P.beta * P.area / v1, rel=1e-9)
+    assert A[s["p2"], s["v"]] == pytest.approx(P.beta * P.area / v2, rel=1e-9)
+    assert A[s["v"], s["p1"]] == pytest.approx(P.area / P.mass, rel=1e-12)
+    assert A[s["v"], s["p2"]] == pytest.approx(-P.area / P.mass, rel=1e-12)
+
+
+@pytest.mark.parametrize("law, rel", [("HF", 1e-3), ("C5", 5e-3)])
+def test_hydraulic_natural_frequency_of_the_blocked_jack(law, rel):
+    """Valve held at null (loop open, err = 0), friction off, mid-stroke: the
+    jack-on-oil-spring pole pair sits at w_h = sqrt(beta A^2 (1/V1 + 1/V2) / m)
+    (268.3 rad/s; measured HF 268.37, C5 269.1 with zeta 0.03 and 0.14): the valve's
+    flow-pressure coefficient damps it and shifts it by well under 1 %."""
+    eha = ehsvctl.EHA(law, compressible=True, f_static=0.0, f_dynamic=0.0)
+    op = trim(eha)
+    poles = _lin(eha, op).poles()
+    v1, v2 = P.chamber_volumes(0.0)
+    w_h = math.sqrt(P.beta * P.area**2 * (1 / v1 + 1 / v2) / P.mass)
+    assert w_h == pytest.approx(268.3, rel=1e-3)
+    osc = poles[np.abs(poles.imag) > 1.0]
+    k = np.argmin(np.abs(np.abs(osc) - w_h))
+    assert abs(osc[k]) == pytest.approx(w_h, rel=rel)
+    assert -osc[k].real / abs(osc[k]) < 0.5  # a damped oscillation, not overdamped
