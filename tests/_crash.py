@@ -59,9 +59,17 @@ def _run(prelude: str, code: str, cwd) -> subprocess.CompletedProcess:
     root = os.path.dirname(os.path.dirname(os.path.abspath(ehsvctl.__file__)))
     path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)
     env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", PYTHONPATH=path)
+    # under mutmut the mutated copy reads mutmut's config from its own root once
+    first = (
+        "import os\n"
+        "if os.environ.get('MUTANT_UNDER_TEST'):\n"
+        "    from mutmut.configuration import config; config()\n"
+        f"os.chdir({os.fspath(cwd)!r})\n"
+    )
+    start = root if os.environ.get("MUTANT_UNDER_TEST") else cwd
     return subprocess.run(
-        [sys.executable, "-c", prelude + "\n" + textwrap.dedent(code)],
-        cwd=cwd,
+        [sys.executable, "-c", first + prelude + "\n" + textwrap.dedent(code)],
+        cwd=start,
         env=env,
         capture_output=True,
         text=True,
