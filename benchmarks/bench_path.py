@@ -23,6 +23,13 @@ call of each per round, so every ratio is measured under one load:
     Jacobian per step).  What is left of the integrate-only time is the
     integrator's own work per step (sparse QR of the 6 x 6 step matrix, stage
     solves, step control, dense output).
+``compiled_fixed_step``
+    the C export of the twin (``ehsvctl.twin``: SDIRK2, two Newton iterations
+    per stage, compiled with the harness): microseconds per step inside the C
+    harness, times the steps of one scenario, at steps h from 2 ms down; its
+    max |x_J error| against the same tight reference; and the baseline at the
+    tolerance that gives the *same* error (odeint + Jacobian over a tolerance
+    ladder, log-log interpolation), so the ratio is at equal accuracy.
 
     python benchmarks/bench_path.py [--rounds N]
 """
@@ -31,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import time
@@ -67,6 +75,60 @@ def _floor(eha, n=1000) -> dict:
             fm(X, U)
             ts.append((time.perf_counter() - t0) / n)
         out[f"{name}_s"] = min(ts)
+    return out
+
+
+def _compiled_fixed_step(eha, sc, grid, x_ref, rounds) -> dict:
+    """The twin's compiled SDIRK2 step against odeint + Jacobian at equal accuracy."""
+    import tempfile
+    from pathlib import Path
+
+    from ehsvctl.twin import fixed_step as fs
+    from ehsvctl.twin.export import export
+    from ehsvctl.twin.harness import c_compiler, run_harness
+
+    if c_compiler() is None:
+        return dict(skipped="no C compiler")
+    t_ref = grid
+
+    def err_fixed(h):
+        r = fs.simulate_fixed(eha, sc, h)
+        return float(np.max(np.abs(np.asarray(r["x"]) - np.interp(r.t, t_ref, x_ref))))
+
+    # the baseline's work-precision ladder (odeint + Jacobian), for equal accuracy
+    ladder = []
+    for rt in (1e-2, 1e-3, 1e-4, 1e-5, 1e-6):
+        f = lambda rt=rt: scipy_run(eha, sc, grid, rt, rt * 1e-2, "math", "odeint", jac=True)
+        e = float(np.max(np.abs(f() - x_ref)))
+        ladder.append(dict(rtol=rt, max_abs_x_m=e, s=min(interleaved({"b": f}, 5)["b"])))
+    le, lt = np.log([p["max_abs_x_m"] for p in ladder]), np.log([p["s"] for p in ladder])
+    out = dict(baseline_ladder=ladder, steps={})
+    with tempfile.TemporaryDirectory() as d:
+        for h in (2e-3, 5e-4, 1e-4):
+            dd = Path(d) / f"h{h:g}"
+            export("C5", "c", out=dd, h=h, build=True)
+            n = int(round(sc.t_end / h))
+            us = [
+                run_harness(dd / "harness", dd / "scenario.csv", h, repeat=max(5, 200_000 // n))[
+                    1
+                ]["us_per_step"]
+                for _ in range(rounds)
+            ]
+            e = err_fixed(h)
+            t_run = statistics.median(us) * 1e-6 * n
+            o = np.argsort(le)
+            inside = le.min() <= math.log(e) <= le.max()  # no extrapolation
+            t_base = float(np.exp(np.interp(math.log(e), le[o], lt[o]))) if inside else None
+            out["steps"][f"h={h:g}"] = dict(
+                h=h,
+                steps_per_run=n,
+                us_per_step_median=statistics.median(us),
+                us_per_step_range=[min(us), max(us)],
+                run_s=t_run,
+                max_abs_x_m=e,
+                baseline_s_at_equal_error=t_base,
+                speed_ratio_at_equal_error=t_base / t_run if t_base else None,
+            )
     return out
 
 
@@ -156,6 +218,7 @@ def main(rounds: int = 20) -> dict:
             / r0["nsteps"],
         ),
         fastest_at_equal_or_better_accuracy=fastest_equal,
+        compiled_fixed_step=_compiled_fixed_step(eha, sc, grid, x_ref, min(rounds, 7)),
         load_average_end=list(os.getloadavg()),
     )
     print(json.dumps(report, indent=2))

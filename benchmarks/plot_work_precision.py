@@ -30,7 +30,7 @@ def plot(report: dict):
     wp = report["equal_accuracy"]
     pts = wp["points"]
     jit = " (JIT)" if report["targets"]["jit_used"] else ""
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig, ax = plt.subplots(figsize=(8.6, 4.2))
     base = report["baselines"]["labels"][wp["baseline"]].split(",")[0]
     for key, fit in wp["fits"].items():
         label, mark = LABELS.get(key, (key, "x"))
@@ -70,7 +70,7 @@ def plot(report: dict):
     ax.set_xlabel("max |x_J error| vs reference [µm]")
     ax.set_ylabel("run time [ms]")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 

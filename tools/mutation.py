@@ -19,9 +19,10 @@ Wilson interval; the sample is a fair estimate of the module's score.
 
 Then it classifies every mutant: killed, survived, timeout, no tests, and
 *equivalent*: a survivor whose diff matches an entry of
-``tools/mutation_equivalent.toml`` (function, removed line, added line and
-the reason it cannot change a result).  Score = killed / (all - equivalent),
-strict: timeouts are reported apart and not counted as kills.
+``tools/mutation_equivalent.toml`` (function, removed line, added line, or
+``"*"`` for any change of that line, and the reason it cannot change a
+result).  Score = killed / (all - equivalent), strict: timeouts are reported
+apart and not counted as kills.
 Prints a Markdown table per module and the survivors not argued, and writes
 ``mutants/report.json``.
 """
@@ -82,8 +83,17 @@ def _diff_lines(name: str) -> tuple[str, str, str]:
     diff = get_diff_for_mutant(name, path=m.path)
     minus = [ln[1:].strip() for ln in diff.splitlines() if ln[:1] == "-" and ln[:3] != "---"]
     plus = [ln[1:].strip() for ln in diff.splitlines() if ln[:1] == "+" and ln[:3] != "+++"]
-    func = name.split("__mutmut_")[0].rsplit(".", 1)[-1].lstrip("x").replace("ǁ", ".").strip(".")
+    tail = name.split("__mutmut_")[0].rsplit(".", 1)[-1]
+    # mutmut names a function x_<name> and a method xǁ<Class>ǁ<name>
+    func = tail[2:] if tail.startswith("x_") else tail[1:].replace("ǁ", ".").strip(".")
     return func, " / ".join(minus), " / ".join(plus)
+
+
+def _new_matches(spec, new: str) -> bool:
+    """``spec``: "*" (any change of the line), an exact line, or a list of lines."""
+    if isinstance(spec, list):
+        return new in spec
+    return spec in ("*", new)
 
 
 def _equivalents() -> list[dict]:
