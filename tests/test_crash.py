@@ -1,6 +1,7 @@
 """Crash injection: a writer killed at any step, or failing in the middle of a
 write, leaves the old file whole (or the new one whole), never a mixture."""
 
+import shutil
 import signal
 import sys
 
@@ -111,3 +112,80 @@ def test_to_toml_crashing_mid_write_keeps_the_old_file(tmp_path):
     assert out.returncode == 1 and "File too large" in out.stderr, out.stderr
     assert f.read_text() == OLD
     assert snapshot(tmp_path) == {"eha.toml": OLD.encode()}
+
+
+SET = ("a.csv", "fig.png", "run.json")
+WRITE_SET = """
+from ehsvctl.io import output_dir
+# -- write --
+with output_dir("out", ["a.csv", "fig.png", "run.json"], force=True) as tmp:
+    for n in ("a.csv", "fig.png", "run.json"):
+        (tmp / n).write_text("new " + n * 3000)
+print("done")
+"""
+
+
+def _old_set(out):
+    out.mkdir(exist_ok=True)
+    for n in SET:
+        (out / n).write_text("old " + n)
+    (out / "notes.txt").write_text("the user's own file")
+
+
+def _set_state(out):
+    body = {n: (out / n).read_text() if (out / n).exists() else None for n in SET}
+    if all(v == "old " + n for n, v in body.items()):
+        return "old"
+    if all(v == "new " + n * 3000 for n, v in body.items()):
+        return "new"
+    return body
+
+
+def test_output_set_killed_at_every_step_is_old_or_new_after_recovery(tmp_path):
+    """SIGKILL before each file-system step of an output-set commit (three files;
+    between any two renames too): once the next run has recovered OUT
+    (``io.recover``, which ``reserve``/``output_dir`` call first), the set is the
+    whole old one or the whole new one, the user's other file is untouched and
+    nothing of the killed run is left beside OUT."""
+    from ehsvctl.io import output_dir, recover
+
+    out = tmp_path / "out"
+    _old_set(out)
+    with output_dir(out, SET, force=True) as tmp:  # the same commit, in this process
+        for n in SET:
+            (tmp / n).write_text("new " + n * 3000)
+    assert _set_state(out) == "new"
+    states = []
+    for k in range(1, 80):
+        for p in tmp_path.iterdir():
+            if p.name != "out":
+                shutil.rmtree(p) if p.is_dir() else p.unlink()
+        _old_set(out)
+        res = killed_at_step(WRITE_SET, k, tmp_path)
+        recover(out)
+        state = _set_state(out)
+        assert state in ("old", "new"), (k, state)
+        assert (out / "notes.txt").read_text() == "the user's own file"
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["out"], (k, list(tmp_path.iterdir()))
+        states.append(state)
+        if res.returncode == 0:
+            assert state == "new" and "done" in res.stdout
+            break
+        assert res.returncode == -signal.SIGKILL, res.stderr
+    else:
+        pytest.fail("the output set was never committed")
+    assert "old" in states and states[-1] == "new"
+
+
+def test_output_set_crashing_mid_write_keeps_the_old_set(tmp_path):
+    """The writer is stopped inside a write of the staged files (SIGXFSZ at a
+    16 kB limit; each new file is ~25 kB): the old set is intact."""
+    out = tmp_path / "out"
+    _old_set(out)
+    res = killed_mid_write(WRITE_SET, 16 * 1024, tmp_path)
+    assert res.returncode == -signal.SIGXFSZ, res.stderr
+    from ehsvctl.io import recover
+
+    recover(out)
+    assert _set_state(out) == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
