@@ -45,6 +45,10 @@ _LAZY = dict.fromkeys(
 )
 _LAZY.update(dict.fromkeys(("tune_gain", "Envelope", "TuneResult"), "ehsvctl.linear.tune"))
 _LAZY["write_report"] = "ehsvctl.linear.report"
+# Studies pull in pandas/pyarrow/SALib on use only.
+_LAZY.update(
+    dict.fromkeys(("Study", "StudySpec", "StudyResult", "register_metric"), "ehsvctl.study")
+)
 __all__ += list(_LAZY)
 
 

@@ -26,7 +26,15 @@ import click
 from ._common import main_group
 
 #: command modules, each registering one command on import (add yours here)
-COMMAND_MODULES = ("bench_cmd", "export_cmd", "map_cmd", "params_cmd", "report_cmd", "tune_cmd")
+COMMAND_MODULES = (
+    "bench_cmd",
+    "export_cmd",
+    "map_cmd",
+    "params_cmd",
+    "report_cmd",
+    "study_cmd",
+    "tune_cmd",
+)
 
 #: exit codes
 EXIT_OK, EXIT_FAIL, EXIT_INTERRUPT = 0, 2, 130

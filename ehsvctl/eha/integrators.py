@@ -44,7 +44,7 @@ __all__ = [
     "clear",
 ]
 
-SOLVERS = ("auto", "cvodes", "idas", "rosenbrock")
+SOLVERS = ("auto", "cvodes", "idas", "rosenbrock", "fast")
 COUNTERS = ("nsteps", "nfevals", "nlinsetups", "netfails", "nniters", "nncfails")
 #: Rosenbrock statistics under the CVODES/IDAS counter names (no Newton iterations)
 _ROSENBROCK_NAMES = dict(
@@ -89,6 +89,8 @@ def resolve_solver(eha, solver: str) -> str:
     """The CasADi plugin for ``solver`` on this model (ValueError if it cannot run it)."""
     if solver not in SOLVERS:
         raise ValueError(f"solver={solver!r}; allowed: {', '.join(map(repr, SOLVERS))}")
+    if solver == "fast":  # tried first; simulate() falls back to "auto"
+        return "rosenbrock"
     if solver == "auto":
         return "idas" if eha.implicit else "cvodes"
     if solver == "cvodes" and eha.implicit:

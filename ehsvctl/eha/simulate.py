@@ -69,23 +69,21 @@ def _outputs(eha, n: int, jit: bool = False):
     hit = ig.cached(key)
     if hit is None:
         m = eha.dae("closed")
-        f = m.output_function(with_p=True).map("eha_out_map", "serial", n, [3], [])
+        names = ["x", "z", "u"] + (["p"] if m.param_names else [])
+        f = m.output_function()
+        f = f.map("eha_out_map", "serial", n, [3], []) if m.param_names else f.map(n)
         if jit:
-            X, Z, U = (ca.MX.sym(k, f.size1_in(i), n) for i, k in enumerate("xzu"))
-            P = ca.MX.sym("p", f.size_in(3))
+            syms = [ca.MX.sym(k, f.size1_in(i), n) for i, k in enumerate("xzu")]
+            if m.param_names:  # shared by every sample (not mapped)
+                syms.append(ca.MX.sym("p", f.size_in(3)))
             try:
                 with jit_workdir():
                     f = ca.Function(
-                        "eha_out_jit",
-                        [X, Z, U, P],
-                        [f(X, Z, U, P)],
-                        ["x", "z", "u", "p"],
-                        ["y"],
-                        ig.jit_options(),
+                        "eha_out_jit", syms, [f(*syms)], names, ["y"], ig.jit_options()
                     )
             except RuntimeError:
                 ig.mark_jit_broken()
-        hit = ig.remember(key, (ig.Buffered(f, ("x", "z", "u", "p"), ("y",)), m.output_names))
+        hit = ig.remember(key, (ig.Buffered(f, names, ("y",)), m.output_names))
     return hit
 
 
@@ -400,7 +398,10 @@ def simulate(
         (``"auto"``: CVODES for the explicit laws, IDAS for HF; ``"cvodes"``,
         ``"idas"`` to insist on one; ``"rosenbrock"``: CasADi's L-stable
         Rosenbrock-Wanner method, for either, fastest with ``jit=True``; see
-        :mod:`ehsvctl.eha.integrators`).
+        :mod:`ehsvctl.eha.integrators`; ``"fast"``: Rosenbrock, with JIT
+        unless ``jit=False``, and where that fails the run again with
+        ``"auto"``; ``stats["solver"]`` names the solver that produced the
+        result, ``stats["fallback"]`` the Rosenbrock failure or None).
     segment_params : array_like, optional
         For a point of a :class:`~ehsvctl.eha.parametric.ParametricEHA`: one
         parameter vector per segment of constant inputs (n_segments x
@@ -432,6 +433,8 @@ def simulate(
             f"unknown simulate option(s) {', '.join(unknown)}; "
             f"allowed: {', '.join(DEFAULT_OPTIONS)}"
         )
+    if options.get("solver") == "fast":
+        return _fast(eha, scenario, t_end, dt, segment_params, options)
     opts = {**DEFAULT_OPTIONS, **options}
     for name in ("rtol", "atol"):
         val = opts[name]
@@ -498,3 +501,20 @@ def simulate(
         params=eha.params,
         scenario=scenario,
     )
+
+
+def _fast(eha, scenario, t_end, dt, segment_params, options) -> SimResult:
+    """Rosenbrock (JIT unless jit=False) first; CVODES/IDAS for a run it cannot finish."""
+    t0 = time.perf_counter()
+    first = dict(options, solver="rosenbrock", jit=options.get("jit", True))
+    try:
+        res = simulate(eha, scenario, t_end, dt, segment_params=segment_params, **first)
+        res.stats["fallback"] = None
+        return res
+    except SimulationError as exc:
+        reason = " ".join(str(exc).split())
+    again = dict(options, solver="auto", jit=options.get("jit", False))
+    res = simulate(eha, scenario, t_end, dt, segment_params=segment_params, **again)
+    res.stats["fallback"] = reason
+    res.stats["total_time"] = time.perf_counter() - t0
+    return res

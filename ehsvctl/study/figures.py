@@ -1,0 +1,185 @@
+"""Study figures: sensitivity bars, factor-metric scatter matrix, Pareto front.
+
+Values stay SI; axis labels carry the unit.  Log factors get log axes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+__all__ = ["plot_indices", "plot_scatter", "plot_pareto", "figure_names", "write_figures"]
+
+_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "k")
+
+
+def figure_names(spec) -> tuple[str, ...]:
+    return ("indices.png", "scatter.png") + (("pareto.png",) if spec.pareto else ())
+
+
+def write_figures(result, folder) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    for kind in ("indices", "scatter", "pareto"):
+        name = f"{kind}.png"
+        if name in figure_names(result.spec):
+            fig = result.plot(kind)
+            fig.savefig(folder / name, dpi=110)
+            plt.close(fig)
+
+
+def factor_unit(name: str, valves) -> str:
+    """SI unit of a factor (an EHAParams or valve-law field)."""
+    from ..eha import EHAParams
+    from ..valves.registry import law_class
+
+    for cls in (EHAParams, *(law_class(v).Params for v in valves)):
+        for f in dataclasses.fields(cls):
+            if f.name == name and "unit" in f.metadata:
+                return f.metadata["unit"]
+    return ""
+
+
+def _label(name, unit):
+    return f"{name} [{unit}]" if unit else name
+
+
+def _metric_label(name):
+    from .metrics import METRICS
+
+    return _label(name, METRICS[name].unit)
+
+
+def plot_scatter(result, factors=None, metrics=None, max_points: int = 5000):
+    """Every metric (rows) against every factor (columns), one colour per law."""
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
+
+    spec = result.spec
+    factors = list(factors or spec.factor_names)
+    metrics = list(metrics or spec.metrics)
+    t = result.table[result.table["status"] == "ok"]
+    if len(t) > max_points:  # a readable cloud, the same rows every time
+        t = t.iloc[np.linspace(0, len(t) - 1, max_points).astype(int)]
+    nr, nc = len(metrics), len(factors)
+    # a fixed grid: constrained layout costs seconds per figure at 30+ panels
+    fig, axes = plt.subplots(nr, nc, figsize=(2.3 * nc + 0.9, 1.7 * nr + 0.8), squeeze=False)
+    fig.subplots_adjust(
+        left=0.75 / (2.3 * nc + 0.9) * 1.4,
+        right=0.98,
+        bottom=0.5 / (1.7 * nr + 0.8) * 1.3,
+        top=1 - 0.55 / (1.7 * nr + 0.8),
+        wspace=0.35,
+        hspace=0.3,
+    )
+    logs = {f.name for f in spec.factors if f.scale == "log"}
+    for j, f in enumerate(factors):
+        for i, m in enumerate(metrics):
+            ax = axes[i, j]
+            for c, law in zip(_COLORS, spec.valves, strict=False):
+                g = t[t["valve"] == law]
+                ax.scatter(g[f], g[m], s=4, alpha=0.5, color=c, label=law, linewidths=0)
+            if f in logs:
+                ax.set_xscale("log")
+            ax.tick_params(labelsize=7)
+            ax.locator_params(axis="y", nbins=4)
+            if f not in logs:
+                ax.locator_params(axis="x", nbins=4)
+            if f in logs:
+                ax.xaxis.set_minor_formatter(NullFormatter())
+            if i < nr - 1:
+                ax.tick_params(which="both", labelbottom=False)
+            ax.xaxis.get_offset_text().set_fontsize(7)
+            ax.yaxis.get_offset_text().set_fontsize(7)
+            if i == nr - 1:
+                ax.set_xlabel(_label(f, factor_unit(f, spec.valves)), fontsize=8)
+            if j == 0:
+                ax.set_ylabel(_metric_label(m), fontsize=8)
+            ax.grid(True, alpha=0.3)
+    if len(spec.valves) > 1:
+        axes[0, -1].legend(fontsize=7, markerscale=3)
+    fig.suptitle(f"{'/'.join(spec.valves)}: {len(t)} runs ({spec.method})", fontsize=9, y=0.997)
+    return fig
+
+
+def plot_indices(result, metrics=None):
+    """Sensitivity indices per metric: bars per factor with their confidence."""
+    import matplotlib.pyplot as plt
+
+    spec = result.spec
+    sens = result.sensitivity()
+    metrics = list(metrics or spec.metrics)
+    ncol = min(3, len(metrics))
+    nrow = -(-len(metrics) // ncol)
+    nf = len(spec.factor_names)
+    fig, axes = plt.subplots(
+        nrow,
+        ncol,
+        figsize=(3.6 * ncol + 0.4, (0.42 * nf + 1.3) * nrow),
+        squeeze=False,
+        layout="constrained",
+    )
+    groups = [(law, idx) for law in spec.valves for idx in sens["index"].unique()]
+    h = 0.8 / len(groups)
+    y = np.arange(nf)
+    for ax, m in zip(axes.flat, metrics, strict=False):
+        s = sens[sens["metric"] == m]
+        for g, (law, idx) in enumerate(groups):
+            r = s[(s["valve"] == law) & (s["index"] == idx)].set_index("factor")
+            r = r.reindex(list(spec.factor_names))
+            err = np.nan_to_num(r["conf"].to_numpy(float), nan=0.0)
+            ax.barh(
+                y + (g - (len(groups) - 1) / 2) * h,
+                r["value"].to_numpy(float),
+                height=h,
+                xerr=err,
+                color=_COLORS[g % len(_COLORS)],
+                label=f"{law} {idx}" if len(spec.valves) > 1 else idx,
+                error_kw=dict(lw=0.8, capsize=2),
+            )
+        ax.set_yticks(y, list(spec.factor_names), fontsize=8)
+        ax.invert_yaxis()
+        ax.axvline(0.0, color="k", lw=0.6)
+        ax.set_title(_metric_label(m), fontsize=9)
+        ax.tick_params(axis="x", labelsize=7)
+        ax.grid(True, axis="x", alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    for ax in list(axes.flat)[len(metrics) :]:
+        ax.set_visible(False)
+    what = {"sobol": "Sobol' indices", "morris": "Morris elementary effects"}.get(
+        spec.method, "Spearman rank correlation"
+    )
+    laws = "/".join(spec.valves)
+    fig.suptitle(f"{what} ({laws}, {spec.method}, {len(result.table)} runs)", fontsize=9)
+    return fig
+
+
+def plot_pareto(result, metrics=None):
+    """Every run in the plane of two metrics, the Pareto front of each law marked."""
+    import matplotlib.pyplot as plt
+
+    from .metrics import METRICS
+    from .result import pareto_mask
+
+    spec = result.spec
+    m = tuple(metrics or spec.pareto or spec.metrics[:2])
+    t = result.table[result.table["status"] == "ok"]
+    fig, ax = plt.subplots(figsize=(5.6, 4.2), layout="constrained")
+    senses = tuple(METRICS[k].sense for k in m)
+    for c, law in zip(_COLORS, spec.valves, strict=False):
+        g = t[t["valve"] == law]
+        ax.scatter(g[m[0]], g[m[1]], s=5, alpha=0.35, color=c, linewidths=0, label=f"{law} runs")
+        f = g[pareto_mask(g[m[0]], g[m[1]], senses)].sort_values(m[0])
+        ax.plot(f[m[0]], f[m[1]], "-o", color=c, ms=3.5, lw=1.2, mec="k", mew=0.4,
+                label=f"{law} Pareto front ({len(f)})")  # fmt: skip
+    better = {"max": "higher", "min": "lower"}
+    ax.set_xlabel(f"{_metric_label(m[0])} ({better[senses[0]]} is better)")
+    ax.set_ylabel(f"{_metric_label(m[1])} ({better[senses[1]]} is better)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"Pareto front: {m[0]} against {m[1]}", fontsize=10)
+    return fig

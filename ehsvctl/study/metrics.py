@@ -1,0 +1,256 @@
+"""Study metrics: named numbers of one run, each with a definition in SI.
+
+Trajectory metrics are functions of the :class:`~ehsvctl.eha.results.SimResult`
+(samples on the output grid, ``dt`` apart); users add their own with
+:func:`register_metric`.  Design metrics also see the design point (an EHA);
+linear metrics are taken at the study's operating points
+(``[[operating_points]]``, default one hold point: mid-stroke, no load,
+20 MPa) and report the worst (smallest) value over them.
+
+=============  ======  =====================================================
+name           unit    definition
+=============  ======  =====================================================
+x_max          m       max x_J
+x_min          m       min x_J
+v_max          m/s     max |v|
+p12_max        Pa      max |P12|
+track_nrmse    %       100 RMS(x_J - Com) / (max - min of Com and x0)
+overshoot      m       max over command steps of the travel past the new
+                       command, in the step's direction, before the next step
+settling_time  s       max over command steps of the time after the step
+                       until |x_J - x_end| stays within 2 % of the step (x_end:
+                       x_J at the end of that step's interval)
+back_travel    m       max over supply drops (P_SR below its initial value)
+                       of the travel in the load's direction from x_J at the
+                       drop start (0 if the jack holds)
+stall_margin   N       min over t of stall force at P_SR(t) (A P12 at full
+                       spool travel, less friction) minus |F_R(t)|
+gm_db          dB      gain margin of the loop x_J/err
+pm_deg         deg     phase margin
+bandwidth      rad/s   -3 dB bandwidth of x_J/Com (linearised closed loop)
+wh             rad/s   hydraulic natural frequency sqrt(beta A^2 (1/V1 +
+                       1/V2) / m) at the point's x_J (compressible plant)
+=============  ======  =====================================================
+
+Overshoot and settling time need a stepped command (NaN for interpolated
+commands), back_travel a supply drop (NaN without one), wh a compressible
+plant (NaN otherwise).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Metric", "METRICS", "BUILTIN", "register_metric", "check_metrics", "evaluate"]
+
+#: settling band, fraction of the step seen by the jack
+SETTLE_BAND = 0.02
+
+
+@dataclass(frozen=True)
+class Metric:
+    """A named metric: ``kind`` ``"sim"`` (fn(res)), ``"design"`` (fn(eha, res)) or
+    ``"linear"`` (taken from the loop metrics at the operating points)."""
+
+    name: str
+    fn: Callable | None
+    unit: str
+    doc: str
+    kind: str = "sim"
+    #: "min" or "max": the better direction (Pareto fronts)
+    sense: str = "min"
+
+
+METRICS: dict[str, Metric] = {}
+
+
+def register_metric(
+    name: str, fn: Callable, unit: str = "", doc: str = "", sense: str = "min"
+) -> Metric:
+    """Add a metric: ``fn(res)`` of a :class:`~ehsvctl.eha.results.SimResult`
+    returning a float (SI).  An existing name raises ValueError.
+
+    In a Dask or process pool the function must be importable by the workers
+    (defined in a module, not in ``__main__`` of an interactive session).
+    """
+    if not (isinstance(name, str) and name.isidentifier()):
+        raise ValueError(f"metric name {name!r} must be an identifier")
+    if name in METRICS:
+        raise ValueError(f"metric {name!r} is already registered")
+    if not callable(fn):
+        raise ValueError(f"metric {name!r}: fn must be callable")
+    if sense not in ("min", "max"):
+        raise ValueError(f"metric {name!r}: sense={sense!r}; allowed: 'min', 'max'")
+    doc = doc or (fn.__doc__ or "").strip().split("\n")[0]
+    METRICS[name] = Metric(name, fn, unit, doc, sense=sense)
+    return METRICS[name]
+
+
+def check_metrics(names, where: str = "metrics") -> None:
+    bad = [n for n in names if n not in METRICS]
+    if bad:
+        raise ValueError(
+            f"{where}: unknown metric(s) {', '.join(map(str, bad))}; allowed: {', '.join(METRICS)}"
+        )
+    if len(set(names)) != len(names):
+        raise ValueError(f"{where}: a metric is listed twice")
+
+
+# -- trajectory metrics ---------------------------------------------------------------
+def _steps(res):
+    """(start index, end index exclusive, command) of each stepped-command interval."""
+    sc = res.scenario
+    if sc is None or getattr(sc, "interp", ("step",))[0] != "step":
+        return None
+    t = res.t
+    starts = [ts for ts, _ in sc.com if ts < t[-1]]
+    idx = [int(np.searchsorted(t, ts - 1e-12)) for ts in starts] + [len(t)]
+    return [(a, b, float(res["com"][a])) for a, b in zip(idx[:-1], idx[1:], strict=True) if b > a]
+
+
+def track_nrmse(res) -> float:
+    com = res["com"]
+    x0 = res.scenario.x0 if res.scenario is not None else float(res["x"][0])
+    span = max(float(com.max()), x0) - min(float(com.min()), x0)
+    if not span > 0:
+        return math.nan
+    return float(100.0 * np.sqrt(np.mean((res["x"] - com) ** 2)) / span)
+
+
+def overshoot(res) -> float:
+    steps = _steps(res)
+    if steps is None:
+        return math.nan
+    x = res["x"]
+    worst = 0.0
+    for a, b, c in steps:
+        s = math.copysign(1.0, c - x[a]) if c != x[a] else 0.0
+        worst = max(worst, float(np.max(s * (x[a:b] - c))))
+    return worst
+
+
+def settling_time(res) -> float:
+    steps = _steps(res)
+    if steps is None:
+        return math.nan
+    x, t = res["x"], res.t
+    worst = 0.0
+    for a, b, c in steps:
+        seg = x[a:b]
+        outside = np.flatnonzero(np.abs(seg - seg[-1]) > SETTLE_BAND * abs(c - x[a]))
+        if outside.size:  # the last sample is inside by construction
+            worst = max(worst, float(t[a + outside[-1] + 1] - t[a]))
+    return worst
+
+
+def back_travel(res) -> float:
+    psr, x, load = res["psr"], res["x"], res["load"]
+    low = psr < psr[0] * (1 - 1e-9)
+    if not low.any():
+        return math.nan
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], low.astype(int), [0]])))
+    worst = 0.0
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        f = load[a]
+        s = -math.copysign(1.0, f) if f != 0 else -math.copysign(1.0, res["com"][a] - x[a])
+        worst = max(worst, float(np.max(s * (x[a:b] - x[a]))))
+    return worst
+
+
+def stall_margin(eha, res) -> float:
+    from ..linear.trim import stall_force
+
+    psr, load = res["psr"], res["load"]
+    levels = np.unique(psr)
+    fmin, fmax = np.array([stall_force(eha, float(p)) for p in levels]).T
+    k = np.searchsorted(levels, psr)
+    head = np.where(load >= 0, fmax[k] - load, load - fmin[k])
+    return float(head.min())
+
+
+def _linear(name):
+    return Metric(name, None, *_LINEAR[name], kind="linear", sense="max")
+
+
+_LINEAR = {
+    "gm_db": ("dB", "gain margin of x_J/err, worst over the operating points"),
+    "pm_deg": ("deg", "phase margin of x_J/err, worst over the operating points"),
+    "bandwidth": ("rad/s", "-3 dB bandwidth of x_J/Com, worst over the operating points"),
+    "wh": ("rad/s", "hydraulic natural frequency, lowest over the operating points"),
+}
+
+for _m in (
+    Metric("x_max", lambda r: float(np.max(r["x"])), "m", "max x_J"),
+    Metric("x_min", lambda r: float(np.min(r["x"])), "m", "min x_J"),
+    Metric("v_max", lambda r: float(np.max(np.abs(r["v"]))), "m/s", "max |v|"),
+    Metric("p12_max", lambda r: float(np.max(np.abs(r["p12"]))), "Pa", "max |P12|"),
+    Metric("track_nrmse", track_nrmse, "%", "100 RMS(x_J - Com) / command excursion"),
+    Metric("overshoot", overshoot, "m", "travel past the new command after a step"),
+    Metric("settling_time", settling_time, "s", "time to stay within 2 % of the step"),
+    Metric("back_travel", back_travel, "m", "travel in the load's direction in supply drops"),
+    Metric("stall_margin", stall_margin, "N", "stall force - |F_R|", "design", "max"),
+    *(_linear(n) for n in _LINEAR),
+):
+    METRICS[_m.name] = _m
+
+#: names of the built-in metrics (user metrics are shipped to Dask workers)
+BUILTIN = frozenset(METRICS)
+
+
+# -- linear metrics ----------------------------------------------------------------------
+def hydraulic_frequency(eha, x: float) -> float:
+    """sqrt(beta A^2 (1/V1 + 1/V2) / m) [rad/s] at jack position ``x`` (NaN if rigid)."""
+    p = eha.params
+    if not p.compressible:
+        return math.nan
+    v1, v2 = p.chamber_volumes(x)
+    return math.sqrt(p.beta * p.area**2 * (1.0 / v1 + 1.0 / v2) / p.mass)
+
+
+def linear_metrics(eha, points) -> dict[str, float]:
+    """gm_db, pm_deg, bandwidth, wh: worst over the operating points."""
+    import warnings
+
+    from ..linear import loop_metrics, loop_transfer, trim
+
+    out = dict(gm_db=math.inf, pm_deg=math.inf, bandwidth=math.inf, wh=math.inf)
+    for op_spec in points:
+        op = trim(eha, com=op_spec.com, load=op_spec.load, psr=op_spec.psr, v=op_spec.v)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # stick points are linearised viscous, as tune does
+            m = loop_metrics(loop_transfer(eha, op))
+        out["gm_db"] = min(out["gm_db"], m.gm_db)
+        out["pm_deg"] = min(out["pm_deg"], m.pm_deg)
+        out["bandwidth"] = min(out["bandwidth"], m.bandwidth)
+        out["wh"] = min(out["wh"], hydraulic_frequency(eha, op["x"]))
+    if not eha.params.compressible:
+        out["wh"] = math.nan
+    return out
+
+
+def evaluate(names, eha, res, points) -> dict[str, float]:
+    """Every metric in ``names`` for one run (exceptions propagate, named)."""
+    out: dict[str, float] = {}
+    lin = None
+    for n in names:
+        m = METRICS[n]
+        try:
+            if m.kind == "linear":
+                if lin is None:
+                    lin = linear_metrics(eha, points)
+                out[n] = lin[n]
+            elif m.kind == "design":
+                out[n] = float(m.fn(eha, res))
+            else:
+                out[n] = float(m.fn(res))
+        except Exception as exc:
+            raise MetricError(f"metric {n}: {' '.join(str(exc).split())}") from exc
+    return out
+
+
+class MetricError(RuntimeError):
+    """A metric could not be computed (the run is recorded as failed)."""

@@ -1,0 +1,127 @@
+"""A finished study: the case table, its sensitivity, Pareto front and files."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["StudyResult", "pareto_mask"]
+
+
+def pareto_mask(a: np.ndarray, b: np.ndarray, senses=("min", "min")) -> np.ndarray:
+    """Rows not dominated in (a, b) under each metric's better direction.
+
+    A row is dominated if another is at least as good in both and better in
+    one.  NaN rows are never on the front.
+    """
+    a = np.asarray(a, float) * (1 if senses[0] == "min" else -1)
+    b = np.asarray(b, float) * (1 if senses[1] == "min" else -1)
+    ok = np.isfinite(a) & np.isfinite(b)
+    idx = np.flatnonzero(ok)
+    order = idx[np.lexsort((b[idx], a[idx]))]  # by a, then b
+    front = np.zeros(a.size, bool)
+    best_a, best_b = np.nan, np.inf
+    for i in order:
+        if b[i] < best_b:
+            front[i], best_a, best_b = True, a[i], b[i]
+        elif b[i] == best_b and a[i] == best_a:  # a duplicate of a front point
+            front[i] = True
+    return front
+
+
+@dataclass
+class StudyResult:
+    """Table (one row per run), spec and run record (``study.json``).
+
+    Attributes
+    ----------
+    table : pandas.DataFrame
+        ``run, valve, <factors SI>, <metrics SI>, status, message, solver``.
+    spec : StudySpec
+    info : dict
+        Spec, versions, engine, timings, failures (``study.json``).
+    """
+
+    table: object
+    spec: object
+    info: dict = field(default_factory=dict)
+    _sens: object = field(default=None, repr=False)
+
+    def __repr__(self):
+        n = len(self.table)
+        bad = int((self.table["status"] != "ok").sum())
+        return f"StudyResult({n} runs, {bad} failed, metrics {', '.join(self.spec.metrics)})"
+
+    def to_pandas(self):
+        """The case table (a copy)."""
+        return self.table.copy()
+
+    def sensitivity(self):
+        """``metric, factor, index, value, conf, valve`` (see :mod:`.sensitivity`)."""
+        if self._sens is None:
+            from .sensitivity import sensitivity
+
+            self._sens, skipped = sensitivity(self.table, self.spec)
+            self.info["sensitivity_skipped"] = [list(s) for s in skipped]
+        return self._sens
+
+    def pareto(self, metrics=None):
+        """Rows on the Pareto front of two metrics (default: the spec's ``pareto``)."""
+        from .metrics import METRICS
+
+        m = tuple(metrics or self.spec.pareto or self.spec.metrics[:2])
+        if len(m) != 2:
+            raise ValueError(f"pareto needs two metrics, got {list(m)}")
+        t = self.table[self.table["status"] == "ok"]
+        mask = pareto_mask(t[m[0]], t[m[1]], tuple(METRICS[k].sense for k in m))
+        return t[mask].sort_values(m[0])
+
+    def plot(self, kind: str = "scatter", **kwargs):
+        """``"scatter"`` (factors against metrics), ``"indices"`` (sensitivity
+        bars) or ``"pareto"``; returns the figure."""
+        from . import figures
+
+        fn = {
+            "scatter": figures.plot_scatter,
+            "indices": figures.plot_indices,
+            "pareto": figures.plot_pareto,
+        }.get(kind)
+        if fn is None:
+            raise ValueError(f"kind={kind!r}; allowed: 'scatter', 'indices', 'pareto'")
+        return fn(self, **kwargs)
+
+    def save(self, out, force: bool = False, names=None) -> Path:
+        """Write the whole output set to ``out`` at once (all files or none)."""
+        from ..io import jsonable, output_dir
+        from .figures import figure_names, write_figures
+
+        names = tuple(names) if names else (
+            "results.parquet", "results.csv", "study.json", "sensitivity.csv",
+            *figure_names(self.spec),
+        )  # fmt: skip
+        sens = self.sensitivity()
+        with output_dir(out, names, force=force) as tmp:
+            self.table.to_parquet(tmp / "results.parquet", index=False)
+            self.table.to_csv(tmp / "results.csv", index=False)
+            sens.to_csv(tmp / "sensitivity.csv", index=False)
+            write_figures(self, tmp)
+            (tmp / "study.json").write_text(json.dumps(jsonable(self.info), indent=2))
+        return Path(out)
+
+    @classmethod
+    def load(cls, out) -> StudyResult:
+        """Read a finished study's folder back (table, spec, record)."""
+        import pandas as pd
+
+        from .spec import StudySpec
+
+        out = Path(out)
+        try:
+            info = json.loads((out / "study.json").read_text())
+            table = pd.read_parquet(out / "results.parquet")
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"{out} is not a finished study folder: {exc}") from None
+        return cls(table, StudySpec.from_dict(info["spec"], source=info.get("source", "")), info)

@@ -1,0 +1,313 @@
+"""The study runner: every run of the design, locally on all cores or on Dask.
+
+``Study.from_toml(path).run(out, client=None)``:
+
+* **local** (default): a pool of forked worker processes, one per core.  The
+  parent builds the parametric models (and JIT code) once before forking, so
+  every worker starts with them; each worker then runs whole chunks.  (CasADi's
+  thread ``map`` of the chained integrators was measured against it:
+  ``benchmarks/study_speed.py``.)  ``workers=1`` runs in the calling process.
+* **Dask** (``client=`` a ``distributed.Client`` or ``scheduler=`` an
+  address): the same chunks as tasks; each Dask worker builds the models on
+  its first chunk.  Either way a run's row depends only on its design point,
+  so the table is the same whoever runs it.
+
+Finished chunks are written atomically as they arrive (:mod:`.store`); a
+killed study keeps them and ``resume=True`` runs only the missing ones.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import os
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
+
+from . import engine as en
+from .result import StudyResult
+from .spec import StudySpec
+from .store import ChunkStore
+
+__all__ = ["Study", "FINAL_NAMES"]
+
+#: files of a finished study (figures added by the spec's method and pareto)
+FINAL_NAMES = ("results.parquet", "results.csv", "study.json", "sensitivity.csv")
+SCHEDULER_TIMEOUT = 10.0  # s, to reach a Dask scheduler
+
+
+def _cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+class Study:
+    """A trade study: spec, design, run, results.
+
+    Examples
+    --------
+    >>> import ehsvctl
+    >>> st = ehsvctl.Study.from_toml("study.toml")          # doctest: +SKIP
+    >>> res = st.run("out", workers=2)                       # doctest: +SKIP
+    >>> res.to_pandas().head()                               # doctest: +SKIP
+    """
+
+    def __init__(self, spec: StudySpec):
+        if not isinstance(spec, StudySpec):
+            raise ValueError(f"Study takes a StudySpec, got {type(spec).__name__}")
+        self.spec = spec
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> Study:
+        return cls(StudySpec.from_toml(path))
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Study:
+        return cls(StudySpec.from_dict(data))
+
+    def __repr__(self):
+        s = self.spec
+        return (
+            f"Study({'/'.join(s.valves)}, {s.method}, {self.n_runs} runs, "
+            f"factors {', '.join(s.factor_names)})"
+        )
+
+    def design(self):
+        """The run table before running (run, valve, factors in SI)."""
+        from .sampling import design
+
+        return design(self.spec)
+
+    @property
+    def n_runs(self) -> int:
+        return len(self.design())
+
+    def output_names(self) -> tuple[str, ...]:
+        """Every file a finished study writes."""
+        from .figures import figure_names
+
+        return FINAL_NAMES + figure_names(self.spec)
+
+    # -- running ---------------------------------------------------------------------
+    def run(
+        self,
+        out: str | Path | None = None,
+        *,
+        client=None,
+        scheduler: str | None = None,
+        workers: int | None = None,
+        resume: bool = False,
+        force: bool = False,
+        progress: bool = True,
+    ) -> StudyResult:
+        """Run every point of the design; write the output set to ``out`` if given.
+
+        Parameters
+        ----------
+        out : path, optional
+            Output folder (results.parquet, results.csv, study.json,
+            sensitivity.csv, figures).  Without it nothing is written.
+        client : distributed.Client, optional
+            Run the chunks on this Dask cluster.
+        scheduler : str, optional
+            Address of a Dask scheduler (``tcp://host:8786``) to connect to
+            (ValueError within 10 s if unreachable).
+        workers : int, optional
+            Local worker processes (default: every core); ignored with Dask.
+        resume : bool
+            Complete the unfinished study in ``out`` (same spec) instead of
+            refusing to touch it.
+        force : bool
+            Replace existing outputs (and an unfinished study).
+        progress : bool
+            Progress bar with ETA on stderr.
+        """
+        t_start = time.perf_counter()
+        spec = self.spec
+        if workers is not None and (int(workers) != workers or workers < 1):
+            raise ValueError(f"workers={workers!r}; allowed: an integer >= 1")
+        design = self.design()
+        n = len(design)
+        own_client = None
+        if client is None and scheduler:
+            client = own_client = _connect(scheduler)
+        n_workers = _n_workers(client, workers)
+        chunk = spec.chunk or max(4, min(250, math.ceil(n / (8 * n_workers))))
+        store = None
+        done: set[int] = set()
+        names = self.output_names()
+        try:
+            if out is not None:
+                store = ChunkStore(out, spec.digest(), n, chunk)
+                done = store.open(names, resume=resume, force=force)
+                chunk = store.chunk
+            rows = design.to_dict("records")
+            chunks = [(k, rows[a : a + chunk]) for k, a in enumerate(range(0, n, chunk))]
+            todo = [(k, r) for k, r in chunks if k not in done]
+            collected: dict[int, list] = {}
+            timing = dict(build_s=0.0)
+            t_run = time.perf_counter()
+            bar = _bar(progress, n, sum(len(r) for k, r in chunks if k in done))
+
+            def finished(k, out_rows):
+                if store is not None:
+                    store.write(k, en.as_frame(out_rows, spec))
+                else:
+                    collected[k] = out_rows
+                bar.update(len(out_rows))
+
+            try:
+                if client is not None:
+                    kind = "dask"
+                    _run_dask(client, spec, todo, finished)
+                elif n_workers == 1 or len(todo) <= 1:
+                    kind = "serial"
+                    eng = en.engine(spec.to_dict(), spec.digest())
+                    timing["build_s"] = eng.warm()
+                    for k, r in todo:
+                        finished(*en.run_chunk(spec.to_dict(), spec.digest(), k, r)[:2])
+                else:
+                    kind = "processes"
+                    timing["build_s"] = _run_pool(spec, todo, n_workers, finished)
+            finally:
+                bar.close()
+            timing["run_s"] = time.perf_counter() - t_run - timing["build_s"]
+            if store is not None:
+                table = store.read_all()
+            else:
+                table = en.as_frame([r for k in sorted(collected) for r in collected[k]], spec)
+            timing["total_s"] = time.perf_counter() - t_start
+            timing["runs_this_call"] = sum(len(r) for _, r in todo)
+            info = _info(spec, table, timing, kind, n_workers, chunk, len(done), client)
+            result = StudyResult(table, spec, info)
+            if out is not None:
+                result.save(out, force=True, names=names)
+                store.close(finished=True)
+                store = None
+            return result
+        finally:
+            if store is not None:
+                store.close(finished=False)
+            if own_client is not None:
+                own_client.close()
+
+
+def _n_workers(client, workers) -> int:
+    if client is not None:
+        return max(1, len(client.scheduler_info().get("workers", {})))
+    return int(workers) if workers else _cpus()
+
+
+def _connect(address: str):
+    try:
+        from distributed import Client
+    except ImportError:  # pragma: no cover - a core dependency
+        raise ValueError("--scheduler needs dask distributed") from None
+    try:
+        return Client(address, timeout=SCHEDULER_TIMEOUT, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ValueError(
+            f"cannot reach the Dask scheduler at {address} within {SCHEDULER_TIMEOUT:g} s "
+            f"({type(exc).__name__}: {' '.join(str(exc).split())[:120]})"
+        ) from None
+
+
+def _bar(progress, total, initial):
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total,
+        initial=initial,
+        unit="run",
+        desc="study",
+        disable=not progress,
+        file=sys.stderr,
+        smoothing=0.1,
+        mininterval=0.5,
+    )
+
+
+def _run_pool(spec, todo, n_workers, finished) -> float:
+    """Forked processes: the parent builds (and warms) once, children inherit it."""
+    spec_dict, digest = spec.to_dict(), spec.digest()
+    eng = en.engine(spec_dict, digest)
+    build = eng.warm()
+    try:
+        ctx = mp.get_context("fork")
+    except ValueError:  # pragma: no cover - platforms without fork: each worker builds
+        ctx = mp.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as pool:
+        pending = {pool.submit(en.run_chunk, spec_dict, digest, k, r) for k, r in todo}
+        while pending:
+            ready, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in ready:
+                k, rows, _ = f.result()
+                finished(k, rows)
+    return build
+
+
+def _run_dask(client, spec, todo, finished):
+    from distributed import as_completed
+
+    spec_dict, digest = spec.to_dict(), spec.digest()
+    metrics = en.user_metrics(spec.metrics)
+    futures = [
+        client.submit(
+            en.run_chunk, spec_dict, digest, k, r, metrics, pure=False, key=f"study-{digest}-{k}"
+        )
+        for k, r in todo
+    ]
+    try:
+        for fut in as_completed(futures):
+            k, rows, _ = fut.result()
+            finished(k, rows)
+    finally:
+        client.cancel(futures)
+
+
+def _versions() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+
+    from ..io import versions
+
+    out = versions("pandas")
+    for name in ("pyarrow", "dask", "distributed", "SALib", "tqdm"):
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:  # pragma: no cover
+            out[name] = None
+    return out
+
+
+def _info(spec, table, timing, kind, n_workers, chunk, resumed, client) -> dict:
+    failed = table[table["status"] != "ok"]
+    solvers = table.loc[table["status"] == "ok", "solver"].value_counts().to_dict()
+    n = len(table)
+    return dict(
+        spec=spec.to_dict(),
+        digest=spec.digest(),
+        source=spec.source,
+        versions=_versions(),
+        engine=dict(
+            kind=kind,
+            workers=n_workers,
+            chunk=chunk,
+            scheduler=getattr(getattr(client, "scheduler", None), "address", None),
+        ),
+        n_runs=n,
+        n_failed=len(failed),
+        resumed_chunks=resumed,
+        solvers={str(k): int(v) for k, v in solvers.items()},
+        timings=dict(
+            timing,
+            runs_per_s=timing["runs_this_call"] / timing["run_s"] if timing["run_s"] > 0 else None,
+        ),
+        failures=[
+            dict(run=int(r.run), valve=r.valve, message=r.message)
+            for r in failed.head(1000).itertuples()
+        ],
+    )

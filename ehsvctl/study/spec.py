@@ -1,0 +1,438 @@
+"""A trade study as data: the TOML spec, validated in one place.
+
+::
+
+    [study]
+    valve = "C5"          # or a list of laws
+    method = "lhs"        # full | lhs | sobol | morris | mc
+    samples = 1000
+    seed = 11
+    metrics = ["x_max", "p12_max", "track_nrmse"]
+    [factors]             # EHA or valve-law parameter names, SI
+    mass = { range = [150.0, 600.0] }
+    kp = { range = [1.0, 3.0] }
+    clk = { range = [2e-13, 2e-12], scale = "log" }
+    beta = { dist = "normal", mean = 1.2e9, std = 1e8 }
+
+Optional: ``[study]`` keys ``solver``, ``rtol``, ``atol``, ``dt``, ``chunk``,
+``second_order`` (Sobol), ``levels`` (Morris grid), ``pareto`` (two metrics);
+``[eha]`` and ``[valve_params]`` tables (the nominal design, e.g.
+``compressible = true``); ``[scenario]`` in the bench's format (default: the
+seed scenario); ``[[operating_points]]`` (``com``, ``load``, ``psr``, ``v``)
+for the linear metrics.  Every error names the key and the allowed values.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .._params import load_toml
+
+__all__ = ["StudySpec", "Factor", "OperatingPointSpec", "METHODS", "DISTS"]
+
+METHODS = ("full", "lhs", "sobol", "morris", "mc")
+DISTS = ("uniform", "normal")
+SCALES = ("linear", "log")
+SOLVERS = ("auto", "fast", "cvodes", "idas", "rosenbrock")
+_STUDY_KEYS = {
+    "valve",
+    "method",
+    "samples",
+    "seed",
+    "metrics",
+    "solver",
+    "jit",
+    "rtol",
+    "atol",
+    "dt",
+    "chunk",
+    "second_order",
+    "levels",
+    "pareto",
+}
+_TOP_KEYS = {"study", "factors", "eha", "valve_params", "scenario", "operating_points"}
+
+
+def _num(where: str, value, *, positive=False, integer=False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{where} = {value!r} is not a number")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{where} = {value!r} must be finite")
+    if positive and v <= 0:
+        raise ValueError(f"{where} = {value!r} must be > 0")
+    if integer and v != int(v):
+        raise ValueError(f"{where} = {value!r} must be an integer")
+    return v
+
+
+@dataclass(frozen=True)
+class Factor:
+    """One sampled parameter (SI).
+
+    ``range`` bounds a uniform (``scale="linear"``) or log-uniform
+    (``scale="log"``) factor, and truncates a normal one; ``levels`` lists the
+    values of a full-factorial design (or an integer count spread over the
+    range on its scale).
+    """
+
+    name: str
+    lo: float | None = None
+    hi: float | None = None
+    scale: str = "linear"
+    dist: str = "uniform"
+    mean: float | None = None
+    std: float | None = None
+    levels: tuple[float, ...] | int | None = None
+
+    @classmethod
+    def from_dict(cls, name: str, d: Any) -> Factor:
+        where = f"[factors] {name}"
+        if not isinstance(d, Mapping):
+            raise ValueError(f"{where} must be a table such as {{ range = [lo, hi] }}")
+        allowed = {"range", "scale", "dist", "mean", "std", "levels"}
+        bad = sorted(set(d) - allowed)
+        if bad:
+            raise ValueError(
+                f"{where}: unknown key(s) {', '.join(bad)}; allowed: {', '.join(sorted(allowed))}"
+            )
+        dist = d.get("dist", "uniform")
+        if dist not in DISTS:
+            raise ValueError(f"{where}.dist = {dist!r}; allowed: {', '.join(DISTS)}")
+        scale = d.get("scale", "linear")
+        if scale not in SCALES:
+            raise ValueError(f"{where}.scale = {scale!r}; allowed: {', '.join(SCALES)}")
+        lo = hi = None
+        if "range" in d:
+            r = d["range"]
+            if not (isinstance(r, (list, tuple)) and len(r) == 2):
+                raise ValueError(f"{where}.range = {r!r} must be [lo, hi]")
+            lo, hi = (_num(f"{where}.range", v) for v in r)
+            if not lo < hi:
+                raise ValueError(f"{where}.range = [{lo:g}, {hi:g}]: lo must be < hi")
+            if scale == "log" and lo <= 0:
+                raise ValueError(
+                    f"{where}.range = [{lo:g}, {hi:g}] with scale = 'log': lo must be > 0"
+                )
+        mean = std = None
+        if dist == "normal":
+            if scale == "log":
+                raise ValueError(f"{where}: scale = 'log' applies to uniform factors only")
+            if "mean" not in d or "std" not in d:
+                raise ValueError(f"{where}: dist = 'normal' needs mean and std")
+            mean = _num(f"{where}.mean", d["mean"])
+            std = _num(f"{where}.std", d["std"], positive=True)
+        else:
+            if "mean" in d or "std" in d:
+                raise ValueError(f"{where}: mean/std need dist = 'normal'")
+        levels = d.get("levels")
+        if levels is not None:
+            if isinstance(levels, (list, tuple)):
+                if not levels:
+                    raise ValueError(f"{where}.levels is empty")
+                levels = tuple(_num(f"{where}.levels", v) for v in levels)
+            else:
+                n = _num(f"{where}.levels", levels, positive=True, integer=True)
+                if lo is None:
+                    raise ValueError(f"{where}.levels = {levels!r} (a count) needs a range")
+                if n < 2:
+                    raise ValueError(f"{where}.levels = {levels!r}: a count must be >= 2")
+                levels = int(n)
+        if lo is None and dist == "uniform" and not isinstance(levels, tuple):
+            raise ValueError(f"{where} needs range = [lo, hi] (or dist = 'normal', or levels)")
+        return cls(name, lo, hi, scale, dist, mean, std, levels)
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {}
+        if self.lo is not None:
+            d["range"] = [self.lo, self.hi]
+        if self.scale != "linear":
+            d["scale"] = self.scale
+        if self.dist != "uniform":
+            d.update(dist=self.dist, mean=self.mean, std=self.std)
+        if self.levels is not None:
+            d["levels"] = list(self.levels) if isinstance(self.levels, tuple) else self.levels
+        return d
+
+
+@dataclass(frozen=True)
+class OperatingPointSpec:
+    """Where the linear metrics are taken: trim inputs (SI)."""
+
+    com: float = 0.0
+    load: float = 0.0
+    psr: float = 20e6
+    v: float = 0.0
+
+    @classmethod
+    def from_dict(cls, k: int, d: Any) -> OperatingPointSpec:
+        where = f"[[operating_points]] #{k + 1}"
+        if not isinstance(d, Mapping):
+            raise ValueError(f"{where} must be a table of com, load, psr, v")
+        bad = sorted(set(d) - {"com", "load", "psr", "v"})
+        if bad:
+            raise ValueError(
+                f"{where}: unknown key(s) {', '.join(bad)}; allowed: com, load, psr, v"
+            )
+        vals = {n: _num(f"{where}.{n}", x) for n, x in d.items()}
+        if vals.get("psr", 20e6) <= 0:
+            raise ValueError(f"{where}.psr must be > 0 Pa")
+        return cls(**vals)
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """A validated study: design, nominal EHA, scenario, metrics, run options."""
+
+    valves: tuple[str, ...]
+    method: str
+    samples: int
+    seed: int
+    metrics: tuple[str, ...]
+    factors: tuple[Factor, ...]
+    eha: dict = field(default_factory=dict)
+    valve_params: dict = field(default_factory=dict)
+    scenario: dict | None = None
+    operating_points: tuple[OperatingPointSpec, ...] = ()
+    solver: str = "auto"
+    jit: bool = False
+    rtol: float = 1e-5
+    atol: float = 1e-7
+    dt: float = 1e-3
+    chunk: int = 0
+    second_order: bool = False
+    levels: int = 4
+    pareto: tuple[str, ...] = ()
+    source: str = ""
+
+    # -- construction -------------------------------------------------------------
+    @classmethod
+    def from_toml(cls, path: str | Path) -> StudySpec:
+        data = load_toml(path)
+        try:
+            return cls.from_dict(data, source=str(path))
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str = "") -> StudySpec:
+        """Validate a parsed spec; errors name the key (``[study] samples``...)."""
+        from .metrics import check_metrics
+
+        bad = sorted(set(data) - _TOP_KEYS)
+        if bad:
+            raise ValueError(f"unknown table(s) {', '.join(bad)}; allowed: {sorted(_TOP_KEYS)}")
+        st = data.get("study")
+        if not isinstance(st, Mapping):
+            raise ValueError("no [study] table (valve, method, samples, seed, metrics)")
+        bad = sorted(set(st) - _STUDY_KEYS)
+        if bad:
+            raise ValueError(
+                f"[study]: unknown key(s) {', '.join(bad)}; allowed: {sorted(_STUDY_KEYS)}"
+            )
+        valves = _valves(st.get("valve", "C5"))
+        method = st.get("method", "lhs")
+        if method not in METHODS:
+            raise ValueError(f"[study] method = {method!r}; allowed: {', '.join(METHODS)}")
+        seed = int(_num("[study] seed", st.get("seed", 0), integer=True))
+        if seed < 0:
+            raise ValueError(f"[study] seed = {seed}: must be >= 0")
+        samples = _samples(st, method)
+        metrics = st.get("metrics")
+        if not isinstance(metrics, (list, tuple)) or not metrics:
+            raise ValueError("[study] metrics must be a non-empty list of metric names")
+        metrics = tuple(metrics)
+        check_metrics(metrics, "[study] metrics")
+        fac = data.get("factors")
+        if not isinstance(fac, Mapping) or not fac:
+            raise ValueError("no [factors] table (name = { range = [lo, hi] } per factor)")
+        factors = tuple(Factor.from_dict(n, d) for n, d in fac.items())
+        eha = _table(data, "eha")
+        valve_params = _table(data, "valve_params")
+        _check_factor_names(factors, valves, eha, valve_params)
+        _check_method(method, factors)
+        scenario = data.get("scenario")
+        if scenario is not None:
+            from ..eha import Scenario
+
+            if not isinstance(scenario, Mapping):
+                raise ValueError("[scenario] must be a table (the bench's format)")
+            Scenario.from_dict(scenario, where=" in [scenario]")
+            scenario = dict(scenario)
+        ops = data.get("operating_points", [])
+        if not isinstance(ops, list):
+            raise ValueError("operating_points must be an array of tables [[operating_points]]")
+        ops = tuple(OperatingPointSpec.from_dict(k, d) for k, d in enumerate(ops))
+        solver = st.get("solver", "auto")
+        if solver not in SOLVERS:
+            raise ValueError(f"[study] solver = {solver!r}; allowed: {', '.join(SOLVERS)}")
+        jit = st.get("jit", False)
+        if not isinstance(jit, bool):
+            raise ValueError(f"[study] jit = {jit!r}; allowed: true or false")
+        rtol, atol = (_num(f"[study] {k}", st.get(k, dflt), positive=True) for k, dflt in
+                      (("rtol", 1e-5), ("atol", 1e-7)))  # fmt: skip
+        if not (rtol < 1 and atol < 1):
+            raise ValueError("[study] rtol and atol must be in (0, 1)")
+        dt = _num("[study] dt", st.get("dt", 1e-3), positive=True)
+        chunk = int(_num("[study] chunk", st.get("chunk", 0), integer=True))
+        if chunk < 0:
+            raise ValueError(f"[study] chunk = {chunk}: must be >= 0 (0: automatic)")
+        second = st.get("second_order", False)
+        if not isinstance(second, bool):
+            raise ValueError(f"[study] second_order = {second!r}; allowed: true or false")
+        levels = int(_num("[study] levels", st.get("levels", 4), integer=True))
+        if levels < 2 or levels % 2:
+            raise ValueError(f"[study] levels = {levels}: Morris needs an even number >= 2")
+        pareto = tuple(st.get("pareto", ()))
+        if pareto:
+            if len(pareto) != 2 or any(m not in metrics for m in pareto):
+                raise ValueError(
+                    f"[study] pareto = {list(pareto)}: give two of the study's metrics"
+                )
+        return cls(
+            valves=valves,
+            method=method,
+            samples=samples,
+            seed=seed,
+            metrics=metrics,
+            factors=factors,
+            eha=eha,
+            valve_params=valve_params,
+            scenario=scenario,
+            operating_points=ops,
+            solver=solver,
+            jit=jit,
+            rtol=rtol,
+            atol=atol,
+            dt=dt,
+            chunk=chunk,
+            second_order=second,
+            levels=levels,
+            pareto=pareto,
+            source=source,
+        )
+
+    # -- views ------------------------------------------------------------------------
+    @property
+    def factor_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.factors)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The spec as TOML-shaped data (round-trips through :meth:`from_dict`)."""
+        st: dict[str, Any] = dict(
+            valve=list(self.valves) if len(self.valves) > 1 else self.valves[0],
+            method=self.method,
+            samples=self.samples,
+            seed=self.seed,
+            metrics=list(self.metrics),
+            solver=self.solver,
+            jit=self.jit,
+            rtol=self.rtol,
+            atol=self.atol,
+            dt=self.dt,
+            chunk=self.chunk,
+            second_order=self.second_order,
+            levels=self.levels,
+        )
+        if self.pareto:
+            st["pareto"] = list(self.pareto)
+        d: dict[str, Any] = {"study": st, "factors": {f.name: f.to_dict() for f in self.factors}}
+        if self.eha:
+            d["eha"] = dict(self.eha)
+        if self.valve_params:
+            d["valve_params"] = dict(self.valve_params)
+        if self.scenario is not None:
+            d["scenario"] = dict(self.scenario)
+        if self.operating_points:
+            d["operating_points"] = [vars(o).copy() for o in self.operating_points]
+        return d
+
+    def digest(self) -> str:
+        """Hash of everything that determines the results table (resume check)."""
+        d = self.to_dict()
+        d["study"].pop("chunk", None)
+        text = json.dumps(d, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def get_scenario(self):
+        from ..eha import Scenario, seed_scenario
+
+        return seed_scenario() if self.scenario is None else Scenario.from_dict(self.scenario)
+
+
+def _valves(v) -> tuple[str, ...]:
+    from ..valves import VALVE_MODELS
+
+    names = [v] if isinstance(v, str) else v
+    if not isinstance(names, (list, tuple)) or not names:
+        raise ValueError(f"[study] valve = {v!r}: a law name or a list of them")
+    bad = [n for n in names if n not in VALVE_MODELS]
+    if bad:
+        raise ValueError(
+            f"[study] valve: unknown law(s) {', '.join(map(str, bad))}; "
+            f"allowed: {', '.join(VALVE_MODELS)}"
+        )
+    if len(set(names)) != len(names):
+        raise ValueError(f"[study] valve = {names}: a law is listed twice")
+    return tuple(names)
+
+
+def _samples(st, method) -> int:
+    if "samples" not in st:
+        if method == "full":
+            return 0
+        raise ValueError(f"[study] samples is required for method = {method!r}")
+    n = _num("[study] samples", st["samples"], integer=True)
+    if n <= 0:
+        raise ValueError(f"[study] samples = {st['samples']!r}: must be > 0")
+    n = int(n)
+    if method == "sobol" and n & (n - 1):
+        lo = 1 << (n.bit_length() - 1)
+        raise ValueError(
+            f"[study] samples = {n}: Sobol' sampling needs a power of 2 "
+            f"(e.g. {lo} or {2 * lo}); the study runs samples * (factors + 2) points"
+        )
+    return n
+
+
+def _table(data, name) -> dict:
+    t = data.get(name, {})
+    if not isinstance(t, Mapping):
+        raise ValueError(f"[{name}] must be a table of parameter = value")
+    return dict(t)
+
+
+def _check_factor_names(factors, valves, eha, valve_params):
+    """Every factor must be a free-able parameter of every law of the study."""
+    from ..eha import EHA
+    from ..eha.parametric import free_names
+
+    for law in valves:
+        try:
+            model = EHA(law, valve_params=valve_params, **eha)
+        except ValueError as exc:
+            raise ValueError(f"[eha]/[valve_params] for valve {law}: {exc}") from None
+        allowed = free_names(model)
+        for f in factors:
+            if f.name not in allowed:
+                raise ValueError(
+                    f"[factors] {f.name}: unknown factor for valve law {law}; allowed: "
+                    f"{', '.join(sorted(allowed))}"
+                )
+
+
+def _check_method(method, factors):
+    for f in factors:
+        where = f"[factors] {f.name}"
+        if method == "full" and f.levels is None:
+            raise ValueError(f"{where}: method = 'full' needs levels = [...] (or a count)")
+        if method != "full" and f.lo is None and f.dist == "uniform":
+            raise ValueError(f"{where}: method = {method!r} needs a range or dist = 'normal'")
+        if method == "morris" and f.dist != "uniform":
+            raise ValueError(f"{where}: Morris screening needs uniform ranges (dist = 'uniform')")
