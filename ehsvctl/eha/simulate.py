@@ -434,7 +434,7 @@ def simulate(
             f"allowed: {', '.join(DEFAULT_OPTIONS)}"
         )
     if options.get("solver") == "fast":
-        return _fast(eha, scenario, t_end, dt, segment_params, options)
+        return _fast(eha, scenario, t_end, dt, segment_params, max_wall_time, options)
     opts = {**DEFAULT_OPTIONS, **options}
     for name in ("rtol", "atol"):
         val = opts[name]
@@ -503,18 +503,25 @@ def simulate(
     )
 
 
-def _fast(eha, scenario, t_end, dt, segment_params, options) -> SimResult:
-    """Rosenbrock (JIT unless jit=False) first; CVODES/IDAS for a run it cannot finish."""
+def _fast(eha, scenario, t_end, dt, segment_params, max_wall_time, options) -> SimResult:
+    """Rosenbrock (JIT unless jit=False) first; CVODES/IDAS for a run it cannot finish.
+
+    One wall-time budget covers both attempts; running out of it is not retried.
+    """
     t0 = time.perf_counter()
+    kw = dict(segment_params=segment_params)
     first = dict(options, solver="rosenbrock", jit=options.get("jit", True))
-    try:
-        res = simulate(eha, scenario, t_end, dt, segment_params=segment_params, **first)
-        res.stats["fallback"] = None
-        return res
-    except SimulationError as exc:
-        reason = " ".join(str(exc).split())
-    again = dict(options, solver="auto", jit=options.get("jit", False))
-    res = simulate(eha, scenario, t_end, dt, segment_params=segment_params, **again)
+    with guard.budget("simulate", eha.name, max_wall_time, horizon=t_end):
+        try:
+            res = simulate(eha, scenario, t_end, dt, **kw, **first)
+            res.stats["fallback"] = None
+            return res
+        except BudgetExceeded:
+            raise
+        except SimulationError as exc:
+            reason = " ".join(str(exc).split())
+        again = dict(options, solver="auto", jit=options.get("jit", False))
+        res = simulate(eha, scenario, t_end, dt, **kw, **again)
     res.stats["fallback"] = reason
     res.stats["total_time"] = time.perf_counter() - t0
     return res

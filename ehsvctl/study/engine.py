@@ -9,6 +9,7 @@ later run is a parameter vector, not a graph build.
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 import numpy as np
@@ -20,6 +21,9 @@ __all__ = ["Engine", "engine", "run_chunk", "ROW_STATUS"]
 
 ROW_STATUS = ("ok", "failed")
 _ENGINES: dict[str, Engine] = {}
+#: the cached integrators run through shared buffers: one chunk at a time per
+#: process (Dask workers with several threads, or a threaded LocalCluster)
+_LOCK = threading.Lock()
 
 
 class Engine:
