@@ -99,11 +99,14 @@ def engine(spec_dict: dict, digest: str, metrics: dict | None = None) -> Engine:
 
 def run_chunk(spec_dict: dict, digest: str, k: int, rows, metrics: dict | None = None):
     """Run chunk ``k`` (``rows``: records of run, valve, factors); returns (k, rows, seconds)."""
-    t0 = time.perf_counter()
-    eng = engine(spec_dict, digest, metrics)
-    names = eng.spec.factor_names
-    out = [eng.run_row(int(r["run"]), r["valve"], {n: float(r[n]) for n in names}) for r in rows]
-    return k, out, time.perf_counter() - t0
+    with _LOCK:
+        t0 = time.perf_counter()
+        eng = engine(spec_dict, digest, metrics)
+        names = eng.spec.factor_names
+        out = [
+            eng.run_row(int(r["run"]), r["valve"], {n: float(r[n]) for n in names}) for r in rows
+        ]
+        return k, out, time.perf_counter() - t0
 
 
 def user_metrics(names) -> dict[str, Metric]:
