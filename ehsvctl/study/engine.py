@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from typing import Any
 
 import numpy as np
 
@@ -43,7 +44,7 @@ class Engine:
         }
         self.scenario = spec.get_scenario()
         self.points = spec.operating_points or (OperatingPointSpec(),)
-        self.options = dict(solver=spec.solver, rtol=spec.rtol, atol=spec.atol)
+        self.options: dict[str, Any] = dict(solver=spec.solver, rtol=spec.rtol, atol=spec.atol)
         if spec.jit or spec.solver == "fast":
             self.options["jit"] = spec.jit or spec.solver == "fast"
         self.build_time = time.perf_counter() - t0
@@ -126,5 +127,5 @@ def as_frame(rows, spec):
     for c in (*spec.factor_names, *spec.metrics):
         df[c] = df[c].astype(float)
     for c in ("valve", "status", "message", "solver"):
-        df[c] = df[c].astype(object)
+        df[c] = df[c].astype(str)
     return df

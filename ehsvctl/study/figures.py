@@ -6,6 +6,7 @@ Values stay SI; axis labels carry the unit.  Log factors get log axes.
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 
@@ -37,7 +38,8 @@ def factor_unit(name: str, valves) -> str:
     from ..eha import EHAParams
     from ..valves.registry import law_class
 
-    for cls in (EHAParams, *(law_class(v).Params for v in valves)):
+    classes: list[Any] = [EHAParams, *(law_class(v).Params for v in valves)]
+    for cls in classes:
         for f in dataclasses.fields(cls):
             if f.name == name and "unit" in f.metadata:
                 return f.metadata["unit"]

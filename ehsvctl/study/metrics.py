@@ -42,6 +42,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -57,7 +58,7 @@ class Metric:
     ``"linear"`` (taken from the loop metrics at the operating points)."""
 
     name: str
-    fn: Callable | None
+    fn: Any
     unit: str
     doc: str
     kind: str = "sim"

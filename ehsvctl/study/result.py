@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -45,10 +46,10 @@ class StudyResult:
         Spec, versions, engine, timings, failures (``study.json``).
     """
 
-    table: object
-    spec: object
+    table: Any
+    spec: Any
     info: dict = field(default_factory=dict)
-    _sens: object = field(default=None, repr=False)
+    _sens: Any = field(default=None, repr=False)
 
     def __repr__(self):
         n = len(self.table)
@@ -84,7 +85,7 @@ class StudyResult:
         bars) or ``"pareto"``; returns the figure."""
         from . import figures
 
-        fn = {
+        fn: Any = {
             "scatter": figures.plot_scatter,
             "indices": figures.plot_indices,
             "pareto": figures.plot_pareto,

@@ -184,8 +184,8 @@ class Study:
             timing["runs_this_call"] = sum(len(r) for _, r in todo)
             info = _info(spec, table, timing, kind, n_workers, chunk, len(done), client)
             result = StudyResult(table, spec, info)
-            if out is not None:
-                result.save(out, force=True, names=names)
+            if store is not None:
+                result.save(store.out, force=True, names=names)
                 store.close(finished=True)
                 store = None
             return result
@@ -236,10 +236,10 @@ def _run_pool(spec, todo, n_workers, finished) -> float:
     spec_dict, digest = spec.to_dict(), spec.digest()
     eng = en.engine(spec_dict, digest)
     build = eng.warm()
-    try:
-        ctx = mp.get_context("fork")
-    except ValueError:  # pragma: no cover - platforms without fork: each worker builds
-        ctx = mp.get_context("spawn")
+    # fork where the platform has it, so workers inherit the built models;
+    # elsewhere each worker builds on its first chunk
+    method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+    ctx = mp.get_context(method)
     with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as pool:
         pending = {pool.submit(en.run_chunk, spec_dict, digest, k, r) for k, r in todo}
         while pending:
@@ -262,7 +262,7 @@ def _run_dask(client, spec, todo, finished):
         for k, r in todo
     ]
     try:
-        for fut in as_completed(futures):
+        for fut in as_completed(futures, loop=client.loop):
             k, rows, _ = fut.result()
             finished(k, rows)
     finally:
@@ -274,7 +274,7 @@ def _versions() -> dict:
 
     from ..io import versions
 
-    out = versions("pandas")
+    out: dict[str, str | None] = dict(versions("pandas"))
     for name in ("pyarrow", "dask", "distributed", "SALib", "tqdm"):
         try:
             out[name] = version(name)

@@ -1,0 +1,390 @@
+"""Trade studies: spec validation, samplers, metrics against direct computation,
+runner (local, Dask), chunked results and resume after SIGKILL, sensitivity."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import ehsvctl
+from ehsvctl.cli import main
+from ehsvctl.study import METRICS, Study, StudySpec, register_metric
+from ehsvctl.study.result import pareto_mask
+from ehsvctl.study.sampling import design, unit_sample
+
+#: a short bench: a step, an opposing load, a supply drop (every metric defined)
+SCENARIO = dict(
+    t_end=0.5,
+    x0=0.0,
+    com=[[0.0, 0.01], [0.25, 0.02]],
+    load=[[0.0, 0.0], [0.15, 9000.0]],  # above the stall force at 10 MPa (7.05 kN)
+    psr=[[0.0, 20e6], [0.3, 10e6], [0.4, 20e6]],
+)
+SIM_METRICS = ["x_max", "x_min", "v_max", "p12_max", "track_nrmse", "overshoot",
+               "settling_time", "back_travel", "stall_margin"]  # fmt: skip
+
+
+def spec_dict(**study):
+    d = {
+        "study": {
+            **dict(valve="C5", method="lhs", samples=6, seed=11, metrics=["x_max"]),
+            **study,
+        },
+        "factors": {
+            "mass": {"range": [150.0, 600.0]},
+            "kp": {"range": [1.0, 3.0]},
+            "clk": {"range": [2e-13, 2e-12], "scale": "log"},
+        },
+        "scenario": dict(SCENARIO),
+    }
+    return d
+
+
+def write_spec(path, d):
+    import tomli_w
+
+    path.write_text(tomli_w.dumps(d))
+    return path
+
+
+# -- spec and bad input -----------------------------------------------------------------
+def _bad(d, section, key, value):
+    d[section][key] = value
+    return d
+
+
+@pytest.mark.parametrize(
+    "edit, words",
+    [
+        (lambda d: d["factors"].update(masss={"range": [1.0, 2.0]}), "masss: unknown factor"),
+        (lambda d: _bad(d, "study", "metrics", ["x_max", "nope"]), "unknown metric.*nope"),
+        (lambda d: _bad(d, "study", "method", "grid"), "method = 'grid'; allowed"),
+        (lambda d: _bad(d, "factors", "mass", {"range": [600.0, 150.0]}), "mass.range.*lo must"),
+        (
+            lambda d: _bad(d, "factors", "clk", {"range": [0.0, 1e-12], "scale": "log"}),
+            "lo must be > 0",
+        ),
+        (lambda d: _bad(d, "study", "samples", 0), "samples = 0: must be > 0"),
+        (lambda d: _bad(d, "study", "samples", -3), "samples = -3"),
+        (lambda d: d["study"].update(method="sobol", samples=1000), "power of 2.*512 or 1024"),
+        (lambda d: d["factors"].update(compressible={"range": [0, 1]}), "compressible"),
+        (lambda d: d["study"].update(wrong=1), r"\[study\]: unknown key"),
+    ],
+)
+def test_bad_spec_one_line_exit_2_nothing_written(tmp_path, capsys, edit, words):
+    d = spec_dict()
+    edit(d)
+    with pytest.raises(ValueError, match=words):
+        StudySpec.from_dict(d)
+    path = write_spec(tmp_path / "s.toml", d)
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as ex:
+        main(["study", "run", str(path), "--out", str(out), "--no-progress"])
+    assert ex.value.code == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ehsvctl: error:") and "s.toml" in lines[0]
+    assert not out.exists()
+
+
+def test_unreachable_scheduler_is_a_value_error_naming_it(tmp_path, monkeypatch):
+    from ehsvctl.study import runner
+
+    monkeypatch.setattr(runner, "SCHEDULER_TIMEOUT", 1.0)  # the CLI's is 10 s
+    st = Study.from_dict(spec_dict())
+    with pytest.raises(ValueError, match=r"cannot reach the Dask scheduler at tcp://127.0.0.1:9"):
+        st.run(tmp_path / "out", scheduler="tcp://127.0.0.1:9", progress=False)
+    assert not (tmp_path / "out").exists()
+
+
+def test_spec_round_trips_and_digest_follows_the_results():
+    s = StudySpec.from_dict(spec_dict())
+    again = StudySpec.from_dict(s.to_dict())
+    assert again == s and again.digest() == s.digest()
+    assert StudySpec.from_dict(spec_dict(seed=12)).digest() != s.digest()
+    assert StudySpec.from_dict(spec_dict(chunk=3)).digest() == s.digest()  # layout only
+
+
+# -- samplers ---------------------------------------------------------------------------
+def test_lhs_is_stratified_seeded_and_mapped_to_the_factor_scales():
+    s = StudySpec.from_dict(spec_dict(samples=50))
+    U = unit_sample(s)
+    for k in range(3):  # one point per 1/N stratum in every dimension
+        assert sorted(np.floor(U[:, k] * 50).astype(int)) == list(range(50))
+    a, b = design(s), design(s)
+    pd.testing.assert_frame_equal(a, b)
+    c = design(StudySpec.from_dict(spec_dict(samples=50, seed=12)))
+    assert not np.allclose(a["mass"], c["mass"])
+    # log factor: log-uniform, so the unit coordinate is linear in log(clk)
+    u = (np.log(a["clk"]) - np.log(2e-13)) / (np.log(2e-12) - np.log(2e-13))
+    np.testing.assert_allclose(np.sort(u), np.sort(U[:, 2]), rtol=1e-12)
+    np.testing.assert_allclose(a["mass"], 150.0 + U[:, 0] * 450.0, rtol=1e-14)
+    assert list(a["run"]) == list(range(50))
+
+
+def test_sobol_morris_full_and_normal_designs():
+    d = spec_dict(method="sobol", samples=8)
+    assert len(design(StudySpec.from_dict(d))) == 8 * (3 + 2)
+    d = spec_dict(method="morris", samples=5)
+    assert len(design(StudySpec.from_dict(d))) == 5 * (3 + 1)
+    d = spec_dict(method="full")
+    d["factors"] = {"mass": {"levels": [200.0, 400.0]}, "kp": {"range": [1.0, 3.0], "levels": 3}}
+    df = design(StudySpec.from_dict(d))
+    assert len(df) == 6 and sorted(set(df["kp"])) == [1.0, 2.0, 3.0]
+    d = spec_dict(method="mc", samples=4000)
+    d["factors"] = {"beta": {"dist": "normal", "mean": 1.2e9, "std": 1e8}}
+    b = design(StudySpec.from_dict(d))["beta"]
+    assert abs(b.mean() - 1.2e9) < 4 * 1e8 / math.sqrt(4000) and abs(b.std() / 1e8 - 1) < 0.05
+    d["factors"] = {"beta": {"dist": "normal", "mean": 1.2e9, "std": 1e8, "range": [1.1e9, 1.3e9]}}
+    b = design(StudySpec.from_dict(d))["beta"]
+    assert b.min() >= 1.1e9 and b.max() <= 1.3e9
+    d = spec_dict(valve=["C5", "A"])
+    df = design(StudySpec.from_dict(d))
+    assert list(df["valve"]) == ["C5"] * 6 + ["A"] * 6 and list(df["run"]) == list(range(12))
+
+
+def test_pareto_mask_equals_brute_force():
+    rng = np.random.default_rng(5)
+    a, b = rng.integers(0, 8, 200).astype(float), rng.integers(0, 8, 200).astype(float)
+    a[3] = np.nan
+    for senses in (("min", "min"), ("max", "min")):
+        sa = a if senses[0] == "min" else -a
+        brute = np.array(
+            [
+                np.isfinite(sa[i])
+                and not np.any((sa <= sa[i]) & (b <= b[i]) & ((sa < sa[i]) | (b < b[i])))
+                for i in range(200)
+            ]
+        )
+        np.testing.assert_array_equal(pareto_mask(a, b, senses), brute)
+
+
+# -- metrics against direct computation -------------------------------------------------
+def test_every_trajectory_metric_equals_a_direct_computation():
+    sc = ehsvctl.Scenario.from_dict(SCENARIO)
+    eha = ehsvctl.EHA("C5", mass=450.0)
+    r = eha.simulate(sc)
+    t, x, v, com, psr, load = r.t, r["x"], r["v"], r["com"], r["psr"], r["load"]
+    direct = dict(x_max=x.max(), x_min=x.min(), v_max=abs(v).max(), p12_max=abs(r["p12"]).max())
+    direct["track_nrmse"] = 100 * np.sqrt(np.mean((x - com) ** 2)) / (0.02 - 0.0)
+    s1, s2 = t < 0.25 - 1e-9, t >= 0.25 - 1e-9
+    direct["overshoot"] = max(0.0, (x[s1] - 0.01).max(), (x[s2] - 0.02).max())
+    settle = []
+    for sel in (s1, s2):
+        ts, xs = t[sel], x[sel]
+        band = 0.02 * abs(com[sel][0] - xs[0])
+        bad = np.abs(xs - xs[-1]) > band
+        settle.append(ts[np.nonzero(bad)[0][-1] + 1] - ts[0] if bad.any() else 0.0)
+    direct["settling_time"] = max(settle)
+    drop = (t >= 0.3 - 1e-9) & (t < 0.4 - 1e-9)  # load +9 kN pushes toward -x
+    direct["back_travel"] = max(0.0, (x[drop][0] - x[drop]).max())
+    # stall: A P12 at the spool's full travel (|x_S| <= x_SM), zero flow, per supply level
+    law, p = eha.valve, eha.params
+    xs_grid = np.linspace(-p.x_sm, p.x_sm, 2001)
+    fmax = {q: p.area * law.p12(xs_grid, 0.0, q).max() for q in (20e6, 10e6)}
+    direct["stall_margin"] = min(fmax[q] - f for q, f in zip(psr, load, strict=True))
+    for name, want in direct.items():
+        got = METRICS[name].fn(eha, r) if METRICS[name].kind == "design" else METRICS[name].fn(r)
+        rel = 2e-3 if name == "stall_margin" else 1e-12  # the grid of stall_force is 801 points
+        assert got == pytest.approx(want, rel=rel, abs=1e-12), name
+    assert direct["back_travel"] > 1e-4 and direct["overshoot"] >= 0.0
+
+
+def test_linear_metrics_equal_direct_loop_analysis_and_wh_the_hand_formula():
+    from ehsvctl.study.metrics import linear_metrics
+    from ehsvctl.study.spec import OperatingPointSpec
+
+    eha = ehsvctl.EHA("C5", compressible=True)
+    pts = (OperatingPointSpec(com=0.0), OperatingPointSpec(com=0.03, load=3000.0))
+    got = linear_metrics(eha, pts)
+    ms = []
+    for q in pts:
+        with pytest.warns(ehsvctl.LinearizationWarning):
+            op = ehsvctl.trim(eha, com=q.com, load=q.load)
+            ms.append((op, ehsvctl.loop_metrics(ehsvctl.loop_transfer(eha, op))))
+    assert got["gm_db"] == min(m.gm_db for _, m in ms)
+    assert got["pm_deg"] == min(m.pm_deg for _, m in ms)
+    assert got["bandwidth"] == min(m.bandwidth for _, m in ms)
+    p = eha.params
+    wh = []
+    for op, _ in ms:
+        v1, v2 = p.v_dead + p.area * (op["x"] - p.x_min), p.v_dead + p.area * (p.x_max - op["x"])
+        wh.append(math.sqrt(p.beta * p.area**2 * (1 / v1 + 1 / v2) / p.mass))
+    assert got["wh"] == pytest.approx(min(wh), rel=1e-12)
+    # the hand formula is the plant's lightly damped pair (43 Hz at mid-stroke)
+    assert wh[0] / (2 * math.pi) == pytest.approx(43.0, rel=0.05)
+    assert math.isnan(linear_metrics(ehsvctl.EHA("C5"), pts[:1])["wh"])
+
+
+def test_study_rows_equal_plain_simulations_at_the_design_points():
+    d = spec_dict(samples=3, metrics=SIM_METRICS + ["gm_db", "bandwidth"], rtol=1e-10, atol=1e-12)
+    res = Study.from_dict(d).run(workers=1, progress=False)
+    sc = ehsvctl.Scenario.from_dict(SCENARIO)
+    for row in res.table.itertuples():
+        assert row.status == "ok" and row.solver == "cvodes"
+        eha = ehsvctl.EHA("C5", mass=row.mass, kp=row.kp, valve_params=dict(clk=row.clk))
+        r = eha.simulate(sc, rtol=1e-10, atol=1e-12)
+        for n in SIM_METRICS:
+            m = METRICS[n]
+            want = m.fn(eha, r) if m.kind == "design" else m.fn(r)
+            assert getattr(row, n) == pytest.approx(want, rel=1e-6, abs=1e-9), n
+        with pytest.warns(ehsvctl.LinearizationWarning):
+            lm = ehsvctl.loop_metrics(ehsvctl.loop_transfer(eha, ehsvctl.trim(eha, com=0.0)))
+        assert row.gm_db == pytest.approx(lm.gm_db, rel=1e-9)
+        assert row.bandwidth == pytest.approx(lm.bandwidth, rel=1e-9)
+
+
+def test_user_metric_and_failed_runs_get_status_and_message():
+    if "x_end" not in METRICS:
+        register_metric("x_end", lambda r: float(r["x"][-1]), "m", "x_J at the end")
+    with pytest.raises(ValueError, match="already registered"):
+        register_metric("x_end", lambda r: 0.0)
+    d = spec_dict(samples=6, metrics=["x_end", "x_max"])
+    d["factors"]["f_dynamic"] = {"range": [100.0, 700.0]}  # above f_static = 400 N: invalid
+    res = Study.from_dict(d).run(workers=1, progress=False)
+    t = res.table
+    bad = t["f_dynamic"] > 400.0
+    assert bad.any() and (~bad).any()
+    assert (t.loc[bad, "status"] == "failed").all() and (t.loc[~bad, "status"] == "ok").all()
+    assert t.loc[bad, "message"].str.contains("design point: parameter f_dynamic").all()
+    assert t.loc[bad, "x_end"].isna().all() and t.loc[~bad, "x_end"].notna().all()
+    assert res.info["n_failed"] == int(bad.sum()) and len(res.info["failures"]) == bad.sum()
+
+
+# -- output set, local pool, Dask, resume -----------------------------------------------
+def test_output_set_and_processes_match_one_process(tmp_path):
+    d = spec_dict(
+        samples=8, metrics=["x_max", "p12_max", "bandwidth"], pareto=["bandwidth", "p12_max"]
+    )
+    st = Study.from_dict(d)
+    res = st.run(tmp_path / "out", workers=2, progress=False)
+    files = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert files == sorted(st.output_names()) and ".study-partial" not in files
+    t = pd.read_parquet(tmp_path / "out" / "results.parquet")
+    pd.testing.assert_frame_equal(t, res.table)
+    csv = pd.read_csv(tmp_path / "out" / "results.csv", keep_default_na=False)
+    np.testing.assert_array_equal(csv["p12_max"].to_numpy(float), t["p12_max"].to_numpy())
+    info = json.loads((tmp_path / "out" / "study.json").read_text())
+    assert info["engine"]["kind"] == "processes" and info["n_runs"] == 8
+    assert set(info["versions"]) >= {"casadi", "pyarrow", "dask", "SALib"}
+    serial = st.run(workers=1, progress=False)
+    pd.testing.assert_frame_equal(serial.table, res.table)
+    sens = pd.read_csv(tmp_path / "out" / "sensitivity.csv")
+    assert list(sens.columns) == ["metric", "factor", "index", "value", "conf", "valve"]
+    # bandwidth rises with the loop gain: the strongest rank correlation
+    bw = sens[sens["metric"] == "bandwidth"].set_index("factor")["value"]
+    assert bw["kp"] > 0.8 and bw.abs().idxmax() == "kp"
+    with pytest.raises(ValueError, match="use --force"):
+        st.run(tmp_path / "out", workers=1, progress=False)
+
+
+@pytest.fixture(scope="module")
+def dask_client():
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None
+    )
+    client = distributed.Client(cluster, set_as_default=False)
+    yield client
+    client.close()
+    cluster.close(timeout=20)
+
+
+def test_dask_cluster_gives_the_local_table(dask_client, tmp_path):
+    d = spec_dict(samples=8, metrics=["x_max", "track_nrmse"], chunk=2)
+    st = Study.from_dict(d)
+    local = st.run(workers=1, progress=False)
+    res = st.run(tmp_path / "out", client=dask_client, progress=False)
+    assert res.info["engine"]["kind"] == "dask" and res.info["engine"]["workers"] == 2
+    pd.testing.assert_frame_equal(res.table, local.table)
+
+
+def test_resume_after_sigkill_gives_the_uninterrupted_table(tmp_path, capsys):
+    d = spec_dict(samples=16, metrics=["x_max", "back_travel"], chunk=2)
+    path = write_spec(tmp_path / "s.toml", d)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "ehsvctl",
+            "study",
+            "run",
+            str(path),
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+            "--no-progress",
+        ],  # fmt: skip
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
+    partial = out / ".study-partial"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(list(partial.glob("chunk-*.parquet"))) < 2:
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    kept = sorted(p.name for p in partial.glob("chunk-*.parquet"))
+    assert 2 <= len(kept) < 8, kept  # killed part-way
+    assert not (out / "results.parquet").exists()
+    with pytest.raises(SystemExit) as ex:  # refuses to touch it unasked
+        main(["study", "run", str(path), "--out", str(out), "--no-progress"])
+    assert ex.value.code == 2 and "--resume" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as ex:
+        main(["study", "run", str(path), "--out", str(out), "--resume", "--no-progress"])
+    assert ex.value.code == 0
+    resumed = pd.read_parquet(out / "results.parquet")
+    info = json.loads((out / "study.json").read_text())
+    assert info["resumed_chunks"] == len(kept) and info["timings"]["runs_this_call"] < 16
+    whole = Study.from_dict(d).run(workers=1, progress=False).table
+    pd.testing.assert_frame_equal(resumed, whole)
+    assert list(resumed["run"]) == list(range(16)) and not partial.exists()
+
+
+def test_resume_refuses_another_spec(tmp_path):
+    out = tmp_path / "out"
+    from ehsvctl.study.store import ChunkStore
+
+    ChunkStore(out, "aaaa", 4, 2).open((), resume=False, force=False)
+    st = Study.from_dict(spec_dict(samples=4))
+    with pytest.raises(ValueError, match="another spec"):
+        st.run(out, resume=True, progress=False)
+
+
+# -- sensitivity ------------------------------------------------------------------------
+def test_sobol_and_morris_indices_find_the_factor_that_matters():
+    """k_stop (end-stop stiffness) never acts at mid-stroke; kp sets the bandwidth."""
+    base = spec_dict(metrics=["bandwidth"], samples=32, method="sobol")
+    base["scenario"]["t_end"] = 0.05  # the linear metric does not need the whole bench
+    base["factors"] = {"kp": {"range": [1.0, 3.0]}, "k_stop": {"range": [5e7, 2e8]}}
+    res = Study.from_dict(base).run(workers=1, progress=False)
+    assert len(res.table) == 32 * 4
+    s = res.sensitivity().set_index(["factor", "index"])["value"]
+    assert abs(s["kp", "ST"] - 1) < 0.15 and abs(s["kp", "S1"] - 1) < 0.15
+    assert abs(s["k_stop", "ST"]) < 1e-6 and abs(s["k_stop", "S1"]) < 1e-6
+    base["study"].update(method="morris", samples=6)
+    res = Study.from_dict(base).run(workers=1, progress=False)
+    s = res.sensitivity().set_index(["factor", "index"])["value"]
+    assert s["kp", "mu_star"] > 10.0 and s["k_stop", "mu_star"] < 1e-6 * s["kp", "mu_star"]
+
+
+# -- fast solver ------------------------------------------------------------------------
+def test_fast_solver_falls_back_to_cvodes_where_rosenbrock_fails():
+    sc = ehsvctl.seed_scenario()
+    eha = ehsvctl.EHA("C2")  # Rosenbrock fails on C2's exact kinks (docs/eha.md)
+    r = eha.simulate(sc, solver="fast", jit=False)
+    assert r.stats["solver"] == "cvodes" and "Rosenbrock failed" in r.stats["fallback"]
+    np.testing.assert_array_equal(r["x"], eha.simulate(sc)["x"])
+    c5 = ehsvctl.EHA("C5").simulate(sc, solver="fast", jit=False)
+    assert c5.stats["solver"] == "rosenbrock" and c5.stats["fallback"] is None
+    ref = ehsvctl.EHA("C5").simulate(sc)
+    assert np.max(np.abs(c5["x"] - ref["x"])) < 1e-4  # both within their tolerances
