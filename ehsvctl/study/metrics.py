@@ -72,11 +72,37 @@ METRICS: dict[str, Metric] = {}
 def register_metric(
     name: str, fn: Callable, unit: str = "", doc: str = "", sense: str = "min"
 ) -> Metric:
-    """Add a metric: ``fn(res)`` of a :class:`~ehsvctl.eha.results.SimResult`
-    returning a float (SI).  An existing name raises ValueError.
+    """Add a study metric computed from a simulation result.
 
-    In a Dask or process pool the function must be importable by the workers
-    (defined in a module, not in ``__main__`` of an interactive session).
+    Parameters
+    ----------
+    name : str
+        Metric name (an identifier; an existing name raises ValueError).
+    fn : callable
+        ``fn(res) -> float`` of a :class:`~ehsvctl.eha.results.SimResult` (SI).
+    unit : str
+        SI unit, for tables and axis labels.
+    doc : str
+        One-line definition (default: the first line of ``fn``'s docstring).
+    sense : {"min", "max"}
+        The better direction, for Pareto fronts.
+
+    Returns
+    -------
+    Metric
+        The registered record.
+
+    Notes
+    -----
+    Forked local workers inherit the registry; Dask workers get the function
+    with each task (cloudpickle), so a lambda works on both.
+
+    Examples
+    --------
+    >>> import ehsvctl
+    >>> m = ehsvctl.register_metric("x_final_doc", lambda r: float(r["x"][-1]), unit="m")
+    >>> m.unit, m.sense
+    ('m', 'min')
     """
     if not (isinstance(name, str) and name.isidentifier()):
         raise ValueError(f"metric name {name!r} must be an identifier")

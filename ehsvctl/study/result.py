@@ -61,7 +61,8 @@ class StudyResult:
         return self.table.copy()
 
     def sensitivity(self):
-        """``metric, factor, index, value, conf, valve`` (see :mod:`.sensitivity`)."""
+        """Sensitivity indices: ``metric, factor, index, value, conf, valve`` (see
+        :mod:`ehsvctl.study.sensitivity`)."""
         if self._sens is None:
             from .sensitivity import sensitivity
 

@@ -48,12 +48,24 @@ def _cpus() -> int:
 class Study:
     """A trade study: spec, design, run, results.
 
+    Parameters
+    ----------
+    spec : StudySpec
+        The validated spec (see :meth:`from_toml`, :meth:`from_dict`).
+
     Examples
     --------
     >>> import ehsvctl
-    >>> st = ehsvctl.Study.from_toml("study.toml")          # doctest: +SKIP
-    >>> res = st.run("out", workers=2)                       # doctest: +SKIP
-    >>> res.to_pandas().head()                               # doctest: +SKIP
+    >>> st = ehsvctl.Study.from_dict({
+    ...     "study": {"method": "lhs", "samples": 2, "seed": 1, "metrics": ["x_max"]},
+    ...     "factors": {"mass": {"range": [200.0, 400.0]}},
+    ...     "scenario": {"t_end": 0.05, "com": [[0.0, 0.01]], "load": [[0.0, 0.0]],
+    ...                  "psr": [[0.0, 2e7]]}})
+    >>> st
+    Study(C5, lhs, 2 runs, factors mass)
+    >>> res = st.run(workers=1, progress=False)
+    >>> res.table["status"].tolist()
+    ['ok', 'ok']
     """
 
     def __init__(self, spec: StudySpec):
@@ -63,10 +75,12 @@ class Study:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Study:
+        """The study of a TOML spec file (ValueError naming the file and key)."""
         return cls(StudySpec.from_toml(path))
 
     @classmethod
     def from_dict(cls, data: dict) -> Study:
+        """The study of parsed TOML-shaped data (see :class:`StudySpec`)."""
         return cls(StudySpec.from_dict(data))
 
     def __repr__(self):
@@ -84,6 +98,7 @@ class Study:
 
     @property
     def n_runs(self) -> int:
+        """Number of runs of the design (every law)."""
         return len(self.design())
 
     def output_names(self) -> tuple[str, ...]:
@@ -125,6 +140,11 @@ class Study:
             Replace existing outputs (and an unfinished study).
         progress : bool
             Progress bar with ETA on stderr.
+
+        Returns
+        -------
+        StudyResult
+            The table (rows sorted by run), the spec and the run record.
         """
         t_start = time.perf_counter()
         spec = self.spec

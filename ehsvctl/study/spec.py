@@ -188,7 +188,12 @@ class OperatingPointSpec:
 
 @dataclass(frozen=True)
 class StudySpec:
-    """A validated study: design, nominal EHA, scenario, metrics, run options."""
+    """A validated study: design, nominal EHA, scenario, metrics, run options.
+
+    Build it with :meth:`from_toml` or :meth:`from_dict`, which check every
+    key (the module docstring and ``docs/study.md`` list them); the fields
+    mirror the TOML keys (``valves`` is ``[study] valve`` as a tuple).
+    """
 
     valves: tuple[str, ...]
     method: str
@@ -214,6 +219,7 @@ class StudySpec:
     # -- construction -------------------------------------------------------------
     @classmethod
     def from_toml(cls, path: str | Path) -> StudySpec:
+        """Read and validate a spec file; errors name the file and the key."""
         data = load_toml(path)
         try:
             return cls.from_dict(data, source=str(path))
@@ -321,6 +327,7 @@ class StudySpec:
     # -- views ------------------------------------------------------------------------
     @property
     def factor_names(self) -> tuple[str, ...]:
+        """Factor names in the spec's order (the table's factor columns)."""
         return tuple(f.name for f in self.factors)
 
     def to_dict(self) -> dict[str, Any]:
@@ -361,6 +368,7 @@ class StudySpec:
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def get_scenario(self):
+        """The bench scenario of the study (the seed's by default)."""
         from ..eha import Scenario, seed_scenario
 
         return seed_scenario() if self.scenario is None else Scenario.from_dict(self.scenario)
