@@ -50,6 +50,7 @@ __all__ = [
     "DEFAULT_WALL_TIME",
     "MAX_SAMPLES",
     "budget",
+    "remaining",
     "Budget",
     "check_count",
     "resolve_wall_time",
@@ -306,6 +307,16 @@ def budget(kind: str, model: str, max_wall_time=None, *, horizon=None, source=No
         the CLI says ``--max-time=...``).
     """
     return Budget(kind, model, max_wall_time, horizon, source)
+
+
+def remaining() -> float:
+    """Seconds left in the innermost open budget of this thread (inf outside any).
+
+    A caller that catches BudgetExceeded from work it bounds itself (a study
+    run) re-raises where this is <= 0: the enclosing budget is spent.
+    """
+    stack = _STATE.stack
+    return stack[-1].remaining if stack else math.inf
 
 
 def check_count(name: str, n, limit: float, what: str = "samples") -> int:

@@ -312,8 +312,86 @@ WALK = [
     ),
 ]
 
+WALK += [
+    # -- study (ehsvctl study run STUDY.toml --out OUT)
+    (
+        "study",
+        "bad value",
+        ["study", "run", "{badstudy}", "--out", "{tmp}/o"],
+        r"badstudy\.toml: \[study\] samples = 0: must be > 0",
+    ),
+    (
+        "study",
+        "missing file",
+        ["study", "run", "{missing}", "--out", "{tmp}/o"],
+        r"TOML file not found",
+    ),
+    (
+        "study",
+        "not a directory",
+        ["study", "run", "{study}", "--out", "{file}/o"],
+        r"Not a directory: .*/o|afile/o exists and is not a directory",
+    ),
+    (
+        "study",
+        "permission",
+        ["study", "run", "{study}", "--out", "{tmp}/o", "--no-progress"],
+        r"Permission denied: .*o",
+        ("pathlib.Path.mkdir", PermissionError(13, "Permission denied", "o")),
+    ),
+    (
+        "study",
+        "existing output",
+        ["study", "run", "{study}", "--out", "{full}"],
+        r"would overwrite .*results\.parquet.*--force",
+    ),
+    (
+        "study",
+        "directory in the way",
+        ["study", "run", "{study}", "--out", "{blocked}", "--force"],
+        r"study\.json is a directory in the way",
+    ),
+    ("study", "recursion", ["study", "run", "{deep}", "--out", "{tmp}/o"], r"nested too deeply"),
+    ("study", "non-utf8", ["study", "run", "{binary}", "--out", "{tmp}/o"], r"not UTF-8"),
+    (
+        "study",
+        "budget",
+        [
+            "study",
+            "run",
+            "{study}",
+            "--out",
+            "{tmp}/o",
+            "--workers",
+            "1",
+            "--no-progress",
+            "--max-time",
+            "0.05",
+        ],  # fmt: skip
+        r"stopped .*budget --max-time=0.05 s exceeded",
+    ),
+    (
+        "study",
+        "memory",
+        ["study", "run", "{study}", "--out", "{tmp}/o", "--no-progress"],
+        r"out of memory",
+        ("ehsvctl.study.sampling.design", MemoryError()),
+    ),
+    (
+        "study",
+        "interrupt",
+        ["study", "run", "{study}", "--out", "{tmp}/o", "--no-progress"],
+        r"^ehsvctl: interrupted$",
+        ("ehsvctl.study.sampling.design", KeyboardInterrupt()),
+    ),
+]
+
 #: kinds that cannot happen for a command, with the reason
 NOT_APPLICABLE = {
+    "study": {
+        "solver failure": "a failed run is a row with status 'failed' and the study goes on "
+        "(tests/test_study.py)",
+    },
     "map": {
         "missing file": "reads no file",
         "recursion": "reads no file",
@@ -353,7 +431,22 @@ _OUTPUTS = {
     "map": ("map.csv", "map.png"),
     "report": ("report.html", "report.md"),
     "export": ("export.json", "scenario.csv", "eha.c", "eha.h"),
+    "study": ("results.parquet", "study.json"),
 }
+
+STUDY = """[study]
+method = "lhs"
+samples = 2
+seed = 1
+metrics = ["x_max"]
+[factors]
+mass = { range = [200.0, 400.0] }
+[scenario]
+t_end = 0.05
+com = [[0.0, 0.01]]
+load = [[0.0, 0.0]]
+psr = [[0.0, 20e6]]
+"""
 
 
 @pytest.fixture
@@ -363,7 +456,11 @@ def places(tmp_path):
     (tmp_path / "binary.toml").write_bytes(b"\xff\xfe[eha]\nmass = 1.0\n")
     (tmp_path / "bad.toml").write_text("[eha]\nmass = -1.0\n")
     (tmp_path / "long.toml").write_text(LONG_SCENARIO)
+    (tmp_path / "study.toml").write_text(STUDY)
+    (tmp_path / "badstudy.toml").write_text(STUDY.replace("samples = 2", "samples = 0"))
     return dict(
+        study=str(tmp_path / "study.toml"),
+        badstudy=str(tmp_path / "badstudy.toml"),
         tmp=str(tmp_path),
         file=str(tmp_path / "afile"),
         deep=str(tmp_path / "deep.toml"),

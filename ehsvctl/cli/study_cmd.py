@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from ._common import force_option, main_group, out_option
+from ._common import force_option, main_group, max_time_option, out_option
 
 
 @main_group.group("study")
@@ -34,6 +34,7 @@ def study():
     help="Show a progress bar with ETA on stderr.",
 )
 @force_option
+@max_time_option
 def run(spec_file, out, workers, scheduler, resume, progress, force):
     """Run every design point of STUDY.toml and write the output set to OUT.
 

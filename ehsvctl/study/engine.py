@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from .. import guard
+from ..errors import BudgetExceeded
 from .metrics import METRICS, Metric, MetricError, evaluate
 from .spec import OperatingPointSpec, StudySpec
 
@@ -69,12 +71,18 @@ class Engine:
             return _failed(row, "design point", exc)
         try:
             res = point.simulate(self.scenario, dt=self.spec.dt, **self.options)
+        except BudgetExceeded as exc:
+            if guard.remaining() <= 0:  # the study's own budget is spent: stop it
+                raise
+            return _failed(row, "simulate", exc)  # this run's budget: the study goes on
         except Exception as exc:  # SimulationError, ValueError, CasADi errors alike
             return _failed(row, "simulate", exc)
         row["solver"] = res.stats["solver"] + (" (fallback)" if res.stats.get("fallback") else "")
         try:
             row.update(evaluate(self.spec.metrics, point, res, self.points))
         except MetricError as exc:
+            if isinstance(exc.__cause__, BudgetExceeded) and guard.remaining() <= 0:
+                raise exc.__cause__ from None
             return _failed(row, "", exc)
         return row
 

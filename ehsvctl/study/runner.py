@@ -260,14 +260,33 @@ def _run_pool(spec, todo, n_workers, finished) -> float:
     # elsewhere each worker builds on its first chunk
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
     ctx = mp.get_context(method)
-    with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as pool:
+    pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx)
+    try:
         pending = {pool.submit(en.run_chunk, spec_dict, digest, k, r) for k, r in todo}
         while pending:
-            ready, pending = wait(pending, return_when=FIRST_COMPLETED)
+            ready, pending = wait(pending, return_when=FIRST_COMPLETED, timeout=1.0)
+            guard_check()
             for f in ready:
                 k, rows, _ = f.result()
                 finished(k, rows)
+    except BaseException:
+        # Ctrl-C, the command's budget, a failed write: stop the workers now
+        # (finished chunks are on disk for --resume)
+        for p in list(getattr(pool, "_processes", {}).values()):
+            p.kill()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
     return build
+
+
+def guard_check():
+    """Raise the enclosing budget's BudgetExceeded once it is spent."""
+    from .. import guard
+
+    if guard.remaining() <= 0:
+        with guard.budget("study", "study") as b:
+            b.check()
 
 
 def _run_dask(client, spec, todo, finished):

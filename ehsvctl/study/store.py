@@ -7,23 +7,24 @@ renamed, so a file is either whole or absent.  The partial folder's
 started from another spec.  At the end the final set (``results.parquet``,
 ``results.csv``, ``study.json``, ``sensitivity.csv``, figures) is committed
 through :func:`ehsvctl.io.output_dir` (all files or none) and the partial
-folder removed.  One study at a time per folder: ``OUT/.study.lock`` (an
-``flock``) stops a second writer.
+folder removed.  One study at a time per folder: the folder is reserved
+for the whole run (:func:`ehsvctl.io.reserve`, an ``flock`` on
+``OUT/.ehsvctl.lock``).
 """
 
 from __future__ import annotations
 
-import fcntl
+import contextlib
 import json
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["ChunkStore", "PARTIAL", "LOCK"]
+__all__ = ["ChunkStore", "PARTIAL"]
 
 PARTIAL = ".study-partial"
-LOCK = ".study.lock"
 
 
 class ChunkStore:
@@ -33,15 +34,17 @@ class ChunkStore:
         self.out = Path(out)
         self.dir = self.out / PARTIAL
         self.digest, self.n_runs, self.chunk = digest, n_runs, chunk
-        self._lock_fd: int | None = None
+        self._stack: contextlib.ExitStack | None = None
 
     # -- life cycle ------------------------------------------------------------------
     def open(self, final_names, *, resume: bool, force: bool) -> set[int]:
-        """Check the folder, take the lock, start or resume; returns the done chunk ids.
+        """Check the folder, reserve it, start or resume; returns the done chunk ids.
 
-        Nothing is created before every check passed.
+        Every check runs before anything is created; the folder stays reserved
+        (:func:`ehsvctl.io.reserve`: its lock, "OUT is in use" for a second
+        run) until :meth:`close`.
         """
-        from ..io import check_outputs
+        from ..io import check_outputs, reserve
 
         out = check_outputs(self.out, final_names, force)
         manifest = self.dir / "manifest.json"
@@ -61,8 +64,8 @@ class ChunkStore:
                     f"the unfinished study in {out} was started from another spec "
                     f"(digest {old.get('digest')} vs {self.digest}); use --force to start again"
                 )
-        out.mkdir(parents=True, exist_ok=True)
-        self._lock()
+        self._stack = contextlib.ExitStack()
+        self._stack.enter_context(reserve(out, final_names, force))
         if self.dir.exists() and not (resume and old is not None):
             shutil.rmtree(self.dir)
         if resume and old is not None:
@@ -74,23 +77,15 @@ class ChunkStore:
             _atomic_write(manifest, json.dumps(head).encode())
         return self.done()
 
-    def _lock(self):
-        fd = os.open(self.out / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            raise ValueError(f"another study is writing to {self.out} (lock {LOCK})") from None
-        self._lock_fd = fd
-
     def close(self, *, finished: bool):
-        """Release the lock; a finished study drops its partial folder and lock file."""
-        if finished:
+        """Release the folder.  A finished study drops its partial folder; an
+        unfinished one keeps its chunks for --resume, or nothing if none is done."""
+        if finished or (self.dir.exists() and not self.done()):
             shutil.rmtree(self.dir, ignore_errors=True)
-            (self.out / LOCK).unlink(missing_ok=True)
-        if self._lock_fd is not None:
-            os.close(self._lock_fd)
-            self._lock_fd = None
+        if self._stack is not None:
+            stack, self._stack = self._stack, None
+            # the reserve sees the exception in flight (a failed first run leaves no OUT)
+            stack.__exit__(*sys.exc_info())
 
     # -- chunks ----------------------------------------------------------------------------
     def path(self, k: int) -> Path:
