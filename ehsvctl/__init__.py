@@ -49,6 +49,10 @@ _LAZY["write_report"] = "ehsvctl.linear.report"
 _LAZY.update(
     dict.fromkeys(("Study", "StudySpec", "StudyResult", "register_metric"), "ehsvctl.study")
 )
+# the digital twin in real time (issue 12): export, faults, health monitor
+_LAZY["export"] = "ehsvctl.twin.export"
+_LAZY["Fault"] = "ehsvctl.twin.faults"
+_LAZY.update(dict.fromkeys(("monitor", "MonitorResult"), "ehsvctl.twin.monitor"))
 __all__ += list(_LAZY)
 
 

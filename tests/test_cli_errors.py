@@ -310,6 +310,45 @@ WALK = [
         r"^ehsvctl: interrupted$",
         ("ehsvctl.twin.export.export", KeyboardInterrupt()),
     ),
+    # -- monitor
+    ("monitor", "bad value", ["monitor", "--fault", "seized:1@0.3"], r"unknown fault 'seized'"),
+    (
+        "monitor",
+        "missing file",
+        ["monitor", "--scenario", "{missing}"],
+        r"TOML file not found",
+    ),
+    ("monitor", "not a directory", ["monitor", "--out", "{file}/o"], r"Not a directory"),
+    ("monitor", "existing output", ["monitor", "--out", "{full}"], r"would overwrite"),
+    ("monitor", "recursion", ["monitor", "--scenario", "{deep}"], r"nested too deeply"),
+    ("monitor", "non-utf8", ["monitor", "--scenario", "{binary}"], r"not UTF-8"),
+    (
+        "monitor",
+        "solver failure",
+        ["monitor"],
+        r"simulation failed: model HF: injected",
+        ("ehsvctl.twin.monitor.calibrate", SimulationError("model HF: injected")),
+    ),
+    (
+        "monitor",
+        "budget",
+        ["monitor", "--scenario", "{long}", "--max-time", "0.2"],
+        r"simulation failed: .*budget --max-time=0.2 s exceeded",
+    ),
+    (
+        "monitor",
+        "memory",
+        ["monitor"],
+        r"out of memory",
+        ("ehsvctl.twin.monitor.monitor", MemoryError()),
+    ),
+    (
+        "monitor",
+        "interrupt",
+        ["monitor"],
+        r"^ehsvctl: interrupted$",
+        ("ehsvctl.twin.monitor.monitor", KeyboardInterrupt()),
+    ),
 ]
 
 WALK += [
@@ -417,6 +456,10 @@ NOT_APPLICABLE = {
         "budget": "code generation; the check run is a simulate under the default budget",
         "memory": "code generation",
     },
+    "monitor": {
+        "permission": "same output-set path as bench (ehsvctl.io)",
+        "directory in the way": "same output-set path as bench (ehsvctl.io)",
+    },
 }
 
 LONG_SCENARIO = """[scenario]
@@ -432,6 +475,7 @@ _OUTPUTS = {
     "report": ("report.html", "report.md"),
     "export": ("export.json", "scenario.csv", "eha.c", "eha.h"),
     "study": ("results.parquet", "study.json"),
+    "monitor": ("monitor.json", "report.md"),
 }
 
 STUDY = """[study]

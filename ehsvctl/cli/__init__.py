@@ -30,6 +30,7 @@ COMMAND_MODULES = (
     "bench_cmd",
     "export_cmd",
     "map_cmd",
+    "monitor_cmd",
     "params_cmd",
     "report_cmd",
     "study_cmd",

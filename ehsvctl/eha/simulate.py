@@ -314,8 +314,12 @@ class _Runner:
                 F.args["p"][0][:] = P[k]
             if nz:
                 # after an input step the old z is far from consistent (P_SR can
-                # halve): start IDAS's calc_ic from the valve's closed-form guess
-                F.args["z0"][0][:] = eha.alg_guess(xcur, u) if a > 0 else zcur
+                # halve): start IDAS's calc_ic from the valve's closed-form guess,
+                # at the segment's own parameters (a fault can change the valve)
+                own = eha
+                if P.shape[1] and not np.array_equal(P[k], eha.p_values):
+                    own = eha.model.at(dict(zip(eha.model.free, P[k], strict=True)))
+                F.args["z0"][0][:] = own.alg_guess(xcur, u) if a > 0 else zcur
             wall += self._call(eha, F, a, t_end, solver, rel, b)
             seg = ig.counters(F, self.plugin)
             if seg is None:  # compiled Rosenbrock: no counters

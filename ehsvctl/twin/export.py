@@ -28,7 +28,7 @@ import numpy as np
 
 from .._params import load_toml
 from ..eha import EHA, EHAParams, seed_scenario
-from ..io import check_outputs, jsonable, output_dir, versions
+from ..io import jsonable, output_dir, reserve, versions
 from ..metrics import nrmse
 from . import ccode
 from . import fixed_step as fs
@@ -180,7 +180,16 @@ def export(
         names += ("harness",) if (build or check) else ()
     else:
         names = (f"eha_{eha.name}.fmu", "scenario.csv", "export.json")
-    check_outputs(out, names, force)  # before any work
+    if format == "fmu":
+        from . import fmu
+
+        fmu.fmi_headers()  # FMPy present, before any work
+    with reserve(out, names, force):  # OUT checked and held before any work
+        info = _write(eha, format, out, names, scenario, h, method, n_newton, build, check, force)
+    return ExportResult(Path(out), names, info)
+
+
+def _write(eha, format, out, names, scenario, h, method, n_newton, build, check, force) -> dict:
     acc = accuracy(eha, scenario, h, method, n_newton)
     info = dict(
         law=eha.name,
@@ -204,7 +213,6 @@ def export(
     else:
         from . import fmu
 
-        fmu.fmi_headers()  # FMPy present, before any work
         fmu_name = names[0]
         with output_dir(out, names, force=force) as tmp:
             info.update(fmu.build_fmu(eha, tmp / fmu_name, scenario))
@@ -212,7 +220,7 @@ def export(
             if check:
                 info["check"] = fmu.check_fmu(tmp / fmu_name, eha, scenario)
             _finish(tmp, info, names)
-    return ExportResult(Path(out), names, info)
+    return info
 
 
 def _compare(df, eha, scenario, h) -> dict:

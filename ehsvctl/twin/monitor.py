@@ -1,0 +1,431 @@
+"""Residual health monitor: a compact-law twin beside the (faulty) plant.
+
+The twin (e.g. C5) runs closed loop on the plant's measured inputs (command,
+load, system supply pressure) and is compared with what a real EHA measures:
+the servo current ``i``, the position ``x_meas`` and, optionally, the load
+pressure ``dP``.  A compact law is not the plant: C5 runs 2.2x slower than HF
+at full opening against a 74 %-of-stall load (its linear flow-pressure drop,
+seed section 7), as much as a 50 % torque-motor gain loss slows HF.  Raw
+residuals therefore cannot tell a healthy HF from a faulty one; each residual
+is compared, per operating regime, with the band the nominal plant showed on
+calibration runs:
+
+``flow``
+    saturated motion (both currents at +-i_rated for ``steady`` s, both
+    moving the way the current drives): the velocity ratio v_meas / v_twin,
+    a function of the load ratio lambda = sign(i) dP / P_SR only (the valve is
+    fully open), banded per lambda bin;
+``hold``
+    steady hold (both at rest for ``hold_time`` s): the current residual
+    (i_meas - i_twin) / i_rated, banded per lambda bin;
+``sensor``
+    the position transducer's apparent speed |dx_meas/dt| against the
+    largest the nominal plant reached (a jump no actuator can make).
+
+The exceedance of a band (in 10 % of the ratio, 5 % of i_rated, or the
+apparent-speed limit) must persist ``persistence`` s.  Thresholds come from
+leave-one-scenario-out calibration: each calibration scenario is scored
+against the bands of the others, and the threshold is ``margin`` x the worst
+such score, so a scenario like the calibration ones raises no alarm
+(stated false-alarm rate: 0 of N left-out calibration runs, by construction;
+measured on the validation family in ``docs/monitor.md``).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+
+from ..eha import EHA
+from . import faults as flt
+
+__all__ = ["MonitorSettings", "Calibration", "MonitorResult", "calibrate", "monitor", "CHANNELS"]
+
+CHANNELS = ("flow", "hold", "sensor")
+#: load ratios binned: |dP| / P_SR up to 1.5 (over-stall in a supply drop)
+LAMBDA_MAX = 1.5
+_SCALE = {"flow": 0.1, "hold": 0.05}
+
+
+@dataclass(frozen=True)
+class MonitorSettings:
+    """Monitor settings (SI); validated on construction."""
+
+    dt: float = 1e-3  # sample period of the measurements [s]
+    window: float = 0.01  # velocity estimate: position difference over this window [s]
+    steady: float = 0.02  # saturated motion must have lasted this long [s]
+    hold_time: float = 0.05  # a hold must have lasted this long [s]
+    persistence: float = 0.01  # an exceedance must last this long [s]
+    v_flow: float = 0.01  # flow channel: the twin moves faster than this [m/s]
+    v_hold: float = 2e-3  # at rest: |v| below [m/s]
+    sat: float = 0.95  # saturated current: |i| / i_rated above
+    n_bins: int = 15  # load-ratio bins over [-LAMBDA_MAX, LAMBDA_MAX]
+    min_samples: int = 50  # a bin needs this many calibration samples to be watched
+    use_dp: bool = True  # load ratio from the measured dP (False: from the twin's)
+    margin: float = 1.5  # threshold = margin x the worst leave-one-out score
+    theta_min: float = 0.1  # smallest threshold (exceedance units)
+
+    def __post_init__(self):
+        positive = ("dt", "window", "steady", "hold_time", "persistence", "v_flow", "v_hold")
+        for name in positive:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and 0 < v <= 1.0):
+                raise ValueError(f"monitor setting {name}={v!r}; allowed range (0, 1]")
+        if not 0.5 <= self.sat < 1.0:
+            raise ValueError(f"monitor setting sat={self.sat!r}; allowed range [0.5, 1)")
+        if not (isinstance(self.n_bins, int) and 2 <= self.n_bins <= 100):
+            raise ValueError(f"monitor setting n_bins={self.n_bins!r}; allowed 2..100")
+        if not (isinstance(self.min_samples, int) and self.min_samples >= 1):
+            raise ValueError(f"monitor setting min_samples={self.min_samples!r}; allowed >= 1")
+        if not (1.0 <= self.margin <= 10.0 and 0.0 < self.theta_min <= 10.0):
+            raise ValueError("monitor settings margin in [1, 10], theta_min in (0, 10]")
+        if self.window < self.dt or self.persistence < self.dt:
+            raise ValueError("monitor settings window and persistence must be >= dt")
+
+    @property
+    def edges(self) -> np.ndarray:
+        return np.linspace(-LAMBDA_MAX, LAMBDA_MAX, self.n_bins + 1)
+
+    def samples(self, seconds: float) -> int:
+        return max(1, int(round(seconds / self.dt)))
+
+
+def _held(flag: np.ndarray, n: int) -> np.ndarray:
+    """True where ``flag`` has been true for the last ``n`` samples."""
+    out = np.zeros(len(flag), dtype=bool)
+    if len(flag) >= n:
+        out[n - 1 :] = sliding_window_view(flag, n).all(axis=1)
+    return out
+
+
+def _velocity(x: np.ndarray, n: int, dt: float) -> np.ndarray:
+    v = np.zeros_like(x)
+    v[n:] = (x[n:] - x[:-n]) / (n * dt)
+    return v
+
+
+def features(meas: dict, twin, i_rated: float, s: MonitorSettings) -> dict:
+    """Residual channels of one run: name -> (value, bin index or -1 where inactive)."""
+    n = s.samples(s.window)
+    vm, vt = _velocity(meas["x_meas"], n, s.dt), _velocity(twin["x"], n, s.dt)
+    im, it = meas["i"], twin["i"]
+    dp = meas["p12"] if s.use_dp else twin["p12"]
+    load = dp / meas["psr_meas"]
+    sat = (np.abs(im) > s.sat * i_rated) & (np.abs(it) > s.sat * i_rated)
+    sign = np.sign(it)
+    # both at full opening the same way, the twin moving (the plant may not be)
+    driven = sat & (np.sign(im) == sign) & (np.abs(vt) > s.v_flow)
+    flow_on = _held(driven, s.samples(s.steady))
+    hold_on = _held((np.abs(vm) < s.v_hold) & (np.abs(vt) < s.v_hold), s.samples(s.hold_time))
+    edges = s.edges
+
+    def bins(lam, on):
+        b = np.clip(np.searchsorted(edges, lam) - 1, 0, len(edges) - 2)
+        return np.where(on & (np.abs(lam) <= LAMBDA_MAX), b, -1)
+
+    ratio = np.divide(vm, vt, out=np.zeros_like(vm), where=flow_on)
+    app = np.zeros_like(vm)
+    app[1:] = np.abs(np.diff(meas["x_meas"])) / s.dt
+    return dict(
+        flow=(ratio, bins(sign * load, flow_on)),
+        hold=((im - it) / i_rated, bins(load, hold_on)),
+        sensor=(app, np.zeros(len(app), dtype=int)),
+    )
+
+
+def _bands(feats: list[dict], s: MonitorSettings) -> dict:
+    """Per channel: (lo, hi) per bin over the runs, each bin's band joined with its
+    neighbours' (the load ratio moves within a run); nan where a bin has fewer
+    than ``min_samples`` samples (not watched)."""
+    out = {}
+    for ch in CHANNELS:
+        k = 1 if ch == "sensor" else s.n_bins
+        lo, hi, n = np.full(k, np.nan), np.full(k, np.nan), np.zeros(k, dtype=int)
+        for f in feats:
+            r, b = f[ch]
+            for j in np.unique(b[b >= 0]):
+                v = r[b == j]
+                lo[j] = np.nanmin([lo[j], v.min()])
+                hi[j] = np.nanmax([hi[j], v.max()])
+                n[j] += len(v)
+        if ch != "sensor":
+            near = [slice(max(j - 1, 0), j + 2) for j in range(k)]
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # all-nan neighbourhoods
+                lo = np.array([np.nanmin(lo[w]) for w in near])
+                hi = np.array([np.nanmax(hi[w]) for w in near])
+            few = n < s.min_samples
+            lo[few], hi[few] = np.nan, np.nan
+        out[ch] = (lo, hi)
+    return out
+
+
+def _persist(d: np.ndarray, m: int) -> np.ndarray:
+    p = np.zeros_like(d)
+    if len(d) >= m:
+        p[m - 1 :] = sliding_window_view(d, m).min(axis=1)
+    return p
+
+
+def _parts(ch, r, b, bands):
+    """Band centre, half width and exceedance unit per sample; ``known`` mask."""
+    lo, hi = bands[ch]
+    bb = np.where(b >= 0, b, 0)
+    known = (b >= 0) & np.isfinite(lo[bb])
+    lo, hi = np.where(known, lo[bb], 0.0), np.where(known, hi[bb], 1.0)
+    if ch == "sensor":  # in units of the largest nominal apparent speed
+        return 0.0 * r, hi, hi, known
+    if ch == "flow":  # in 10 % of the nominal ratio
+        unit = np.maximum(_SCALE[ch] * np.abs(0.5 * (lo + hi)), 0.02)
+    else:  # hold: in 5 % of i_rated
+        unit = np.full(len(r), _SCALE[ch])
+    return 0.5 * (lo + hi), 0.5 * (hi - lo), unit, known
+
+
+def exceedance(feat: dict, bands: dict, s: MonitorSettings) -> dict:
+    """Persistent exceedance of each channel's band, in the channel's unit (0 inside
+    the band or where the channel is inactive): what the thresholds are fitted on."""
+    out = {}
+    for ch in CHANNELS:
+        r, b = feat[ch]
+        c, hw, unit, known = _parts(ch, r, b, bands)
+        d = np.where(known, np.maximum(np.abs(r - c) - hw, 0.0) / unit, 0.0)
+        out[ch] = _persist(d, 1 if ch == "sensor" else s.samples(s.persistence))
+    return out
+
+
+def scores(feat: dict, cal) -> dict:
+    """Persistent score of each channel: distance from the band centre over the
+    acceptance half width (half band + threshold x unit); an alarm is a score > 1,
+    and scaling the acceptance region by kappa is a score > kappa (the ROC)."""
+    s = cal.settings
+    out = {}
+    for ch in CHANNELS:
+        r, b = feat[ch]
+        c, hw, unit, known = _parts(ch, r, b, cal.bands_)
+        if ch == "sensor":
+            a = np.where(known, r / (hw * (1.0 + cal.theta_[ch])), 0.0)
+        else:
+            a = np.where(known, np.abs(r - c) / (hw + cal.theta_[ch] * unit), 0.0)
+        out[ch] = _persist(a, 1 if ch == "sensor" else s.samples(s.persistence))
+    return out
+
+
+@dataclass
+class Calibration:
+    """Bands and thresholds fitted on nominal runs (``fit`` sets the ``_`` attributes)."""
+
+    plant: str
+    twin: str
+    settings: MonitorSettings
+    bands_: dict = field(default_factory=dict)
+    theta_: dict = field(default_factory=dict)
+    loo_: dict = field(default_factory=dict)
+    n_runs_: int = 0
+    coverage_: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(
+            plant=self.plant,
+            twin=self.twin,
+            n_runs=self.n_runs_,
+            theta=self.theta_,
+            loo_worst=self.loo_,
+            bin_edges=self.settings.edges,
+            bands={k: dict(lo=v[0], hi=v[1]) for k, v in self.bands_.items()},
+            coverage=self.coverage_,
+            false_alarm_rate=f"0 of {self.n_runs_} left-out calibration runs (by construction)",
+        )
+
+
+def _pair(plant, twin, scenario, faults, s: MonitorSettings):
+    meas = flt.simulate(plant, scenario, faults, dt=s.dt)
+    tw = twin.simulate(scenario, dt=s.dt)  # the measured inputs: command, load, system P_SR
+    return meas, tw
+
+
+def _eha(model) -> EHA:
+    return model if isinstance(model, EHA) else EHA(model)
+
+
+_CACHE: dict = {}
+
+
+def calibrate(plant="HF", twin="C5", scenarios=None, settings=None) -> Calibration:
+    """Fit bands and thresholds on nominal plant runs (default: the calibration family)."""
+    from .scenarios import calibration_scenarios
+
+    plant, twin = _eha(plant), _eha(twin)
+    s = settings or MonitorSettings()
+    scenarios = list(scenarios) if scenarios is not None else calibration_scenarios()
+    if len(scenarios) < 2:
+        raise ValueError("calibration needs at least 2 scenarios (leave-one-out thresholds)")
+    key = (plant.cache_key, twin.cache_key, s, tuple(scenarios))
+    if key in _CACHE:
+        return _CACHE[key]
+    i_rated = plant.params.i_rated
+    feats = []
+    for sc in scenarios:
+        meas, tw = _pair(plant, twin, sc, (), s)
+        feats.append(features(meas.signals, tw, i_rated, s))
+    nb = s.n_bins
+    cal = Calibration(plant.name, twin.name, s)
+    cal.bands_ = _bands(feats, s)
+    worst = dict.fromkeys(CHANNELS, 0.0)
+    for k, f in enumerate(feats):
+        others = _bands(feats[:k] + feats[k + 1 :], s)
+        for ch, d in exceedance(f, others, s).items():
+            worst[ch] = max(worst[ch], float(d.max()))
+    cal.loo_ = worst
+    cal.theta_ = {ch: max(s.theta_min, s.margin * w) for ch, w in worst.items()}
+    cal.n_runs_ = len(scenarios)
+    cal.coverage_ = {
+        ch: [int(sum(np.sum(f[ch][1] == j) for f in feats)) for j in range(nb)]
+        for ch in ("flow", "hold")
+    }
+    _CACHE[key] = cal
+    return cal
+
+
+def _isolate(channel: str, r: float, band: tuple, load: float) -> tuple[str, ...]:
+    """Candidate faults from the first alarmed channel and the sign of its deviation."""
+    lo, hi = band
+    if channel == "sensor":
+        return ("sensor_bias",)  # a position jump no actuator can make
+    if channel == "flow":
+        # slower than any healthy plant at full opening: less flow capacity
+        return ("tm_gain", "supply_loss") if r < lo else ()
+    dev = r - lo if r < lo else r - hi
+    if abs(load) < 0.1 or np.sign(dev) == -np.sign(load):
+        return ("null_bias",)  # a hold current against, or without, the load
+    return ("null_bias", "leakage", "tm_gain")  # more hold current with the load
+
+
+@dataclass
+class MonitorResult:
+    """Outcome of :func:`monitor`: the alarm, when, which fault, and the residuals."""
+
+    alarm: bool
+    t_alarm: float | None
+    isolated: str | None
+    candidates: tuple[str, ...]
+    channel: str | None
+    faults: tuple
+    t: np.ndarray
+    residuals: dict  # channel -> (value, bin)
+    score: dict  # channel -> persistent score (alarm above 1)
+    calibration: Calibration
+    plant_run: Any = None
+    twin_run: Any = None
+
+    @property
+    def delay(self) -> float | None:
+        """Alarm time minus the first fault onset (None without an alarm or a fault)."""
+        if self.t_alarm is None or not self.faults:
+            return None
+        return self.t_alarm - min(f.onset for f in self.faults)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(
+            alarm=self.alarm,
+            t_alarm=self.t_alarm,
+            isolated=self.isolated,
+            candidates=list(self.candidates),
+            channel=self.channel,
+            delay=self.delay,
+            faults=[str(f) for f in self.faults],
+            plant=self.calibration.plant,
+            twin=self.calibration.twin,
+            threshold=self.calibration.theta_,
+            max_score={k: float(v.max()) for k, v in self.score.items()},
+        )
+
+    def to_pandas(self):
+        """Samples: t, measured and twin signals, residuals and scores (SI)."""
+        import pandas as pd
+
+        cols = {"t": self.t}
+        for k in ("com", "x_meas", "i", "p12", "psr_meas"):
+            cols[k] = self.plant_run[k]
+        for k in ("x", "i", "p12"):
+            cols[f"twin_{k}"] = self.twin_run[k]
+        for ch in CHANNELS:
+            r, b = self.residuals[ch]
+            cols[f"{ch}_residual"] = np.where(b >= 0, r, np.nan)
+            cols[f"{ch}_score"] = self.score[ch]
+        return pd.DataFrame(cols)
+
+    def plot(self):
+        """Residual figure (see :mod:`.monitor_report`)."""
+        from .monitor_report import plot_monitor
+
+        return plot_monitor(self)
+
+
+def monitor(plant="HF", twin="C5", scenario=None, faults=(), calibration=None, settings=None):
+    """Run the plant (with ``faults``) and the twin on ``scenario`` and watch the residuals.
+
+    Parameters
+    ----------
+    plant, twin : str or EHA
+        Valve-law names (any law for the plant; the twin too, HF included) or EHAs.
+    scenario : Scenario, optional
+        Default: the seed's.
+    faults : sequence
+        ``NAME:SEVERITY@ONSET`` strings, tables or :class:`~.faults.Fault`.
+    calibration : Calibration, optional
+        Default: :func:`calibrate` on the calibration family (cached per models).
+    settings : MonitorSettings, optional
+
+    Returns
+    -------
+    MonitorResult
+        ``alarm``, ``t_alarm`` [s], ``isolated`` (a fault name, or None where the
+        signature fits several: see ``candidates``), ``channel``, residuals.
+    """
+    from ..eha import seed_scenario
+
+    plant, twin = _eha(plant), _eha(twin)
+    scenario = scenario or seed_scenario()
+    faults = flt.parse_faults(faults)
+    flt.check_onsets(faults, scenario)
+    cal = calibration or calibrate(plant, twin, settings=settings)
+    meas, tw = _pair(plant, twin, scenario, faults, cal.settings)
+    return assess(meas, tw, cal, faults, plant.params.i_rated)
+
+
+def assess(meas, tw, cal: Calibration, faults=(), i_rated: float = 0.01) -> MonitorResult:
+    """Score a plant run (``faults.simulate``) against its twin run with ``cal``."""
+    faults = flt.parse_faults(faults)
+    feat = features(meas.signals, tw, i_rated, cal.settings)
+    exc = scores(feat, cal)
+    hits = {ch: np.nonzero(exc[ch] > 1.0)[0] for ch in CHANNELS}
+    first = [(int(h[0]), ch) for ch, h in hits.items() if len(h)]
+    t_alarm: float | None = None
+    channel: str | None = None
+    cands: tuple[str, ...] = ()
+    if first:
+        k, channel = min(first)
+        t_alarm = float(meas.t[k])
+        load = float(meas["p12"][k] / meas["psr_meas"][k])
+        band = cal.bands_[channel]
+        j = max(int(feat[channel][1][k]), 0)
+        cands = _isolate(channel, float(feat[channel][0][k]), (band[0][j], band[1][j]), load)
+    return MonitorResult(
+        alarm=t_alarm is not None,
+        t_alarm=t_alarm,
+        isolated=cands[0] if len(cands) == 1 else None,
+        candidates=cands,
+        channel=channel,
+        faults=faults,
+        t=meas.t,
+        residuals=feat,
+        score=exc,
+        calibration=cal,
+        plant_run=meas,
+        twin_run=tw,
+    )
