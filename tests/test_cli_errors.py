@@ -340,14 +340,14 @@ WALK = [
         "memory",
         ["monitor"],
         r"out of memory",
-        ("ehsvctl.twin.monitor.monitor", MemoryError()),
+        ("ehsvctl.twin.monitor.calibrate", MemoryError()),
     ),
     (
         "monitor",
         "interrupt",
         ["monitor"],
         r"^ehsvctl: interrupted$",
-        ("ehsvctl.twin.monitor.monitor", KeyboardInterrupt()),
+        ("ehsvctl.twin.monitor.calibrate", KeyboardInterrupt()),
     ),
 ]
 
