@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from . import guard
-from .io import jsonable, versions
+from .io import file_record, jsonable, versions
 from .metrics import NRMSE_SIGNALS, nrmse_table
 from .valves import VALVE_MODELS, check_models
 
@@ -146,6 +146,11 @@ class BenchResult:
             )
         g = self.trajectories[self.trajectories["model"] == name]
         return g.drop(columns="model").reset_index(drop=True)
+
+    @property
+    def invalid(self) -> tuple[str, ...]:
+        """``"model X: reason"`` for every result flagged by :mod:`ehsvctl.plausibility`."""
+        return tuple(f"model {m}: {why}" for m, r in self.results.items() for why in r.invalid)
 
     def to_pandas(self):
         """The tidy trajectory table (same as :attr:`trajectories`)."""
@@ -336,6 +341,14 @@ def run_bench(
         wall_time_s=dict(per_model=walls, total=time.perf_counter() - t_all),
         nrmse_pct={f"{r.model}/{r.signal}": r.nrmse_pct for r in scores.itertuples()},
         failures=failures,
+        options=dict(keep_going=bool(keep_going), solver=solver, jit=bool(jit)),
+        inputs={
+            k: file_record(v)
+            for k, v in dict(params=params, scenario=scenario).items()
+            if isinstance(v, (str, Path))
+        },
+        # ehsvctl.plausibility's verdict per model (reasons empty: valid)
+        validity={m: dict(valid=r.valid, reasons=list(r.invalid)) for m, r in results.items()},
     )
     return BenchResult(trajectories=traj, nrmse=scores, run_info=run_info, results=results)
 

@@ -46,6 +46,7 @@ import casadi as ca
 import numpy as np
 
 from ._params import check_value
+from .plausibility import check_psr
 from .valves import X_SM
 from .valves import valve as make_valve
 from .valves.base import ValveLaw
@@ -53,6 +54,8 @@ from .valves.base import ValveLaw
 __all__ = ["characterise", "Characterisation"]
 
 _M3S_TO_LPM = 6e4
+#: Points per sweep at most (checked before anything is computed): a lab sweep has ~10^2-10^3.
+MAX_N = 100_001
 
 
 def _positive(name, value, unit):
@@ -321,9 +324,10 @@ def characterise(
     if not isinstance(law, ValveLaw):
         raise ValueError(f"valve must be a ValveLaw or a model name, got {type(valve).__name__}")
     psr = _positive("psr", psr, "Pa")
+    check_psr(psr, law, "psr")  # vapour pressure < P_SR <= 51.7 MPa
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 11 <= n <= MAX_N:
+        raise ValueError(f"n={n!r} is out of range; allowed: integer in [11, {MAX_N}]")
     x_max = X_SM if x_max is None else _positive("x_max", x_max, "m")
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 11:
-        raise ValueError(f"n={n!r} is out of range; allowed: integer >= 11")
     n = int(n) | 1
 
     dp_dx, dp_dq = _null_slopes(law, psr)

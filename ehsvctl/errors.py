@@ -6,7 +6,7 @@
 
 from __future__ import annotations
 
-__all__ = ["SimulationError", "BudgetExceeded"]
+__all__ = ["SimulationError", "BudgetExceeded", "InvalidResult"]
 
 
 class SimulationError(RuntimeError):
@@ -21,3 +21,9 @@ class BudgetExceeded(SimulationError):
     that retry or skip on :class:`SimulationError` must re-raise this one: the
     budget is spent.
     """
+
+
+class InvalidResult(ValueError):
+    """A run completed but its result leaves the physically valid region
+    (:mod:`ehsvctl.plausibility`); the CLI raises it after writing the flagged
+    outputs, unless ``--allow-invalid``."""

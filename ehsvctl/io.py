@@ -43,6 +43,7 @@ __all__ = [
     "write_text",
     "jsonable",
     "versions",
+    "file_record",
     "LOCK_NAME",
 ]
 
@@ -290,6 +291,18 @@ def write_text(path: str | Path, text: str, force: bool = False) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def file_record(path) -> dict:
+    """Path (absolute), size and SHA-256 of an input file, for run records."""
+    import hashlib
+
+    p = Path(path)
+    h = hashlib.sha256()
+    with p.open("rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return dict(path=str(p.resolve()), bytes=p.stat().st_size, sha256=h.hexdigest())
 
 
 def jsonable(obj):

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from .plausibility import check_psr
 from .valves import VALVE_MODELS, check_models, law_class
 from .valves import valve as make_valve
 
@@ -176,8 +177,7 @@ def pressure_flow_map(
         psr_f = float(psr)
     except (TypeError, ValueError):
         raise ValueError(f"psr={psr!r} is not a number; allowed range (0, inf) Pa") from None
-    if not np.isfinite(psr_f) or psr_f <= 0:
-        raise ValueError(f"psr={psr!r} is out of range; allowed range (0, inf) Pa")
+    check_psr(psr_f, what="psr")  # vapour pressure < P_SR <= 51.7 MPa
     xs = (
         np.linspace(-SEED_XS_RANGE, SEED_XS_RANGE, 241)
         if xs is None

@@ -26,6 +26,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ehsvctl import EHA, VALVE_MODELS, EHAParams, Scenario, seed_scenario
+from ehsvctl.plausibility import LOAD_STALL_MULTIPLE
 
 P = EHAParams()
 MASS = (0.1, 1.0, 100.0)
@@ -54,6 +55,7 @@ def _check(res, case):
     # the stiff end-stop (1e8 N/m) allows a few mm under the heaviest impacts
     assert P.x_min - 5e-3 < np.min(res["x"]) and np.max(res["x"]) < P.x_max + 5e-3, case
     assert res.t[-1] == pytest.approx(1.2)
+    assert res.valid, (case, res.invalid)  # ehsvctl.plausibility finds nothing to flag
 
 
 @pytest.mark.slow
@@ -99,10 +101,13 @@ def _timeline(draw, lo, hi, t_end):
 @st.composite
 def scenarios(draw):
     t_end = draw(st.floats(0.1, 0.8))
+    psr = _timeline(draw, 3e6, 30e6, t_end)
+    # loads inside the documented envelope: |F_R| <= 2.5 x A P_SR,max (ehsvctl.plausibility)
+    cap = min(15e3, LOAD_STALL_MULTIPLE * P.area * max(v for _, v in psr))
     return Scenario(
         com=_timeline(draw, -0.045, 0.045, t_end),
-        load=_timeline(draw, -15e3, 15e3, t_end),
-        psr=_timeline(draw, 3e6, 30e6, t_end),
+        load=_timeline(draw, -cap, cap, t_end),
+        psr=psr,
         t_end=t_end,
         x0=draw(st.floats(-0.04, 0.04)),
     )
@@ -112,13 +117,15 @@ def scenarios(draw):
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(sc=scenarios())
 def test_random_scenarios_complete(sc):
-    """Random piecewise timelines (switch times off the 1 ms grid, |F_R| <= 15 kN,
-    P_SR 3-30 MPa, commands over the stroke): every run completes, physically."""
+    """Random piecewise timelines (switch times off the 1 ms grid, |F_R| <= 15 kN
+    and within the load envelope, P_SR 3-30 MPa, commands over the stroke): every
+    run completes, physically, and is not flagged invalid."""
     for valve, comp in (("C1", False), ("C5", False), ("HF", False), ("C5", True)):
         res = EHA(valve, compressible=comp).simulate(sc)
         assert np.all(np.isfinite(res["x"])) and np.all(np.isfinite(res["p12"]))
         assert np.max(np.abs(res["xs"])) <= 1.01 * P.x_sm
         assert res.t[-1] == pytest.approx(sc.t_end)
+        assert res.valid, res.invalid
 
 
 def test_hf_supply_drop_under_load_restarts_consistently():

@@ -82,8 +82,11 @@ def failure_line(exc: BaseException) -> tuple[int, str]:
 
 def run(argv=None) -> int:
     """Run one command in this process; returns the exit code (see the module doc)."""
+    from . import _common
+
     _register()
     args = list(sys.argv[1:] if argv is None else argv)
+    _common.INVOCATION[:] = ["ehsvctl", *args]
     try:
         # not main_group.main(): it prints a blank line on Ctrl-C before raising Abort
         with main_group.make_context("ehsvctl", args) as ctx:

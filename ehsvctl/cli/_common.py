@@ -77,3 +77,44 @@ def max_time_option(f):
             return f(*args, **kwargs)
 
     return wrapper
+
+
+allow_invalid_option = click.option(
+    "--allow-invalid",
+    is_flag=True,
+    default=False,
+    help="Exit 0 even if a result leaves the physically valid region (it is still "
+    "flagged in the outputs and on stderr; see ehsvctl.plausibility).",
+)
+
+
+def report_invalid(lines, allow: bool, where: str = "") -> None:
+    """Warn about flagged results (``--allow-invalid``) or fail with one line."""
+    from ..errors import InvalidResult
+
+    if not lines:
+        return
+    if allow:
+        for line in lines:
+            click.echo(f"ehsvctl: warning: invalid result: {line}", err=True)
+        return
+    raise InvalidResult(f"invalid result{where}: {'; '.join(lines)} (--allow-invalid accepts it)")
+
+
+#: the command line of this invocation (set by ehsvctl.cli.run)
+INVOCATION: list[str] = []
+
+
+def provenance(files: dict | None = None) -> dict:
+    """Run record of this command: command line, every option, input files with hashes."""
+    import os
+
+    from ..io import file_record
+
+    ctx = click.get_current_context()
+    return dict(
+        command=INVOCATION or ["ehsvctl", ctx.info_name],
+        cwd=os.getcwd(),
+        options=dict(ctx.params),
+        files={k: file_record(v) for k, v in (files or {}).items() if v is not None},
+    )

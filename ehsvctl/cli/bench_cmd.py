@@ -5,12 +5,15 @@ from __future__ import annotations
 import click
 
 from ._common import (
+    allow_invalid_option,
     force_option,
     main_group,
     max_time_option,
     models_option,
     out_option,
     parse_models,
+    provenance,
+    report_invalid,
 )
 
 
@@ -59,8 +62,21 @@ from ._common import (
     help="If a compact model's simulation fails, report it and go on without it.",
 )
 @force_option
+@allow_invalid_option
 @max_time_option
-def bench(out, models, params_file, scenario_file, dt, progress, jit, solver, keep_going, force):
+def bench(
+    out,
+    models,
+    params_file,
+    scenario_file,
+    dt,
+    progress,
+    jit,
+    solver,
+    keep_going,
+    force,
+    allow_invalid,
+):
     """Run the seed test bench (Figures 7-9) with every model against HF.
 
     HF is always run as the reference, even if --models omits it. Writes
@@ -83,6 +99,9 @@ def bench(out, models, params_file, scenario_file, dt, progress, jit, solver, ke
             jit=jit,
             solver=solver,
         )
+        result.run_info["invocation"] = provenance(
+            dict(params=params_file, scenario=scenario_file)
+        )
         path = result.save(out, force=force)
     table = result.nrmse_wide()
     click.echo(f"NRMSE % against HF (files in {path}):")
@@ -93,3 +112,4 @@ def bench(out, models, params_file, scenario_file, dt, progress, jit, solver, ke
     click.echo(
         "simulate [s]: " + ", ".join(f"{m} {w['simulate_s']:.3f}" for m, w in walls.items())
     )
+    report_invalid(result.invalid, allow_invalid, f" (written to {path}, flagged in run.json)")

@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import click
 
-from ._common import force_option, main_group, max_time_option, out_option
+from ._common import (
+    allow_invalid_option,
+    force_option,
+    main_group,
+    max_time_option,
+    out_option,
+    provenance,
+    report_invalid,
+)
 from .tune_cmd import (
     _envelope,
     _specs,
@@ -24,8 +32,9 @@ from .tune_cmd import (
 @models_opt
 @friction_option
 @force_option
+@allow_invalid_option
 @max_time_option
-def report_cmd(out, params_file, gm, pm, models, friction, force):
+def report_cmd(out, params_file, gm, pm, models, friction, force, allow_invalid):
     """Tune the loop and write DIR/report.html, DIR/report.md, DIR/margins.json.
 
     Figures (also shipped as PNGs in DIR): Bode of the binding loop with
@@ -49,8 +58,10 @@ def report_cmd(out, params_file, gm, pm, models, friction, force):
             envelope=_envelope(envelope, models),
             friction=friction,
             force=force,
+            invocation=provenance(dict(params=params_file)),
         )
     click.echo(
         f"wrote {out}/report.html, report.md, margins.json "
         f"(kp = {res.gain:.4g} A/m, {len(res.points)} operating points)"
     )
+    report_invalid(res.invalid, allow_invalid, f" (written to {out}, flagged in margins.json)")

@@ -6,7 +6,14 @@ import json
 
 import click
 
-from ._common import main_group, max_time_option, parse_models
+from ._common import (
+    allow_invalid_option,
+    main_group,
+    max_time_option,
+    parse_models,
+    provenance,
+    report_invalid,
+)
 
 
 def _specs(gm, pm, tune):
@@ -65,8 +72,9 @@ friction_option = click.option(
     help="Skip the nonlinear seed-scenario verification.",
 )
 @click.option("--json", "as_json", is_flag=True, default=False, help="Print JSON.")
+@allow_invalid_option
 @max_time_option
-def tune_cmd(params_file, gm, pm, models, friction, no_verify, as_json):
+def tune_cmd(params_file, gm, pm, models, friction, no_verify, as_json, allow_invalid):
     """Pick the servo gain kp [A/m] maximising bandwidth with GM/PM held everywhere.
 
     Prints the gain, the binding operating point, margins at every point and
@@ -86,7 +94,11 @@ def tune_cmd(params_file, gm, pm, models, friction, no_verify, as_json):
         verify=not no_verify,
     )
     if as_json:
-        click.echo(json.dumps(dict(res.to_dict(), params_file=params_file), indent=2))
+        run = provenance(dict(params=params_file))
+        click.echo(
+            json.dumps(dict(res.to_dict(), params_file=params_file, invocation=run), indent=2)
+        )
+        report_invalid(res.invalid, allow_invalid)
         return
     b = res.binding
     click.echo(
@@ -121,3 +133,4 @@ def tune_cmd(params_file, gm, pm, models, friction, no_verify, as_json):
             f"seed scenario {model}: tracking NRMSE {v['tracking_nrmse']:.3g} %, "
             f"first-step overshoot {v['overshoot_pct']:.3g} %"
         )
+    report_invalid(res.invalid, allow_invalid)

@@ -36,6 +36,14 @@ class SimResult:
     stats: dict = field(default_factory=dict)
     params: object = None
     scenario: object = None
+    #: why the result leaves the physically valid region (empty: valid);
+    #: see :mod:`ehsvctl.plausibility`
+    invalid: tuple = ()
+
+    @property
+    def valid(self) -> bool:
+        """True unless a plausibility check flagged the result (``invalid``)."""
+        return not self.invalid
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "t":

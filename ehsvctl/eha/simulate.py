@@ -22,7 +22,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from .. import guard
+from .. import guard, plausibility
 from .._scratch import jit_workdir
 from ..errors import BudgetExceeded, SimulationError
 from . import integrators as ig
@@ -423,7 +423,9 @@ def simulate(
     Raises
     ------
     ValueError
-        Bad ``t_end``/``dt``/option or a command outside the stroke.
+        Bad ``t_end``/``dt``/option, or an input outside the physical envelope
+        (:mod:`ehsvctl.plausibility`: supply, load, stroke).  A result that
+        leaves the valid region is returned with ``res.invalid`` set.
     SimulationError
         The integrator failed (message names model, time, solver message).
     BudgetExceeded
@@ -455,13 +457,7 @@ def simulate(
     if not (np.isfinite(dt) and 0 < dt <= t_end):
         raise ValueError(f"dt={dt!r} s; allowed range (0, t_end={t_end:g}] s")
     guard.check_count("t_end/dt", t_end / dt, guard.MAX_SAMPLES, "output samples")
-    p = eha.params
-    coms = [c for _, c in scenario.com] + [scenario.x0]
-    if min(coms) < p.x_min or max(coms) > p.x_max:
-        raise ValueError(
-            f"scenario command/initial position range [{min(coms):g}, "
-            f"{max(coms):g}] m leaves the stroke [{p.x_min:g}, {p.x_max:g}] m"
-        )
+    plausibility.check_scenario(eha, scenario, t_end)  # supply, load, stroke
 
     with guard.budget("simulate", eha.name, max_wall_time, horizon=t_end) as b:
         plan = _plan(scenario, t_end, float(dt))
@@ -497,7 +493,7 @@ def simulate(
         atol=opts["atol"],
         jit=bool(opts["jit"]) and not ig.jit_broken(),
     )
-    return SimResult(
+    res = SimResult(
         t=plan.grid[plan.mask],
         signals=signals,
         model=eha.name,
@@ -505,6 +501,8 @@ def simulate(
         params=eha.params,
         scenario=scenario,
     )
+    res.invalid = plausibility.check_result(res, eha)
+    return res
 
 
 def _fast(eha, scenario, t_end, dt, segment_params, max_wall_time, options) -> SimResult:

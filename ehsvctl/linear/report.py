@@ -171,6 +171,7 @@ def write_report(
     envelope=None,
     friction="viscous",
     force=False,
+    invocation=None,
 ):
     """Tune the loop over the envelope and write the stability report to ``out``.
 
@@ -182,6 +183,9 @@ def write_report(
         EHA parameters, or a TOML file with an ``[eha]`` table.
     gm, pm, envelope, friction
         As :func:`ehsvctl.tune_gain`.
+    invocation : dict, optional
+        Run record of the calling command (command line, options, input file
+        hashes), written into margins.json.
 
     Returns
     -------
@@ -251,6 +255,8 @@ def write_report(
             small_step=steps,
             nominal=dict(nom["metrics"], step=nom["step"], static_stiffness=nom["stiffness"]),
             points=res.points,
+            invalid=list(res.invalid),
+            invocation=invocation,
         )
     )
     summary = _summary(res, nom, steps, baseline)

@@ -23,6 +23,7 @@ import numpy as np
 
 from .. import guard
 from ..errors import SimulationError
+from ..plausibility import check_dwell
 from ._model import compiled
 
 __all__ = ["estimate_frequency_response", "first_harmonic"]
@@ -148,6 +149,7 @@ def estimate_frequency_response(
     cm = compiled(eha, "closed")
     cm.check_op(eha, op)
     drive = cm.index(input)
+    check_dwell(eha, op, input, a)  # the excursion stays in the physical envelope
     iy = cm.index(output, "output")
     if settle is None:
         from .linearize import drop_unobservable, linearize

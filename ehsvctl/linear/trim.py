@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from .. import guard
+from ..plausibility import check_psr
 from ._model import compiled
 from .flags import kink_flags
 
@@ -239,8 +240,7 @@ def trim(eha, com=None, load=0.0, psr=20e6, v=0.0, *, max_wall_time=None) -> Ope
     p = eha.params
     com = p.x_mid if com is None else _num("com", com, "m")
     load, psr, v = _num("load", load, "N"), _num("psr", psr, "Pa"), _num("v", v, "m/s")
-    if psr <= 0:
-        raise ValueError(f"psr={psr:g} Pa is not positive; allowed range (0, inf) Pa")
+    check_psr(psr, eha.valve, "psr")  # vapour pressure < P_SR <= 51.7 MPa
     if not p.x_min < com < p.x_max:
         raise ValueError(
             f"com={com:g} m is outside the stroke ({p.x_min:g}, {p.x_max:g}) m; "

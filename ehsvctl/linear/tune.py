@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .. import guard
+from ..plausibility import check_psr
 from .analysis import bandwidth_vs_gain, crossing_gain_limits, loop_metrics
 from .linearize import loop_transfer
 from .trim import stall_force, trim
@@ -82,8 +83,9 @@ class Envelope:
                 raise ValueError(f"envelope {name} is empty; give at least one value")
             object.__setattr__(self, name, val)
         for v in self.psr:
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"envelope psr={v!r}; allowed: positive pressures [Pa]")
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"envelope psr={v!r}; allowed: pressures [Pa]")
+            check_psr(v, what="envelope psr")  # vapour pressure < P_SR <= 51.7 MPa
         for name in ("load", "speed"):
             for v in getattr(self, name):
                 if not (isinstance(v, (int, float)) and -1.0 < v < 1.0):
@@ -151,6 +153,9 @@ class TuneResult:
     binding_index: int = 0
     loops: list = field(default_factory=list, repr=False)
     bandwidth_scan: dict = field(default_factory=dict, repr=False)
+    #: why the result is not to be trusted as is (empty: fine): a gain set by the
+    #: kp_range cap, a verification run flagged by ehsvctl.plausibility
+    invalid: tuple = ()
 
     def to_pandas(self):
         import pandas as pd
@@ -169,6 +174,7 @@ class TuneResult:
                 binding=self.binding,
                 points=self.points,
                 verification=self.verification,
+                invalid=list(self.invalid),
             )
         )
 
@@ -259,10 +265,23 @@ def tune_gain(
     from ..eha import EHAParams
 
     gm, pm = check_specs(gm, pm)
+    kp_range = _check_kp_range(kp_range)
     params = _load_params(params) or EHAParams()
     envelope = envelope or Envelope()
+    if not isinstance(envelope, Envelope):
+        raise TypeError(f"envelope={envelope!r} must be an ehsvctl.Envelope")
     with guard.budget("tune", ",".join(envelope.models), max_wall_time):
         return _tune(params, envelope, gm, pm, friction, verify, kp_range, scenario)
+
+
+def _check_kp_range(kp_range) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in kp_range)
+    except (TypeError, ValueError):
+        raise ValueError(f"kp_range={kp_range!r} must be two gains (low, high) [A/m]") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+        raise ValueError(f"kp_range={kp_range!r}; allowed: 0 < low < high, finite [A/m]")
+    return lo, hi
 
 
 def _tune(params, envelope, gm, pm, friction, verify, kp_range, scenario) -> TuneResult:
@@ -311,8 +330,19 @@ def _tune(params, envelope, gm, pm, friction, verify, kp_range, scenario) -> Tun
         params=params,
         bandwidth_scan=dict(gain=ks.tolist(), worst_bandwidth=worst),
     )
+    if limits[ib] > kp_range[1]:
+        res.invalid = (
+            f"kp = {gain:.4g} A/m is set by the top of kp_range ({kp_range[1]:g} A/m), not by "
+            f"the margins (the envelope allows kp <= {limits[ib]:.3g} A/m): widen kp_range "
+            "or check the envelope (a supply this low?)",
+        )
     if verify:
         res.verification = verify_gain(params, gain, envelope.models, scenario)
+        res.invalid += tuple(
+            f"seed-scenario run of {m} at the tuned gain: {why}"
+            for m, v in res.verification.items()
+            for why in v.get("invalid", ())
+        )
     return res
 
 
@@ -369,5 +399,6 @@ def verify_gain(params, gain, models, scenario=None) -> dict:
             overshoot_pct=float(max(over, 0.0)),
             first_step_end=switch[0],
             sim_options=dict(opts),
+            invalid=list(r.invalid),
         )
     return out

@@ -10,6 +10,7 @@ import casadi as ca
 import numpy as np
 
 from .._params import Params, param
+from . import _extreme
 
 P = TypeVar("P", bound=Params)
 
@@ -137,9 +138,10 @@ class ValveLaw(Generic[P]):
 
     # -- evaluation -----------------------------------------------------
     def p12(self, xs, q, psr):
-        """Vectorised P12 [Pa]; inputs broadcast together."""
+        """Vectorised P12 [Pa]; inputs broadcast together.  Finite, with the law's
+        sign, for any finite input (:mod:`ehsvctl.valves._extreme`)."""
         xs, q, psr = np.broadcast_arrays(*check_operating_inputs(xs, q, psr))
-        return np.asarray(self.law(xs, q, psr), dtype=float)
+        return _extreme.finite(self.law, lambda *a: _extreme.exact_rational(self, *a), xs, q, psr)
 
     def expr(self, xs, q, psr):
         """The CasADi expression of the law for symbolic inputs."""

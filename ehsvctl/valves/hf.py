@@ -30,6 +30,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
+from . import _extreme
 from . import _ops as op
 from .base import ValveLaw, check_operating_inputs
 from .hf_params import HFParams
@@ -190,9 +191,13 @@ class HF(ValveLaw[HFParams]):
         return self._p12_closed(xs, q, psr)
 
     def p12(self, xs, q, psr):
-        """Vectorised P12 [Pa] (numpy, broadcasting), exact closed form."""
+        """Vectorised P12 [Pa] (numpy, broadcasting), exact closed form; finite
+        with the right sign for any finite input (long-double re-evaluation where
+        float64 overflows, :mod:`ehsvctl.valves._extreme`)."""
         xs, q, psr = np.broadcast_arrays(*check_operating_inputs(xs, q, psr))
-        return np.asarray(self._p12_closed(xs, q, psr), dtype=float)
+        return _extreme.finite(
+            self._p12_closed, lambda *a: _extreme.extended(self._p12_closed, *a), xs, q, psr
+        )
 
     def port_pressures(self, xs, q, psr):
         """Physical absolute port pressures (P1, P2) [Pa], cavitation floor applied."""

@@ -1,0 +1,169 @@
+"""Physical plausibility: the envelope inputs must lie in, and the checks every result passes.
+
+One place for both (docs/robustness.md quotes this module).
+
+Inputs (a ValueError saying why, before any work)
+-------------------------------------------------
+* **Supply-return pressure** P_SR: above the fluid's vapour pressure (the
+  valve law's ``pvap``, 2 kPa by default: below it the fluid boils, no law
+  holds) and at most :data:`PSR_MAX` = 51.7 MPa, the proof pressure
+  (1.5 x rated) of the highest-pressure aircraft systems in service (5000 psi,
+  34.5 MPa).  A scenario written in MPa by mistake (``psr = [[0, 15]]``, 15 Pa)
+  fails here.
+* **Load** F_R: at most :data:`LOAD_STALL_MULTIPLE` = 2.5 times the stall force
+  A P_SR of the highest supply of the run.  Beyond it the load alone drives a
+  chamber past the burst pressure of the system (2.5 x rated, MIL-H-5440 /
+  SAE AS5440): the hardware has failed, the model no longer describes it.
+* **Command** and initial position: inside the stroke [x_min, x_max].
+
+Results (flagged in ``SimResult.invalid``, run.json and on stderr; the CLI
+exits 2 unless ``--allow-invalid``)
+---------------------------------------------------------------------------
+* **non-finite** values in any signal;
+* the jack **beyond an end stop by more than the contact model allows**: the
+  stop is a spring k_stop (regularised over ``stop_width``), so a penetration
+  delta needs a pushing force F or an impact at speed v with
+  delta <= 2 F / k_stop + v sqrt(m / k_stop) (energy balance); allowed is
+  twice that with F = A P12_cap + max |F_R| (P12_cap: the law's blocked-port
+  P12 at the spool's end of travel and the highest supply) and v the run's
+  peak speed, plus 5 stop widths.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .valves.base import P_VAP
+
+__all__ = [
+    "PSR_MAX",
+    "LOAD_STALL_MULTIPLE",
+    "psr_range",
+    "check_psr",
+    "check_load",
+    "check_scenario",
+    "check_dwell",
+    "overtravel_allowance",
+    "check_result",
+]
+
+#: Highest P_SR accepted [Pa]: 1.5 x 34.5 MPa (proof pressure of 5000-psi systems).
+PSR_MAX = 1.5 * 34.5e6
+#: Largest |F_R| accepted, in stall forces A P_SR,max (burst pressure 2.5 x rated).
+LOAD_STALL_MULTIPLE = 2.5
+
+
+def psr_range(valve=None) -> tuple[float, float]:
+    """(lowest exclusive, highest inclusive) P_SR [Pa] for a valve law (or any law)."""
+    pvap = getattr(getattr(valve, "params", None), "pvap", P_VAP)
+    return float(pvap), PSR_MAX
+
+
+def check_psr(psr, valve=None, what: str = "P_SR") -> np.ndarray:
+    """Validate supply pressures [Pa]; returns them as an array."""
+    a = np.atleast_1d(np.asarray(psr, dtype=float))
+    lo, hi = psr_range(valve)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{what} contains NaN or inf; allowed range ({lo:g}, {hi:g}] Pa")
+    bad = a[(a <= lo) | (a > hi)]
+    if bad.size:
+        v = float(bad[0])
+        if v <= 0:
+            why = f"not positive (a supply must exceed the vapour pressure {lo:g} Pa)"
+        elif v <= lo:
+            why = f"at or below the vapour pressure {lo:g} Pa (the fluid boils; a value in MPa?)"
+        else:
+            why = f"above {hi / 1e6:g} MPa, the proof pressure of a 5000-psi system"
+        raise ValueError(f"{what} = {v:g} Pa is {why}; allowed range ({lo:g}, {hi:g}] Pa")
+    return a
+
+
+def check_load(load, area: float, psr_max: float, what: str = "load F_R") -> None:
+    """Validate loads [N] against LOAD_STALL_MULTIPLE x the stall force A psr_max."""
+    a = np.atleast_1d(np.asarray(load, dtype=float))
+    cap = LOAD_STALL_MULTIPLE * area * psr_max
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{what} contains NaN or inf [N]")
+    worst = float(a[np.argmax(np.abs(a))])
+    if abs(worst) > cap:
+        raise ValueError(
+            f"{what} = {worst:g} N exceeds {LOAD_STALL_MULTIPLE:g} x the stall force "
+            f"A P_SR = {area * psr_max:g} N (P_SR {psr_max / 1e6:g} MPa): the chambers would "
+            f"pass the burst pressure; allowed |F_R| <= {cap:g} N"
+        )
+
+
+def _values(scenario, name, t_end):
+    """Values of a timeline that act before ``t_end`` (and the first one after it)."""
+    line = getattr(scenario, name)
+    out = [float(v) for t, v in line if t < t_end]
+    later = [float(v) for t, v in line if t >= t_end]
+    return out + later[:1]
+
+
+def check_scenario(eha, scenario, t_end: float | None = None) -> None:
+    """Inputs of a simulation inside the envelope (ValueError naming the input and why)."""
+    p = eha.params
+    t_end = float(scenario.t_end if t_end is None else t_end)
+    psr = check_psr(_values(scenario, "psr", t_end), eha.valve, "scenario psr")
+    check_load(_values(scenario, "load", t_end), p.area, float(psr.max()), "scenario load")
+    coms = [*_values(scenario, "com", t_end), float(scenario.x0)]
+    if min(coms) < p.x_min or max(coms) > p.x_max:
+        raise ValueError(
+            f"scenario command/initial position range [{min(coms):g}, "
+            f"{max(coms):g}] m leaves the stroke [{p.x_min:g}, {p.x_max:g}] m"
+        )
+
+
+def check_dwell(eha, op, drive: str, amplitude: float) -> None:
+    """A sine dwell's excursion (trimmed input +- amplitude) inside the envelope."""
+    p = eha.params
+    lo, hi = getattr(op, drive) - amplitude, getattr(op, drive) + amplitude
+    if drive == "com" and (lo < p.x_min or hi > p.x_max):
+        raise ValueError(
+            f"sine dwell command {lo:g} .. {hi:g} m leaves the stroke "
+            f"[{p.x_min:g}, {p.x_max:g}] m; reduce the amplitude"
+        )
+    if drive == "psr":
+        check_psr([lo, hi], eha.valve, "sine dwell P_SR")
+    if drive == "load":
+        check_load([lo, hi], p.area, op.psr, "sine dwell load")
+
+
+def _p12_cap(eha, psr_max: float) -> float:
+    """Largest |P12| the law gives at zero flow over the spool's travel, at psr_max."""
+    x = 1.01 * eha.params.x_sm * np.array([-1.0, -0.5, 0.5, 1.0])
+    p12 = eha.valve.p12(x, np.zeros(4), np.full(4, psr_max))
+    return float(np.max(np.abs(p12)))
+
+
+def overtravel_allowance(eha, psr_max: float, load_max: float, v_peak: float) -> float:
+    """Penetration [m] of an end stop the contact model allows (module doc)."""
+    p = eha.params
+    f = p.area * max(_p12_cap(eha, psr_max), psr_max) + abs(load_max)
+    return 2.0 * (2.0 * f / p.k_stop + abs(v_peak) * math.sqrt(p.mass / p.k_stop)) + (
+        5.0 * p.stop_width
+    )
+
+
+def check_result(res, eha) -> tuple[str, ...]:
+    """Reasons a simulation result leaves the valid region (empty: valid)."""
+    reasons = []
+    bad = [n for n, s in res.signals.items() if not np.all(np.isfinite(np.asarray(s, float)))]
+    if bad:
+        return (f"non-finite values in {', '.join(bad)}",)
+    p = eha.params
+    x, v = np.asarray(res["x"]), np.asarray(res["v"])
+    psr_max = float(np.max(res["psr"]))
+    load_max = float(np.max(np.abs(res["load"])))
+    allow = overtravel_allowance(eha, psr_max, load_max, float(np.max(np.abs(v))))
+    for side, over in (("extended", x.max() - p.x_max), ("retracted", p.x_min - x.min())):
+        if over > allow:
+            k = int(np.argmax(x) if side == "extended" else np.argmin(x))
+            reasons.append(
+                f"jack {over * 1e3:.4g} mm beyond the {side} end stop at t = "
+                f"{res.t[k]:.6g} s (the contact model allows {allow * 1e3:.3g} mm)"
+            )
+    return tuple(reasons)
