@@ -1,5 +1,7 @@
 """ehsvctl: servovalve laws, EHA test bench and loop design with CasADi and python-control."""
 
+from typing import Any
+
 from .characterise import Characterisation, characterise
 from .maps import PressureFlowMap, pressure_flow_map
 from .valves import VALVE_MODELS, valve
@@ -56,7 +58,7 @@ _LAZY.update(dict.fromkeys(("monitor", "MonitorResult"), "ehsvctl.twin.monitor")
 __all__ += list(_LAZY)
 
 
-def __getattr__(name):
+def __getattr__(name: str) -> Any:
     if name in _LAZY:
         import importlib
 

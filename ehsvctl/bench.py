@@ -16,7 +16,7 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -24,6 +24,13 @@ from . import guard
 from .io import file_record, jsonable, versions
 from .metrics import NRMSE_SIGNALS, nrmse_table
 from .valves import VALVE_MODELS, check_models
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+    from .eha import EHAParams, Scenario
+
 
 __all__ = [
     "run_bench",
@@ -138,7 +145,7 @@ class BenchResult:
     def models(self) -> tuple[str, ...]:
         return tuple(dict.fromkeys(self.trajectories["model"]))
 
-    def model(self, name: str):
+    def model(self, name: str) -> pd.DataFrame:
         """Trajectory table of one model (SI columns)."""
         if name not in self.models:
             raise ValueError(
@@ -152,25 +159,25 @@ class BenchResult:
         """``"model X: reason"`` for every result flagged by :mod:`ehsvctl.plausibility`."""
         return tuple(f"model {m}: {why}" for m, r in self.results.items() for why in r.invalid)
 
-    def to_pandas(self):
+    def to_pandas(self) -> pd.DataFrame:
         """The tidy trajectory table (same as :attr:`trajectories`)."""
         return self.trajectories
 
-    def nrmse_wide(self):
+    def nrmse_wide(self) -> pd.DataFrame:
         """NRMSE% as a model x signal table."""
         w = self.nrmse.pivot(index="model", columns="signal", values="nrmse_pct")
         order = [m for m in self.models if m in w.index]
         return w.loc[order, [s for s in NRMSE_SIGNALS if s in w.columns]]
 
-    def plot(self, models: Sequence[str] | None = None, ncols: int = 3):
+    def plot(self, models: Sequence[str] | None = None, ncols: int = 3) -> Figure:
         """Seed Figures 7-8: Com, x_J and HF's x_J per model, F_R and P_SR."""
         return plot_bench(self.trajectories, models=models, ncols=ncols)
 
-    def plot_nrmse(self):
+    def plot_nrmse(self) -> Figure:
         """Seed Figure 9: grouped bars of NRMSE% per model and signal."""
         return plot_nrmse(self.nrmse)
 
-    def save(self, out, force: bool = False) -> Path:
+    def save(self, out: str | Path, force: bool = False) -> Path:
         """Write :data:`OUTPUT_NAMES` into ``out`` (temporary dir, then rename).
 
         Existing files are kept unless ``force``; a failure leaves none half-written.
@@ -191,8 +198,8 @@ class BenchResult:
 
 def run_bench(
     models: Iterable[str] | None = None,
-    params=None,
-    scenario=None,
+    params: EHAParams | str | Path | None = None,
+    scenario: Scenario | str | Path | None = None,
     progress: bool = True,
     dt: float = 1e-3,
     keep_going: bool = False,

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -50,6 +51,13 @@ from .plausibility import check_psr
 from .valves import X_SM
 from .valves import valve as make_valve
 from .valves.base import ValveLaw
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+    from .valves import SemiEmpiricalParams
+
 
 __all__ = ["characterise", "Characterisation"]
 
@@ -141,7 +149,7 @@ class Characterisation:
             d.pop(k)
         return d
 
-    def to_pandas(self):
+    def to_pandas(self) -> pd.DataFrame:
         """Tidy curves: columns ``test, xs, q, p12, q_supply`` (SI)."""
         import pandas as pd
 
@@ -178,7 +186,7 @@ class Characterisation:
         ]
         return pd.concat(frames, ignore_index=True)
 
-    def params(self, **extra):
+    def params(self, **extra: float) -> SemiEmpiricalParams:
         """The equivalent :class:`SemiEmpiricalParams` (``extra`` e.g. ``pvap``)."""
         from .valves import SemiEmpiricalParams
 
@@ -188,7 +196,7 @@ class Characterisation:
         """A compact law built from the equivalent parameters."""
         return make_valve(name, self.params())
 
-    def plot(self, compare: str | None = "C5"):
+    def plot(self, compare: str | None = "C5") -> Figure:
         """Figure of the three tests; ``compare`` overlays that compact law
         built from the equivalent parameters (dashed)."""
         import matplotlib.pyplot as plt
@@ -282,7 +290,7 @@ def _tail_fit(xs, p12, psr, x_max):
 
 
 def characterise(
-    valve,
+    valve: ValveLaw | str,
     psr: float = 20e6,
     *,
     x_max: float | None = None,

@@ -8,12 +8,22 @@ only the figure converts to mm, MPa and L/min.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .plausibility import check_psr
 from .valves import VALVE_MODELS, check_models, law_class
 from .valves import valve as make_valve
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+    from ._typing import ArrayLike
+
 
 __all__ = ["pressure_flow_map", "PressureFlowMap", "SEED_Q_FAMILY_LPM", "SEED_XS_RANGE"]
 
@@ -58,7 +68,7 @@ class PressureFlowMap:
     q: np.ndarray = field(repr=False)
     p12: dict = field(repr=False)
 
-    def to_pandas(self):
+    def to_pandas(self) -> pd.DataFrame:
         """Tidy table, columns ``model, xs, q, psr, p12`` (SI)."""
         import pandas as pd
 
@@ -71,7 +81,7 @@ class PressureFlowMap:
         ]
         return pd.concat(frames, ignore_index=True)
 
-    def plot(self, clip: float | None = 40e6, ncols: int = 4):
+    def plot(self, clip: float | None = 40e6, ncols: int = 4) -> Figure:
         """One panel per model, common axes, legend Q_J [L/min].
 
         ``clip`` [Pa] limits the displayed P12 range (the data are not
@@ -137,7 +147,11 @@ class PressureFlowMap:
 
 
 def pressure_flow_map(
-    models=VALVE_MODELS, psr: float = 20e6, xs=None, q=None, **params
+    models: Iterable[str] = VALVE_MODELS,
+    psr: float = 20e6,
+    xs: ArrayLike | None = None,
+    q: ArrayLike | None = None,
+    **params: Any,
 ) -> PressureFlowMap:
     """Compute P12 over a spool grid for a flow family, for several laws.
 

@@ -6,6 +6,8 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from ._typing import ArrayLike
+
 __all__ = ["nrmse", "nrmse_table", "NRMSE_SIGNALS"]
 
 #: Signals the bench scores against HF: jack position and velocity, spool
@@ -13,7 +15,7 @@ __all__ = ["nrmse", "nrmse_table", "NRMSE_SIGNALS"]
 NRMSE_SIGNALS: tuple[str, ...] = ("x", "v", "xs", "p12")
 
 
-def nrmse(y, y_ref) -> float:
+def nrmse(y: ArrayLike, y_ref: ArrayLike) -> float:
     """Normalised RMS error in percent of the reference's range.
 
     ``NRMSE% = 100 * sqrt(mean((y - y_ref)^2)) / (max(y_ref) - min(y_ref))``

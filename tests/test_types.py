@@ -1,5 +1,7 @@
 """ehsvctl type-checks clean with mypy (config and strictness in pyproject.toml [tool.mypy])."""
 
+import dataclasses
+import inspect
 import subprocess
 import sys
 import tomllib
@@ -33,6 +35,54 @@ def test_no_blanket_ignores():
         assert key not in cfg, key
     for ov in cfg.get("overrides", []):
         mods = ov["module"] if isinstance(ov["module"], list) else [ov["module"]]
-        assert all(m.split(".")[0] not in ("*", "ehsvctl") for m in mods), mods
-        assert "ignore_errors" not in ov, ov
+        assert "ignore_errors" not in ov and "disable_error_code" not in ov, ov
+        if ov.get("ignore_missing_imports"):  # third-party packages only, by name
+            assert all(m.split(".")[0] not in ("*", "ehsvctl") for m in mods), mods
     assert (ROOT / "ehsvctl" / "py.typed").is_file()
+
+
+def _unannotated(qual, f):
+    try:
+        sig = inspect.signature(f)
+    except (TypeError, ValueError):
+        return []
+    out = [
+        f"{qual}({p.name})"
+        for p in sig.parameters.values()
+        if p.name not in ("self", "cls") and p.annotation is inspect.Parameter.empty
+    ]
+    if sig.return_annotation is inspect.Signature.empty and f.__name__ != "__init__":
+        out.append(f"{qual} -> return")
+    return out
+
+
+def test_public_api_is_fully_annotated():
+    """Every name in ehsvctl.__all__ (lazy ones too) and its public methods, properties
+    and constructor carry complete annotations (mypy then checks them)."""
+    import ehsvctl
+
+    missing = []
+    for name in ehsvctl.__all__:
+        obj = getattr(ehsvctl, name)
+        if inspect.isfunction(obj):
+            missing += _unannotated(name, obj)
+        elif inspect.isclass(obj):
+            members = dict(vars(obj))
+            if not dataclasses.is_dataclass(obj) and "__init__" in members:
+                missing += _unannotated(f"{name}.__init__", members["__init__"])
+            for attr, m in members.items():
+                if attr.startswith("_"):
+                    continue
+                m = m.__func__ if isinstance(m, (staticmethod, classmethod)) else m
+                m = m.fget if isinstance(m, property) else m
+                if inspect.isfunction(m):
+                    missing += _unannotated(f"{name}.{attr}", m)
+    assert not missing, "annotate these public signatures: " + ", ".join(missing)
+
+
+def test_cli_modules_are_checked_strictly():
+    """The CLI entry points sit under disallow_untyped_defs (pyproject)."""
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mypy"]
+    strict = [ov for ov in cfg["overrides"] if ov.get("disallow_untyped_defs") is True]
+    assert any("ehsvctl.cli.*" in ov["module"] for ov in strict)
+    assert any("ehsvctl" in ov["module"] for ov in strict)

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Sequence
+from typing import NoReturn
 
 import click
 
@@ -48,7 +50,7 @@ def _register() -> None:
         importlib.import_module(f"{__name__}.{m}")
 
 
-def _one_line(text) -> str:
+def _one_line(text: object) -> str:
     return " ".join(str(text).split())
 
 
@@ -80,7 +82,7 @@ def failure_line(exc: BaseException) -> tuple[int, str]:
     )
 
 
-def run(argv=None) -> int:
+def run(argv: Sequence[str] | None = None) -> int:
     """Run one command in this process; returns the exit code (see the module doc)."""
     from . import _common
 
@@ -106,7 +108,7 @@ def run(argv=None) -> int:
     return EXIT_OK
 
 
-def main(argv=None):
+def main(argv: Sequence[str] | None = None) -> NoReturn:
     """Console-script entry point (``ehsvctl``, ``python -m ehsvctl``).
 
     Without ``argv`` the command runs supervised in a child process; with it

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
+
 import click
 
 from .. import __version__
@@ -10,21 +13,21 @@ from ..valves import VALVE_MODELS, check_models
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="ehsvctl")
-def main_group():
+def main_group() -> None:
     """ehsvctl: servovalve laws, EHA test bench and position-loop design.
 
     All quantities are SI (m, m^3/s, Pa, N, s, A); figures label display units.
     """
 
 
-def parse_models(text: str | None, default=VALVE_MODELS) -> tuple[str, ...]:
+def parse_models(text: str | None, default: Iterable[str] = VALVE_MODELS) -> tuple[str, ...]:
     """Comma-separated model names, validated (known, distinct, at least one)."""
     if text is None:
         return tuple(default)
     return check_models([n.strip() for n in text.split(",") if n.strip()], "--models")
 
 
-def _nonempty_path(ctx, param, value):
+def _nonempty_path(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
     if value is not None and not str(value).strip():
         raise click.BadParameter("is empty; give a directory path", ctx=ctx, param=param)
     return value
@@ -49,7 +52,7 @@ models_option = click.option(
 )
 
 
-def max_time_option(f):
+def max_time_option(f: Callable[..., Any]) -> Callable[..., Any]:
     """``--max-time SECONDS``: the command's wall-clock budget (see :mod:`ehsvctl.guard`).
 
     The command body runs inside the budget; every simulate/trim/tune/dwell in
@@ -68,7 +71,7 @@ def max_time_option(f):
         help="Wall-clock budget of the whole command [s] (inf: none).",
     )
     @functools.wraps(f)
-    def wrapper(*args, max_time, **kwargs):
+    def wrapper(*args: Any, max_time: float, **kwargs: Any) -> Any:
         from .. import guard
 
         ctx = click.get_current_context()
@@ -88,7 +91,7 @@ allow_invalid_option = click.option(
 )
 
 
-def report_invalid(lines, allow: bool, where: str = "") -> None:
+def report_invalid(lines: Sequence[str], allow: bool, where: str = "") -> None:
     """Warn about flagged results (``--allow-invalid``) or fail with one line."""
     from ..errors import InvalidResult
 

@@ -25,6 +25,9 @@ import os
 import signal
 import sys
 import time
+from collections.abc import Callable, Sequence
+from types import FrameType
+from typing import NoReturn
 
 __all__ = ["supervised", "DEFAULT_MAX_TIME", "backstop"]
 
@@ -36,15 +39,15 @@ GRACE = (0.05, 5.0)
 
 
 class _Stop(BaseException):
-    def __init__(self, signum):
+    def __init__(self, signum: int) -> None:
         self.signum = signum
 
 
-def _raise_stop(signum, frame):
+def _raise_stop(signum: int, frame: FrameType | None) -> NoReturn:
     raise _Stop(signum)
 
 
-def backstop(argv) -> float:
+def backstop(argv: Sequence[str]) -> float:
     """Seconds after which the parent kills the command: ``--max-time`` + grace."""
     limit = DEFAULT_MAX_TIME
     for k, a in enumerate(argv):
@@ -100,7 +103,7 @@ def _clean(pid: int) -> None:
         print(f"ehsvctl: {note}", file=sys.stderr)
 
 
-def supervised(argv, run) -> int:
+def supervised(argv: list[str], run: Callable[[list[str]], int]) -> int:
     """Run ``run(argv)`` in a child process; returns the exit code (see module doc)."""
     if not hasattr(os, "fork") or os.environ.get("EHSVCTL_NO_SUPERVISE"):
         return run(argv)

@@ -65,18 +65,18 @@ from ._common import (
 @allow_invalid_option
 @max_time_option
 def bench(
-    out,
-    models,
-    params_file,
-    scenario_file,
-    dt,
-    progress,
-    jit,
-    solver,
-    keep_going,
-    force,
-    allow_invalid,
-):
+    out: str,
+    models: str | None,
+    params_file: str | None,
+    scenario_file: str | None,
+    dt: float,
+    progress: bool,
+    jit: bool,
+    solver: str,
+    keep_going: bool,
+    force: bool,
+    allow_invalid: bool,
+) -> None:
     """Run the seed test bench (Figures 7-9) with every model against HF.
 
     HF is always run as the reference, even if --models omits it. Writes

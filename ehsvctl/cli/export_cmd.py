@@ -54,7 +54,19 @@ from ._common import force_option, main_group, out_option
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the export record as JSON.")
 @force_option
-def export_cmd(law, fmt, out, params_file, scenario_file, h, method, build, check, as_json, force):
+def export_cmd(
+    law: str,
+    fmt: str,
+    out: str,
+    params_file: str | None,
+    scenario_file: str | None,
+    h: float,
+    method: str,
+    build: bool,
+    check: bool,
+    as_json: bool,
+    force: bool,
+) -> None:
     """Export the EHA with an explicit valve law for real-time use.
 
     C: eha_model.c/.h (CasADi), eha.h/eha.c (documented API), harness.c,

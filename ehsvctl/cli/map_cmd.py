@@ -36,7 +36,15 @@ _NAMES = ("map.csv", "map.png")
     help="C_Lk [m^3/s/Pa] for the compact laws (default 2e-13, seed).",
 )
 @force_option
-def map_cmd(out, models, psr, xss, gpq, clk, force):
+def map_cmd(
+    out: str,
+    models: str | None,
+    psr: float,
+    xss: float | None,
+    gpq: float | None,
+    clk: float | None,
+    force: bool,
+) -> None:
     """Write DIR/map.csv (model,xs,q,psr,p12 in SI) and DIR/map.png.
 
     One panel per model: P12 [MPa] against x_S [mm] for Q_J in

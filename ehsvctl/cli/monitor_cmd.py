@@ -43,7 +43,16 @@ from ._common import force_option, main_group, max_time_option
 )
 @force_option
 @max_time_option
-def monitor_cmd(plant, twin, scenario_file, fault_specs, use_dp, as_json, out, force):
+def monitor_cmd(
+    plant: str,
+    twin: str,
+    scenario_file: str | None,
+    fault_specs: tuple[str, ...],
+    use_dp: bool,
+    as_json: bool,
+    out: str | None,
+    force: bool,
+) -> None:
     """Inject faults into the PLANT and watch it with the TWIN's residuals.
 
     The twin runs on the plant's measured inputs (command, load, system supply
@@ -55,7 +64,7 @@ def monitor_cmd(plant, twin, scenario_file, fault_specs, use_dp, as_json, out, f
     from ..eha import Scenario
     from ..io import reserve
     from ..twin import faults as flt
-    from ..twin.monitor import MonitorSettings, calibrate, monitor
+    from ..twin.monitor import MonitorResult, MonitorSettings, calibrate, monitor
     from ..twin.monitor_report import OUTPUT_NAMES, save_monitor
 
     scenario = Scenario.from_toml(scenario_file) if scenario_file else None
@@ -63,7 +72,7 @@ def monitor_cmd(plant, twin, scenario_file, fault_specs, use_dp, as_json, out, f
     if scenario_file:
         faults = flt.faults_from_toml(scenario_file) + faults
 
-    def run():
+    def run() -> MonitorResult:
         cal = calibrate(plant, twin, settings=MonitorSettings(use_dp=use_dp))
         return monitor(plant, twin, scenario, faults, calibration=cal)
 

@@ -50,7 +50,7 @@ def _table(params: EHAParams) -> str:
     help="Write the parameters to this TOML file.",
 )
 @click.option("--force", is_flag=True, default=False, help="Replace an existing --save file.")
-def params_cmd(show, as_toml, path, save, force):
+def params_cmd(show: bool, as_toml: bool, path: str | None, save: str | None, force: bool) -> None:
     """EHA parameter set: defaults with unit, range and provenance (SI units)."""
     params = EHAParams.from_toml(path) if path else EHAParams()
     if save:

@@ -34,7 +34,16 @@ from .tune_cmd import (
 @force_option
 @allow_invalid_option
 @max_time_option
-def report_cmd(out, params_file, gm, pm, models, friction, force, allow_invalid):
+def report_cmd(
+    out: str,
+    params_file: str | None,
+    gm: float | None,
+    pm: float | None,
+    models: str | None,
+    friction: str,
+    force: bool,
+    allow_invalid: bool,
+) -> None:
     """Tune the loop and write DIR/report.html, DIR/report.md, DIR/margins.json.
 
     Figures (also shipped as PNGs in DIR): Bode of the binding loop with

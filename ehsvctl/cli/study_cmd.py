@@ -8,7 +8,7 @@ from ._common import force_option, main_group, max_time_option, out_option
 
 
 @main_group.group("study")
-def study():
+def study() -> None:
     """Trade studies: sample EHA/valve parameters, run, analyse (docs/study.md)."""
 
 
@@ -35,7 +35,15 @@ def study():
 )
 @force_option
 @max_time_option
-def run(spec_file, out, workers, scheduler, resume, progress, force):
+def run(
+    spec_file: str,
+    out: str,
+    workers: int | None,
+    scheduler: str | None,
+    resume: bool,
+    progress: bool,
+    force: bool,
+) -> None:
     """Run every design point of STUDY.toml and write the output set to OUT.
 
     OUT gets results.parquet and results.csv (one row per run: run, valve,
@@ -64,7 +72,7 @@ def run(spec_file, out, workers, scheduler, resume, progress, force):
 
 
 @study.command("metrics")
-def metrics():
+def metrics() -> None:
     """List the metrics a study can ask for (name, unit, definition)."""
     from ..study import METRICS
 

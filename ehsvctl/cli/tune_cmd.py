@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -15,15 +16,18 @@ from ._common import (
     report_invalid,
 )
 
+if TYPE_CHECKING:
+    from ..linear.tune import Envelope
 
-def _specs(gm, pm, tune):
+
+def _specs(gm: float | None, pm: float | None, tune: dict[str, Any]) -> tuple[float, float]:
     return (
         gm if gm is not None else tune.get("gm", 6.0),
         pm if pm is not None else tune.get("pm", 45.0),
     )
 
 
-def _envelope(envelope, models):
+def _envelope(envelope: Envelope | None, models: str | None) -> Envelope:
     from ..linear.tune import Envelope
 
     env = envelope or Envelope()
@@ -74,7 +78,16 @@ friction_option = click.option(
 @click.option("--json", "as_json", is_flag=True, default=False, help="Print JSON.")
 @allow_invalid_option
 @max_time_option
-def tune_cmd(params_file, gm, pm, models, friction, no_verify, as_json, allow_invalid):
+def tune_cmd(
+    params_file: str | None,
+    gm: float | None,
+    pm: float | None,
+    models: str | None,
+    friction: str,
+    no_verify: bool,
+    as_json: bool,
+    allow_invalid: bool,
+) -> None:
     """Pick the servo gain kp [A/m] maximising bandwidth with GM/PM held everywhere.
 
     Prints the gain, the binding operating point, margins at every point and

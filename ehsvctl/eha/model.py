@@ -31,7 +31,7 @@ symbol for each free parameter.  Component code therefore uses
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -41,6 +41,11 @@ from ..valves import _ops as op
 from ..valves import valve as make_valve
 from . import components as cp
 from .params import EHAParams
+
+if TYPE_CHECKING:
+    from .results import SimResult
+    from .scenario import Scenario
+
 
 __all__ = ["EHA", "EHADae", "P_SCALE", "V_SCALE", "build_dae", "x_scales"]
 
@@ -137,8 +142,8 @@ class EHA:
         valve: str | ValveLaw = "C5",
         params: EHAParams | None = None,
         valve_params: dict | None = None,
-        **overrides,
-    ):
+        **overrides: Any,
+    ) -> None:
         if isinstance(valve, ValveLaw):
             if valve_params:
                 valve = type(valve)(valve.params, **valve_params)
@@ -200,7 +205,7 @@ class EHA:
     def state_names(self) -> tuple[str, ...]:
         return state_names(self.params, self.valve)
 
-    def dae(self, loop: str = "closed", sym=ca.SX) -> EHADae:
+    def dae(self, loop: str = "closed", sym: type[ca.SX] | type[ca.MX] = ca.SX) -> EHADae:
         """The symbolic model (built once per loop and symbol type, then cached).
 
         Parameters
@@ -242,7 +247,7 @@ class EHA:
             z0 = np.asarray(v.alg_guess(0.0, 0.0, psr0), dtype=float).ravel()
         return np.asarray(phys) / self.x_scale(), z0
 
-    def alg_guess(self, x_scaled, u) -> np.ndarray:
+    def alg_guess(self, x_scaled: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Initial z for IDAS at scaled state ``x_scaled`` and inputs ``u``.
 
         The valve's own guess at the current spool opening, flow A v and P_SR.
@@ -262,12 +267,18 @@ class EHA:
         mean = float(self._dae["rest"](0.5 * psr0, [p12_0, psr0]))
         return mean + 0.5 * p12_0, mean - 0.5 * p12_0
 
-    def with_params(self, **changes) -> EHA:
+    def with_params(self, **changes: Any) -> EHA:
         """The same actuator with some EHAParams fields changed (validated)."""
         return type(self)(self.valve, params=self.params.replace(**changes))
 
     # -- simulation -------------------------------------------------------------------
-    def simulate(self, scenario=None, t_end: float | None = None, dt: float = 1e-3, **options):
+    def simulate(
+        self,
+        scenario: Scenario | None = None,
+        t_end: float | None = None,
+        dt: float = 1e-3,
+        **options: Any,
+    ) -> SimResult:
         """Simulate a scenario; see :func:`ehsvctl.eha.simulate.simulate`."""
         from .simulate import simulate
 

@@ -30,11 +30,21 @@ from __future__ import annotations
 import dataclasses
 import types
 from collections.abc import Iterable, Mapping
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
 
 from .model import EHA, LOOPS, build_dae, rest_rootfinder
+
+if TYPE_CHECKING:
+    from ..linear.trim import OperatingPoint
+    from ..valves import ValveLaw
+    from .model import EHADae
+    from .params import EHAParams
+    from .results import SimResult
+    from .scenario import Scenario
+
 
 __all__ = ["ParametricEHA", "EHAPoint", "free_names"]
 
@@ -108,7 +118,7 @@ class ParametricEHA:
     10.0
     """
 
-    def __init__(self, eha: EHA | str = "C5", free: Iterable[str] = (), **kwargs):
+    def __init__(self, eha: EHA | str = "C5", free: Iterable[str] = (), **kwargs: Any) -> None:
         if not isinstance(eha, EHA):
             eha = EHA(eha, **kwargs)
         elif kwargs:
@@ -173,7 +183,7 @@ class ParametricEHA:
             for n, s in self._side.items()
         }
 
-    def values(self, values: Mapping | None = None, **kw) -> dict[str, float]:
+    def values(self, values: Mapping | None = None, **kw: float) -> dict[str, float]:
         """All free values: nominal ones updated by ``values``/keywords (unknown
         or non-free names raise ValueError)."""
         given = {**(values or {}), **kw}
@@ -187,7 +197,7 @@ class ParametricEHA:
         out.update({k: float(v) for k, v in given.items()})
         return out
 
-    def p_vector(self, values: Mapping | None = None, **kw) -> np.ndarray:
+    def p_vector(self, values: Mapping | None = None, **kw: float) -> np.ndarray:
         """The parameter vector (in ``free`` order) the compiled model takes."""
         vals = self.values(values, **kw)
         return np.array([vals[n] for n in self.free], dtype=float)
@@ -201,7 +211,7 @@ class ParametricEHA:
         law = _law_view(self.nominal.valve, valve_syms)
         return psym, view, law
 
-    def dae(self, loop: str = "closed", sym=ca.SX):
+    def dae(self, loop: str = "closed", sym: type[ca.SX] | type[ca.MX] = ca.SX) -> EHADae:
         """The symbolic model with ``p`` (free parameters, in ``free`` order) as a
         column; ``x_scale_expr`` gives the state scales as an expression of ``p``
         (``x_scale`` is the nominal point's)."""
@@ -229,7 +239,7 @@ class ParametricEHA:
         return self._rest
 
     # -- points -------------------------------------------------------------------------
-    def at(self, values: Mapping | None = None, **kw) -> EHAPoint:
+    def at(self, values: Mapping | None = None, **kw: float) -> EHAPoint:
         """The design point at ``values`` (an EHA sharing this compiled model).
 
         Ranges and cross-field rules are checked as for a plain EHA
@@ -243,17 +253,19 @@ class ParametricEHA:
         valve = type(eha.valve)(eha.valve.params.replace(**vv)) if vv else eha.valve
         return EHAPoint(self, valve, params, np.array([vals[n] for n in self.free], float))
 
-    def simulate(self, values: Mapping | None = None, scenario=None, **options):
+    def simulate(
+        self, values: Mapping | None = None, scenario: Scenario | None = None, **options: Any
+    ) -> SimResult:
         """Simulate the point at ``values``; see :func:`ehsvctl.eha.simulate.simulate`."""
         return self.at(values).simulate(scenario, **options)
 
-    def trim(self, values: Mapping | None = None, **kwargs):
+    def trim(self, values: Mapping | None = None, **kwargs: Any) -> OperatingPoint:
         """:func:`ehsvctl.trim` at the point ``values``."""
         from ..linear.trim import trim
 
         return trim(self.at(values), **kwargs)
 
-    def linearize(self, values: Mapping | None, op, **kwargs):
+    def linearize(self, values: Mapping | None, op: OperatingPoint, **kwargs: Any) -> Any:
         """:func:`ehsvctl.linearize` at the point ``values`` (``op`` from :meth:`trim`)."""
         from ..linear.linearize import linearize
 
@@ -269,7 +281,9 @@ class EHAPoint(EHA):
     ``p_values`` is the point's parameter vector.
     """
 
-    def __init__(self, model: ParametricEHA, valve, params, p_values: np.ndarray):
+    def __init__(
+        self, model: ParametricEHA, valve: ValveLaw, params: EHAParams, p_values: np.ndarray
+    ) -> None:
         self.valve = valve
         self.params = params
         self._check_valve()
@@ -282,7 +296,7 @@ class EHAPoint(EHA):
         vals = ", ".join(f"{n}={v:g}" for n, v in zip(self.model.free, self.p_values, strict=True))
         return f"EHAPoint({self.name!r}, {vals})"
 
-    def dae(self, loop: str = "closed", sym=ca.SX):
+    def dae(self, loop: str = "closed", sym: type[ca.SX] | type[ca.MX] = ca.SX) -> EHADae:
         """The parametric model's graph, with this point's numeric ``x_scale``."""
         key = (loop, sym.__name__)
         if key not in self._dae:
@@ -290,7 +304,7 @@ class EHAPoint(EHA):
             self._dae[key] = dataclasses.replace(m, x_scale=self.x_scale())
         return self._dae[key]
 
-    def with_params(self, **changes) -> EHA:
+    def with_params(self, **changes: Any) -> EHA:
         """The same design with EHA fields changed: a point of the same model where
         every changed field is free, else of a sibling model (the nominal EHA with
         those changes, same free names; built once per change set)."""

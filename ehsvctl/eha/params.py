@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from .._params import Params, param, read_table, write_table
+from .._typing import Expr
 from ..valves.base import X_SM
 
 __all__ = ["EHAParams"]
@@ -118,7 +119,7 @@ class EHAParams(Params):
         """Mid-stroke position [m]."""
         return 0.5 * (self.x_min + self.x_max)
 
-    def chamber_volumes(self, x):
+    def chamber_volumes(self, x: Expr) -> tuple[Expr, Expr]:
         """(V1, V2) [m^3] at jack position x: dead volume plus swept volume."""
         return (
             self.v_dead + self.area * (x - self.x_min),

@@ -3,8 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.figure import Figure
+
 
 __all__ = ["SimResult", "COLUMNS"]
 
@@ -65,7 +71,7 @@ class SimResult:
     def names(self) -> tuple[str, ...]:
         return tuple(self.signals)
 
-    def to_pandas(self, extra: bool = False):
+    def to_pandas(self, extra: bool = False) -> pd.DataFrame:
         """DataFrame with columns ``t,com,x,v,xs,p12,q,i,psr,load`` (SI).
 
         ``extra=True`` appends the other signals (``i_f``, ``x_load``, ...).
@@ -78,7 +84,7 @@ class SimResult:
             cols.update({n: s for n, s in self.signals.items() if n not in cols})
         return pd.DataFrame(cols)
 
-    def plot(self, axes=None, label: str | None = None):
+    def plot(self, axes: Any = None, label: str | None = None) -> Figure:
         """Four panels: x_J and Com [mm], x_S [mm], P12 and P_SR [MPa], F_R [kN].
 
         Returns the figure.  Pass the ``axes`` of a previous call to overlay

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from .._params import read_table, write_table
+from .._typing import ArrayLike
 
 __all__ = ["Scenario", "seed_scenario", "SIGNALS", "INTERP"]
 
@@ -159,7 +160,15 @@ class Scenario:
         object.__setattr__(self, "x0", x0)
 
     @classmethod
-    def from_series(cls, t, com, load, psr, x0: float = 0.0, t_end: float | None = None):
+    def from_series(
+        cls,
+        t: ArrayLike,
+        com: ArrayLike,
+        load: ArrayLike,
+        psr: ArrayLike,
+        x0: float = 0.0,
+        t_end: float | None = None,
+    ) -> Scenario:
         """Sampled series on one time base, linear between samples.
 
         ``t`` [s] must start at 0 and increase; ``t_end`` defaults to its last
@@ -174,7 +183,9 @@ class Scenario:
         return cls(**lines, t_end=t_end, x0=x0, interp=_modes("linear"))
 
     @classmethod
-    def from_csv(cls, path: str | Path, x0: float | None = None, t_end: float | None = None):
+    def from_csv(
+        cls, path: str | Path, x0: float | None = None, t_end: float | None = None
+    ) -> Scenario:
         """Measured inputs from a CSV with columns ``t, com, load, psr`` (SI).
 
         Other columns (e.g. a measured ``x``) are ignored.  Times are shifted
@@ -209,14 +220,14 @@ class Scenario:
         idx = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(vals) - 1)
         return idx, times, vals, self.interp[SIGNALS.index(name)], t
 
-    def value(self, name: str, t):
+    def value(self, name: str, t: ArrayLike) -> Any:
         """Value of timeline ``name`` at time(s) ``t`` (right-continuous)."""
         idx, times, vals, mode, t = self._piece(name, t)
         if mode == "step" or len(vals) == 1:
             return vals[idx]
         return vals[idx] + self.slope(name, t) * (t - times[idx])
 
-    def slope(self, name: str, t):
+    def slope(self, name: str, t: ArrayLike) -> Any:
         """Time derivative of timeline ``name`` at ``t`` (right limit; 0 for steps)."""
         idx, times, vals, mode, t = self._piece(name, t)
         if mode == "step" or len(vals) == 1:
@@ -226,7 +237,7 @@ class Scenario:
         safe = np.where(span > 0, span, 1.0)
         return np.where(span > 0, (vals[nxt] - vals[idx]) / safe, 0.0)
 
-    def inputs_at(self, t) -> dict[str, np.ndarray]:
+    def inputs_at(self, t: ArrayLike) -> dict[str, np.ndarray]:
         """``{"com", "load", "psr"}`` at time(s) ``t``."""
         return {n: self.value(n, t) for n in SIGNALS}
 

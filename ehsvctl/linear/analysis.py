@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import control as ct
 import numpy as np
@@ -49,7 +50,7 @@ class LoopMetrics:
     bandwidth: float
     stable: bool
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (inf/nan become None)."""
         return {
             k: (None if isinstance(v, float) and not math.isfinite(v) else v)
@@ -176,7 +177,7 @@ def bandwidth_vs_gain(L0, gains, dbdrop=-3.0):
     return np.array(out)
 
 
-def loop_metrics(L, *, fast=True) -> LoopMetrics:
+def loop_metrics(L: ct.LTI, *, fast: bool = True) -> LoopMetrics:
     """Gain/phase margins of a SISO loop transfer and closed-loop bandwidth.
 
     Parameters

@@ -20,12 +20,20 @@ and a warning is issued.
 from __future__ import annotations
 
 import warnings
+from typing import TYPE_CHECKING, Any
 
 import control as ct
 import numpy as np
 
 from ._model import compiled
 from .flags import STICK
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from ..eha import EHA
+    from .trim import OperatingPoint
+
 
 __all__ = [
     "linearize",
@@ -54,7 +62,13 @@ def _viscous_twin(eha):
 
 
 def linearize(
-    eha, op, loop: str = "closed", *, friction: str = "viscous", outputs=None, warn: bool = True
+    eha: EHA,
+    op: OperatingPoint,
+    loop: str = "closed",
+    *,
+    friction: str = "viscous",
+    outputs: Sequence[str] | None = None,
+    warn: bool = True,
 ) -> ct.StateSpace:
     """Linear model of the EHA at an operating point.
 
@@ -179,7 +193,7 @@ def drop_unobservable(sys) -> ct.StateSpace:
     )
 
 
-def loop_transfer(eha, op, **kwargs) -> ct.StateSpace:
+def loop_transfer(eha: EHA, op: OperatingPoint, **kwargs: Any) -> ct.StateSpace:
     """L(s) = x_J / err: the position loop broken at the error (SISO).
 
     Structurally unobservable states are dropped (:func:`drop_unobservable`).

@@ -19,8 +19,14 @@ import io
 import json
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ..eha import EHAParams
+    from .tune import Envelope, TuneResult
+
 
 __all__ = ["write_report", "FIGURES", "REPORT_FILES"]
 
@@ -162,17 +168,17 @@ def _nominal(res):
 
 
 def write_report(
-    out,
-    params=None,
+    out: str | Path,
+    params: EHAParams | str | Path | None = None,
     *,
-    params_file=None,
-    gm=6.0,
-    pm=45.0,
-    envelope=None,
-    friction="viscous",
-    force=False,
-    invocation=None,
-):
+    params_file: str | Path | None = None,
+    gm: float = 6.0,
+    pm: float = 45.0,
+    envelope: Envelope | None = None,
+    friction: str = "viscous",
+    force: bool = False,
+    invocation: dict[str, Any] | None = None,
+) -> tuple[Path, TuneResult]:
     """Tune the loop over the envelope and write the stability report to ``out``.
 
     Parameters

@@ -16,6 +16,7 @@ parameters) then serves every frequency and amplitude.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import control as ct
@@ -25,6 +26,12 @@ from .. import guard
 from ..errors import SimulationError
 from ..plausibility import check_dwell
 from ._model import compiled
+
+if TYPE_CHECKING:
+    from .._typing import ArrayLike
+    from ..eha import EHA
+    from .trim import OperatingPoint
+
 
 __all__ = ["estimate_frequency_response", "first_harmonic"]
 
@@ -86,21 +93,21 @@ def _run(b, F, args, w):
 
 
 def estimate_frequency_response(
-    eha,
-    op,
-    omega,
-    amplitude,
+    eha: EHA,
+    op: OperatingPoint,
+    omega: ArrayLike,
+    amplitude: float,
     *,
-    periods_fit=3,
-    settle=None,
-    samples=48,
-    reltol=1e-9,
-    abstol=1e-11,
-    return_fit=False,
-    input="com",
-    output="x",
-    max_wall_time=None,
-):
+    periods_fit: int = 3,
+    settle: float | None = None,
+    samples: int = 48,
+    reltol: float = 1e-9,
+    abstol: float = 1e-11,
+    return_fit: bool = False,
+    input: str = "com",
+    output: str = "x",
+    max_wall_time: float | None = None,
+) -> ct.FrequencyResponseData | tuple[ct.FrequencyResponseData, np.ndarray]:
     """Frequency response of the nonlinear EHA by sine dwell (default com -> x_J).
 
     Parameters

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -22,6 +23,12 @@ from .. import guard
 from ..plausibility import check_psr
 from ._model import compiled
 from .flags import kink_flags
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from ..eha import EHA
+
 
 __all__ = ["OperatingPoint", "trim", "stall_force"]
 
@@ -92,7 +99,7 @@ class OperatingPoint:
             f"{', '.join(sorted(set(self.outputs) | set(self.states)))}"
         )
 
-    def to_pandas(self):
+    def to_pandas(self) -> pd.Series:
         """``pandas.Series`` of inputs, states and outputs by name (SI units)."""
         import pandas as pd
 
@@ -137,7 +144,7 @@ def _force_curve(eha, psr, v, n=801):
     return xs, p.area * p12 - float(friction_force(v, p))
 
 
-def stall_force(eha, psr: float, v: float = 0.0) -> tuple[float, float]:
+def stall_force(eha: EHA, psr: float, v: float = 0.0) -> tuple[float, float]:
     """(min, max) load [N] the jack can hold/drive at velocity ``v`` and ``psr``.
 
     The spool's steady travel is +-x_SM (end of travel, reached at rated
@@ -208,7 +215,15 @@ def _solver(cm):
     return cm._sim["trim"]
 
 
-def trim(eha, com=None, load=0.0, psr=20e6, v=0.0, *, max_wall_time=None) -> OperatingPoint:
+def trim(
+    eha: EHA,
+    com: float | None = None,
+    load: float = 0.0,
+    psr: float = 20e6,
+    v: float = 0.0,
+    *,
+    max_wall_time: float | None = None,
+) -> OperatingPoint:
     """Steady state of the EHA at constant inputs.
 
     Parameters

@@ -29,7 +29,13 @@ from .linearize import loop_transfer
 from .trim import stall_force, trim
 
 if TYPE_CHECKING:
-    from ..eha import EHAParams
+    from collections.abc import Iterator
+    from pathlib import Path
+
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+    from ..eha import EHAParams, Scenario
 
 __all__ = ["Envelope", "TuneResult", "tune_gain", "check_specs", "DEFAULT_MODELS"]
 
@@ -109,7 +115,7 @@ class Envelope:
     def __len__(self):
         return len(self.psr) * len(self.load) * len(self.speed) * len(self.com) * len(self.models)
 
-    def points(self):
+    def points(self) -> Iterator[tuple[str, float, float, float, float]]:
         """(model, com, psr, load_fraction, speed_fraction) tuples."""
         return itertools.product(self.models, self.com, self.psr, self.load, self.speed)
 
@@ -157,7 +163,7 @@ class TuneResult:
     #: kp_range cap, a verification run flagged by ehsvctl.plausibility
     invalid: tuple = ()
 
-    def to_pandas(self):
+    def to_pandas(self) -> pd.DataFrame:
         import pandas as pd
 
         return pd.DataFrame(self.points)
@@ -178,7 +184,7 @@ class TuneResult:
             )
         )
 
-    def plot(self):
+    def plot(self) -> Figure:
         """Margin maps over the envelope (see :func:`ehsvctl.linear.figures.plot_margin_map`)."""
         from .figures import plot_margin_map
 
@@ -219,16 +225,16 @@ def _label(w):
 
 
 def tune_gain(
-    params=None,
+    params: EHAParams | str | Path | None = None,
     *,
     envelope: Envelope | None = None,
     gm: float = 6.0,
     pm: float = 45.0,
     friction: str = "viscous",
     verify: bool = True,
-    kp_range=(1e-3, 1e3),
-    scenario=None,
-    max_wall_time=None,
+    kp_range: tuple[float, float] = (1e-3, 1e3),
+    scenario: Scenario | None = None,
+    max_wall_time: float | None = None,
 ) -> TuneResult:
     """Position-loop gain maximising bandwidth under GM/PM specs on an envelope.
 

@@ -5,9 +5,16 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    import pandas as pd
+    from matplotlib.figure import Figure
+
 
 __all__ = ["StudyResult", "pareto_mask"]
 
@@ -56,11 +63,11 @@ class StudyResult:
         bad = int((self.table["status"] != "ok").sum())
         return f"StudyResult({n} runs, {bad} failed, metrics {', '.join(self.spec.metrics)})"
 
-    def to_pandas(self):
+    def to_pandas(self) -> pd.DataFrame:
         """The case table (a copy)."""
         return self.table.copy()
 
-    def sensitivity(self):
+    def sensitivity(self) -> pd.DataFrame:
         """Sensitivity indices: ``metric, factor, index, value, conf, valve`` (see
         :mod:`ehsvctl.study.sensitivity`)."""
         if self._sens is None:
@@ -70,7 +77,7 @@ class StudyResult:
             self.info["sensitivity_skipped"] = [list(s) for s in skipped]
         return self._sens
 
-    def pareto(self, metrics=None):
+    def pareto(self, metrics: Sequence[str] | None = None) -> pd.DataFrame:
         """Rows on the Pareto front of two metrics (default: the spec's ``pareto``)."""
         from .metrics import METRICS
 
@@ -81,7 +88,7 @@ class StudyResult:
         mask = pareto_mask(t[m[0]], t[m[1]], tuple(METRICS[k].sense for k in m))
         return t[mask].sort_values(m[0])
 
-    def plot(self, kind: str = "scatter", **kwargs):
+    def plot(self, kind: str = "scatter", **kwargs: Any) -> Figure:
         """``"scatter"`` (factors against metrics), ``"indices"`` (sensitivity
         bars) or ``"pareto"``; returns the figure."""
         from . import figures
@@ -95,7 +102,9 @@ class StudyResult:
             raise ValueError(f"kind={kind!r}; allowed: 'scatter', 'indices', 'pareto'")
         return fn(self, **kwargs)
 
-    def save(self, out, force: bool = False, names=None) -> Path:
+    def save(
+        self, out: str | Path, force: bool = False, names: Sequence[str] | None = None
+    ) -> Path:
         """Write the whole output set to ``out`` at once (all files or none)."""
         from ..io import jsonable, output_dir
         from .figures import figure_names, write_figures
@@ -114,7 +123,7 @@ class StudyResult:
         return Path(out)
 
     @classmethod
-    def load(cls, out) -> StudyResult:
+    def load(cls, out: str | Path) -> StudyResult:
         """Read a finished study's folder back (table, spec, record)."""
         import pandas as pd
 

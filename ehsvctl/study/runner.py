@@ -25,11 +25,16 @@ import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from . import engine as en
 from .result import StudyResult
 from .spec import StudySpec
 from .store import ChunkStore
+
+if TYPE_CHECKING:
+    import pandas as pd
+
 
 __all__ = ["Study", "FINAL_NAMES"]
 
@@ -90,7 +95,7 @@ class Study:
             f"factors {', '.join(s.factor_names)})"
         )
 
-    def design(self):
+    def design(self) -> pd.DataFrame:
         """The run table before running (run, valve, factors in SI)."""
         from .sampling import design
 
@@ -112,7 +117,7 @@ class Study:
         self,
         out: str | Path | None = None,
         *,
-        client=None,
+        client: Any = None,
         scheduler: str | None = None,
         workers: int | None = None,
         resume: bool = False,

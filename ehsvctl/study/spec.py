@@ -30,9 +30,13 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .._params import load_toml
+
+if TYPE_CHECKING:
+    from ..eha import Scenario
+
 
 __all__ = ["StudySpec", "Factor", "OperatingPointSpec", "METHODS", "DISTS"]
 
@@ -367,7 +371,7 @@ class StudySpec:
         text = json.dumps(d, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
-    def get_scenario(self):
+    def get_scenario(self) -> Scenario:
         """The bench scenario of the study (the seed's by default)."""
         from ..eha import Scenario, seed_scenario
 

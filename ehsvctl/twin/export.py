@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .._params import load_toml
-from ..eha import EHA, EHAParams, seed_scenario
+from ..eha import EHA, EHAParams, Scenario, seed_scenario
 from ..io import jsonable, output_dir, reserve, versions
 from ..metrics import nrmse
 from . import ccode
@@ -113,10 +113,10 @@ def accuracy(eha, scenario, h, method="sdirk2", n_newton=2, reference=None) -> d
 def export(
     law: str = "C5",
     format: str = "c",
-    out=None,
-    params=None,
+    out: str | Path | None = None,
+    params: EHAParams | str | Path | None = None,
     valve_params: dict | None = None,
-    scenario=None,
+    scenario: Scenario | str | Path | None = None,
     h: float = H_DOC,
     method: str = "sdirk2",
     n_newton: int = 2,

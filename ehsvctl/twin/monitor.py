@@ -34,14 +34,22 @@ measured on the validation family in ``docs/monitor.md``).
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from ..eha import EHA
 from . import faults as flt
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+    from ..eha import Scenario
+    from .faults import Fault
 
 __all__ = ["MonitorSettings", "Calibration", "MonitorResult", "calibrate", "monitor", "CHANNELS"]
 
@@ -344,7 +352,7 @@ class MonitorResult:
             max_score={k: float(v.max()) for k, v in self.score.items()},
         )
 
-    def to_pandas(self):
+    def to_pandas(self) -> pd.DataFrame:
         """Samples: t, measured and twin signals, residuals and scores (SI)."""
         import pandas as pd
 
@@ -359,14 +367,21 @@ class MonitorResult:
             cols[f"{ch}_score"] = self.score[ch]
         return pd.DataFrame(cols)
 
-    def plot(self):
+    def plot(self) -> Figure:
         """Residual figure (see :mod:`.monitor_report`)."""
         from .monitor_report import plot_monitor
 
         return plot_monitor(self)
 
 
-def monitor(plant="HF", twin="C5", scenario=None, faults=(), calibration=None, settings=None):
+def monitor(
+    plant: str | EHA = "HF",
+    twin: str | EHA = "C5",
+    scenario: Scenario | None = None,
+    faults: Sequence[str | Mapping[str, Any] | Fault] = (),
+    calibration: Calibration | None = None,
+    settings: MonitorSettings | None = None,
+) -> MonitorResult:
     """Run the plant (with ``faults``) and the twin on ``scenario`` and watch the residuals.
 
     Parameters

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 from .a import ModelA
 from .base import ValveLaw
 from .c1 import ModelC1
@@ -10,6 +12,10 @@ from .c3 import ModelC3
 from .c5 import ModelC5
 from .hf import HF
 from .linear import Linear
+
+if TYPE_CHECKING:
+    from .._params import Params
+
 
 _LAWS: dict[str, type[ValveLaw]] = {
     "linear": Linear,
@@ -61,7 +67,7 @@ def law_class(name: str) -> type[ValveLaw]:
         ) from None
 
 
-def valve(name: str, params=None, **overrides) -> ValveLaw:
+def valve(name: str, params: Params | None = None, **overrides: Any) -> ValveLaw:
     """Create a valve law by name.
 
     Parameters
