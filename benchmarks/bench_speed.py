@@ -18,8 +18,8 @@ Measures, in one run on this machine, and prints one JSON object:
   ``scipy.integrate.odeint`` and ``solve_ivp(method="LSODA")`` with a
   ``math``-module right-hand side and its analytic Jacobian, and python-control's
   ``input_output_response`` on an equivalent ``nlsys`` (LSODA with the same
-  Jacobian: its best method here; the RK45 default is explicit and crawls on
-  this stiff plant).  The *strongest* is the fastest of the scipy ones in this
+  Jacobian: its fastest method here; BDF, Radau and the RK45 default are
+  3-4x slower).  The *strongest* is the fastest of the scipy ones in this
   run.  Labelled extras: the earlier baselines (numpy-on-scalars rhs, no
   Jacobian; ``math`` rhs without Jacobian);
 * every timing interleaved in rounds, one call of each per round, so ehsvctl
@@ -84,7 +84,8 @@ BASELINE_LABELS = {
     "odeint_math_jac": "scipy odeint (ODEPACK LSODA), math rhs + analytic Jacobian",
     "solve_ivp_lsoda_math_jac": "scipy solve_ivp LSODA, math rhs + analytic Jacobian",
     "control_lsoda_jac": "python-control input_output_response (nlsys), solve_ivp LSODA, "
-    "math rhs + analytic Jacobian (best of LSODA/BDF/Radau; RK45 default is explicit)",
+    "math rhs + analytic Jacobian (its fastest method here; BDF, Radau and the RK45 "
+    "default are 3-4x slower)",
     "odeint_math": "extra: scipy odeint, math rhs, finite-difference Jacobian",
     "solve_ivp_lsoda_math": "extra: solve_ivp LSODA, math rhs, no Jacobian",
     "solve_ivp_lsoda_numpy": "extra (the earlier headline): solve_ivp LSODA, "
