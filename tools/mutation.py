@@ -34,6 +34,7 @@ import json
 import math
 import os
 import random
+import re
 import subprocess
 import sys
 import time
@@ -89,6 +90,16 @@ def _diff_lines(name: str) -> tuple[str, str, str]:
     return func, " / ".join(minus), " / ".join(plus)
 
 
+_STR = re.compile(r"""[rbfuRBFU]{0,2}("(?:[^"\\]|\\.)*"|'(?:[^'\\]|\\.)*')""")
+
+
+def _message_only(old: str, new: str) -> bool:
+    """The mutant only rewords an error or warning message (string contents)."""
+    if _STR.sub('""', old) != _STR.sub('""', new):
+        return False
+    return bool(re.search(r"raise |Error\(|warn\(", old)) or old[:1] in "\"'f"
+
+
 def _new_matches(spec, new: str) -> bool:
     """``spec``: "*" (any change of the line), an exact line, or a list of lines."""
     if isinstance(spec, list):
@@ -133,8 +144,11 @@ def sample(names: list[str], n: int, seed: int) -> list[str]:
 def report(names: list[str], only: set[str] | None = None) -> dict:
     os.chdir(ROOT)
     eq = _equivalents()
-    per = {n: dict(total=0, killed=0, survived=0, equivalent=0, timeout=0, other=0) for n in names}
-    survivors, argued = [], []
+    per = {
+        n: dict(total=0, killed=0, survived=0, message=0, equivalent=0, timeout=0, other=0)
+        for n in names
+    }
+    survivors, argued, messages = [], [], []
     for key, code in sorted(_results().items()):
         mod = _module_of(key)
         if mod not in per or (only is not None and key not in only):
@@ -157,11 +171,16 @@ def report(names: list[str], only: set[str] | None = None) -> dict:
             if hit is not None:
                 row["equivalent"] += 1
                 argued.append(dict(mutant=key, reason=hit["reason"]))
+            elif _message_only(old, new):
+                # counted as a survivor, listed apart: the wording, not the result
+                row["survived"] += 1
+                row["message"] += 1
+                messages.append(dict(mutant=key, function=func, old=old, new=new))
             else:
                 row["survived"] += 1
                 survivors.append(dict(mutant=key, status=st, function=func, old=old, new=new))
     keys = list(next(iter(per.values())))
-    tot = {k: sum(r[k] for r in per.values()) for k in keys}
+    tot = {k: sum(r[k] for r in per.values()) for k in keys}  # before the scores
     for row in (*per.values(), tot):
         live = row["total"] - row["equivalent"] - row["other"]
         # strict: a timeout is not counted as a kill (on a loaded machine it may be
@@ -169,6 +188,9 @@ def report(names: list[str], only: set[str] | None = None) -> dict:
         caught = row["killed"]
         row["score_pct"] = round(100.0 * caught / live, 1) if live else None
         row["ci95_pct"] = _wilson(caught, live)
+        # the same without the message-wording survivors (a result-changing score)
+        res = live - row["message"]
+        row["score_results_pct"] = round(100.0 * caught / res, 1) if res else None
     commit = subprocess.run(
         ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
     ).stdout.strip()
@@ -178,19 +200,27 @@ def report(names: list[str], only: set[str] | None = None) -> dict:
         modules=per,
         total=tot,
         survivors=survivors,
+        message_survivors=messages,
         equivalent=argued,
     )
     (ROOT / "mutants" / "report.json").write_text(json.dumps(out, indent=2, ensure_ascii=False))
     print(f"mutation score at {commit}: killed / (all - equivalent - not checked)\n")
-    print("| module | mutants | killed | timeout | equivalent | survived | score | 95 % CI |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(
+        "| module | mutants | killed | timeout | equivalent | survived (of them wording) "
+        "| score | 95 % CI | score without wording |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
     for n, r in {**per, "all": tot}.items():
         ci = "-" if r["ci95_pct"] is None else f"{r['ci95_pct'][0]}-{r['ci95_pct'][1]} %"
         print(
             f"| {n} | {r['total']} | {r['killed']} | {r['timeout']} | {r['equivalent']} | "
-            f"{r['survived']} | {r['score_pct']} % | {ci} |"
+            f"{r['survived']} ({r['message']}) | {r['score_pct']} % | {ci} | "
+            f"{r['score_results_pct']} % |"
         )
-    print(f"\n{len(survivors)} survivors not argued:")
+    print(f"\n{len(messages)} survivors that reword a message:")
+    for m in messages:
+        print(f"  {m['mutant']}\n      - {m['old']}\n      + {m['new']}")
+    print(f"\n{len(survivors)} other survivors not argued:")
     for s in survivors:
         print(f"  {s['mutant']} [{s['status']}]\n      - {s['old']}\n      + {s['new']}")
     return out
