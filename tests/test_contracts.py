@@ -13,6 +13,7 @@ import pytest
 import ehsvctl
 from ehsvctl.linear import trim
 from ehsvctl.metrics import nrmse, nrmse_table
+from ehsvctl.valves.hf_params import HFParams
 
 P = ehsvctl.EHAParams()
 
@@ -172,3 +173,78 @@ def test_nrmse_of_integer_samples_is_computed_in_floating_point():
     y, ref = [0, 4_000_000_000], [0, 1]
     assert nrmse(y, ref) == pytest.approx(100 * (4e9 - 1) / 2**0.5, rel=1e-12)
     assert nrmse(ref, y) == pytest.approx(100 * (4e9 - 1) / 2**0.5 / 4e9, rel=1e-12)
+
+
+def _c5():
+    return ehsvctl.EHA("C5")
+
+
+MESSAGES = [
+    # (call, whole message; "<num>" stands for a number)
+    (lambda: trim(_c5(), psr=0.0), "psr=0 Pa is not positive; allowed range (0, inf) Pa"),
+    (lambda: trim(_c5(), com="abc"), "com='abc' is not a number [m]"),
+    (lambda: trim(_c5(), load=float("inf")), "load=inf must be finite [N]"),
+    (
+        lambda: trim(_c5(), com=0.06),
+        "com=0.06 m is outside the stroke (-0.05, 0.05) m; no steady state off the end-stops",
+    ),
+    (
+        lambda: trim(_c5(), load=2e5),
+        "load F = 200000 N exceeds <word> A*P12max = <num> .. <num> N at P_SR = 20 MPa "
+        "for valve law C5; no steady state",
+    ),
+    (
+        lambda: ehsvctl.linearize(_c5(), trim(_c5()), friction="coulomb"),
+        "friction='coulomb'; allowed: viscous, regularised",
+    ),
+    (
+        lambda: ehsvctl.linearize(_c5(), trim(_c5()), loop="half"),
+        "loop='half'; allowed: 'closed', 'open'",
+    ),
+    (
+        lambda: ehsvctl.EHA("C5", params={"mass": 1.0}),
+        "EHA params must be EHAParams, got dict",
+    ),
+    (
+        lambda: ehsvctl.EHA("C2", compressible=True),
+        "valve law C2 has no flow form (its P12 saturates independently of flow), so it "
+        "cannot drive compressible chambers; use linear, A, C5 or HF, or compressible=false",
+    ),
+    (
+        lambda: ehsvctl.valve("C5").p12(np.nan, 0.0, 2e7),
+        "x_S contains NaN or inf; allowed: finite values in SI units",
+    ),
+    (
+        lambda: ehsvctl.valve("C5").p12(1e-4, 0.0, -1.0),
+        "P_SR=-1 Pa is not positive; allowed range (0, inf) Pa",
+    ),
+    (
+        lambda: type(ehsvctl.valve("C5"))(HFParams()),
+        "valve C5 takes SemiEmpiricalParams, got HFParams",
+    ),
+    (
+        lambda: ehsvctl.valve("C4"),
+        "unknown valve model 'C4'; allowed: linear, A, C1, C2, C3, C5, HF",
+    ),
+    (
+        lambda: HFParams.preset("wide"),
+        "unknown HF preset 'wide'; allowed: <list>",
+    ),
+    (
+        lambda: ehsvctl.valve("HF", lap_s=6e-4),
+        "parameter lap_s=0.0006 m must be below the end of travel xsm=0.0005 m (the passage "
+        "would never open); allowed range [-1e-3, 0.0005) m",
+    ),
+]
+
+
+@pytest.mark.parametrize("call, message", MESSAGES)
+def test_whole_error_messages(call, message):
+    """Each bad value raises a ValueError whose whole text names it and its allowed
+    range (the line the CLI prints), not just a key phrase."""
+    with pytest.raises(ValueError) as exc:
+        call()
+    pattern = re.escape(message)
+    pattern = pattern.replace("<num>", r"-?[0-9.e+-]+").replace("<word>", r"\w+")
+    pattern = pattern.replace("<list>", r"[\w-]+(, [\w-]+)*")
+    assert re.fullmatch(pattern, str(exc.value)), str(exc.value)
