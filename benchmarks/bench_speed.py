@@ -10,7 +10,9 @@ Measures, in one run on this machine, and prints one JSON object:
   JIT compilation) reported apart from the runs;
 * per-run time (median, quartiles, min, max of ``--repeat`` >= 20 runs) of the
   seed scenario for C5 and HF, with and without JIT, with the default solver
-  (CVODES/IDAS) and with ``solver="rosenbrock"``, and the integrate-only part;
+  (CVODES/IDAS), with ``solver="rosenbrock"`` and with ``solver="fast"``
+  (Rosenbrock with JIT, CVODES/IDAS where it fails: a solver that always
+  completes), and the integrate-only part;
 * the CVODES/IDAS counters of one run and CasADi's own per-callback timers;
 * the baselines (``_baseline.py``): the same C5 EHA equations written by hand,
   restarted at the same switch times, at the same rtol/atol on the same scaled
@@ -70,7 +72,9 @@ TARGET_HF_S = 50e-3
 TARGET_RATIO = 20.0  # issue 15: against the strongest baseline
 GOAL_RATIO = 50.0
 #: ehsvctl solvers compared (``simulate(solver=...)``) and their report names
-SOLVERS = {"auto": "cvodes", "rosenbrock": "rosenbrock"}
+SOLVERS = {"auto": "cvodes", "rosenbrock": "rosenbrock", "fast": "fast"}
+#: solvers that complete every run (CVODES/IDAS; "fast" falls back to them)
+ALWAYS_COMPLETES = {"cvodes": True, "rosenbrock": False, "fast": True}
 #: name -> (runner, keywords); runner(eha, scenario, grid, rtol, atol, **keywords)
 BASELINES = {
     "odeint_math_jac": (scipy_run, dict(kind="math", method="odeint", jac=True)),
@@ -175,7 +179,8 @@ def _timer_cost(n=20000) -> float:
 
 
 def _label(name, solver, jit):
-    return f"{name}{'_rosenbrock' if solver == 'rosenbrock' else ''}{'_jit' if jit else ''}"
+    tag = "" if solver == "auto" else f"_{solver}"
+    return f"{name}{tag}{'_jit' if jit else ''}"
 
 
 def _build_model(name, jit, solver, sc):
@@ -307,6 +312,7 @@ def main(repeat: int = 20) -> dict:
         acc_ok = err[name]["max_abs_x_m"] <= err_base[strongest]["max_abs_x_m"]
         eq = wp["solvers"][name]["speed_ratio_at_baseline_error"]
         targets[name] = dict(
+            solver_always_completes=ALWAYS_COMPLETES[name],
             c5_run_le_5ms=runs[best[s_]["C5"]]["run"]["median_s"] <= TARGET_C5_S,
             hf_run_le_50ms=runs[best[s_]["HF"]]["run"]["median_s"] <= TARGET_HF_S,
             ratio_ge_20_same_tolerances=ratio[name] >= TARGET_RATIO,

@@ -22,6 +22,7 @@ import numpy as np
 LABELS = dict(
     cvodes=("ehsvctl C5, CVODES", "o"),
     rosenbrock=("ehsvctl C5, Rosenbrock", "^"),
+    fast=("ehsvctl C5, fast (Rosenbrock, CVODES fallback)", "v"),
     baseline=("strongest baseline", "s"),
 )
 

@@ -181,7 +181,11 @@ def _c5():
 
 MESSAGES = [
     # (call, whole message; "<num>" stands for a number)
-    (lambda: trim(_c5(), psr=0.0), "psr=0 Pa is not positive; allowed range (0, inf) Pa"),
+    (
+        lambda: trim(_c5(), psr=0.0),
+        "psr = 0 Pa is not positive (a supply must exceed the vapour pressure 2000 Pa); "
+        "allowed range (2000, 5.175e+07] Pa",
+    ),
     (lambda: trim(_c5(), com="abc"), "com='abc' is not a number [m]"),
     (lambda: trim(_c5(), load=float("inf")), "load=inf must be finite [N]"),
     (
