@@ -8,7 +8,8 @@ Measures, in one run on this machine, and prints one JSON object:
 * microseconds per step of the compiled C step at that step (``eha_step_fixed``
   plus ``eha_outputs``, the work of one real-time frame, timed inside the
   harness over ``--repeat`` scenarios) and the real-time factor h / t_step,
-  ``--rounds`` times, median and spread;
+  ``--rounds`` times, median and spread; wall clock, and the harness's own CPU
+  time (what a dedicated core takes when the shared machine is loaded);
 * the FMU under FMPy: CVODE with the output interval equal to that step
   (the step of a co-simulation master), microseconds per output step and the
   real-time factor;
@@ -123,7 +124,7 @@ def main():
     with tempfile.TemporaryDirectory() as d:
         out = Path(d)
         steps = sorted({H_DOC, h})
-        runs, us = {}, {hh: [] for hh in steps}
+        runs, us, cpu = {}, {hh: [] for hh in steps}, {hh: [] for hh in steps}
         for hh in steps:
             export("C5", "c", out=out / f"c{hh:g}", h=hh, build=True)
             exe, csv = out / f"c{hh:g}" / "harness", out / f"c{hh:g}" / "scenario.csv"
@@ -131,7 +132,9 @@ def main():
             rep = max(args.repeat, -(-args.min_steps // n))  # >= min_steps steps per timing
 
             def c_run(exe=exe, csv=csv, hh=hh, rep=rep):
-                us[hh].append(run_harness(exe, csv, hh, repeat=rep)[1]["us_per_step"])
+                summary = run_harness(exe, csv, hh, repeat=rep)[1]
+                us[hh].append(summary["us_per_step"])
+                cpu[hh].append(summary["cpu_us_per_step"])
 
             runs[f"c_h{hh:g}"] = c_run
         runs["ehsvctl_cvodes"] = lambda: eha.simulate(sc)
@@ -149,6 +152,8 @@ def main():
                 h=hh,
                 role="largest step with x NRMSE <= 0.5 %" if hh == h else "documented step",
                 us_per_step=_stats(us[hh]),
+                cpu_us_per_step=_stats(cpu[hh]),
+                real_time_factor_cpu=hh / (statistics.median(cpu[hh]) * 1e-6),
                 real_time_factor=hh / (med * 1e-6),
                 real_time_factor_range=[hh / (max(us[hh]) * 1e-6), hh / (min(us[hh]) * 1e-6)],
                 meets_target=hh / (med * 1e-6) >= TARGET_RTF,

@@ -107,6 +107,13 @@ def test_scenario_csv_encodes_steps_as_repeated_times(seed):
     at_03 = rows[rows[:, 0] == 0.3]
     np.testing.assert_allclose(at_03[:, 1], [0.02, 0.03])  # left, then right value
     assert rows[0, 0] == 0.0 and rows[-1, 0] == seed.t_end
+    # a sampled series keeps its samples (linear between them, as the harness reads it)
+    series = ehsvctl.Scenario.from_series([0, 0.1, 0.3], [0, 0.01, 0.0], [0] * 3, [2e7] * 3)
+    assert scenario_csv(series).splitlines()[1:] == [
+        "0.0,0.0,0.0,20000000.0",
+        "0.1,0.01,0.0,20000000.0",
+        "0.3,0.0,0.0,20000000.0",
+    ]
 
 
 # -- the generated C -------------------------------------------------------------------------

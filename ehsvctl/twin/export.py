@@ -41,6 +41,7 @@ __all__ = [
     "FORMATS",
     "load_params_file",
     "scenario_csv",
+    "scenario_rows",
 ]
 
 #: documented step of the C export [s] (accuracy measured at export time)
@@ -81,21 +82,28 @@ def load_params_file(path) -> tuple[EHAParams, dict]:
     )
 
 
+def scenario_rows(scenario) -> list[tuple[float, float, float, float]]:
+    """(t, com, load, psr) rows that replay ``scenario`` with linear interpolation:
+    every switch time twice (left, then right value), every sample of a linear
+    signal once, and the ends."""
+    jumps = set(scenario.switch_times)
+    times = sorted({0.0, *jumps, *scenario.knots, scenario.t_end})
+    rows = []
+    for t in times:
+        if t in jumps:
+            rows.append(_row(t, scenario.inputs_at(np.nextafter(t, -np.inf))))
+        rows.append(_row(t, scenario.inputs_at(t)))
+    return rows
+
+
 def scenario_csv(scenario) -> str:
     """The scenario as CSV ``t,com,load,psr`` (SI): a step is a time given twice."""
-    times = sorted({0.0, *scenario.switch_times, scenario.t_end})
-    lines = ["t,com,load,psr"]
-    for k, t in enumerate(times):
-        after = scenario.inputs_at(t)
-        if 0 < k < len(times) - 1:
-            before = scenario.inputs_at(np.nextafter(t, -np.inf))
-            lines.append(_row(t, before))
-        lines.append(_row(t, after))
+    lines = ["t,com,load,psr"] + [",".join(repr(v) for v in r) for r in scenario_rows(scenario)]
     return "\n".join(lines) + "\n"
 
 
-def _row(t, ins) -> str:
-    return ",".join([repr(float(t))] + [repr(float(ins[k])) for k in ("com", "load", "psr")])
+def _row(t, ins) -> tuple[float, float, float, float]:
+    return (float(t), float(ins["com"]), float(ins["load"]), float(ins["psr"]))
 
 
 def accuracy(eha, scenario, h, method="sdirk2", n_newton=2, reference=None) -> dict:

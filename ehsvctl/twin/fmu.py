@@ -203,19 +203,11 @@ def validate(path) -> list[str]:
 
 
 def fmu_input(scenario) -> np.ndarray:
-    """FMPy input table of a step scenario: each switch time twice (left, right value)."""
-    times = sorted({0.0, *scenario.switch_times, scenario.t_end})
-    rows = []
-    for k, t in enumerate(times):
-        if 0 < k < len(times) - 1:
-            rows.append(_input_row(t, scenario.inputs_at(np.nextafter(t, -np.inf))))
-        rows.append(_input_row(t, scenario.inputs_at(t)))
+    """FMPy input table of a scenario: each switch time twice (left, right value)."""
+    from .export import scenario_rows
+
     dtype = [("time", float), ("com", float), ("load", float), ("psr", float)]
-    return np.array(rows, dtype=dtype)
-
-
-def _input_row(t, ins):
-    return (float(t), float(ins["com"]), float(ins["load"]), float(ins["psr"]))
+    return np.array(scenario_rows(scenario), dtype=dtype)
 
 
 def simulate_fmu(path, scenario, output_interval=1e-3, rtol=1e-6, start_values=None):

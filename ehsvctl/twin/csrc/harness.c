@@ -11,7 +11,8 @@
  * holds the inputs at its start.  --repeat N integrates the scenario N more
  * times and reports the cost of eha_step_fixed plus eha_outputs per frame.  A JSON
  * line on stderr always ends the run: {"h", "steps", "repeat", "max_resid",
- * "us_per_step" (null without --repeat)}. */
+ * "us_per_step" (wall clock) and "cpu_us_per_step" (this process's CPU time: what a
+ * dedicated core would take on a shared machine), both null without --repeat}. */
 #define _POSIX_C_SOURCE 200809L
 #include <stdio.h>
 #include <stdlib.h>
@@ -155,19 +156,22 @@ int main(int argc, char** argv) {
     for (j = 0; j < EHA_NY; ++j) printf(",%.17g", Y[EHA_NY * k + j]);
     printf("\n");
   }
-  double us = -1.0;
+  double us = -1.0, cpu = -1.0;
   if (repeat > 0) {
-    struct timespec t0, t1;
+    struct timespec t0, t1, c0, c1;
     double mr;
     clock_gettime(CLOCK_MONOTONIC, &t0);
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c0);
     for (a = 0; a < repeat; ++a) run(h, x0, n, U, P, Y, &mr, &wk);
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c1);
     clock_gettime(CLOCK_MONOTONIC, &t1);
     us = ((t1.tv_sec - t0.tv_sec) * 1e6 + (t1.tv_nsec - t0.tv_nsec) * 1e-3) / ((double)repeat * n);
+    cpu = ((c1.tv_sec - c0.tv_sec) * 1e6 + (c1.tv_nsec - c0.tv_nsec) * 1e-3) / ((double)repeat * n);
   }
   fprintf(stderr, "{\"h\": %.9g, \"steps\": %d, \"repeat\": %d, \"max_resid\": %.6g, ", h, n,
           repeat, max_resid);
-  if (us >= 0.0) fprintf(stderr, "\"us_per_step\": %.6g}\n", us);
-  else fprintf(stderr, "\"us_per_step\": null}\n");
+  if (us >= 0.0) fprintf(stderr, "\"us_per_step\": %.6g, \"cpu_us_per_step\": %.6g}\n", us, cpu);
+  else fprintf(stderr, "\"us_per_step\": null, \"cpu_us_per_step\": null}\n");
   free(U); free(Y);
   return 0;
 }
