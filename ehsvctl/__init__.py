@@ -16,13 +16,14 @@ from .eha import (  # noqa: E402
     EHAPoint,
     ParametricEHA,
     Scenario,
+    ScenarioWarning,
     SimResult,
     SimulationError,
     seed_scenario,
 )
 
 __all__ += ["EHA", "EHAParams", "Scenario", "SimResult", "SimulationError", "seed_scenario"]
-__all__ += ["ParametricEHA", "EHAPoint"]
+__all__ += ["ParametricEHA", "EHAPoint", "ScenarioWarning"]
 
 from .bench import BenchResult, run_bench  # noqa: E402
 from .metrics import nrmse  # noqa: E402
@@ -64,3 +65,8 @@ def __getattr__(name: str) -> Any:
 
         return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'ehsvctl' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    # the lazy names are public too (tab completion, dir()) before first use
+    return sorted(set(globals()) | set(_LAZY))

@@ -20,7 +20,16 @@ from typing import Any
 #: Largest TOML file read [bytes]: configs are a few kB; this bounds the parser.
 MAX_TOML_BYTES = 16 * 2**20
 
-__all__ = ["Params", "param", "load_toml", "dumps_toml", "read_table", "write_table"]
+__all__ = [
+    "Params",
+    "param",
+    "load_toml",
+    "dumps_toml",
+    "read_table",
+    "write_table",
+    "toml_value",
+    "finite_number",
+]
 
 
 def param(
@@ -51,6 +60,17 @@ def _range_text(m: Mapping[str, Any]) -> str:
     left = "(" if m["lo_open"] else "["
     right = ")" if m["hi_open"] else "]"
     return f"{left}{m['lo']:g}, {m['hi']:g}{right} {m['unit']}".rstrip()
+
+
+def finite_number(name: str, value: Any, unit: str) -> float:
+    """``value`` as a finite float, or ValueError naming ``name=value`` and the unit."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}={value!r} is not a number [{unit}]") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name}={value!r} must be finite [{unit}]")
+    return v
 
 
 def check_value(name: str, value: Any, m: Mapping[str, Any]) -> float:
@@ -134,6 +154,20 @@ class Params:
                 )
         return rows
 
+    @classmethod
+    def table(cls) -> list[dict[str, Any]]:
+        """Rows of :meth:`describe` plus any non-float fields (subclasses add them)."""
+        return cls.describe()
+
+    @classmethod
+    def toml_comments(cls) -> dict[str, str]:
+        """Comment per field for saved TOML: ``[unit] meaning; allowed range; provenance``."""
+        out = {}
+        for r in cls.table():
+            rng = r["range"].removesuffix(r["unit"]).strip()
+            out[r["name"]] = f"[{r['unit'] or '-'}] {r['doc']}; {rng}; {r['source']}"
+        return out
+
 
 def load_toml(path: str | Path) -> dict[str, Any]:
     """Read a TOML file; a missing, oversized or malformed file raises ValueError
@@ -179,12 +213,57 @@ def read_table(path: str | Path, name: str, *, bare_ok: bool = False) -> dict[st
     return table
 
 
+def _toml_float(v: float) -> str:
+    """Shortest exact TOML float: ``2e7`` rather than ``20000000.0``."""
+    if not math.isfinite(v):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    text = repr(v)
+    if v != 0.0 and not 1e-3 <= abs(v) < 1e5:
+        for digits in range(17):
+            e = f"{v:.{digits}e}"
+            if float(e) == v:
+                mant, exp = e.split("e")
+                text = f"{mant}e{int(exp)}"
+                break
+    return text
+
+
+def toml_value(v: Any) -> str:
+    """One TOML value on one line (arrays inline, floats shortest exact)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return _toml_float(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, Mapping):
+        return "{" + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + "}"
+    return dumps_toml({"v": v})[4:].strip()  # strings: tomli_w's quoting
+
+
 def write_table(
-    name: str, data: Mapping[str, Any], path: str | Path | None = None, force: bool = False
+    name: str,
+    data: Mapping[str, Any],
+    path: str | Path | None = None,
+    force: bool = False,
+    *,
+    comments: Mapping[str, str] | None = None,
+    header: str = "",
 ) -> str:
     """TOML text of one ``[name]`` table; written atomically to ``path`` if given
-    (an existing file needs ``force``)."""
-    text = dumps_toml({name: dict(data)})
+    (an existing file needs ``force``).
+
+    ``comments`` (key -> text) go after the values as ``# text``, aligned;
+    ``header`` (lines) goes above the table as comment lines.
+    """
+    comments = comments or {}
+    rows = [(f"{k} = {toml_value(v)}", comments.get(k, "")) for k, v in data.items()]
+    width = min(44, max((len(a) for a, c in rows if c), default=0))
+    lines = [f"# {h}".rstrip() for h in header.splitlines()] + [f"[{name}]"]
+    lines += [f"{a:<{width}}  # {c}" if c else a for a, c in rows]
+    text = "\n".join(lines) + "\n"
     if path is not None:
         from .io import write_text
 

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import guard
+from .bench_figures import REFERENCE, plot_bench, plot_nrmse, plot_signals
 from .io import file_record, jsonable, versions
 from .metrics import NRMSE_SIGNALS, nrmse_table
 from .valves import VALVE_MODELS, check_models
@@ -36,28 +37,27 @@ __all__ = [
     "run_bench",
     "BenchResult",
     "plot_bench",
+    "plot_signals",
     "plot_nrmse",
     "REFERENCE",
     "OUTPUT_NAMES",
     "SIGNALS",
+    "DT_MAX",
 ]
 
-#: The reference model every other model is scored against.
-REFERENCE = "HF"
 #: Columns of ``trajectories.csv`` (after ``model``), SI units.
 SIGNALS = ("t", "com", "x", "v", "xs", "p12", "q", "i", "psr", "load")
+#: Largest output grid step [s] of the bench.
+DT_MAX = 0.1
 #: Files written by :meth:`BenchResult.save`.
-OUTPUT_NAMES = ("trajectories.csv", "nrmse.csv", "bench.png", "nrmse.png", "run.json")
-
-_COLORS = {
-    "linear": "tab:purple",
-    "A": "tab:red",
-    "C1": "tab:orange",
-    "C2": "tab:olive",
-    "C3": "tab:green",
-    "C5": "tab:blue",
-    "HF": "black",
-}
+OUTPUT_NAMES = (
+    "trajectories.csv",
+    "nrmse.csv",
+    "bench.png",
+    "signals.png",
+    "nrmse.png",
+    "run.json",
+)
 
 
 def _order(models: Iterable[str] | None) -> tuple[str, ...]:
@@ -81,6 +81,22 @@ def _load_params(params):
     raise ValueError(
         f"params must be an EHAParams, a TOML path or None, got {type(params).__name__}"
     )
+
+
+def _bar(items, desc: str, unit: str, progress: bool):
+    """A tqdm bar on stderr that clears itself (none when ``progress`` is off)."""
+    from tqdm.auto import tqdm
+
+    return tqdm(items, desc=desc, unit=unit, file=sys.stderr, disable=not progress, leave=False)
+
+
+def _params_source(given, params) -> str:
+    """How the run's EHA parameters were given (figure titles, run.json)."""
+    from .eha import EHAParams
+
+    if isinstance(given, (str, Path)):
+        return str(given)
+    return "built-in defaults" if params in (None, EHAParams()) else "EHAParams (custom)"
 
 
 def _load_scenario(scenario):
@@ -169,27 +185,74 @@ class BenchResult:
         order = [m for m in self.models if m in w.index]
         return w.loc[order, [s for s in NRMSE_SIGNALS if s in w.columns]]
 
-    def plot(self, models: Sequence[str] | None = None, ncols: int = 3) -> Figure:
-        """Seed Figures 7-8: Com, x_J and HF's x_J per model, F_R and P_SR."""
-        return plot_bench(self.trajectories, models=models, ncols=ncols)
+    @property
+    def title(self) -> str:
+        """Figure title naming the scenario and the parameter source."""
+        sc = self.run_info.get("scenario_name", "")
+        par = self.run_info.get("params_source", "")
+        parts = [f"scenario: {sc}" if sc else "", f"parameters: {par}" if par else ""]
+        return "; ".join(["EHA test bench", *filter(None, parts)])
+
+    def plot(
+        self, models: Sequence[str] | None = None, ncols: int = 3, title: str | None = None
+    ) -> Figure:
+        """Seed Figures 7-8: Com, x_J and HF's x_J per model, F_R and P_SR
+        (``title`` default: :attr:`title`)."""
+        return plot_bench(self.trajectories, models, ncols, title or self.title)
+
+    def plot_signals(self, models: Sequence[str] | None = None) -> Figure:
+        """Every scored signal (x, v, xs, p12) of every model against HF."""
+        return plot_signals(self.trajectories, self.nrmse, models=models, title=self.title)
 
     def plot_nrmse(self) -> Figure:
         """Seed Figure 9: grouped bars of NRMSE% per model and signal."""
-        return plot_nrmse(self.nrmse)
+        head = "Normalised RMS error against HF (cf. seed Figure 9)"
+        return plot_nrmse(self.nrmse, title=self.title.replace("EHA test bench", head, 1))
 
-    def save(self, out: str | Path, force: bool = False) -> Path:
+    def __repr__(self) -> str:
+        w = self.nrmse_wide() if len(self.nrmse) else None
+        scores = ", ".join(f"{m} {w.loc[m, 'x']:.2f} %" for m in w.index) if w is not None else "-"
+        info = self.run_info
+        fails = info.get("failures") or {}
+        failed = f"; failed: {', '.join(fails)}" if fails else ""
+        return (
+            f"<BenchResult {len(self.models)} models vs {REFERENCE}, "
+            f"{info.get('scenario_name', 'scenario')}, t_end {info.get('t_end', '?')} s, "
+            f"dt {info.get('dt', '?')} s; NRMSE x [%]: {scores}{failed}>"
+        )
+
+    def _repr_html_(self) -> str:
+        import html
+
+        cap = html.escape(f"{self.title}: NRMSE against {REFERENCE} [%]")
+        table = self.nrmse_wide().to_html(float_format=lambda v: f"{v:.2f}")
+        return f"<p><b>{cap}</b></p>{table}"
+
+    def save(self, out: str | Path, force: bool = False, progress: bool = False) -> Path:
         """Write :data:`OUTPUT_NAMES` into ``out`` (temporary dir, then rename).
 
         Existing files are kept unless ``force``; a failure leaves none half-written.
+        ``progress`` shows a bar on stderr while the figures are drawn (seconds).
         """
         import matplotlib.pyplot as plt
 
-        from .io import output_dir
+        from .eha.results import UNITS
+        from .io import NO_UNIT, output_dir, write_csv
 
         with output_dir(out, OUTPUT_NAMES, force=force) as tmp:
-            self.trajectories.to_csv(tmp / "trajectories.csv", index=False, float_format="%.9g")
-            self.nrmse.to_csv(tmp / "nrmse.csv", index=False, float_format="%.6g")
-            for name, fig in (("bench.png", self.plot()), ("nrmse.png", self.plot_nrmse())):
+            units = {"model": NO_UNIT, **UNITS}
+            write_csv(self.trajectories, tmp / "trajectories.csv", units, float_format="%.9g")
+            units = dict(model=NO_UNIT, signal=NO_UNIT, nrmse_pct="%")
+            write_csv(self.nrmse, tmp / "nrmse.csv", units, float_format="%.6g")
+            figures = (
+                ("bench.png", self.plot),
+                ("signals.png", self.plot_signals),
+                ("nrmse.png", self.plot_nrmse),
+            )
+            bar = _bar(figures, "ehsvctl bench: figures", "fig", progress)
+            for name, plot in bar:
+                bar.set_postfix_str(name)
+                fig = plot()
                 fig.savefig(tmp / name, dpi=100)
                 plt.close(fig)
             (tmp / "run.json").write_text(json.dumps(jsonable(self.run_info), indent=2) + "\n")
@@ -268,13 +331,12 @@ def run_bench(
     4.5
     """
     import pandas as pd
-    from tqdm.auto import tqdm
 
     from .eha import EHA, SimulationError
     from .errors import BudgetExceeded
 
-    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= 0.1):
-        raise ValueError(f"dt={dt!r} is out of range; allowed range (0, 0.1] s")
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= DT_MAX):
+        raise ValueError(f"dt={dt!r} is out of range; allowed range (0, {DT_MAX:g}] s")
     names = _order(models)
     eha_params = _load_params(params)
     sc = _load_scenario(scenario)
@@ -285,14 +347,7 @@ def run_bench(
     tables, results, solver_stats, walls, valve_records, failures = [], {}, {}, {}, {}, {}
     eha_record = None
     t_all = time.perf_counter()
-    bar = tqdm(
-        names,
-        desc="ehsvctl bench",
-        unit="model",
-        file=sys.stderr,
-        disable=not progress,
-        leave=False,
-    )
+    bar = _bar(names, "ehsvctl bench", "model", progress)
     with guard.budget("bench", "bench", max_wall_time):
         for name in bar:
             bar.set_postfix_str(name)
@@ -306,17 +361,23 @@ def run_bench(
             try:
                 res = eha.simulate(sc, t_end=t_end, dt=dt, jit=bool(jit), solver=solver)
             except SimulationError as exc:
+                exc.model = exc.model or name
                 if name == REFERENCE or not keep_going or isinstance(exc, BudgetExceeded):
                     raise
-                failures[name] = " ".join(str(exc).split())
+                failures[name] = " ".join(exc.reason.split())  # the record, without advice
                 continue
             t2 = time.perf_counter()
             df = _on_grid(res.to_pandas(), grid)
             df.insert(0, "model", name)
             tables.append(df)
             results[name] = res
-            solver_stats[name] = jsonable(getattr(res, "stats", {}))
-            walls[name] = dict(build_s=t1 - t0, simulate_s=t2 - t1)
+            stats = dict(getattr(res, "stats", {}))
+            # one build time: the EHA graph plus its integrators (0 when cached)
+            build = (t1 - t0) + float(stats.pop("build_time", 0.0) or 0.0)
+            for k in ("wall_time", "total_time"):
+                stats.pop(k, None)
+            solver_stats[name] = jsonable(stats)
+            walls[name] = dict(build_s=build, simulate_s=(t2 - t0) - build)
             valve_records[name] = jsonable(eha.valve.params)
             if eha_record is None:
                 eha_record = jsonable(eha.params)
@@ -330,6 +391,8 @@ def run_bench(
 
     run_info = dict(
         tool="ehsvctl bench",
+        scenario_name=sc.label,
+        params_source=_params_source(params, eha_params),
         created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         models=list(order),
         reference=REFERENCE,
@@ -358,108 +421,3 @@ def run_bench(
         validity={m: dict(valid=r.valid, reasons=list(r.invalid)) for m, r in results.items()},
     )
     return BenchResult(trajectories=traj, nrmse=scores, run_info=run_info, results=results)
-
-
-# -- figures ---------------------------------------------------------------
-def plot_bench(trajectories, models: Sequence[str] | None = None, ncols: int = 3):
-    """One panel per model (Com, x_J, HF's x_J in mm) plus F_R and P_SR panels.
-
-    Parameters
-    ----------
-    trajectories : pandas.DataFrame
-        Tidy bench table (see :class:`BenchResult`).
-    models : sequence of str, optional
-        Panels to draw (default: every model in the table, HF last).
-    ncols : int
-        Panels per row.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-    import matplotlib.pyplot as plt
-
-    present = list(dict.fromkeys(trajectories["model"]))
-    models = present if models is None else list(models)
-    bad = [m for m in models if m not in present]
-    if bad:
-        raise ValueError(
-            f"model(s) {', '.join(bad)} not in trajectories; present: {', '.join(present)}"
-        )
-    by = dict(tuple(trajectories.groupby("model", sort=False)))
-    ref = by.get(REFERENCE)
-    n = len(models) + 2
-    ncols = max(1, min(int(ncols), n))
-    nrows = math.ceil(n / ncols)
-    fig, axes = plt.subplots(
-        nrows,
-        ncols,
-        figsize=(3.6 * ncols, 2.5 * nrows),
-        sharex=True,
-        squeeze=False,
-        layout="constrained",
-    )
-    flat = list(axes.ravel())
-    for ax, m in zip(flat, models, strict=False):
-        g = by[m]
-        t = g["t"].to_numpy()
-        ax.plot(t, 1e3 * g["com"].to_numpy(), "k--", lw=0.9, label="Com")
-        if ref is not None and m != REFERENCE:
-            ax.plot(ref["t"], 1e3 * ref["x"].to_numpy(), color="0.6", lw=1.6, label="x_J HF")
-        ax.plot(
-            t, 1e3 * g["x"].to_numpy(), color=_COLORS.get(m, "tab:blue"), lw=1.1, label=f"x_J {m}"
-        )
-        ax.set_title(f"model {m}", fontsize=9)
-        ax.set_ylabel("x_J [mm]")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="lower right")
-    g = by[models[0]]
-    t = g["t"].to_numpy()
-    ax_f, ax_p = flat[len(models)], flat[len(models) + 1]
-    ax_f.plot(t, 1e-3 * g["load"].to_numpy(), color="tab:brown")
-    ax_f.set_ylabel("F_R [kN]")
-    ax_f.set_title("load", fontsize=9)
-    ax_p.plot(t, 1e-6 * g["psr"].to_numpy(), color="tab:cyan")
-    ax_p.set_ylabel("P_SR [MPa]")
-    ax_p.set_title("supply/return pressure", fontsize=9)
-    for ax in (ax_f, ax_p):
-        ax.grid(alpha=0.3)
-    for ax in flat[n:]:
-        ax.set_visible(False)
-    for ax in flat[:n]:
-        ax.tick_params(labelbottom=True, labelsize=8)
-    for ax in flat[n - ncols : n]:
-        ax.set_xlabel("time [s]")
-    return fig
-
-
-def plot_nrmse(scores):
-    """Seed Figure 9: grouped bar chart of NRMSE% per model for each signal.
-
-    The y axis is logarithmic when the scores span more than two decades, so
-    small differences between good models stay readable.
-    """
-    import matplotlib.pyplot as plt
-
-    models = list(dict.fromkeys(scores["model"]))
-    signals = [s for s in NRMSE_SIGNALS if s in set(scores["signal"])]
-    labels = {"x": "x_J", "v": "dx_J/dt", "xs": "x_S", "p12": "P12"}
-    w = 0.8 / max(1, len(signals))
-    fig, ax = plt.subplots(figsize=(7.0, 3.6), layout="constrained")
-    pos = np.arange(len(models))
-    vals = scores.set_index(["model", "signal"])["nrmse_pct"]
-    for k, s in enumerate(signals):
-        y = [float(vals.get((m, s), np.nan)) for m in models]
-        bars = ax.bar(pos + (k - (len(signals) - 1) / 2) * w, y, w, label=labels.get(s, s))
-        ax.bar_label(bars, fmt="%.1f", fontsize=6, padding=1)
-    v = scores["nrmse_pct"].to_numpy()
-    v = v[v > 0]
-    if v.size and v.max() / v.min() > 100:
-        ax.set_yscale("log")
-    ax.set_xticks(pos, models)
-    ax.set_xlabel("valve model")
-    ax.set_ylabel("NRMSE vs HF [%]")
-    ax.set_title("Normalised RMS error against HF (seed Figure 9)", fontsize=9)
-    ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=8, ncols=len(signals))
-    return fig

@@ -10,7 +10,22 @@ __all__ = ["SimulationError", "BudgetExceeded", "InvalidResult"]
 
 
 class SimulationError(RuntimeError):
-    """The integrator failed; the message names model, time and solver message."""
+    """The integrator failed; the message names model, time and solver message.
+
+    Attributes
+    ----------
+    reason : str
+        What failed, where and when (no advice).
+    model : str or None
+        Valve-law name of the failed run.
+    hint : str
+        What to try, in the API's terms (``str(exc)`` is reason; hint).  The
+        command line replaces it with its own options.
+    """
+
+    def __init__(self, reason: str = "", *, model: str | None = None, hint: str = ""):
+        self.reason, self.model, self.hint = reason, model, hint
+        super().__init__(f"{reason}; {hint}" if hint else reason)
 
 
 class BudgetExceeded(SimulationError):

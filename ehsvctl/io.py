@@ -18,6 +18,16 @@ folder with a manifest, then the new ones into place, then the backup
 dropped.  A failure, or Ctrl-C during the commit, puts the old set back; a
 process killed mid-commit is rolled back by the next run (:func:`recover`).
 Names not in the set are never touched.
+
+CSV files carry their units in one leading comment line (see :func:`write_csv`)::
+
+    # units: model=-, t=s, x=m, v=m/s, p12=Pa
+    model,t,x,v,p12
+    C5,0,0,0,0
+
+``pandas.read_csv(path, comment="#")`` reads them; :func:`read_csv` also
+returns the units in ``df.attrs["units"]``.  An existing output without
+``force`` raises :class:`OutputExists` (the CLI prints it as ``--force``).
 """
 
 from __future__ import annotations
@@ -36,11 +46,15 @@ from contextlib import contextmanager
 from pathlib import Path
 
 __all__ = [
+    "OutputExists",
     "check_outputs",
     "reserve",
     "output_dir",
     "recover",
     "write_text",
+    "write_csv",
+    "read_csv",
+    "csv_units",
     "jsonable",
     "versions",
     "file_record",
@@ -52,6 +66,26 @@ __all__ = [
 LOCK_NAME = ".ehsvctl.lock"
 _HELD: dict[str, tuple[int, int, int]] = {}  # realpath -> (fd, depth, thread)
 _HELD_LOCK = threading.Lock()
+
+
+#: Unit of a column that holds names or labels (no physical unit).
+NO_UNIT = "-"
+
+
+class OutputExists(ValueError):
+    """Outputs exist and ``force`` is off.  The message speaks the API
+    (``force=True``); :meth:`cli_message` the command line (``--force``)."""
+
+    def __init__(self, where: str, what: str):
+        self.where, self.what = where, what
+        super().__init__(f"{where}{what}; use force=True to replace {self._them}")
+
+    @property
+    def _them(self) -> str:
+        return "it" if self.what == " exists" else "existing outputs"
+
+    def cli_message(self) -> str:
+        return f"{self.where}{self.what}; use --force to replace {self._them}"
 
 
 def _out_path(out) -> Path:
@@ -77,10 +111,7 @@ def check_outputs(out: str | Path, names: Iterable[str], force: bool) -> Path:
         )
     existing = [n for n in names if (out / n).exists() or (out / n).is_symlink()]
     if existing and not force:
-        raise ValueError(
-            f"{out}: would overwrite {', '.join(existing)}; "
-            "use --force to replace existing outputs"
-        )
+        raise OutputExists(f"{out}:", f" would overwrite {', '.join(existing)}")
     return out
 
 
@@ -254,7 +285,7 @@ def _no_sigint() -> Iterator[None]:
 def _commit(tmp: Path, out: Path, names: list[str], force: bool) -> None:
     existed = [n for n in names if (out / n).exists() or (out / n).is_symlink()]
     if existed and not force:
-        raise ValueError(f"{out}: would overwrite {', '.join(existed)}; use --force")
+        raise OutputExists(f"{out}:", f" would overwrite {', '.join(existed)}")
     bak = out.parent / f".{out.name}.ehsvctl-old-{os.getpid()}-{secrets.token_hex(4)}"
     with _no_sigint():
         bak.mkdir()
@@ -274,12 +305,13 @@ def _commit(tmp: Path, out: Path, names: list[str], force: bool) -> None:
 
 
 def write_text(path: str | Path, text: str, force: bool = False) -> Path:
-    """Write ``text`` to ``path`` atomically; an existing file needs ``force``."""
+    """Write ``text`` to ``path`` atomically; an existing file needs ``force``
+    (:class:`OutputExists` otherwise)."""
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"{path} is a directory; give a file path")
     if path.exists() and not force:
-        raise ValueError(f"{path} exists; use force=True (CLI: --force) to replace it")
+        raise OutputExists(str(path), " exists")
     if not path.parent.is_dir():
         raise ValueError(f"directory {path.parent} does not exist; create it first")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
@@ -303,6 +335,42 @@ def file_record(path) -> dict:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return dict(path=str(p.resolve()), bytes=p.stat().st_size, sha256=h.hexdigest())
+
+
+def write_csv(df, path: str | Path, units: dict[str, str], float_format: str | None = None):
+    """Write ``df`` (no index) under a ``# units: col=unit, ...`` line.
+
+    Every column needs a unit (``"-"`` for names, labels and yes/no flags,
+    ``"1"`` for ratios and counts, ``"%"`` for percentages); a missing one
+    raises ValueError, so no file goes out unlabelled.
+    """
+    missing = [c for c in df.columns if c not in units]
+    if missing:
+        raise ValueError(f"write_csv: no unit for column(s) {', '.join(map(str, missing))}")
+    line = "# units: " + ", ".join(f"{c}={units[c]}" for c in df.columns)
+    with open(path, "w", newline="") as fh:
+        fh.write(line + "\n")
+        df.to_csv(fh, index=False, float_format=float_format)
+    return Path(path)
+
+
+def csv_units(path: str | Path) -> dict[str, str]:
+    """The ``# units:`` line of a CSV written by :func:`write_csv` ({} if none)."""
+    with open(path) as fh:
+        first = fh.readline()
+    if not first.startswith("# units:"):
+        return {}
+    pairs = (item.split("=", 1) for item in first[len("# units:") :].split(","))
+    return {k.strip(): v.strip() for k, v in pairs}
+
+
+def read_csv(path: str | Path):
+    """``pandas.read_csv(path, comment="#")`` with ``df.attrs["units"]`` set."""
+    import pandas as pd
+
+    df = pd.read_csv(path, comment="#")
+    df.attrs["units"] = csv_units(path)
+    return df
 
 
 def jsonable(obj):

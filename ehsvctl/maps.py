@@ -92,10 +92,13 @@ class PressureFlowMap:
         n = len(self.models)
         ncols = min(ncols, n)
         nrows = -(-n // ncols)
+        full = n == nrows * ncols  # no spare panel: legend and note go outside
+        # one or two panels get more room, so the title and legend fit beside them
+        w, h = (3.1, 2.7) if n > 2 else (4.2, 3.4)
         fig, axes = plt.subplots(
             nrows,
             ncols,
-            figsize=(3.1 * ncols, 2.7 * nrows),
+            figsize=(w * ncols + (1.3 if full else 0.0), h * nrows + 0.4),
             sharex=True,
             sharey=True,
             squeeze=False,
@@ -129,7 +132,7 @@ class PressureFlowMap:
         note = f"P_SR = {self.psr * 1e-6:g} MPa (dotted: +-P_SR)"
         if clip is not None and pmax > clip:
             note += f"\ndisplay clipped at +-{clip * 1e-6:g} MPa"
-        if n < nrows * ncols:
+        if not full:
             spare = axes.flat[n]
             spare.legend(
                 handles, labels, title="Q_J [L/min]", loc="upper left", fontsize=8, ncols=2
@@ -140,8 +143,8 @@ class PressureFlowMap:
                 handles, labels, title="Q_J [L/min]", loc="outside right center", fontsize=8
             )
         title = "Pressure-flow-spool position maps P12 = f(x_S, Q_J)"
-        if n == nrows * ncols:
-            title += "; " + note.replace("\n", "; ")
+        if full:
+            title += "\n" + note.replace("\n", "; ")
         fig.suptitle(title, fontsize=9)
         return fig
 

@@ -8,17 +8,16 @@ closed-valve water hammer, and the fine-regulation behaviour.  The virtual
 valve tests (``ehsvctl.characterise``) then give each law's equivalent
 compact parameters.
 
-    python studies/fig6_maps.py [OUT.png]    (default docs/img/fig6_maps.png)
+    python studies/fig6_maps.py [--out DIR] [--fast]   (writes fig6_maps.png,
+                                                        characterise_hf.png; studies/_cli.py)
 """
-
-import sys
-from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 
 import numpy as np
+from _cli import parse
 
 import ehsvctl
 
@@ -62,9 +61,10 @@ def characterisation_table(models):
     return rows
 
 
-def main(out=None):
-    out = Path(out or Path(__file__).resolve().parents[1] / "docs/img/fig6_maps.png")
-    models = list(ehsvctl.VALVE_MODELS)
+def main(argv=None):
+    args = parse(__doc__, argv)
+    out = args.out / "fig6_maps.png"
+    models = ["C5", "HF"] if args.fast else list(ehsvctl.VALVE_MODELS)
     fmap = ehsvctl.pressure_flow_map(models, psr=PSR)
     fig = fmap.plot()
     fig.savefig(out, dpi=100)
@@ -81,9 +81,9 @@ def main(out=None):
     print("Virtual valve tests (ehsvctl.characterise) at P_SR = 20 MPa:")
     rows = characterisation_table(models)
     f2 = rows[models.index("HF")].plot()
-    f2.savefig(out.with_name("characterise_hf.png"), dpi=100)
-    print(f"wrote {out.with_name('characterise_hf.png')}")
+    f2.savefig(args.out / "characterise_hf.png", dpi=100)
+    print(f"wrote {args.out / 'characterise_hf.png'}")
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:2])
+    main()

@@ -6,30 +6,33 @@ applied at 0.2 s (opposing the second run, aiding the third) and a supply
 drop from 20 to 12 MPa between 0.35 and 0.45 s.  Each panel shows the
 command, the model's jack position and the HF reference.
 
-    python studies/fig7_bench.py [OUT.png]     (default docs/img/bench_fig7.png)
+    python studies/fig7_bench.py [--out DIR] [--fast]   (writes bench_fig7.png; studies/_cli.py)
 """
-
-import sys
-from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
+
+from _cli import parse
 
 import ehsvctl
 
 MODELS = ["A", "C1", "C3", "C5"]
 
 
-def main(out=None):
-    out = Path(out or Path(__file__).resolve().parents[1] / "docs/img/bench_fig7.png")
-    bench = ehsvctl.run_bench(models=MODELS, progress=True)
-    fig = bench.plot(models=MODELS, ncols=2)
-    fig.suptitle("EHA test bench with the compact valve models (cf. seed Figure 7)", fontsize=10)
+def main(argv=None):
+    args = parse(__doc__, argv)
+    out = args.out / "bench_fig7.png"
+    models = MODELS[-1:] if args.fast else MODELS
+    sc = ehsvctl.seed_scenario().edit(t_end=0.5) if args.fast else None
+    bench = ehsvctl.run_bench(models=models, scenario=sc, progress=not args.fast)
+    fig = bench.plot(
+        models=models, ncols=2, title=f"{bench.title}\ncompact valve models (cf. seed Figure 7)"
+    )
     fig.savefig(out, dpi=100)
     print(bench.nrmse_wide().round(3).to_string())
     print(f"wrote {out}")
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:2])
+    main()

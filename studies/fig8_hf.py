@@ -5,33 +5,34 @@ pressure-flow law, solved for the port pressures; docs/hf.md) is the
 reference of the bench.  The panel shows the command
 and jack position, the load and the supply pressure timelines.
 
-    python studies/fig8_hf.py [OUT.png]        (default docs/img/bench_fig8.png)
+    python studies/fig8_hf.py [--out DIR] [--fast]   (writes bench_fig8.png; studies/_cli.py)
 """
-
-import sys
-from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 
+from _cli import parse, plain
+
 import ehsvctl
 
 
-def main(out=None):
-    out = Path(out or Path(__file__).resolve().parents[1] / "docs/img/bench_fig8.png")
-    bench = ehsvctl.run_bench(models=["HF"], progress=True)
-    fig = bench.plot(models=["HF"], ncols=3)
-    fig.suptitle("EHA test bench with the HF valve (cf. seed Figure 8)", fontsize=10)
+def main(argv=None):
+    args = parse(__doc__, argv)
+    out = args.out / "bench_fig8.png"
+    sc = ehsvctl.seed_scenario().edit(t_end=0.5) if args.fast else None  # drop included
+    bench = ehsvctl.run_bench(models=["HF"], scenario=sc, progress=not args.fast)
+    fig = bench.plot(models=["HF"], ncols=3, title=f"{bench.title}\nHF valve (cf. seed Figure 8)")
     fig.savefig(out, dpi=100)
     hf = bench.model("HF")
     drop = hf[(hf.t >= 0.35) & (hf.t <= 0.45)]
+    stats = plain(bench.run_info["solver_stats"].get("HF"))
     print(
         f"HF: max x {1e3 * hf.x.max():.2f} mm, min v during the supply drop "
-        f"{drop.v.min():.4f} m/s, stats {bench.run_info['solver_stats'].get('HF')}"
+        f"{drop.v.min():.4f} m/s, stats {stats}"
     )
     print(f"wrote {out}")
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:2])
+    main()

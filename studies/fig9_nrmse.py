@@ -7,17 +7,16 @@ docs/bench.md and prints, for each of the seed's findings, the numbers the
 tests in tests/test_findings.py check.  ``--sensitivity`` repeats the
 findings over a grid of plausible EHA parameters (one changed at a time).
 
-    python studies/fig9_nrmse.py [OUTDIR] [--sensitivity]   (default docs/img)
+    python studies/fig9_nrmse.py [--out DIR] [--fast] [--sensitivity]
+        (writes nrmse.png, bench.png, signals.png; studies/_cli.py)
 """
-
-import argparse
-from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 
 import numpy as np
+from _cli import parse, parser, plain
 
 import ehsvctl
 from ehsvctl.metrics import nrmse
@@ -85,7 +84,7 @@ def markdown_table(wide) -> str:
     return "\n".join(lines)
 
 
-def sensitivity():
+def sensitivity(fast=False):
     """Findings over one-at-a-time changes of plausible EHA parameters."""
     grid = (
         [dict()]
@@ -94,10 +93,14 @@ def sensitivity():
         + [dict(mass=m) for m in (100.0, 500.0, 2000.0)]
         + [dict(c_visc=c) for c in (500.0, 8000.0)]
     )
-    for change in grid:
+    models = FAST_MODELS if fast else None
+    for change in grid[:2] if fast else grid:
         try:
             b = ehsvctl.run_bench(
-                params=ehsvctl.EHAParams(**change), progress=False, keep_going=True
+                models=models,
+                params=ehsvctl.EHAParams(**change),
+                progress=False,
+                keep_going=True,
             )
         except (ehsvctl.SimulationError, ValueError) as exc:
             print(change or "defaults", "FAILED:", " ".join(str(exc).split())[:160])
@@ -105,26 +108,31 @@ def sensitivity():
         w = b.nrmse_wide()["x"].round(2).to_dict()
         print(change or "defaults", "NRMSE_x", w, "failed:", list(b.run_info["failures"]))
         for k, v in finding_metrics(b).items():
-            print("    ", k, v)
+            print("    ", k, plain(v))
 
 
-def main(outdir=None):
-    outdir = Path(outdir or Path(__file__).resolve().parents[1] / "docs/img")
-    bench = ehsvctl.run_bench(progress=True)
-    for name, fig in (("nrmse.png", bench.plot_nrmse()), ("bench.png", bench.plot())):
-        fig.savefig(outdir / name, dpi=100)
+#: --fast: the models findings 1-3 and 6 turn on
+FAST_MODELS = ("A", "C1", "C5")
+
+
+def main(argv=None):
+    ap = parser(__doc__)
+    ap.add_argument("--sensitivity", action="store_true", help="findings over a parameter grid")
+    args = parse(__doc__, argv, ap)
+    if args.sensitivity:
+        return sensitivity(args.fast)
+    bench = ehsvctl.run_bench(models=FAST_MODELS if args.fast else None, progress=not args.fast)
+    names = ("nrmse.png", "bench.png", "signals.png")
+    for name, plot in zip(names, (bench.plot_nrmse, bench.plot, bench.plot_signals), strict=True):
+        plot().savefig(args.out / name, dpi=100)
     print(bench.nrmse_wide().round(3).to_string())
     print(markdown_table(bench.nrmse_wide()))
     for k, v in finding_metrics(bench).items():
-        print(k, v)
+        print(k, plain(v))
     walls = bench.run_info["wall_time_s"]["per_model"]
     print("simulate [s]:", {m: round(w["simulate_s"], 3) for m, w in walls.items()})
-    print(f"wrote {outdir / 'nrmse.png'} and {outdir / 'bench.png'}")
+    print("wrote " + ", ".join(str(args.out / n) for n in names))
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("outdir", nargs="?")
-    ap.add_argument("--sensitivity", action="store_true")
-    args = ap.parse_args()
-    sensitivity() if args.sensitivity else main(args.outdir)
+    main()

@@ -20,22 +20,24 @@ envelope at that gain (so "plausible" includes "a gain a flight-control
 engineer would accept") and checks that the last 0.2 s of every trajectory
 is at rest (no limit cycle).
 
-    python studies/findings_sensitivity.py [--out CSV] [--plot PNG] [--quick]
+    python studies/findings_sensitivity.py [--out DIR] [--fast] [--quick]
                                            [--centres "kp=6.8,mass=300;kp=tuned,mass=300"]
+        (writes findings_sensitivity.csv and .png; studies/_cli.py)
     python studies/findings_sensitivity.py --check-tests   # predicates == test functions
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from _cli import parse, parser
 
 import ehsvctl
+from ehsvctl.io import write_csv
 from ehsvctl.metrics import nrmse
 
 # -- the criteria of tests/test_findings.py ------------------------------------
@@ -402,7 +404,8 @@ def _mark(v):
     return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else ("Y" if v else ".")
 
 
-def print_table(df, file=sys.stdout):
+def print_table(df, file=None):
+    file = file or sys.stdout  # looked up per call (not bound at import)
     hdr = (
         f"{'set':<40} {'kp':>6} {'m':>4} F1 F2 F3 F4 F5 F6 |n| 5b tail| GM dB PM deg |"
         f" NRMSE_x %: A     C1     C2     C3     C5 | ov C3/C5 [mm] own C3 | "
@@ -464,8 +467,7 @@ def plot(df, out):
 def main(argv=None):
     import pandas as pd
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", help="write the table as CSV here (default: print only)")
+    ap = parser(__doc__)
     ap.add_argument(
         "--centres",
         default=f"kp={KP_TUNED},mass=300;kp=tuned,mass=300;kp=8,mass=300",
@@ -473,22 +475,20 @@ def main(argv=None):
         "kp=6.8,mass=300;kp=tuned,mass=300 (tuned: the tuner's gain "
         "for each changed set)",
     )
-    ap.add_argument("--plot", help="write the grid figure (PNG) here")
     ap.add_argument("--quick", action="store_true", help="a few sets only (smoke test)")
     ap.add_argument(
         "--check-tests",
         action="store_true",
         help="only compare the predicates with tests/test_findings.py",
     )
-    args = ap.parse_args(argv)
+    args = parse(__doc__, argv, ap)
     if args.check_tests:
         raise SystemExit(1 if check_against_tests() else 0)
-    if args.out and Path(args.out).exists():
-        raise SystemExit(f"{args.out} exists; remove it first")
     centres = parse_centres(args.centres)
     t0 = time.perf_counter()
     rows = []
-    for label, change in grid_sets(centres, args.quick):
+    sets = [("defaults", {})] if args.fast else grid_sets(centres, args.quick)
+    for label, change in sets:
         rows.append(evaluate(label, **change))
         print(
             f"  {label}: {rows[-1].get('n_hold', 'error')} ({time.perf_counter() - t0:.0f} s)",
@@ -503,24 +503,35 @@ def main(argv=None):
         f"tuner's 24-point envelope at that kp (specs 6 dB / 45 deg); ov: max x_J - 30 mm "
         f"over 0.45-0.75 s; own C3: C3's peak above its own x_J(0.749 s)"
     )
-    if not args.quick:
-        import pandas as pd
-
+    if not (args.quick or args.fast):
         print(
             "\nCompressible chambers (not the seed bench), 300 kg: worst margins over "
             "the envelope, v sign changes and P12 span over 1.0-1.2 s"
         )
         comp = pd.DataFrame(compressible_check())
         print(comp.round(4).to_string(index=False))
-    if args.out:
-        tmp = Path(args.out).with_suffix(".tmp")
-        df.to_csv(tmp, index=False, float_format="%.6g")
-        tmp.replace(args.out)
-        print(f"wrote {args.out}")
-    if args.plot:
-        plot(df, args.plot)
-        print(f"wrote {args.plot}")
+    out = args.out / "findings_sensitivity.csv"
+    write_csv(df, out, _csv_units(df), float_format="%.6g")
+    print(f"wrote {out}")
+    if not args.fast:  # one set makes no grid figure
+        plot(df, args.out / "findings_sensitivity.png")
+        print(f"wrote {args.out / 'findings_sensitivity.png'}")
     return df
+
+
+def _csv_units(df) -> dict:
+    """Unit of every column of the table (SI; findings are booleans)."""
+    known = dict(kp="A/m", mass="kg", c_visc="N s/m", f_static="N", f_dynamic="N", tau_tm="s")
+    known.update(wn_sv="rad/s", vmin_A="m/s", v_c5="m/s", v_hf="m/s", gm_db="dB", pm_deg="deg")
+    known.update(F1_max_nrmse_pct="%", ov_c3="m", ov_c5="m", ov_hf="m", cv_c1="1", cv_hf="1")
+    known.update(vmin_hf="m/s", kp_tuned="A/m", tail_ptp="m", n_hold="1", tail_flips="1")
+    prefixes = dict(nrmse_x_="%", ovown_="m", past_hf_="m")
+
+    def unit(c):
+        hit = [u for pre, u in prefixes.items() if c.startswith(pre)]
+        return known.get(c, hit[0] if hit else "-")  # "-": names, labels, yes/no flags
+
+    return {c: unit(c) for c in df.columns}
 
 
 if __name__ == "__main__":

@@ -8,14 +8,17 @@ as the reference, first against the compact laws at the seed's parameters and th
 against compact laws re-identified on that valve (``ehsvctl.characterise``), and
 prints the seed findings' numbers for each (criteria of tests/test_findings.py).
 
-    python studies/hf_lap.py
+    python studies/hf_lap.py [--out DIR] [--fast]   (writes hf_lap.csv; studies/_cli.py)
 """
 
 import warnings
 
-from fig9_nrmse import finding_metrics
+import pandas as pd
+from _cli import parse, plain
+from fig9_nrmse import FAST_MODELS, finding_metrics
 
 import ehsvctl
+from ehsvctl.io import write_csv
 from ehsvctl.valves.hf_params import HFParams
 
 
@@ -50,16 +53,23 @@ def bench_cases():
     )
 
 
-def main():
+def main(argv=None):
+    args = parse(__doc__, argv)
     warnings.simplefilter("ignore")
     for name, row in characterisation_table().items():
-        print(name, {k: f"{v:.4g}" for k, v in row.items()})
+        print(name, {k: float(f"{v:.4g}") for k, v in row.items()})
+    tables = []
     for label, kw in bench_cases():
-        b = ehsvctl.run_bench(progress=False, **kw)
+        b = ehsvctl.run_bench(progress=False, models=FAST_MODELS if args.fast else None, **kw)
         print(f"\n{label}: NRMSE % against HF")
         print(b.nrmse_wide().round(2).to_string())
         for k, v in finding_metrics(b).items():
-            print(f"  {k}: {v}")
+            print(f"  {k}: {plain(v)}")
+        tables.append(b.nrmse.assign(case=label))
+    out = args.out / "hf_lap.csv"
+    units = dict(model="-", signal="-", nrmse_pct="%", case="-")
+    write_csv(pd.concat(tables, ignore_index=True), out, units, float_format="%.6g")
+    print(f"wrote {out}")
 
 
 if __name__ == "__main__":

@@ -153,7 +153,7 @@ def test_save_writes_all_and_refuses_overwrite(tmp_path):
     out = tmp_path / "run"
     r.save(out)
     assert sorted(p.name for p in out.iterdir()) == sorted(OUTPUT_NAMES)
-    back = pd.read_csv(out / "trajectories.csv")
+    back = pd.read_csv(out / "trajectories.csv", comment="#")
     assert list(back.columns) == [
         "model",
         "t",
@@ -169,7 +169,7 @@ def test_save_writes_all_and_refuses_overwrite(tmp_path):
     ]
     assert json.loads((out / "run.json").read_text()) == {"a": 1.5}
     before = (out / "nrmse.csv").read_text()
-    with pytest.raises(ValueError, match="--force"):
+    with pytest.raises(ValueError, match=r"use force=True"):  # the API's voice
         r.save(out)
     assert (out / "nrmse.csv").read_text() == before
     r.save(out, force=True)
@@ -202,7 +202,7 @@ def _cli(args, capsys):
     "extra, match",
     [
         (["--models", "C5,C4"], "unknown valve model(s) C4; allowed"),
-        (["--dt", "0"], "dt=0"),
+        (["--dt", "0"], "Invalid value for '--dt'"),
     ],
 )
 def test_cli_bad_options_exit_2(tmp_path, capsys, extra, match):
@@ -220,8 +220,8 @@ def test_cli_bad_options_exit_2(tmp_path, capsys, extra, match):
         ("params", "[eha]\nkpp = 1.0\n", "unknown parameter(s) kpp"),
         (
             "scenario",
-            "[scenario]\nt_end = 1.0\ncom = [[0.0, 0.01]]\nload = [[0.0, 0.0]]\n",
-            "lacks psr",
+            "[scenario]\nt_end = 1.0\ncom = [[0.0, 0.01]]\nload = [[0.0, 0.0]]\nx = 1\n",
+            "unknown scenario key(s) x",
         ),
         ("scenario", "[scenario\n", "malformed TOML"),
     ],
@@ -255,9 +255,9 @@ def test_cli_runs_adds_hf_and_refuses_overwrite(tmp_path, capsys):
     out = tmp_path / "o"
     code, stdout, _ = _cli(["bench", "--out", str(out), "--models", "C5", "--no-progress"], capsys)
     assert code == 0
-    traj = pd.read_csv(out / "trajectories.csv")
+    traj = pd.read_csv(out / "trajectories.csv", comment="#")
     assert list(dict.fromkeys(traj["model"])) == ["C5", "HF"]  # HF always run
-    tab = pd.read_csv(out / "nrmse.csv")
+    tab = pd.read_csv(out / "nrmse.csv", comment="#")
     assert set(tab["signal"]) == {"x", "v", "xs", "p12"} and set(tab["model"]) == {"C5"}
     info = json.loads((out / "run.json").read_text())
     assert info["reference"] == "HF" and set(info["solver_stats"]) == {"HF", "C5"}
@@ -342,7 +342,7 @@ def test_cli_rosenbrock_bench_matches_default_and_skips_c2(tmp_path, capsys):
         "HF": "rosenbrock",
         "C5": "rosenbrock",
     }
-    tab = pd.read_csv(out / "nrmse.csv").set_index(["model", "signal"]).nrmse_pct
+    tab = pd.read_csv(out / "nrmse.csv", comment="#").set_index(["model", "signal"]).nrmse_pct
     ref = _default_bench_nrmse()
     for sig in ("x", "v", "xs", "p12"):
         assert tab["C5", sig] == pytest.approx(ref["C5", sig], abs=0.01)  # % points

@@ -142,7 +142,7 @@ def test_cli_writes_and_refuses_overwrite(tmp_path, capsys):
     out = tmp_path / "maps"
     code, so, se = _run(["map", "--out", str(out), "--models", "A,C5", "--psr", "20e6"], capsys)
     assert code == 0, se
-    df = pd.read_csv(out / "map.csv")
+    df = pd.read_csv(out / "map.csv", comment="#")
     assert list(df.columns) == ["model", "xs", "q", "psr", "p12"]
     assert set(df.model) == {"A", "C5"} and (df.psr == 20e6).all()
     png = (out / "map.png").read_bytes()
@@ -156,7 +156,7 @@ def test_cli_writes_and_refuses_overwrite(tmp_path, capsys):
         ["map", "--out", str(out), "--models", "C1", "--psr", "1e7", "--force"], capsys
     )
     assert code == 0
-    df = pd.read_csv(out / "map.csv")
+    df = pd.read_csv(out / "map.csv", comment="#")
     assert set(df.model) == {"C1"} and (df.psr == 1e7).all()
     assert sorted(p.name for p in out.iterdir()) == ["map.csv", "map.png"]  # no temp left
 
@@ -199,5 +199,5 @@ def test_hf_panel_and_default_models(tmp_path, capsys):
     assert abs(_at(m, "HF", 0.0, -3)) > PSR
     code, so, se = _run(["map", "--out", str(tmp_path / "all")], capsys)
     assert code == 0, se
-    df = pd.read_csv(tmp_path / "all" / "map.csv")
+    df = pd.read_csv(tmp_path / "all" / "map.csv", comment="#")
     assert list(dict.fromkeys(df.model)) == list(ehsvctl.VALVE_MODELS)

@@ -74,7 +74,6 @@ def _write(tmp_path, text, name="x.toml"):
             "\nload = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n",
             "non-finite",
         ),
-        ("[scenario]\nt_end = 1.0\ncom = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n", "lacks load"),
         (
             "[scenario]\nt_end = 1.0\ncom = [[0.0, 0.0]]"
             "\nload = [[0.0, 0.0]]\npsr = [[0.0, 2e7]]\n"

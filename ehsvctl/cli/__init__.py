@@ -25,7 +25,7 @@ from typing import NoReturn
 
 import click
 
-from ._common import main_group
+from ._common import main_group, warnings_as_notes
 
 #: command modules, each registering one command on import (add yours here)
 COMMAND_MODULES = (
@@ -35,6 +35,7 @@ COMMAND_MODULES = (
     "monitor_cmd",
     "params_cmd",
     "report_cmd",
+    "scenario_cmd",
     "study_cmd",
     "tune_cmd",
 )
@@ -57,6 +58,7 @@ def _one_line(text: object) -> str:
 def failure_line(exc: BaseException) -> tuple[int, str]:
     """(exit code, stderr line) for an exception escaping a command."""
     from ..errors import SimulationError
+    from ..io import OutputExists
 
     if isinstance(exc, KeyboardInterrupt) or (
         isinstance(exc, click.exceptions.Abort) and isinstance(exc.__context__, KeyboardInterrupt)
@@ -66,6 +68,8 @@ def failure_line(exc: BaseException) -> tuple[int, str]:
         return EXIT_FAIL, f"ehsvctl: error: {_one_line(exc.format_message())}"
     if isinstance(exc, SimulationError):
         return EXIT_FAIL, f"ehsvctl: simulation failed: {_one_line(exc)}"
+    if isinstance(exc, OutputExists):  # the API says force=True; here it is --force
+        return EXIT_FAIL, f"ehsvctl: error: {_one_line(exc.cli_message())}"
     if isinstance(exc, ValueError):
         return EXIT_FAIL, f"ehsvctl: error: {_one_line(exc)}"
     if isinstance(exc, OSError):
@@ -91,7 +95,7 @@ def run(argv: Sequence[str] | None = None) -> int:
     _common.INVOCATION[:] = ["ehsvctl", *args]
     try:
         # not main_group.main(): it prints a blank line on Ctrl-C before raising Abort
-        with main_group.make_context("ehsvctl", args) as ctx:
+        with warnings_as_notes(), main_group.make_context("ehsvctl", args) as ctx:
             main_group.invoke(ctx)
     except click.exceptions.Exit as exc:
         return int(exc.exit_code or 0)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
+import contextlib
+import warnings
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
 import click
@@ -11,13 +13,53 @@ from .. import __version__
 from ..valves import VALVE_MODELS, check_models
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class _Group(click.Group):
+    """A group whose command list shows each command's whole first line."""
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        rows = []
+        for name in self.list_commands(ctx):
+            cmd = self.get_command(ctx, name)
+            if cmd is not None and not cmd.hidden:
+                rows.append((name, cmd.get_short_help_str(limit=200)))
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="ehsvctl")
 def main_group() -> None:
     """ehsvctl: servovalve laws, EHA test bench and position-loop design.
 
     All quantities are SI (m, m^3/s, Pa, N, s, A); figures label display units.
     """
+
+
+@contextlib.contextmanager
+def warnings_as_notes() -> Iterator[None]:
+    """Show Python warnings raised during a command as one stderr line each,
+    ``ehsvctl: note: ...`` (scenario completed from the seed) or
+    ``ehsvctl: warning: ...``, without file and line of the package."""
+    from ..eha import ScenarioWarning
+
+    def show(
+        message: Warning | str,
+        category: type[Warning],
+        filename: str,
+        lineno: int,
+        file: Any = None,
+        line: str | None = None,
+    ) -> None:
+        kind = "note" if issubclass(category, ScenarioWarning) else "warning"
+        click.echo(f"ehsvctl: {kind}: {' '.join(str(message).split())}", err=True)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")
+        warnings.filterwarnings("ignore", category=DeprecationWarning)
+        warnings.filterwarnings("ignore", category=FutureWarning)
+        warnings.showwarning = show
+        yield
 
 
 def parse_models(text: str | None, default: Iterable[str] = VALVE_MODELS) -> tuple[str, ...]:
@@ -31,6 +73,21 @@ def _nonempty_path(ctx: click.Context, param: click.Parameter, value: str | None
     if value is not None and not str(value).strip():
         raise click.BadParameter("is empty; give a directory path", ctx=ctx, param=param)
     return value
+
+
+def check_new_file(path: str, force: bool) -> None:
+    """Refuse an existing ``path`` unless ``--force`` (before any work is done)."""
+    from pathlib import Path
+
+    from ..io import OutputExists
+
+    if Path(path).exists() and not force:
+        raise OutputExists(str(path), " exists")
+
+
+def plural(n: int, word: str) -> str:
+    """``1 model``, ``2 models``."""
+    return f"{n} {word}" + ("" if n == 1 else "s")
 
 
 out_option = click.option(
@@ -121,3 +178,11 @@ def provenance(files: dict | None = None) -> dict:
         options=dict(ctx.params),
         files={k: file_record(v) for k, v in (files or {}).items() if v is not None},
     )
+
+
+progress_option = click.option(
+    "--progress/--no-progress",
+    default=True,
+    show_default=True,
+    help="Show a progress bar on stderr.",
+)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from ..bench import DT_MAX, REFERENCE
+from ..eha import SimulationError
 from ._common import (
     allow_invalid_option,
     force_option,
@@ -12,9 +14,11 @@ from ._common import (
     models_option,
     out_option,
     parse_models,
+    progress_option,
     provenance,
     report_invalid,
 )
+from ._scenario import ScenarioChoice, scenario_options
 
 
 @main_group.command("bench")
@@ -27,25 +31,21 @@ from ._common import (
     type=click.Path(dir_okay=False),
     help="EHA parameter TOML (default: built-in parameters).",
 )
+@scenario_options
 @click.option(
-    "--scenario",
-    "scenario_file",
-    default=None,
-    type=click.Path(dir_okay=False),
-    help="Scenario TOML with com/load/psr timelines (default: seed section 7).",
-)
-@click.option("--dt", default=1e-3, show_default=True, type=float, help="Output grid step [s].")
-@click.option(
-    "--progress/--no-progress",
-    default=True,
+    "--dt",
+    default=1e-3,
     show_default=True,
-    help="Show a progress bar on stderr.",
+    type=click.FloatRange(0.0, DT_MAX, min_open=True),
+    help="Output grid step [s].",
 )
+@progress_option
 @click.option(
     "--jit/--no-jit",
     default=False,
     show_default=True,
-    help="Compile the models with the C compiler (falls back with a message).",
+    help="Compile the models with the C compiler (falls back with a message); pays off "
+    "over many runs, not one bench (README).",
 )
 @click.option(
     "--solver",
@@ -68,7 +68,7 @@ def bench(
     out: str,
     models: str | None,
     params_file: str | None,
-    scenario_file: str | None,
+    scenario: ScenarioChoice,
     dt: float,
     progress: bool,
     jit: bool,
@@ -81,35 +81,56 @@ def bench(
 
     HF is always run as the reference, even if --models omits it. Writes
     trajectories.csv (tidy, SI, common grid), nrmse.csv (NRMSE% of x, v, xs,
-    p12 against HF), bench.png, nrmse.png and run.json into OUT.
+    p12 against HF), bench.png, signals.png, nrmse.png and run.json into OUT.
+    The scenario options edit the seed's (or --scenario FILE's) inputs.
     """
     from ..bench import OUTPUT_NAMES, run_bench
     from ..io import reserve
 
     names = parse_models(models)
+    sc = scenario.resolve()
     # OUT checked and locked before the simulation (no wasted run, no concurrent writer)
     with reserve(out, OUTPUT_NAMES, force):
-        result = run_bench(
-            models=names,
-            params=params_file,
-            scenario=scenario_file,
-            progress=progress,
-            dt=dt,
-            keep_going=keep_going,
-            jit=jit,
-            solver=solver,
-        )
+        try:
+            result = run_bench(
+                models=names,
+                params=params_file,
+                scenario=sc,
+                progress=progress,
+                dt=dt,
+                keep_going=keep_going,
+                jit=jit,
+                solver=solver,
+            )
+        except SimulationError as exc:
+            if type(exc) is not SimulationError:  # e.g. a spent budget: its own message
+                raise
+            hint = _cli_hint(exc, solver, keep_going)
+            raise SimulationError(exc.reason, model=exc.model, hint=hint) from None
         result.run_info["invocation"] = provenance(
-            dict(params=params_file, scenario=scenario_file)
+            dict(params=params_file, scenario=scenario.file)
         )
-        path = result.save(out, force=force)
+        path = result.save(out, force=force, progress=progress)
     table = result.nrmse_wide()
     click.echo(f"NRMSE % against HF (files in {path}):")
     click.echo(table.to_string(float_format=lambda v: f"{v:8.3f}"))
     for m, msg in result.run_info["failures"].items():
-        click.echo(f"warning: model {m} skipped: {msg}", err=True)
+        click.echo(f"ehsvctl: warning: model {m} skipped: {msg}", err=True)
     walls = result.run_info["wall_time_s"]["per_model"]
     click.echo(
-        "simulate [s]: " + ", ".join(f"{m} {w['simulate_s']:.3f}" for m, w in walls.items())
+        "build + simulate [s]: "
+        + ", ".join(f"{m} {w['build_s']:.3f} + {w['simulate_s']:.3f}" for m, w in walls.items())
     )
     report_invalid(result.invalid, allow_invalid, f" (written to {path}, flagged in run.json)")
+
+
+def _cli_hint(exc: SimulationError, solver: str, keep_going: bool) -> str:
+    """What the bench command line can do about a failed simulation."""
+    hints = []
+    if solver != "auto":
+        hints.append("--solver auto (CVODES/IDAS)")
+    if exc.model and exc.model != REFERENCE and not keep_going:
+        hints.append(f"--keep-going to go on without {exc.model}")
+    if solver == "auto":
+        hints.append("other parameters (--params FILE; template: ehsvctl params --save FILE)")
+    return "try " + ", or ".join(hints)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import click
 
-from ..io import output_dir, reserve
-from ._common import force_option, main_group, models_option, out_option, parse_models
+from ..io import NO_UNIT, output_dir, reserve, write_csv
+from ._common import force_option, main_group, models_option, out_option, parse_models, plural
 
 _NAMES = ("map.csv", "map.png")
 
@@ -45,7 +45,7 @@ def map_cmd(
     clk: float | None,
     force: bool,
 ) -> None:
-    """Write DIR/map.csv (model,xs,q,psr,p12 in SI) and DIR/map.png.
+    """Write DIR/map.csv (model,xs,q,psr,p12 in SI; units line first) and DIR/map.png.
 
     One panel per model: P12 [MPa] against x_S [mm] for Q_J in
     {0, +-1, +-2, +-3} L/min over +-0.3 mm, common scales (seed Figure 6).
@@ -62,8 +62,9 @@ def map_cmd(
         import matplotlib.pyplot as plt
 
         with output_dir(out, _NAMES, force) as tmp:
-            result.to_pandas().to_csv(tmp / "map.csv", index=False)
+            units = dict(model=NO_UNIT, xs="m", q="m^3/s", psr="Pa", p12="Pa")
+            write_csv(result.to_pandas(), tmp / "map.csv", units)
             fig = result.plot()
             fig.savefig(tmp / "map.png", dpi=100)
             plt.close(fig)
-    click.echo(f"wrote {out}/map.csv and {out}/map.png ({len(names)} models)")
+    click.echo(f"wrote {out}/map.csv and {out}/map.png ({plural(len(names), 'model')})")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ..eha import EHAParams
-from ._common import main_group
+from ._common import check_new_file, main_group
 
 
 def _table(params: EHAParams) -> str:
@@ -52,6 +52,8 @@ def _table(params: EHAParams) -> str:
 @click.option("--force", is_flag=True, default=False, help="Replace an existing --save file.")
 def params_cmd(show: bool, as_toml: bool, path: str | None, save: str | None, force: bool) -> None:
     """EHA parameter set: defaults with unit, range and provenance (SI units)."""
+    if save:
+        check_new_file(save, force)
     params = EHAParams.from_toml(path) if path else EHAParams()
     if save:
         params.to_toml(save, force=force)

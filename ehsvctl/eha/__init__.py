@@ -4,7 +4,7 @@ from .model import EHA, EHADae
 from .parametric import EHAPoint, ParametricEHA
 from .params import EHAParams
 from .results import COLUMNS, SimResult
-from .scenario import Scenario, seed_scenario
+from .scenario import Scenario, ScenarioWarning, seed_scenario
 from .simulate import SimulationError, clear_cache, simulate
 
 __all__ = [
@@ -16,6 +16,7 @@ __all__ = [
     "SimResult",
     "COLUMNS",
     "Scenario",
+    "ScenarioWarning",
     "seed_scenario",
     "SimulationError",
     "simulate",

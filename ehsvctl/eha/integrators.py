@@ -21,13 +21,13 @@ Solvers (``simulate(..., solver=...)``):
 from __future__ import annotations
 
 import time
-import warnings
 from collections import OrderedDict
 
 import casadi as ca
 import numpy as np
 
 from .._scratch import jit_workdir
+from .._warn import warn
 
 __all__ = [
     "SOLVERS",
@@ -233,11 +233,10 @@ def build(eha, plugin: str, tout: np.ndarray, opts: dict, groups=None, ramp: boo
         if "jit" not in sopts:
             raise
         mark_jit_broken()
-        warnings.warn(
+        warn(
             f"JIT compilation unavailable ({str(exc).splitlines()[-1]}); "
             "using the CasADi virtual machine from now on",
             RuntimeWarning,
-            stacklevel=4,
         )
         F = ca.integrator(f"eha_{eha.name}", plugin, dae, 0.0, tout, _no_jit(sopts))
     names_in: tuple[str, ...] = ("x0", "u", "z0") if eha.implicit else ("x0", "u")

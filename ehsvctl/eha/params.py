@@ -18,6 +18,9 @@ from ..valves.base import X_SM
 
 __all__ = ["EHAParams"]
 
+_HEADER = """EHA parameters, SI units. Comments: [unit] meaning; allowed range; provenance
+(seed, textbook, or chosen; reasons in docs/eha.md). Keys left out take their defaults."""
+
 
 @dataclass(frozen=True)
 class EHAParams(Params):
@@ -135,7 +138,9 @@ class EHAParams(Params):
     def to_toml(self, path: str | Path | None = None, force: bool = False) -> str:
         """TOML text with an ``[eha]`` table; written atomically to ``path`` if
         given (an existing file is kept unless ``force``)."""
-        return write_table("eha", self.to_dict(), path, force)
+        return write_table(
+            "eha", self.to_dict(), path, force, comments=self.toml_comments(), header=_HEADER
+        )
 
     @classmethod
     def table(cls) -> list[dict[str, Any]]:

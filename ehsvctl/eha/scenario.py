@@ -21,30 +21,52 @@ the input on each interval is exactly ``a + b t``.  TOML format::
     psr = {interp = "linear", points = [[0.0, 20e6], [0.3, 20e6], [0.4, 12e6]]}  # Pa
 
 A CSV of measured inputs (``t, com, load, psr`` in SI) loads with
-:meth:`Scenario.from_csv`.
+:meth:`Scenario.from_csv`.  A file may leave out timelines (and ``t_end``):
+they take the seed's, with a :class:`ScenarioWarning` saying so.
+:meth:`Scenario.edit` makes the bench's common changes (supply level and drop,
+load level and onset, command steps, end time) without writing timelines.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .._params import read_table, write_table
+from .._params import read_table, toml_value, write_table
 from .._typing import ArrayLike
+from .._warn import warn
 
-__all__ = ["Scenario", "seed_scenario", "SIGNALS", "INTERP"]
+__all__ = ["Scenario", "seed_scenario", "SIGNALS", "INTERP", "ScenarioWarning", "SEED_NAME"]
 
 Timeline = tuple[tuple[float, float], ...]
 SIGNALS = ("com", "load", "psr")
 #: How a timeline is read between its samples.
 INTERP = ("step", "linear")
 _UNITS = {"com": "m", "load": "N", "psr": "Pa"}
+#: Name of the seed's section-7 sequence (figure titles, run records).
+SEED_NAME = "seed section 7"
+_COMMENTS = {
+    "name": "label in figure titles and run records",
+    "t_end": "[s] end of the run",
+    "x0": "[m] initial jack position (at rest, valve at null)",
+    "com": "[s, m] position command Com",
+    "load": "[s, N] external load F_R (+ opposes motion toward +x)",
+    "psr": "[s, Pa] supply-return pressure P_SR",
+}
+_HEADER = """EHA test-bench scenario, SI units. Each timeline is a list of [time, value]
+pairs, first time 0: steps (a value holds until the next time), or a table
+{interp = "linear", points = [...]} for a sampled series (straight lines).
+A timeline (or t_end) left out takes the seed's (section 7), with a note."""
+
+
+class ScenarioWarning(UserWarning):
+    """A scenario was completed or adjusted (e.g. a timeline taken from the seed)."""
 
 
 def _timeline(name: str, data: Any, mode: str) -> Timeline:
@@ -132,6 +154,9 @@ class Scenario:
     interp : str, mapping or 3-tuple
         ``"step"`` (default) or ``"linear"`` for all signals, or per signal,
         e.g. ``{"psr": "linear"}`` (the others stay steps).
+    name : str
+        Label for figure titles and run records (not compared: two scenarios
+        with equal inputs are equal).
     """
 
     com: Timeline
@@ -140,6 +165,7 @@ class Scenario:
     t_end: float
     x0: float = 0.0
     interp: tuple[str, str, str] = ("step", "step", "step")
+    name: str = field(default="", compare=False)
 
     def __post_init__(self):
         modes = _modes(self.interp)
@@ -158,6 +184,23 @@ class Scenario:
             raise ValueError(f"scenario x0={self.x0!r} m is not finite")
         object.__setattr__(self, "t_end", t_end)
         object.__setattr__(self, "x0", x0)
+        object.__setattr__(self, "name", str(self.name))
+
+    def __repr__(self):
+        def line(n, mode):
+            pts = getattr(self, n)
+            if len(pts) > 6:
+                return f"{n}={mode} series of {len(pts)} samples"
+            return f"{n}={[list(p) for p in pts]}" + ("" if mode == "step" else f" ({mode})")
+
+        parts = [line(n, m) for n, m in zip(SIGNALS, self.interp, strict=True)]
+        label = f"{self.name!r}, " if self.name else ""
+        return f"Scenario({label}t_end={self.t_end:g} s, x0={self.x0:g} m, {', '.join(parts)})"
+
+    @property
+    def label(self) -> str:
+        """:attr:`name`, or "custom scenario" when unnamed."""
+        return self.name or "custom scenario"
 
     @classmethod
     def from_series(
@@ -175,7 +218,7 @@ class Scenario:
         sample.
         """
         t = np.asarray(t, dtype=float)
-        lines = {}
+        lines: dict[str, Any] = {}
         for name, val in (("com", com), ("load", load), ("psr", psr)):
             val = np.broadcast_to(np.asarray(val, dtype=float), t.shape)
             lines[name] = tuple(zip(t.tolist(), val.tolist(), strict=True))
@@ -198,7 +241,9 @@ class Scenario:
         d = read_series(path, required=("t", *SIGNALS), optional=("x",))
         if x0 is None:
             x0 = float(d["x"][0]) if "x" in d else float(d["com"][0])
-        return cls.from_series(d["t"], d["com"], d["load"], d["psr"], x0=x0, t_end=t_end)
+        sc = cls.from_series(d["t"], d["com"], d["load"], d["psr"], x0=x0, t_end=t_end)
+        object.__setattr__(sc, "name", Path(path).name)  # a label only (not compared)
+        return sc
 
     # -- evaluation ----------------------------------------------------------------
     @cached_property
@@ -275,11 +320,49 @@ class Scenario:
             self.t_end,
             self.x0,
             self.interp,
+            self.name,
+        )
+
+    def edit(
+        self,
+        *,
+        psr: float | None = None,
+        psr_drop: float | None = None,
+        drop_window: tuple[float, float] | None = None,
+        load: float | None = None,
+        load_onset: float | None = None,
+        com: Sequence[tuple[float, float]] | None = None,
+        t_end: float | None = None,
+    ) -> Scenario:
+        """Copy with the bench's common inputs changed (arguments left None stay).
+
+        Supply level and drop [Pa, s], load level and onset [N, s], command
+        steps [s, m], end time [s]; see :func:`ehsvctl.eha.scenario_edit.edit`.
+
+        Examples
+        --------
+        >>> seed_scenario().edit(psr_drop=10e6).psr
+        ((0.0, 20000000.0), (0.35, 10000000.0), (0.45, 20000000.0))
+        """
+        from .scenario_edit import edit
+
+        return edit(
+            self,
+            **dict(
+                psr=psr,
+                psr_drop=psr_drop,
+                drop_window=drop_window,
+                load=load,
+                load_onset=load_onset,
+                com=com,
+                t_end=t_end,
+            ),
         )
 
     # -- TOML -------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        d: dict[str, Any] = {"t_end": self.t_end, "x0": self.x0}
+        d: dict[str, Any] = {"name": self.name} if self.name else {}
+        d.update(t_end=self.t_end, x0=self.x0)
         for n, mode in zip(SIGNALS, self.interp, strict=True):
             points = [list(p) for p in getattr(self, n)]
             d[n] = points if mode == "step" else {"interp": mode, "points": points}
@@ -287,17 +370,32 @@ class Scenario:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], where: str = "") -> Scenario:
-        allowed = {"t_end", "x0", *SIGNALS}
+        """Build from a mapping; left-out timelines and ``t_end`` take the seed's
+        (with a :class:`ScenarioWarning`), unknown keys raise ValueError."""
+        allowed = {"name", "t_end", "x0", *SIGNALS}
         unknown = sorted(set(data) - allowed)
         if unknown:
             raise ValueError(
                 f"unknown scenario key(s) {', '.join(unknown)}{where}; "
                 f"allowed: {', '.join(sorted(allowed))}"
             )
-        missing = [k for k in ("t_end", *SIGNALS) if k not in data]
+        data = dict(data)
+        missing = [k for k in (*SIGNALS, "t_end") if k not in data]
         if missing:
-            raise ValueError(f"scenario{where} lacks {', '.join(missing)}")
-        kw = {k: data[k] for k in ("t_end", "x0") if k in data}
+            seed = seed_scenario()
+            for k in missing:
+                data[k] = getattr(seed, k)
+            taken = "; ".join(
+                f"t_end = {seed.t_end:g} s"
+                if k == "t_end"
+                else f"{k} = {toml_value(getattr(seed, k))} [s, {_UNITS[k]}]"
+                for k in missing
+            )
+            warn(
+                f"scenario{where} gives no {', '.join(missing)}: using the seed's ({taken})",
+                ScenarioWarning,
+            )
+        kw: dict[str, Any] = {k: data[k] for k in ("t_end", "x0", "name") if k in data}
         modes = {}
         for n in SIGNALS:
             line = data[n]
@@ -314,13 +412,21 @@ class Scenario:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Scenario:
-        """Load the ``[scenario]`` table of a TOML file."""
-        return cls.from_dict(read_table(path, "scenario"), where=f" in {path}")
+        """Load the ``[scenario]`` table of a TOML file (named after the file
+        unless it has a ``name``)."""
+        table = dict(read_table(path, "scenario"))
+        table.setdefault("name", Path(path).name)
+        return cls.from_dict(table, where=f" in {path}")
 
-    def to_toml(self, path: str | Path | None = None, force: bool = False) -> str:
-        """TOML text with a ``[scenario]`` table; written atomically to ``path``
-        if given (an existing file is kept unless ``force``)."""
-        return write_table("scenario", self.to_dict(), path, force)
+    def to_toml(
+        self, path: str | Path | None = None, force: bool = False, *, header: str = _HEADER
+    ) -> str:
+        """Commented TOML text with a ``[scenario]`` table (units per key, under a
+        ``header`` of comment lines); written atomically to ``path`` if given
+        (an existing file is kept unless ``force``)."""
+        return write_table(
+            "scenario", self.to_dict(), path, force, comments=_COMMENTS, header=header
+        )
 
 
 def seed_scenario() -> Scenario:
@@ -336,4 +442,5 @@ def seed_scenario() -> Scenario:
         psr=((0.0, 20e6), (0.35, 12e6), (0.45, 20e6)),
         t_end=1.2,
         x0=0.0,
+        name=SEED_NAME,
     )

@@ -249,7 +249,9 @@ class _Runner:
         with b.native():
             self.out._eval()
         if self.out.buf.ret():
-            raise SimulationError(f"model {eha.name}: the output map failed after {solver}")
+            raise SimulationError(
+                f"model {eha.name}: the output map failed after {solver}", model=eha.name
+            )
         return self.out.res["y"][0].reshape(self.out.res["y"][1], order="F"), counters, wall
 
     def _call(self, eha, F, a, t_end, solver, tout, b):
@@ -279,7 +281,9 @@ class _Runner:
                 f"model {eha.name}: {solver} failed {span} (scenario end {t_end:g} s): a step "
                 f"was rejected down to the minimum size or more than max_num_steps="
                 f"{self.max_steps} steps fell in one output interval (CasADi's Rosenbrock "
-                "reports no reason); try solver='auto' or tighter rtol/atol"
+                "reports no reason)",
+                model=eha.name,
+                hint="try solver='auto' or tighter rtol/atol",
             )
         return time.perf_counter() - t0
 
@@ -370,7 +374,8 @@ def _failure(eha, a, t_end, exc, solver, text) -> SimulationError:
     core = str(exc).strip().splitlines()[-1]
     return SimulationError(
         f"model {eha.name}: {solver} failed at t = {when} s "
-        f"(scenario end {t_end:g} s): {core} {msg}".strip()
+        f"(scenario end {t_end:g} s): {core} {msg}".strip(),
+        model=eha.name,
     )
 
 
@@ -476,7 +481,9 @@ def simulate(
         y, counters, wall = R.run(eha, x0, z0, t_end, solver, b, P)
     names = R.names
     if not np.all(np.isfinite(y)):
-        raise SimulationError(f"model {eha.name}: non-finite trajectory from {solver}")
+        raise SimulationError(
+            f"model {eha.name}: non-finite trajectory from {solver}", model=eha.name
+        )
     signals = {k: np.array(val) for k, val in plan.inputs.items()}  # own copies
     for k, n in enumerate(names):
         signals[n] = y[k, plan.mask]

@@ -57,6 +57,15 @@ class LoopMetrics:
             for k, v in asdict(self).items()
         }
 
+    def __repr__(self):
+        hz = self.bandwidth / (2 * math.pi)
+        return (
+            f"LoopMetrics(GM {self.gm_db:.3g} dB at {self.wcg:.4g} rad/s, "
+            f"PM {self.pm_deg:.3g} deg at {self.wcp:.4g} rad/s, "
+            f"bandwidth {self.bandwidth:.4g} rad/s ({hz:.3g} Hz), "
+            f"{'stable' if self.stable else 'UNSTABLE'})"
+        )
+
 
 def _siso(sys, what="system"):
     sys = ct.ss(sys)

@@ -19,12 +19,12 @@ and a warning is issued.
 
 from __future__ import annotations
 
-import warnings
 from typing import TYPE_CHECKING, Any
 
 import control as ct
 import numpy as np
 
+from .._warn import warn as _warn
 from ._model import compiled
 from .flags import STICK
 
@@ -87,7 +87,8 @@ def linearize(
     outputs : sequence of str, optional
         Subset of the outputs x, v, xs, p12, i, q (default: all).
     warn : bool
-        Issue :class:`LinearizationWarning` when ``op.flags`` is not empty.
+        Issue :class:`LinearizationWarning` when ``op.flags`` is not empty
+        (at the caller's line, once per operating point and message).
 
     Returns
     -------
@@ -156,10 +157,11 @@ def linearize(
             if STICK in flags and friction == "viscous"
             else ""
         )
-        warnings.warn(
+        # at the user's line, once per operating point (loop_transfer calls linearize)
+        _warn(
             f"linearising at a non-smooth point: {'; '.join(flags)}{how}",
             LinearizationWarning,
-            stacklevel=2,
+            once_for=op,
         )
     return sys
 

@@ -20,6 +20,7 @@ import casadi as ca
 import numpy as np
 
 from .. import guard
+from .._params import finite_number
 from ..plausibility import check_psr
 from ._model import compiled
 from .flags import kink_flags
@@ -99,6 +100,29 @@ class OperatingPoint:
             f"{', '.join(sorted(set(self.outputs) | set(self.states)))}"
         )
 
+    def __repr__(self) -> str:
+        from .._repr import si
+        from ..eha.results import UNITS
+
+        ins = f"com {si(self.com, 'm')}, load {si(self.load, 'N')}, psr {si(self.psr, 'Pa')}"
+        ins += f", v {si(self.v, 'm/s')}" if self.v else ""
+        keys = [k for k in ("x", "xs", "p12", "i", "q") if k in self.outputs]
+        outs = ", ".join(f"{k} {si(self.outputs[k], UNITS[k])}" for k in keys)
+        flags = f"; flags: {', '.join(self.flags)}" if self.flags else ""
+        return (
+            f"OperatingPoint({self.valve}: {ins} -> {outs}; residual {self.residual:.2g}{flags})"
+        )
+
+    def _repr_html_(self) -> str:
+        from .._repr import html_table, si
+        from ..eha.results import UNITS
+
+        rows = [("input", k, si(getattr(self, k), UNITS[k])) for k in ("com", "load", "psr")]
+        rows.append(("input", "v (imposed)", si(self.v, "m/s")))
+        rows += [("output", k, si(v, UNITS.get(k, ""))) for k, v in self.outputs.items()]
+        flags = f" ({', '.join(self.flags)})" if self.flags else ""
+        return html_table(rows, ("kind", "name", "value"), f"OperatingPoint {self.valve}{flags}")
+
     def to_pandas(self) -> pd.Series:
         """``pandas.Series`` of inputs, states and outputs by name (SI units)."""
         import pandas as pd
@@ -124,14 +148,7 @@ class OperatingPoint:
         )
 
 
-def _num(name, value, unit):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}={value!r} is not a number [{unit}]") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name}={value!r} must be finite [{unit}]")
-    return v
+_num = finite_number
 
 
 def _force_curve(eha, psr, v, n=801):

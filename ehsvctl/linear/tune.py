@@ -168,6 +168,40 @@ class TuneResult:
 
         return pd.DataFrame(self.points)
 
+    def __repr__(self):
+        from .._repr import si
+
+        b = self.binding or {}
+        where = ", ".join(
+            f"{k} {si(b[k], u)}" for k, u in (("com", "m"), ("psr", "Pa"), ("load", "N")) if k in b
+        )
+        ver = "; ".join(
+            f"{m} tracking NRMSE {v['tracking_nrmse']:.3g} %"
+            for m, v in self.verification.items()
+            if "tracking_nrmse" in v
+        )
+        return (
+            f"TuneResult(kp {self.gain:.4g} A/m (linearised at {self.kp0:.4g} A/m) for "
+            f"GM >= {self.gm_spec:g} dB, PM >= {self.pm_spec:g} deg over "
+            f"{len(self.points)} points; binding {b.get('model', '?')} at {where}: "
+            f"GM {b.get('gm_db', float('nan')):.3g} dB, PM {b.get('pm_deg', float('nan')):.3g} "
+            f"deg, bandwidth {b.get('bandwidth', float('nan')):.4g} rad/s"
+            + (f"; {ver}" if ver else "")
+            + ")"
+        )
+
+    def _repr_html_(self):
+        import html
+
+        head = html.escape(repr(self).removeprefix("TuneResult(").removesuffix(")"))
+        cols = ["model", "com", "psr", "load", "v", "kp_max", "gm_db", "pm_deg", "bandwidth"]
+        df = self.to_pandas()
+        df = df[[c for c in cols if c in df.columns]]
+        units = dict(com="m", psr="Pa", load="N", v="m/s", kp_max="A/m", gm_db="dB")
+        units.update(pm_deg="deg", bandwidth="rad/s")
+        df.columns = [f"{c} [{units[c]}]" if c in units else c for c in df.columns]
+        return f"<p><b>TuneResult</b>: {head}</p>" + df.to_html(float_format=lambda v: f"{v:.4g}")
+
     def to_dict(self) -> dict:
         from ..io import jsonable
 
