@@ -52,7 +52,7 @@ WALK = [
         "bench",
         "bad value",
         ["bench", "--out", "{tmp}/o", "--dt", "-1"],
-        r"dt=-1.0 is out of range",
+        r"Invalid value for '--dt': -1.0 is not in the range",  # the CLI names its option
     ),
     (
         "bench",
@@ -175,7 +175,7 @@ WALK = [
         r"Permission denied",
         ("tempfile.mkstemp", PermissionError(13, "Permission denied", "x.toml")),
     ),
-    ("params", "existing output", ["params", "--save", "{file}"], r"exists; use force"),
+    ("params", "existing output", ["params", "--save", "{file}"], r"exists; use --force"),
     ("params", "directory in the way", ["params", "--save", "{tmp}"], r"is a directory"),
     (
         "params",
@@ -191,6 +191,38 @@ WALK = [
         ["params", "--show"],
         r"^ehsvctl: interrupted$",
         ("ehsvctl.cli.params_cmd._table", KeyboardInterrupt()),
+    ),
+    # -- scenario (issue 13)
+    ("scenario", "missing file", ["scenario", "--scenario", "{missing}"], r"TOML file not found"),
+    (
+        "scenario",
+        "not a directory",
+        ["scenario", "--save", "{file}/x.toml"],
+        r"does not exist|Not a directory",
+    ),
+    (
+        "scenario",
+        "permission",
+        ["scenario", "--save", "{tmp}/x.toml"],
+        r"Permission denied",
+        ("tempfile.mkstemp", PermissionError(13, "Permission denied", "x.toml")),
+    ),
+    ("scenario", "existing output", ["scenario", "--save", "{file}"], r"exists; use --force"),
+    ("scenario", "directory in the way", ["scenario", "--save", "{tmp}"], r"is a directory"),
+    (
+        "scenario",
+        "bad value",
+        ["scenario", "--psr-drop", "3e7"],
+        r"--psr-drop 3e\+07 Pa is out of range; allowed range \[0, 2e\+07\) Pa",
+    ),
+    ("scenario", "recursion", ["scenario", "--scenario", "{deep}"], r"nested too deeply"),
+    ("scenario", "non-utf8", ["scenario", "--scenario", "{binary}"], r"not UTF-8"),
+    (
+        "scenario",
+        "interrupt",
+        ["scenario", "--psr", "1e7"],
+        r"^ehsvctl: interrupted$",
+        ("ehsvctl.eha.scenario_edit.edit", KeyboardInterrupt()),
     ),
     # -- tune
     ("tune", "bad value", ["tune", "--gm", "100", "--no-verify"], r"gm=100.0 dB is out of range"),
@@ -442,6 +474,11 @@ NOT_APPLICABLE = {
         "solver failure": "no solver",
         "budget": "no solver",
         "memory": "a parameter table",
+    },
+    "scenario": {
+        "solver failure": "no solver (writes a template)",
+        "budget": "no solver",
+        "memory": "a few timelines",
     },
     "tune": {
         "not a directory": "writes no file",

@@ -340,7 +340,7 @@ def test_cli_solver_failure_suggests_cli_options(tmp_path, cli, monkeypatch):
         ehsvctl.run_bench(models=["C2"], progress=False, solver="rosenbrock")
     args = ["bench", "--out", str(tmp_path / "o"), "--models", "C2", "--no-progress"]
     code, _, err = cli([*args, "--solver", "rosenbrock", "--t-end", "0.05"])
-    assert code == 1 and len(err.strip().splitlines()) == 1
+    assert code == 2 and len(err.strip().splitlines()) == 1
     assert "simulation failed: model C2: Rosenbrock failed between" in err
     assert "try --solver auto (CVODES/IDAS), or --keep-going to go on without C2" in err
     assert "solver='auto'" not in err and "rtol" not in err

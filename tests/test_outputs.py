@@ -41,7 +41,8 @@ def _siblings(tmp_path):
 
 def test_failure_keeps_the_old_set_and_force_replaces_it_whole(tmp_path):
     out = _old_set(tmp_path)
-    with pytest.raises(ValueError, match="would overwrite a.csv, b.csv; use --force"):
+    # the API's voice (force=True); the CLI prints --force (tests/test_cli_errors.py)
+    with pytest.raises(ValueError, match="would overwrite a.csv, b.csv; use force=True"):
         with output_dir(out, NEW):
             pass
     with pytest.raises(RuntimeError, match="boom"):
