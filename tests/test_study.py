@@ -280,7 +280,7 @@ def test_output_set_and_processes_match_one_process(tmp_path):
     # bandwidth rises with the loop gain: the strongest rank correlation
     bw = sens[sens["metric"] == "bandwidth"].set_index("factor")["value"]
     assert bw["kp"] > 0.8 and bw.abs().idxmax() == "kp"
-    with pytest.raises(ValueError, match="use --force"):
+    with pytest.raises(ValueError, match="use force=True"):  # the API's voice
         st.run(tmp_path / "out", workers=1, progress=False)
 
 
