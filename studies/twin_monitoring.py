@@ -14,24 +14,28 @@ scenario, which calibration never saw:
   fault's onset), the acceptance region of every channel scaled by kappa.
 
 The cases are a table (twin x scenario x fault), run locally; each HF plant
-run serves every twin.  Writes results.csv into --out, docs/img/monitor_roc.png
-and prints the Markdown tables of docs/monitor.md.
+run serves every twin.  Writes monitoring.csv, monitor_roc.png and
+monitor_seed_tm_gain.png into --out and prints the Markdown tables of
+docs/monitor.md.  ``--fast``: the C5 twin calibrated on 3 scenarios, the seed
+scenario and one validation scenario, nominal and one severity per fault.
 
-    python studies/twin_monitoring.py [--twins linear,C5] [--out out/monitoring]
+    python studies/twin_monitoring.py [--out DIR] [--fast] [--twins linear,C5]
+        (studies/_cli.py)
 """
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from _cli import parse, parser
 
 import ehsvctl
 from ehsvctl.errors import SimulationError
+from ehsvctl.io import write_csv
 from ehsvctl.twin import faults as flt
 from ehsvctl.twin.monitor import assess, calibrate
 from ehsvctl.twin.scenarios import validation_scenarios
@@ -48,10 +52,11 @@ ONSET = 0.3
 KAPPA = np.geomspace(0.1, 10.0, 61)
 
 
-def cases():
+def cases(fast=False):
     """(scenario index, fault spec or None) of the study."""
-    scenarios = [ehsvctl.seed_scenario(), *validation_scenarios()]
-    faults = [None] + [f"{n}:{s:g}@{ONSET:g}" for n, sev in SEVERITIES.items() for s in sev]
+    scenarios = [ehsvctl.seed_scenario(), *validation_scenarios()][: 2 if fast else None]
+    sev = {n: v[-1:] for n, v in SEVERITIES.items()} if fast else SEVERITIES
+    faults = [None] + [f"{n}:{s:g}@{ONSET:g}" for n, levels in sev.items() for s in levels]
     return scenarios, list(itertools.product(range(len(scenarios)), faults))
 
 
@@ -68,10 +73,13 @@ def score(res) -> dict:
     )
 
 
-def run(twins, out: Path):
+def run(twins, out: Path, fast=False):
+    from ehsvctl.twin.scenarios import calibration_scenarios
+
     plant = ehsvctl.EHA("HF")
-    scenarios, table = cases()
-    cals = {w: calibrate(plant, w) for w in twins}
+    scenarios, table = cases(fast)
+    fam = calibration_scenarios()[:3] if fast else None
+    cals = {w: calibrate(plant, w, scenarios=fam) for w in twins}
     twin_runs = {
         (w, j): ehsvctl.EHA(w).simulate(sc) for w in twins for j, sc in enumerate(scenarios)
     }
@@ -106,8 +114,10 @@ def run(twins, out: Path):
                 )  # fmt: skip
             )
     df = pd.DataFrame(rows)
-    out.mkdir(parents=True, exist_ok=True)
-    df.to_csv(out / "results.csv", index=False)
+    units = dict(t_alarm="s", delay="s", score_before="1", score_after="1", scenario="1")
+    units.update(severity="1")  # the fault's own measure (gain ratio, m for sensor bias, ...)
+    write_csv(df, out / "monitoring.csv", {c: units.get(c, "-") for c in df.columns})
+    print(f"wrote {out / 'monitoring.csv'}")
     print(f"{len(table)} plant runs x {len(twins)} twins in {time.perf_counter() - t0:.0f} s")
     return df, cals
 
@@ -184,25 +194,30 @@ def roc(df: pd.DataFrame, path: Path):
     for a in ax:
         a.grid(True, alpha=0.3)
         a.legend(fontsize="x-small")
-    fig.suptitle("HF plant, linear and C5 twins: 19 scenarios x 18 fault cases", fontsize=11)
+    n_cases = len(ok[ok.fault != "nominal"][["fault", "severity"]].drop_duplicates())
+    fig.suptitle(
+        f"HF plant, {' and '.join(ok.twin.unique())} twins: {df.scenario.nunique()} scenarios "
+        f"x {n_cases} fault cases",
+        fontsize=11,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--twins", default="linear,C5")
-    ap.add_argument("--out", default="out/monitoring")
-    args = ap.parse_args()
-    twins = [t.strip() for t in args.twins.split(",") if t.strip()]
-    df, cals = run(twins, Path(args.out))
+def main(argv=None):
+    ap = parser(__doc__)
+    ap.add_argument("--twins", default=None, help="compact twin laws (default linear,C5)")
+    args = parse(__doc__, argv, ap)
+    twins = [t.strip() for t in (args.twins or ("C5" if args.fast else "linear,C5")).split(",")]
+    df, cals = run([t for t in twins if t], args.out, args.fast)
     for w, c in cals.items():
-        print(w, "thresholds", {k: round(v, 3) for k, v in c.theta_.items()})
+        print(w, "thresholds", {k: round(float(v), 3) for k, v in c.theta_.items()})
     print(tables(df, cals))
-    img = Path(__file__).resolve().parents[1] / "docs" / "img"
-    roc(df, img / "monitor_roc.png")
-    seed_case(cals.get("C5"), img / "monitor_seed_tm_gain.png")
+    roc(df, args.out / "monitor_roc.png")
+    print(f"wrote {args.out / 'monitor_roc.png'}")
+    seed_case(cals.get("C5"), args.out / "monitor_seed_tm_gain.png")
+    print(f"wrote {args.out / 'monitor_seed_tm_gain.png'}")
 
 
 def seed_case(cal, path: Path):

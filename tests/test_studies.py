@@ -24,6 +24,7 @@ WRITES = {
     "fig9_nrmse": {"nrmse.png", "bench.png", "signals.png"},
     "hf_lap": {"hf_lap.csv"},
     "findings_sensitivity": {"findings_sensitivity.csv"},
+    "twin_monitoring": {"monitoring.csv", "monitor_roc.png", "monitor_seed_tm_gain.png"},
 }
 
 
