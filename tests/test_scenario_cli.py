@@ -236,6 +236,7 @@ def test_bench_runs_the_edited_scenario(tmp_path, cli):
     assert info["scenario"]["psr"] == [[0.0, 15e6], [0.3, 10e6], [0.4, 15e6]]
     assert info["scenario_name"].startswith("seed section 7, t_end 0.5 s")
     assert info["params_source"] == "built-in defaults"
+    assert info["scenario_edits"]["psr_drop"] == 5e6 and info["scenario_edits"]["t_end"] == 0.5
     # one build time per model: no integrator build_time beside build_s
     assert "build_time" not in json.dumps(info)
     walls = info["wall_time_s"]["per_model"]

@@ -85,7 +85,7 @@ def bench(
     The scenario options edit the seed's (or --scenario FILE's) inputs.
     """
     from ..bench import OUTPUT_NAMES, run_bench
-    from ..io import reserve
+    from ..io import file_record, reserve
 
     names = parse_models(models)
     sc = scenario.resolve()
@@ -110,6 +110,9 @@ def bench(
         result.run_info["invocation"] = provenance(
             dict(params=params_file, scenario=scenario.file)
         )
+        if scenario.file:  # the file the edits (if any) were applied to
+            result.run_info["inputs"]["scenario"] = file_record(scenario.file)
+        result.run_info["scenario_edits"] = dict(scenario.edits)
         path = result.save(out, force=force, progress=progress)
     table = result.nrmse_wide()
     click.echo(f"NRMSE % against HF (files in {path}):")
