@@ -259,6 +259,17 @@ def test_cli_export_bad_input_exits_2(tmp_path, capsys):
     assert not any(tmp_path.iterdir())
 
 
+def test_cli_export_check_with_a_relative_out(tmp_path, monkeypatch, capsys):
+    if c_compiler() is None:
+        pytest.skip(NO_CC)
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exc:
+        main(["export", "--format", "c", "--out", "rt", "--check"])
+    assert exc.value.code == 0, capsys.readouterr().err
+    assert "check against ehsvctl: NRMSE % x 0.04" in capsys.readouterr().out
+    assert (tmp_path / "rt" / "harness").is_file()
+
+
 def test_cli_export_c_json_and_no_silent_overwrite(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["export", "--format", "c", "--out", str(tmp_path), "--json"])

@@ -21,7 +21,7 @@ def build_harness(directory, cc: str | None = None, flags=("-O2",)) -> Path:
     Raises ValueError when no C compiler is found, RuntimeError with the
     compiler's message when compilation fails.
     """
-    d = Path(directory)
+    d = Path(directory).resolve()  # the compiler runs in d: no path relative to the caller
     cc = cc or c_compiler()
     if cc is None:
         raise ValueError("no C compiler found (cc or gcc on PATH); install one to build")
