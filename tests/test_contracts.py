@@ -60,11 +60,12 @@ def test_nrmse_table_keeps_the_models_order_and_skips_only_the_reference():
     assert only_ref.empty and list(only_ref.columns) == ["model", "signal", "nrmse_pct"]
 
 
-@pytest.mark.parametrize("dt", [1e-6, 1e-8])
-def test_nrmse_table_rejects_a_shifted_grid(dt):
-    """Grids must agree to 1e-9 s absolute (no relative slack): 1 us or 10 ns off
-    at t = 4 ms is another grid."""
+@pytest.mark.parametrize("dt, drift", [(1e-6, 0.0), (1e-8, 0.0), (0.0, 1e-6)])
+def test_nrmse_table_rejects_a_shifted_grid(dt, drift):
+    """Grids must agree to 1e-9 s absolute (no relative slack): 1 us or 10 ns off,
+    or a clock 1 ppm fast (4 ns off at t = 4 ms, exact at t = 0), is another grid."""
     df = _table(["A", "HF"], shift={"A": dt})
+    df.loc[df.model == "A", "t"] *= 1.0 + drift
     _raises(
         lambda: nrmse_table(df, signals=["x"]),
         "nrmse_table: model 'A' is not on the reference's time grid",
@@ -165,6 +166,21 @@ def test_operating_point_record():
         op["nope"]
     assert str(exc.value) == f"unknown signal 'nope'; allowed: {names}"
     assert re.search(r"\bi_f\b", names) and re.search(r"\bp12\b", names)
+
+
+def test_nrmse_of_a_boolean_reference():
+    """A 0/1 reference (e.g. a valve-open flag) is a number series: its range is 1."""
+    assert nrmse([0.0, 0.5, 1.0], [False, False, True]) == pytest.approx(
+        100 * (0.25 / 3) ** 0.5, rel=1e-12
+    )
+
+
+def test_versions_record_names_its_libraries():
+    from ehsvctl.io import versions
+
+    v = versions()
+    assert set(v) == {"ehsvctl", "python", "numpy", "scipy", "casadi", "matplotlib"}
+    assert v["ehsvctl"] == ehsvctl.__version__ and v["numpy"] == np.__version__
 
 
 def test_nrmse_of_integer_samples_is_computed_in_floating_point():

@@ -61,7 +61,10 @@ def test_write_text_stages_a_hidden_temporary_beside_the_target(tmp_path):
     final rename stays on one file system), not in the working directory."""
     sub = tmp_path / "sub"
     sub.mkdir()
-    (sub / "f.toml").write_text(OLD)
+    write_text(sub / "f.toml", OLD)  # the same writer, in this process
+    with pytest.raises(ValueError) as exc:
+        write_text(sub, OLD)
+    assert str(exc.value) == f"{sub} is a directory; give a file path"
     code = WRITE_TEXT.replace('"f.toml"', '"sub/f.toml"')
     last = None
     for k in range(1, 20):
@@ -180,8 +183,15 @@ def test_output_set_killed_at_every_step_is_old_or_new_after_recovery(tmp_path):
 def test_output_set_crashing_mid_write_keeps_the_old_set(tmp_path):
     """The writer is stopped inside a write of the staged files (SIGXFSZ at a
     16 kB limit; each new file is ~25 kB): the old set is intact."""
+    from ehsvctl.io import output_dir
+
     out = tmp_path / "out"
     _old_set(out)
+    with pytest.raises(RuntimeError, match="boom"):  # in this process: a failure
+        with output_dir(out, SET, force=True) as tmp:
+            (tmp / "a.csv").write_text("half")
+            raise RuntimeError("boom")
+    assert _set_state(out) == "old"
     res = killed_mid_write(WRITE_SET, 16 * 1024, tmp_path)
     assert res.returncode == -signal.SIGXFSZ, res.stderr
     from ehsvctl.io import recover
