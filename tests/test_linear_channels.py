@@ -162,3 +162,38 @@ def test_sine_dwell_rejects_unknown_channels():
         estimate_frequency_response(eha, op, [10.0], 1e-5, input="flow")
     with pytest.raises(ValueError, match="unknown output signal 'p1'"):
         estimate_frequency_response(eha, op, [10.0], 1e-5, output="p1")
+
+
+def test_loop_transfer_record_and_options():
+    """L(s) is the SISO err -> x system named after the law; friction options reach
+    the linearisation (at a stick point the regularised and viscous loops differ)."""
+    eha = ehsvctl.EHA("C5")
+    op = trim(eha, load=1000.0)  # a hold point: dry-friction stick
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LinearizationWarning)
+        L = ehsvctl.loop_transfer(eha, op)
+        Lr = ehsvctl.loop_transfer(eha, op, friction="regularised")
+        ref = linearize(eha, op, loop="open", friction="regularised")
+    assert L.name == "L_C5" and L.input_labels == ["err"] and L.output_labels == ["x"]
+    w = 1j * np.array([5.0, 50.0])
+    assert np.allclose(Lr(w), ref["x", "err"](w), rtol=1e-9)
+    assert np.all(np.abs(Lr(w) / L(w) - 1) > 0.5)
+
+
+@pytest.mark.parametrize("law", ["C5", "HF"])
+def test_open_loop_closes_to_the_closed_loop_off_centre(law):
+    """feedback(L, 1) = closed-loop com -> x also away from mid-stroke (com = 20 mm),
+    where the open loop must be taken at the error com - x_J, not at com (kp com
+    would saturate the current)."""
+    import control as ct
+
+    eha = ehsvctl.EHA(law, **NOFRIC)
+    op = trim(eha, com=0.02, load=1000.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LinearizationWarning)
+        L = ehsvctl.loop_transfer(eha, op)
+        T = linearize(eha, op)["x", "com"]
+    w = 1j * np.logspace(0.5, 3, 12)
+    assert np.allclose(ct.feedback(L, 1)(w), T(w), rtol=1e-8)
+    # and both are the servo, not a saturated amplifier: it tracks slow commands
+    assert abs(T(1j * 0.1)) == pytest.approx(1.0, abs=0.05)
