@@ -41,6 +41,7 @@ import json
 import math
 import os
 import statistics
+import tempfile
 import time
 
 import casadi as ca
@@ -66,9 +67,16 @@ def _floor(eha, n=1000) -> dict:
     Xs, Us = ca.MX.sym("X", m.x.numel(), n), ca.MX.sym("U", m.u.numel(), n)
     for name, e in (("rhs", m.ode), ("jacobian", jac)):
         f = ca.Function(name, [m.x, m.u], [e])
-        # one compiled loop over n evaluations: no per-call overhead left to time
-        fm = ca.Function(f"{name}_loop", [Xs, Us], [f.map(n)(Xs, Us)], ig.jit_options())
-        fm(X, U)
+        # one compiled loop over n evaluations: no per-call overhead left to time;
+        # CasADi's JIT temporaries go to the cwd, so build in a scratch folder
+        here = os.getcwd()
+        with tempfile.TemporaryDirectory() as scratch:
+            os.chdir(scratch)
+            try:
+                fm = ca.Function(f"{name}_loop", [Xs, Us], [f.map(n)(Xs, Us)], ig.jit_options())
+                fm(X, U)
+            finally:
+                os.chdir(here)
         ts = []
         for _ in range(21):
             t0 = time.perf_counter()
