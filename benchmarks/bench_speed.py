@@ -130,9 +130,9 @@ def _errors(x, x_ref):
 
 def jit_available() -> tuple[bool, str]:
     """Can CasADi JIT-compile here (``shell`` compiler, i.e. a working C compiler)?"""
-    import casadi as ca
-
     import tempfile
+
+    import casadi as ca
 
     x = ca.SX.sym("x")
     here = os.getcwd()
