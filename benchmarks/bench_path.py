@@ -51,6 +51,7 @@ from _timing import interleaved
 from bench_speed import _machine, jit_available
 
 import ehsvctl
+from ehsvctl._scratch import jit_workdir
 from ehsvctl.eha import integrators as ig
 
 FACTORS = (2.0, 4.0, 8.0, 16.0)
@@ -67,16 +68,10 @@ def _floor(eha, n=1000) -> dict:
     Xs, Us = ca.MX.sym("X", m.x.numel(), n), ca.MX.sym("U", m.u.numel(), n)
     for name, e in (("rhs", m.ode), ("jacobian", jac)):
         f = ca.Function(name, [m.x, m.u], [e])
-        # one compiled loop over n evaluations: no per-call overhead left to time;
-        # CasADi's JIT temporaries go to the cwd, so build in a scratch folder
-        here = os.getcwd()
-        with tempfile.TemporaryDirectory() as scratch:
-            os.chdir(scratch)
-            try:
-                fm = ca.Function(f"{name}_loop", [Xs, Us], [f.map(n)(Xs, Us)], ig.jit_options())
-                fm(X, U)
-            finally:
-                os.chdir(here)
+        # one compiled loop over n evaluations: no per-call overhead left to time
+        with jit_workdir():  # CasADi's JIT temporaries go to the cwd: a scratch one
+            fm = ca.Function(f"{name}_loop", [Xs, Us], [f.map(n)(Xs, Us)], ig.jit_options())
+        fm(X, U)
         ts = []
         for _ in range(21):
             t0 = time.perf_counter()
@@ -88,7 +83,6 @@ def _floor(eha, n=1000) -> dict:
 
 def _compiled_fixed_step(eha, sc, grid, x_ref, rounds) -> dict:
     """The twin's compiled SDIRK2 step against odeint + Jacobian at equal accuracy."""
-    import tempfile
     from pathlib import Path
 
     from ehsvctl.twin import fixed_step as fs

@@ -130,28 +130,23 @@ def _errors(x, x_ref):
 
 def jit_available() -> tuple[bool, str]:
     """Can CasADi JIT-compile here (``shell`` compiler, i.e. a working C compiler)?"""
-    import tempfile
-
     import casadi as ca
 
+    from ehsvctl._scratch import jit_workdir
+
     x = ca.SX.sym("x")
-    here = os.getcwd()
-    # CasADi's JIT temporaries go to the cwd: probe in a scratch folder
-    with tempfile.TemporaryDirectory() as scratch:
-        os.chdir(scratch)
-        try:
+    try:
+        with jit_workdir():  # CasADi's JIT temporaries go to the cwd: a scratch one
             f = ca.Function(
                 "jit_probe",
                 [x],
                 [2 * x],
                 dict(jit=True, compiler="shell", jit_options={"flags": ["-O2"], "verbose": False}),
             )
-            ok = float(f(3.0)) == 6.0
-            return ok, "ok" if ok else "JIT probe gave a wrong value"
-        except Exception as exc:
-            return False, " ".join(str(exc).split())[-200:]
-        finally:
-            os.chdir(here)
+        ok = float(f(3.0)) == 6.0
+        return ok, "ok" if ok else "JIT probe gave a wrong value"
+    except Exception as exc:
+        return False, " ".join(str(exc).split())[-200:]
 
 
 def _machine() -> dict:
