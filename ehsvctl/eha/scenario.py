@@ -34,7 +34,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -45,6 +45,8 @@ from .._warn import warn
 __all__ = ["Scenario", "seed_scenario", "SIGNALS", "INTERP", "ScenarioWarning", "SEED_NAME"]
 
 Timeline = tuple[tuple[float, float], ...]
+#: What the constructor takes for a timeline (stored as a Timeline).
+TimelineLike = Sequence[Sequence[float]]
 SIGNALS = ("com", "load", "psr")
 #: How a timeline is read between its samples.
 INTERP = ("step", "linear")
@@ -159,12 +161,12 @@ class Scenario:
         with equal inputs are equal).
     """
 
-    com: Timeline
-    load: Timeline
-    psr: Timeline
+    com: TimelineLike
+    load: TimelineLike
+    psr: TimelineLike
     t_end: float
     x0: float = 0.0
-    interp: tuple[str, str, str] = ("step", "step", "step")
+    interp: str | Mapping[str, str] | Sequence[str] = ("step", "step", "step")
     name: str = field(default="", compare=False)
 
     def __post_init__(self):
@@ -263,7 +265,8 @@ class Scenario:
         times, vals = self._arrays[name]
         t = np.asarray(t, dtype=float)
         idx = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(vals) - 1)
-        return idx, times, vals, self.interp[SIGNALS.index(name)], t
+        modes = cast(tuple[str, str, str], self.interp)  # normalised in __post_init__
+        return idx, times, vals, modes[SIGNALS.index(name)], t
 
     def value(self, name: str, t: ArrayLike) -> Any:
         """Value of timeline ``name`` at time(s) ``t`` (right-continuous)."""

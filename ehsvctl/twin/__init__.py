@@ -1,1 +1,6 @@
-"""The digital twin in real time: fixed-step export (C, FMU), faults and health monitoring."""
+"""The digital twin: calibration to data and held-out evaluation scenarios;
+in real time, fixed-step export (C, FMU), faults and health monitoring."""
+
+from .heldout import FAMILY_MASSES, Case, heldout_family, run_family
+
+__all__ = ["Case", "heldout_family", "run_family", "FAMILY_MASSES"]
