@@ -30,6 +30,7 @@ COLORS = {
     "C2": "tab:olive",
     "C3": "tab:green",
     "C5": "tab:blue",
+    "C5LQ": "tab:cyan",
     "HF": "black",
 }
 #: CSV signal name -> (meaning, display scale, display unit).

@@ -11,6 +11,7 @@ import pytest
 
 from ehsvctl.bench import OUTPUT_NAMES, BenchResult, _order, plot_bench, plot_nrmse
 from ehsvctl.metrics import nrmse, nrmse_table
+from ehsvctl.valves import VALVE_MODELS
 
 
 # -- NRMSE -----------------------------------------------------------------
@@ -108,7 +109,7 @@ def test_nrmse_table_errors():
 def test_order_always_adds_hf_first_and_rejects_unknown():
     assert _order(["C5"]) == ("HF", "C5")
     assert _order(["C5", "A", "HF"]) == ("HF", "A", "C5")
-    assert _order(None)[0] == "HF" and len(_order(None)) == 7
+    assert _order(None)[0] == "HF" and set(_order(None)) == set(VALVE_MODELS)
     with pytest.raises(ValueError, match="unknown valve model.*C4.*allowed"):
         _order(["C5", "C4"])
 

@@ -37,7 +37,7 @@ def test_bench_shape(bench):
     assert hf.t.iloc[0] == 0.0 and hf.t.iloc[-1] == pytest.approx(1.2)
     assert np.allclose(np.diff(hf.t), 1e-3)
     assert np.all(np.isfinite(bench.trajectories.drop(columns="model").to_numpy()))
-    assert len(bench.nrmse) == 6 * 4
+    assert len(bench.nrmse) == (len(ehsvctl.VALVE_MODELS) - 1) * 4
 
 
 @pytest.mark.parametrize("model", COMPACT_C)

@@ -81,7 +81,7 @@ ONE_FACTOR = [(1.0, 1.0, 1.0, 1.0)] + [
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("valve", ["linear", "A", "C5", "HF"])
+@pytest.mark.parametrize("valve", ["linear", "A", "C5", "C5LQ", "HF"])
 def test_compressible_one_factor_grid_completes(valve):
     base = seed_scenario()
     for mass, friction, gain, psr in ONE_FACTOR:

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 import ehsvctl
 from ehsvctl.valves import P_VAP, X_SM
 
-COMPACT = ("linear", "A", "C1", "C2", "C3", "C5")
+COMPACT = ("linear", "A", "C1", "C2", "C3", "C5", "C5LQ")
 LPM = 1.0 / 60000.0
 PSR = 20e6
 A_LK = 7.4e11 * 2e-13  # G_PQ C_Lk = 0.148
@@ -55,7 +55,9 @@ def test_hand_values(name, xs, q, psr, expected):
 
 
 def test_registry_names():
-    assert ehsvctl.VALVE_MODELS == ("linear", "A", "C1", "C2", "C3", "C5", "HF")
+    # the seed's seven laws in its order, then ours (C5LQ, tests/test_c5lq.py)
+    assert ehsvctl.VALVE_MODELS == ("linear", "A", "C1", "C2", "C3", "C5", "C5LQ", "HF")
+    assert ehsvctl.valves.SEED_MODELS == ("linear", "A", "C1", "C2", "C3", "C5", "HF")
 
 
 def test_broadcasting_shape():
@@ -134,7 +136,7 @@ def test_c1_bound(x, q, p):
     assert abs(ehsvctl.valve("C1").p12(x, q, p)) <= p / (1 + A_LK) * (1 + 1e-12)
 
 
-@pytest.mark.parametrize("name", ["C2", "C3", "C5"])
+@pytest.mark.parametrize("name", ["C2", "C3", "C5", "C5LQ"])
 @pytest.mark.parametrize("x", [5e-4, 1e-3, 3e-3])
 def test_saturate_at_supply_with_open_spool(name, x):
     """|x_S| >> x_SS, Q = 0: P12 -> +-P_SR within the leakage term G_PQ C_Lk x_SS/|x_S|."""
@@ -147,9 +149,10 @@ def test_saturate_at_supply_with_open_spool(name, x):
 @pytest.mark.parametrize("q", [2 * LPM, RATED_Q, 5 * RATED_Q])
 def test_water_hammer(q):
     """At the closed valve with forced flow C5 exceeds P_SR (|P12| = Q G_PQ/1.148,
-    above 20 MPa from 1.86 L/min); C1, C2, C3 never do."""
+    above 20 MPa from 1.86 L/min), and so does C5LQ; C1, C2, C3 never do."""
     for s in (1, -1):
         assert abs(ehsvctl.valve("C5").p12(0.0, s * q, PSR)) > PSR
+        assert abs(ehsvctl.valve("C5LQ").p12(0.0, s * q, PSR)) > PSR
         for name in ("C1", "C2", "C3"):
             assert abs(ehsvctl.valve(name).p12(0.0, s * q, PSR)) <= PSR
 
@@ -180,7 +183,7 @@ def test_symbolic_expression_is_casadi(name):
     assert isinstance(e, ca.SX) and e.shape == (1, 1)
 
 
-@pytest.mark.parametrize("name", ["linear", "A", "C5"])
+@pytest.mark.parametrize("name", ["linear", "A", "C5", "C5LQ"])
 def test_flow_form_inverts_law(name):
     v = ehsvctl.valve(name)
     x = np.array([-4e-4, -5e-5, 0.0, 7e-5, 3e-4])

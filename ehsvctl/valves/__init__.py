@@ -1,10 +1,11 @@
 """Servovalve second-stage laws P12 = f(x_S, Q_J, P_SR)."""
 
 from .base import P_VAP, X_SM, SemiEmpiricalParams, ValveLaw
-from .registry import VALVE_MODELS, check_models, law_class, valve
+from .registry import SEED_MODELS, VALVE_MODELS, check_models, law_class, valve
 
 __all__ = [
     "VALVE_MODELS",
+    "SEED_MODELS",
     "valve",
     "law_class",
     "check_models",

@@ -10,6 +10,7 @@ from .c1 import ModelC1
 from .c2 import ModelC2
 from .c3 import ModelC3
 from .c5 import ModelC5
+from .c5lq import ModelC5LQ
 from .hf import HF
 from .linear import Linear
 
@@ -24,11 +25,14 @@ _LAWS: dict[str, type[ValveLaw]] = {
     "C2": ModelC2,
     "C3": ModelC3,
     "C5": ModelC5,
+    "C5LQ": ModelC5LQ,
     "HF": HF,
 }
 
-#: Names of the registered valve laws, in the seed's order.
+#: Names of the registered valve laws: the seed's, in its order, then ours.
 VALVE_MODELS: tuple[str, ...] = tuple(_LAWS)
+#: The seven laws the seed compares (its Figures 6-9).
+SEED_MODELS: tuple[str, ...] = ("linear", "A", "C1", "C2", "C3", "C5", "HF")
 
 
 def check_models(models, what: str = "models") -> tuple[str, ...]:
