@@ -56,6 +56,8 @@ _LAZY.update(
 _LAZY["export"] = "ehsvctl.twin.export"
 _LAZY["Fault"] = "ehsvctl.twin.faults"
 _LAZY.update(dict.fromkeys(("monitor", "MonitorResult"), "ehsvctl.twin.monitor"))
+# Digital-twin calibration (ehsvctl.twin; scipy.optimize on first use).
+_LAZY.update(dict.fromkeys(("fit", "Calibration", "MapData", "SeriesData"), "ehsvctl.twin"))
 __all__ += list(_LAZY)
 
 

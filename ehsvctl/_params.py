@@ -46,7 +46,8 @@ def param(
     """A float field with unit, allowed range and provenance.
 
     ``lo_open``/``hi_open`` make the bound strict (``lo < value``).
-    ``source`` is ``"seed"``, ``"textbook"`` or ``"chosen"`` (docs list it).
+    ``source`` is ``"seed"``, ``"textbook"``, ``"chosen"`` or ``"fitted"``
+    (fitted once to the HF reference and frozen; docs list it).
     """
     return field(
         default=default,

@@ -48,6 +48,7 @@ import numpy as np
 
 from ._params import check_value
 from .plausibility import check_psr
+from .metering import metering_opening
 from .valves import X_SM
 from .valves import valve as make_valve
 from .valves.base import ValveLaw
@@ -97,6 +98,10 @@ class Characterisation:
         Blocked-port null supply-to-return flow [m^3/s] (laws with ``supply_flow``).
     C_Lk_sr : float or None
         Q_leak / P_SR, the datasheet internal-leakage coefficient [m^3/s/Pa].
+    lap, edge : float
+        The metering's flow dead band and edge rounding over x_SS, read off the
+        no-load flow curve (:mod:`ehsvctl.metering`; the two parameters C5LQ
+        adds to the seed's).
     leak_test : str
         Where C_Lk comes from: ``"supply_flow"`` (null supply-to-return leakage)
         or ``"blocked_tail"`` (the blocked-port tail fit).
@@ -122,6 +127,8 @@ class Characterisation:
     saturates: bool
     q_leak: float | None
     C_Lk_sr: float | None
+    lap: float
+    edge: float
     leak_test: str
     note: str
     xs_blocked: np.ndarray = field(repr=False)
@@ -193,7 +200,11 @@ class Characterisation:
         return SemiEmpiricalParams(xss=self.x_SS, gpq=self.G_PQ, clk=self.C_Lk, **extra)
 
     def valve(self, name: str = "C5") -> ValveLaw:
-        """A compact law built from the equivalent parameters."""
+        """A compact law built from the equivalent parameters (C5LQ: with the
+        measured lap and edge)."""
+        if name == "C5LQ":
+            return make_valve(name, xss=self.x_SS, gpq=self.G_PQ, clk=self.C_Lk,
+                              lap=self.lap, edge=self.edge)  # fmt: skip
         return make_valve(name, self.params())
 
     def plot(self, compare: str | None = "C5") -> Figure:
@@ -397,6 +408,7 @@ def characterise(
     g_pq = g_p / g_q
     if leak_test == "blocked_tail":
         c_lk = (a + b / x_ss) / g_pq
+    lap, edge, _ = metering_opening(xs, q_nl, p_blk, psr, x_ss, g_pq, c_lk)
     return Characterisation(
         model=law.name,
         psr=psr,
@@ -411,6 +423,8 @@ def characterise(
         tail_a=a,
         tail_b=b,
         saturates=saturates,
+        lap=lap,
+        edge=edge,
         q_leak=q_leak,
         C_Lk_sr=c_sr,
         leak_test=leak_test,

@@ -31,6 +31,7 @@ from ._common import main_group, warnings_as_notes
 COMMAND_MODULES = (
     "bench_cmd",
     "export_cmd",
+    "fit_cmd",
     "map_cmd",
     "monitor_cmd",
     "params_cmd",

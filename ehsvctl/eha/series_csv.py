@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["read_series", "COLUMN_UNITS", "PLAUSIBLE"]
+__all__ = ["read_series", "header_names", "COLUMN_UNITS", "PLAUSIBLE"]
 
 #: SI unit of every known column.
 COLUMN_UNITS = {
@@ -73,6 +73,16 @@ def _rows(path):
             if cells[0].lstrip().startswith("#"):
                 continue
             yield lineno, cells
+
+
+def header_names(path: str | Path) -> list[str]:
+    """The column names of a CSV's header (ValueError if missing or malformed)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"CSV file not found: {path}")
+    for _, cells in _rows(path):
+        return _header(path, cells)
+    raise ValueError(f"{path}: empty file; expected a header line")
 
 
 def read_series(

@@ -1,27 +1,30 @@
-"""Model C5LQ: C5 with a lapped, linear-quadratic metering loss (docs/valves.md).
+"""Model C5LQ: C5 with a lapped, linear-quadratic metering (docs/valves.md).
 
 The seed concludes (section 7) that C5's remaining errors come from its linear
 relation between flow and pressure loss, where HF is linear-quadratic.  C5LQ
 keeps C5's zero-flow pressure (eq 4 at Q_J = 0: saturation and leakage) and
 replaces its flow counter-reaction by the two parallel paths of a four-way
 valve: the port-to-port leakage C_Lk (laminar) and the metering orifices,
-whose loss is linear-quadratic in the flow per unit opening and whose opening
-starts at a lap.  The flow split is a quadratic, pre-solved in closed form, so
+turbulent with a small laminar part, whose opening starts at a lap with a
+rounded edge.  The flow split is a quadratic, pre-solved in closed form, so
 the law has no algebraic loop and a closed-form flow form.
 
     k = G_PQ C_Lk,  x_e = max(|x_S|, x_SS),  s = max(P_SR, P_vap) / P_SR
-    P_P = P_SR x_S / (x_e + k x_SS)                       zero-flow pressure (C5)
-    o   = (x_e - lambda x_SS) r / (r - lambda)            metering opening, r = 5
-    R_1 = (1 - theta) G_PQ x_SS / s                       laminar part
-    R_2 = theta (G_PQ x_SS)^2 / P_n                       turbulent part
-    Q_J = s C_Lk D + o y,   D = R_1 y + R_2 y |y|         leakage + metering
-    y   = 2 Q_J / (A + sqrt(A^2 + 4 s C_Lk R_2 |Q_J|)),   A = o + s C_Lk R_1
+    P_P = P_SR x_S / (x_e + k x_SS)                        zero-flow pressure (C5)
+    o   = c_n sp(|x_S| - lambda x_SS, epsilon x_SS)        metering opening
+    sp(u, e) = (u + sqrt(u^2 + e^2)) / 2
+    R_1 = (1 - theta) G_PQ x_SS / s,  R_2 = theta (G_PQ x_SS)^2 / P_n
+    Q_J = s C_Lk D + o y,   D = R_1 y + R_2 y |y|          leakage + metering
+    y   = 2 Q_J / (A + sqrt(A^2 + 4 s C_Lk R_2 |Q_J|)),    A = o + s C_Lk R_1
     P12 = P_P - R_1 y - R_2 y |y|
 
-G_PQ keeps the seed's meaning, the rated pressure-to-flow ratio: at the rated
-supply P_n = 20 MPa (seed section 6) and the rated opening r x_SS = x_SM
-(x_SM = 5 x_SS, seed) the no-load metering flow is G_Q x_SM for any theta and
-lambda.  theta = lambda = 0 is C5 exactly.
+G_PQ keeps the seed's meaning, the rated pressure-to-flow ratio: c_n makes the
+no-load flow at the rated supply P_n = 20 MPa (seed section 6) and the rated
+opening r x_SS = x_SM (r = 5, x_SM = 5 x_SS, seed) G_Q x_SM with
+G_Q = P_n / (G_PQ x_SS), whatever the lap and edge.
+theta = 0.99 is the metering's turbulent share at rated flow (a sharp-edged
+orifice is turbulent at working flows; the 1 % laminar part keeps dQ/dP finite
+at zero pressure drop, as HF's low-Reynolds term does).
 """
 
 from __future__ import annotations
@@ -32,35 +35,62 @@ from .._params import param
 from . import _ops as op
 from .base import SemiEmpiricalParams, ValveLaw
 
-__all__ = ["ModelC5LQ", "C5LQParams", "RATED_SUPPLY", "RATED_OPENING"]
+__all__ = ["ModelC5LQ", "C5LQParams", "RATED_SUPPLY", "RATED_OPENING", "TURBULENT_SHARE"]
 
 #: Supply pressure at which the seed gives G_PQ (section 6) [Pa].
 RATED_SUPPLY = 20e6
 #: Rated opening over x_SS: x_SM = 5 x_SS (seed; EHAParams.x_sm, valves.X_SM).
 RATED_OPENING = 5.0
+#: Turbulent share theta of the metering loss at rated flow (fixed, see above).
+TURBULENT_SHARE = 0.99
 
 
 @dataclass(frozen=True)
 class C5LQParams(SemiEmpiricalParams):
-    """The seed's compact parameters plus the metering's turbulent share and lap."""
+    """The seed's compact parameters plus the metering's lap and edge width."""
 
+    # Both fitted once to HF's flow form over the envelope, then frozen
+    # (docs/valves.md, studies/c5lq_fit.py); characterise() measures them.
     # fmt: off
-    theta: float = param(0.95, "1", "turbulent share of the metering loss at rated flow",
-                         lo=0.0, hi=0.99, source="chosen")
-    lap: float = param(0.95, "1", "metering overlap (flow dead band) / x_SS",
-                       lo=0.0, hi=0.99, source="chosen")
+    lap: float = param(1.047, "1", "metering overlap (flow dead band) / x_SS",
+                       lo=0.0, hi=2.0, source="fitted")
+    edge: float = param(0.232, "1", "rounding width of the metering edge / x_SS",
+                        lo=0.01, hi=2.0, source="fitted")
     # fmt: on
 
 
 class ModelC5LQ(ValveLaw[C5LQParams]):
-    """C5's zero-flow pressure with a lapped, linear-quadratic metering loss.
+    """C5's zero-flow pressure with a lapped, linear-quadratic metering.
 
-    See the module docstring for the equations; ``theta = lap = 0`` is C5.
+    See the module docstring for the equations.
     """
 
     name = "C5LQ"
     Params = C5LQParams
     has_flow_form = True
+
+    def _losses(self, s=1.0):
+        """(R_1, R_2): laminar and turbulent metering coefficients."""
+        p = self.params
+        r1 = (1.0 - TURBULENT_SHARE) * p.gpq * p.xss / s
+        r2 = TURBULENT_SHARE * (p.gpq * p.xss) ** 2 / RATED_SUPPLY
+        return r1, r2
+
+    def opening(self, xs):
+        """Metering opening o(x_S) [m]: the lap's dead band with a rounded edge.
+
+        Scaled so that the no-load flow at the rated opening and supply is
+        G_Q x_SM (G_Q = P_n / (G_PQ x_SS)), as ``characterise`` measures it.
+        """
+        p = self.params
+        e, r = p.edge * p.xss, RATED_OPENING
+        r1, r2 = self._losses()
+        k = p.gpq * p.clk
+        d_r = RATED_SUPPLY * r / (r + k)  # no-load metering drop there (P_P)
+        y_r = 2.0 * d_r / (r1 + op.sqrt(r1 * r1 + 4.0 * r2 * d_r))
+        q_r = RATED_SUPPLY * r / p.gpq - p.clk * d_r  # rated flow minus the leakage
+        c_n = q_r / (op.smooth_ramp((r - p.lap) * p.xss, e) * y_r)
+        return c_n * op.smooth_ramp(op.fabs(xs) - p.lap * p.xss, e)
 
     def _parts(self, xs, psr):
         """(P_P, o, R_1, R_2, leakage conductance) at x_S and P_SR."""
@@ -68,10 +98,8 @@ class ModelC5LQ(ValveLaw[C5LQParams]):
         xe = op.fmax(op.fabs(xs), p.xss)
         s = op.fmax(psr, p.pvap) / psr
         pp = psr * xs / (xe + p.gpq * p.clk * p.xss)
-        o = (xe - p.lap * p.xss) * (RATED_OPENING / (RATED_OPENING - p.lap))
-        r1 = (1.0 - p.theta) * p.gpq * p.xss / s
-        r2 = p.theta * (p.gpq * p.xss) ** 2 / RATED_SUPPLY
-        return pp, o, r1, r2, s * p.clk
+        r1, r2 = self._losses(s)
+        return pp, self.opening(xs), r1, r2, s * p.clk
 
     def law(self, xs, q, psr):
         pp, o, r1, r2, c = self._parts(xs, psr)

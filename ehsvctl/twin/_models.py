@@ -1,0 +1,129 @@
+"""What :func:`ehsvctl.fit` differentiates: model outputs and their AD Jacobians.
+
+Both models map a parameter vector ``p`` (the free parameters, in order) to
+the predicted data and ``dy/dp``, as one CasADi Function each:
+
+* :class:`MapModel`: the valve law's P12 at every test point, the law written
+  with its free parameters as symbols (the parametric model's law view);
+* :class:`SeriesModel`: the actuator's measured signals on the data's time
+  base, from the parametric EHA (:class:`~ehsvctl.eha.parametric.ParametricEHA`,
+  parameters as the integrator's ``p``): the segment integrators of the
+  scenario are chained in one MX graph, so ``dy/dp`` comes from CVODES's
+  forward sensitivities.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..eha import EHA
+from ..eha import integrators as ig
+from ..eha.parametric import ParametricEHA, _law_view
+from ..eha.simulate import _plan
+
+__all__ = ["MapModel", "SeriesModel"]
+
+
+class MapModel:
+    """A compact law at the map's points, with its derivative in ``p``.
+
+    ``space="p12"``: P12(x_S, Q_J, P_SR) against the measured P12;
+    ``space="flow"``: the flow form Q_J(x_S, P12, P_SR) against the measured
+    flow (a load-flow rig imposes the pressures and measures the flow).
+    """
+
+    def __init__(self, law, names, data, space="p12"):
+        if not law.explicit:
+            raise ValueError(
+                f"valve law {law.name} is implicit (the physics reference); fit a compact law"
+            )
+        if space not in ("p12", "flow"):
+            raise ValueError(f"space={space!r}; allowed: 'p12' or 'flow'")
+        if space == "flow" and not law.has_flow_form:
+            raise ValueError(f"valve law {law.name} has no flow form; use space='p12'")
+        self.names, self.signal = tuple(names), "p12" if space == "p12" else "q"
+        psym = ca.SX.sym("p", len(self.names))
+        view = _law_view(law, {n: psym[k] for k, n in enumerate(self.names)})
+        xs, w, psr = (ca.SX.sym(n) for n in ("xs", "w", "psr"))
+        e = view.law(xs, w, psr) if space == "p12" else view.flow(xs, w, psr)
+        f = ca.Function(self.signal, [psym, xs, w, psr], [e, ca.jacobian(e, psym)])
+        self._f = f.map("law_map", "serial", len(data), [0], [])
+        given = data.q if space == "p12" else data.p12
+        self._args = [ca.DM(np.asarray(a).reshape(1, -1)) for a in (data.xs, given, data.psr)]
+
+    def __call__(self, p) -> tuple[dict, dict]:
+        y, jac = self._f(np.asarray(p, dtype=float), *self._args)
+        n, s = len(self.names), self.signal
+        return {s: np.asarray(y).ravel()}, {s: np.asarray(jac).reshape(-1, n)}
+
+
+def _outputs_at(names, m):
+    """Function (x, u, p) -> the measured outputs ``names`` (physical)."""
+    y = ca.vertcat(*[m.outputs[n] for n in names])
+    return ca.Function("meas", [m.x, m.u, m.p], [y])
+
+
+class SeriesModel:
+    """The actuator's signals ``signals`` on ``data.t`` and their sensitivities.
+
+    The parameter vector is the free parameters followed by the initial jack
+    position x0 [m] (the actuator starts at rest there): a measured first
+    sample carries the sensor's noise, so x0 is estimated with the rest.
+    """
+
+    def __init__(self, eha: EHA, names, data, signals, rtol=1e-7, atol=1e-9):
+        if eha.implicit:
+            raise ValueError(f"fitting time series needs an explicit valve law, not {eha.name}")
+        self.names, self.signals = tuple(names), tuple(signals)
+        self.pm = ParametricEHA(eha, free=self.names)
+        m = self.pm.dae("closed", ca.SX)
+        point = self.pm.at()
+        sc = data.scenario
+        t_end = float(data.t[-1])
+        plan = _plan(sc, t_end, t_end)  # the grid is the data's times (knots) and switches
+        idx = np.searchsorted(plan.grid, data.t - 1e-9)
+        if not np.allclose(plan.grid[np.minimum(idx, len(plan.grid) - 1)], data.t, atol=1e-9):
+            raise ValueError("internal error: data times are not on the integration grid")
+        opts = dict(rtol=rtol, atol=atol, max_num_steps=20000, jit=False, solver="cvodes")
+        # the second-order correction of the augmented (sensitivity) Jacobian cost
+        # 3x the run here and moved dx/dp by 1e-8 relative: off
+        sopts = dict(ig._options(point, "cvodes", opts, None), second_order_correction=False)
+        base = m.dae_dict()
+        P = ca.MX.sym("p", len(self.names) + 1)
+        Pm, x0 = P[: len(self.names)], P[len(self.names)]
+        rest0, _ = point.initial_state(0.0, float(sc.value("load", 0.0)), sc.value("psr", 0))
+        rest = ca.DM(rest0 * point.x_scale())
+        names_x = m.state_names
+        at = ca.DM([1.0 if n in ("x", "x_load") else 0.0 for n in names_x])
+        scale = ca.Function("scale", [m.p], [m.x_scale_expr])
+        x = (rest + at * x0) / scale(Pm)
+        cols = []
+        for k, (a, rel, u, keep, ramp) in enumerate(plan.segments):
+            if ramp is None:
+                dae, ucols = base, np.repeat(u[:, None], len(rel), axis=1)
+            else:
+                dae, ucols = ig.ramped(base), np.vstack([ramp[0] + ramp[1] * a, ramp[1]])
+            F = ca.integrator(f"fit_seg{k}", "cvodes", dae, 0.0, rel, sopts)
+            Xk = F(x0=x, p=Pm, u=ca.DM(ucols))["xf"]
+            cols.append(Xk[:, :keep])
+            x = Xk[:, -1]
+        Xall = ca.horzcat(*cols)
+        U = ca.DM(plan.U)
+        meas = _outputs_at(self.signals, m).map(Xall.shape[1], "serial")
+        Y = meas(Xall, U, ca.repmat(Pm, 1, Xall.shape[1]))[:, idx]
+        yv = ca.vec(Y.T)  # signal by signal
+        self._f = ca.Function("series", [P], [yv, ca.jacobian(yv, P)])
+        self.n = len(data.t)
+        stroke = max(abs(point.params.x_min), abs(point.params.x_max))
+        # start: the first measured sample; bounds: the stroke; scale: the stroke
+        self.nuisance = {"x0": (float(sc.x0), point.params.x_min, point.params.x_max, stroke)}
+
+    def __call__(self, p) -> tuple[dict, dict]:
+        y, jac = self._f(np.asarray(p, dtype=float))
+        y, jac = np.asarray(y).ravel(), np.asarray(jac)
+        out, d = {}, {}
+        for k, s in enumerate(self.signals):
+            sl = slice(k * self.n, (k + 1) * self.n)
+            out[s], d[s] = y[sl], jac[sl]
+        return out, d

@@ -1,0 +1,373 @@
+"""Calibration: fit a compact valve law (and EHA parameters) to data.
+
+scikit-learn style: ``Calibration(law, params, ...).fit(data)`` sets the
+fitted attributes (trailing underscore); :func:`fit` does both in one call.
+
+The data are a valve map (P12 at test points) or an actuator time series (see
+:mod:`ehsvctl.twin.data`).  Residuals are the model minus the data, each
+signal divided by its range, so every signal weighs as its NRMSE.  The
+Jacobian comes by AD (the law's graph for a map; CVODES forward sensitivities
+through the parametric EHA for a series) and scipy ``least_squares``
+(trust-region reflective, bounds) minimises in parameters scaled by their
+start values.  At the optimum the Gauss-Newton covariance
+``s^2 (J^T J)^-1`` with ``s^2 = RSS / (n - p)`` gives standard errors and 95 %
+confidence intervals (Student t); the singular values of the scaled
+Jacobian give its rank, and the correlation matrix flags pairs above 0.95:
+both raise :class:`IdentifiabilityWarning`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..eha import EHA, EHAParams
+from ..metrics import nrmse
+from ..valves import ValveLaw
+from ..valves import valve as make_valve
+from .data import MapData, SeriesData
+
+__all__ = ["Calibration", "fit", "IdentifiabilityWarning", "CORRELATION_LIMIT"]
+
+#: |correlation| above which a pair of parameters is reported as poorly separable.
+CORRELATION_LIMIT = 0.95
+
+
+class IdentifiabilityWarning(UserWarning):
+    """The data do not determine the fitted parameters well."""
+
+
+def _field(params, name):
+    for f in dataclasses.fields(params):
+        if f.name == name:
+            return f
+    return None
+
+
+def _bounds(meta, name, user):
+    lo, hi = meta["lo"], meta["hi"]
+    if user is not None:
+        ulo, uhi = (float(v) for v in user)
+        if not (lo <= ulo < uhi <= hi):
+            raise ValueError(
+                f"bounds for {name} = ({ulo:g}, {uhi:g}) must lie inside its range "
+                f"[{lo:g}, {hi:g}] {meta['unit']} with lower < upper"
+            )
+        lo, hi = ulo, uhi
+    eps = 1e-9 * max(abs(lo), abs(hi), 1e-300) if math.isfinite(hi) else 1e-12
+    lo = lo + eps if meta["lo_open"] else lo
+    hi = hi - eps if meta["hi_open"] else hi
+    return lo, hi
+
+
+class Calibration:
+    """Least-squares calibration of a compact valve law (and EHA parameters).
+
+    Parameters
+    ----------
+    law : str or ValveLaw
+        The law to fit; its current parameters are the start values.
+    params : sequence of str
+        Parameters to fit: fields of the law's parameters (``gpq``, ``clk``,
+        ``xss``...) and, for time-series data, ``EHAParams`` fields (friction
+        ``f_dynamic``, ``c_visc``, ``mass``...).
+    bounds : mapping, optional
+        ``name -> (lower, upper)`` inside the parameter's documented range
+        (which is the default).
+    eha : EHAParams, optional
+        The actuator for time-series data (default: the EHA defaults).
+    signals : sequence of str, optional
+        Measured series to fit (default: every one the data carry, of
+        ``x``, ``xs``, ``p12``).
+    space : {"p12", "flow"}
+        For map data: residuals of P12 at the given flows (default), or of
+        the flow at the given pressures (the law's flow form).
+    max_nfev : int
+        Function evaluations allowed to ``least_squares``.
+
+    Attributes (after :meth:`fit`)
+    ------------------------------
+    params_, ci_, stderr_ : dict
+        Fitted values, 95 % confidence intervals and standard errors (SI).
+    cov_, corr_ : ndarray
+        Gauss-Newton covariance and correlation matrices (order of ``names_``).
+    rank_, singular_values_ : int, ndarray
+        Of the Jacobian scaled by the fitted values.
+    residuals_ : dict
+        Model minus data per signal at the optimum (SI).
+    nrmse_before_, nrmse_after_ : dict
+        NRMSE % per signal at the start and at the optimum.
+    law_ : ValveLaw
+        The law with the fitted parameters; ``eha_params_`` the EHA's.
+    warnings_ : list of str
+        Identifiability and bound messages (also issued as warnings).
+    """
+
+    def __init__(
+        self,
+        law: str | ValveLaw = "C5",
+        params: Sequence[str] = ("gpq", "clk"),
+        bounds: Mapping[str, tuple[float, float]] | None = None,
+        eha: EHAParams | None = None,
+        signals: Sequence[str] | None = None,
+        space: str = "p12",
+        max_nfev: int = 50,
+    ):
+        self.law = law
+        self.params = (params,) if isinstance(params, str) else tuple(params)
+        self.bounds = dict(bounds or {})
+        self.eha = eha
+        self.signals = signals
+        self.space = space
+        self.max_nfev = max_nfev
+
+    def __repr__(self):
+        name = self.law if isinstance(self.law, str) else self.law.name
+        done = f", params_={self.params_}" if hasattr(self, "params_") else ""
+        return f"Calibration(law={name!r}, params={list(self.params)}{done})"
+
+    # -- set-up ---------------------------------------------------------------------
+    def _setup(self, data):
+        law = make_valve(self.law) if isinstance(self.law, str) else self.law
+        if not isinstance(law, ValveLaw):
+            raise ValueError(f"law must be a valve-law name or a ValveLaw, got {law!r}")
+        if not law.explicit:
+            raise ValueError(
+                f"valve law {law.name} is implicit (the physics reference); fit a compact law"
+            )
+        if not self.params or len(set(self.params)) != len(self.params):
+            raise ValueError(f"params={list(self.params)}: give one or more distinct names")
+        eha_p = self.eha or EHAParams()
+        start, metas = [], []
+        for n in self.params:
+            f = _field(law.params, n)
+            owner = law.params
+            if f is None and isinstance(data, SeriesData):
+                f, owner = _field(eha_p, n), eha_p
+            if f is None or "unit" not in f.metadata:
+                where = "the valve law" if isinstance(data, MapData) else "the law or the EHA"
+                raise ValueError(
+                    f"unknown fit parameter {n!r} for {where} ({law.name}); allowed: "
+                    + ", ".join(x.name for x in dataclasses.fields(law.params))
+                    + ("" if isinstance(data, MapData) else " and EHAParams fields")
+                )
+            start.append(float(getattr(owner, n)))
+            metas.append(f.metadata)
+        unknown = sorted(set(self.bounds) - set(self.params))
+        if unknown:
+            raise ValueError(f"bounds given for {', '.join(unknown)}, which are not fitted")
+        lohi = [_bounds(m, n, self.bounds.get(n)) for n, m in zip(self.params, metas, strict=True)]
+        start = [min(max(s, lo), hi) for s, (lo, hi) in zip(start, lohi, strict=True)]
+        return law, eha_p, np.array(start), lohi
+
+    def _model(self, law, eha_p, data) -> tuple[Any, dict]:
+        from ._models import MapModel, SeriesModel
+
+        if isinstance(data, MapData):
+            model = MapModel(law, self.params, data, self.space)
+            return model, {model.signal: data.p12 if self.space == "p12" else data.q}
+        if not isinstance(data, SeriesData):
+            raise ValueError(f"data must be MapData or SeriesData, got {type(data).__name__}")
+        sig = tuple(self.signals or data.signals)
+        bad = [s for s in sig if s not in data.signals]
+        if bad:
+            raise ValueError(
+                f"signals {', '.join(bad)} not in the data ({', '.join(data.signals)})"
+            )
+        series = SeriesModel(EHA(law, params=eha_p), self.params, data, sig)
+        return series, {s: data.signals[s] for s in sig}
+
+    # -- fit --------------------------------------------------------------------------
+    def fit(self, data) -> Calibration:
+        """Fit to ``data`` (MapData or SeriesData); returns self."""
+        from scipy.optimize import least_squares
+        from scipy.stats import t as student
+
+        law, eha_p, p0, lohi = self._setup(data)
+        model, meas = self._model(law, eha_p, data)
+        spans = {}
+        for s, y in meas.items():
+            span = float(np.ptp(y))
+            if not span > 0:
+                raise ValueError(f"signal {s} is constant in the data; nothing to fit")
+            spans[s] = span
+        scale = np.where(p0 != 0, np.abs(p0), [max(abs(lo), abs(hi), 1e-300) for lo, hi in lohi])
+        # nuisance parameters of the model (a series' initial position), fitted alongside
+        nuis = getattr(model, "nuisance", {})
+        k_req = len(p0)
+        p0 = np.concatenate([p0, [v[0] for v in nuis.values()]])
+        lohi = lohi + [(v[1], v[2]) for v in nuis.values()]
+        scale = np.concatenate([scale, [v[3] for v in nuis.values()]])
+        sq = math.sqrt(sum(len(y) for y in meas.values()))
+
+        cache: dict = {}
+
+        def fun(z):
+            if "z" not in cache or not np.array_equal(cache["z"], z):  # one call per point
+                y, d = model(z * scale)
+                cache.update(
+                    z=z.copy(),
+                    y=y,
+                    r=np.concatenate([(y[s] - meas[s]) / (spans[s] * sq) for s in meas]),
+                    j=np.vstack([d[s] / (spans[s] * sq) for s in meas]) * scale,
+                )
+            return cache["r"]
+
+        def jac(z):
+            fun(z)
+            return cache["j"]
+
+        fun(p0 / scale)
+        y0 = cache["y"]
+        lo = np.array([b[0] for b in lohi]) / scale
+        hi = np.array([b[1] for b in lohi]) / scale
+        sol = least_squares(
+            fun, p0 / scale, jac=jac, bounds=(lo, hi), method="trf", max_nfev=self.max_nfev,
+            x_scale=1.0, xtol=1e-6, ftol=1e-6, gtol=1e-8,
+        )  # fmt: skip
+        p = sol.x * scale
+        fun(sol.x)
+        y, r, J = cache["y"], cache["r"], cache["j"] / scale  # d r / d p (physical)
+        n, k = r.size, len(p)
+        dof = max(n - k, 1)
+        # rank of the fitted parameters' Jacobian in relative changes (d r / d ln p)
+        rel = (J * np.where(p != 0, np.abs(p), scale))[:, :k_req]
+        sv = np.linalg.svd(rel, compute_uv=False)
+        rank = int(np.sum(sv > sv[0] * 1e-8)) if sv.size and sv[0] > 0 else 0
+        Jz = J * scale  # in the scaled variables: J^T J is well conditioned there
+        inv = np.linalg.pinv(Jz.T @ Jz)
+        cov = float(r @ r) / dof * inv * np.outer(scale, scale)
+        sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            # from (J^T J)^-1 alone, so it is defined for noise-free data too
+            d = np.sqrt(np.clip(np.diag(inv), 0.0, None))
+            corr = inv / np.outer(d, d)
+        tq = float(student.ppf(0.975, dof))
+        names = self.params + tuple(nuis)
+        self.names_ = self.params
+        self.params_ = {nm: float(v) for nm, v in zip(self.params, p, strict=False)}
+        self.nuisance_ = {nm: float(v) for nm, v in zip(names[k_req:], p[k_req:], strict=True)}
+        self.start_ = {nm: float(v) for nm, v in zip(names, p0, strict=True)}
+        self.stderr_ = {nm: float(v) for nm, v in zip(names, sd, strict=True)}
+        self.ci_ = {
+            nm: (float(v - tq * e), float(v + tq * e))
+            for nm, v, e in zip(self.params, p, sd, strict=False)
+        }
+        self.cov_, self.corr_ = cov[:k_req, :k_req], corr[:k_req, :k_req]
+        p, lohi, scale = p[:k_req], lohi[:k_req], scale[:k_req]
+        self.rank_, self.singular_values_ = rank, sv
+        self.residuals_ = {s: y[s] - meas[s] for s in meas}
+        self.nrmse_before_ = {s: nrmse(y0[s], meas[s]) for s in meas}
+        self.nrmse_after_ = {s: nrmse(y[s], meas[s]) for s in meas}
+        self.prediction_before_, self.prediction_ = y0, y
+        self.n_obs_, self.success_, self.message_, self.nfev_ = (
+            n,
+            bool(sol.success),
+            sol.message,
+            sol.nfev,
+        )
+        self.data_ = data
+        lawp = {nm: v for nm, v in self.params_.items() if _field(law.params, nm) is not None}
+        ehap = {nm: v for nm, v in self.params_.items() if nm not in lawp}
+        self.law_ = type(law)(law.params.replace(**lawp)) if lawp else law
+        self.eha_params_ = eha_p.replace(**ehap) if ehap else eha_p
+        self.warnings_ = self._diagnose(p, lohi, rank, corr, scale)
+        for w in self.warnings_:
+            warnings.warn(w, IdentifiabilityWarning, stacklevel=2)
+        return self
+
+    def _diagnose(self, p, lohi, rank, corr, scale) -> list[str]:
+        out = []
+        k = len(p)
+        if rank < k:
+            out.append(
+                f"the Jacobian has rank {rank} < {k} parameters: the data cannot separate "
+                f"{', '.join(self.params)}; fit fewer parameters or add data that excites them"
+            )
+        for i in range(k):
+            for j in range(i + 1, k):
+                c = corr[i, j]
+                if np.isfinite(c) and abs(c) > CORRELATION_LIMIT:
+                    out.append(
+                        f"{self.params[i]} and {self.params[j]} are correlated "
+                        f"(rho = {c:+.3f}, above {CORRELATION_LIMIT}): the data determine a "
+                        "combination of them better than each"
+                    )
+        for nm, v, (lo, hi), sc in zip(self.params, p, lohi, scale, strict=True):
+            tol = 1e-8 * max(abs(v), sc)
+            if abs(v - lo) <= tol or abs(v - hi) <= tol:
+                out.append(f"{nm} = {v:g} ended on its bound [{lo:g}, {hi:g}]")
+        return out
+
+    # -- results ------------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """The fit record (``fit.json``): params, ci, nrmse_before, nrmse_after, ..."""
+        self._check_fitted()
+        return dict(
+            law=self.law_.name,
+            data=dict(kind=self.data_.kind, source=self.data_.source, n_obs=self.n_obs_,
+                      space=self.space if self.data_.kind == "map" else None),
+            params=self.params_,
+            ci=self.ci_,
+            stderr=self.stderr_,
+            start=self.start_,
+            nrmse_before=self.nrmse_before_,
+            nrmse_after=self.nrmse_after_,
+            correlation={a: dict(zip(self.params, row, strict=True))
+                         for a, row in zip(self.params, self.corr_.tolist(), strict=True)},
+            jacobian_rank=self.rank_,
+            singular_values=self.singular_values_.tolist(),
+            warnings=self.warnings_,
+            success=self.success_,
+            message=self.message_,
+            nfev=self.nfev_,
+        )  # fmt: skip
+
+    def params_toml(self) -> str:
+        """TOML with a ``[valve]`` table (model and every law parameter) and, for
+        time-series fits, the ``[eha]`` table the fit used."""
+        from .._params import dumps_toml
+
+        self._check_fitted()
+        doc = {"valve": {"model": self.law_.name, **self.law_.params.to_dict()}}
+        if self.data_.kind == "series":
+            doc["eha"] = self.eha_params_.to_dict()
+        return dumps_toml(doc)
+
+    def _check_fitted(self):
+        if not hasattr(self, "params_"):
+            raise ValueError("this Calibration is not fitted yet; call .fit(data) first")
+
+    def plot(self):
+        """Data, start and fitted model per signal, and the residuals."""
+        from .plots import plot_fit
+
+        self._check_fitted()
+        return plot_fit(self)
+
+
+def fit(data, law: str | ValveLaw = "C5", params: Sequence[str] = ("gpq", "clk"), **kwargs):
+    """Fit ``law``'s ``params`` to ``data``: ``Calibration(law, params, **kwargs).fit(data)``.
+
+    ``data`` is a :class:`~ehsvctl.twin.data.MapData`, a
+    :class:`~ehsvctl.twin.data.SeriesData` or a CSV path (see
+    :func:`~ehsvctl.twin.data.load_data`).
+
+    Examples
+    --------
+    >>> import ehsvctl
+    >>> from ehsvctl.twin import MapData
+    >>> f = ehsvctl.fit(MapData.from_law("C5", psr=[12e6, 20e6]), "C5", ["gpq"])
+    >>> round(f.params_["gpq"] / 7.4e11, 6)
+    1.0
+    """
+    if not isinstance(data, (MapData, SeriesData)):
+        from .data import load_data
+
+        data = load_data(data)
+    return Calibration(law, params, **kwargs).fit(data)
