@@ -1,7 +1,7 @@
 """Speed of the valve laws: P12 over 200,000 operating points.
 
-For each compact law (linear, A, C1, C2, C3, C5) and for HF, measured in one
-run on this machine and printed as one JSON object:
+For each compact law (linear, A, C1, C2, C3, C5, C5LQ) and for HF, measured
+in one run on this machine and printed as one JSON object:
 
 * ``numpy_s``: ``law.p12(xs, q, psr)`` on 200,000 random points of the
   envelope (best of ``--repeat``), the vectorised path the maps and tools use;
@@ -10,7 +10,11 @@ run on this machine and printed as one JSON object:
 * ``python_loop_s``: the baseline, the same law called point by point in a
   plain Python loop, timed on a subset and scaled to 200,000 points;
 * ratios ``loop / numpy`` and ``casadi_map / numpy`` and whether the targets
-  (<= 10 ms per compact law, <= 2 s for HF) are met.
+  (<= 10 ms per compact law, <= 2 s for HF) are met;
+* ``c5lq_vs_c5``: C5LQ against its baseline C5, timed interleaved in rounds
+  (same load): P12 by numpy and by the CasADi map (target: <= 2x C5), and a
+  seed-bench simulation (cached CVODES run, target: <= 1.5x C5), with medians,
+  minima and the spread of the per-round ratios.
 
 Not a test: it never fails on time; it reports.
 
@@ -34,7 +38,7 @@ from ehsvctl.valves import X_SM
 
 TARGET_COMPACT_S = 10e-3
 TARGET_HF_S = 2.0
-COMPACT = ("linear", "A", "C1", "C2", "C3", "C5")
+COMPACT = ("linear", "A", "C1", "C2", "C3", "C5", "C5LQ")
 
 
 def _machine():
@@ -103,6 +107,58 @@ def bench_law(name, xs, q, psr, repeat, n_loop):
     )
 
 
+def _wall_and_cpu(fns: dict, rounds: int) -> dict:
+    """Per fn: (wall, cpu) seconds of each call, interleaved in rounds.
+
+    CPU time (``process_time``) is kept beside the wall clock: on this shared
+    2-core VM a few-ms call is often descheduled, which inflates wall medians
+    by up to 4x while its CPU time stays put.
+    """
+    out: dict = {k: [] for k in fns}
+    for _ in range(rounds):
+        for k, fn in fns.items():
+            c0, t0 = time.process_time(), time.perf_counter()
+            fn()
+            out[k].append((time.perf_counter() - t0, time.process_time() - c0))
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def c5lq_vs_c5(xs, q, psr, rounds):
+    """C5LQ against C5, interleaved: evaluation cost and seed-bench run time."""
+    laws = {m: ehsvctl.valve(m) for m in ("C5", "C5LQ")}
+    args = [ca.DM(a.reshape(1, -1)) for a in (xs, q, psr)]
+    maps = {m: v.function.map(xs.size) for m, v in laws.items()}
+    sc = ehsvctl.seed_scenario()
+    ehas = {m: ehsvctl.EHA(m) for m in laws}
+    for m in laws:  # builds and caches out of the timing
+        laws[m].p12(xs, q, psr)
+        maps[m](*args)
+        ehas[m].simulate(sc)
+    fns = {}
+    for m in laws:
+        fns[f"numpy {m}"] = lambda m=m: laws[m].p12(xs, q, psr)
+        fns[f"casadi_map {m}"] = lambda m=m: maps[m](*args)
+        fns[f"seed_bench {m}"] = lambda m=m: ehas[m].simulate(sc)
+    t = _wall_and_cpu(fns, rounds)
+    out = {}
+    for what, target in (("numpy", 2.0), ("casadi_map", 2.0), ("seed_bench", 1.5)):
+        rec = {"target_ratio": target}
+        for k, clock in enumerate(("wall", "cpu")):
+            a, b = t[f"{what} C5"][:, k], t[f"{what} C5LQ"][:, k]
+            r = b / a
+            rec[clock] = dict(
+                c5_median_s=float(np.median(a)),
+                c5lq_median_s=float(np.median(b)),
+                ratio_of_medians=float(np.median(b) / np.median(a)),
+                ratio_of_minima=float(b.min() / a.min()),
+                per_round_ratio_p10_p90=[float(np.percentile(r, 10)), float(np.percentile(r, 90))],
+            )
+        rec["meets_target_cpu_median"] = bool(rec["cpu"]["ratio_of_medians"] <= target)
+        out[what] = rec
+    out["seed_bench"]["steps"] = {m: ehas[m].simulate(sc).stats["nsteps"] for m in laws}
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=7)
@@ -120,6 +176,7 @@ def main(argv=None):
     for name in COMPACT:
         out["laws"][name] = bench_law(name, xs, q, psr, args.repeat, n_loop=20_000)
     out["laws"]["HF"] = bench_law("HF", xs, q, psr, max(1, min(args.repeat, 3)), n_loop=2_000)
+    out["c5lq_vs_c5"] = c5lq_vs_c5(xs, q, psr, rounds=max(20, 3 * args.repeat))
     print(json.dumps(out, indent=2))
 
 

@@ -47,8 +47,8 @@ import casadi as ca
 import numpy as np
 
 from ._params import check_value
-from .plausibility import check_psr
 from .metering import metering_opening
+from .plausibility import check_psr
 from .valves import X_SM
 from .valves import valve as make_valve
 from .valves.base import ValveLaw

@@ -19,7 +19,7 @@ from ehsvctl.valves.c5lq import RATED_OPENING, RATED_SUPPLY, TURBULENT_SHARE
 LPM = 1 / 6e4
 
 
-def _by_hand(x, q, psr, xss=1e-4, gpq=7.4e11, clk=2e-13, lap=1.047, edge=0.232, pvap=2e3):
+def _by_hand(x, q, psr, xss=1e-4, gpq=7.4e11, clk=2e-13, lap=1.047, edge=0.232):
     """The module docstring's equations in plain floats (an independent transcription)."""
 
     def sp(u, e):
@@ -27,17 +27,16 @@ def _by_hand(x, q, psr, xss=1e-4, gpq=7.4e11, clk=2e-13, lap=1.047, edge=0.232, 
 
     k = gpq * clk
     xe = max(abs(x), xss)
-    s = max(psr, pvap) / psr
     pp = psr * x / (xe + k * xss)
-    r1, r2 = (1 - TURBULENT_SHARE) * gpq * xss / s, TURBULENT_SHARE * (gpq * xss) ** 2 / 20e6
+    r1, r2 = (1 - TURBULENT_SHARE) * gpq * xss, TURBULENT_SHARE * (gpq * xss) ** 2 / 20e6
     # rating: no-load flow G_Q x_SM at x_SM = 5 x_SS and 20 MPa, leakage included
     d_r = 20e6 * 5 / (5 + k)
     y_r = 2 * d_r / ((1 - TURBULENT_SHARE) * gpq * xss + math.sqrt(
         ((1 - TURBULENT_SHARE) * gpq * xss) ** 2 + 4 * r2 * d_r))  # fmt: skip
     c_n = (20e6 * 5 / gpq - clk * d_r) / (sp((5 - lap) * xss, edge * xss) * y_r)
     o = c_n * sp(abs(x) - lap * xss, edge * xss)
-    a = o + s * clk * r1
-    y = 2 * q / (a + math.sqrt(a * a + 4 * s * clk * r2 * abs(q)))
+    a = o + clk * r1
+    y = 2 * q / (a + math.sqrt(a * a + 4 * clk * r2 * abs(q)))
     return pp - r1 * y - r2 * y * abs(y)
 
 

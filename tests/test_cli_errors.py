@@ -8,7 +8,8 @@ the kinds that do not, with the reason).
 
 Placeholders in argv: {tmp} (a fresh directory), {file} (an existing plain
 file), {deep} (a TOML nested 100,000 levels), {binary} (non-UTF-8 bytes),
-{missing} (a path that does not exist), {full} (an OUT already holding the
+{missing} (a path that does not exist), {mapcsv} (a small valve-map CSV),
+{full} (an OUT already holding the
 command's outputs), {blocked} (an OUT with a directory where an output file
 goes), {long} (a 200 s scenario).
 """
@@ -457,6 +458,71 @@ WALK += [
     ),
 ]
 
+# -- fit (rows added with the command)
+WALK += [
+    (
+        "fit",
+        "bad value",
+        ["fit", "--data", "{mapcsv}", "--out", "{tmp}/o", "--params", "gpq,nope"],
+        r"unknown fit parameter 'nope'",
+    ),
+    ("fit", "missing file", ["fit", "--data", "{missing}", "--out", "{tmp}/o"], r"not found"),
+    ("fit", "not a directory", ["fit", "--data", "{mapcsv}", "--out", "{file}/o"], r"Not a dir"),
+    (
+        "fit",
+        "permission",
+        ["fit", "--data", "{mapcsv}", "--out", "{tmp}/o"],
+        r"Permission denied",
+        ("pathlib.Path.mkdir", PermissionError(13, "Permission denied", "o")),
+    ),
+    (
+        "fit",
+        "existing output",
+        ["fit", "--data", "{mapcsv}", "--out", "{full}"],
+        r"would overwrite fit\.json",
+    ),
+    (
+        "fit",
+        "directory in the way",
+        ["fit", "--data", "{mapcsv}", "--out", "{blocked}", "--force"],
+        r"params\.toml is a directory in the way",
+    ),
+    (
+        "fit",
+        "recursion",
+        ["fit", "--data", "{mapcsv}", "--out", "{tmp}/o", "--eha", "{deep}"],
+        r"nested too deeply",
+    ),
+    ("fit", "non-utf8", ["fit", "--data", "{binary}", "--out", "{tmp}/o"], r"not UTF-8"),
+    (
+        "fit",
+        "solver failure",
+        ["fit", "--data", "{mapcsv}", "--out", "{tmp}/o"],
+        r"simulation failed: model C5: injected",
+        ("ehsvctl.twin.fit", SimulationError("model C5: injected")),
+    ),
+    (
+        "fit",
+        "budget",
+        ["fit", "--data", "{mapcsv}", "--out", "{tmp}/o", "--max-time", "0.001"],
+        r"simulation failed: model C5: fit stopped .*budget --max-time=0.001 s exceeded",
+    ),
+    (
+        "fit",
+        "memory",
+        ["fit", "--data", "{mapcsv}", "--out", "{tmp}/o"],
+        r"out of memory",
+        ("ehsvctl.twin.fit", MemoryError()),
+    ),
+    (
+        "fit",
+        "interrupt",
+        ["fit", "--data", "{mapcsv}", "--out", "{tmp}/o"],
+        r"^ehsvctl: interrupted$",
+        ("ehsvctl.twin.fit", KeyboardInterrupt()),
+    ),
+]
+
 #: kinds that cannot happen for a command, with the reason
 NOT_APPLICABLE = {
     "study": {
@@ -513,6 +579,7 @@ _OUTPUTS = {
     "export": ("export.json", "scenario.csv", "eha.c", "eha.h"),
     "study": ("results.parquet", "study.json"),
     "monitor": ("monitor.json", "report.md"),
+    "fit": ("fit.json", "fit.png", "params.toml"),
 }
 
 STUDY = """[study]
@@ -539,9 +606,13 @@ def places(tmp_path):
     (tmp_path / "long.toml").write_text(LONG_SCENARIO)
     (tmp_path / "study.toml").write_text(STUDY)
     (tmp_path / "badstudy.toml").write_text(STUDY.replace("samples = 2", "samples = 0"))
+    mapcsv = tmp_path / "map.csv"
+    rows = (f"{x:g},0,2e7,{2e7 * x / 1.148e-4:g}" for x in (-5e-5, 0.0, 2e-5, 5e-5))
+    mapcsv.write_text("xs,q,psr,p12\n" + "\n".join(rows) + "\n")
     return dict(
         study=str(tmp_path / "study.toml"),
         badstudy=str(tmp_path / "badstudy.toml"),
+        mapcsv=str(mapcsv),
         tmp=str(tmp_path),
         file=str(tmp_path / "afile"),
         deep=str(tmp_path / "deep.toml"),

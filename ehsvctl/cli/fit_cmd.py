@@ -8,7 +8,7 @@ from typing import Any
 import click
 
 from ..io import check_outputs, jsonable, output_dir
-from ._common import force_option, main_group, out_option
+from ._common import force_option, main_group, max_time_option, out_option
 
 _NAMES = ("fit.json", "fit.png", "params.toml")
 
@@ -63,6 +63,7 @@ def _parse_bounds(items) -> dict:
     "--signals", default=None, help="Series signals to fit (default: all of x, xs, p12 present)."
 )
 @out_option
+@max_time_option
 @force_option
 def fit_cmd(data_file, law, names, bounds, eha_file, signals, out, force):
     """Fit a law's parameters to data; write DIR/fit.json, DIR/fit.png, DIR/params.toml.

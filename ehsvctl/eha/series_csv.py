@@ -66,13 +66,19 @@ def _header(path, raw: list[str]) -> list[str]:
 
 def _rows(path):
     """(line number, cells) of the non-comment, non-blank lines."""
-    with open(path, newline="") as fh:
-        for lineno, cells in enumerate(csv.reader(fh), start=1):
-            if not cells or all(not c.strip() for c in cells):
-                continue
-            if cells[0].lstrip().startswith("#"):
-                continue
-            yield lineno, cells
+    with open(path, newline="", encoding="utf-8") as fh:
+        lineno = 0
+        try:
+            for lineno, cells in enumerate(csv.reader(fh), start=1):
+                if not cells or all(not c.strip() for c in cells):
+                    continue
+                if cells[0].lstrip().startswith("#"):
+                    continue
+                yield lineno, cells
+        except UnicodeDecodeError:
+            raise ValueError(f"{path} is not UTF-8 text (near line {lineno + 1})") from None
+        except csv.Error as exc:
+            raise ValueError(f"{path} line {lineno + 1}: malformed CSV ({exc})") from None
 
 
 def header_names(path: str | Path) -> list[str]:

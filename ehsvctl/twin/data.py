@@ -63,7 +63,7 @@ class MapData:
         """P12 of ``law`` (name or ValveLaw) on the grid ``xs`` x ``q`` x ``psr``.
 
         Defaults: the Figure-6 grid (x_S over +-0.3 mm, Q_J in 0, +-1, +-2,
-        +-3 L/min).  ``max_abs`` [Pa] drops points whose |P12| exceeds it
+        +-3 L/min).  ``max_abs`` [Pa] drops points whose abs(P12) exceeds it
         (e.g. the incompressible water hammer of a closed valve).
         """
         from ..maps import SEED_Q_FAMILY_LPM, SEED_XS_RANGE
@@ -171,7 +171,7 @@ class SeriesData:
         """Data from a :class:`~ehsvctl.SimResult` (e.g. HF), with optional noise.
 
         ``noise`` is the standard deviation of additive Gaussian noise as a
-        fraction of each signal's full scale (max |y|), e.g. 0.01 for 1 %.
+        fraction of each signal's full scale (max abs(y)), e.g. 0.01 for 1 %.
         """
         rng = np.random.default_rng(seed)
         sig = {}

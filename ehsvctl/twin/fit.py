@@ -34,7 +34,7 @@ from .data import MapData, SeriesData
 
 __all__ = ["Calibration", "fit", "IdentifiabilityWarning", "CORRELATION_LIMIT"]
 
-#: |correlation| above which a pair of parameters is reported as poorly separable.
+#: Absolute correlation above which a pair of parameters is reported as poorly separable.
 CORRELATION_LIMIT = 0.95
 
 
@@ -89,6 +89,10 @@ class Calibration:
         the flow at the given pressures (the law's flow form).
     max_nfev : int
         Function evaluations allowed to ``least_squares``.
+    max_wall_time : float, optional
+        Wall-clock budget [s] (:func:`ehsvctl.guard.budget`; default: the
+        enclosing one, e.g. ``--max-time``, else 600 s); past it
+        :class:`~ehsvctl.errors.BudgetExceeded`.
 
     Attributes (after :meth:`fit`)
     ------------------------------
@@ -117,6 +121,7 @@ class Calibration:
         signals: Sequence[str] | None = None,
         space: str = "p12",
         max_nfev: int = 50,
+        max_wall_time: float | None = None,
     ):
         self.law = law
         self.params = (params,) if isinstance(params, str) else tuple(params)
@@ -125,6 +130,7 @@ class Calibration:
         self.signals = signals
         self.space = space
         self.max_nfev = max_nfev
+        self.max_wall_time = max_wall_time
 
     def __repr__(self):
         name = self.law if isinstance(self.law, str) else self.law.name
@@ -185,6 +191,13 @@ class Calibration:
     # -- fit --------------------------------------------------------------------------
     def fit(self, data) -> Calibration:
         """Fit to ``data`` (MapData or SeriesData); returns self."""
+        from .. import guard
+
+        name = self.law if isinstance(self.law, str) else self.law.name
+        with guard.budget("fit", str(name), self.max_wall_time) as b:
+            return self._fit(data, b)
+
+    def _fit(self, data, budget) -> Calibration:
         from scipy.optimize import least_squares
         from scipy.stats import t as student
 
@@ -209,7 +222,8 @@ class Calibration:
 
         def fun(z):
             if "z" not in cache or not np.array_equal(cache["z"], z):  # one call per point
-                y, d = model(z * scale)
+                budget.check()
+                y, d = budget.call(model, z * scale)
                 cache.update(
                     z=z.copy(),
                     y=y,

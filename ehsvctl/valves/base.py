@@ -27,6 +27,10 @@ P_VAP = 2.0e3
 # owns its own x_SM parameter; this is the valve envelope used by tests/maps.
 X_SM = 5.0e-4
 
+#: Points per block of the numpy path (:meth:`ValveLaw.p12`): the handful of
+#: temporaries a law makes stay in cache (32768 doubles = 256 kB each).
+BLOCK = 32768
+
 
 @dataclass(frozen=True)
 class SemiEmpiricalParams(Params):
@@ -139,9 +143,26 @@ class ValveLaw(Generic[P]):
     # -- evaluation -----------------------------------------------------
     def p12(self, xs, q, psr):
         """Vectorised P12 [Pa]; inputs broadcast together.  Finite, with the law's
-        sign, for any finite input (:mod:`ehsvctl.valves._extreme`)."""
+        sign, for any finite input (:mod:`ehsvctl.valves._extreme`).
+
+        Large inputs go through :meth:`law` in blocks of :data:`BLOCK` points,
+        so its temporaries stay in cache (twice as fast on 200,000 points).
+        """
         xs, q, psr = np.broadcast_arrays(*check_operating_inputs(xs, q, psr))
-        return _extreme.finite(self.law, lambda *a: _extreme.exact_rational(self, *a), xs, q, psr)
+        return _extreme.finite(
+            self._in_blocks, lambda *a: _extreme.exact_rational(self, *a), xs, q, psr
+        )
+
+    def _in_blocks(self, xs, q, psr):
+        if xs.size <= BLOCK:
+            return self.law(xs, q, psr)
+        out = np.empty(xs.shape)
+        flat = out.reshape(-1)
+        fx, fq, fp = (np.ravel(a) for a in (xs, q, psr))
+        for i in range(0, flat.size, BLOCK):
+            sl = slice(i, i + BLOCK)
+            flat[sl] = self.law(fx[sl], fq[sl], fp[sl])
+        return out
 
     def expr(self, xs, q, psr):
         """The CasADi expression of the law for symbolic inputs."""

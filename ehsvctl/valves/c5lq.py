@@ -9,13 +9,13 @@ turbulent with a small laminar part, whose opening starts at a lap with a
 rounded edge.  The flow split is a quadratic, pre-solved in closed form, so
 the law has no algebraic loop and a closed-form flow form.
 
-    k = G_PQ C_Lk,  x_e = max(|x_S|, x_SS),  s = max(P_SR, P_vap) / P_SR
+    k = G_PQ C_Lk,  x_e = max(|x_S|, x_SS)
     P_P = P_SR x_S / (x_e + k x_SS)                        zero-flow pressure (C5)
     o   = c_n sp(|x_S| - lambda x_SS, epsilon x_SS)        metering opening
     sp(u, e) = (u + sqrt(u^2 + e^2)) / 2
-    R_1 = (1 - theta) G_PQ x_SS / s,  R_2 = theta (G_PQ x_SS)^2 / P_n
-    Q_J = s C_Lk D + o y,   D = R_1 y + R_2 y |y|          leakage + metering
-    y   = 2 Q_J / (A + sqrt(A^2 + 4 s C_Lk R_2 |Q_J|)),    A = o + s C_Lk R_1
+    R_1 = (1 - theta) G_PQ x_SS,  R_2 = theta (G_PQ x_SS)^2 / P_n
+    Q_J = C_Lk D + o y,   D = R_1 y + R_2 y |y|            leakage + metering
+    y   = 2 Q_J / (A + sqrt(A^2 + 4 C_Lk R_2 |Q_J|)),      A = o + C_Lk R_1
     P12 = P_P - R_1 y - R_2 y |y|
 
 G_PQ keeps the seed's meaning, the rated pressure-to-flow ratio: c_n makes the
@@ -24,7 +24,9 @@ opening r x_SS = x_SM (r = 5, x_SM = 5 x_SS, seed) G_Q x_SM with
 G_Q = P_n / (G_PQ x_SS), whatever the lap and edge.
 theta = 0.99 is the metering's turbulent share at rated flow (a sharp-edged
 orifice is turbulent at working flows; the 1 % laminar part keeps dQ/dP finite
-at zero pressure drop, as HF's low-Reynolds term does).
+at zero pressure drop, as HF's low-Reynolds term does).  Nothing divides by
+P_SR, so the law is finite down to P_SR -> 0 without C5's vapour floor (P_vap
+has no effect here).
 """
 
 from __future__ import annotations
@@ -69,46 +71,47 @@ class ModelC5LQ(ValveLaw[C5LQParams]):
     Params = C5LQParams
     has_flow_form = True
 
-    def _losses(self, s=1.0):
-        """(R_1, R_2): laminar and turbulent metering coefficients."""
-        p = self.params
-        r1 = (1.0 - TURBULENT_SHARE) * p.gpq * p.xss / s
-        r2 = TURBULENT_SHARE * (p.gpq * p.xss) ** 2 / RATED_SUPPLY
-        return r1, r2
+    def _consts(self):
+        """Scalars of the law: k x_SS, R_1, R_2, lap and edge [m], c_n, C_Lk.
 
-    def opening(self, xs):
-        """Metering opening o(x_S) [m]: the lap's dead band with a rounded edge.
-
-        Scaled so that the no-load flow at the rated opening and supply is
-        G_Q x_SM (G_Q = P_n / (G_PQ x_SS)), as ``characterise`` measures it.
+        Plain floats for a numeric law, CasADi expressions for a parametric one.
         """
         p = self.params
-        e, r = p.edge * p.xss, RATED_OPENING
-        r1, r2 = self._losses()
-        k = p.gpq * p.clk
-        d_r = RATED_SUPPLY * r / (r + k)  # no-load metering drop there (P_P)
+        kx = p.gpq * p.clk * p.xss
+        r1 = (1.0 - TURBULENT_SHARE) * p.gpq * p.xss
+        r2 = TURBULENT_SHARE * (p.gpq * p.xss) ** 2 / RATED_SUPPLY
+        lap, e, r = p.lap * p.xss, p.edge * p.xss, RATED_OPENING
+        # c_n: the no-load flow at the rated opening and supply is G_Q x_SM,
+        # G_Q = P_n / (G_PQ x_SS), as characterise measures it
+        d_r = RATED_SUPPLY * r * p.xss / (r * p.xss + kx)  # metering drop there (P_P)
         y_r = 2.0 * d_r / (r1 + op.sqrt(r1 * r1 + 4.0 * r2 * d_r))
         q_r = RATED_SUPPLY * r / p.gpq - p.clk * d_r  # rated flow minus the leakage
-        c_n = q_r / (op.smooth_ramp((r - p.lap) * p.xss, e) * y_r)
-        return c_n * op.smooth_ramp(op.fabs(xs) - p.lap * p.xss, e)
+        c_n = q_r / (op.smooth_ramp(r * p.xss - lap, e) * y_r)
+        return kx, r1, r2, lap, e, c_n, p.clk
 
-    def _parts(self, xs, psr):
-        """(P_P, o, R_1, R_2, leakage conductance) at x_S and P_SR."""
-        p = self.params
-        xe = op.fmax(op.fabs(xs), p.xss)
-        s = op.fmax(psr, p.pvap) / psr
-        pp = psr * xs / (xe + p.gpq * p.clk * p.xss)
-        r1, r2 = self._losses(s)
-        return pp, self.opening(xs), r1, r2, s * p.clk
+    def opening(self, xs):
+        """Metering opening o(x_S) [m]: the lap's dead band with a rounded edge."""
+        _, _, _, lap, e, c_n, _ = self._consts()
+        return c_n * op.smooth_ramp(op.fabs(xs) - lap, e)
+
+    def _common(self, xs, psr):
+        """(P_P, o): zero-flow pressure and metering opening, |x_S| taken once."""
+        kx, _, _, lap, e, c_n, _ = self._consts()
+        xa = op.fabs(xs)
+        pp = psr * xs / (op.fmax(xa, self.params.xss) + kx)
+        u = xa - lap
+        return pp, (0.5 * c_n) * (u + op.sqrt(u * u + e * e))  # c_n sp(u, e)
 
     def law(self, xs, q, psr):
-        pp, o, r1, r2, c = self._parts(xs, psr)
+        _, r1, r2, _, _, _, c = self._consts()
+        pp, o = self._common(xs, psr)
         a = o + c * r1
-        y = 2.0 * q / (a + op.sqrt(a * a + 4.0 * c * r2 * op.fabs(q)))
-        return pp - (r1 + r2 * op.fabs(y)) * y
+        y = q / (a + op.sqrt(a * a + (4.0 * c * r2) * op.fabs(q)))  # half the root
+        return pp - ((2.0 * r1) + (4.0 * r2) * op.fabs(y)) * y
 
     def flow(self, xs, p12, psr):
-        pp, o, r1, r2, c = self._parts(xs, psr)
+        _, r1, r2, _, _, _, c = self._consts()
+        pp, o = self._common(xs, psr)
         d = pp - p12
-        y = 2.0 * d / (r1 + op.sqrt(r1 * r1 + 4.0 * r2 * op.fabs(d)))
+        y = 2.0 * d / (r1 + op.sqrt(r1 * r1 + (4.0 * r2) * op.fabs(d)))
         return o * y + c * d
