@@ -22,17 +22,9 @@ from __future__ import annotations
 import numpy as np
 
 from .valves import _ops as op
+from .valves.c5lq import loss_coefficients, per_opening
 
 __all__ = ["metering_opening"]
-
-
-def _per_opening(d, g_pq, x_ss, psr):
-    """C5LQ's metering flow per unit opening at drop ``d`` (its loss law)."""
-    from .valves.c5lq import RATED_SUPPLY, TURBULENT_SHARE
-
-    r1 = (1.0 - TURBULENT_SHARE) * g_pq * x_ss
-    r2 = TURBULENT_SHARE * (g_pq * x_ss) ** 2 / RATED_SUPPLY
-    return 2.0 * d / (r1 + np.sqrt(r1 * r1 + 4.0 * r2 * np.abs(d)))
 
 
 def metering_opening(xs, q_noload, p_blocked, psr, x_ss, g_pq, c_lk):
@@ -55,7 +47,7 @@ def metering_opening(xs, q_noload, p_blocked, psr, x_ss, g_pq, c_lk):
     # the two halves averaged (odd curves), then the leakage taken out
     q = 0.5 * (np.asarray(q_noload)[pos] - np.asarray(q_noload)[::-1][pos])
     pp = 0.5 * (np.asarray(p_blocked)[pos] - np.asarray(p_blocked)[::-1][pos])
-    y = _per_opening(pp, g_pq, x_ss, psr)
+    y = per_opening(pp, *loss_coefficients(g_pq, x_ss))
     o = (q - c_lk * pp) / y
     ratio = o / o[-1]
     x_max = x[-1]

@@ -7,6 +7,9 @@ both the vectorised evaluation and the symbolic graph.
 
 from __future__ import annotations
 
+import decimal
+from fractions import Fraction
+
 import casadi as ca
 import numpy as np
 
@@ -30,7 +33,20 @@ def fabs(a):
 
 
 def sqrt(a):
-    return ca.sqrt(a) if is_symbolic(a) else np.sqrt(a)
+    if is_symbolic(a):
+        return ca.sqrt(a)
+    if isinstance(a, Fraction):
+        return _fraction_sqrt(a)
+    return np.sqrt(a)
+
+
+def _fraction_sqrt(a: Fraction) -> Fraction:
+    """Square root of a rational to 60 digits (the exact re-evaluation of
+    :mod:`ehsvctl.valves._extreme`; float64 keeps 16 of them)."""
+    with decimal.localcontext() as ctx:
+        ctx.prec, ctx.Emax, ctx.Emin = 60, 10**6, -(10**6)
+        root = (decimal.Decimal(a.numerator) / decimal.Decimal(a.denominator)).sqrt()
+    return Fraction(root)
 
 
 def tanh(a):
@@ -56,7 +72,7 @@ def smooth_ramp(u, eps):
     Within eps^2 / (4 |u|) of max(u, 0); used where a length must stay
     positive with a physical scale (HF openings, scale ~ the clearance).
     """
-    return 0.5 * (u + sqrt(u * u + eps * eps))
+    return (u + sqrt(u * u + eps * eps)) / 2  # (not * 0.5: stays exact for Fractions)
 
 
 def corner(u, w):

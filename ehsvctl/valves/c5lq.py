@@ -38,13 +38,30 @@ from . import _ops as op
 from .base import SemiEmpiricalParams, ValveLaw
 
 __all__ = ["ModelC5LQ", "C5LQParams", "RATED_SUPPLY", "RATED_OPENING", "TURBULENT_SHARE"]
+__all__ += ["loss_coefficients", "per_opening"]
 
 #: Supply pressure at which the seed gives G_PQ (section 6) [Pa].
-RATED_SUPPLY = 20e6
+RATED_SUPPLY = 20_000_000
 #: Rated opening over x_SS: x_SM = 5 x_SS (seed; EHAParams.x_sm, valves.X_SM).
-RATED_OPENING = 5.0
+RATED_OPENING = 5
 #: Turbulent share theta of the metering loss at rated flow (fixed, see above).
 TURBULENT_SHARE = 0.99
+# the share as integers, so the law also runs in exact rational arithmetic
+# (ehsvctl.valves._extreme): r1 = G_PQ x_SS / 100, r2 = 99 (G_PQ x_SS)^2 / (100 P_n)
+_SHARE_NUM, _SHARE_DEN = 99, 100
+
+
+def loss_coefficients(gpq, xss):
+    """(R_1, R_2): laminar [Pa s/m^2] and turbulent [Pa s^2/m^4] metering coefficients."""
+    r1 = (_SHARE_DEN - _SHARE_NUM) * gpq * xss / _SHARE_DEN
+    r2 = _SHARE_NUM * (gpq * xss) ** 2 / (_SHARE_DEN * RATED_SUPPLY)
+    return r1, r2
+
+
+def per_opening(d, r1, r2):
+    """Metering flow per unit opening y [m^2/s] at metering drop ``d`` [Pa]:
+    the root of R_1 y + R_2 y |y| = d, written without cancellation."""
+    return 2 * d / (r1 + op.sqrt(r1 * r1 + (4 * r2) * op.fabs(d)))
 
 
 @dataclass(frozen=True)
@@ -78,13 +95,12 @@ class ModelC5LQ(ValveLaw[C5LQParams]):
         """
         p = self.params
         kx = p.gpq * p.clk * p.xss
-        r1 = (1.0 - TURBULENT_SHARE) * p.gpq * p.xss
-        r2 = TURBULENT_SHARE * (p.gpq * p.xss) ** 2 / RATED_SUPPLY
+        r1, r2 = loss_coefficients(p.gpq, p.xss)
         lap, e, r = p.lap * p.xss, p.edge * p.xss, RATED_OPENING
         # c_n: the no-load flow at the rated opening and supply is G_Q x_SM,
         # G_Q = P_n / (G_PQ x_SS), as characterise measures it
         d_r = RATED_SUPPLY * r * p.xss / (r * p.xss + kx)  # metering drop there (P_P)
-        y_r = 2.0 * d_r / (r1 + op.sqrt(r1 * r1 + 4.0 * r2 * d_r))
+        y_r = per_opening(d_r, r1, r2)
         q_r = RATED_SUPPLY * r / p.gpq - p.clk * d_r  # rated flow minus the leakage
         c_n = q_r / (op.smooth_ramp(r * p.xss - lap, e) * y_r)
         return kx, r1, r2, lap, e, c_n, p.clk
@@ -100,18 +116,18 @@ class ModelC5LQ(ValveLaw[C5LQParams]):
         xa = op.fabs(xs)
         pp = psr * xs / (op.fmax(xa, self.params.xss) + kx)
         u = xa - lap
-        return pp, (0.5 * c_n) * (u + op.sqrt(u * u + e * e))  # c_n sp(u, e)
+        return pp, c_n * (u + op.sqrt(u * u + e * e)) / 2  # c_n sp(u, e)
 
     def law(self, xs, q, psr):
         _, r1, r2, _, _, _, c = self._consts()
         pp, o = self._common(xs, psr)
         a = o + c * r1
-        y = q / (a + op.sqrt(a * a + (4.0 * c * r2) * op.fabs(q)))  # half the root
-        return pp - ((2.0 * r1) + (4.0 * r2) * op.fabs(y)) * y
+        y = q / (a + op.sqrt(a * a + (4 * c * r2) * op.fabs(q)))  # half the root
+        return pp - (2 * r1 + (4 * r2) * op.fabs(y)) * y
 
     def flow(self, xs, p12, psr):
         _, r1, r2, _, _, _, c = self._consts()
         pp, o = self._common(xs, psr)
         d = pp - p12
-        y = 2.0 * d / (r1 + op.sqrt(r1 * r1 + (4.0 * r2) * op.fabs(d)))
+        y = per_opening(d, r1, r2)
         return o * y + c * d
