@@ -244,7 +244,7 @@ MESSAGES = [
     ),
     (
         lambda: ehsvctl.valve("C4"),
-        "unknown valve model 'C4'; allowed: linear, A, C1, C2, C3, C5, HF",
+        "unknown valve model 'C4'; allowed: linear, A, C1, C2, C3, C5, C5LQ, HF",
     ),
     (
         lambda: HFParams.preset("wide"),

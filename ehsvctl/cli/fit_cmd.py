@@ -13,7 +13,7 @@ from ._common import force_option, main_group, max_time_option, out_option
 _NAMES = ("fit.json", "fit.png", "params.toml")
 
 
-def _parse_bounds(items) -> dict:
+def _parse_bounds(items: tuple[str, ...]) -> dict[str, tuple[float, float]]:
     out = {}
     for item in items:
         name, sep, rng = item.partition("=")
@@ -65,7 +65,16 @@ def _parse_bounds(items) -> dict:
 @out_option
 @max_time_option
 @force_option
-def fit_cmd(data_file, law, names, bounds, eha_file, signals, out, force):
+def fit_cmd(
+    data_file: str,
+    law: str,
+    names: str,
+    bounds: tuple[str, ...],
+    eha_file: str | None,
+    signals: str | None,
+    out: str,
+    force: bool,
+) -> None:
     """Fit a law's parameters to data; write DIR/fit.json, DIR/fit.png, DIR/params.toml.
 
     fit.json holds params, ci (95 %), nrmse_before, nrmse_after, the

@@ -13,13 +13,22 @@ name the file, the column and the line.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..eha import Scenario
 from ..eha.series_csv import read_series
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from ..eha import SimResult
+    from ..valves import ValveLaw
 
 __all__ = ["MapData", "SeriesData", "load_data", "SERIES_SIGNALS"]
 
@@ -59,7 +68,14 @@ class MapData:
         return self.xs.size
 
     @classmethod
-    def from_law(cls, law, xs=None, q=None, psr=(20e6,), max_abs: float | None = None):
+    def from_law(
+        cls,
+        law: str | ValveLaw,
+        xs: ArrayLike | None = None,
+        q: ArrayLike | None = None,
+        psr: ArrayLike = (20e6,),
+        max_abs: float | None = None,
+    ) -> MapData:
         """P12 of ``law`` (name or ValveLaw) on the grid ``xs`` x ``q`` x ``psr``.
 
         Defaults: the Figure-6 grid (x_S over +-0.3 mm, Q_J in 0, +-1, +-2,
@@ -78,7 +94,13 @@ class MapData:
         return cls(X[keep], Q[keep], P[keep], p12[keep], source=f"law {law.name}")
 
     @classmethod
-    def load_flow(cls, law, xs=None, ratios=None, psr=(20e6,)):
+    def load_flow(
+        cls,
+        law: str | ValveLaw,
+        xs: ArrayLike | None = None,
+        ratios: ArrayLike | None = None,
+        psr: ArrayLike = (20e6,),
+    ) -> MapData:
         """The load-flow characteristic of ``law``: Q_J at imposed x_S and P12.
 
         P12 = ratio * P_SR on the grid ``xs`` x ``ratios`` x ``psr``; defaults:
@@ -102,7 +124,7 @@ class MapData:
         d = read_series(path, required=_MAP_COLUMNS, shift_time=False)
         return cls(d["xs"], d["q"], d["psr"], d["p12"], source=str(path))
 
-    def to_pandas(self):
+    def to_pandas(self) -> pd.DataFrame:
         import pandas as pd
 
         return pd.DataFrame({c: getattr(self, c) for c in _MAP_COLUMNS})
@@ -167,7 +189,9 @@ class SeriesData:
         return cls(d["t"], d["com"], d["load"], d["psr"], sig, source=str(path))
 
     @classmethod
-    def from_result(cls, res, signals=("x",), noise: float = 0.0, seed: int = 0) -> SeriesData:
+    def from_result(
+        cls, res: SimResult, signals: Sequence[str] = ("x",), noise: float = 0.0, seed: int = 0
+    ) -> SeriesData:
         """Data from a :class:`~ehsvctl.SimResult` (e.g. HF), with optional noise.
 
         ``noise`` is the standard deviation of additive Gaussian noise as a
@@ -180,7 +204,7 @@ class SeriesData:
             sig[n] = y + noise * np.max(np.abs(y)) * rng.standard_normal(y.shape)
         return cls(res.t, res["com"], res["load"], res["psr"], sig, source=f"model {res.model}")
 
-    def to_pandas(self):
+    def to_pandas(self) -> pd.DataFrame:
         import pandas as pd
 
         cols = {"t": self.t, "com": self.com, "load": self.load, "psr": self.psr}

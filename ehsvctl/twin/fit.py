@@ -22,7 +22,8 @@ import dataclasses
 import math
 import warnings
 from collections.abc import Mapping, Sequence
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,6 +32,9 @@ from ..metrics import nrmse
 from ..valves import ValveLaw
 from ..valves import valve as make_valve
 from .data import MapData, SeriesData
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["Calibration", "fit", "IdentifiabilityWarning", "CORRELATION_LIMIT"]
 
@@ -189,7 +193,7 @@ class Calibration:
         return series, {s: data.signals[s] for s in sig}
 
     # -- fit --------------------------------------------------------------------------
-    def fit(self, data) -> Calibration:
+    def fit(self, data: MapData | SeriesData) -> Calibration:
         """Fit to ``data`` (MapData or SeriesData); returns self."""
         from .. import guard
 
@@ -357,7 +361,7 @@ class Calibration:
         if not hasattr(self, "params_"):
             raise ValueError("this Calibration is not fitted yet; call .fit(data) first")
 
-    def plot(self):
+    def plot(self) -> Figure:
         """Data, start and fitted model per signal, and the residuals."""
         from .plots import plot_fit
 
@@ -365,7 +369,12 @@ class Calibration:
         return plot_fit(self)
 
 
-def fit(data, law: str | ValveLaw = "C5", params: Sequence[str] = ("gpq", "clk"), **kwargs):
+def fit(
+    data: MapData | SeriesData | str | Path,
+    law: str | ValveLaw = "C5",
+    params: Sequence[str] = ("gpq", "clk"),
+    **kwargs: Any,
+) -> Calibration:
     """Fit ``law``'s ``params`` to ``data``: ``Calibration(law, params, **kwargs).fit(data)``.
 
     ``data`` is a :class:`~ehsvctl.twin.data.MapData`, a

@@ -21,11 +21,19 @@ not tuned to it: each case is reported.  Every case stays inside the stroke.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..eha import Scenario
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from ..eha import EHAParams
+    from ..valves import ValveLaw
 
 __all__ = ["Case", "heldout_family", "FAMILY_MASSES", "run_family"]
 
@@ -157,7 +165,7 @@ def _scenarios() -> list[tuple[str, str, Scenario]]:
     return out
 
 
-def heldout_family(masses=FAMILY_MASSES) -> list[Case]:
+def heldout_family(masses: Sequence[float] = FAMILY_MASSES) -> list[Case]:
     """The 8 scenarios x ``masses`` cases (names ``<scenario>@<mass>kg``)."""
     return [
         Case(f"{name}@{m:g}kg", kind, sc, float(m))
@@ -166,7 +174,13 @@ def heldout_family(masses=FAMILY_MASSES) -> list[Case]:
     ]
 
 
-def run_family(models, cases=None, params=None, valve_params=None, reference: str = "HF"):
+def run_family(
+    models: Sequence[str | ValveLaw],
+    cases: list[Case] | None = None,
+    params: EHAParams | None = None,
+    valve_params: dict | None = None,
+    reference: str = "HF",
+) -> pd.DataFrame:
     """NRMSE% of x_J (and v, x_S, P12) against ``reference`` for every case.
 
     Parameters
@@ -187,11 +201,12 @@ def run_family(models, cases=None, params=None, valve_params=None, reference: st
     """
     import pandas as pd
 
-    from ..eha import EHA, EHAParams
+    from ..eha import EHA
+    from ..eha import EHAParams as _EHAParams
     from ..metrics import NRMSE_SIGNALS, nrmse
 
     cases = heldout_family() if cases is None else cases
-    base = params or EHAParams()
+    base = params or _EHAParams()
     rows = []
     for c in cases:
         p = base.replace(mass=c.mass)
