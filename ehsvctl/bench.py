@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import guard
+from ._progress import bar as progress_bar
 from .bench_figures import REFERENCE, plot_bench, plot_nrmse, plot_signals
 from .io import file_record, jsonable, versions
 from .metrics import NRMSE_SIGNALS, nrmse_table
@@ -81,13 +82,6 @@ def _load_params(params):
     raise ValueError(
         f"params must be an EHAParams, a TOML path or None, got {type(params).__name__}"
     )
-
-
-def _bar(items, desc: str, unit: str, progress: bool):
-    """A tqdm bar on stderr that clears itself (none when ``progress`` is off)."""
-    from tqdm.auto import tqdm
-
-    return tqdm(items, desc=desc, unit=unit, file=sys.stderr, disable=not progress, leave=False)
 
 
 def _params_source(given, params) -> str:
@@ -249,7 +243,7 @@ class BenchResult:
                 ("signals.png", self.plot_signals),
                 ("nrmse.png", self.plot_nrmse),
             )
-            bar = _bar(figures, "ehsvctl bench: figures", "fig", progress)
+            bar = progress_bar(figures, "ehsvctl bench: figures", "fig", progress)
             for name, plot in bar:
                 bar.set_postfix_str(name)
                 fig = plot()
@@ -347,7 +341,7 @@ def run_bench(
     tables, results, solver_stats, walls, valve_records, failures = [], {}, {}, {}, {}, {}
     eha_record = None
     t_all = time.perf_counter()
-    bar = _bar(names, "ehsvctl bench", "model", progress)
+    bar = progress_bar(names, "ehsvctl bench", "model", progress)
     with guard.budget("bench", "bench", max_wall_time):
         for name in bar:
             bar.set_postfix_str(name)

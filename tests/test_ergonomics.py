@@ -304,6 +304,8 @@ def test_top_level_help_shows_whole_first_lines(cli):
     for name in ("bench", "map", "params", "report", "scenario", "tune"):
         first = group.commands[name].help.strip().splitlines()[0]
         assert f"{name} {first}" in text
+    code, out, _ = cli(["study", "--help"])  # a subgroup lists its commands whole too
+    assert code == 0 and "..." not in out.split("Commands:")[1]
 
 
 def test_api_and_cli_spell_force_their_own_way(tmp_path, cli):
@@ -354,3 +356,40 @@ def test_cli_messages_speakcli(cli):
     for f in sorted((ROOT / "ehsvctl" / "cli").glob("*.py")):
         for s in re.findall(r'"([^"\n]*)"', f.read_text()):
             assert not re.search(r"\b[a-z_]+=(True|False|'[^']*')", s), (f.name, s)
+
+
+# -- progress ----------------------------------------------------------------------------
+#: commands that finish within ~2 s (no bar needed), and loop's tune/report (issue 8)
+QUICK = {"map", "params", "scenario", "tune", "report"}
+
+
+def test_long_commands_have_a_progress_switch():
+    from ehsvctl.cli import _register
+    from ehsvctl.cli._common import main_group
+
+    _register()
+
+    def leaves(group, prefix=""):
+        for name, cmd in group.commands.items():
+            if hasattr(cmd, "commands"):
+                yield from leaves(cmd, f"{prefix}{name} ")
+            else:
+                yield f"{prefix}{name}", cmd
+
+    checked = []
+    for name, cmd in leaves(main_group):
+        if name.split()[0] in QUICK or name == "study metrics":
+            continue
+        opts = {o for p in cmd.params for o in (*p.opts, *p.secondary_opts)}
+        assert {"--progress", "--no-progress"} <= opts, name
+        checked.append(name)
+    assert {"bench", "export", "monitor", "study run"} <= set(checked)
+
+
+def test_stages_bar_names_the_step_on_stderr(capsys):
+    from ehsvctl._progress import stages
+
+    seen = list(stages(["accuracy", "compile"], "ehsvctl export: c", True))
+    err = capsys.readouterr().err
+    assert seen == ["accuracy", "compile"] and "ehsvctl export: c" in err and "compile" in err
+    assert list(stages(["a"], "x", False)) == ["a"] and capsys.readouterr().err == ""

@@ -14,7 +14,10 @@ from ..valves import VALVE_MODELS, check_models
 
 
 class _Group(click.Group):
-    """A group whose command list shows each command's whole first line."""
+    """A group whose command list shows each command's whole first line
+    (its subgroups too: ``group_class = type`` makes them this class)."""
+
+    group_class = type
 
     def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
         rows = []

@@ -6,7 +6,7 @@ import json
 
 import click
 
-from ._common import force_option, main_group, out_option
+from ._common import force_option, main_group, out_option, progress_option
 
 
 @main_group.command("export")
@@ -54,6 +54,7 @@ from ._common import force_option, main_group, out_option
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the export record as JSON.")
 @force_option
+@progress_option
 def export_cmd(
     law: str,
     fmt: str,
@@ -66,6 +67,7 @@ def export_cmd(
     check: bool,
     as_json: bool,
     force: bool,
+    progress: bool,
 ) -> None:
     """Export the EHA with an explicit valve law for real-time use.
 
@@ -86,6 +88,7 @@ def export_cmd(
         build=build,
         check=check,
         force=force,
+        progress=progress,
     )
     info = res.info
     if as_json:

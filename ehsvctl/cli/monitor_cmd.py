@@ -6,7 +6,7 @@ import json
 
 import click
 
-from ._common import force_option, main_group, max_time_option
+from ._common import force_option, main_group, max_time_option, progress_option
 
 
 @main_group.command("monitor")
@@ -42,6 +42,7 @@ from ._common import force_option, main_group, max_time_option
     help="Write monitor.json, residuals.csv, residuals.png, report.md here.",
 )
 @force_option
+@progress_option
 @max_time_option
 def monitor_cmd(
     plant: str,
@@ -52,6 +53,7 @@ def monitor_cmd(
     as_json: bool,
     out: str | None,
     force: bool,
+    progress: bool,
 ) -> None:
     """Inject faults into the PLANT and watch it with the TWIN's residuals.
 
@@ -73,7 +75,7 @@ def monitor_cmd(
         faults = flt.faults_from_toml(scenario_file) + faults
 
     def run() -> MonitorResult:
-        cal = calibrate(plant, twin, settings=MonitorSettings(use_dp=use_dp))
+        cal = calibrate(plant, twin, settings=MonitorSettings(use_dp=use_dp), progress=progress)
         return monitor(plant, twin, scenario, faults, calibration=cal)
 
     if out is not None:

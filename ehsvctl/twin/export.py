@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .._params import load_toml
+from .._progress import stages
 from ..eha import EHA, EHAParams, Scenario, seed_scenario
 from ..io import jsonable, output_dir, reserve, versions
 from ..metrics import nrmse
@@ -131,6 +132,7 @@ def export(
     build: bool = False,
     check: bool = False,
     force: bool = False,
+    progress: bool = False,
 ) -> ExportResult:
     """Export the EHA with valve law ``law`` for real-time use.
 
@@ -159,6 +161,8 @@ def export(
         C: build, replay ``scenario.csv`` and score it against
         ``eha.simulate``; FMU: ``validate_fmu`` and an FMPy run scored the
         same way.  The scores go to ``export.json`` under ``"check"``.
+    progress : bool
+        Show the steps (accuracy runs, code, compilation, check) on stderr.
     force : bool
         Replace existing files.
 
@@ -193,11 +197,23 @@ def export(
 
         fmu.fmi_headers()  # FMPy present, before any work
     with reserve(out, names, force):  # OUT checked and held before any work
-        info = _write(eha, format, out, names, scenario, h, method, n_newton, build, check, force)
+        steps = stages(_steps(format, build, check), f"ehsvctl export: {format}", progress)
+        info = _write(
+            eha, format, out, names, scenario, h, method, n_newton, build, check, force, steps
+        )
     return ExportResult(Path(out), names, info)
 
 
-def _write(eha, format, out, names, scenario, h, method, n_newton, build, check, force) -> dict:
+def _steps(format, build, check) -> list[str]:
+    """The export's steps, for the progress bar."""
+    if format == "c":
+        return ["accuracy", "C code", *(["compile"] if build or check else []),
+                *(["check run"] if check else [])]  # fmt: skip
+    return ["accuracy", "FMU", *(["check run"] if check else [])]
+
+
+def _write(eha, format, out, names, scenario, h, method, n_newton, build, check, force, steps):
+    next(steps)
     acc = accuracy(eha, scenario, h, method, n_newton)
     info = dict(
         law=eha.name,
@@ -210,11 +226,14 @@ def _write(eha, format, out, names, scenario, h, method, n_newton, build, check,
     if format == "c":
         info.update(method=method, n_newton=n_newton, h=h, accuracy=acc)
         with output_dir(out, names, force=force) as tmp:
+            next(steps)
             ccode.write_c(tmp, ccode.parametric_point(eha), method, n_newton, h, acc)
             (tmp / "scenario.csv").write_text(scenario_csv(scenario))
             if build or check:
+                next(steps)
                 exe = build_harness(tmp)
             if check:
+                next(steps)
                 df, summary = run_harness(exe, tmp / "scenario.csv", h, scenario.x0)
                 info["check"] = dict(_compare(df, eha, scenario, h), harness=summary)
             _finish(tmp, info, names)
@@ -223,11 +242,14 @@ def _write(eha, format, out, names, scenario, h, method, n_newton, build, check,
 
         fmu_name = names[0]
         with output_dir(out, names, force=force) as tmp:
+            next(steps)
             info.update(fmu.build_fmu(eha, tmp / fmu_name, scenario))
             (tmp / "scenario.csv").write_text(scenario_csv(scenario))
             if check:
+                next(steps)
                 info["check"] = fmu.check_fmu(tmp / fmu_name, eha, scenario)
             _finish(tmp, info, names)
+    next(steps, None)  # closes the bar
     return info
 
 

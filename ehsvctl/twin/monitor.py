@@ -263,8 +263,12 @@ def _eha(model) -> EHA:
 _CACHE: dict = {}
 
 
-def calibrate(plant="HF", twin="C5", scenarios=None, settings=None) -> Calibration:
-    """Fit bands and thresholds on nominal plant runs (default: the calibration family)."""
+def calibrate(
+    plant="HF", twin="C5", scenarios=None, settings=None, *, progress: bool = False
+) -> Calibration:
+    """Fit bands and thresholds on nominal plant runs (default: the calibration family);
+    ``progress`` shows a bar over the runs on stderr."""
+    from .._progress import bar
     from .scenarios import calibration_scenarios
 
     plant, twin = _eha(plant), _eha(twin)
@@ -277,7 +281,7 @@ def calibrate(plant="HF", twin="C5", scenarios=None, settings=None) -> Calibrati
         return _CACHE[key]
     i_rated = plant.params.i_rated
     feats = []
-    for sc in scenarios:
+    for sc in bar(scenarios, "ehsvctl monitor: calibration", "run", progress):
         meas, tw = _pair(plant, twin, sc, (), s)
         feats.append(features(meas.signals, tw, i_rated, s))
     nb = s.n_bins
