@@ -365,7 +365,7 @@ WALK = [
     (
         "monitor",
         "budget",
-        ["monitor", "--scenario", "{long}", "--max-time", "0.2"],
+        ["monitor", "--scenario", "{long}", "--max-time", "0.2", "--no-progress"],
         r"simulation failed: .*budget --max-time=0.2 s exceeded",
     ),
     (
