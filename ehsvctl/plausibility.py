@@ -15,11 +15,19 @@ Inputs (a ValueError saying why, before any work)
   chamber past the burst pressure of the system (2.5 x rated, MIL-H-5440 /
   SAE AS5440): the hardware has failed, the model no longer describes it.
 * **Command** and initial position: inside the stroke [x_min, x_max].
+* **First-stage null bias** |i_null| <= i_rated (beyond it the first stage is
+  saturated: a hard-over, not a bias; twin faults stay within it).
 
 Results (flagged in ``SimResult.invalid``, run.json and on stderr; the CLI
 exits 2 unless ``--allow-invalid``)
 ---------------------------------------------------------------------------
 * **non-finite** values in any signal;
+* the **spool beyond its end of travel** by more than 10 % of x_SM: the real
+  stop is hard (the model's is a stiff regularised spring); driven further (a
+  first-stage bias or gain far beyond the rated current, a soft
+  ``spool_stop_gain``) the valve law is evaluated where no valve exists;
+* HF's port pressures (the DAE's algebraic states) off **port-flow continuity**
+  by more than 1 % of P_SR, checked against the closed form at 32 samples;
 * the jack **beyond an end stop by more than the contact model allows**: the
   stop is a spring k_stop (regularised over ``stop_width``), so a penetration
   delta needs a pushing force F or an impact at speed v with
@@ -43,6 +51,7 @@ __all__ = [
     "psr_range",
     "check_psr",
     "check_load",
+    "check_params",
     "check_scenario",
     "check_dwell",
     "overtravel_allowance",
@@ -103,8 +112,20 @@ def _values(scenario, name, t_end):
     return out + later[:1]
 
 
+def check_params(eha) -> None:
+    """Parameter combinations each field's own range cannot exclude."""
+    p = eha.params
+    if abs(p.i_null) > p.i_rated:
+        raise ValueError(
+            f"parameter i_null={p.i_null:g} A exceeds the rated current i_rated={p.i_rated:g} A: "
+            "a null bias beyond it is a saturated first stage, not a bias; allowed "
+            "|i_null| <= i_rated"
+        )
+
+
 def check_scenario(eha, scenario, t_end: float | None = None) -> None:
     """Inputs of a simulation inside the envelope (ValueError naming the input and why)."""
+    check_params(eha)
     p = eha.params
     t_end = float(scenario.t_end if t_end is None else t_end)
     psr = check_psr(_values(scenario, "psr", t_end), eha.valve, "scenario psr")
@@ -148,18 +169,79 @@ def overtravel_allowance(eha, psr_max: float, load_max: float, v_peak: float) ->
     )
 
 
+#: DAE port pressures may depart from the closed form by this share of P_SR
+PORT_TOL = 1e-2
+#: the spool may pass its end of travel x_SM by this share (the regularised stop)
+SPOOL_TOL = 0.1
+_CLOSED: dict = {}  # HF closed form as a CasADi map, per valve parameter set
+
+
+def _closed_form(valve, n: int):
+    key = (repr(valve.params), n)
+    f = _CLOSED.get(key)
+    if f is None:
+        import casadi as ca
+
+        xs, q, psr = (ca.SX.sym(k) for k in ("xs", "q", "psr"))
+        f = ca.Function("p12_closed", [xs, q, psr], [valve._p12_closed(xs, q, psr)]).map(n)
+        if len(_CLOSED) > 32:
+            _CLOSED.clear()
+        _CLOSED[key] = f
+    return f
+
+
+def _port_check(res, eha) -> str | None:
+    """HF's DAE: P12 of the integrated port pressures against the valve's closed form
+    at 32 samples (evenly spread, plus the fastest instant); the algebraic solution
+    loses accuracy for extreme valve geometry (tiny clearances and flows)."""
+    v, n = np.asarray(res["v"]), len(res.t)
+    k = np.unique(np.append(np.linspace(0, n - 1, 31).astype(int), np.argmax(np.abs(v))))
+    k = np.resize(k, 32)
+    f = _closed_form(eha.valve, 32)
+    ref = np.asarray(
+        f(res["xs"][k][None], eha.params.area * v[k][None], res["psr"][k][None])
+    ).ravel()
+    dev = float(np.max(np.abs(np.asarray(res["p12"])[k] - ref)))
+    psr_max = float(np.max(res["psr"]))
+    if dev > PORT_TOL * psr_max:
+        return (
+            f"HF port pressures depart from port-flow continuity by up to {dev / 1e6:.3g} MPa "
+            f"(> {PORT_TOL:g} P_SR): the algebraic solution is inaccurate for this valve"
+        )
+    return None
+
+
 def check_result(res, eha) -> tuple[str, ...]:
-    """Reasons a simulation result leaves the valid region (empty: valid)."""
+    """Reasons a simulation result leaves the valid region (empty: valid).
+
+    Cheap on the fast path: the end-stop allowance is only worked out when
+    the jack went past a stop by more than its smoothing band.
+    """
     reasons = []
     bad = [n for n, s in res.signals.items() if not np.all(np.isfinite(np.asarray(s, float)))]
     if bad:
         return (f"non-finite values in {', '.join(bad)}",)
     p = eha.params
     x, v = np.asarray(res["x"]), np.asarray(res["v"])
+    if not eha.valve.explicit and not p.compressible and len(res.t) > 1:
+        why = _port_check(res, eha)
+        if why:
+            reasons.append(why)
+    xs_over = float(np.max(np.abs(res["xs"]))) / p.x_sm - 1.0 if "xs" in res.signals else 0.0
+    if xs_over > SPOOL_TOL:
+        k = int(np.argmax(np.abs(res["xs"])))
+        reasons.append(
+            f"spool {xs_over * 100:.3g} % beyond its end of travel x_SM at t = {res.t[k]:.6g} s "
+            f"(> {SPOOL_TOL:.0%}: the first stage drives it far past a hard stop; "
+            "check tm_gain, i_null against i_rated and spool_stop_gain)"
+        )
+    overs = (("extended", x.max() - p.x_max), ("retracted", p.x_min - x.min()))
+    if max(o for _, o in overs) <= 5.0 * p.stop_width:  # inside the smoothing band
+        return tuple(reasons)
     psr_max = float(np.max(res["psr"]))
     load_max = float(np.max(np.abs(res["load"])))
     allow = overtravel_allowance(eha, psr_max, load_max, float(np.max(np.abs(v))))
-    for side, over in (("extended", x.max() - p.x_max), ("retracted", p.x_min - x.min())):
+    for side, over in overs:
         if over > allow:
             k = int(np.argmax(x) if side == "extended" else np.argmin(x))
             reasons.append(

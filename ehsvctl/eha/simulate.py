@@ -268,7 +268,9 @@ class _Runner:
             k = _first_unfilled(F)
             raise b.exceeded(a + (tout[k - 1] if k > 0 else 0.0)) from None
         except RuntimeError as exc:
-            raise _failure(eha, a, t_end, exc, solver, cap.text) from None
+            k = _first_unfilled(F)
+            reached = a + (tout[k - 1] if k > 0 else 0.0)
+            raise _failure(eha, a, t_end, exc, solver, cap.text, reached) from None
         if F.buf.ret():
             k = _first_unfilled(F)
             lo = tout[k - 1] if k > 0 else 0.0
@@ -357,11 +359,13 @@ def _first_unfilled(F) -> int:
     return int(np.argmax(cols)) if cols.any() else cols.size - 1
 
 
-def _failure(eha, a, t_end, exc, solver, text) -> SimulationError:
+def _failure(eha, a, t_end, exc, solver, text, reached) -> SimulationError:
     """SimulationError from a failed call and what the solver printed during it.
 
     SUNDIALS reports through CasADi to ``sys.stderr``, captured during the
     call (:meth:`ehsvctl.guard.Budget.native`), so nothing is run twice.
+    Without a time in that report (a failing consistent initialisation, say)
+    the time is the last output the call reached, ``reached``.
     """
     lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
     msg = lines[-1] if lines else ""
@@ -370,7 +374,7 @@ def _failure(eha, a, t_end, exc, solver, text) -> SimulationError:
         when = f"{a + float(m.group(1).rstrip(',')):.6g}" if m else ""
     except ValueError:
         when = ""
-    when = when or f"unknown (segment from {a:g} s)"
+    when = when or f"{reached:.6g} (the last output reached)"
     core = str(exc).strip().splitlines()[-1]
     return SimulationError(
         f"model {eha.name}: {solver} failed at t = {when} s "

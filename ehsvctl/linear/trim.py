@@ -21,7 +21,7 @@ import numpy as np
 
 from .. import guard
 from .._params import finite_number
-from ..plausibility import check_psr
+from ..plausibility import check_params, check_psr
 from ._model import compiled
 from .flags import kink_flags
 
@@ -273,6 +273,7 @@ def trim(
     com = p.x_mid if com is None else _num("com", com, "m")
     load, psr, v = _num("load", load, "N"), _num("psr", psr, "Pa"), _num("v", v, "m/s")
     check_psr(psr, eha.valve, "psr")  # vapour pressure < P_SR <= 51.7 MPa
+    check_params(eha)
     if not p.x_min < com < p.x_max:
         raise ValueError(
             f"com={com:g} m is outside the stroke ({p.x_min:g}, {p.x_max:g}) m; "

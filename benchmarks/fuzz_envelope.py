@@ -1,0 +1,80 @@
+"""The fuzzed envelope, 10,000 cases: counts per outcome and per law (JSON).
+
+Bar: zero hangs, zero silent invalid results, zero errors that name nothing
+(see ``benchmarks/_fuzz.py`` for the cases and the verdicts).  Cases run in a
+``multiprocessing`` pool, each in a worker's main thread (where the budget
+can stop a native call); a case that does not come back within its budget
+plus a minute counts as a hang and its worker is replaced.
+
+    python benchmarks/fuzz_envelope.py [--cases 10000] [--budget 5] [--workers 2]
+        [--seed 0] [--out fuzz.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _fuzz
+
+
+def _one(args):
+    seed, budget = args
+    return _fuzz.run_case(_fuzz.sample_case(seed), budget)
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", type=int, default=10_000)
+    ap.add_argument("--budget", type=float, default=5.0, help="max_wall_time per case [s]")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0, help="first case seed")
+    ap.add_argument("--out", default=None, help="also write the JSON (and every record) here")
+    a = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    seeds = list(range(a.seed, a.seed + a.cases))
+    records, hung = [], []
+    ctx = mp.get_context("fork")
+    pool = ctx.Pool(a.workers, maxtasksperchild=200)
+    pending = [(s, pool.apply_async(_one, ((s, a.budget),))) for s in seeds]
+    for s, job in pending:
+        try:
+            records.append(job.get(timeout=a.budget + 60.0))
+        except mp.TimeoutError:  # the budget did not stop it: a hang
+            case = _fuzz.sample_case(s)
+            hung.append(s)
+            records.append(
+                dict(seed=s, law=case.law, abuse=case.abuse, outcome="hang", message="",
+                     wall_s=a.budget + 60.0, compressible=case.compressible)
+            )  # fmt: skip
+            pool.terminate()
+            pool = ctx.Pool(a.workers, maxtasksperchild=200)
+            rest = [x for x, _ in pending if x > s]
+            pending_map = {x: pool.apply_async(_one, ((x, a.budget),)) for x in rest}
+            for x in rest:
+                pending[seeds.index(x)] = (x, pending_map[x])
+    pool.close()
+    pool.join()
+    out = _fuzz.summarise(records)
+    out.update(
+        budget_s=a.budget,
+        first_seed=a.seed,
+        hung_seeds=hung,
+        total_wall_s=time.perf_counter() - t0,
+        bar_met=out["failures"] == 0,
+        failing=[r for r in records if r["outcome"] in _fuzz.FAILURES][:50],
+    )
+    text = json.dumps(out, indent=2)
+    print(text)
+    if a.out:
+        Path(a.out).write_text(text + "\n")
+    return out
+
+
+if __name__ == "__main__":
+    main()
