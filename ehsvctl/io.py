@@ -9,8 +9,9 @@ Output sets (the contract every command that writes files follows)::
 
 ``reserve`` validates OUT (not a file, no directory in the way of a name,
 existing names need ``force``), takes an exclusive lock on ``OUT/.ehsvctl.lock``
-(``flock``: released by the kernel even if the process is killed; the file is
-removed at the end), so a concurrent run fails at once with "OUT is in use",
+(a POSIX record lock: held by this process alone, not by the workers it forks,
+released by the kernel even if the process is killed; the file is removed at
+the end), so a concurrent run fails at once with "OUT is in use",
 and cleans what killed runs left next to OUT.  ``output_dir`` (which reserves
 by itself when called alone) gives a temporary folder *next to* OUT; on
 success every name is moved in by renames: old files first into a backup
@@ -33,6 +34,7 @@ returns the units in ``df.attrs["units"]``.  An existing output without
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import math
 import os
@@ -41,6 +43,7 @@ import shutil
 import signal
 import tempfile
 import threading
+import time
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -62,7 +65,7 @@ __all__ = [
 ]
 
 #: Lock file inside OUT while a run holds it (removed when it ends; a killed
-#: run's file is harmless: the lock is the kernel's flock, not the file).
+#: run's file is harmless: the lock is the kernel's, not the file).
 LOCK_NAME = ".ehsvctl.lock"
 _HELD: dict[str, tuple[int, int, int]] = {}  # realpath -> (fd, depth, thread)
 _HELD_LOCK = threading.Lock()
@@ -159,6 +162,21 @@ def _recover_locked(out: Path) -> list[str]:
     return notes
 
 
+def _gone(pid: int) -> bool:
+    """True if process ``pid`` no longer runs (exited, or a zombie not yet reaped)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:
+        return False
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] == "Z"
+    except (OSError, IndexError):
+        return False
+
+
 @contextmanager
 def _locked(out: Path, wait: bool = False) -> Iterator[None]:
     """Exclusive lock on OUT (re-entrant within a thread); ValueError if in use."""
@@ -184,13 +202,22 @@ def _locked(out: Path, wait: bool = False) -> Iterator[None]:
         yield
         return
     path = out / LOCK_NAME
+    give_up = time.monotonic() + 2.0  # for a holder that is already dead or a zombie
     while True:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
-        except BlockingIOError:
+            # a POSIX record lock: owned by this process only (a forked worker does
+            # not inherit it), released by the kernel when the process dies
+            fcntl.lockf(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except OSError as exc:
+            if exc.errno not in (errno.EACCES, errno.EAGAIN):
+                os.close(fd)
+                raise
             other = os.pread(fd, 32, 0).decode(errors="replace").strip()
             os.close(fd)
+            if other.isdigit() and _gone(int(other)) and time.monotonic() < give_up:
+                time.sleep(0.02)  # its exit is still releasing the lock
+                continue
             raise ValueError(
                 f"{out} is in use by another ehsvctl run"
                 + (f" (pid {other})" if other.isdigit() else "")
@@ -214,7 +241,7 @@ def _locked(out: Path, wait: bool = False) -> Iterator[None]:
             with contextlib.suppress(OSError):
                 os.unlink(path)  # while still locked: OUT keeps only the outputs
     finally:
-        os.close(fd)  # releases the flock
+        os.close(fd)  # releases the lock
 
 
 @contextmanager

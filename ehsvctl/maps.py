@@ -188,6 +188,8 @@ def pressure_flow_map(
     """
     if isinstance(models, str):
         models = (models,)
+    if not hasattr(models, "__iter__"):
+        check_models(models, "models")  # TypeError naming it
     classes = [law_class(m) for m in models]  # unknown name -> ValueError
     models = check_models(models, "models")  # empty, repeated
     try:

@@ -6,6 +6,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from ._args import array
 from ._typing import ArrayLike
 
 __all__ = ["nrmse", "nrmse_table", "NRMSE_SIGNALS"]
@@ -41,21 +42,20 @@ def nrmse(y: ArrayLike, y_ref: ArrayLike) -> float:
     >>> nrmse([0.0, 1.0, 2.0], [0.0, 1.0, 1.0])
     57.735
     """
-    y = np.asarray(y, dtype=float)
-    y_ref = np.asarray(y_ref, dtype=float)
-    if y.shape != y_ref.shape:
+    a, ref = array("y", y), array("y_ref", y_ref)
+    if a.shape != ref.shape:
         raise ValueError(
-            f"nrmse: shapes differ ({y.shape} vs reference {y_ref.shape}); "
+            f"nrmse: shapes differ ({a.shape} vs reference {ref.shape}); "
             "sample both on the same grid"
         )
-    if y.size == 0:
+    if a.size == 0:
         raise ValueError("nrmse: no samples")
-    if not (np.all(np.isfinite(y)) and np.all(np.isfinite(y_ref))):
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(ref))):
         raise ValueError("nrmse: signals contain NaN or inf; allowed: finite values")
-    span = float(np.max(y_ref) - np.min(y_ref))
+    span = float(np.max(ref) - np.min(ref))
     if not span > 0.0:
         raise ValueError("nrmse: the reference is constant (range 0), NRMSE undefined")
-    return float(100.0 * np.sqrt(np.mean((y - y_ref) ** 2)) / span)
+    return float(100.0 * np.sqrt(np.mean((a - ref) ** 2)) / span)
 
 
 def nrmse_table(trajectories, reference: str = "HF", signals: Iterable[str] = NRMSE_SIGNALS):

@@ -30,12 +30,14 @@ symbol for each free parameter.  Component code therefore uses
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
 
+from .._args import require
 from ..valves import ValveLaw
 from ..valves import _ops as op
 from ..valves import valve as make_valve
@@ -144,6 +146,11 @@ class EHA:
         valve_params: dict | None = None,
         **overrides: Any,
     ) -> None:
+        require("valve", valve, (str, ValveLaw), "a valve-law name or a ValveLaw")
+        if valve_params is not None:
+            require("valve_params", valve_params, Mapping, "a dict of valve-law parameters")
+        if params is not None:
+            require("params", params, EHAParams, "an ehsvctl.EHAParams")
         if isinstance(valve, ValveLaw):
             if valve_params:
                 valve = type(valve)(valve.params, **valve_params)

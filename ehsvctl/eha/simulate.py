@@ -23,6 +23,7 @@ import casadi as ca
 import numpy as np
 
 from .. import guard, plausibility
+from .._args import array, number, require
 from .._scratch import jit_workdir
 from ..errors import BudgetExceeded, SimulationError
 from . import integrators as ig
@@ -442,6 +443,14 @@ def simulate(
         and budget).  Ctrl-C raises KeyboardInterrupt, also inside SUNDIALS.
     """
     t_call = time.perf_counter()
+    from .model import EHA
+    from .scenario import Scenario
+
+    require("eha", eha, EHA, "an ehsvctl.EHA")
+    require("scenario", scenario, Scenario, "an ehsvctl.Scenario (seed_scenario(), from_toml)")
+    dt = number("dt", dt, "s")
+    if t_end is not None:
+        t_end = number("t_end", t_end, "s")
     unknown = sorted(set(options) - set(DEFAULT_OPTIONS))
     if unknown:
         raise ValueError(
@@ -475,7 +484,7 @@ def simulate(
         R, build = _runner(eha, scenario, t_end, float(dt), opts)
         P = None
         if segment_params is not None:
-            P = np.asarray(segment_params, dtype=float)
+            P = array("segment_params", segment_params)
             shape = (len(plan.segments), len(eha.p_values))
             if P.shape != shape or not np.all(np.isfinite(P)):
                 raise ValueError(

@@ -21,6 +21,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .._args import require
+
 __all__ = ["CompiledDAE", "compiled", "OUTPUTS"]
 
 #: outputs the linearisation exposes, in this order (when the model has them)
@@ -94,6 +96,9 @@ class CompiledDAE:
         return names.index(name)
 
     def check_op(self, eha, op):
+        from .trim import OperatingPoint
+
+        require("op", op, OperatingPoint, "an OperatingPoint from ehsvctl.trim")
         """Raise ValueError if ``op`` was not trimmed on a model like ``eha``
         (for a parametric point: at the same parameter values)."""
         if (
@@ -110,6 +115,15 @@ class CompiledDAE:
             raise ValueError(
                 "operating point was trimmed at other parameter values than this "
                 "design point; trim this point first"
+            )
+        from .trim import FOREIGN_TOL, steady_residual
+
+        res = steady_residual(eha, op)
+        if not res < FOREIGN_TOL:  # another parameter set, or a hand-edited point
+            raise ValueError(
+                f"operating point does not belong to this EHA: its steady-state residual "
+                f"on this model is {res:.3g} (> {FOREIGN_TOL:g}); it was trimmed on another "
+                "model or parameter set: trim this EHA first"
             )
 
     def u_vector(self, **values) -> np.ndarray:

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 import control as ct
 import numpy as np
 
+from .._args import require
 from .._warn import warn as _warn
 from ._model import compiled
 from .flags import STICK
@@ -61,6 +62,14 @@ def _viscous_twin(eha):
     return cm._sim["viscous_twin"]
 
 
+def _check_args(eha, op) -> None:
+    from ..eha import EHA
+    from .trim import OperatingPoint
+
+    require("eha", eha, EHA, "an ehsvctl.EHA")
+    require("op", op, OperatingPoint, "an OperatingPoint from ehsvctl.trim")
+
+
 def linearize(
     eha: EHA,
     op: OperatingPoint,
@@ -96,6 +105,7 @@ def linearize(
         Named states (physical units), inputs and outputs, with extra
         attributes ``flags`` (tuple of str), ``op`` and ``friction``.
     """
+    _check_args(eha, op)
     if friction not in FRICTION_MODES:
         raise ValueError(f"friction={friction!r}; allowed: {', '.join(FRICTION_MODES)}")
     if loop not in ("closed", "open"):

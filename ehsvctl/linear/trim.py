@@ -20,6 +20,7 @@ import casadi as ca
 import numpy as np
 
 from .. import guard
+from .._args import require
 from .._params import finite_number
 from ..plausibility import check_params, check_psr
 from ._model import compiled
@@ -232,6 +233,25 @@ def _solver(cm):
     return cm._sim["trim"]
 
 
+#: steady-state residual (row-normalised) above which an operating point is
+#: taken as another model's (trim converges to < TRIM_TOL; rounding stays far below)
+FOREIGN_TOL = 1e-6
+
+
+def steady_residual(eha, op) -> float:
+    """Max row-normalised residual of ``eha``'s steady-state equations at ``op``'s
+    states and inputs (trim's own measure, rows scaled by the Jacobian there)."""
+    cm = compiled(eha, "closed")
+    _, F, J = _solver(cm)
+    w = np.concatenate([np.asarray(op.x_scaled, float), np.asarray(op.z_scaled, float)])
+    pv = np.asarray(eha.p_values, float)
+    vs = op.v / eha.x_scale()[cm.ix]
+    u = np.asarray(op.u, float)
+    J0 = np.asarray(J(w, np.concatenate([u, [vs], np.ones(w.size), pv])))
+    D = 1.0 / np.maximum(np.abs(J0).max(axis=1), 1e-12)
+    return float(np.max(np.abs(np.asarray(F(w, np.concatenate([u, [vs], D, pv]))))))
+
+
 def trim(
     eha: EHA,
     com: float | None = None,
@@ -269,6 +289,9 @@ def trim(
         Command outside the stroke, load beyond the stall force at that P_SR
         (message gives both), non-positive P_SR, or no converged steady state.
     """
+    from ..eha import EHA
+
+    require("eha", eha, EHA, "an ehsvctl.EHA")
     p = eha.params
     com = p.x_mid if com is None else _num("com", com, "m")
     load, psr, v = _num("load", load, "N"), _num("psr", psr, "Pa"), _num("v", v, "m/s")

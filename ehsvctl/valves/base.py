@@ -9,6 +9,7 @@ from typing import Any, ClassVar, Generic, TypeVar, cast
 import casadi as ca
 import numpy as np
 
+from .._args import array
 from .._params import Params, param
 from . import _extreme
 
@@ -51,7 +52,7 @@ class SemiEmpiricalParams(Params):
 
 def check_operating_inputs(xs, q, psr):
     """Validate numpy inputs of ``p12``: finite, P_SR > 0."""
-    xs, q, psr = (np.asarray(a, dtype=float) for a in (xs, q, psr))
+    xs, q, psr = (array(n, a) for n, a in (("x_S", xs), ("Q_J", q), ("P_SR", psr)))
     for name, a in (("x_S", xs), ("Q_J", q), ("P_SR", psr)):
         if not np.all(np.isfinite(a)):
             raise ValueError(f"{name} contains NaN or inf; allowed: finite values in SI units")
