@@ -141,21 +141,42 @@ def recover(out) -> list[str]:
         return []
 
 
+def _owner(folder: Path) -> int | None:
+    """The pid in a temporary folder's name ``.OUT.ehsvctl-KIND-PID-...`` (None: legacy)."""
+    try:
+        return int(folder.name.rsplit(".ehsvctl-", 1)[1].split("-")[1])
+    except (IndexError, ValueError):
+        return None
+
+
+def _restore(bak: Path, out: Path) -> bool:
+    """Undo a commit from its backup folder; True if one was in progress."""
+    man = bak / "MANIFEST.json"
+    done = False
+    if man.exists():  # the commit did not finish: put the old set back
+        data = json.loads(man.read_text())
+        for n in data["names"]:
+            if n in data["existed"]:
+                if (bak / n).exists():
+                    os.replace(bak / n, out / n)
+            else:
+                (out / n).unlink(missing_ok=True)
+        done = True
+    shutil.rmtree(bak, ignore_errors=True)
+    return done
+
+
 def _recover_locked(out: Path) -> list[str]:
+    """What dead runs left next to OUT (folders of live processes are theirs)."""
     notes = []
     for b in _siblings(out, "old"):
-        man = b / "MANIFEST.json"
-        if man.exists():  # the commit did not finish: put the old set back
-            data = json.loads(man.read_text())
-            for n in data["names"]:
-                if n in data["existed"]:
-                    if (b / n).exists():
-                        os.replace(b / n, out / n)
-                else:
-                    (out / n).unlink(missing_ok=True)
+        pid = _owner(b)
+        if pid is not None and not _gone(pid):
+            continue
+        if _restore(b, out):
             notes.append(f"restored the previous outputs in {out} (a run was killed committing)")
-        shutil.rmtree(b, ignore_errors=True)
-    stale = _siblings(out, "tmp") + [p for p in out.glob(".ehsvctl-*") if p.is_dir()]
+    stale = [t for t in _siblings(out, "tmp") if (pid := _owner(t)) is None or _gone(pid)]
+    stale += [p for p in out.glob(".ehsvctl-*") if p.is_dir()]  # the previous writer's
     for t in stale:
         shutil.rmtree(t, ignore_errors=True)
         notes.append(f"removed {t} left by a killed run")
@@ -284,7 +305,9 @@ def output_dir(out: str | Path, names: Iterable[str], force: bool = False) -> It
     """
     names = list(names)
     with reserve(out, names, force) as out_p:
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out_p.name}.ehsvctl-tmp-", dir=out_p.parent))
+        tmp = Path(
+            tempfile.mkdtemp(prefix=f".{out_p.name}.ehsvctl-tmp-{os.getpid()}-", dir=out_p.parent)
+        )
         try:
             yield tmp
             missing = [n for n in names if not (tmp / n).is_file()]
@@ -325,7 +348,7 @@ def _commit(tmp: Path, out: Path, names: list[str], force: bool) -> None:
             if hasattr(signal, "sigpending") and signal.SIGINT in signal.sigpending():
                 raise KeyboardInterrupt
         except BaseException:
-            _recover_locked(out)  # the manifest is still there: roll back
+            _restore(bak, out)  # the manifest is still there: roll back
             raise
         (bak / "MANIFEST.json").unlink()  # the commit point
         shutil.rmtree(bak, ignore_errors=True)

@@ -168,12 +168,12 @@ def test_a_concurrent_run_fails_fast_out_is_in_use(tmp_path):
 
 def test_stale_folders_of_killed_runs_are_removed_and_reported(tmp_path):
     out = _old_set(tmp_path)
-    tmp = tmp_path / ".out.ehsvctl-tmp-12345-x"
+    tmp = tmp_path / ".out.ehsvctl-tmp-99999999-x"
     tmp.mkdir()
     (tmp / "a.csv").write_text("half")
     legacy = out / ".ehsvctl-abc"  # the folders of the previous writer, inside OUT
     legacy.mkdir()
-    bak = tmp_path / ".out.ehsvctl-old-12345-y"  # killed between two renames
+    bak = tmp_path / ".out.ehsvctl-old-99999999-y"  # killed between two renames
     bak.mkdir()
     (bak / "MANIFEST.json").write_text(
         json.dumps(dict(names=["a.csv", "b.csv"], existed=["a.csv", "b.csv"]))
@@ -226,3 +226,15 @@ def test_scratch_dir_is_removed_at_exit(tmp_path):
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert r.stdout.strip() and not os.path.exists(r.stdout.strip())
+
+
+def test_a_nested_reserve_keeps_this_runs_temporary_folder(tmp_path):
+    """Stale-folder clean-up skips folders of live processes: a writer that reserves
+    OUT again mid-write (a study's store, a helper) keeps its own staging folder."""
+    out = tmp_path / "out"
+    with output_dir(out, ["a.csv"]) as tmp:
+        (tmp / "a.csv").write_text("x")
+        with reserve(out, ["b.csv"]):
+            pass
+        assert tmp.exists()
+    assert (out / "a.csv").read_text() == "x"

@@ -149,8 +149,8 @@ class EHA:
         require("valve", valve, (str, ValveLaw), "a valve-law name or a ValveLaw")
         if valve_params is not None:
             require("valve_params", valve_params, Mapping, "a dict of valve-law parameters")
-        if params is not None:
-            require("params", params, EHAParams, "an ehsvctl.EHAParams")
+        if params is not None and not isinstance(params, EHAParams):
+            raise ValueError(f"EHA params must be EHAParams, got {type(params).__name__}")
         if isinstance(valve, ValveLaw):
             if valve_params:
                 valve = type(valve)(valve.params, **valve_params)
