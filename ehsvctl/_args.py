@@ -6,12 +6,11 @@ allowed range.)
 
 from __future__ import annotations
 
-import math
 import reprlib
 
 import numpy as np
 
-__all__ = ["require", "number", "array"]
+__all__ = ["require", "array"]
 
 _repr = reprlib.Repr()
 _repr.maxstring = 40
@@ -23,22 +22,6 @@ def require(name: str, value, types, what: str):
     if not isinstance(value, types):
         raise TypeError(f"{name}={_repr.repr(value)} must be {what}, not {type(value).__name__}")
     return value
-
-
-def number(name: str, value, unit: str = "") -> float:
-    """A finite real number (bools refused), else TypeError/ValueError naming ``name``."""
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, (int, float))
-        and not hasattr(value, "__float__")
-    ):
-        raise TypeError(
-            f"{name}={_repr.repr(value)} must be a number{f' [{unit}]' if unit else ''}"
-        )
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name}={value!r} must be finite{f' [{unit}]' if unit else ''}")
-    return v
 
 
 def array(name: str, value) -> np.ndarray:

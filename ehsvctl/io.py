@@ -184,7 +184,8 @@ def _recover_locked(out: Path) -> list[str]:
 
 
 def _gone(pid: int) -> bool:
-    """True if process ``pid`` no longer runs (exited, or a zombie not yet reaped)."""
+    """True if process ``pid`` no longer runs or is on its way out: exited, a zombie,
+    exiting (the kernel's PF_EXITING), or with a SIGKILL pending (Linux /proc)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -193,8 +194,13 @@ def _gone(pid: int) -> bool:
         return False
     try:
         with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] == "Z"
-    except (OSError, IndexError):
+            f = fh.read().rsplit(")", 1)[1].split()
+        if f[0] in "ZX" or int(f[6]) & 0x4:
+            return True
+        with open(f"/proc/{pid}/status") as fh:
+            pending = [ln.split()[1] for ln in fh if ln.startswith(("SigPnd:", "ShdPnd:"))]
+        return any(int(m, 16) & (1 << (signal.SIGKILL - 1)) for m in pending)
+    except (OSError, IndexError, ValueError):
         return False
 
 

@@ -31,7 +31,7 @@ CALLS = [
     ("bogus", lambda e, o: EHA("C5", bogus=1.0)),
     ("scenario", lambda e, o: e.simulate("seed")),
     ("eha", lambda e, o: ehsvctl.eha.simulate("C5", seed_scenario())),
-    ("t_end", lambda e, o: e.simulate(t_end="1")),
+    ("t_end", lambda e, o: e.simulate(t_end="one")),
     ("dt", lambda e, o: e.simulate(dt=None)),
     ("rtol", lambda e, o: e.simulate(rtol="x")),
     ("max_num_steps", lambda e, o: e.simulate(max_num_steps=1.5)),

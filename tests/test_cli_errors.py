@@ -438,9 +438,9 @@ WALK += [
             "1",
             "--no-progress",
             "--max-time",
-            "0.05",
+            "1e-9",  # spent before the first run: a cached engine can finish in 50 ms
         ],  # fmt: skip
-        r"stopped .*budget --max-time=0.05 s exceeded",
+        r"stopped .*budget --max-time=1e-09 s exceeded",
     ),
     (
         "study",

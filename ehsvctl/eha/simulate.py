@@ -23,7 +23,8 @@ import casadi as ca
 import numpy as np
 
 from .. import guard, plausibility
-from .._args import array, number, require
+from .._args import array, require
+from .._params import finite_number
 from .._scratch import jit_workdir
 from ..errors import BudgetExceeded, SimulationError
 from . import integrators as ig
@@ -448,9 +449,9 @@ def simulate(
 
     require("eha", eha, EHA, "an ehsvctl.EHA")
     require("scenario", scenario, Scenario, "an ehsvctl.Scenario (seed_scenario(), from_toml)")
-    dt = number("dt", dt, "s")
+    dt = finite_number("dt", dt, "s")
     if t_end is not None:
-        t_end = number("t_end", t_end, "s")
+        t_end = finite_number("t_end", t_end, "s")
     unknown = sorted(set(options) - set(DEFAULT_OPTIONS))
     if unknown:
         raise ValueError(

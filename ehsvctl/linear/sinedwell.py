@@ -23,7 +23,7 @@ import control as ct
 import numpy as np
 
 from .. import guard
-from .._args import number
+from .._params import finite_number
 from ..errors import SimulationError
 from ..plausibility import check_dwell
 from ._model import compiled
@@ -152,7 +152,7 @@ def estimate_frequency_response(
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
     if omega.ndim != 1 or omega.size == 0 or np.any(~np.isfinite(omega)) or np.any(omega <= 0):
         raise ValueError("omega must be positive finite frequencies [rad/s]")
-    a = number("amplitude", amplitude)
+    a = finite_number("amplitude", amplitude, "SI units of the input")
     if not (math.isfinite(a) and a > 0):
         raise ValueError(f"amplitude={amplitude!r} must be a positive input amplitude (SI)")
     if int(periods_fit) < 1 or int(samples) < 8:
