@@ -197,3 +197,29 @@ def test_open_loop_closes_to_the_closed_loop_off_centre(law):
     assert np.allclose(ct.feedback(L, 1)(w), T(w), rtol=1e-8)
     # and both are the servo, not a saturated amplifier: it tracks slow commands
     assert abs(T(1j * 0.1)) == pytest.approx(1.0, abs=0.05)
+
+
+def test_linear_model_record_and_warning_text():
+    """The StateSpace carries its name, operating point and flags; the warning is
+    one line naming the non-smooth point (and, at a stick, the friction treatment)."""
+    P_ = ehsvctl.EHAParams()
+    vp = ehsvctl.valve("C5").params
+    eha = ehsvctl.EHA("C5", **NOFRIC)
+    op = trim(eha, load=P_.area * 20e6 / (1 + vp.gpq * vp.clk))  # on C5's x_SS corner
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        sys = linearize(eha, op)
+    texts = [str(r.message) for r in rec if issubclass(r.category, LinearizationWarning)]
+    assert texts == [f"linearising at a non-smooth point: {'; '.join(op.flags)}"]
+    assert sys.name == "eha_C5_closed" and sys.op is op and sys.flags == op.flags
+    assert linearize(eha, trim(eha), loop="open").name == "eha_C5_open"
+    stick = ehsvctl.EHA("C5")
+    op_s = trim(stick, load=1000.0)
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        linearize(stick, op_s)
+    texts = [str(r.message) for r in rec if issubclass(r.category, LinearizationWarning)]
+    assert texts == [
+        f"linearising at a non-smooth point: {'; '.join(op_s.flags)} "
+        "(dry friction linearised as viscous only)"
+    ]
