@@ -165,7 +165,13 @@ def report(names: list[str], only: set[str] | None = None) -> dict:
         else:
             func, old, new = _diff_lines(key)
             hit = next(
-                (e for e in eq if e["function"] == func and e["old"] == old and e["new"] == new),
+                (
+                    e
+                    for e in eq
+                    if e["function"] == func
+                    and e["old"] == old
+                    and _new_matches(e.get("new", "*"), new)
+                ),
                 None,
             )
             if hit is not None:
