@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from .valves import _ops as op
-from .valves.c5lq import loss_coefficients, per_opening
+from .valves.c5lq import rated_metering
 
 __all__ = ["metering_opening"]
 
@@ -47,8 +47,11 @@ def metering_opening(xs, q_noload, p_blocked, psr, x_ss, g_pq, c_lk):
     # the two halves averaged (odd curves), then the leakage taken out
     q = 0.5 * (np.asarray(q_noload)[pos] - np.asarray(q_noload)[::-1][pos])
     pp = 0.5 * (np.asarray(p_blocked)[pos] - np.asarray(p_blocked)[::-1][pos])
-    y = per_opening(pp, *loss_coefficients(g_pq, x_ss))
-    o = (q - c_lk * pp) / y
+    # the metering's opening at each point, from its flow and drop:
+    # D = R_1 (o_r / o) Q_m / o + R_2 (Q_m / o)^2 solved for o (C5LQ's loss law)
+    r1o, r2, _ = rated_metering(g_pq, x_ss, c_lk)
+    qm = np.abs(q - c_lk * pp)
+    o = np.sqrt((r1o * qm + r2 * qm * qm) / np.abs(pp))
     ratio = o / o[-1]
     x_max = x[-1]
 

@@ -19,11 +19,14 @@ from ehsvctl.valves.c5lq import RATED_OPENING, RATED_SUPPLY, TURBULENT_SHARE
 LPM = 1 / 6e4
 
 
-def _by_hand(x, q, psr, xss=1e-4, gpq=7.4e11, clk=2e-13, lap=1.047, edge=0.232):
+def _by_hand(x, q, psr, xss=1e-4, gpq=7.4e11, clk=2e-13, lap=1.033, edge=0.258):
     """The module docstring's equations in plain floats (an independent transcription)."""
 
     def sp(u, e):
         return 0.5 * (u + math.sqrt(u * u + e * e))
+
+    def per_opening(d, r1, r2):
+        return 2 * d / (r1 + math.sqrt(r1 * r1 + 4 * r2 * abs(d)))
 
     k = gpq * clk
     xe = max(abs(x), xss)
@@ -31,13 +34,12 @@ def _by_hand(x, q, psr, xss=1e-4, gpq=7.4e11, clk=2e-13, lap=1.047, edge=0.232):
     r1, r2 = (1 - TURBULENT_SHARE) * gpq * xss, TURBULENT_SHARE * (gpq * xss) ** 2 / 20e6
     # rating: no-load flow G_Q x_SM at x_SM = 5 x_SS and 20 MPa, leakage included
     d_r = 20e6 * 5 / (5 + k)
-    y_r = 2 * d_r / ((1 - TURBULENT_SHARE) * gpq * xss + math.sqrt(
-        ((1 - TURBULENT_SHARE) * gpq * xss) ** 2 + 4 * r2 * d_r))  # fmt: skip
-    c_n = (20e6 * 5 / gpq - clk * d_r) / (sp((5 - lap) * xss, edge * xss) * y_r)
-    o = c_n * sp(abs(x) - lap * xss, edge * xss)
-    a = o + clk * r1
+    o_r = (20e6 * 5 / gpq - clk * d_r) / per_opening(d_r, r1, r2)
+    o = o_r * sp(abs(x) - lap * xss, edge * xss) / sp((5 - lap) * xss, edge * xss)
+    r1x = r1 * o_r / o  # laminar coefficient per unit opening at this opening
+    a = o + clk * r1x
     y = 2 * q / (a + math.sqrt(a * a + 4 * clk * r2 * abs(q)))
-    return pp - r1 * y - r2 * y * abs(y)
+    return pp - r1x * y - r2 * y * abs(y)
 
 
 @pytest.mark.parametrize(
@@ -49,7 +51,7 @@ def test_law_against_hand_transcription(x, q, psr):
     assert ehsvctl.valve("C5LQ").p12(x, q, psr) == pytest.approx(_by_hand(x, q, psr), rel=1e-12)
 
 
-@pytest.mark.parametrize("lap, edge", [(1.047, 0.232), (0.0, 0.5), (1.8, 0.05)])
+@pytest.mark.parametrize("lap, edge", [(1.033, 0.258), (0.0, 0.5), (1.8, 0.05)])
 def test_rated_no_load_flow_is_the_seeds(lap, edge):
     """At P_n = 20 MPa and x_SM = 5 x_SS, P12 = 0 passes G_Q x_SM whatever the lap."""
     v = ehsvctl.valve("C5LQ", lap=lap, edge=edge)
@@ -150,3 +152,15 @@ def test_heldout_family_mean_error_is_under_half_of_c5s():
     x = df[df.signal == "x"].groupby("model").nrmse_pct.mean()
     assert len(df[df.signal == "x"]) == 2 * 24
     assert x["C5LQ"] <= 0.5 * x["C5"]
+
+
+def test_closed_metering_passes_only_the_leakage():
+    """At null the metering is shut (laminar conductance ~ o^2): the small-signal
+    pressure-flow coefficient is 1 / C_Lk and the no-load flow gain K_P C_Lk,
+    both as HF's (measured by characterise), where C5's are G_PQ / (1 + k) and G_Q."""
+    lq, hf = ehsvctl.characterise("C5LQ"), ehsvctl.characterise("HF")
+    # 1 / C_Lk = 5e12, less the 5 % conductance of the nearly shut metering edge
+    assert 0.9 / 2e-13 < lq.K_PQ < 1 / 2e-13
+    assert lq.K_PQ == pytest.approx(hf.K_PQ, rel=0.1)
+    assert lq.K_Q == pytest.approx(hf.K_Q, rel=0.1)
+    assert ehsvctl.characterise("C5").K_Q > 5 * hf.K_Q

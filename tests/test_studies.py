@@ -25,6 +25,7 @@ WRITES = {
     "hf_lap": {"hf_lap.csv"},
     "findings_sensitivity": {"findings_sensitivity.csv"},
     "twin_monitoring": {"monitoring.csv", "monitor_roc.png", "monitor_seed_tm_gain.png"},
+    "c5lq": {"heldout.csv", "heldout.png"},
 }
 
 
