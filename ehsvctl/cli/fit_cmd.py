@@ -8,7 +8,7 @@ from typing import Any
 import click
 
 from ..io import check_outputs, jsonable, output_dir
-from ._common import force_option, main_group, max_time_option, out_option
+from ._common import force_option, main_group, max_time_option, out_option, progress_option
 
 _NAMES = ("fit.json", "fit.png", "params.toml")
 
@@ -63,6 +63,7 @@ def _parse_bounds(items: tuple[str, ...]) -> dict[str, tuple[float, float]]:
     "--signals", default=None, help="Series signals to fit (default: all of x, xs, p12 present)."
 )
 @out_option
+@progress_option
 @max_time_option
 @force_option
 def fit_cmd(
@@ -73,6 +74,7 @@ def fit_cmd(
     eha_file: str | None,
     signals: str | None,
     out: str,
+    progress: bool,
     force: bool,
 ) -> None:
     """Fit a law's parameters to data; write DIR/fit.json, DIR/fit.png, DIR/params.toml.
@@ -91,7 +93,7 @@ def fit_cmd(
     if law not in VALVE_MODELS:
         raise ValueError(f"unknown valve model {law!r}; allowed: {', '.join(VALVE_MODELS)}")
     params = tuple(n.strip() for n in names.split(",") if n.strip())
-    kw: dict[str, Any] = dict(bounds=_parse_bounds(bounds))
+    kw: dict[str, Any] = dict(bounds=_parse_bounds(bounds), progress=progress)
     if eha_file:
         kw["eha"] = EHAParams.from_toml(eha_file)
     if signals:

@@ -93,6 +93,8 @@ class Calibration:
         the flow at the given pressures (the law's flow form).
     max_nfev : int
         Function evaluations allowed to ``least_squares``.
+    progress : bool
+        Show a bar of the model evaluations on stderr.
     max_wall_time : float, optional
         Wall-clock budget [s] (:func:`ehsvctl.guard.budget`; default: the
         enclosing one, e.g. ``--max-time``, else 600 s); past it
@@ -126,6 +128,7 @@ class Calibration:
         space: str = "p12",
         max_nfev: int = 50,
         max_wall_time: float | None = None,
+        progress: bool = False,
     ):
         self.law = law
         self.params = (params,) if isinstance(params, str) else tuple(params)
@@ -135,6 +138,7 @@ class Calibration:
         self.space = space
         self.max_nfev = max_nfev
         self.max_wall_time = max_wall_time
+        self.progress = progress
 
     def __repr__(self):
         name = self.law if isinstance(self.law, str) else self.law.name
@@ -196,12 +200,24 @@ class Calibration:
     def fit(self, data: MapData | SeriesData) -> Calibration:
         """Fit to ``data`` (MapData or SeriesData); returns self."""
         from .. import guard
+        from .._progress import bar
 
         name = self.law if isinstance(self.law, str) else self.law.name
-        with guard.budget("fit", str(name), self.max_wall_time) as b:
-            return self._fit(data, b)
+        ticks: list = []  # the bar, made at the first evaluation (not for bad input)
 
-    def _fit(self, data, budget) -> Calibration:
+        def tick():
+            if not ticks:
+                ticks.append(bar(range(self.max_nfev + 1), "ehsvctl fit", "eval", self.progress))
+            ticks[0].update(1)
+
+        try:
+            with guard.budget("fit", str(name), self.max_wall_time) as b:
+                return self._fit(data, b, tick)
+        finally:
+            for t in ticks:
+                t.close()
+
+    def _fit(self, data, budget, tick) -> Calibration:
         from scipy.optimize import least_squares
         from scipy.stats import t as student
 
@@ -228,6 +244,7 @@ class Calibration:
             if "z" not in cache or not np.array_equal(cache["z"], z):  # one call per point
                 budget.check()
                 y, d = budget.call(model, z * scale)
+                tick()
                 cache.update(
                     z=z.copy(),
                     y=y,
