@@ -222,7 +222,7 @@ class BenchResult:
         table = self.nrmse_wide().to_html(float_format=lambda v: f"{v:.2f}")
         return f"<p><b>{cap}</b></p>{table}"
 
-    def save(self, out: str | Path, force: bool = False, progress: bool = False) -> Path:
+    def save(self, out: str | Path, force: bool = False, progress: bool | None = False) -> Path:
         """Write :data:`OUTPUT_NAMES` into ``out`` (temporary dir, then rename).
 
         Existing files are kept unless ``force``; a failure leaves none half-written.
@@ -257,7 +257,7 @@ def run_bench(
     models: Iterable[str] | None = None,
     params: EHAParams | str | Path | None = None,
     scenario: Scenario | str | Path | None = None,
-    progress: bool = True,
+    progress: bool | None = True,
     dt: float = 1e-3,
     keep_going: bool = False,
     valve_params: dict | None = None,
@@ -277,8 +277,8 @@ def run_bench(
         EHA parameters (or a TOML file of them); default: the EHA defaults.
     scenario : Scenario or path, optional
         Input timelines; default :func:`ehsvctl.seed_scenario` (seed section 7).
-    progress : bool
-        Show a tqdm bar on stderr.
+    progress : bool or None
+        Show a tqdm bar on stderr (None: only when stderr is a terminal).
     dt : float
         Output grid step [s] (default 1 ms, the seed's sampling).
     keep_going : bool

@@ -221,6 +221,7 @@ def test_bench_runs_the_edited_scenario(tmp_path, cli):
             "0.1",
             "--com",
             "0:0.01,0.25:0.02",
+            "--progress",  # on (captured stderr is no terminal: off by default)
         ],
     )
     assert code == 0, err

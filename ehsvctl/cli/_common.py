@@ -185,7 +185,6 @@ def provenance(files: dict | None = None) -> dict:
 
 progress_option = click.option(
     "--progress/--no-progress",
-    default=True,
-    show_default=True,
-    help="Show a progress bar on stderr.",
+    default=None,
+    help="Progress bar on stderr (default: when stderr is a terminal).",
 )

@@ -70,7 +70,7 @@ def bench(
     params_file: str | None,
     scenario: ScenarioChoice,
     dt: float,
-    progress: bool,
+    progress: bool | None,
     jit: bool,
     solver: str,
     keep_going: bool,

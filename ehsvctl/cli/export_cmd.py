@@ -67,7 +67,7 @@ def export_cmd(
     check: bool,
     as_json: bool,
     force: bool,
-    progress: bool,
+    progress: bool | None,
 ) -> None:
     """Export the EHA with an explicit valve law for real-time use.
 

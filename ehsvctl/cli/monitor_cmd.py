@@ -53,7 +53,7 @@ def monitor_cmd(
     as_json: bool,
     out: str | None,
     force: bool,
-    progress: bool,
+    progress: bool | None,
 ) -> None:
     """Inject faults into the PLANT and watch it with the TWIN's residuals.
 

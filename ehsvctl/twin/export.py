@@ -132,7 +132,7 @@ def export(
     build: bool = False,
     check: bool = False,
     force: bool = False,
-    progress: bool = False,
+    progress: bool | None = False,
 ) -> ExportResult:
     """Export the EHA with valve law ``law`` for real-time use.
 

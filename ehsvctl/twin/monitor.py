@@ -264,7 +264,7 @@ _CACHE: dict = {}
 
 
 def calibrate(
-    plant="HF", twin="C5", scenarios=None, settings=None, *, progress: bool = False
+    plant="HF", twin="C5", scenarios=None, settings=None, *, progress: bool | None = False
 ) -> Calibration:
     """Fit bands and thresholds on nominal plant runs (default: the calibration family);
     ``progress`` shows a bar over the runs on stderr."""
