@@ -66,7 +66,6 @@ def _parse_bounds(items: tuple[str, ...]) -> dict[str, tuple[float, float]]:
 @progress_option
 @max_time_option
 @force_option
-@progress_option
 def fit_cmd(
     data_file: str,
     law: str,
@@ -77,7 +76,6 @@ def fit_cmd(
     out: str,
     progress: bool,
     force: bool,
-    progress: bool | None,
 ) -> None:
     """Fit a law's parameters to data; write DIR/fit.json, DIR/fit.png, DIR/params.toml.
 
@@ -100,13 +98,8 @@ def fit_cmd(
         kw["eha"] = EHAParams.from_toml(eha_file)
     if signals:
         kw["signals"] = tuple(s.strip() for s in signals.split(",") if s.strip())
-    from .._progress import stages
-
     check_outputs(out, _NAMES, force)  # fail before fitting
-    steps = stages(("data", "fit", "outputs"), "ehsvctl fit", progress)
-    next(steps)
     data = load_data(data_file)
-    next(steps)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IdentifiabilityWarning)  # printed below, once
         cal = run_fit(data, law, params, **kw)
@@ -115,14 +108,12 @@ def fit_cmd(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    next(steps)
     with output_dir(out, _NAMES, force) as tmp:
         (tmp / "fit.json").write_text(json.dumps(jsonable(cal.to_dict()), indent=2) + "\n")
         (tmp / "params.toml").write_text(cal.params_toml())
         fig = cal.plot()
         fig.savefig(tmp / "fit.png", dpi=100)
         plt.close(fig)
-    next(steps, None)  # closes the bar
     for n in params:
         lo, hi = cal.ci_[n]
         click.echo(f"{n} = {cal.params_[n]:.6g}  (95 % CI {lo:.6g} .. {hi:.6g})")
