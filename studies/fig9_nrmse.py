@@ -2,7 +2,7 @@
 
 NRMSE% = 100 RMS(y - y_HF) / (max y_HF - min y_HF) over the whole bench run,
 for the jack position x_J, velocity, spool position x_S and load pressure P12.
-The script also redraws the full seven-model bench figure used in
+The script also redraws the full bench figure (all eight laws) used in
 docs/bench.md and prints, for each of the seed's findings, the numbers the
 tests in tests/test_findings.py check.  ``--sensitivity`` repeats the
 findings over a grid of plausible EHA parameters (one changed at a time).

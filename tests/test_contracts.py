@@ -88,7 +88,7 @@ def test_valve_messages():
     _raises(
         lambda: ehsvctl.valve("C1").flow(1e-4, 1e6, 20e6),
         "valve law C1 has no flow form (its P12 saturates independently of flow); "
-        "use linear, A, C5 or HF with compressible chambers",
+        "use linear, A, C5, C5LQ, HF with compressible chambers",
     )
     xs = ca.SX.sym("xs")
     _raises(
@@ -228,7 +228,7 @@ MESSAGES = [
     (
         lambda: ehsvctl.EHA("C2", compressible=True),
         "valve law C2 has no flow form (its P12 saturates independently of flow), so it "
-        "cannot drive compressible chambers; use linear, A, C5 or HF, or compressible=false",
+        "cannot drive compressible chambers; use linear, A, C5, C5LQ, HF, or compressible=false",
     ),
     (
         lambda: ehsvctl.valve("C5").p12(np.nan, 0.0, 2e7),

@@ -186,10 +186,12 @@ class EHA:
         v, p = self.valve, self.params
         if v.explicit:
             if p.compressible and not v.has_flow_form:
+                from ..valves import FLOW_FORM_MODELS
+
                 raise ValueError(
                     f"valve law {v.name} has no flow form (its P12 saturates "
                     "independently of flow), so it cannot drive compressible "
-                    "chambers; use linear, A, C5 or HF, or compressible=false"
+                    f"chambers; use {', '.join(FLOW_FORM_MODELS)}, or compressible=false"
                 )
             return
         needed = (

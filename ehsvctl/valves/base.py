@@ -110,9 +110,11 @@ class ValveLaw(Generic[P]):
 
     def flow(self, xs, p12, psr):
         """Inverse law Q_J = g(x_S, P12, P_SR) for the compressible jack."""
+        from .registry import FLOW_FORM_MODELS
+
         raise ValueError(
             f"valve law {self.name} has no flow form (its P12 saturates "
-            "independently of flow); use linear, A, C5 or HF with "
+            f"independently of flow); use {', '.join(FLOW_FORM_MODELS)} with "
             "compressible chambers"
         )
 

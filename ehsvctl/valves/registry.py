@@ -33,6 +33,8 @@ _LAWS: dict[str, type[ValveLaw]] = {
 VALVE_MODELS: tuple[str, ...] = tuple(_LAWS)
 #: The seven laws the seed compares (its Figures 6-9).
 SEED_MODELS: tuple[str, ...] = ("linear", "A", "C1", "C2", "C3", "C5", "HF")
+#: The laws with a flow form Q_J(x_S, P12, P_SR): they can drive compressible chambers.
+FLOW_FORM_MODELS: tuple[str, ...] = tuple(n for n, c in _LAWS.items() if c.has_flow_form)
 
 
 def check_models(models, what: str = "models") -> tuple[str, ...]:
