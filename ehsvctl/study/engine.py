@@ -40,7 +40,7 @@ class Engine:
         self.spec = spec
         self.models = {
             law: ParametricEHA(
-                EHA(law, valve_params=spec.valve_params, **spec.eha), spec.factor_names
+                EHA(law, valve_params=spec.valve_params, **spec.eha), spec.model_factors
             )
             for law in spec.valves
         }
@@ -55,8 +55,9 @@ class Engine:
         """Build every law's integrators (and import what the metrics need) with
         one nominal run each; returns the build seconds so far."""
         t0 = time.perf_counter()
+        ones = {n: 1.0 for n in self.spec.factor_names if n.startswith("scenario.")}
         for law, pm in self.models.items():
-            self.run_row(-1, law, pm.nominal_values())  # a failure still leaves the build
+            self.run_row(-1, law, {**pm.nominal_values(), **ones})  # failing still builds
         self.build_time += time.perf_counter() - t0
         return self.build_time
 
@@ -65,12 +66,14 @@ class Engine:
         row: dict = {"run": run, "valve": valve, **values}
         row.update(dict.fromkeys(self.spec.metrics, math.nan))
         row.update(status="ok", message="", solver="")
+        scales = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("scenario.")}
         try:
-            point = self.models[valve].at(values)
+            point = self.models[valve].at({k: values[k] for k in self.spec.model_factors})
+            scenario = self.scenario.scaled(**scales) if scales else self.scenario
         except ValueError as exc:
             return _failed(row, "design point", exc)
         try:
-            res = point.simulate(self.scenario, dt=self.spec.dt, **self.options)
+            res = point.simulate(scenario, dt=self.spec.dt, **self.options)
         except BudgetExceeded as exc:
             if guard.remaining() <= 0:  # the study's own budget is spent: stop it
                 raise

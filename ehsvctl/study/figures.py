@@ -34,7 +34,9 @@ def write_figures(result, folder) -> None:
 
 
 def factor_unit(name: str, valves) -> str:
-    """SI unit of a factor (an EHAParams or valve-law field)."""
+    """SI unit of a factor (an EHAParams or valve-law field; 1 for a scenario multiplier)."""
+    if name.startswith("scenario."):
+        return "1"
     from ..eha import EHAParams
     from ..valves.registry import law_class
 

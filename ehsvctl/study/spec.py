@@ -14,6 +14,9 @@
     clk = { range = [2e-13, 2e-12], scale = "log" }
     beta = { dist = "normal", mean = 1.2e9, std = 1e8 }
 
+Factors ``scenario.com``, ``scenario.load`` and ``scenario.psr`` multiply every
+value of that scenario timeline (the supply/load envelope).
+
 Optional: ``[study]`` keys ``solver``, ``rtol``, ``atol``, ``dt``, ``chunk``,
 ``second_order`` (Sobol), ``levels`` (Morris grid), ``pareto`` (two metrics);
 ``[eha]`` and ``[valve_params]`` tables (the nominal design, e.g.
@@ -44,6 +47,8 @@ METHODS = ("full", "lhs", "sobol", "morris", "mc")
 DISTS = ("uniform", "normal")
 SCALES = ("linear", "log")
 SOLVERS = ("auto", "fast", "cvodes", "idas", "rosenbrock")
+#: factors that scale the scenario's timelines (every value of Com, F_R, P_SR)
+SCENARIO_FACTORS = ("scenario.com", "scenario.load", "scenario.psr")
 _STUDY_KEYS = {
     "valve",
     "method",
@@ -334,6 +339,11 @@ class StudySpec:
         """Factor names in the spec's order (the table's factor columns)."""
         return tuple(f.name for f in self.factors)
 
+    @property
+    def model_factors(self) -> tuple[str, ...]:
+        """Factors that are EHA or valve-law parameters (free in the model)."""
+        return tuple(n for n in self.factor_names if n not in SCENARIO_FACTORS)
+
     def to_dict(self) -> dict[str, Any]:
         """The spec as TOML-shaped data (round-trips through :meth:`from_dict`)."""
         st: dict[str, Any] = dict(
@@ -353,6 +363,8 @@ class StudySpec:
         )
         if self.pareto:
             st["pareto"] = list(self.pareto)
+        if self.method == "full":  # the levels set the size
+            del st["samples"]
         d: dict[str, Any] = {"study": st, "factors": {f.name: f.to_dict() for f in self.factors}}
         if self.eha:
             d["eha"] = dict(self.eha)
@@ -432,10 +444,13 @@ def _check_factor_names(factors, valves, eha, valve_params):
             raise ValueError(f"[eha]/[valve_params] for valve {law}: {exc}") from None
         allowed = free_names(model)
         for f in factors:
+            if f.name in SCENARIO_FACTORS:
+                continue
             if f.name not in allowed:
                 raise ValueError(
                     f"[factors] {f.name}: unknown factor for valve law {law}; allowed: "
-                    f"{', '.join(sorted(allowed))}"
+                    f"{', '.join(sorted(allowed))}, and the scenario multipliers "
+                    f"{', '.join(SCENARIO_FACTORS)}"
                 )
 
 
