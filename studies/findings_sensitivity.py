@@ -26,12 +26,12 @@ parameters (once per point and process, cached).
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from pathlib import Path
 
 import numpy as np
+from _study_args import finish, parser
 
 import ehsvctl
 from ehsvctl.metrics import nrmse
@@ -257,11 +257,7 @@ def check_against_tests() -> int:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", help="write the study's output set (and findings.csv) here")
-    ap.add_argument("--plot", help="write the grid figure (PNG) here")
-    ap.add_argument("--quick", action="store_true", help="a 2 x 2 grid (a smoke run)")
-    ap.add_argument("--workers", type=int, default=None)
+    ap = parser(__doc__, "a 2 x 2 grid (a smoke run)")
     ap.add_argument("--check", action="store_true", help="compare with tests/test_findings.py")
     a = ap.parse_args(argv)
     if a.check:
@@ -275,9 +271,7 @@ def main(argv=None):
           "HF in the drop; ov: max x_J - 30 mm over 0.45-0.75 s")  # fmt: skip
     if a.out:
         j.to_csv(Path(a.out) / "findings.csv", index=False)
-    if a.plot:
-        plot(j, a.plot)
-        print(f"wrote {a.plot}")
+    finish(a, j, plot)
     return j
 
 

@@ -2,10 +2,12 @@
 
 Wear of the spool lands and sleeve raises the internal leakage of a servovalve,
 the seed's C_Lk.  For C5 the multiplier applies to C_Lk directly (2e-13
-m^3/s/Pa by default).  HF has no C_Lk: its null leakage is the laminar flow
-through the radial clearance c of the overlapped lands (about c^3), so each
-multiplier is mapped to the clearance that gives that null leakage at 20 MPa,
-found by root finding on HF's own leakage (``HF.supply_flow`` at x_S = 0).
+m^3/s/Pa by default).  HF has no C_Lk: its null leakage is the flow through
+the radial clearance c of the overlapped lands (laminar, ~c^3, in series with
+the ports' orifice terms: the local exponent falls from 2.7 at x1.5 to 2.1 at
+x10), so each multiplier is mapped to the clearance that gives that null
+leakage at 20 MPa, found by root finding on HF's own leakage
+(``HF.supply_flow`` at x_S = 0): c x1.16 for x1.5, x2.98 for x10.
 Both laws then run the seed bench at every wear level (two full-factorial
 studies) and are scored by tracking error, backward travel in the supply drop
 and peak position.
@@ -26,9 +28,8 @@ compact law's view of wear; identifying C5 on the worn HF
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
+from _study_args import finish, parser
 from scipy.optimize import brentq
 
 import ehsvctl
@@ -115,17 +116,10 @@ def plot(tables, path):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", help="write each law's study output set under DIR/<law>")
-    ap.add_argument("--plot", help="write the wear figure (PNG) here")
-    ap.add_argument("--quick", action="store_true", help="four wear levels (a smoke run)")
-    ap.add_argument("--workers", type=int, default=None)
-    a = ap.parse_args(argv)
-    tables = run(a.quick, a.out, a.workers)
+    a = parser(__doc__, "four wear levels (a smoke run)").parse_args(argv)
+    tables = run(a.quick, a.out, a.workers)  # --out: each law's set under DIR/<law>
     summary(tables)
-    if a.plot:
-        plot(tables, a.plot)
-        print(f"wrote {a.plot}")
+    finish(a, tables, plot)
     return tables
 
 

@@ -14,18 +14,20 @@ run-in).  Gain kp = 1.5 A/m: nominally GM ~ 8 dB on the compressible plant.
 14.5 A/m, is unstable on it: check margins on the fuller model.)  Linear
 metrics at two trim points: mid-stroke at rest, and 30 mm out against 5 kN.
 
-Finding (printed and plotted): the share of valves that keep GM >= 6 dB and
-PM >= 45 deg, and which tolerance moves the gain margin most (rank
-correlation): the bulk modulus, through the hydraulic mode.
+Finding (printed and plotted; 256 valves): the nominal GM of 7.9 dB scatters
+from 5.5 to 10.4 dB (1-99 %), and 94.5 % of the valves keep GM >= 6 dB and
+PM >= 45 deg (PM stays 85-86 deg: the margin that matters is the gain
+margin at the hydraulic mode).  The bulk modulus moves it most (Spearman
++0.87, through wh from 37 to 48 Hz), then x_SS (+0.41); C_Lk and G_PQ
+little (+0.22, +0.06).
 
     python studies/tolerance_mc.py [--out DIR] [--plot PNG] [--samples N] [--quick]
 """
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
+from _study_args import finish, parser
 
 import ehsvctl
 
@@ -112,21 +114,15 @@ def plot(res, path):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", help="write the study's output set here")
-    ap.add_argument("--plot", help="write the margins figure (PNG) here")
+    ap = parser(__doc__, "16 samples (a smoke run)")
     ap.add_argument("--samples", type=int, default=256)
     ap.add_argument("--kp", type=float, default=1.5, help="position-loop gain [A/m]")
-    ap.add_argument("--quick", action="store_true", help="16 samples (a smoke run)")
-    ap.add_argument("--workers", type=int, default=None)
     a = ap.parse_args(argv)
     n = 16 if a.quick else a.samples
     st = ehsvctl.Study.from_dict(spec(n, a.kp))
     res = st.run(a.out, workers=a.workers, progress=False, force=True)
     summary(res)
-    if a.plot:
-        plot(res, a.plot)
-        print(f"wrote {a.plot}")
+    finish(a, res, plot)
     return res
 
 

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -388,3 +389,31 @@ def test_fast_solver_falls_back_to_cvodes_where_rosenbrock_fails():
     assert c5.stats["solver"] == "rosenbrock" and c5.stats["fallback"] is None
     ref = ehsvctl.EHA("C5").simulate(sc)
     assert np.max(np.abs(c5["x"] - ref["x"])) < 1e-4  # both within their tolerances
+
+
+def test_scenario_multipliers_scale_the_timelines():
+    d = spec_dict(method="full", metrics=["p12_max", "back_travel"])
+    d["factors"] = {"scenario.psr": {"levels": [0.6, 1.0]}, "scenario.load": {"levels": [1.3]}}
+    res = Study.from_dict(d).run(workers=1, progress=False)
+    sc = ehsvctl.Scenario.from_dict(SCENARIO)
+    for row in res.table.itertuples():
+        k_psr = row._3  # scenario.psr (not an identifier)
+        r = ehsvctl.EHA("C5").simulate(sc.scaled(psr=k_psr, load=1.3), rtol=1e-5)
+        assert row.p12_max == pytest.approx(METRICS["p12_max"].fn(r), rel=1e-3)
+    lo, hi = res.table.sort_values("scenario.psr")["back_travel"]
+    assert lo > hi  # a weaker supply gives way more under the same load
+
+
+def test_hf_clearance_for_a_leakage_multiple_solves_hf_own_leakage():
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
+    from leakage_wear import hf_clearance, hf_null_leakage
+
+    c0 = ehsvctl.valve("HF").params.c
+    ratios = []
+    for k in (1.5, 10.0):
+        c = hf_clearance(k)
+        assert hf_null_leakage(c) == pytest.approx(k * hf_null_leakage(c0), rel=1e-6)
+        ratios.append(np.log(k) / np.log(c / c0))  # local exponent of Q ~ c^n
+    # laminar land flow (n = 3) in series with the ports' orifice terms: n falls
+    # below 3 as the clearance opens (measured 2.70 at x1.5, 2.11 at x10)
+    assert 2.5 < ratios[0] < 3.0 and 1.8 < ratios[1] < ratios[0]
