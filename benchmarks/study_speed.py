@@ -20,6 +20,8 @@ machine is shared: ratios, medians and spreads, not single times):
   the local pool on the same design, and per task (chunks of 1 run).
 * ``thread_map``: CasADi's thread ``map`` of the chained segment integrators
   (2 threads) against 2 forked processes, integration only, the same points.
+* ``cpu``: CPU seconds per run in one process (plain loop against the study
+  engine per solver, C5 and HF): the load-independent view on a shared machine.
 
     python benchmarks/study_speed.py [--runs 1000] [--rounds 3] [--quick]
 """
@@ -318,6 +320,60 @@ def thread_map(n, rounds):
     )
 
 
+# -- 6. CPU time per run (one process, interleaved): what the load does not change ------
+def cpu_per_run(n, rounds):
+    """CPU seconds per run in one process: the plain per-point loop (EHA build +
+    simulate + metrics) against the study engine (parametric model) per solver.
+
+    On a shared machine the wall clock of a 2-process pool says more about the
+    neighbours than about the code; CPU time per run (``time.process_time``)
+    does not, and the quiet-machine running time of a 2-worker study is about
+    n x CPU per run / 2.
+    """
+    import ehsvctl
+    from ehsvctl.study.engine import Engine
+    from ehsvctl.study.metrics import METRICS as M
+    from ehsvctl.study.sampling import design
+    from ehsvctl.study.spec import StudySpec
+
+    out = {}
+    for valve in ("C5", "HF"):
+        base = spec(n, valve)
+        rows = design(StudySpec.from_dict(base)).to_dict("records")
+        names = list(base["factors"])
+        sc = ehsvctl.seed_scenario()
+        engines = {}
+        for s, j in (("auto", False), ("auto", True), ("fast", False)):
+            e = Engine(StudySpec.from_dict(spec(n, valve, s, j)))
+            e.warm()
+            engines[f"{s}{'+jit' if j else ''}"] = e
+
+        def plain(r, valve=valve, names=names, sc=sc):
+            ev = {k: r[k] for k in names if k in ("mass", "kp")}
+            vp = {k: r[k] for k in names if k not in ev}
+            res = ehsvctl.EHA(valve, valve_params=vp, **ev).simulate(sc)
+            return [M[m].fn(res) for m in METRICS]
+
+        fns = {"plain_loop": lambda r, p=plain: p(r)}
+        for k, e in engines.items():
+            fns[k] = lambda r, e=e, names=names: e.run_row(0, e.spec.valves[0],
+                                                           {m: r[m] for m in names})  # fmt: skip
+        cpu = {k: [] for k in fns}
+        for _ in range(rounds):
+            for k, fn in fns.items():
+                t0 = time.process_time()
+                for r in rows:
+                    fn(r)
+                cpu[k].append((time.process_time() - t0) / len(rows))
+        med = {k: float(np.median(v)) for k, v in cpu.items()}
+        out[valve] = dict(
+            cpu_ms_per_run={k: stats(1e3 * np.array(v)) for k, v in cpu.items()},
+            plain_over={k: med["plain_loop"] / v for k, v in med.items() if k != "plain_loop"},
+            quiet_2core_running_s_for_1000={k: 1000 * v / 2 for k, v in med.items()},
+        )
+    return out
+
+
 def _run_part(G, X0, P):
     return np.asarray(G.map(X0.shape[1])(X0, P)).shape
 
@@ -349,6 +405,8 @@ def main(argv=None):
         out["dask"] = dask_overhead(min(a.runs, 400), a.rounds)
     if want("thread_map"):
         out["thread_map"] = thread_map(min(a.runs, 200), a.rounds)
+    if want("cpu"):
+        out["cpu"] = cpu_per_run(min(a.runs, 100), a.rounds)
     if want("stream_100k"):
         out["stream_100k"] = stream(a.stream)
     out["machine"]["load_avg_end"] = os.getloadavg()

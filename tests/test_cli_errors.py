@@ -602,6 +602,7 @@ method = "lhs"
 samples = 2
 seed = 1
 metrics = ["x_max"]
+solver = "auto"
 [factors]
 mass = { range = [200.0, 400.0] }
 [scenario]

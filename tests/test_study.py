@@ -35,7 +35,8 @@ SIM_METRICS = ["x_max", "x_min", "v_max", "p12_max", "track_nrmse", "overshoot",
 def spec_dict(**study):
     d = {
         "study": {
-            **dict(valve="C5", method="lhs", samples=6, seed=11, metrics=["x_max"]),
+            # CVODES: the runner's semantics, without a JIT build per test
+            **dict(valve="C5", method="lhs", samples=6, seed=11, metrics=["x_max"], solver="auto"),
             **study,
         },
         "factors": {
@@ -417,3 +418,14 @@ def test_hf_clearance_for_a_leakage_multiple_solves_hf_own_leakage():
     # laminar land flow (n = 3) in series with the ports' orifice terms: n falls
     # below 3 as the clearance opens (measured 2.70 at x1.5, 2.11 at x10)
     assert 2.5 < ratios[0] < 3.0 and 1.8 < ratios[1] < ratios[0]
+
+
+def test_default_study_solver_is_fast_and_records_which_solver_ran():
+    d = spec_dict(samples=3, metrics=["x_max"])
+    del d["study"]["solver"]
+    d["scenario"]["t_end"] = 0.1
+    spec = StudySpec.from_dict(d)
+    assert spec.solver == "fast"
+    t = Study(spec).run(workers=1, progress=False).table
+    assert (t["status"] == "ok").all()
+    assert set(t["solver"]) <= {"rosenbrock", "cvodes (fallback)"} and len(t) == 3

@@ -62,7 +62,8 @@ class Study:
     --------
     >>> import ehsvctl
     >>> st = ehsvctl.Study.from_dict({
-    ...     "study": {"method": "lhs", "samples": 2, "seed": 1, "metrics": ["x_max"]},
+    ...     "study": {"method": "lhs", "samples": 2, "seed": 1, "metrics": ["x_max"],
+    ...               "solver": "auto"},
     ...     "factors": {"mass": {"range": [200.0, 400.0]}},
     ...     "scenario": {"t_end": 0.05, "com": [[0.0, 0.01]], "load": [[0.0, 0.0]],
     ...                  "psr": [[0.0, 2e7]]}})

@@ -214,7 +214,7 @@ class StudySpec:
     valve_params: dict = field(default_factory=dict)
     scenario: dict | None = None
     operating_points: tuple[OperatingPointSpec, ...] = ()
-    solver: str = "auto"
+    solver: str = "fast"
     jit: bool = False
     rtol: float = 1e-5
     atol: float = 1e-7
@@ -284,7 +284,7 @@ class StudySpec:
         if not isinstance(ops, list):
             raise ValueError("operating_points must be an array of tables [[operating_points]]")
         ops = tuple(OperatingPointSpec.from_dict(k, d) for k, d in enumerate(ops))
-        solver = st.get("solver", "auto")
+        solver = st.get("solver", "fast")
         if solver not in SOLVERS:
             raise ValueError(f"[study] solver = {solver!r}; allowed: {', '.join(SOLVERS)}")
         jit = st.get("jit", False)
