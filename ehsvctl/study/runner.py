@@ -40,7 +40,7 @@ __all__ = ["Study", "FINAL_NAMES"]
 
 #: files of a finished study (figures added by the spec's method and pareto)
 FINAL_NAMES = ("results.parquet", "results.csv", "study.json", "sensitivity.csv")
-SCHEDULER_TIMEOUT = 10.0  # s, to reach a Dask scheduler
+SCHEDULER_TIMEOUT = 5.0  # s to connect: with import and spec checks the CLI answers in < 10 s
 
 
 def _cpus() -> int:
@@ -136,7 +136,7 @@ class Study:
             Run the chunks on this Dask cluster.
         scheduler : str, optional
             Address of a Dask scheduler (``tcp://host:8786``) to connect to
-            (ValueError within 10 s if unreachable).
+            (ValueError after 5 s of trying to connect if unreachable).
         workers : int, optional
             Local worker processes (default: every core); ignored with Dask.
         resume : bool
