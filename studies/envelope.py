@@ -16,20 +16,25 @@ with the load deficit, and C5 gives way less than HF everywhere (at the
 seed point 2.3 against 6.1 mm), the seed's finding 4 over the whole
 envelope.
 
-    python studies/envelope.py [--out DIR] [--plot PNG] [--quick] [--workers N]
+    python studies/envelope.py [--out DIR] [--fast] [--study DIR] [--workers N]
+        (writes envelope.csv and study_envelope.png; studies/_cli.py)
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
-from _study_args import finish, parser
+from _cli import parse, parser
 
 import ehsvctl
+from ehsvctl.io import write_csv
 
 SPEC = {
     "study": {
         "valve": ["C5", "HF"],
         "method": "full",
+        "solver": "auto",  # the bench's solvers (no JIT build for 98 short runs)
         "metrics": ["track_nrmse", "back_travel", "stall_margin", "x_max"],
     },
     "factors": {
@@ -39,9 +44,9 @@ SPEC = {
 }
 
 
-def run(quick=False, out=None, workers=None):
+def run(fast=False, out=None, workers=None):
     spec = {**SPEC, "factors": {k: dict(v) for k, v in SPEC["factors"].items()}}
-    if quick:
+    if fast:
         for f in spec["factors"].values():
             f["levels"] = 3
     return ehsvctl.Study.from_dict(spec).run(out, workers=workers, progress=False, force=True)
@@ -93,10 +98,17 @@ def plot(res, path):
 
 
 def main(argv=None):
-    a = parser(__doc__, "3 x 3 levels (a smoke run)").parse_args(argv)
-    res = run(a.quick, a.out, a.workers)
+    ap = parser(__doc__)
+    ap.add_argument("--study", type=Path, help="also write the study's output set here")
+    ap.add_argument("--workers", type=int, default=None, help="local worker processes")
+    a = parse(__doc__, argv, ap)
+    res = run(a.fast, a.study, a.workers)
     summary(res)
-    finish(a, res, plot)
+    cols = ["valve", "scenario.psr", "scenario.load", *res.spec.metrics]
+    csv = write_csv(res.table[cols], a.out / "envelope.csv", res.units())
+    print(f"wrote {csv}")
+    plot(res, a.out / "study_envelope.png")
+    print(f"wrote {a.out / 'study_envelope.png'}")
     return res
 
 

@@ -20,7 +20,8 @@ plus 5b, C3 runs past HF during the drop (peak x_J over 0.3-0.45 s, > 0.5 mm
 and more than C5).  The metrics that compare with HF simulate HF at the run's
 parameters (once per point and process, cached).
 
-    python studies/findings_sensitivity.py [--out DIR] [--plot PNG] [--quick] [--workers N]
+    python studies/findings_sensitivity.py [--out DIR] [--fast] [--study DIR] [--workers N]
+        (writes findings_sensitivity.csv, and findings_sensitivity.png unless --fast)
     python studies/findings_sensitivity.py --check   # table verdicts == tests/test_findings.py
 """
 
@@ -31,9 +32,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from _study_args import finish, parser
+from _cli import parse, parser
 
 import ehsvctl
+from ehsvctl.io import write_csv
 from ehsvctl.metrics import nrmse
 from ehsvctl.study import METRICS, register_metric
 
@@ -136,6 +138,7 @@ def spec(kps=KPS, masses=MASSES) -> dict:
         "study": {
             "valve": list(ehsvctl.VALVE_MODELS),
             "method": "full",
+            "solver": "auto",  # CVODES/IDAS: the bench's (and the tests') solvers
             "metrics": [fn.__name__ for fn in QUANTITIES],
         },
         "factors": {"kp": {"levels": list(kps)}, "mass": {"levels": list(masses)}},
@@ -177,7 +180,8 @@ def judge(table):
     return pd.DataFrame(rows)
 
 
-def print_table(j, file=sys.stdout):
+def print_table(j, file=None):
+    file = file or sys.stdout  # looked up per call (not bound at import)
     print(f"{'kp':>6} {'mass':>5}  F1 F2 F3 F4 F5 F6 |n| 5b | NRMSE_x %:  A     C1     C2"
           f"     C3     C5 | ov C3/C5 [mm] | v C5/HF [mm/s]", file=file)  # fmt: skip
     for r in j.to_dict("records"):
@@ -257,21 +261,28 @@ def check_against_tests() -> int:
 
 
 def main(argv=None):
-    ap = parser(__doc__, "a 2 x 2 grid (a smoke run)")
+    ap = parser(__doc__)
+    ap.add_argument("--study", type=Path, help="also write the study's output set here")
+    ap.add_argument("--workers", type=int, default=None, help="local worker processes")
     ap.add_argument("--check", action="store_true", help="compare with tests/test_findings.py")
-    a = ap.parse_args(argv)
+    a = parse(__doc__, argv, ap)
     if a.check:
         raise SystemExit(1 if check_against_tests() else 0)
-    sp = spec(KPS[::2], MASSES[1:3]) if a.quick else spec()
-    res = ehsvctl.Study.from_dict(sp).run(a.out, workers=a.workers, progress=False, force=True)
+    sp = spec(KPS[::2], MASSES[1:3]) if a.fast else spec()
+    res = ehsvctl.Study.from_dict(sp).run(a.study, workers=a.workers, progress=False, force=True)
     j = judge(res.table)
     print_table(j)
     print(f"\n{len(j)} points x {len(sp['study']['valve'])} laws in "
           f"{res.info['timings']['total_s']:.0f} s.  n: findings 1-6 holding; 5b: C3 runs past "
           "HF in the drop; ov: max x_J - 30 mm over 0.45-0.75 s")  # fmt: skip
-    if a.out:
-        j.to_csv(Path(a.out) / "findings.csv", index=False)
-    finish(a, j, plot)
+    units = dict.fromkeys(j.columns, "-")
+    units.update(kp="A/m", mass="kg", n_hold="1", v_c5="m/s", v_hf="m/s", ov_c3="m", ov_c5="m")
+    units.update({c: "%" for c in j.columns if c.startswith("nrmse_x_")})
+    csv = write_csv(j, a.out / "findings_sensitivity.csv", units)
+    print(f"wrote {csv}")
+    if not a.fast:
+        plot(j, a.out / "findings_sensitivity.png")
+        print(f"wrote {a.out / 'findings_sensitivity.png'}")
     return j
 
 

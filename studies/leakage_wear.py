@@ -23,16 +23,21 @@ most of its pressure gain once the lands open.  Scaling C_Lk alone is the
 compact law's view of wear; identifying C5 on the worn HF
 (``ehsvctl.characterise``) is the physical one.
 
-    python studies/leakage_wear.py [--out DIR] [--plot PNG] [--quick] [--workers N]
+    python studies/leakage_wear.py [--out DIR] [--fast] [--study DIR] [--workers N]
+        (writes leakage_wear.csv and study_leakage.png; studies/_cli.py)
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
-from _study_args import finish, parser
+import pandas as pd
+from _cli import parse, parser
 from scipy.optimize import brentq
 
 import ehsvctl
+from ehsvctl.io import write_csv
 
 WEAR = (1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 10.0)
 METRICS = ["track_nrmse", "back_travel", "x_max", "p12_max"]
@@ -54,18 +59,18 @@ def hf_clearance(k: float) -> float:
 def studies(wear):
     clk0 = ehsvctl.valve("C5").params.clk
     c5 = {
-        "study": {"valve": "C5", "method": "full", "metrics": METRICS},
+        "study": {"valve": "C5", "method": "full", "metrics": METRICS, "solver": "auto"},
         "factors": {"clk": {"levels": [k * clk0 for k in wear]}},
     }
     hf = {
-        "study": {"valve": "HF", "method": "full", "metrics": METRICS},
+        "study": {"valve": "HF", "method": "full", "metrics": METRICS, "solver": "auto"},
         "factors": {"c": {"levels": [hf_clearance(k) for k in wear]}},
     }
     return c5, hf
 
 
-def run(quick=False, out=None, workers=None):
-    wear = WEAR[::3] if quick else WEAR
+def run(fast=False, out=None, workers=None):
+    wear = WEAR[::3] if fast else WEAR  # --fast: x1, x3, x6, x10
     tables = {}
     for spec in studies(wear):
         law = spec["study"]["valve"]
@@ -116,10 +121,20 @@ def plot(tables, path):
 
 
 def main(argv=None):
-    a = parser(__doc__, "four wear levels (a smoke run)").parse_args(argv)
-    tables = run(a.quick, a.out, a.workers)  # --out: each law's set under DIR/<law>
+    ap = parser(__doc__)
+    ap.add_argument("--study", type=Path, help="also write each law's output set under DIR/<law>")
+    ap.add_argument("--workers", type=int, default=None, help="local worker processes")
+    a = parse(__doc__, argv, ap)
+    tables = run(a.fast, a.study, a.workers)
     summary(tables)
-    finish(a, tables, plot)
+    rows = [t.assign(leak_param=t["clk" if law == "C5" else "c"])[
+        ["valve", "wear", "leak_param", *METRICS]] for law, t in tables.items()]  # fmt: skip
+    units = dict(valve="-", wear="1", leak_param="m^3/s/Pa (C5 clk) | m (HF c)",
+                 track_nrmse="%", back_travel="m", x_max="m", p12_max="Pa")  # fmt: skip
+    csv = write_csv(pd.concat(rows, ignore_index=True), a.out / "leakage_wear.csv", units)
+    print(f"wrote {csv}")
+    plot(tables, a.out / "study_leakage.png")
+    print(f"wrote {a.out / 'study_leakage.png'}")
     return tables
 
 

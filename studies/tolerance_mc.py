@@ -21,15 +21,19 @@ margin at the hydraulic mode).  The bulk modulus moves it most (Spearman
 +0.87, through wh from 37 to 48 Hz), then x_SS (+0.41); C_Lk and G_PQ
 little (+0.22, +0.06).
 
-    python studies/tolerance_mc.py [--out DIR] [--plot PNG] [--samples N] [--quick]
+    python studies/tolerance_mc.py [--out DIR] [--fast] [--samples N] [--kp KP] [--study DIR]
+        (writes tolerance_mc.csv and study_tolerance.png; studies/_cli.py)
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
-from _study_args import finish, parser
+from _cli import parse, parser
 
 import ehsvctl
+from ehsvctl.io import write_csv
 
 GM_SPEC, PM_SPEC = 6.0, 45.0
 
@@ -45,6 +49,7 @@ def spec(samples: int, kp: float = 1.5) -> dict:
         "study": {
             "valve": "C5",
             "method": "mc",
+            "solver": "auto",  # 50 ms holds: a JIT build would not pay
             "samples": samples,
             "seed": 7,
             "metrics": ["gm_db", "pm_deg", "bandwidth", "wh"],
@@ -114,15 +119,21 @@ def plot(res, path):
 
 
 def main(argv=None):
-    ap = parser(__doc__, "16 samples (a smoke run)")
-    ap.add_argument("--samples", type=int, default=256)
+    ap = parser(__doc__)
+    ap.add_argument("--samples", type=int, default=256, help="valves (Monte Carlo samples)")
     ap.add_argument("--kp", type=float, default=1.5, help="position-loop gain [A/m]")
-    a = ap.parse_args(argv)
-    n = 16 if a.quick else a.samples
+    ap.add_argument("--study", type=Path, help="also write the study's output set here")
+    ap.add_argument("--workers", type=int, default=None, help="local worker processes")
+    a = parse(__doc__, argv, ap)
+    n = 16 if a.fast else a.samples
     st = ehsvctl.Study.from_dict(spec(n, a.kp))
-    res = st.run(a.out, workers=a.workers, progress=False, force=True)
+    res = st.run(a.study, workers=a.workers, progress=False, force=True)
     summary(res)
-    finish(a, res, plot)
+    cols = ["run", *res.spec.factor_names, *res.spec.metrics, "status"]
+    csv = write_csv(res.table[cols], a.out / "tolerance_mc.csv", res.units())
+    print(f"wrote {csv}")
+    plot(res, a.out / "study_tolerance.png")
+    print(f"wrote {a.out / 'study_tolerance.png'}")
     return res
 
 

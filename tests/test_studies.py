@@ -24,6 +24,9 @@ WRITES = {
     "fig9_nrmse": {"nrmse.png", "bench.png", "signals.png"},
     "hf_lap": {"hf_lap.csv"},
     "findings_sensitivity": {"findings_sensitivity.csv"},
+    "envelope": {"envelope.csv", "study_envelope.png"},
+    "leakage_wear": {"leakage_wear.csv", "study_leakage.png"},
+    "tolerance_mc": {"tolerance_mc.csv", "study_tolerance.png"},
     "twin_monitoring": {"monitoring.csv", "monitor_roc.png", "monitor_seed_tm_gain.png"},
     "c5lq": {"heldout.csv", "heldout.png"},
 }

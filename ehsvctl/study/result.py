@@ -67,6 +67,16 @@ class StudyResult:
         """The case table (a copy)."""
         return self.table.copy()
 
+    def units(self) -> dict[str, str]:
+        """SI unit of every table column (``-`` for labels, ``1`` for counts)."""
+        from .figures import factor_unit
+        from .metrics import METRICS
+
+        u = {"run": "1", "valve": "-", "status": "-", "message": "-", "solver": "-"}
+        u.update({f: factor_unit(f, self.spec.valves) or "-" for f in self.spec.factor_names})
+        u.update({m: METRICS[m].unit or "-" for m in self.spec.metrics})
+        return u
+
     def sensitivity(self) -> pd.DataFrame:
         """Sensitivity indices: ``metric, factor, index, value, conf, valve`` (see
         :mod:`ehsvctl.study.sensitivity`)."""
@@ -106,7 +116,7 @@ class StudyResult:
         self, out: str | Path, force: bool = False, names: Sequence[str] | None = None
     ) -> Path:
         """Write the whole output set to ``out`` at once (all files or none)."""
-        from ..io import jsonable, output_dir
+        from ..io import jsonable, output_dir, write_csv
         from .figures import figure_names, write_figures
 
         names = tuple(names) if names else (
@@ -116,8 +126,9 @@ class StudyResult:
         sens = self.sensitivity()
         with output_dir(out, names, force=force) as tmp:
             self.table.to_parquet(tmp / "results.parquet", index=False)
-            self.table.to_csv(tmp / "results.csv", index=False)
-            sens.to_csv(tmp / "sensitivity.csv", index=False)
+            write_csv(self.table, tmp / "results.csv", self.units())
+            # value: 1 for Sobol' indices and Spearman, the metric's unit for Morris
+            write_csv(sens, tmp / "sensitivity.csv", dict.fromkeys(sens.columns, "-"))
             write_figures(self, tmp)
             (tmp / "study.json").write_text(json.dumps(jsonable(self.info), indent=2))
         return Path(out)
