@@ -310,7 +310,8 @@ def test_dask_cluster_gives_the_local_table(dask_client, tmp_path):
 
 
 def test_resume_after_sigkill_gives_the_uninterrupted_table(tmp_path, capsys):
-    d = spec_dict(samples=16, metrics=["x_max", "back_travel"], chunk=2)
+    # 32 chunks of 2 runs: the kill lands part-way even on a quiet machine
+    d = spec_dict(samples=64, metrics=["x_max", "back_travel"], chunk=2)
     path = write_spec(tmp_path / "s.toml", d)
     out = tmp_path / "out"
     proc = subprocess.Popen(
@@ -338,7 +339,7 @@ def test_resume_after_sigkill_gives_the_uninterrupted_table(tmp_path, capsys):
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     kept = sorted(p.name for p in partial.glob("chunk-*.parquet"))
-    assert 2 <= len(kept) < 8, kept  # killed part-way
+    assert 2 <= len(kept) < 32, kept  # killed part-way
     assert not (out / "results.parquet").exists()
     with pytest.raises(SystemExit) as ex:  # refuses to touch it unasked
         main(["study", "run", str(path), "--out", str(out), "--no-progress"])
@@ -348,10 +349,10 @@ def test_resume_after_sigkill_gives_the_uninterrupted_table(tmp_path, capsys):
     assert ex.value.code == 0
     resumed = pd.read_parquet(out / "results.parquet")
     info = json.loads((out / "study.json").read_text())
-    assert info["resumed_chunks"] == len(kept) and info["timings"]["runs_this_call"] < 16
+    assert info["resumed_chunks"] == len(kept) and info["timings"]["runs_this_call"] < 64
     whole = Study.from_dict(d).run(workers=1, progress=False).table
     pd.testing.assert_frame_equal(resumed, whole)
-    assert list(resumed["run"]) == list(range(16)) and not partial.exists()
+    assert list(resumed["run"]) == list(range(64)) and not partial.exists()
 
 
 def test_resume_refuses_another_spec(tmp_path):
