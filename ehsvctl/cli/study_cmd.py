@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from ._common import force_option, main_group, max_time_option, out_option
+from ._common import force_option, main_group, max_time_option, out_option, progress_option
 
 
 @main_group.group("study")
@@ -27,12 +27,7 @@ def study() -> None:
 @click.option(
     "--resume", is_flag=True, default=False, help="Complete the unfinished study in --out."
 )
-@click.option(
-    "--progress/--no-progress",
-    default=True,
-    show_default=True,
-    help="Show a progress bar with ETA on stderr.",
-)
+@progress_option
 @force_option
 @max_time_option
 def run(
@@ -41,7 +36,7 @@ def run(
     workers: int | None,
     scheduler: str | None,
     resume: bool,
-    progress: bool,
+    progress: bool | None,
     force: bool,
 ) -> None:
     """Run every design point of STUDY.toml and write the output set to OUT.

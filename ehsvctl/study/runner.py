@@ -123,7 +123,7 @@ class Study:
         workers: int | None = None,
         resume: bool = False,
         force: bool = False,
-        progress: bool = True,
+        progress: bool | None = True,
     ) -> StudyResult:
         """Run every point of the design; write the output set to ``out`` if given.
 
@@ -144,8 +144,8 @@ class Study:
             refusing to touch it.
         force : bool
             Replace existing outputs (and an unfinished study).
-        progress : bool
-            Progress bar with ETA on stderr.
+        progress : bool or None
+            Progress bar with ETA on stderr (None: when stderr is a terminal).
 
         Returns
         -------
@@ -245,12 +245,14 @@ def _connect(address: str):
 def _bar(progress, total, initial):
     from tqdm import tqdm
 
+    from .._progress import shown
+
     return tqdm(
         total=total,
         initial=initial,
         unit="run",
         desc="study",
-        disable=not progress,
+        disable=not shown(progress),
         file=sys.stderr,
         smoothing=0.1,
         mininterval=0.5,
