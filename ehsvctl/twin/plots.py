@@ -21,7 +21,11 @@ def plot_fit(cal):
     data = cal.data_
     sigs = list(cal.residuals_)
     fig, axes = plt.subplots(
-        2, len(sigs), figsize=(5.2 * len(sigs), 5.6), squeeze=False, layout="constrained"
+        2,
+        len(sigs),
+        figsize=(max(5.2 * len(sigs), 7.5), 5.8),
+        squeeze=False,
+        layout="constrained",
     )
     for k, s in enumerate(sigs):
         label, f = _LABELS[s]
@@ -53,5 +57,5 @@ def plot_fit(cal):
         f"{n} = {v:.4g} [{lo:.3g}, {hi:.3g}]"
         for n, v, (lo, hi) in ((n, cal.params_[n], cal.ci_[n]) for n in cal.names_)
     )
-    fig.suptitle(f"fit ({data.kind}, n = {cal.n_obs_}): {txt} (95 % CI)", fontsize=9)
+    fig.suptitle(f"fit to {data.kind} data (n = {cal.n_obs_}), 95 % CI:\n{txt}", fontsize=9)
     return fig
