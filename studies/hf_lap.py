@@ -7,14 +7,16 @@ Flight-control servovalves are lapped close to zero.  This study characterises t
 as the reference, first against the compact laws at the seed's parameters and then
 against compact laws re-identified on that valve (``ehsvctl.characterise``), and
 prints the seed findings' numbers for each (criteria of tests/test_findings.py).
+``--loop`` then tunes the servo controller (``ehsvctl.tune_gain``, compressible
+plant) with each HF geometry in the envelope and prints what changes.
 
-    python studies/hf_lap.py [--out DIR] [--fast]   (writes hf_lap.csv; studies/_cli.py)
+    python studies/hf_lap.py [--out DIR] [--fast] [--loop]   (writes hf_lap.csv; studies/_cli.py)
 """
 
 import warnings
 
 import pandas as pd
-from _cli import parse, plain
+from _cli import parse, parser, plain
 from fig9_nrmse import FAST_MODELS, finding_metrics
 
 import ehsvctl
@@ -53,8 +55,34 @@ def bench_cases():
     )
 
 
+def loop_design():
+    """Default tune with the default and the near-zero-lap HF: designs and where they bind."""
+    for name, vp in (
+        ("default HF", {}),
+        ("near-zero-lap HF", {"HF": HFParams.preset("near-zero-lap")}),
+    ):
+        r = ehsvctl.tune_gain(valve_params=vp)
+        df = r.to_pandas()
+        worst = plain(df.groupby("model")["bandwidth"].min().round(2).to_dict())
+        hold = plain(df[(df.v == 0) & (df.model == "HF")]["kv"].round(1).unique().tolist())
+        print(
+            f"\n{name}: tuned {plain(r.controller)}, binding {r.binding['model']} "
+            f"{r.binding['limit_by']}; P only kp {r.p_only['controller']['kp']:.4g} A/m, "
+            f"worst bandwidth P only {r.p_only['worst_bandwidth']:.3g}, tuned per law {worst}; "
+            f"HF K_v at hold points {hold} 1/s"
+        )
+        for m, v in r.verification.items():
+            print(
+                f"  {m}: seed NRMSE {v['seed']['tracking_nrmse']:.3g} %, small-step final error "
+                f"{v['small_step']['final_error'] * 1e6:.3g} um, settling "
+                f"{v['small_step']['settling_time']}"
+            )
+
+
 def main(argv=None):
-    args = parse(__doc__, argv)
+    ap = parser(__doc__)
+    ap.add_argument("--loop", action="store_true", help="also tune the controller with each HF")
+    args = parse(__doc__, argv, ap)
     warnings.simplefilter("ignore")
     for name, row in characterisation_table().items():
         print(name, {k: float(f"{v:.4g}") for k, v in row.items()})
@@ -70,6 +98,8 @@ def main(argv=None):
     units = dict(model="-", signal="-", nrmse_pct="%", case="-")
     write_csv(pd.concat(tables, ignore_index=True), out, units, float_format="%.6g")
     print(f"wrote {out}")
+    if args.loop:
+        loop_design()
 
 
 if __name__ == "__main__":

@@ -100,7 +100,7 @@ def test_tune_and_bench_result_reprs():
         verification={"C5": dict(tracking_nrmse=20.2, overshoot_pct=0.0)},
     )
     assert repr(r) == (
-        "TuneResult(kp 7.264 A/m (linearised at 2 A/m) for GM >= 6 dB, PM >= 45 deg over "
+        "TuneResult(kp 7.264 A/m on the compressible plant for GM >= 6 dB, PM >= 45 deg over "
         "3 points; binding HF at com 0 m, psr 12 MPa, load -5 kN: GM 6 dB, PM 61 deg, "
         "bandwidth 250 rad/s; C5 tracking NRMSE 20.2 %)"
     )

@@ -121,7 +121,10 @@ def test_c_header_documents_inputs_outputs_states_and_every_parameter(c_export):
     text = (c_export.out / "eha.h").read_text()
     for token in ("u[0] com   [m]", "u[2] psr   [Pa]", "y[3] p12   [Pa]", "x[3] x "):
         assert token in text
-    names = [r["name"] for r in ehsvctl.EHAParams.describe()]
+    from ehsvctl.eha.parametric import PRESSURE_FEEDBACK
+
+    # every parameter but the pressure feedback's, which has no graph at k_pf = 0
+    names = [r["name"] for r in ehsvctl.EHAParams.describe() if r["name"] not in PRESSURE_FEEDBACK]
     names += [r["name"] for r in type(ehsvctl.EHA("C5").valve.params).describe()]
     for k, name in enumerate(names):  # every parameter, in p order, with unit and range
         assert f"*   p[{k:>2}] {name} " in text, name

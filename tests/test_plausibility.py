@@ -137,12 +137,17 @@ def test_flagged_bench_writes_flags_and_exits_2_unless_allowed(tmp_path, capsys,
 
 
 def test_tune_flags_a_gain_set_by_the_kp_cap():
+    # the rigid plant: at 0.3 MPa its loop gain is tiny and nothing but the cap limits
+    # kp (the compressible plant's oil spring still binds there, at ~120 A/m)
     env = ehsvctl.Envelope(psr=(3e5,), load=(0.0,), speed=(0.0,))
-    res = ehsvctl.tune_gain(envelope=env, verify=False)
+    res = ehsvctl.tune_gain(envelope=env, verify=False, plant="rigid", pressure_feedback=False)
     assert res.gain == pytest.approx(1e3)  # the top of kp_range
     assert res.invalid and "set by the top of kp_range" in res.invalid[0]
     ok = ehsvctl.tune_gain(
-        envelope=ehsvctl.Envelope(psr=(2e7,), load=(0.0,), speed=(0.0,)), verify=False
+        envelope=ehsvctl.Envelope(psr=(2e7,), load=(0.0,), speed=(0.0,)),
+        verify=False,
+        plant="rigid",
+        pressure_feedback=False,
     )
     assert ok.invalid == ()
 

@@ -106,12 +106,6 @@ def test_tables_fit(looks, width):
         assert t["scroll"] <= t["room"] + 1 and t["right"] <= seen["width"] + 0.5, t
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="report.html: margin_map.png (1200 px) is wider than the page (body max-width "
-    "1100 px) and every figure is wider than an 800 px window (no img max-width); "
-    "reported to loop (LANDED.md)",
-)
 @pytest.mark.parametrize("width", WIDTHS)
 def test_nothing_overflows(looks, width):
     seen = looks[width]

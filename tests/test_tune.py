@@ -140,7 +140,9 @@ def test_bad_specs(gm, pm):
         (dict(psr=(0.0,)), "psr"),
         (dict(load=(1.2,)), "load"),
         (dict(models=("C9",)), "unknown valve model"),
-        (dict(speed=()), "empty"),
+        (dict(speed=(), velocity=()), "both empty"),
+        (dict(beta=(3.0,)), "beta"),
+        (dict(position=(1.0,)), "position"),
     ],
 )
 def test_bad_envelopes(kw, match):
@@ -148,10 +150,15 @@ def test_bad_envelopes(kw, match):
         Envelope(**kw)
 
 
+#: the first version's envelope (speeds as fractions of the no-load speed, mid-stroke)
+RIGID_ENV = dict(speed=(0.0, 0.25), velocity=(), com=(0.0,), position=())
+
+
 @pytest.fixture(scope="module")
 def tuned():
-    env = Envelope(psr=(12e6, 20e6), load=(-0.5, 0.0, 0.5), speed=(0.0, 0.25), models=("C5",))
-    return tune_gain(envelope=env, verify=True)
+    """P-only on the rigid plant: the exact crossing-limit tuner of issue 4."""
+    env = Envelope(psr=(12e6, 20e6), load=(-0.5, 0.0, 0.5), models=("C5",), **RIGID_ENV)
+    return tune_gain(envelope=env, verify=True, plant="rigid", pressure_feedback=False)
 
 
 def test_tuned_gain_meets_specs_everywhere_and_binds_somewhere(tuned):
@@ -183,7 +190,7 @@ def test_bandwidth_grows_with_gain_up_to_the_limit(tuned):
 
 
 def test_verification_by_nonlinear_simulation(tuned):
-    v = tuned.verification["C5"]
+    v = tuned.verification["C5"]["seed"]
     assert "error" not in v
     assert 0.0 <= v["overshoot_pct"] < 20.0
     # lower bound from the rate-limited first step alone: 20 mm slewed at the
@@ -199,7 +206,7 @@ def test_verification_by_nonlinear_simulation(tuned):
 
 
 def test_no_feasible_gain_names_the_point():
-    env = Envelope(psr=(20e6,), load=(0.0,), speed=(0.25,), models=("C5",))
+    env = Envelope(psr=(20e6,), load=(0.0,), models=("C5",), **dict(RIGID_ENV, speed=(0.25,)))
     with pytest.raises(ValueError, match=r"no feasible gain: envelope point C5 P_SR=20 MPa"):
         tune_gain(envelope=env, verify=False, kp_range=(50.0, 1e3))
 
@@ -218,10 +225,12 @@ def test_modal_response_defective_system_with_integrator():
     assert not np.isfinite(H(np.array([0j]))[0])
 
 
-@pytest.mark.parametrize("kw", [dict(zeta_sv=1.0), dict(compressible=True)])
+@pytest.mark.parametrize("kw", [dict(plant="rigid"), dict(plant="compressible")])
 def test_tune_handles_defective_and_compressible_loops(kw):
-    """Both used to crash in the bandwidth scan (singular solve at s = 0)."""
-    res = tune_gain(ehsvctl.EHAParams(**kw), verify=False)
+    """Both used to crash in the bandwidth scan (singular solve at s = 0); zeta_sv = 1
+    makes the spool pair a defective double pole."""
+    env = Envelope(psr=(20e6,), models=("C5",), beta=(1.0,), **RIGID_ENV)
+    res = tune_gain(ehsvctl.EHAParams(zeta_sv=1.0), envelope=env, verify=False, **kw)
     b = res.binding
     assert np.isfinite(res.gain) and res.gain > 0
     assert b["gm_db"] >= 6.0 - 1e-6 and b["pm_deg"] >= 45.0 - 1e-6
@@ -240,5 +249,8 @@ def test_bandwidth_below_the_frequency_grid_is_not_clipped(k):
 def test_regularised_friction_tuning_reaches_the_point_limits():
     """With stick points linearised by their tanh slope the tuned gain is still the
     smallest per-point limit (it was 1.45 A/m when the stick bandwidths were clipped)."""
-    res = tune_gain(friction="regularised", verify=False)
+    env = Envelope(**RIGID_ENV)
+    res = tune_gain(
+        friction="regularised", envelope=env, verify=False, plant="rigid", pressure_feedback=False
+    )
     assert res.gain == pytest.approx(min(p["kp_max"] for p in res.points), rel=1e-6)

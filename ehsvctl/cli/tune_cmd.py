@@ -1,4 +1,4 @@
-"""`ehsvctl tune`: position-loop gain under GM/PM specs over an envelope."""
+"""`ehsvctl tune`: servo controller (kp, pressure feedback) under GM/PM specs over an envelope."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from ._common import (
 )
 
 if TYPE_CHECKING:
-    from ..linear.tune import Envelope
+    from ..linear.tune import Envelope, TuneResult
 
 
 def _specs(gm: float | None, pm: float | None, tune: dict[str, Any]) -> tuple[float, float]:
@@ -38,12 +38,22 @@ def _envelope(envelope: Envelope | None, models: str | None) -> Envelope:
     return env
 
 
+def design_options(rigid: bool, p_only: bool, tune: dict[str, Any]) -> dict[str, Any]:
+    """tune_gain keywords from the CLI flags and the [tune] table (flags win)."""
+    plant = "rigid" if rigid or tune.get("compressible", True) is False else "compressible"
+    pf = not p_only and tune.get("pressure_feedback", True)
+    out: dict[str, Any] = dict(plant=plant, pressure_feedback=bool(pf))
+    if "corner_range" in tune:
+        out["corner_range"] = tuple(tune["corner_range"])
+    return out
+
+
 params_option = click.option(
     "--params",
     "params_file",
     default=None,
     type=click.Path(dir_okay=False),
-    help="TOML file: [eha] parameters, optional [envelope], [tune].",
+    help="TOML file: [eha] parameters, optional [envelope], [tune], [valve.<law>].",
 )
 gm_option = click.option(
     "--gm", type=float, default=None, help="Minimum gain margin [dB] (default 6)."
@@ -61,6 +71,123 @@ friction_option = click.option(
     show_default=True,
     help="Dry friction at hold points: viscous part only, or the exact regularised (stick) slope.",
 )
+rigid_option = click.option(
+    "--rigid",
+    is_flag=True,
+    default=False,
+    help="Design on the rigid-oil (incompressible) plant instead of the compressible one.",
+)
+p_only_option = click.option(
+    "--p-only",
+    is_flag=True,
+    default=False,
+    help="Proportional control only (no pressure feedback).",
+)
+progress_option = click.option(
+    "--progress/--no-progress",
+    default=None,
+    help="Progress bar on stderr (default: when stderr is a terminal).",
+)
+
+
+def _fmt(v: float | None, spec: str = ".4g") -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def echo_summary(res: TuneResult) -> None:
+    """The text report of a TuneResult (also used by `ehsvctl report`)."""
+    c, p = res.controller, res.p_only
+    plant = f"{res.plant} plant" + (
+        " (chamber volumes by position, bulk modulus)"
+        if res.plant == "compressible"
+        else " (incompressible oil)"
+    )
+    click.echo(
+        f"plant: {plant}; {len(res.points)} envelope points; "
+        f"GM >= {res.gm_spec:g} dB, PM >= {res.pm_spec:g} deg at every break point"
+    )
+    pf = f", k_pf = {c['k_pf']:.4g} A/Pa, w_pf = {c['w_pf']:.4g} rad/s" if c["k_pf"] else ""
+    click.echo(f"tuned controller: kp = {c['kp']:.4g} A/m{pf} (kp0 = {res.kp0:.4g} A/m)")
+    worst = min(r["bandwidth"] for r in res.points)
+    pw = p["worst_bandwidth"]
+    click.echo(
+        f"P only: kp = {p['controller']['kp']:.4g} A/m, worst-case bandwidth "
+        f"{pw:.4g} rad/s; tuned: {worst:.4g} rad/s ({worst / pw:.3g}x)"
+    )
+    b = res.binding
+    click.echo(
+        f"binding point: {b['model']} P_SR={b['psr'] / 1e6:g} MPa F_R={b['load']:.0f} N "
+        f"v={b['v'] * 1e3:.3g} mm/s x={b['com'] * 1e3:.3g} mm beta={b['beta'] / 1e9:.3g} GPa "
+        f"({b['limit_by']}): GM {b['gm_db']:.2f} dB, PM {b['pm_deg']:.2f} deg, "
+        f"input GM {b['gm_u_db']:.2f} dB, PM {b['pm_u_deg']:.2f} deg, "
+        + (
+            f"pressure loop GM {b['gm_p_db']:.2f} dB, PM {b['pm_p_deg']:.2f} deg, "
+            if c["k_pf"]
+            else ""
+        )
+        + f"disk margin {b['disk_margin']:.3g}"
+    )
+    if res.plant == "compressible":
+        click.echo(
+            f"hydraulic mode there: w_h = {b['wh']:.4g} rad/s ({b['wh'] / 6.2832:.3g} Hz), "
+            f"zeta_h = {b['zeta_h']:.3g}; K_v = {b['kv']:.3g} 1/s against "
+            f"2 zeta_h w_h = {b['kv_bound']:.3g} 1/s"
+        )
+    df = res.to_pandas()
+    df["v"] = df["v"] * 1e3
+    df["com"] = df["com"] * 1e3
+    df["psr"] = df["psr"] / 1e6
+    cols = [
+        "model",
+        "com",
+        "psr",
+        "load",
+        "v",
+        "beta_fraction",
+        "gm_db",
+        "pm_deg",
+        "gm_u_db",
+        "pm_u_deg",
+        "disk_margin",
+        "bandwidth",
+        "wh",
+        "zeta_h",
+        "kv",
+        "kp_max",
+        "limit_by",
+    ]
+    head = {
+        "com": "x[mm]",
+        "psr": "P_SR[MPa]",
+        "load": "F_R[N]",
+        "v": "v[mm/s]",
+        "beta_fraction": "beta/nom",
+        "bandwidth": "bw[rad/s]",
+        "wh": "w_h[rad/s]",
+    }
+    click.echo(df[cols].rename(columns=head).to_string(index=False, float_format=_fmt))
+    for label, ver in (("tuned", res.verification), ("P only", p.get("verification", {}))):
+        for model, v in ver.items():
+            s = v["seed"]
+            if "error" in s:
+                click.echo(f"{label} {model}: seed scenario failed: {s['error']}")
+                continue
+            steps = ", ".join(
+                f"{n.replace('_', ' ')} overshoot {v[n]['overshoot_pct']:.3g} %"
+                + (" decays" if v[n]["decay"]["decays"] else " DOES NOT DECAY")
+                for n in ("small_step", "large_step")
+                if "error" not in v[n]
+            )
+            click.echo(
+                f"{label} {model} ({res.plant}): seed tracking NRMSE "
+                f"{s['tracking_nrmse']:.3g} %, first-step overshoot "
+                f"{s['overshoot_pct']:.3g} %; {steps}"
+            )
+
+
+def save_params(res: TuneResult, path: str, force: bool = False) -> None:
+    """Write the tuned actuator as a complete [eha] TOML (never over an existing file)."""
+    res.params.to_toml(path, force=force)
 
 
 @main_group.command("tune")
@@ -69,13 +196,24 @@ friction_option = click.option(
 @pm_option
 @models_opt
 @friction_option
+@rigid_option
+@p_only_option
 @click.option(
     "--no-verify",
     is_flag=True,
     default=False,
-    help="Skip the nonlinear seed-scenario verification.",
+    help="Skip the nonlinear verification (seed scenario, small and large steps).",
 )
 @click.option("--json", "as_json", is_flag=True, default=False, help="Print JSON.")
+@click.option(
+    "--save",
+    "save_file",
+    default=None,
+    type=click.Path(dir_okay=False),
+    help="Write the tuned actuator as a complete [eha] TOML (for bench/report --params).",
+)
+@click.option("--force", is_flag=True, default=False, help="Replace an existing --save file.")
+@progress_option
 @allow_invalid_option
 @max_time_option
 def tune_cmd(
@@ -84,19 +222,32 @@ def tune_cmd(
     pm: float | None,
     models: str | None,
     friction: str,
+    rigid: bool,
+    p_only: bool,
     no_verify: bool,
     as_json: bool,
+    save_file: str | None,
+    force: bool,
+    progress: bool | None,
     allow_invalid: bool,
 ) -> None:
-    """Pick the servo gain kp [A/m] maximising bandwidth with GM/PM held everywhere.
+    """Tune the servo controller: kp and the pressure feedback (k_pf, w_pf).
 
-    Prints the gain, the binding operating point, margins at every point and
-    the tracking NRMSE/overshoot of the seed scenario at the tuned gain.
+    Maximises the worst-case closed-loop bandwidth over the envelope with
+    GM/PM held at every point, on the compressible plant unless --rigid.
+    Prints the controller, the P-only design beside it, the binding point
+    with its hydraulic mode, margins at every point and the nonlinear
+    verification (seed scenario, small and large steps and their decay).
     """
+    from ..io import check_outputs
     from ..linear.config import load_config
     from ..linear.tune import check_specs, tune_gain
 
-    params, envelope, tune = load_config(params_file)
+    if save_file is not None and not force:
+        from pathlib import Path
+
+        check_outputs(Path(save_file).parent or ".", (Path(save_file).name,), False)
+    params, envelope, tune, valve_params = load_config(params_file)
     gm, pm = check_specs(*_specs(gm, pm, tune))
     res = tune_gain(
         params,
@@ -105,45 +256,19 @@ def tune_cmd(
         pm=pm,
         friction=friction,
         verify=not no_verify,
+        valve_params=valve_params,
+        progress=progress,
+        **design_options(rigid, p_only, tune),
     )
+    if save_file is not None:
+        save_params(res, save_file, force)
     if as_json:
         run = provenance(dict(params=params_file))
         click.echo(
             json.dumps(dict(res.to_dict(), params_file=params_file, invocation=run), indent=2)
         )
-        report_invalid(res.invalid, allow_invalid)
-        return
-    b = res.binding
-    click.echo(
-        f"tuned kp = {res.gain:.4g} A/m (kp0 = {res.kp0:.4g} A/m; "
-        f"GM >= {gm:g} dB, PM >= {pm:g} deg)"
-    )
-    click.echo(
-        f"binding point: {b['model']} P_SR={b['psr'] / 1e6:g} MPa "
-        f"F_R={b['load']:.0f} N v={b['v']:.3g} m/s ({b['limit_by']}): "
-        f"GM {b['gm_db']:.2f} dB, PM {b['pm_deg']:.2f} deg"
-    )
-    df = res.to_pandas()
-    cols = [
-        "model",
-        "psr",
-        "load",
-        "v",
-        "gm_db",
-        "pm_deg",
-        "wcg",
-        "wcp",
-        "bandwidth",
-        "kp_max",
-        "limit_by",
-    ]
-    click.echo(df[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-    for model, v in res.verification.items():
-        if "error" in v:
-            click.echo(f"seed scenario {model}: simulation failed: {v['error']}")
-            continue
-        click.echo(
-            f"seed scenario {model}: tracking NRMSE {v['tracking_nrmse']:.3g} %, "
-            f"first-step overshoot {v['overshoot_pct']:.3g} %"
-        )
+    else:
+        echo_summary(res)
+        if save_file is not None:
+            click.echo(f"wrote {save_file} ([eha] with kp, k_pf, w_pf)")
     report_invalid(res.invalid, allow_invalid)

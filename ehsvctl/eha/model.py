@@ -15,6 +15,8 @@ p12       differential pressure [Pa] (explicit   1e7 Pa
           laws, compressible only)
 p1, p2    chamber pressures [Pa] (HF,            1e7 Pa
           compressible only)
+p12_lp    pressure-feedback filter state [Pa]    1e7 Pa
+          (only with k_pf != 0, ``controller``)
 ========  =====================================  ==============
 
 HF, incompressible, adds the valve's algebraic unknowns ``z`` (scaled port
@@ -42,6 +44,7 @@ from ..valves import ValveLaw
 from ..valves import _ops as op
 from ..valves import valve as make_valve
 from . import components as cp
+from . import controller as ctl
 from .params import EHAParams
 
 if TYPE_CHECKING:
@@ -254,6 +257,7 @@ class EHA:
                 phys += list(self._rest_chamber_pressures(p12_0, psr0))
         elif not v.explicit:
             z0 = np.asarray(v.alg_guess(0.0, 0.0, psr0), dtype=float).ravel()
+        phys += ctl.rest_states(p12_0, p)
         return np.asarray(phys) / self.x_scale(), z0
 
     def alg_guess(self, x_scaled: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -305,14 +309,14 @@ def x_scales(p, v) -> list:
     s = [p.i_rated, p.x_sm, p.x_sm * p.wn_sv, stroke, V_SCALE, stroke]
     if p.compressible:
         s += [P_SCALE] if v.explicit else [P_SCALE, P_SCALE]
-    return s
+    return s + ctl.state_scales(p)
 
 
 def state_names(p, v) -> tuple[str, ...]:
     names: tuple[str, ...] = ("i_f", "xs", "vs", "x", "v", "x_load")
     if p.compressible:
         names += ("p12",) if v.explicit else ("p1", "p2")
-    return names
+    return names + ctl.state_names(p)
 
 
 def build_dae(p, v, loop: str, sym=ca.SX, psym=None, param_names=()) -> EHADae:
@@ -331,8 +335,6 @@ def build_dae(p, v, loop: str, sym=ca.SX, psym=None, param_names=()) -> EHADae:
     # the controller sees the position transducer: x_J plus its bias (0 when healthy)
     err = first - (X["x"] + p.x_bias) if loop == "closed" else first
 
-    i = first if loop == "current" else cp.control_current(err, p)
-    d_if, d_xs, d_vs = cp.ehsv_rhs(i, X["i_f"], X["xs"], X["vs"], p)
     xj, vj = X["x"], X["v"]
     z = sym(0, 1)
     alg = sym(0, 1)
@@ -364,9 +366,12 @@ def build_dae(p, v, loop: str, sym=ca.SX, psym=None, param_names=()) -> EHADae:
                 cp.chamber_rate(-q2, vj, v2, p, -1.0),
             ]
             extra_out = {"p1": p1, "p2": p2}
+    # servo current (P + pressure feedback, controller.py) once P12 is known
+    i = first if loop == "current" else ctl.servo_current(err, p12, X, p)
+    d_if, d_xs, d_vs = cp.ehsv_rhs(i, X["i_f"], X["xs"], X["vs"], p)
     force = p.area * p12 - load - cp.friction_force(vj, p) - cp.end_stop_force(xj, vj, p)
     rates = [d_if, d_xs, d_vs, vj, force / p.mass, cp.backlash_rate(xj, X["x_load"], p)]
-    rates += extra_rates
+    rates += extra_rates + ctl.filter_rates(p12, X, p)
     ode = ca.vertcat(*[r / xsc[k] for k, r in enumerate(rates)])
     outputs = {
         "x": xj,

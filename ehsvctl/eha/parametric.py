@@ -83,9 +83,18 @@ def _law_view(valve, symbols):
     return law
 
 
+#: pressure-feedback fields: structural while k_pf = 0 (the filter state is not built)
+PRESSURE_FEEDBACK = ("k_pf", "w_pf")
+
+
 def free_names(eha: EHA) -> dict[str, str]:
-    """Names that can be free parameters of ``eha``: name -> ``"eha"`` or ``"valve"``."""
-    out = {f.name: "eha" for f in dataclasses.fields(eha.params) if f.name not in STRUCTURAL}
+    """Names that can be free parameters of ``eha``: name -> ``"eha"`` or ``"valve"``.
+
+    Without pressure feedback (``k_pf == 0``) its fields are not among them: the
+    controller's filter state exists only for a non-zero gain.
+    """
+    fixed = STRUCTURAL + (PRESSURE_FEEDBACK if eha.params.k_pf == 0.0 else ())
+    out = {f.name: "eha" for f in dataclasses.fields(eha.params) if f.name not in fixed}
     for f in dataclasses.fields(eha.valve.params):
         out[f.name] = "both" if f.name in out else "valve"
     return out
@@ -136,6 +145,11 @@ class ParametricEHA:
                 raise ValueError(
                     f"parameter {name!r} changes the model's structure and cannot be free; "
                     "build one ParametricEHA per value"
+                )
+            if name in PRESSURE_FEEDBACK and name not in allowed:
+                raise ValueError(
+                    f"parameter {name!r} cannot be free while the pressure feedback is off "
+                    "(k_pf = 0: its filter state is not built); give the EHA a non-zero k_pf"
                 )
             if name not in allowed or kind not in ("", "eha", "valve"):
                 raise ValueError(

@@ -37,6 +37,10 @@ class EHAParams(Params):
                       lo=0.0, lo_open=True, hi=1e3)
     i_rated: float = param(0.01, "A", "rated (saturation) current of the EHSV",
                            lo=0.0, lo_open=True, hi=1.0, source="textbook")
+    k_pf: float = param(0.0, "A/Pa", "dynamic pressure-feedback gain: i = kp err - k_pf "
+                        "HP(s) P12 (0: off, the filter state is not built)", lo=0.0, hi=1e-6)
+    w_pf: float = param(50.0, "rad/s", "corner of the pressure-feedback high-pass "
+                        "HP(s) = s / (s + w_pf)", lo=0.1, hi=1e5)
     # -- third-order EHSV --------------------------------------------------
     tau_tm: float = param(5e-4, "s", "torque-motor / flapper-nozzle first-stage time constant",
                           lo=1e-5, hi=0.1, source="textbook")

@@ -104,17 +104,26 @@ def modal_response(sys):
         )
     eye = np.eye(A.shape[0])
 
-    def at(si):
-        try:
-            return (C @ np.linalg.solve(si * eye - A, B))[0, 0] + d
-        except np.linalg.LinAlgError:  # s on a pole (the loop's integrator at s = 0)
-            return complex(math.inf)
-
     def H(s):
         s = np.asarray(s, complex)
-        return np.array([at(si) for si in s.ravel()], dtype=complex).reshape(s.shape)
+        flat = s.ravel()
+        try:  # one batched LU per frequency (no Python loop)
+            X = np.linalg.solve(
+                flat[:, None, None] * eye - A, np.broadcast_to(B, (flat.size, *B.shape))
+            )
+            out = (C @ X)[:, 0, 0] + d
+        except np.linalg.LinAlgError:  # s on a pole (the loop's integrator at s = 0)
+            out = np.array([_solve_at(A, B, C, d, eye, si) for si in flat], dtype=complex)
+        return out.reshape(s.shape)
 
     return H
+
+
+def _solve_at(A, B, C, d, eye, si):
+    try:
+        return (C @ np.linalg.solve(si * eye - A, B))[0, 0] + d
+    except np.linalg.LinAlgError:
+        return complex(math.inf)
 
 
 def _grid(sys, n=400):
@@ -198,8 +207,12 @@ def loop_metrics(L: ct.LTI, *, fast: bool = True) -> LoopMetrics:
     """
     L = _siso(L, "loop transfer")
     gm, pm, _sm, wpc, wgc, _wms = ct.stability_margins(L)
-    T = closed_loop(L)
-    poles = T.poles()
+    A, B, C, D = (np.asarray(M, float) for M in (L.A, L.B, L.C, L.D))
+    if D.size and D[0, 0] == 0.0:  # strictly proper: T = (A - B C, B, C), no interconnection
+        T = ct.ss(A - B @ C, B, C, D)
+    else:
+        T = closed_loop(L)
+    poles = np.linalg.eigvals(np.asarray(T.A, float)) if T.nstates else np.zeros(0)
     stable = bool(np.all(poles.real < 0))
     bw = fast_bandwidth(T) if fast else float(ct.bandwidth(T))
     gm = float(gm)

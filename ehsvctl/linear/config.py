@@ -6,18 +6,25 @@ Example::
     kp = 2.0                 # A/m, starting gain (any EHAParams field)
 
     [envelope]
-    psr = [12e6, 20e6]       # Pa
-    load = [-0.5, 0.0, 0.5]  # fraction of the stall force at each P_SR
-    speed = [0.0, 0.25]      # fraction of the no-load speed
-    com = [0.0]              # m
+    psr = [12e6, 20e6]             # Pa
+    load = [-0.5, 0.0, 0.5]        # fraction of the static stall force at each P_SR
+    velocity = [-0.05, 0.0, 0.05]  # m/s (or speed = fractions of the no-load speed)
+    position = [0.0, 0.9]          # fraction of the half stroke (or com = [m])
+    beta = [1.0, 0.6667]           # fraction of the nominal bulk modulus
     models = ["C5", "HF"]
 
     [tune]
     gm = 6.0                 # dB
     pm = 45.0                # deg
+    compressible = true      # false: design on the rigid-oil plant
+    pressure_feedback = true # false: P only
+    corner_range = [10.0, 300.0]   # rad/s, searched w_pf
 
-Tables other commands read (``[scenario]``, ``[valve]``, ``[bench]``) are
-ignored here; any other top-level key is an error.
+    [valve.HF]               # valve-law parameter overrides (any law)
+    lap_s = 1e-6
+
+Tables other commands read (``[scenario]``, ``[bench]``) are ignored here;
+any other top-level key is an error.
 """
 
 from __future__ import annotations
@@ -32,17 +39,27 @@ _OURS = ("eha", "envelope", "tune")
 _OTHERS = ("scenario", "valve", "bench")
 
 
+#: [tune] keys and their types
+TUNE_KEYS = {"gm": float, "pm": float, "compressible": bool, "pressure_feedback": bool,
+             "corner_range": list}  # fmt: skip
+
+
 def load_config(path: str | Path | None):
-    """``(EHAParams, Envelope or None, {"gm":..., "pm":...})`` from a TOML file."""
+    """``(EHAParams, Envelope or None, tune options, valve_params)`` from a TOML file.
+
+    tune options: ``gm``, ``pm`` [dB, deg], ``compressible`` (false: the rigid
+    plant), ``pressure_feedback`` (false: P only), ``corner_range`` [rad/s];
+    valve_params: ``[valve.<law>]`` tables of valve-law parameter overrides.
+    """
     from ..eha import EHAParams
     from .tune import Envelope
 
     if path is None:
-        return EHAParams(), None, {}
+        return EHAParams(), None, {}, {}
     data = load_toml(path)
     tables = [k for k, v in data.items() if isinstance(v, dict)]
     if not tables:  # a flat file of EHA parameters
-        return EHAParams.from_dict(data, where=f" in {path}"), None, {}
+        return EHAParams.from_dict(data, where=f" in {path}"), None, {}, {}
     unknown = sorted(set(data) - set(_OURS) - set(_OTHERS))
     if unknown:
         raise ValueError(
@@ -56,7 +73,37 @@ def load_config(path: str | Path | None):
     except TypeError as exc:
         raise ValueError(f"malformed [envelope] in {path}: {exc}") from None
     tune = dict(data.get("tune", {}))
-    bad = sorted(set(tune) - {"gm", "pm"})
+    bad = sorted(set(tune) - set(TUNE_KEYS))
     if bad:
-        raise ValueError(f"unknown [tune] key(s) {', '.join(bad)} in {path}; allowed: gm, pm")
-    return params, envelope, tune
+        raise ValueError(
+            f"unknown [tune] key(s) {', '.join(bad)} in {path}; allowed: {', '.join(TUNE_KEYS)}"
+        )
+    for k, v in tune.items():
+        want = TUNE_KEYS[k]
+        ok = (
+            isinstance(v, bool)
+            if want is bool
+            else isinstance(v, want) and not isinstance(v, bool)
+        )
+        if want is float:
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool)
+        if not ok or (k == "corner_range" and len(v) != 2):
+            what = "[lo, hi] in rad/s" if k == "corner_range" else want.__name__
+            raise ValueError(f"[tune] {k} = {v!r} in {path}; allowed: {what}")
+    return params, envelope, tune, _valve_tables(data.get("valve", {}), path)
+
+
+def _valve_tables(valve, path):
+    from ..valves import VALVE_MODELS
+    from ..valves import valve as make_valve
+
+    out = {}
+    for law, table in valve.items():
+        if law not in VALVE_MODELS or not isinstance(table, dict):
+            raise ValueError(
+                f"[valve.{law}] in {path}: a table of parameters per valve law; allowed laws: "
+                f"{', '.join(VALVE_MODELS)}"
+            )
+        make_valve(law, **table)  # validates every field (unknown names, ranges)
+        out[law] = dict(table)
+    return out

@@ -1,11 +1,15 @@
 """Linearised stability report: report.html, report.md, margins.json, PNGs.
 
-The report tunes the position-loop gain over the envelope
-(:func:`~ehsvctl.linear.tune.tune_gain`) and documents it: Bode of the
-binding loop with margins marked, root locus with the chosen gain, margin
-maps over the envelope, small-step responses linear versus nonlinear and a
-table of numbers.  HTML embeds the PNGs (base64) so it is one
-self-contained file; the Markdown links the PNGs shipped next to it.
+The report designs the servo controller over the envelope
+(:func:`~ehsvctl.linear.tune.tune_gain`, on the compressible plant unless the
+rigid one is asked for) and documents it beside the best proportional
+controller: per point the hydraulic mode (w_h, zeta_h read off the plant's
+poles), the K_v < 2 zeta_h w_h check, GM/PM at both break points, the disk
+margin and which point binds; a Bode of the binding loop that shows the
+resonance, the root locus, a margin map over jack position x bulk modulus,
+and the nonlinear verification (small and large steps, seed scenario, with
+the decay of any oscillation measured; sine dwell against the linear model).
+HTML embeds the PNGs (one self-contained file), the Markdown links them.
 Everything is written through :func:`ehsvctl.io.output_dir` (temporary
 directory, then rename; no silent overwrite).
 """
@@ -17,16 +21,16 @@ import datetime as _dt
 import html
 import io
 import json
-import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .report_text import markdown_report, point_tables, summary_lines
+
 if TYPE_CHECKING:
     from ..eha import EHAParams
     from .tune import Envelope, TuneResult
-
 
 __all__ = ["write_report", "FIGURES", "REPORT_FILES"]
 
@@ -44,127 +48,151 @@ def _png(fig) -> bytes:
     return buf.getvalue()
 
 
-def _fmt(v, spec=".3g"):
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "inf" if v == math.inf else "-"
-    if isinstance(v, float):
-        return format(v, spec)
-    return str(v)
-
-
-_COLUMNS = (
-    ("model", "law", None),
-    ("psr", "P_SR [MPa]", 1e-6),
-    ("load", "F_R [kN]", 1e-3),
-    ("v", "v [mm/s]", 1e3),
-    ("gm_db", "GM [dB]", 1),
-    ("pm_deg", "PM [deg]", 1),
-    ("wcg", "w_180 [rad/s]", 1),
-    ("wcp", "w_c [rad/s]", 1),
-    ("bandwidth", "BW [rad/s]", 1),
-    ("kp_max", "kp_max [A/m]", 1),
-    ("limit_by", "limit", None),
-    ("flags", "flags", None),
-)
-
-
-def _rows(points):
-    out = []
-    for p in points:
-        row = []
-        for key, _, scale in _COLUMNS:
-            v = p.get(key)
-            row.append(
-                _fmt(v * scale)
-                if (scale and isinstance(v, (int, float)) and v is not None)
-                else _fmt(v)
-            )
-        out.append(row)
-    return [c[1] for c in _COLUMNS], out
-
-
-def _summary(res, nominal, steps, baseline):
-    m, b = nominal["metrics"], res.binding
-    lines = [
-        ("tuned servo gain kp", f"{res.gain:.4g} A/m (started from kp0 = {res.kp0:.4g} A/m)"),
-        ("specs", f"GM >= {res.gm_spec:g} dB, PM >= {res.pm_spec:g} deg at every point"),
-        (
-            "binding point",
-            f"{b['model']}, P_SR = {b['psr'] / 1e6:g} MPa, F_R = "
-            f"{b['load'] / 1e3:.3g} kN, v = {b['v'] * 1e3:.3g} mm/s "
-            f"({b['limit_by']}-limited)",
-        ),
-        (
-            f"nominal point ({nominal['where']['model']}, "
-            f"{nominal['where']['psr'] / 1e6:g} MPa, no load, hold)",
-            f"GM {_fmt(m['gm_db'])} dB at {_fmt(m['wcg'])} rad/s, PM {_fmt(m['pm_deg'])} deg "
-            f"at {_fmt(m['wcp'])} rad/s, bandwidth {_fmt(m['bandwidth'])} rad/s",
-        ),
-        (
-            "nominal linear step (tuned)",
-            f"rise {nominal['step']['RiseTime'] * 1e3:.3g} ms, "
-            f"overshoot {nominal['step']['Overshoot']:.3g} %, "
-            f"settling {nominal['step']['SettlingTime'] * 1e3:.3g} ms",
-        ),
-        ("static stiffness (tuned, nominal)", f"{nominal['stiffness'] / 1e6:.4g} N/um"),
-    ]
-    for model, s in steps.items():
-        lines.append(
-            (
-                f"small step, linear vs nonlinear with dry friction ({model})",
-                f"max abs difference {s['max_abs_diff'] * 1e6:.3g} um for a "
-                f"{STEP_HEIGHT * 1e3:g} mm step ({s['rel'] * 100:.2g} % of it)",
-            )
-        )
-    for label, ver in (("tuned gain", res.verification), ("kp0", baseline)):
-        for model, v in ver.items():
-            if "error" in v:
-                lines.append(
-                    (f"seed scenario at {label} ({model})", f"simulation failed: {v['error']}")
-                )
-                continue
-            lines.append(
-                (
-                    f"seed scenario at {label} ({model})",
-                    f"tracking NRMSE {v['tracking_nrmse']:.3g} %, first-step "
-                    f"overshoot {v['overshoot_pct']:.3g} %",
-                )
-            )
-    return lines
-
-
 def _nominal(res):
-    """Analysis at the first model, highest P_SR, no load, hold."""
+    """Analysis at the first law, highest P_SR, no load, hold, mid-stroke, nominal beta."""
+    from ..eha import EHA
     from .analysis import closed_loop, dynamic_stiffness, loop_metrics, step_metrics
     from .linearize import linearize
+    from .structured import Controller
     from .trim import trim
 
     cands = [
-        (w, op, L0)
-        for (w, op, L0) in res.loops
-        if w["load_fraction"] == 0
-        and w["speed_fraction"] == 0
-        and w["model"] == res.envelope.models[0]
+        j
+        for j, pt in enumerate(res.loops)
+        if pt.where["load_fraction"] == 0
+        and pt.where["v"] == 0
+        and pt.where["model"] == res.envelope.models[0]
+        and pt.where["beta_fraction"] == 1.0
     ]
-    w, op, L0 = max(cands, key=lambda c: c[0]["psr"]) if cands else res.loops[0]
-    L = (res.gain / res.kp0) * L0
-    from ..eha import EHA
-
-    eha = EHA(w["model"], params=res.params.replace(kp=res.gain))
+    j = max(cands, key=lambda j: (res.loops[j].where["psr"], -abs(res.loops[j].where["com"])))
+    pt = res.loops[j]
+    ctrl = Controller(**res.controller)
+    L = ctrl.position_loop(pt.G)
+    w = pt.where
+    p = res.params.replace(compressible=res.plant == "compressible")
+    eha = EHA(w["model"], params=p, valve_params=res.valve_params.get(w["model"]))
     op = trim(eha, com=w["com"], load=w["load"], psr=w["psr"], v=w["v"])
     sys = linearize(eha, op, loop="closed", warn=False)
     G_xF = sys[sys.output_labels.index("x"), sys.input_labels.index("load")]
     return dict(
         where=w,
-        op=op,
+        index=j,
         L=L,
-        L0=L0,
         eha=eha,
         sys=sys,
         metrics=loop_metrics(L).to_dict(),
         step=step_metrics(closed_loop(L)),
         stiffness=float(dynamic_stiffness(G_xF, [0.0])[0]),
     )
+
+
+def _figures(res, nom, p_rows):
+    from ..eha import EHA
+    from .figures import (
+        plot_loop_bode,
+        plot_margin_map,
+        plot_root_locus,
+        plot_steps,
+        step_comparison,
+    )
+    from .linearize import linearize
+    from .structured import Controller
+    from .trim import trim
+
+    ctrl, p_ctrl = Controller(**res.controller), Controller(**res.p_only["controller"])
+    pt, b = res.loops[res.binding_index], res.binding
+    where = (
+        f"{b['model']}, {b['psr'] / 1e6:g} MPa, F_R {b['load'] / 1e3:.3g} kN, "
+        f"v {b['v'] * 1e3:.3g} mm/s, x_J {b['com'] * 1e3:.3g} mm, beta {b['beta'] / 1e9:.3g} GPa"
+    )
+    loops = [("tuned", ctrl.position_loop(pt.G))]
+    if ctrl.k_pf:
+        loops.insert(0, (f"P only (kp {p_ctrl.kp:.3g})", p_ctrl.position_loop(pt.G)))
+    figs = {
+        "bode.png": plot_loop_bode(
+            loops,
+            wh=pt.wh,
+            title=f"Position loop x_J/err at the binding point, {res.plant} plant\n({where})",
+        ),
+        "root_locus.png": plot_root_locus(
+            Controller(1.0, ctrl.k_pf, ctrl.w_pf).position_loop(pt.G),
+            res.kp0,
+            ctrl.kp,
+            wh=pt.wh,
+            title=f"Root locus vs kp at the binding point ({b['model']}), k_pf, w_pf fixed",
+        ),
+        "margin_map.png": plot_margin_map(
+            res,
+            [("P only", p_rows), ("tuned", res.points)] if ctrl.k_pf else [("tuned", res.points)],
+        ),
+    }
+    psr = nom["where"]["psr"]
+    small: list[tuple[str, Any, Any, str]] = [("Com", None, None, "-")]
+    steps: dict[str, dict[str, float]] = {}
+    p = res.params.replace(compressible=res.plant == "compressible")
+    for model in res.envelope.models:
+        eha = EHA(model, params=p, valve_params=res.valve_params.get(model))
+        sys = linearize(eha, trim(eha, com=0.0, load=0.0, psr=psr), warn=False)
+        t, yl, yn = step_comparison(eha, sys, STEP_HEIGHT, psr=psr)
+        small[0] = ("Com", t, np.where(t >= 0.01, STEP_HEIGHT, 0.0), "-")
+        small += [(f"{model} nonlinear", t, yn, "-"), (f"{model} linear", t, yl, "--")]
+        d = float(np.max(np.abs(yl - yn)))
+        steps[model] = dict(max_abs_diff=d, rel=d / STEP_HEIGHT)
+    panels = [("Small step 0.2 mm, tuned: linear vs nonlinear", small, "")]
+    large: list[tuple[str, Any, Any, str]] = []
+    note: list[str] = []
+    for lab, ver in (("tuned", res.verification), ("P only", res.p_only.get("verification", {}))):
+        for model, v in ver.items():
+            st = v.get("large_step", {})
+            if "trace" in st:
+                if not large:
+                    large.append(("Com", st["trace"]["t"], st["trace"]["com"], "-"))
+                large.append(
+                    (
+                        f"{model} {lab}",
+                        st["trace"]["t"],
+                        st["trace"]["x"],
+                        "-" if lab == "tuned" else ":",
+                    )
+                )
+                note.append(f"{model} {lab}: {_decay_text(st['decay'])}")
+    if large:
+        panels.append(("Large step 10 mm (current saturates), nonlinear", large, "\n".join(note)))
+    seed = _seed_curves(res)
+    if seed:
+        panels.append(("Seed scenario (section 7), nonlinear, tuned", *seed))
+    figs["steps.png"] = plot_steps(
+        panels, title=f"Nonlinear verification on the {res.plant} plant"
+    )
+    return figs, steps
+
+
+def _decay_text(d):
+    if not d["oscillating"]:
+        return f"no oscillation (tail {d['tail_ptp'] * 1e6:.2g} um)"
+    return f"decay {d['decay_rate']:.3g} 1/s, zeta {d['zeta']:.2f}"
+
+
+def _seed_curves(res):
+    from ..eha import EHA, seed_scenario
+
+    p = res.params.replace(compressible=res.plant == "compressible")
+    curves: list[tuple[str, Any, Any, str]] = []
+    note: list[str] = []
+    for model in res.envelope.models:
+        r = EHA(model, params=p, valve_params=res.valve_params.get(model)).simulate(
+            seed_scenario()
+        )
+        if not curves:
+            curves.append(("Com", r.t, r["com"], "-"))
+        curves.append((model, r.t, r["x"], "-"))
+        v = res.verification.get(model, {}).get("seed", {})
+        if "last_step_decay" in v:
+            note.append(
+                f"{model}: NRMSE {v['tracking_nrmse']:.3g} %, last step "
+                f"{_decay_text(v['last_step_decay'])}"
+            )
+    return (curves, "\n".join(note)) if curves else None
 
 
 def write_report(
@@ -178,8 +206,14 @@ def write_report(
     friction: str = "viscous",
     force: bool = False,
     invocation: dict[str, Any] | None = None,
+    plant: str = "compressible",
+    pressure_feedback: bool = True,
+    corner_range: tuple[float, float] | None = None,
+    valve_params: dict[str, dict[str, float]] | None = None,
+    fixed: bool = False,
+    progress: bool | None = False,
 ) -> tuple[Path, TuneResult]:
-    """Tune the loop over the envelope and write the stability report to ``out``.
+    """Design (or, with ``fixed``, evaluate) the controller and write the report to ``out``.
 
     Parameters
     ----------
@@ -187,148 +221,136 @@ def write_report(
         Output directory (created); existing report files need ``force``.
     params : EHAParams or path, optional
         EHA parameters, or a TOML file with an ``[eha]`` table.
-    gm, pm, envelope, friction
+    gm, pm, envelope, friction, plant, pressure_feedback, corner_range, valve_params, fixed
         As :func:`ehsvctl.tune_gain`.
     invocation : dict, optional
-        Run record of the calling command (command line, options, input file
-        hashes), written into margins.json.
+        Run record of the calling command, written into margins.json.
+    progress : bool or None
+        tqdm bar on stderr (tuning, then the report's own steps); None: only
+        when stderr is a terminal.
 
     Returns
     -------
     (Path, TuneResult)
-        The report directory and the tuning result it documents.
+        The report directory and the result it documents.
     """
     from ..io import check_outputs, jsonable, output_dir, versions
-    from .figures import (
-        plot_loop_bode,
-        plot_margin_map,
-        plot_root_locus,
-        plot_steps,
-        step_comparison,
-    )
-    from .tune import tune_gain
+    from .tune import CORNER_RANGE, p_only_rows, tune_gain
 
     check_outputs(out, REPORT_FILES, force)  # fail before the expensive part
     if isinstance(params, (str, Path)):
         params_file = params_file or str(params)
-    res = tune_gain(params, envelope=envelope, gm=gm, pm=pm, friction=friction)
-    from ..eha import EHA
-    from .linearize import linearize
-    from .trim import trim
-
+    res = tune_gain(
+        params,
+        envelope=envelope,
+        gm=gm,
+        pm=pm,
+        friction=friction,
+        plant=plant,
+        pressure_feedback=pressure_feedback,
+        corner_range=corner_range or CORNER_RANGE,
+        valve_params=valve_params,
+        fixed=fixed,
+        progress=progress,
+    )
+    bar = _bar(progress)
+    p_rows = p_only_rows(res)
     nom = _nominal(res)
-    b = res.binding
-    Lb0 = res.loops[res.binding_index][2]
-    figs = {
-        "bode.png": plot_loop_bode(
-            (res.gain / res.kp0) * Lb0,
-            title=f"Loop at the binding point ({b['model']}, "
-            f"{b['psr'] / 1e6:g} MPa), kp = {res.gain:.3g} A/m",
-        ),
-        "root_locus.png": plot_root_locus(Lb0, res.kp0, res.gain),
-        "margin_map.png": plot_margin_map(res),
-    }
-    curves, steps = [], {}
-    for model in res.envelope.models:
-        eha = EHA(model, params=res.params.replace(kp=res.gain))
-        op0 = trim(eha, com=0.0, load=0.0, psr=nom["where"]["psr"])
-        sys = linearize(eha, op0, warn=False)
-        t, yl, yn = step_comparison(eha, sys, STEP_HEIGHT, psr=nom["where"]["psr"])
-        curves.append((model, t, yl, yn))
-        d = float(np.max(np.abs(yl - yn)))
-        steps[model] = dict(max_abs_diff=d, rel=d / STEP_HEIGHT)
-    figs["steps.png"] = plot_steps(curves)
+    figs, steps = _figures(res, nom, p_rows)
+    _tick(bar)
     pngs = {k: _png(f) for k, f in figs.items()}
-    from .tune import verify_gain
-
-    baseline = verify_gain(res.params, res.kp0, res.envelope.models)
+    _tick(bar)
     meta = dict(
         date=_dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         params_file=params_file or "(defaults: EHAParams())",
         versions=versions("control"),
         friction=friction,
+        plant=res.plant,
+        fixed=fixed,
     )
+    d = res.to_dict()
     margins = jsonable(
         dict(
             meta,
-            gain=res.gain,
-            kp0=res.kp0,
-            gm_spec=res.gm_spec,
-            pm_spec=res.pm_spec,
-            binding=res.binding,
-            verification=res.verification,
-            verification_kp0=baseline,
+            **{
+                k: d[k]
+                for k in (
+                    "gain",
+                    "kp0",
+                    "gm_spec",
+                    "pm_spec",
+                    "controller",
+                    "params",
+                    "binding",
+                    "verification",
+                    "envelope",
+                    "invalid",
+                )
+            },
+            p_only=dict(d["p_only"], points=p_rows),
             small_step=steps,
             nominal=dict(nom["metrics"], step=nom["step"], static_stiffness=nom["stiffness"]),
             points=res.points,
-            invalid=list(res.invalid),
             invocation=invocation,
         )
     )
-    summary = _summary(res, nom, steps, baseline)
-    head, rows = _rows(res.points)
+    summary = summary_lines(res, nom, steps)
+    tables = point_tables(res, p_rows)
     with output_dir(out, REPORT_FILES, force=force) as tmp:
         for k, data in pngs.items():
             (tmp / k).write_bytes(data)
         (tmp / "margins.json").write_text(json.dumps(margins, indent=2))
-        (tmp / "report.md").write_text(_markdown(meta, summary, head, rows))
-        (tmp / "report.html").write_text(_html(meta, summary, head, rows, pngs))
+        (tmp / "report.md").write_text(markdown_report(meta, summary, tables, _CAPTIONS))
+        (tmp / "report.html").write_text(_html(meta, summary, tables, pngs))
+    if bar is not None:
+        bar.close()
     return Path(out), res
 
 
-_CAPTIONS = {
-    "bode.png": "Bode of the loop L = x_J/err at the binding point, margins marked",
-    "root_locus.png": "Root locus vs the servo gain, the tuned gain marked",
-    "margin_map.png": "Gain/phase margins and bandwidth over the envelope",
-    "steps.png": "Small command step (0.2 mm, tuned gain): linear model (dry "
-    "friction as viscous) vs nonlinear simulation (with dry friction)",
-}
+def _bar(progress):
+    if progress is False:
+        return None
+    import sys
 
+    from tqdm.auto import tqdm
 
-def _intro(meta):
-    return (
-        f"Parameter file: {meta['params_file']}. Generated {meta['date']} with "
-        + ", ".join(f"{k} {v}" for k, v in meta["versions"].items())
-        + f". Dry friction at hold points linearised as: {meta['friction']}. "
-        "Margins from python-control stability_margins on the CasADi AD "
-        "linearisation of the loop broken at the position error."
+    return tqdm(
+        total=2,
+        desc="ehsvctl report",
+        unit="step",
+        file=sys.stderr,
+        leave=False,
+        disable=None if progress is None else False,
     )
 
 
-def _markdown(meta, summary, head, rows):
-    out = [
-        "# ehsvctl linearised stability report",
-        "",
-        _intro(meta),
-        "",
-        "## Summary",
-        "",
-        "| quantity | value |",
-        "|---|---|",
-    ]
-    out += [f"| {k} | {v} |" for k, v in summary]
-    for name, cap in _CAPTIONS.items():
-        out += ["", f"## {cap}", "", f"![{cap}]({name})"]
-    out += [
-        "",
-        "## Margins at every operating point (tuned gain)",
-        "",
-        "| " + " | ".join(head) + " |",
-        "|" + "---|" * len(head),
-    ]
-    out += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(out) + "\n"
+def _tick(bar):
+    if bar is not None:
+        bar.update(1)
 
 
-def _html(meta, summary, head, rows, pngs):
+_CAPTIONS = {
+    "bode.png": "Bode of the position loop x_J/err at the binding point, P only and tuned, "
+    "margins and the hydraulic mode marked",
+    "root_locus.png": "Root locus vs kp (pressure-feedback gains fixed), tuned kp and kp0 marked",
+    "margin_map.png": "Worst GM, PM and bandwidth over jack position x bulk modulus",
+    "steps.png": "Nonlinear verification: small step (linear vs nonlinear), large step and "
+    "seed scenario with the command, oscillation decay measured",
+}
+
+
+def _html(meta, summary, tables, pngs):
+    from .report_text import intro
+
     e = html.escape
     parts = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'>",
         "<title>ehsvctl stability report</title><style>body{font-family:sans-serif;"
-        "max-width:1100px;margin:auto}table{border-collapse:collapse;font-size:90%}"
-        "td,th{border:1px solid #bbb;padding:2px 6px}</style></head><body>",
+        "max-width:1300px;margin:auto}table{border-collapse:collapse;font-size:80%}"
+        "td,th{border:1px solid #bbb;padding:2px 4px}img{max-width:100%;height:auto}"
+        "</style></head><body>",
         "<h1>ehsvctl linearised stability report</h1>",
-        f"<p>{e(_intro(meta))}</p>",
+        f"<p>{e(intro(meta))}</p>",
         "<h2>Summary</h2><table>",
     ]
     parts += [f"<tr><th>{e(k)}</th><td>{e(v)}</td></tr>" for k, v in summary]
@@ -336,11 +358,11 @@ def _html(meta, summary, head, rows, pngs):
     for name, cap in _CAPTIONS.items():
         b64 = base64.b64encode(pngs[name]).decode("ascii")
         parts.append(f"<h2>{e(cap)}</h2><img alt='{e(cap)}' src='data:image/png;base64,{b64}'>")
-    parts.append(
-        "<h2>Margins at every operating point (tuned gain)</h2><table><tr>"
-        + "".join(f"<th>{e(h)}</th>" for h in head)
-        + "</tr>"
-    )
-    parts += ["<tr>" + "".join(f"<td>{e(c)}</td>" for c in r) + "</tr>" for r in rows]
-    parts.append("</table></body></html>")
+    for title, head, rows in tables:
+        parts.append(
+            f"<h2>{e(title)}</h2><table><tr>" + "".join(f"<th>{e(h)}</th>" for h in head) + "</tr>"
+        )
+        parts += ["<tr>" + "".join(f"<td>{e(c)}</td>" for c in r) + "</tr>" for r in rows]
+        parts.append("</table>")
+    parts.append("</body></html>")
     return "\n".join(parts) + "\n"

@@ -22,6 +22,7 @@ import numpy as np
 from .. import guard
 from .._args import require
 from .._params import finite_number
+from ..eha.controller import FILTER_STATE
 from ..plausibility import check_params, check_psr
 from ._model import compiled
 from .flags import kink_flags
@@ -191,6 +192,8 @@ def _guess(eha, cm, com, load, psr, v):
     if "p1" in cm.state_names:
         p12 = float(np.clip(load / p.area, -0.9 * psr, 0.9 * psr))
         phys["p1"], phys["p2"] = 0.5 * (psr + p12), 0.5 * (psr - p12)
+    if FILTER_STATE in cm.state_names:  # pressure feedback settled: no HP output
+        phys[FILTER_STATE] = phys.get("p12", float(eha.valve.p12(xs0, p.area * v, psr)))
     x = np.array([phys.get(n, 0.0) for n in cm.state_names]) / eha.x_scale()
     z = np.zeros(cm.nz)
     if cm.nz:

@@ -1,21 +1,31 @@
-"""Position-loop gain tuning over an operating envelope.
+"""Loop design over an operating envelope: P only, and P plus pressure feedback.
 
-The servo-amplifier gain enters the loop linearly (i = kp err below current
-saturation, and at a steady point the current is fixed by the load, so the
-local slope of the saturation does not move with kp), hence
-L(s; kp) = (kp / kp0) L0(s) at every operating point.  For each point
-:func:`~ehsvctl.linear.analysis.crossing_gain_limits` gives the largest kp
-meeting the GM and PM specs (exact for any crossing pattern, no monotonicity
-assumed); the envelope's common gain is the smallest of those, the point that
-gives it is the binding one.  Bandwidth is then maximised over gains up to
-that limit (it is checked, not assumed, to grow with kp), margins are
-recomputed with python-control at every point, and the tuned gain is
-verified by nonlinear simulation of the seed scenario.
+At every envelope point the actuator is trimmed and linearised once into the
+plant G from the servo command to (x_J, v, P12) (:mod:`~ehsvctl.linear.plant`);
+the plant is the compressible one unless the rigid one is asked for.  Every
+controller of the form u = kp (Com - x_J) - k_pf HP(s) P12 is then loop algebra
+on G (:mod:`~ehsvctl.linear.structured`), so the search costs no further
+linearisation.
+
+Specs: GM >= gm and PM >= pm both on the position loop (broken at the error,
+pressure loop closed) and at the actuator input (broken at the servo command,
+all paths at once), and a stable closed loop, at every point.  The objective
+is the worst closed-loop bandwidth over the envelope.
+
+* **P only**: the largest kp meeting the specs at every point (the smallest
+  per-point limit, exact for any crossing pattern); bandwidth is then scanned
+  over kp up to it, and the best kept (it is checked, not assumed, to grow).
+* **P + pressure feedback**: for each (k_pf, w_pf) the same kp limit; the pair is
+  searched on a log grid, then polished by Nelder-Mead (scipy.optimize), for
+  the largest worst-case bandwidth.
+
+Both results are re-evaluated exactly with python-control at every point
+(margins, disk margins, poles; :func:`~ehsvctl.linear.results.evaluate`), and
+verified by nonlinear simulation (:mod:`~ehsvctl.linear.verify`).
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -23,13 +33,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .. import guard
-from ..plausibility import check_psr
-from .analysis import bandwidth_vs_gain, crossing_gain_limits, loop_metrics
-from .linearize import loop_transfer
+from .envelope import DEFAULT_MODELS, PLANTS, Envelope, no_load_speed
+from .plant import actuator_plant, hydraulic_mode, velocity_constant
+from .results import evaluate, meets, point_row
+from .structured import Controller, LoopSet
 from .trim import stall_force, trim
+from .verify import SIM_RETRIES, verify_controller, verify_gain
 
 if TYPE_CHECKING:
-    from collections.abc import Iterator
     from pathlib import Path
 
     import pandas as pd
@@ -37,9 +48,26 @@ if TYPE_CHECKING:
 
     from ..eha import EHAParams, Scenario
 
-__all__ = ["Envelope", "TuneResult", "tune_gain", "check_specs", "DEFAULT_MODELS"]
+__all__ = [
+    "Envelope",
+    "TuneResult",
+    "EnvelopePoint",
+    "tune_gain",
+    "check_specs",
+    "build_points",
+    "DEFAULT_MODELS",
+    "PLANTS",
+    "no_load_speed",
+    "verify_gain",
+    "SIM_RETRIES",
+]
 
-DEFAULT_MODELS = ("C5", "HF")
+#: searched pressure-feedback gains [A/Pa] and corners [rad/s] (docs/linearisation.md):
+#: k_pf K_q k_sv from 0.03 to 10 times C5's flow-pressure coefficient K_c; corners
+#: from 30 rad/s (measured: lower ones buy no kp and slow the dry-friction creep)
+#: to 300 rad/s (beyond, the feedback is washed out at the hydraulic mode)
+K_PF_RANGE = (1e-11, 3e-9)
+CORNER_RANGE = (30.0, 300.0)
 
 
 def check_specs(gm_db: float, pm_deg: float) -> tuple[float, float]:
@@ -61,90 +89,89 @@ def check_specs(gm_db: float, pm_deg: float) -> tuple[float, float]:
     return float(gm_db), float(pm_deg)
 
 
-@dataclass(frozen=True)
-class Envelope:
-    """Operating points the tuned gain must hold its margins at.
+@dataclass
+class EnvelopePoint:
+    """One trimmed, linearised envelope point: where, the operating point, the plant."""
 
-    ``psr`` [Pa] levels; ``load`` as fractions of the (static) stall force
-    A P12max at each P_SR (+ opposes +x); ``speed`` as fractions of the no-load speed at each
-    P_SR (steady motion moves the spool out of its null region, x_S > x_SS);
-    ``com`` [m] positions; ``models`` valve laws.  Defaults: the P_SR levels
-    of the seed scenario (12 and 20 MPa), loads 0 and +-0.5 stall, speeds 0
-    and 0.25 of the no-load speed, mid-stroke, C5 and HF.
+    where: dict
+    op: Any
+    G: Any
+    wh: float
+    zeta_h: float
+    v_per_u: float
+
+
+def _label(w):
+    beta = f" beta={w['beta_fraction']:.3g}" if w.get("beta_fraction", 1.0) != 1.0 else ""
+    return (
+        f"{w['model']} P_SR={w['psr'] / 1e6:g} MPa load={w['load']:.0f} N "
+        f"v={w['v']:.3g} m/s com={w['com']:g} m{beta}"
+    )
+
+
+def build_points(
+    params, envelope, plant="compressible", friction="viscous", progress=None, valve_params=None
+):
+    """Trim and linearise every envelope point on ``plant``; a list of :class:`EnvelopePoint`.
+
+    ``valve_params`` maps a law name to overrides of its parameters (e.g.
+    ``{"HF": HFParams.preset("near-zero-lap")}``).
     """
+    from ..eha import EHA
 
-    psr: tuple = (12e6, 20e6)
-    load: tuple = (-0.5, 0.0, 0.5)
-    speed: tuple = (0.0, 0.25)
-    com: tuple = (0.0,)
-    models: tuple = DEFAULT_MODELS
-
-    def __post_init__(self):
-        from ..valves import check_models
-
-        for name in ("psr", "load", "speed", "com", "models"):
-            val = getattr(self, name)
-            val = (val,) if isinstance(val, (int, float, str)) else tuple(val)
-            if not val:
-                raise ValueError(f"envelope {name} is empty; give at least one value")
-            object.__setattr__(self, name, val)
-        for v in self.psr:
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ValueError(f"envelope psr={v!r}; allowed: pressures [Pa]")
-            check_psr(v, what="envelope psr")  # vapour pressure < P_SR <= 51.7 MPa
-        for name in ("load", "speed"):
-            for v in getattr(self, name):
-                if not (isinstance(v, (int, float)) and -1.0 < v < 1.0):
-                    ref = "stall force" if name == "load" else "no-load speed"
+    envelope = envelope.for_plant(plant)
+    out = []
+    for model, bf, psr, lf in envelope.grid():
+        p = params.replace(compressible=plant == "compressible", beta=params.beta * bf, k_pf=0.0)
+        eha = EHA(model, params=p, valve_params=(valve_params or {}).get(model))
+        fmin, fmax = stall_force(eha, psr, 0.0)
+        load = lf * (fmax if lf >= 0 else -fmin)
+        for com in envelope.positions(p):
+            for v in envelope.velocities(eha, psr):
+                where = dict(
+                    model=model,
+                    com=com,
+                    psr=psr,
+                    load=load,
+                    v=v,
+                    load_fraction=lf,
+                    beta=p.beta,
+                    beta_fraction=bf,
+                )
+                try:
+                    op = trim(eha, com=com, load=load, psr=psr, v=v)
+                except ValueError as exc:
                     raise ValueError(
-                        f"envelope {name} fraction {v!r}; allowed (-1, 1) of the {ref}"
-                    )
-        object.__setattr__(self, "models", check_models(self.models, "envelope models"))
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Envelope:
-        known = {"psr", "load", "speed", "com", "models"}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(
-                f"unknown envelope key(s) {', '.join(unknown)}; "
-                f"allowed: {', '.join(sorted(known))}"
-            )
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
-
-    def __len__(self):
-        return len(self.psr) * len(self.load) * len(self.speed) * len(self.com) * len(self.models)
-
-    def points(self) -> Iterator[tuple[str, float, float, float, float]]:
-        """(model, com, psr, load_fraction, speed_fraction) tuples."""
-        return itertools.product(self.models, self.com, self.psr, self.load, self.speed)
+                        f"envelope point {_label(where)} has no operating point: {exc}"
+                    ) from None
+                G = actuator_plant(eha, op, friction=friction)
+                wh, zh = hydraulic_mode(G, eha)
+                out.append(EnvelopePoint(where, op, G, wh, zh, velocity_constant(G)))
+                if progress is not None:
+                    progress.update(1)
+    return out
 
 
-def no_load_speed(eha, psr: float) -> float:
-    """Jack speed [m/s] at full spool opening, zero load: Q_J(x_SM, P12=0)/A."""
-    p = eha.params
-    if eha.valve.has_flow_form:
-        return float(eha.valve.flow(p.x_sm, 0.0, psr)) / p.area
-    # laws without a flow form: bisect A P12(x_SM, A v) - c v = 0 on v
-    lo, hi = 0.0, 10.0
-    for _ in range(80):
-        mid = 0.5 * (lo + hi)
-        f = p.area * float(eha.valve.p12(p.x_sm, p.area * mid, psr)) - p.c_visc * mid
-        lo, hi = (mid, hi) if f > 0 else (lo, mid)
-    return lo
+def _no_traces(d):
+    """``d`` without the simulated traces (``trace`` keys), for JSON."""
+    if isinstance(d, dict):
+        return {k: _no_traces(v) for k, v in d.items() if k != "trace"}
+    return d
 
 
 @dataclass
 class TuneResult:
     """Outcome of :func:`tune_gain`.
 
-    ``gain`` is the tuned kp [A/m]; ``kp0`` the gain the loops were linearised
-    at; ``binding`` the operating point that limits the gain; ``points`` one
-    row per envelope point (margins and bandwidth at ``gain``, its own gain
-    limit ``kp_max``, flags); ``verification`` per valve law: tracking NRMSE
-    [%] of x_J against Com over the seed scenario (RMS error over the command
-    excursion, x0 included) and the overshoot [%] of
-    its first step.
+    ``controller`` (kp, k_pf, w_pf) is the recommended design: P + pressure
+    feedback where it was searched, else P only; ``gain`` its kp [A/m];
+    ``params`` the EHA parameters with it applied (``params_overrides()``
+    gives the fields a TOML needs); ``plant`` "compressible" or "rigid";
+    ``points`` one row per envelope point at ``controller`` (margins at both
+    break points, disk margin, bandwidth, hydraulic mode, K_v, the point's own
+    kp limit); ``binding`` the row that limits kp; ``p_only`` the same for the
+    best proportional controller; ``verification`` per valve law the nonlinear
+    runs (seed scenario, small and large steps with their decay).
     """
 
     gain: float
@@ -155,18 +182,18 @@ class TuneResult:
     points: list
     envelope: Envelope
     params: EHAParams
+    controller: dict = field(default_factory=dict)
+    plant: str = "compressible"
+    valve_params: dict = field(default_factory=dict)
+    p_only: dict = field(default_factory=dict)
     verification: dict = field(default_factory=dict)
     binding_index: int = 0
     loops: list = field(default_factory=list, repr=False)
     bandwidth_scan: dict = field(default_factory=dict, repr=False)
+    search: dict = field(default_factory=dict, repr=False)
     #: why the result is not to be trusted as is (empty: fine): a gain set by the
     #: kp_range cap, a verification run flagged by ehsvctl.plausibility
     invalid: tuple = ()
-
-    def to_pandas(self) -> pd.DataFrame:
-        import pandas as pd
-
-        return pd.DataFrame(self.points)
 
     def __repr__(self):
         from .._repr import si
@@ -175,13 +202,16 @@ class TuneResult:
         where = ", ".join(
             f"{k} {si(b[k], u)}" for k, u in (("com", "m"), ("psr", "Pa"), ("load", "N")) if k in b
         )
+        seeds = {m: v.get("seed", v) for m, v in self.verification.items()}
         ver = "; ".join(
             f"{m} tracking NRMSE {v['tracking_nrmse']:.3g} %"
-            for m, v in self.verification.items()
+            for m, v in seeds.items()
             if "tracking_nrmse" in v
         )
+        c = self.controller or {}
+        pf = f", k_pf {c['k_pf']:.4g} A/Pa, w_pf {c['w_pf']:.4g} rad/s" if c.get("k_pf") else ""
         return (
-            f"TuneResult(kp {self.gain:.4g} A/m (linearised at {self.kp0:.4g} A/m) for "
+            f"TuneResult(kp {self.gain:.4g} A/m{pf} on the {self.plant} plant for "
             f"GM >= {self.gm_spec:g} dB, PM >= {self.pm_spec:g} deg over "
             f"{len(self.points)} points; binding {b.get('model', '?')} at {where}: "
             f"GM {b.get('gm_db', float('nan')):.3g} dB, PM {b.get('pm_deg', float('nan')):.3g} "
@@ -194,68 +224,41 @@ class TuneResult:
         import html
 
         head = html.escape(repr(self).removeprefix("TuneResult(").removesuffix(")"))
-        cols = ["model", "com", "psr", "load", "v", "kp_max", "gm_db", "pm_deg", "bandwidth"]
+        cols = ["model", "com", "psr", "load", "v", "wh", "zeta_h", "kp_max", "gm_db", "pm_deg"]
+        cols += ["gm_u_db", "pm_u_deg", "disk_margin", "bandwidth"]
         df = self.to_pandas()
         df = df[[c for c in cols if c in df.columns]]
-        units = dict(com="m", psr="Pa", load="N", v="m/s", kp_max="A/m", gm_db="dB")
-        units.update(pm_deg="deg", bandwidth="rad/s")
+        units = dict(com="m", psr="Pa", load="N", v="m/s", wh="rad/s", kp_max="A/m")
+        units.update(gm_db="dB", gm_u_db="dB", pm_deg="deg", pm_u_deg="deg", bandwidth="rad/s")
         df.columns = [f"{c} [{units[c]}]" if c in units else c for c in df.columns]
         return f"<p><b>TuneResult</b>: {head}</p>" + df.to_html(float_format=lambda v: f"{v:.4g}")
+
+    def params_overrides(self) -> dict:
+        """The tuned controller as EHAParams overrides (``kp``, ``k_pf``, ``w_pf``)."""
+        return dict(self.controller)
+
+    def to_pandas(self) -> pd.DataFrame:
+        import pandas as pd
+
+        return pd.DataFrame(self.points)
 
     def to_dict(self) -> dict:
         from ..io import jsonable
 
-        return jsonable(
-            dict(
-                gain=self.gain,
-                kp0=self.kp0,
-                gm_spec=self.gm_spec,
-                pm_spec=self.pm_spec,
-                binding=self.binding,
-                points=self.points,
-                verification=self.verification,
-                invalid=list(self.invalid),
-            )
-        )
+        keys = ("gain", "kp0", "gm_spec", "pm_spec", "plant", "controller", "binding")
+        d = {k: getattr(self, k) for k in keys}
+        d.update(params=self.params_overrides(), points=self.points)
+        d["verification"] = _no_traces(self.verification)
+        d["p_only"] = _no_traces({k: v for k, v in self.p_only.items() if k != "points"})
+        d["envelope"] = self.envelope.to_dict()
+        d["invalid"] = list(self.invalid)
+        return jsonable(d)
 
     def plot(self) -> Figure:
         """Margin maps over the envelope (see :func:`ehsvctl.linear.figures.plot_margin_map`)."""
         from .figures import plot_margin_map
 
         return plot_margin_map(self)
-
-
-def _point_loops(params, envelope, friction):
-    from ..eha import EHA
-
-    out = []
-    for model in envelope.models:
-        eha = EHA(model, params=params)
-        for com, psr, lf, sf in itertools.product(
-            envelope.com, envelope.psr, envelope.load, envelope.speed
-        ):
-            v = sf * no_load_speed(eha, psr)
-            fmin, fmax = stall_force(eha, psr, 0.0)
-            load = lf * (fmax if lf >= 0 else -fmin)
-            where = dict(
-                model=model, com=com, psr=psr, load=load, v=v, load_fraction=lf, speed_fraction=sf
-            )
-            try:
-                op = trim(eha, com=com, load=load, psr=psr, v=v)
-            except ValueError as exc:
-                raise ValueError(
-                    f"envelope point {_label(where)} has no operating point: {exc}"
-                ) from None
-            L0 = loop_transfer(eha, op, friction=friction, warn=False)
-            out.append((where, op, L0))
-    return out
-
-
-def _label(w):
-    return (
-        f"{w['model']} P_SR={w['psr'] / 1e6:g} MPa load={w['load']:.0f} N "
-        f"v={w['v']:.3g} m/s com={w['com']:g} m"
-    )
 
 
 def tune_gain(
@@ -268,28 +271,50 @@ def tune_gain(
     verify: bool = True,
     kp_range: tuple[float, float] = (1e-3, 1e3),
     scenario: Scenario | None = None,
+    plant: str = "compressible",
+    pressure_feedback: bool = True,
+    corner_range: tuple[float, float] = CORNER_RANGE,
+    valve_params: dict | None = None,
+    fixed: bool = False,
+    progress: bool | None = False,
     max_wall_time: float | None = None,
 ) -> TuneResult:
-    """Position-loop gain maximising bandwidth under GM/PM specs on an envelope.
+    """Servo controller maximising the worst-case bandwidth under GM/PM specs.
 
     Parameters
     ----------
     params : EHAParams or path, optional
-        EHA parameters (``kp`` there is the starting gain kp0).
+        EHA parameters (``kp`` there is only the starting gain kp0; any
+        pressure feedback in them is replaced by the tuned one).
     envelope : Envelope, optional
-        Operating points; default :class:`Envelope`.
+        Operating points; default :class:`Envelope` (144 points).
     gm, pm : float
-        Minimum gain margin [dB] and phase margin [deg] at every point.
+        Minimum gain margin [dB] and phase margin [deg], at every point and at
+        both break points.
     friction : {"viscous", "regularised"}
         Dry friction at hold points, see :func:`ehsvctl.linearize`.
     verify : bool
-        Simulate the seed scenario (or ``scenario``) with the tuned gain.
+        Nonlinear verification on the same plant (seed scenario or
+        ``scenario``, small and large steps).
     kp_range : (float, float)
         Allowed gains [A/m].
+    plant : {"compressible", "rigid"}
+        The plant designed on (default: chamber volumes by jack position and
+        the bulk modulus; "rigid": incompressible oil, as the seed bench).
+    pressure_feedback : bool
+        Also tune k_pf and w_pf (P only if False).
+    corner_range : (float, float)
+        Searched corners w_pf [rad/s].
+    valve_params : dict, optional
+        Valve-law name -> parameter overrides (e.g. HF's ``near-zero-lap`` preset).
+    fixed : bool
+        Evaluate the controller in ``params`` (kp, k_pf, w_pf) as it is instead
+        of tuning it (the P-only design beside it is still tuned); points where
+        it misses a spec are listed in ``invalid``.
+    progress : bool or None
+        tqdm bar on stderr (None: only when stderr is a terminal).
     max_wall_time : float, optional
-        Wall-clock budget [s] of the whole tuning (trims, linearisations,
-        verification runs); default: the enclosing one, else 900 s
-        (:mod:`ehsvctl.guard`).  Past it: BudgetExceeded.
+        Wall-clock budget [s] (:mod:`ehsvctl.guard`).  Past it: BudgetExceeded.
 
     Returns
     -------
@@ -298,8 +323,8 @@ def tune_gain(
     Raises
     ------
     ValueError
-        Specs out of range, or no gain in ``kp_range`` meets the specs at
-        some point (named in the message).
+        Specs out of range, a point without a steady state, or no gain in
+        ``kp_range`` meets the specs at some point (named in the message).
     """
     from ..bench import _load_params
     from ..eha import EHAParams
@@ -308,10 +333,28 @@ def tune_gain(
     kp_range = _check_kp_range(kp_range)
     params = _load_params(params) or EHAParams()
     envelope = envelope or Envelope()
-    if not isinstance(envelope, Envelope):
-        raise TypeError(f"envelope={envelope!r} must be an ehsvctl.Envelope")
+    envelope.for_plant(plant)  # validates plant
+    lo, hi = (float(c) for c in corner_range)
+    if not (0.1 <= lo <= hi <= 1e5):
+        raise ValueError(f"corner_range={corner_range!r}; allowed 0.1 <= lo <= hi <= 1e5 rad/s")
     with guard.budget("tune", ",".join(envelope.models), max_wall_time):
-        return _tune(params, envelope, gm, pm, friction, verify, kp_range, scenario)
+        bar = _bar(progress, envelope.for_plant(plant), verify)
+        try:
+            design = dict(
+                friction=friction,
+                verify=verify,
+                kp_range=kp_range,
+                scenario=scenario,
+                plant=plant,
+                fixed=fixed,
+                corners=(lo, hi),
+                pf=pressure_feedback and not fixed,
+                valve_params=valve_params or {},
+            )
+            return _tune(params, envelope, gm, pm, design, bar)
+        finally:
+            if bar is not None:
+                bar.close()
 
 
 def _check_kp_range(kp_range) -> tuple[float, float]:
@@ -324,121 +367,208 @@ def _check_kp_range(kp_range) -> tuple[float, float]:
     return lo, hi
 
 
-def _tune(params, envelope, gm, pm, friction, verify, kp_range, scenario) -> TuneResult:
-    kp0 = params.kp
-    loops = _point_loops(params, envelope, friction)
-    limits = []
-    for where, _op, L0 in loops:
-        k_gm, k_pm = crossing_gain_limits(L0, gm, pm)
-        limits.append(kp0 * min(k_gm, k_pm))
-        where.update(kp_max=limits[-1], limit_by="GM" if k_gm <= k_pm else "PM")
-    ib = int(np.argmin(limits))
-    k_star = min(limits[ib], kp_range[1])
-    if limits[ib] < kp_range[0]:
+def _bar(progress, envelope, verify):
+    """tqdm bar on stderr: ``progress`` True (always), None (on a terminal), False (never)."""
+    if progress is False:
+        return None
+    import sys
+
+    from tqdm.auto import tqdm
+
+    total = len(envelope) + 2 + (len(envelope.models) if verify else 0)
+    return tqdm(
+        total=total,
+        desc="ehsvctl tune",
+        unit="step",
+        file=sys.stderr,
+        leave=False,
+        disable=None if progress is None else False,
+    )
+
+
+def _tune(params, envelope, gm, pm, design, bar) -> TuneResult:
+    friction, verify, kp_range = design["friction"], design["verify"], design["kp_range"]
+    scenario, plant, pf, corners = (design[k] for k in ("scenario", "plant", "pf", "corners"))
+    valve_params, fixed = design["valve_params"], design["fixed"]
+    unknown = sorted(set(valve_params) - set(envelope.models))
+    if unknown:
         raise ValueError(
-            f"no feasible gain: envelope point {_label(loops[ib][0])} "
-            f"allows kp <= {limits[ib]:.3g} A/m "
-            f"(GM >= {gm:g} dB, PM >= {pm:g} deg), below the smallest allowed "
-            f"kp {kp_range[0]:g} A/m"
+            f"valve_params for {', '.join(unknown)}, not in the envelope's models "
+            f"{', '.join(envelope.models)}"
         )
-    # maximise the worst bandwidth over gains up to the limit (checked, not assumed)
-    ks = k_star * np.linspace(0.1, 1.0, 10)
-    bw = np.array([bandwidth_vs_gain(L0, ks / kp0) for _, _, L0 in loops])
-    worst = bw.min(axis=0).tolist()
-    gain = float(ks[int(np.argmax(worst))])
-    points = []
-    for where, op, L0 in loops:
-        m = loop_metrics((gain / kp0) * L0)
-        points.append(dict(where, **m.to_dict(), flags="; ".join(op.flags)))
-    unstable = [p for p in points if not p["stable"]]
-    if unstable:  # margins met yet unstable: only for an open-loop unstable L0
-        raise ValueError(
-            f"kp = {gain:.4g} A/m meets the margins but the closed loop is "
-            f"unstable at envelope point {_label(unstable[0])}"
-        )
-    binding = dict(points[ib])
+    pts = build_points(params, envelope, plant, friction, bar, valve_params)
+    ls = LoopSet([p.G for p in pts])
+    p_ctrl, p_scan = _best_kp(ls, 0.0, 1.0, gm, pm, kp_range, pts)
+    search: dict = dict(p_only=p_scan)
+    ctrl = p_ctrl
+    if pf:
+        ctrl, search["pf"] = _search_pf(ls, gm, pm, kp_range, corners, p_ctrl, p_scan, pts)
+    if bar is not None:
+        bar.update(1)
+    p_rows, p_ctrl, p_ib = evaluate(
+        pts, ls, p_ctrl, gm, pm, kp_range, p_scan["fraction"], full=not pf
+    )
+    if fixed:
+        rows, ctrl, ib = _given(pts, ls, Controller(params.kp, params.k_pf, params.w_pf), gm, pm)
+    elif ctrl.k_pf == 0:
+        rows, ctrl, ib = p_rows, p_ctrl, p_ib
+    else:
+        rows, ctrl, ib = evaluate(pts, ls, ctrl, gm, pm, kp_range, search["pf"]["fraction"])
+    if bar is not None:
+        bar.update(1)
+    tuned = params.replace(**ctrl.overrides())
     res = TuneResult(
-        gain=gain,
-        kp0=kp0,
+        gain=ctrl.kp,
+        kp0=params.kp,
         gm_spec=gm,
         pm_spec=pm,
-        binding=binding,
-        points=points,
-        envelope=envelope,
-        loops=loops,
+        binding=dict(rows[ib]),
+        points=rows,
+        envelope=envelope.for_plant(plant),
+        params=tuned,
+        controller=ctrl.overrides(),
+        plant=plant,
+        valve_params=dict(valve_params),
+        p_only=_p_only_summary(pts, ls, p_ctrl, p_rows, p_ib),
         binding_index=ib,
-        params=params,
-        bandwidth_scan=dict(gain=ks.tolist(), worst_bandwidth=worst),
+        loops=pts,
+        bandwidth_scan=(search["pf"] if "pf" in search and ctrl.k_pf else p_scan)["scan"],
+        search=search,
     )
-    if limits[ib] > kp_range[1]:
+    if fixed:
+        res.bandwidth_scan = {}
+        res.invalid = tuple(
+            f"the given controller misses GM >= {gm:g} dB / PM >= {pm:g} deg at {_label(r)}"
+            for r in rows
+            if not meets(r, gm, pm)
+        )
+    elif search["pf" if ctrl.k_pf else "p_only"]["kp_max"] >= kp_range[1]:
         res.invalid = (
-            f"kp = {gain:.4g} A/m is set by the top of kp_range ({kp_range[1]:g} A/m), not by "
-            f"the margins (the envelope allows kp <= {limits[ib]:.3g} A/m): widen kp_range "
-            "or check the envelope (a supply this low?)",
+            f"kp = {ctrl.kp:.4g} A/m is set by the top of kp_range ({kp_range[1]:g} A/m), not "
+            "by the margins: widen kp_range or check the envelope (a supply this low?)",
         )
     if verify:
-        res.verification = verify_gain(params, gain, envelope.models, scenario)
+        sim = params.replace(compressible=plant == "compressible")
+        models, vp = envelope.models, valve_params
+        res.verification = verify_controller(sim, ctrl, models, scenario, bar, vp)
+        res.p_only["verification"] = verify_controller(sim, p_ctrl, models, scenario, None, vp)
         res.invalid += tuple(
-            f"seed-scenario run of {m} at the tuned gain: {why}"
+            f"{run} run of {m} with the tuned controller: {why}"
             for m, v in res.verification.items()
-            for why in v.get("invalid", ())
+            for run, r in v.items()
+            for why in r.get("invalid", ())
         )
     return res
 
 
-#: simulator options tried in turn: CVODES on this bench occasionally stops
-#: (CV_TOO_MUCH_WORK) at a step for one tolerance and not another.
-SIM_RETRIES: tuple[dict[str, float], ...] = (
-    {},
-    {"rtol": 1e-8, "atol": 1e-10},
-    {"rtol": 1e-7, "atol": 1e-9},
-)
+def _given(pts, ls, ctrl, gm, pm):
+    """Rows of a controller evaluated as it is; binding: the smallest kp_max / kp."""
+    kmax, by = ls.gain_limits(ctrl.k_pf, ctrl.w_pf, gm, pm)
+    rows = [
+        dict(point_row(pt, ctrl, ls.omega), kp_max=float(k), limit_by=str(b))
+        for pt, k, b in zip(pts, kmax, by, strict=True)
+    ]
+    return rows, ctrl, int(np.argmin(kmax))
 
 
-def verify_gain(params, gain, models, scenario=None) -> dict:
-    """Nonlinear seed-scenario run at ``gain``: tracking NRMSE and first-step overshoot.
+def _p_only_summary(pts, ls, ctrl, rows, ib) -> dict:
+    """P-only design: controller, binding row and the exact row of its worst bandwidth."""
+    iw = int(np.argmin(ls.bandwidths(ctrl.kp, 0.0, 1.0)))
+    worst = rows[iw] or point_row(pts[iw], ctrl, ls.omega)
+    return dict(
+        controller=ctrl.overrides(),
+        binding=dict(rows[ib]),
+        worst=dict(worst),
+        worst_bandwidth=worst["bandwidth"],
+        binding_index=ib,
+        points=rows,
+    )
 
-    A model whose simulation fails with every option set in ``SIM_RETRIES``
-    is reported with ``error`` (the solver message) instead of numbers.
+
+def p_only_rows(res: TuneResult) -> list:
+    """Every envelope row of the P-only design (computed once, on demand: the report)."""
+    rows = res.p_only["points"]
+    if any(r is None for r in rows):
+        ctrl = Controller(**res.p_only["controller"])
+        ls = LoopSet([p.G for p in res.loops])
+        for j, pt in enumerate(res.loops):
+            if rows[j] is None:
+                rows[j] = dict(point_row(pt, ctrl, ls.omega), kp_max=None, limit_by=None)
+    return rows
+
+
+def _best_kp(ls, k_pf, w_pf, gm, pm, kp_range, pts, scan=True):
+    """Largest feasible kp for fixed (k_pf, w_pf), then the best worst-case bandwidth
+    over 10 gains up to it (``scan=False``: at the limit only, for the search)."""
+    kmax, _by = ls.gain_limits(k_pf, w_pf, gm, pm)
+    ib = int(np.argmin(kmax))
+    k_star = min(float(kmax[ib]), kp_range[1])
+    if k_star < kp_range[0]:
+        raise ValueError(
+            f"no feasible gain: envelope point {_label(pts[ib].where)} allows kp <= "
+            f"{kmax[ib]:.3g} A/m (GM >= {gm:g} dB, PM >= {pm:g} deg"
+            + (f", k_pf = {k_pf:.3g} A/Pa" if k_pf else "")
+            + f"), below the smallest allowed kp {kp_range[0]:g} A/m"
+        )
+    ks = k_star * (np.linspace(0.1, 1.0, 10) if scan else np.ones(1))
+    worst = [float(ls.bandwidths(k, k_pf, w_pf).min()) for k in ks]
+    best = int(np.argmax(worst))
+    scan_d = dict(gain=ks.tolist(), worst_bandwidth=worst)
+    info = dict(worst=worst[best], scan=scan_d, kp_max=k_star, fraction=float(ks[best] / k_star))
+    return Controller(float(ks[best]), k_pf, w_pf), info
+
+
+def _search_pf(ls, gm, pm, kp_range, corners, p_ctrl, p_scan, pts):
+    """(k_pf, w_pf) maximising the worst-case bandwidth.
+
+    The worst-case bandwidth grows with k_pf until, past some gain, a point's
+    pressure loop or closed loop fails and the design becomes infeasible (a
+    cliff, not a smooth maximum).  So for each of 4 log-spaced corners a scan
+    of 7 log-spaced gains brackets the best one, bisection (log scale) walks it
+    up to the cliff's edge, and a short Nelder-Mead (scipy.optimize) polishes
+    (k_pf, w_pf) from the best of them.
     """
-    from ..eha import EHA, SimulationError, seed_scenario
-    from ..errors import BudgetExceeded
+    from scipy.optimize import minimize
 
-    sc = scenario or seed_scenario()
-    out: dict[str, dict[str, Any]] = {}
-    for model in models:
-        eha = EHA(model, params=params.replace(kp=gain))
-        r, err = None, None
-        for opts in SIM_RETRIES:
+    p_worst = p_scan["worst"]
+    lo = np.log10([K_PF_RANGE[0], corners[0]])
+    hi = np.log10([K_PF_RANGE[1], corners[1]])
+    cache: dict = {}
+
+    def value(z):
+        z = np.clip(z, lo, hi)
+        key = tuple(np.round(z, 6))
+        if key not in cache:
             try:
-                r = eha.simulate(sc, **opts)
-                break
-            except BudgetExceeded:
-                raise  # the budget is spent: no retry
-            except SimulationError as exc:
-                err = str(exc)
-        if r is None:
-            out[model] = dict(error=err)
-            continue
-        df = r.to_pandas()
-        t, x, com = df["t"].to_numpy(), df["x"].to_numpy(), df["com"].to_numpy()
-        switch = [s for s in sc.switch_times if s > 0] + [sc.t_end]
-        first = t < switch[0]
-        c0, c1 = sc.x0, float(com[first][-1])
-        over = (
-            (np.max(x[first]) - c1) / (c1 - c0) * 100
-            if c1 > c0
-            else (c1 - np.min(x[first])) / (c0 - c1) * 100
-        )
-        # normalise by the whole command excursion, x0 included (the first
-        # step is at t = 0, so the sampled Com alone misses its start)
-        span = max(np.max(com), c0) - min(np.min(com), c0)
-        track = 100.0 * float(np.sqrt(np.mean((x - com) ** 2)) / span)
-        out[model] = dict(
-            tracking_nrmse=track,
-            overshoot_pct=float(max(over, 0.0)),
-            first_step_end=switch[0],
-            sim_options=dict(opts),
-            invalid=list(r.invalid),
-        )
-    return out
+                c, info = _best_kp(ls, 10 ** z[0], 10 ** z[1], gm, pm, kp_range, pts, False)
+                cache[key] = (info["worst"], c)
+            except ValueError:
+                cache[key] = (-math.inf, None)
+        return cache[key][0]
+
+    gains = np.linspace(lo[0], hi[0], 7)
+    starts = []
+    for b in np.linspace(lo[1], hi[1], 4):
+        vals = [value(np.array([a, b])) for a in gains]
+        k = int(np.argmax(vals))
+        best, up = gains[k], gains[min(k + 1, gains.size - 1)]
+        for _ in range(4):  # walk up to the edge of the feasible gains
+            mid = 0.5 * (best + up)
+            if value(np.array([mid, b])) > value(np.array([best, b])):
+                best = mid
+            else:
+                up = mid
+        starts.append(np.array([best, b]))
+    z0 = max(starts, key=value)
+    nm = dict(
+        xatol=0.005,
+        fatol=1e-3 * max(p_worst, 1e-9),
+        maxiter=12,
+        initial_simplex=[z0, z0 + [0.05, 0.0], z0 + [0.0, 0.1]],
+    )
+    opt = minimize(lambda z: -value(z), z0, method="Nelder-Mead", options=nm)
+    best_val, best_c = max(cache.values(), key=lambda t: t[0])
+    if best_c is None or best_val <= p_worst:  # pressure feedback does not pay here
+        return p_ctrl, dict(p_scan, evaluations=len(cache), nelder_mead=int(opt.nit))
+    ctrl, info = _best_kp(ls, best_c.k_pf, best_c.w_pf, gm, pm, kp_range, pts)  # full scan
+    return ctrl, dict(info, evaluations=len(cache), nelder_mead=int(opt.nit))
