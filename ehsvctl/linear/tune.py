@@ -333,6 +333,8 @@ def tune_gain(
     kp_range = _check_kp_range(kp_range)
     params = _load_params(params) or EHAParams()
     envelope = envelope or Envelope()
+    if not isinstance(envelope, Envelope):
+        raise TypeError(f"envelope={envelope!r} must be an ehsvctl.Envelope")
     envelope.for_plant(plant)  # validates plant
     lo, hi = (float(c) for c in corner_range)
     if not (0.1 <= lo <= hi <= 1e5):
