@@ -32,9 +32,9 @@ Independent check (different physics from the module it checks): finite
 signals; the servo current within its rating; P12 equal to the valve law
 evaluated in numpy at the output (x_S, A v, P_SR) for incompressible laws
 (the graph and the closed form agree); and the jack no farther beyond a stop
-than energy allows from the inputs alone: all the work the largest pushing
-force F = A P12_cap + max|F_R| can do over the stroke S goes into the stop
-spring, k d^2 / 2 <= F (S + d).
+than four times what energy allows from the inputs alone: all the work the
+largest pushing force F = A P12_cap + max|F_R| can do over the stroke S goes
+into the stop spring, k d^2 / 2 <= F (S + d).
 """
 
 from __future__ import annotations
@@ -203,7 +203,9 @@ def independent_check(eha, res) -> list[str]:
     f = p.area * max(_p12_cap(eha, psr_max), psr_max) + float(np.max(np.abs(sig["load"])))
     span = p.x_max - p.x_min
     d = (f + math.sqrt(f * f + 2.0 * p.k_stop * f * span)) / p.k_stop
-    d = (2.0 if p.compressible else 1.0) * d + 5.0 * p.stop_width
+    # x4: a gross-failure detector (a stop bounced off repeatedly can be pumped up
+    # by the valve past one stroke's work; ehsvctl.plausibility is the finer check)
+    d = (8.0 if p.compressible else 4.0) * d + 5.0 * p.stop_width
     over = max(sig["x"].max() - p.x_max, p.x_min - sig["x"].min(), 0.0)
     if over > d:
         out.append(f"jack {over:.3g} m beyond a stop, energy allows {d:.3g} m")

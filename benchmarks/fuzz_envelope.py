@@ -68,7 +68,14 @@ def main(argv=None) -> dict:
         total_wall_s=time.perf_counter() - t0,
         bar_met=out["failures"] == 0,
         failing=[r for r in records if r["outcome"] in _fuzz.FAILURES][:50],
-    )
+        flagged=[(r["seed"], r["law"], r["message"][:160]) for r in records
+                 if r["outcome"] == "flagged"],
+        simulation_errors={
+            law: [(r["seed"], r["message"][:160]) for r in records
+                  if r["outcome"] == "simulation_error" and r["law"] == law][:8]
+            for law in _fuzz.VALVE_MODELS
+        },
+    )  # fmt: skip
     text = json.dumps(out, indent=2)
     print(text)
     if a.out:

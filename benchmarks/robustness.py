@@ -4,9 +4,10 @@
   against the same runs with the guard replaced by a no-op, interleaved in
   rounds (medians, quartiles and the per-round ratio); plus the guard alone
   (one budget with seven native calls, as a seed run has).
-* ``budget_latency``: a 200 s HF scenario under ``max_wall_time`` (warm model):
-  wall time past the budget when BudgetExceeded arrives, main thread and a
-  worker thread (where only the checks between segments stop it).
+* ``budget_latency``: a 200 s HF scenario (rtol 1e-8, built and warm) under
+  budgets of 10, 25 and 50 % of its run time: wall time past the budget when
+  BudgetExceeded arrives, main thread and a worker thread (where only the
+  checks between segments stop it).
 * ``sigint``: ``python -m ehsvctl bench`` given SIGINT while IDAS integrates
   a 200 s scenario and while gcc compiles ``--jit``: seconds from the signal to
   the exit, exit code, and whether anything was written.
@@ -114,17 +115,21 @@ def budget_latency() -> dict:
         p.write_text(LONG)
         sc = ehsvctl.Scenario.from_toml(p)
     eha = ehsvctl.EHA("HF")
-    eha.simulate(sc, t_end=1.0)
-    out = {}
+    eha.simulate(sc)  # built and warm: the budgets below cut the integration itself
+    t0 = time.perf_counter()
+    eha.simulate(sc, rtol=1e-8, atol=1e-10)
+    eha.simulate(sc, rtol=1e-8, atol=1e-10)
+    full = (time.perf_counter() - t0) / 2
+    out = {"full_run_s": full}
     for where in ("main", "thread"):
         rows = []
-        for budget in (0.05, 0.2, 0.5):
+        for budget in (0.1 * full, 0.25 * full, 0.5 * full):
             rec = {}
 
             def run(budget=budget, rec=rec):
                 t0 = time.perf_counter()
                 try:
-                    eha.simulate(sc, max_wall_time=budget)
+                    eha.simulate(sc, rtol=1e-8, atol=1e-10, max_wall_time=budget)
                 except BudgetExceeded as exc:
                     rec["late_s"] = time.perf_counter() - t0 - budget
                     rec["message"] = str(exc)

@@ -34,7 +34,8 @@ exits 2 unless ``--allow-invalid``)
   delta <= 2 F / k_stop + v sqrt(m / k_stop) (energy balance); allowed is
   twice that with F = A P12_cap + max |F_R| (P12_cap: the law's blocked-port
   P12 at the spool's end of travel and the highest supply) and v the run's
-  peak speed, plus 5 stop widths.
+  peak speed (capped at sqrt(2 F S / m), what F gives the mass over one stroke
+  S), plus 5 stop widths.
 """
 
 from __future__ import annotations
@@ -161,12 +162,16 @@ def _p12_cap(eha, psr_max: float) -> float:
 
 
 def overtravel_allowance(eha, psr_max: float, load_max: float, v_peak: float) -> float:
-    """Penetration [m] of an end stop the contact model allows (module doc)."""
+    """Penetration [m] of an end stop the contact model allows (module doc).
+
+    The impact speed is the run's peak speed, but no more than the pushing
+    force F can give the mass over one stroke S, sqrt(2 F S / m): a result
+    whose speed came from nowhere does not buy itself a larger allowance.
+    """
     p = eha.params
     f = p.area * max(_p12_cap(eha, psr_max), psr_max) + abs(load_max)
-    return 2.0 * (2.0 * f / p.k_stop + abs(v_peak) * math.sqrt(p.mass / p.k_stop)) + (
-        5.0 * p.stop_width
-    )
+    v = min(abs(v_peak), math.sqrt(2.0 * f * (p.x_max - p.x_min) / p.mass))
+    return 2.0 * (2.0 * f / p.k_stop + v * math.sqrt(p.mass / p.k_stop)) + 5.0 * p.stop_width
 
 
 #: DAE port pressures may depart from the closed form by this share of P_SR
