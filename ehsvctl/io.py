@@ -135,7 +135,7 @@ def recover(out) -> list[str]:
     if not out.is_dir():
         return []
     try:
-        with _locked(out, wait=False):
+        with _locked(out, wait=False, tag="recovering"):
             return _recover_locked(out)
     except (OSError, ValueError):
         return []
@@ -205,8 +205,12 @@ def _gone(pid: int) -> bool:
 
 
 @contextmanager
-def _locked(out: Path, wait: bool = False) -> Iterator[None]:
-    """Exclusive lock on OUT (re-entrant within a thread); ValueError if in use."""
+def _locked(out: Path, wait: bool = False, tag: str = "") -> Iterator[None]:
+    """Exclusive lock on OUT (re-entrant within a thread); ValueError if in use.
+
+    The lock file holds the holder's pid (and ``tag``: ``recovering`` for a
+    clean-up on behalf of a dead run, which a starting run waits for).
+    """
     key = os.path.realpath(out)
     me = threading.get_ident()
     with _HELD_LOCK:
@@ -229,7 +233,7 @@ def _locked(out: Path, wait: bool = False) -> Iterator[None]:
         yield
         return
     path = out / LOCK_NAME
-    give_up = time.monotonic() + 2.0  # for a holder that is already dead or a zombie
+    give_up = time.monotonic() + 2.0  # for a holder that is not a run (see below)
     while True:
         fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
         try:
@@ -240,14 +244,18 @@ def _locked(out: Path, wait: bool = False) -> Iterator[None]:
             if exc.errno not in (errno.EACCES, errno.EAGAIN):
                 os.close(fd)
                 raise
-            other = os.pread(fd, 32, 0).decode(errors="replace").strip()
+            other = os.pread(fd, 64, 0).decode(errors="replace").split()
             os.close(fd)
-            if other.isdigit() and _gone(int(other)) and time.monotonic() < give_up:
-                time.sleep(0.02)  # its exit is still releasing the lock
+            pid = int(other[0]) if other and other[0].isdigit() else None
+            # wait (briefly) for a holder that is not a run: one that has not written
+            # its pid yet, one cleaning up after a dead run, one that is dying
+            passing = pid is None or "recovering" in other or _gone(pid)
+            if passing and time.monotonic() < give_up:
+                time.sleep(0.02)
                 continue
             raise ValueError(
                 f"{out} is in use by another ehsvctl run"
-                + (f" (pid {other})" if other.isdigit() else "")
+                + (f" (pid {pid})" if pid is not None else "")
                 + "; wait for it to finish or choose another output directory"
             ) from None
         # the holder before us may have removed the file after we opened it
@@ -257,7 +265,7 @@ def _locked(out: Path, wait: bool = False) -> Iterator[None]:
         os.close(fd)
     try:
         os.ftruncate(fd, 0)
-        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        os.pwrite(fd, f"{os.getpid()} {tag}".strip().encode(), 0)
         with _HELD_LOCK:
             _HELD[key] = (fd, 1, me)
         try:
