@@ -161,7 +161,7 @@ def plot_margin_map(result, designs=None):
             for _, r in g.iterrows():
                 Z[bs.index(r["beta_gpa"]), xs.index(r["x_mm"])] = r[key]
             lo, hi = np.nanmin(Z), np.nanmax(Z)
-            if hi - lo < 1e-3 * max(abs(hi), 1e-12):  # a flat map: a readable colour range
+            if hi - lo < 1e-2 * max(abs(hi), 1e-12):  # a flat map: a readable colour range
                 lo, hi = lo - 0.05 * abs(lo), hi + 0.05 * abs(hi)
             im = ax.imshow(Z, origin="lower", aspect="auto", cmap="viridis", vmin=lo, vmax=hi)
             for _, r in g.iterrows():
