@@ -181,3 +181,23 @@ def test_hf_leakage_fault_through_a_supply_drop_completes():
     res = F.simulate(ehsvctl.EHA("HF"), SEED, ["leakage:30@0.3"])
     ros = F.simulate(ehsvctl.EHA("HF"), SEED, ["leakage:30@0.3"], solver="rosenbrock")
     assert np.max(np.abs(res["x"] - ros["x"])) < 2e-4
+
+
+def test_each_segment_outputs_with_its_own_parameters():
+    # the servo current depends on x_bias: before the onset it is the healthy plant's,
+    # from it on the controller's current of the biased measurement (the output map
+    # once evaluated every sample with the last segment's parameters)
+    from ehsvctl.eha.components import control_current
+    from ehsvctl.twin import faults as F
+
+    sc = ehsvctl.Scenario(com=((0.0, 0.0), (0.05, 0.002)), load=((0.0, 0.0),),
+                          psr=((0.0, 20e6),), t_end=0.4)  # fmt: skip
+    plant = ehsvctl.EHA("C5")
+    ok = F.simulate(plant, sc, [])
+    res = F.simulate(plant, sc, ["sensor_bias:0.002@0.2"])
+    before, after = res.t < 0.2, res.t >= 0.2
+    assert np.abs(ok["i"][before]).max() > 1e-3  # the step drives a current
+    np.testing.assert_allclose(res["i"][before], ok["i"][before], atol=1e-9)
+    hand = control_current(res["com"] - res["x_meas"], plant.params)
+    np.testing.assert_allclose(res["i"][after], hand[after], atol=1e-12)
+    assert abs(res["i"][after][0] - ok["i"][after][0]) > 3e-3  # kp x 2 mm

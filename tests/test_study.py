@@ -78,6 +78,18 @@ def _bad(d, section, key, value):
         (lambda d: d["study"].update(method="sobol", samples=1000), "power of 2.*512 or 1024"),
         (lambda d: d["factors"].update(compressible={"range": [0, 1]}), "compressible"),
         (lambda d: d["study"].update(wrong=1), r"\[study\]: unknown key"),
+        (
+            lambda d: d["factors"].update(fault={"levels": ["seized:1@0.1"]}),
+            r"\[factors\] fault.levels: unknown fault 'seized'; allowed: leakage, friction",
+        ),
+        (
+            lambda d: d["factors"].update(twin={"levels": ["C5", "C9"]}),
+            r"\[factors\] twin.levels: unknown law\(s\) C9; allowed: linear, A",
+        ),
+        (
+            lambda d: d["factors"].update(fault={"levels": ["tm_gain:0.5@0.7"]}),
+            r"tm_gain:0.5@0.7 onset 0.7 s is outside the scenario; allowed range \[0, 0.5\) s",
+        ),
     ],
 )
 def test_bad_spec_one_line_exit_2_nothing_written(tmp_path, capsys, edit, words):
@@ -307,6 +319,28 @@ def test_dask_cluster_gives_the_local_table(dask_client, tmp_path):
     res = st.run(tmp_path / "out", client=dask_client, progress=False)
     assert res.info["engine"]["kind"] == "dask" and res.info["engine"]["workers"] == 2
     pd.testing.assert_frame_equal(res.table, local.table)
+
+
+def test_dask_monitor_study_gives_the_local_table(dask_client, tmp_path):
+    # categorical factors and monitor metrics on Dask: each worker builds its engine,
+    # calibrates its monitor and runs its twins; the table equals one process's
+    d = {
+        "study": dict(valve="C5", method="full", solver="auto", chunk=2,
+                      metrics=["alarm", "delay", "channel", "isolated", "score_before"]),
+        "factors": {
+            "scenario": {"levels": ["seed", "validation[2]"]},
+            "fault": {"levels": ["none", "sensor_bias:0.002@0.5"]},
+            "twin": {"levels": ["linear", "C5"]},
+        },
+        "monitor": {"calibration": ["calibration[3]", "calibration[13]", "calibration[27]"]},
+    }  # fmt: skip
+    st = Study.from_dict(d)
+    local = st.run(workers=1, progress=False)
+    res = st.run(tmp_path / "out", client=dask_client, progress=False)
+    assert res.info["engine"]["kind"] == "dask" and len(res.table) == 8
+    pd.testing.assert_frame_equal(res.table, local.table)
+    faulty = res.table[res.table["fault"] != "none"]
+    assert faulty["alarm"].all() and set(faulty["isolated"]) == {"sensor_bias"}
 
 
 def test_resume_after_sigkill_gives_the_uninterrupted_table(tmp_path, capsys):

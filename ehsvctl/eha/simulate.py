@@ -229,13 +229,17 @@ class _Runner:
         self.X = self.out.args["x"][0].reshape((n_x, n_kept), order="F")  # views
         self.Z = self.out.args["z"][0].reshape((-1, n_kept), order="F")
         self.U = plan.U.ravel(order="F")
+        # (first column, count) of each segment's kept samples
+        keeps = [seg[3] for seg in plan.segments]
+        self.kept = list(zip(np.cumsum([0, *keeps[:-1]]).tolist(), keeps, strict=True))
 
     def run(self, eha, x0, z0, t_end, solver, b, P=None):
         """Integrate the scenario from (x0, z0) within budget ``b`` (:mod:`ehsvctl.guard`);
         returns (outputs, counters, wall).
 
         ``P``: model parameters, one row per segment (n_segments x n_p); None for
-        a model without parameters.  Outputs are evaluated with the last row.
+        a model without parameters.  Each segment's samples are output with its
+        own row (outputs such as the servo current depend on the parameters).
         """
         n_p = len(eha.p_values)
         if P is None:
@@ -246,15 +250,26 @@ class _Runner:
             counters, wall = self._run_segments(eha, x0, z0, t_end, solver, P, b)
         b.check(t_end)
         self.out.args["u"][0][:] = self.U  # the map may be shared by other grids
-        if n_p:
-            self.out.args["p"][0][:] = P[-1]
-        with b.native():
-            self.out._eval()
-        if self.out.buf.ret():
-            raise SimulationError(
-                f"model {eha.name}: the output map failed after {solver}", model=eha.name
-            )
-        return self.out.res["y"][0].reshape(self.out.res["y"][1], order="F"), counters, wall
+        rows = np.unique(P, axis=0) if n_p else P[:1]
+        y = None
+        for row in rows:  # one map call per distinct row (a fault: 2)
+            if n_p:
+                self.out.args["p"][0][:] = row
+            with b.native():
+                self.out._eval()
+            if self.out.buf.ret():
+                raise SimulationError(
+                    f"model {eha.name}: the output map failed after {solver}", model=eha.name
+                )
+            out = self.out.res["y"][0].reshape(self.out.res["y"][1], order="F")
+            if len(rows) == 1:
+                return out, counters, wall
+            if y is None:
+                y = np.empty_like(out)
+            for k, (off, keep) in enumerate(self.kept):
+                if np.array_equal(P[k], row):
+                    y[:, off : off + keep] = out[:, off : off + keep]
+        return y, counters, wall
 
     def _call(self, eha, F, a, t_end, solver, tout, b):
         """Evaluate integrator ``F`` (outputs at ``a + tout``) within budget ``b``;

@@ -3,7 +3,10 @@
 A worker (the calling process, a forked pool process or a Dask worker)
 builds one :class:`~ehsvctl.eha.parametric.ParametricEHA` per valve law of
 the study on its first chunk and keeps it for the study's digest, so every
-later run is a parameter vector, not a graph build.
+later run is a parameter vector, not a graph build.  With faults or monitor
+metrics the fault parameters are free too, and each run's faults switch per
+segment (:func:`ehsvctl.twin.faults.simulate`); consecutive runs that differ
+only in the twin share one plant run.
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,6 +22,9 @@ from .. import guard
 from ..errors import BudgetExceeded
 from .metrics import METRICS, Metric, MetricError, evaluate
 from .spec import OperatingPointSpec, StudySpec
+
+if TYPE_CHECKING:
+    from ..eha import Scenario
 
 __all__ = ["Engine", "engine", "run_chunk", "ROW_STATUS"]
 
@@ -35,45 +41,97 @@ class Engine:
     def __init__(self, spec: StudySpec):
         from ..eha import EHA
         from ..eha.parametric import ParametricEHA
+        from .monitoring import MonitorStage
 
         t0 = time.perf_counter()
         self.spec = spec
-        self.models = {
-            law: ParametricEHA(
-                EHA(law, valve_params=spec.valve_params, **spec.eha), spec.model_factors
-            )
-            for law in spec.valves
-        }
+        self.models = {}
+        for law in spec.valves:
+            eha = EHA(law, valve_params=spec.valve_params, **spec.eha)
+            self.models[law] = ParametricEHA(eha, _free(spec, eha))
         self.scenario = spec.get_scenario()
         self.points = spec.operating_points or (OperatingPointSpec(),)
         self.options: dict[str, Any] = dict(solver=spec.solver, rtol=spec.rtol, atol=spec.atol)
         if spec.jit or spec.solver == "fast":
             self.options["jit"] = spec.jit or spec.solver == "fast"
+        self.monitor = MonitorStage(spec) if spec.monitor is not None else None
+        self._scenarios: dict[str, Scenario] = {}
+        self._last: tuple = (None, None)  # (key, plant run) of the previous run
         self.build_time = time.perf_counter() - t0
 
     def warm(self) -> float:
         """Build every law's integrators (and import what the metrics need) with
-        one nominal run each; returns the build seconds so far."""
+        one nominal run each, calibrate the monitor of every (law, twin) and run
+        the twins; returns the build seconds so far."""
         t0 = time.perf_counter()
-        ones = {n: 1.0 for n in self.spec.factor_names if n.startswith("scenario.")}
+        spec = self.spec
+        first: dict[str, Any] = {f.name: f.names[0] for f in spec.factors if f.categorical}
+        first.update({n: 1.0 for n in spec.factor_names if n.startswith("scenario.")})
         for law, pm in self.models.items():
-            self.run_row(-1, law, {**pm.nominal_values(), **ones})  # failing still builds
+            if "fault.severity" in spec.factor_names:  # a value the design has
+                row = design_first(spec, law)
+                first.update({n: row[n] for n in ("fault.severity", "fault.onset") if n in row})
+            self.run_row(-1, law, {**pm.nominal_values(), **first})  # failing still builds
+        if self.monitor is not None:
+            twin = next((f.names for f in spec.factors if f.name == "twin"), None)
+            for pm in self.models.values():
+                for w in twin or (self.monitor.default_twin,):
+                    self.monitor.calibration(pm.nominal, w)
+                    for name in self._scenario_levels():
+                        self.monitor.twin_run(w, self._scenario_named(name))
         self.build_time += time.perf_counter() - t0
         return self.build_time
 
+    def _scenario_levels(self) -> tuple[str, ...]:
+        return next((f.names for f in self.spec.factors if f.name == "scenario"), ())
+
+    def _scenario_named(self, name: str) -> Scenario:
+        if name not in self._scenarios:
+            from ..twin.scenarios import scenario_named
+
+            self._scenarios[name] = scenario_named(name)
+        return self._scenarios[name]
+
+    def scenario_of(self, values: dict) -> Scenario:
+        """The run's scenario: its level (or the study's), scaled by the multipliers."""
+        sc = self._scenario_named(values["scenario"]) if "scenario" in values else self.scenario
+        scales = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("scenario.")}
+        return sc.scaled(**scales) if scales else sc
+
+    def plant_run(self, valve, point, scenario, faults, values):
+        """The plant's run (faults switched per segment); the previous run is
+        reused by a run that differs only in the twin."""
+        key = (valve, scenario, faults, tuple(point.p_values.tolist()))
+        if self._last[0] == key:
+            return self._last[1]
+        if self.spec.faulted:
+            from ..twin.faults import simulate
+
+            res = simulate(point, scenario, faults, dt=self.spec.dt, **self.options)
+        else:
+            res = point.simulate(scenario, dt=self.spec.dt, **self.options)
+        self._last = (key, res)
+        return res
+
     def run_row(self, run: int, valve: str, values: dict) -> dict:
         """One run: design point, simulation, metrics; failures become a status."""
+        from .categorical import row_faults
+
         row: dict = {"run": run, "valve": valve, **values}
         row.update(dict.fromkeys(self.spec.metrics, math.nan))
         row.update(status="ok", message="", solver="")
-        scales = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("scenario.")}
         try:
             point = self.models[valve].at({k: values[k] for k in self.spec.model_factors})
-            scenario = self.scenario.scaled(**scales) if scales else self.scenario
+            scenario = self.scenario_of(values)
+            faults = row_faults(values)
+            if faults:
+                from ..twin.faults import check_onsets
+
+                check_onsets(faults, scenario)
         except ValueError as exc:
             return _failed(row, "design point", exc)
         try:
-            res = point.simulate(scenario, dt=self.spec.dt, **self.options)
+            res = self.plant_run(valve, point, scenario, faults, values)
         except BudgetExceeded as exc:
             if guard.remaining() <= 0:  # the study's own budget is spent: stop it
                 raise
@@ -81,13 +139,39 @@ class Engine:
         except Exception as exc:  # SimulationError, ValueError, CasADi errors alike
             return _failed(row, "simulate", exc)
         row["solver"] = res.stats["solver"] + (" (fallback)" if res.stats.get("fallback") else "")
+
+        def monitor():
+            assert self.monitor is not None
+            nominal = self.models[valve].nominal
+            return self.monitor.assess(nominal, point, values, scenario, res, faults)
+
         try:
-            row.update(evaluate(self.spec.metrics, point, res, self.points))
+            row.update(evaluate(self.spec.metrics, point, res, self.points, monitor))
         except MetricError as exc:
             if isinstance(exc.__cause__, BudgetExceeded) and guard.remaining() <= 0:
                 raise exc.__cause__ from None
             return _failed(row, "", exc)
         return row
+
+
+def _free(spec, eha) -> list[str]:
+    """Free parameters of a law's model: the design factors, then the fault
+    parameters where the plant runs faults (the same model faults.simulate
+    builds when there are no design factors)."""
+    free = list(spec.model_factors)
+    if spec.faulted:
+        from ..twin.faults import fault_parameters
+
+        free += [n for n in fault_parameters(eha) if n not in free]
+    return free
+
+
+def design_first(spec, law: str) -> dict:
+    """The first design row of a law (values the design really takes)."""
+    from .sampling import design
+
+    d = design(spec)
+    return d[d["valve"] == law].iloc[0].to_dict()
 
 
 def _failed(row, stage, exc):
@@ -114,9 +198,10 @@ def run_chunk(spec_dict: dict, digest: str, k: int, rows, metrics: dict | None =
     with _LOCK:
         t0 = time.perf_counter()
         eng = engine(spec_dict, digest, metrics)
-        names = eng.spec.factor_names
+        kinds = [(f.name, str if f.categorical else float) for f in eng.spec.factors]
         out = [
-            eng.run_row(int(r["run"]), r["valve"], {n: float(r[n]) for n in names}) for r in rows
+            eng.run_row(int(r["run"]), r["valve"], {n: cast(r[n]) for n, cast in kinds})
+            for r in rows
         ]
         return k, out, time.perf_counter() - t0
 
@@ -135,8 +220,20 @@ def as_frame(rows, spec):
     cols = ["run", "valve", *spec.factor_names, *spec.metrics, "status", "message", "solver"]
     df = pd.DataFrame.from_records(rows, columns=cols)
     df["run"] = df["run"].astype(np.int64)
-    for c in (*spec.factor_names, *spec.metrics):
-        df[c] = df[c].astype(float)
+    for f in spec.factors:
+        df[f.name] = df[f.name].astype(str if f.categorical else float)
+    for c in spec.metrics:
+        dtype = METRICS[c].dtype
+        if dtype == "float":
+            df[c] = df[c].astype(float)
+        elif dtype == "bool":  # NA where the run failed
+            df[c] = pd.array([None if _missing(v) else bool(v) for v in df[c]], dtype="boolean")
+        else:
+            df[c] = ["" if _missing(v) else str(v) for v in df[c]]
     for c in ("valve", "status", "message", "solver"):
         df[c] = df[c].astype(str)
     return df
+
+
+def _missing(v) -> bool:
+    return v is None or (isinstance(v, float) and math.isnan(v))

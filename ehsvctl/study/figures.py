@@ -15,8 +15,33 @@ __all__ = ["plot_indices", "plot_scatter", "plot_pareto", "figure_names", "write
 _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "k")
 
 
+def numeric_factors(spec) -> list[str]:
+    """Factors with a numeric axis (not the categorical ones)."""
+    return [f.name for f in spec.factors if not f.categorical]
+
+
+def numeric_metrics(spec) -> list[str]:
+    """Metrics with a numeric value (not the text ones)."""
+    from .metrics import METRICS
+
+    return [m for m in spec.metrics if METRICS[m].numeric]
+
+
 def figure_names(spec) -> tuple[str, ...]:
-    return ("indices.png", "scatter.png") + (("pareto.png",) if spec.pareto else ())
+    """Figures of a finished study: sensitivity bars and scatter matrix where
+    there are numeric factors and metrics, the Pareto front with ``pareto``,
+    the ROC with the monitor scores (:mod:`.detection`)."""
+    out: tuple[str, ...] = ()
+    metrics = numeric_metrics(spec)
+    if metrics and (numeric_factors(spec) or spec.method in ("sobol", "morris")):
+        out += ("indices.png",)
+    if metrics and numeric_factors(spec):
+        out += ("scatter.png",)
+    if spec.pareto:
+        out += ("pareto.png",)
+    if {"score_before", "score_after"} <= set(spec.metrics):
+        out += ("roc.png",)
+    return out
 
 
 def write_figures(result, folder) -> None:
@@ -25,7 +50,7 @@ def write_figures(result, folder) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    for kind in ("indices", "scatter", "pareto"):
+    for kind in ("indices", "scatter", "pareto", "roc"):
         name = f"{kind}.png"
         if name in figure_names(result.spec):
             fig = result.plot(kind)
@@ -33,10 +58,19 @@ def write_figures(result, folder) -> None:
             plt.close(fig)
 
 
-def factor_unit(name: str, valves) -> str:
-    """SI unit of a factor (an EHAParams or valve-law field; 1 for a scenario multiplier)."""
+def factor_unit(name: str, valves, spec=None) -> str:
+    """SI unit of a factor (an EHAParams or valve-law field; 1 for a scenario
+    multiplier; "-" for a categorical one; a fault severity's own unit)."""
+    from .categorical import CATEGORICAL, severity_unit
+
     if name.startswith("scenario."):
         return "1"
+    if name in CATEGORICAL:
+        return "-"
+    if name == "fault.onset":
+        return "s"
+    if name == "fault.severity":
+        return severity_unit(spec)
     from ..eha import EHAParams
     from ..valves.registry import law_class
 
@@ -64,8 +98,8 @@ def plot_scatter(result, factors=None, metrics=None, max_points: int = 5000):
     from matplotlib.ticker import NullFormatter
 
     spec = result.spec
-    factors = list(factors or spec.factor_names)
-    metrics = list(metrics or spec.metrics)
+    factors = list(factors or numeric_factors(spec))
+    metrics = list(metrics or numeric_metrics(spec))
     t = result.table[result.table["status"] == "ok"]
     if len(t) > max_points:  # a readable cloud, the same rows every time
         t = t.iloc[np.linspace(0, len(t) - 1, max_points).astype(int)]
@@ -100,7 +134,7 @@ def plot_scatter(result, factors=None, metrics=None, max_points: int = 5000):
             ax.xaxis.get_offset_text().set_fontsize(7)
             ax.yaxis.get_offset_text().set_fontsize(7)
             if i == nr - 1:
-                ax.set_xlabel(_label(f, factor_unit(f, spec.valves)), fontsize=8)
+                ax.set_xlabel(_label(f, factor_unit(f, spec.valves, spec)), fontsize=8)
             if j == 0:
                 ax.set_ylabel(_metric_label(m), fontsize=8)
             ax.grid(True, alpha=0.3)
@@ -116,10 +150,11 @@ def plot_indices(result, metrics=None):
 
     spec = result.spec
     sens = result.sensitivity()
-    metrics = list(metrics or spec.metrics)
+    metrics = list(metrics or numeric_metrics(spec))
+    names = list(dict.fromkeys(sens["factor"])) or list(spec.factor_names)
     ncol = min(3, len(metrics))
     nrow = -(-len(metrics) // ncol)
-    nf = len(spec.factor_names)
+    nf = len(names)
     fig, axes = plt.subplots(
         nrow,
         ncol,
@@ -134,7 +169,7 @@ def plot_indices(result, metrics=None):
         s = sens[sens["metric"] == m]
         for g, (law, idx) in enumerate(groups):
             r = s[(s["valve"] == law) & (s["index"] == idx)].set_index("factor")
-            r = r.reindex(list(spec.factor_names))
+            r = r.reindex(names)
             err = np.nan_to_num(r["conf"].to_numpy(float), nan=0.0)
             ax.barh(
                 y + (g - (len(groups) - 1) / 2) * h,
@@ -145,7 +180,7 @@ def plot_indices(result, metrics=None):
                 label=f"{law} {idx}" if len(spec.valves) > 1 else idx,
                 error_kw=dict(lw=0.8, capsize=2),
             )
-        ax.set_yticks(y, list(spec.factor_names), fontsize=8)
+        ax.set_yticks(y, names, fontsize=8)
         ax.invert_yaxis()
         ax.axvline(0.0, color="k", lw=0.6)
         ax.set_title(_metric_label(m), fontsize=9)

@@ -35,6 +35,10 @@ wh             rad/s   hydraulic natural frequency sqrt(beta A^2 (1/V1 +
 Overshoot and settling time need a stepped command (NaN for interpolated
 commands), back_travel a supply drop (NaN without one), wh a compressible
 plant (NaN otherwise).
+
+Monitor metrics (``alarm``, ``t_alarm``, ``delay``, ``channel``, ``isolated``,
+``candidates``, ``score_before``, ``score_after``) score a twin watching the
+run's plant: :mod:`.monitoring`.
 """
 
 from __future__ import annotations
@@ -52,10 +56,15 @@ __all__ = ["Metric", "METRICS", "BUILTIN", "register_metric", "check_metrics", "
 SETTLE_BAND = 0.02
 
 
+KINDS = ("sim", "monitor")
+DTYPES = ("float", "bool", "str")
+
+
 @dataclass(frozen=True)
 class Metric:
-    """A named metric: ``kind`` ``"sim"`` (fn(res)), ``"design"`` (fn(eha, res)) or
-    ``"linear"`` (taken from the loop metrics at the operating points)."""
+    """A named metric: ``kind`` ``"sim"`` (fn(res)), ``"design"`` (fn(eha, res)),
+    ``"linear"`` (taken from the loop metrics at the operating points) or
+    ``"monitor"`` (fn(monitor_result)); ``dtype`` the table column's type."""
 
     name: str
     fn: Any
@@ -64,28 +73,48 @@ class Metric:
     kind: str = "sim"
     #: "min" or "max": the better direction (Pareto fronts)
     sense: str = "min"
+    #: "float", "bool" (nullable: NA where a run failed) or "str" ("" where it failed)
+    dtype: str = "float"
+
+    @property
+    def numeric(self) -> bool:
+        """A number per run (sensitivity and scatter figures take it)."""
+        return self.dtype != "str"
 
 
 METRICS: dict[str, Metric] = {}
 
 
 def register_metric(
-    name: str, fn: Callable, unit: str = "", doc: str = "", sense: str = "min"
+    name: str,
+    fn: Callable,
+    unit: str = "",
+    doc: str = "",
+    sense: str = "min",
+    kind: str = "sim",
+    dtype: str = "float",
 ) -> Metric:
-    """Add a study metric computed from a simulation result.
+    """Add a study metric computed from a simulation or a monitor result.
 
     Parameters
     ----------
     name : str
         Metric name (an identifier; an existing name raises ValueError).
     fn : callable
-        ``fn(res) -> float`` of a :class:`~ehsvctl.eha.results.SimResult` (SI).
+        ``fn(res) -> float`` of a :class:`~ehsvctl.eha.results.SimResult` (SI),
+        or, with ``kind="monitor"``, of the run's
+        :class:`~ehsvctl.twin.monitor.MonitorResult`.
     unit : str
         SI unit, for tables and axis labels.
     doc : str
         One-line definition (default: the first line of ``fn``'s docstring).
     sense : {"min", "max"}
         The better direction, for Pareto fronts.
+    kind : {"sim", "monitor"}
+        What ``fn`` takes: the plant run, or the monitor's verdict on it (the
+        study then runs a twin beside the plant: ``[monitor]``).
+    dtype : {"float", "bool", "str"}
+        The value's type (the table column's).
 
     Returns
     -------
@@ -112,9 +141,18 @@ def register_metric(
         raise ValueError(f"metric {name!r}: fn must be callable")
     if sense not in ("min", "max"):
         raise ValueError(f"metric {name!r}: sense={sense!r}; allowed: 'min', 'max'")
+    if kind not in KINDS:
+        raise ValueError(f"metric {name!r}: kind={kind!r}; allowed: {', '.join(KINDS)}")
+    if dtype not in DTYPES:
+        raise ValueError(f"metric {name!r}: dtype={dtype!r}; allowed: {', '.join(DTYPES)}")
     doc = doc or (fn.__doc__ or "").strip().split("\n")[0]
-    METRICS[name] = Metric(name, fn, unit, doc, sense=sense)
+    METRICS[name] = Metric(name, fn, unit, doc, kind=kind, sense=sense, dtype=dtype)
     return METRICS[name]
+
+
+def monitored(names) -> bool:
+    """Whether a list of metrics needs the monitor (a twin beside the plant)."""
+    return any(METRICS[n].kind == "monitor" for n in names if n in METRICS)
 
 
 def check_metrics(names, where: str = "metrics") -> None:
@@ -224,6 +262,16 @@ for _m in (
 ):
     METRICS[_m.name] = _m
 
+
+def _register_monitor_metrics():
+    from .monitoring import MONITOR_METRICS
+
+    for name, (fn, unit, doc, dtype) in MONITOR_METRICS.items():
+        register_metric(name, fn, unit, doc, kind="monitor", dtype=dtype)
+
+
+_register_monitor_metrics()
+
 #: names of the built-in metrics (user metrics are shipped to Dask workers)
 BUILTIN = frozenset(METRICS)
 
@@ -259,21 +307,32 @@ def linear_metrics(eha, points) -> dict[str, float]:
     return out
 
 
-def evaluate(names, eha, res, points) -> dict[str, float]:
-    """Every metric in ``names`` for one run (exceptions propagate, named)."""
-    out: dict[str, float] = {}
-    lin = None
+_CAST = {"float": float, "bool": bool, "str": str}
+
+
+def evaluate(names, eha, res, points, monitor: Callable | None = None) -> dict[str, Any]:
+    """Every metric in ``names`` for one run (exceptions propagate, named);
+    ``monitor()`` gives the run's monitor result (called once, if needed)."""
+    out: dict[str, Any] = {}
+    lin = mon = None
     for n in names:
         m = METRICS[n]
+        cast = _CAST[m.dtype]
         try:
             if m.kind == "linear":
                 if lin is None:
                     lin = linear_metrics(eha, points)
                 out[n] = lin[n]
             elif m.kind == "design":
-                out[n] = float(m.fn(eha, res))
+                out[n] = cast(m.fn(eha, res))
+            elif m.kind == "monitor":
+                if monitor is None:
+                    raise ValueError("a monitor metric needs the study's monitor")
+                if mon is None:
+                    mon = monitor()
+                out[n] = cast(m.fn(mon))
             else:
-                out[n] = float(m.fn(res))
+                out[n] = cast(m.fn(res))
         except Exception as exc:
             raise MetricError(f"metric {n}: {' '.join(str(exc).split())}") from exc
     return out

@@ -73,7 +73,8 @@ class StudyResult:
         from .metrics import METRICS
 
         u = {"run": "1", "valve": "-", "status": "-", "message": "-", "solver": "-"}
-        u.update({f: factor_unit(f, self.spec.valves) or "-" for f in self.spec.factor_names})
+        s = self.spec
+        u.update({f: factor_unit(f, s.valves, s) or "-" for f in s.factor_names})
         u.update({m: METRICS[m].unit or "-" for m in self.spec.metrics})
         return u
 
@@ -100,16 +101,18 @@ class StudyResult:
 
     def plot(self, kind: str = "scatter", **kwargs: Any) -> Figure:
         """``"scatter"`` (factors against metrics), ``"indices"`` (sensitivity
-        bars) or ``"pareto"``; returns the figure."""
-        from . import figures
+        bars), ``"pareto"`` or ``"roc"`` (a monitor study: :mod:`.detection`);
+        returns the figure."""
+        from . import detection, figures
 
         fn: Any = {
             "scatter": figures.plot_scatter,
             "indices": figures.plot_indices,
             "pareto": figures.plot_pareto,
+            "roc": detection.plot_roc,
         }.get(kind)
         if fn is None:
-            raise ValueError(f"kind={kind!r}; allowed: 'scatter', 'indices', 'pareto'")
+            raise ValueError(f"kind={kind!r}; allowed: 'scatter', 'indices', 'pareto', 'roc'")
         return fn(self, **kwargs)
 
     def save(

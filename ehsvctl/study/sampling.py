@@ -10,7 +10,8 @@
 
 SALib's samplers draw on the unit cube; the map to SI values is the factor's
 inverse CDF (uniform, log-uniform, normal, normal truncated to ``range``), the
-same for every method, so the sensitivity analysers see the unit problem.
+same for every method, so the sensitivity analysers see the unit problem.  A
+categorical factor (names as levels) takes level ``floor(u n)`` of its n.
 """
 
 from __future__ import annotations
@@ -80,14 +81,25 @@ def _ppf(f, u):
 
 
 def _levels(f) -> np.ndarray:
+    if f.categorical:
+        return np.array(f.levels, dtype=object)
     if isinstance(f.levels, tuple):
         return np.array(f.levels, dtype=float)
     return _ppf(f, np.linspace(0.0, 1.0, int(f.levels)))
 
 
+def _column(f, u) -> np.ndarray:
+    if f.categorical:
+        from .categorical import level_of
+
+        return level_of(f, u)
+    return _ppf(f, u)
+
+
 def to_values(spec, U: np.ndarray) -> np.ndarray:
-    """Unit-cube rows to SI factor values (same shape)."""
-    return np.column_stack([_ppf(f, U[:, k]) for k, f in enumerate(spec.factors)])
+    """Unit-cube rows to SI factor values (same shape; object dtype with a
+    categorical factor)."""
+    return np.column_stack([_column(f, U[:, k]) for k, f in enumerate(spec.factors)])
 
 
 def design(spec):
@@ -98,13 +110,19 @@ def design(spec):
     """
     import pandas as pd
 
+    names = list(spec.factor_names)
     if spec.method == "full":
-        X = np.array(list(itertools.product(*[_levels(f) for f in spec.factors])), dtype=float)
+        rows = list(itertools.product(*[_levels(f) for f in spec.factors]))
+        X = np.array(rows, dtype=object).reshape(len(rows), len(names))
     else:
         X = to_values(spec, unit_sample(spec))
+    cols = {
+        n: X[:, k].astype(str if f.categorical else float)
+        for k, (n, f) in enumerate(zip(names, spec.factors, strict=True))
+    }
     frames = []
     for law in spec.valves:
-        df = pd.DataFrame(X, columns=list(spec.factor_names))
+        df = pd.DataFrame(cols, columns=names)
         df.insert(0, "valve", law)
         frames.append(df)
     out = pd.concat(frames, ignore_index=True)

@@ -10,7 +10,10 @@
 
 Rows: ``metric, factor, index, value, conf, valve``.  A metric with failed
 runs (NaN) cannot be analysed by SALib's estimators, which need the complete
-design: it gets NaN rows and is named in ``skipped``.
+design: it gets NaN rows and is named in ``skipped``.  Text metrics
+(``isolated``, ...) get no rows, flags (``alarm``) count as 0/1; a
+categorical factor has Sobol' and Morris indices over its coded levels but
+no rank correlation (its levels have no order).
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ def sensitivity(table, spec):
     """The indices table (pandas) and the (law, metric) pairs skipped."""
     import pandas as pd
 
+    from .metrics import METRICS
     from .sampling import salib_problem, unit_sample
 
     rows, skipped = [], []
@@ -37,14 +41,23 @@ def sensitivity(table, spec):
     for law in spec.valves:
         part = table[table["valve"] == law].sort_values("run")
         for metric in spec.metrics:
-            y = part[metric].to_numpy(dtype=float)
+            if not METRICS[metric].numeric:
+                continue
+            y = part[metric].to_numpy(dtype=float, na_value=np.nan)
             if not np.all(np.isfinite(y)) or np.ptp(y) == 0:
                 skipped.append((law, metric))
                 for idx in _index_names(spec.method):
-                    rows += [(metric, f, idx, math.nan, math.nan, law) for f in spec.factor_names]
+                    rows += [(metric, f, idx, math.nan, math.nan, law) for f in _analysed(spec)]
                 continue
             rows += [(metric, *r, law) for r in _indices(spec, problem, U, part, y)]
     return pd.DataFrame(rows, columns=list(COLUMNS)), skipped
+
+
+def _analysed(spec) -> list[str]:
+    """Factors with indices (no rank correlation for a categorical one)."""
+    if spec.method in ("sobol", "morris"):
+        return list(spec.factor_names)
+    return [f.name for f in spec.factors if not f.categorical]
 
 
 def _index_names(method):
@@ -74,7 +87,7 @@ def _indices(spec, problem, U, part, y):
     from scipy.stats import spearmanr
 
     n = len(y)
-    for f in names:
+    for f in (f.name for f in spec.factors if not f.categorical):
         x = part[f].to_numpy(dtype=float)
         if np.ptp(x) == 0:
             yield f, "spearman", math.nan, math.nan

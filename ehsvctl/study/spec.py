@@ -15,14 +15,19 @@
     beta = { dist = "normal", mean = 1.2e9, std = 1e8 }
 
 Factors ``scenario.com``, ``scenario.load`` and ``scenario.psr`` multiply every
-value of that scenario timeline (the supply/load envelope).
+value of that scenario timeline (the supply/load envelope).  Categorical
+factors ``scenario``, ``fault`` and ``twin`` take ``levels`` of names (a
+scenario family member, a fault ``NAME:SEVERITY@ONSET``, a twin law), with
+``fault.severity`` and ``fault.onset`` as numeric factors of bare fault names
+(:mod:`.categorical`); monitor metrics and ``[monitor]``: :mod:`.monitoring`.
 
 Optional: ``[study]`` keys ``solver``, ``rtol``, ``atol``, ``dt``, ``chunk``,
 ``second_order`` (Sobol), ``levels`` (Morris grid), ``pareto`` (two metrics);
 ``[eha]`` and ``[valve_params]`` tables (the nominal design, e.g.
 ``compressible = true``); ``[scenario]`` in the bench's format (default: the
 seed scenario); ``[[operating_points]]`` (``com``, ``load``, ``psr``, ``v``)
-for the linear metrics.  Every error names the key and the allowed values.
+for the linear metrics; ``[monitor]`` for the monitor metrics.  Every error
+names the key and the allowed values.
 """
 
 from __future__ import annotations
@@ -36,9 +41,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .._params import load_toml
+from .categorical import CATEGORICAL, FAULT_FACTORS
 
 if TYPE_CHECKING:
     from ..eha import Scenario
+    from .monitoring import MonitorSpec
 
 
 __all__ = ["StudySpec", "Factor", "OperatingPointSpec", "METHODS", "DISTS"]
@@ -65,7 +72,7 @@ _STUDY_KEYS = {
     "levels",
     "pareto",
 }
-_TOP_KEYS = {"study", "factors", "eha", "valve_params", "scenario", "operating_points"}
+_TOP_KEYS = {"study", "factors", "eha", "valve_params", "scenario", "operating_points", "monitor"}
 
 
 def _num(where: str, value, *, positive=False, integer=False) -> float:
@@ -88,7 +95,8 @@ class Factor:
     ``range`` bounds a uniform (``scale="linear"``) or log-uniform
     (``scale="log"``) factor, and truncates a normal one; ``levels`` lists the
     values of a full-factorial design (or an integer count spread over the
-    range on its scale).
+    range on its scale).  A categorical factor (``scenario``, ``fault``,
+    ``twin``) has ``levels`` of names only.
     """
 
     name: str
@@ -98,11 +106,27 @@ class Factor:
     dist: str = "uniform"
     mean: float | None = None
     std: float | None = None
-    levels: tuple[float, ...] | int | None = None
+    levels: tuple[float, ...] | tuple[str, ...] | int | None = None
+
+    @property
+    def categorical(self) -> bool:
+        """Levels are names (a scenario, a fault, a twin), not numbers."""
+        return self.name in CATEGORICAL
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The levels of a categorical factor (empty for a numeric one)."""
+        if not (self.categorical and isinstance(self.levels, tuple)):
+            return ()
+        return tuple(str(v) for v in self.levels)
 
     @classmethod
     def from_dict(cls, name: str, d: Any) -> Factor:
         where = f"[factors] {name}"
+        if name in CATEGORICAL:
+            from .categorical import check_levels
+
+            return cls(name, levels=check_levels(name, d, where))
         if not isinstance(d, Mapping):
             raise ValueError(f"{where} must be a table such as {{ range = [lo, hi] }}")
         allowed = {"range", "scale", "dist", "mean", "std", "levels"}
@@ -145,6 +169,11 @@ class Factor:
             if isinstance(levels, (list, tuple)):
                 if not levels:
                     raise ValueError(f"{where}.levels is empty")
+                if any(isinstance(v, str) for v in levels):
+                    raise ValueError(
+                        f"{where}.levels = {list(levels)!r}: numbers for a parameter; names "
+                        f"are levels of the categorical factors {', '.join(CATEGORICAL)}"
+                    )
                 levels = tuple(_num(f"{where}.levels", v) for v in levels)
             else:
                 n = _num(f"{where}.levels", levels, positive=True, integer=True)
@@ -223,6 +252,7 @@ class StudySpec:
     second_order: bool = False
     levels: int = 4
     pareto: tuple[str, ...] = ()
+    monitor: MonitorSpec | None = None
     source: str = ""
 
     # -- construction -------------------------------------------------------------
@@ -280,6 +310,9 @@ class StudySpec:
                 raise ValueError("[scenario] must be a table (the bench's format)")
             Scenario.from_dict(scenario, where=" in [scenario]")
             scenario = dict(scenario)
+        from .categorical import check_factors
+
+        check_factors(factors, scenario)
         ops = data.get("operating_points", [])
         if not isinstance(ops, list):
             raise ValueError("operating_points must be an array of tables [[operating_points]]")
@@ -310,6 +343,9 @@ class StudySpec:
                 raise ValueError(
                     f"[study] pareto = {list(pareto)}: give two of the study's metrics"
                 )
+        from .monitoring import monitor_of
+
+        monitor = monitor_of(data, metrics, factors, dt)
         return cls(
             valves=valves,
             method=method,
@@ -330,6 +366,7 @@ class StudySpec:
             second_order=second,
             levels=levels,
             pareto=pareto,
+            monitor=monitor,
             source=source,
         )
 
@@ -342,7 +379,12 @@ class StudySpec:
     @property
     def model_factors(self) -> tuple[str, ...]:
         """Factors that are EHA or valve-law parameters (free in the model)."""
-        return tuple(n for n in self.factor_names if n not in SCENARIO_FACTORS)
+        return tuple(n for n in self.factor_names if n not in _NOT_MODEL)
+
+    @property
+    def faulted(self) -> bool:
+        """The plant runs through fault injection (a fault factor or the monitor)."""
+        return "fault" in self.factor_names or self.monitor is not None
 
     def to_dict(self) -> dict[str, Any]:
         """The spec as TOML-shaped data (round-trips through :meth:`from_dict`)."""
@@ -374,6 +416,8 @@ class StudySpec:
             d["scenario"] = dict(self.scenario)
         if self.operating_points:
             d["operating_points"] = [vars(o).copy() for o in self.operating_points]
+        if self.monitor is not None:
+            d["monitor"] = self.monitor.to_dict()
         return d
 
     def digest(self) -> str:
@@ -388,6 +432,9 @@ class StudySpec:
         from ..eha import Scenario, seed_scenario
 
         return seed_scenario() if self.scenario is None else Scenario.from_dict(self.scenario)
+
+
+_NOT_MODEL = (*SCENARIO_FACTORS, *CATEGORICAL, *FAULT_FACTORS)
 
 
 def _valves(v) -> tuple[str, ...]:
@@ -444,13 +491,14 @@ def _check_factor_names(factors, valves, eha, valve_params):
             raise ValueError(f"[eha]/[valve_params] for valve {law}: {exc}") from None
         allowed = free_names(model)
         for f in factors:
-            if f.name in SCENARIO_FACTORS:
+            if f.name in _NOT_MODEL:
                 continue
             if f.name not in allowed:
                 raise ValueError(
                     f"[factors] {f.name}: unknown factor for valve law {law}; allowed: "
-                    f"{', '.join(sorted(allowed))}, and the scenario multipliers "
-                    f"{', '.join(SCENARIO_FACTORS)}"
+                    f"{', '.join(sorted(allowed))}, the scenario multipliers "
+                    f"{', '.join(SCENARIO_FACTORS)} and the factors "
+                    f"{', '.join(CATEGORICAL + FAULT_FACTORS)}"
                 )
 
 
@@ -459,7 +507,7 @@ def _check_method(method, factors):
         where = f"[factors] {f.name}"
         if method == "full" and f.levels is None:
             raise ValueError(f"{where}: method = 'full' needs levels = [...] (or a count)")
-        if method != "full" and f.lo is None and f.dist == "uniform":
+        if method != "full" and f.lo is None and f.dist == "uniform" and not f.categorical:
             raise ValueError(f"{where}: method = {method!r} needs a range or dist = 'normal'")
-        if method == "morris" and f.dist != "uniform":
+        if method == "morris" and f.dist != "uniform" and not f.categorical:
             raise ValueError(f"{where}: Morris screening needs uniform ranges (dist = 'uniform')")

@@ -273,11 +273,34 @@ class Injection:
         return out
 
 
+def _model_of(eha) -> tuple[ParametricEHA, dict]:
+    """The parametric model that switches the faults, and the healthy values.
+
+    A point of a :class:`ParametricEHA` whose free parameters include the fault
+    parameters (a study's design point) keeps its model and its values;
+    any other EHA gets :func:`plant_model` at its nominal values.
+    """
+    from ..eha.parametric import EHAPoint
+
+    if isinstance(eha, EHAPoint):
+        pm = eha.model
+        missing = [n for n in fault_parameters(eha) if n not in pm.free]
+        if missing:
+            raise ValueError(
+                f"fault injection on a design point needs {', '.join(missing)} free in "
+                f"its model (free: {', '.join(pm.free) or 'none'})"
+            )
+        return pm, dict(zip(pm.free, eha.p_values.tolist(), strict=True))
+    pm = plant_model(eha)
+    return pm, pm.nominal_values()
+
+
 def inject(eha, scenario, faults) -> Injection:
-    """The plant of ``eha`` over ``scenario`` with ``faults`` (see :func:`simulate`)."""
+    """The plant of ``eha`` over ``scenario`` with ``faults`` (see :func:`simulate`);
+    ``eha`` may be a design point whose model frees :func:`fault_parameters`."""
     faults = parse_faults(faults)
     check_onsets(faults, scenario)
-    pm = plant_model(eha)
+    pm, nominal = _model_of(eha)
     lines = {n: getattr(scenario, n) for n in SIGNALS}
     modes = dict(zip(SIGNALS, scenario.interp, strict=True))
     for f in sorted(faults, key=lambda f: f.onset):
@@ -287,13 +310,12 @@ def inject(eha, scenario, faults) -> Injection:
             lines["com"] = _with_switch(lines["com"], modes["com"], f.onset)
     plant_sc = Scenario(**lines, t_end=scenario.t_end, x0=scenario.x0, interp=scenario.interp)
     starts = [0.0, *[t for t in plant_sc.switch_times if t < plant_sc.t_end]]
-    nominal = pm.nominal_values()
     rows = []
     for a in starts:
         active = [f for f in faults if f.onset <= a + 1e-12]
         vals = _faulty_values(eha, nominal, active)
         rows.append([vals[n] for n in pm.free])
-    return Injection(pm.at(), plant_sc, np.array(rows, dtype=float), faults)
+    return Injection(pm.at(nominal), plant_sc, np.array(rows, dtype=float), faults)
 
 
 def simulate(eha, scenario, faults=(), dt: float = 1e-3, **options):

@@ -21,12 +21,24 @@ supply            20 MPa; or 12 MPa for 0.1 s at 0.5 s 20 MPa; or 14 MPa for 80 
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import itertools
+import re
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from ..eha.scenario import Scenario
 
-__all__ = ["calibration_scenarios", "validation_scenarios", "family"]
+__all__ = [
+    "calibration_scenarios",
+    "validation_scenarios",
+    "family",
+    "register_family",
+    "family_names",
+    "scenario_named",
+    "expand_names",
+]
 
 _FAMILIES: dict[str, dict[str, Any]] = {
     "calibration": dict(
@@ -44,10 +56,7 @@ _FAMILIES: dict[str, dict[str, Any]] = {
 }
 
 
-def family(name: str) -> list[Scenario]:
-    """The ``"calibration"`` or ``"validation"`` family (see the module table)."""
-    if name not in _FAMILIES:
-        raise ValueError(f"scenario family {name!r}; allowed: {', '.join(_FAMILIES)}")
+def _factorial(name: str) -> list[Scenario]:
     f = _FAMILIES[name]
     out = []
     for (a, b), load, drop in itertools.product(f["steps"], f["loads"], f["drops"]):
@@ -66,11 +75,106 @@ def family(name: str) -> list[Scenario]:
     return out
 
 
+def _seed() -> list[Scenario]:
+    from ..eha.scenario import seed_scenario
+
+    return [seed_scenario()]
+
+
+#: registered families: name -> function returning the member scenarios
+FAMILIES: dict[str, Callable[[], list[Scenario]]] = {
+    "seed": _seed,
+    "calibration": lambda: _factorial("calibration"),
+    "validation": lambda: _factorial("validation"),
+}
+_MEMBER = re.compile(r"^([A-Za-z_][\w-]*)\[(\d+)\]$")
+
+
+def register_family(name: str, members: Callable[[], list[Scenario]]) -> None:
+    """Register a scenario family for study factors and monitor calibration.
+
+    ``members()`` returns the scenarios (deterministic: a study's rows name
+    them as ``NAME[k]``).  Forked study workers inherit the registry; a Dask
+    worker needs the registration in its own process.
+    """
+    if not (isinstance(name, str) and re.fullmatch(r"[A-Za-z_][\w-]*", name)):
+        raise ValueError(f"scenario family name {name!r} must be an identifier")
+    if name in FAMILIES:
+        raise ValueError(f"scenario family {name!r} is already registered")
+    if not callable(members):
+        raise ValueError(f"scenario family {name!r}: members must be callable")
+    FAMILIES[name] = members
+
+
+def family_names() -> tuple[str, ...]:
+    """The registered family names."""
+    return tuple(FAMILIES)
+
+
+def family(name: str) -> list[Scenario]:
+    """The members of a registered family (``"seed"``, ``"calibration"``,
+    ``"validation"``: see the module table), each named ``NAME[k]`` (the seed
+    scenario: ``seed``)."""
+    if name not in FAMILIES:
+        raise ValueError(f"scenario family {name!r}; allowed: {', '.join(FAMILIES)}")
+    return list(_members(name))
+
+
+@functools.lru_cache(maxsize=32)
+def _members(name: str) -> tuple[Scenario, ...]:
+    members = list(FAMILIES[name]())
+    if name == "seed":
+        return (dataclasses.replace(members[0], name="seed"),)
+    # the name is a label only (not compared): members equal the family's scenarios
+    return tuple(dataclasses.replace(sc, name=f"{name}[{k}]") for k, sc in enumerate(members))
+
+
+def _allowed() -> str:
+    fams = ", ".join(n for n in FAMILIES if n != "seed")
+    return f"allowed: seed, a family ({fams}) or a member FAMILY[k] (e.g. validation[3])"
+
+
+def scenario_named(name: str) -> Scenario:
+    """The scenario of a member name: ``seed`` or ``FAMILY[k]`` (0-based)."""
+    m = _MEMBER.match(str(name))
+    if name == "seed":
+        return family("seed")[0]
+    if not m or m.group(1) not in FAMILIES or m.group(1) == "seed":
+        raise ValueError(f"unknown scenario {name!r}; {_allowed()}")
+    members = family(m.group(1))
+    k = int(m.group(2))
+    if k >= len(members):
+        raise ValueError(
+            f"scenario {name!r}: family {m.group(1)} has {len(members)} members "
+            f"(0..{len(members) - 1})"
+        )
+    return members[k]
+
+
+def expand_names(names: Iterable[str]) -> tuple[str, ...]:
+    """Member names of ``names``: a family name expands to all its members, in
+    order; ``seed`` and ``FAMILY[k]`` stay.  Unknown or repeated names raise
+    ValueError."""
+    out: list[str] = []
+    for n in names:
+        if not isinstance(n, str):
+            raise ValueError(f"scenario {n!r} is not a name; {_allowed()}")
+        if n in FAMILIES:
+            out += [sc.name for sc in family(n)]
+        else:
+            scenario_named(n)  # raises for an unknown name
+            out.append(n)
+    dup = sorted({n for n in out if out.count(n) > 1})
+    if dup:
+        raise ValueError(f"scenario(s) {', '.join(dup)} listed twice")
+    return tuple(out)
+
+
 def calibration_scenarios() -> list[Scenario]:
-    """The 48 calibration scenarios."""
+    """The 48 calibration scenarios (``calibration[0]`` ... ``calibration[47]``)."""
     return family("calibration")
 
 
 def validation_scenarios() -> list[Scenario]:
-    """The 18 validation scenarios (none used for calibration)."""
+    """The 18 validation scenarios (none used for calibration; ``validation[k]``)."""
     return family("validation")
