@@ -226,7 +226,12 @@ WALK = [
         ("ehsvctl.eha.scenario_edit.edit", KeyboardInterrupt()),
     ),
     # -- tune
-    ("tune", "bad value", ["tune", "--gm", "100", "--no-verify"], r"gm=100.0 dB is out of range"),
+    (
+        "tune",
+        "bad value",
+        ["tune", "--gm", "100", "--no-verify"],
+        r"Invalid value for '--gm': 100.0 is not in the range 0.0<=x<60.0",  # names its option
+    ),
     ("tune", "missing file", ["tune", "--params", "{missing}"], r"TOML file not found"),
     ("tune", "recursion", ["tune", "--params", "{deep}"], r"nested too deeply"),
     ("tune", "non-utf8", ["tune", "--params", "{binary}"], r"not UTF-8"),
@@ -262,7 +267,7 @@ WALK = [
         "report",
         "bad value",
         ["report", "--out", "{tmp}/o", "--gm", "100"],
-        r"gm=100.0 dB is out of range",
+        r"Invalid value for '--gm': 100.0 is not in the range 0.0<=x<60.0",
     ),
     (
         "report",

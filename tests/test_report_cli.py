@@ -63,8 +63,9 @@ def test_tune_text_with_verification(toml_file, capsys):
 @pytest.mark.parametrize(
     "argv, match",
     [
-        (["tune", "--pm", "95"], "pm=95.0 deg is out of range"),
-        (["tune", "--gm", "-3"], "gm=-3.0 dB is out of range"),
+        (["tune", "--pm", "95"], "Invalid value for '--pm': 95.0 is not in the range 0.0<=x<90.0"),
+        (["tune", "--gm", "-3"], "Invalid value for '--gm': -3.0 is not in the range 0.0<=x<60.0"),
+        (["report", "--out", "r", "--gm", "-3"], "Invalid value for '--gm': -3.0 is not"),
         (["tune", "--models", "C5,Q7"], "unknown valve model"),
     ],
 )
@@ -78,6 +79,8 @@ def test_tune_bad_input_exit_2(argv, match, capsys):
     "text, match",
     [
         ("[eha]\nkp = -1.0\n", "kp=-1.0 is out of range"),
+        ("[tune]\ngm = -3.0\n", "[tune] gm=-3.0 dB is out of range; allowed [0, 60) dB"),
+        ("[tune]\npm = 90\n", "[tune] pm=90 deg is out of range; allowed [0, 90) deg"),
         ("[eha]\nkp = 2.0\n[envelope]\nspeeds = [0.0]\n", "unknown envelope key"),
         ("[eha]\nkp = 2.0\n[tuning]\ngm = 6\n", "unknown table"),
         ("[eha\nkp = ", "malformed TOML"),

@@ -21,10 +21,18 @@ if TYPE_CHECKING:
 
 
 def _specs(gm: float | None, pm: float | None, tune: dict[str, Any]) -> tuple[float, float]:
-    return (
-        gm if gm is not None else tune.get("gm", 6.0),
-        pm if pm is not None else tune.get("pm", 45.0),
+    """The specs: options win over [tune]; a [tune] value out of range names its table."""
+    from ..linear.tune import check_specs
+
+    from_toml = (
+        tune.get("gm", 6.0) if gm is None else 6.0,
+        tune.get("pm", 45.0) if pm is None else 45.0,
     )
+    try:
+        check_specs(*from_toml)
+    except ValueError as exc:
+        raise ValueError(f"[tune] {exc}") from None
+    return (from_toml[0] if gm is None else gm, from_toml[1] if pm is None else pm)
 
 
 def _envelope(envelope: Envelope | None, models: str | None) -> Envelope:
@@ -55,11 +63,18 @@ params_option = click.option(
     type=click.Path(dir_okay=False),
     help="TOML file: [eha] parameters, optional [envelope], [tune], [valve.<law>].",
 )
+# the ranges of linear.tune.check_specs, in the CLI's voice (the option is named)
 gm_option = click.option(
-    "--gm", type=float, default=None, help="Minimum gain margin [dB] (default 6)."
+    "--gm",
+    type=click.FloatRange(0.0, 60.0, max_open=True),
+    default=None,
+    help="Minimum gain margin [dB] (default 6).",
 )
 pm_option = click.option(
-    "--pm", type=float, default=None, help="Minimum phase margin [deg] (default 45)."
+    "--pm",
+    type=click.FloatRange(0.0, 90.0, max_open=True),
+    default=None,
+    help="Minimum phase margin [deg] (default 45; a type-1 loop never reaches 90).",
 )
 models_opt = click.option(
     "--models", default=None, help="Comma-separated valve laws of the envelope (default C5,HF)."
