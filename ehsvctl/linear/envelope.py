@@ -26,14 +26,21 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
 
     from ..eha import EHA, EHAParams
 
-__all__ = ["Envelope", "DEFAULT_MODELS", "no_load_speed", "PLANTS"]
+__all__ = [
+    "Envelope",
+    "EnvelopePoint",
+    "build_points",
+    "DEFAULT_MODELS",
+    "no_load_speed",
+    "PLANTS",
+]
 
 DEFAULT_MODELS = ("C5", "HF")
 #: the two plants a loop can be designed on
@@ -165,3 +172,68 @@ def no_load_speed(eha, psr: float) -> float:
         f = p.area * float(eha.valve.p12(p.x_sm, p.area * mid, psr)) - p.c_visc * mid
         lo, hi = (mid, hi) if f > 0 else (lo, mid)
     return lo
+
+
+def _label(w):
+    beta = f" beta={w['beta_fraction']:.3g}" if w.get("beta_fraction", 1.0) != 1.0 else ""
+    return (
+        f"{w['model']} P_SR={w['psr'] / 1e6:g} MPa load={w['load']:.0f} N "
+        f"v={w['v']:.3g} m/s com={w['com']:g} m{beta}"
+    )
+
+
+@dataclass
+class EnvelopePoint:
+    """One trimmed, linearised envelope point: where, the operating point, the plant."""
+
+    where: dict
+    op: Any
+    G: Any
+    wh: float
+    zeta_h: float
+    v_per_u: float
+
+
+def build_points(
+    params, envelope, plant="compressible", friction="viscous", progress=None, valve_params=None
+):
+    """Trim and linearise every envelope point on ``plant``; a list of :class:`EnvelopePoint`.
+
+    ``valve_params`` maps a law name to overrides of its parameters (e.g.
+    ``{"HF": HFParams.preset("near-zero-lap")}``).
+    """
+    from ..eha import EHA
+    from .plant import actuator_plant, hydraulic_mode, velocity_constant
+    from .trim import stall_force, trim
+
+    envelope = envelope.for_plant(plant)
+    out = []
+    for model, bf, psr, lf in envelope.grid():
+        p = params.replace(compressible=plant == "compressible", beta=params.beta * bf, k_pf=0.0)
+        eha = EHA(model, params=p, valve_params=(valve_params or {}).get(model))
+        fmin, fmax = stall_force(eha, psr, 0.0)
+        load = lf * (fmax if lf >= 0 else -fmin)
+        for com in envelope.positions(p):
+            for v in envelope.velocities(eha, psr):
+                where = dict(
+                    model=model,
+                    com=com,
+                    psr=psr,
+                    load=load,
+                    v=v,
+                    load_fraction=lf,
+                    beta=p.beta,
+                    beta_fraction=bf,
+                )
+                try:
+                    op = trim(eha, com=com, load=load, psr=psr, v=v)
+                except ValueError as exc:
+                    raise ValueError(
+                        f"envelope point {_label(where)} has no operating point: {exc}"
+                    ) from None
+                G = actuator_plant(eha, op, friction=friction)
+                wh, zh = hydraulic_mode(G, eha)
+                out.append(EnvelopePoint(where, op, G, wh, zh, velocity_constant(G)))
+                if progress is not None:
+                    progress.update(1)
+    return out

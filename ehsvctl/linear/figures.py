@@ -115,7 +115,7 @@ def plot_root_locus(L_unit, kp0, gain, title=None, wh=None):
     ax.set_xlabel("Re s [1/s]")
     ax.set_ylabel("Im s [rad/s]")
     ax.set_title(
-        title or f"Root locus vs kp (other gains fixed); {far} fast poles beyond the frame",
+        f"{title or 'Root locus vs kp (other gains fixed)'}\n({far} fast poles beyond the frame)",
         fontsize=10,
     )
     ax.legend(loc="upper left", fontsize=8)
@@ -133,7 +133,7 @@ def plot_margin_map(result, designs=None):
     """
     import pandas as pd
 
-    from .tune import p_only_rows
+    from .search import p_only_rows
 
     plt = _plt()
     if designs is None:
@@ -167,13 +167,15 @@ def plot_margin_map(result, designs=None):
             for _, r in g.iterrows():
                 a, b = bs.index(r["beta_gpa"]), xs.index(r["x_mm"])
                 bad = spec is not None and r[key] < spec - 1e-6
+                rgb = np.asarray(im.cmap(im.norm(r[key])))[:3]  # dark text on light cells
+                light = float(rgb @ np.array([0.299, 0.587, 0.114])) > 0.5
                 ax.text(
                     b,
                     a,
                     f"{r[key]:.3g}\n{r['model']}",
                     ha="center",
                     va="center",
-                    color="r" if bad else "w",
+                    color="r" if bad else ("k" if light else "w"),
                     fontsize=9,
                     fontweight="bold" if bad else None,
                 )

@@ -235,7 +235,8 @@ def write_report(
         The report directory and the result it documents.
     """
     from ..io import check_outputs, jsonable, output_dir, versions
-    from .tune import CORNER_RANGE, p_only_rows, tune_gain
+    from .search import p_only_rows
+    from .tune import CORNER_RANGE, tune_gain
 
     check_outputs(out, REPORT_FILES, force)  # fail before the expensive part
     if isinstance(params, (str, Path)):

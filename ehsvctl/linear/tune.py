@@ -28,16 +28,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from .. import guard
-from .envelope import DEFAULT_MODELS, PLANTS, Envelope, no_load_speed
-from .plant import actuator_plant, hydraulic_mode, velocity_constant
-from .results import evaluate, meets, point_row
+from .envelope import (
+    DEFAULT_MODELS,
+    PLANTS,
+    Envelope,
+    EnvelopePoint,
+    _label,
+    build_points,
+    no_load_speed,
+)
+from .results import evaluate, meets
+from .search import _best_kp, _given, _p_only_summary, _search_pf
 from .structured import Controller, LoopSet
-from .trim import stall_force, trim
 from .verify import SIM_RETRIES, verify_controller, verify_gain
 
 if TYPE_CHECKING:
@@ -62,11 +67,7 @@ __all__ = [
     "SIM_RETRIES",
 ]
 
-#: searched pressure-feedback gains [A/Pa] and corners [rad/s] (docs/linearisation.md):
-#: k_pf K_q k_sv from 0.03 to 10 times C5's flow-pressure coefficient K_c; corners
-#: from 30 rad/s (measured: lower ones buy no kp and slow the dry-friction creep)
-#: to 300 rad/s (beyond, the feedback is washed out at the hydraulic mode)
-K_PF_RANGE = (1e-11, 3e-9)
+#: searched pressure-feedback corners [rad/s] (the gains: search.K_PF_RANGE)
 CORNER_RANGE = (30.0, 300.0)
 
 
@@ -87,69 +88,6 @@ def check_specs(gm_db: float, pm_deg: float) -> tuple[float, float]:
                 )
             )
     return float(gm_db), float(pm_deg)
-
-
-@dataclass
-class EnvelopePoint:
-    """One trimmed, linearised envelope point: where, the operating point, the plant."""
-
-    where: dict
-    op: Any
-    G: Any
-    wh: float
-    zeta_h: float
-    v_per_u: float
-
-
-def _label(w):
-    beta = f" beta={w['beta_fraction']:.3g}" if w.get("beta_fraction", 1.0) != 1.0 else ""
-    return (
-        f"{w['model']} P_SR={w['psr'] / 1e6:g} MPa load={w['load']:.0f} N "
-        f"v={w['v']:.3g} m/s com={w['com']:g} m{beta}"
-    )
-
-
-def build_points(
-    params, envelope, plant="compressible", friction="viscous", progress=None, valve_params=None
-):
-    """Trim and linearise every envelope point on ``plant``; a list of :class:`EnvelopePoint`.
-
-    ``valve_params`` maps a law name to overrides of its parameters (e.g.
-    ``{"HF": HFParams.preset("near-zero-lap")}``).
-    """
-    from ..eha import EHA
-
-    envelope = envelope.for_plant(plant)
-    out = []
-    for model, bf, psr, lf in envelope.grid():
-        p = params.replace(compressible=plant == "compressible", beta=params.beta * bf, k_pf=0.0)
-        eha = EHA(model, params=p, valve_params=(valve_params or {}).get(model))
-        fmin, fmax = stall_force(eha, psr, 0.0)
-        load = lf * (fmax if lf >= 0 else -fmin)
-        for com in envelope.positions(p):
-            for v in envelope.velocities(eha, psr):
-                where = dict(
-                    model=model,
-                    com=com,
-                    psr=psr,
-                    load=load,
-                    v=v,
-                    load_fraction=lf,
-                    beta=p.beta,
-                    beta_fraction=bf,
-                )
-                try:
-                    op = trim(eha, com=com, load=load, psr=psr, v=v)
-                except ValueError as exc:
-                    raise ValueError(
-                        f"envelope point {_label(where)} has no operating point: {exc}"
-                    ) from None
-                G = actuator_plant(eha, op, friction=friction)
-                wh, zh = hydraulic_mode(G, eha)
-                out.append(EnvelopePoint(where, op, G, wh, zh, velocity_constant(G)))
-                if progress is not None:
-                    progress.update(1)
-    return out
 
 
 def _no_traces(d):
@@ -461,116 +399,3 @@ def _tune(params, envelope, gm, pm, design, bar) -> TuneResult:
             for why in r.get("invalid", ())
         )
     return res
-
-
-def _given(pts, ls, ctrl, gm, pm):
-    """Rows of a controller evaluated as it is; binding: the smallest kp_max / kp."""
-    kmax, by = ls.gain_limits(ctrl.k_pf, ctrl.w_pf, gm, pm)
-    rows = [
-        dict(point_row(pt, ctrl, ls.omega), kp_max=float(k), limit_by=str(b))
-        for pt, k, b in zip(pts, kmax, by, strict=True)
-    ]
-    return rows, ctrl, int(np.argmin(kmax))
-
-
-def _p_only_summary(pts, ls, ctrl, rows, ib) -> dict:
-    """P-only design: controller, binding row and the exact row of its worst bandwidth."""
-    iw = int(np.argmin(ls.bandwidths(ctrl.kp, 0.0, 1.0)))
-    worst = rows[iw] or point_row(pts[iw], ctrl, ls.omega)
-    return dict(
-        controller=ctrl.overrides(),
-        binding=dict(rows[ib]),
-        worst=dict(worst),
-        worst_bandwidth=worst["bandwidth"],
-        binding_index=ib,
-        points=rows,
-    )
-
-
-def p_only_rows(res: TuneResult) -> list:
-    """Every envelope row of the P-only design (computed once, on demand: the report)."""
-    rows = res.p_only["points"]
-    if any(r is None for r in rows):
-        ctrl = Controller(**res.p_only["controller"])
-        ls = LoopSet([p.G for p in res.loops])
-        for j, pt in enumerate(res.loops):
-            if rows[j] is None:
-                rows[j] = dict(point_row(pt, ctrl, ls.omega), kp_max=None, limit_by=None)
-    return rows
-
-
-def _best_kp(ls, k_pf, w_pf, gm, pm, kp_range, pts, scan=True):
-    """Largest feasible kp for fixed (k_pf, w_pf), then the best worst-case bandwidth
-    over 10 gains up to it (``scan=False``: at the limit only, for the search)."""
-    kmax, _by = ls.gain_limits(k_pf, w_pf, gm, pm)
-    ib = int(np.argmin(kmax))
-    k_star = min(float(kmax[ib]), kp_range[1])
-    if k_star < kp_range[0]:
-        raise ValueError(
-            f"no feasible gain: envelope point {_label(pts[ib].where)} allows kp <= "
-            f"{kmax[ib]:.3g} A/m (GM >= {gm:g} dB, PM >= {pm:g} deg"
-            + (f", k_pf = {k_pf:.3g} A/Pa" if k_pf else "")
-            + f"), below the smallest allowed kp {kp_range[0]:g} A/m"
-        )
-    ks = k_star * (np.linspace(0.1, 1.0, 10) if scan else np.ones(1))
-    worst = [float(ls.bandwidths(k, k_pf, w_pf).min()) for k in ks]
-    best = int(np.argmax(worst))
-    scan_d = dict(gain=ks.tolist(), worst_bandwidth=worst)
-    info = dict(worst=worst[best], scan=scan_d, kp_max=k_star, fraction=float(ks[best] / k_star))
-    return Controller(float(ks[best]), k_pf, w_pf), info
-
-
-def _search_pf(ls, gm, pm, kp_range, corners, p_ctrl, p_scan, pts):
-    """(k_pf, w_pf) maximising the worst-case bandwidth.
-
-    The worst-case bandwidth grows with k_pf until, past some gain, a point's
-    pressure loop or closed loop fails and the design becomes infeasible (a
-    cliff, not a smooth maximum).  So for each of 4 log-spaced corners a scan
-    of 7 log-spaced gains brackets the best one, bisection (log scale) walks it
-    up to the cliff's edge, and a short Nelder-Mead (scipy.optimize) polishes
-    (k_pf, w_pf) from the best of them.
-    """
-    from scipy.optimize import minimize
-
-    p_worst = p_scan["worst"]
-    lo = np.log10([K_PF_RANGE[0], corners[0]])
-    hi = np.log10([K_PF_RANGE[1], corners[1]])
-    cache: dict = {}
-
-    def value(z):
-        z = np.clip(z, lo, hi)
-        key = tuple(np.round(z, 6))
-        if key not in cache:
-            try:
-                c, info = _best_kp(ls, 10 ** z[0], 10 ** z[1], gm, pm, kp_range, pts, False)
-                cache[key] = (info["worst"], c)
-            except ValueError:
-                cache[key] = (-math.inf, None)
-        return cache[key][0]
-
-    gains = np.linspace(lo[0], hi[0], 7)
-    starts = []
-    for b in np.linspace(lo[1], hi[1], 4):
-        vals = [value(np.array([a, b])) for a in gains]
-        k = int(np.argmax(vals))
-        best, up = gains[k], gains[min(k + 1, gains.size - 1)]
-        for _ in range(4):  # walk up to the edge of the feasible gains
-            mid = 0.5 * (best + up)
-            if value(np.array([mid, b])) > value(np.array([best, b])):
-                best = mid
-            else:
-                up = mid
-        starts.append(np.array([best, b]))
-    z0 = max(starts, key=value)
-    nm = dict(
-        xatol=0.005,
-        fatol=1e-3 * max(p_worst, 1e-9),
-        maxiter=12,
-        initial_simplex=[z0, z0 + [0.05, 0.0], z0 + [0.0, 0.1]],
-    )
-    opt = minimize(lambda z: -value(z), z0, method="Nelder-Mead", options=nm)
-    best_val, best_c = max(cache.values(), key=lambda t: t[0])
-    if best_c is None or best_val <= p_worst:  # pressure feedback does not pay here
-        return p_ctrl, dict(p_scan, evaluations=len(cache), nelder_mead=int(opt.nit))
-    ctrl, info = _best_kp(ls, best_c.k_pf, best_c.w_pf, gm, pm, kp_range, pts)  # full scan
-    return ctrl, dict(info, evaluations=len(cache), nelder_mead=int(opt.nit))
