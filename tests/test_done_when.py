@@ -180,3 +180,33 @@ def test_nonlinear_compressible_step_decays_at_the_saved_gains(saved, model):
 def test_the_rigid_gains_step_grows_on_the_compressible_c5():
     w = _step_windows(ehsvctl.EHAParams(kp=OLD_RIGID_GAIN), "C5")
     assert w[1, 0] > 1.5 * w[0, 0] and w[1, 1] > 1.0  # a limit cycle larger than the step
+
+
+@pytest.mark.parametrize("model", ["C5", "HF"])
+def test_sine_dwell_at_the_saved_gains_tells_the_compressible_plant_from_the_rigid_one(
+    saved, model
+):
+    """The 1 dB / 5 deg agreement has teeth: the nonlinear compressible dwell (dry
+    friction off, 10 um) matches its own linearisation at 0.5 w_h and w_h, and misses
+    the rigid-oil linear model there (measured at w_h: C5 +5.3 dB / -48 deg, HF
+    +18.9 dB / -76 deg: the resonance the rigid model leaves out)."""
+    from ehsvctl.linear.plant import actuator_plant, hydraulic_mode
+
+    p = saved[0].replace(f_static=0.0, f_dynamic=0.0)
+    comp = ehsvctl.EHA(model, params=p.replace(compressible=True))
+    rigid = ehsvctl.EHA(model, params=p.replace(compressible=False))
+    op = ehsvctl.trim(comp, com=0.0, load=0.0, psr=PSR)
+    wh, _ = hydraulic_mode(actuator_plant(comp, op), comp)
+    omega = np.array([0.5 * wh, wh])
+    h = ehsvctl.estimate_frequency_response(comp, op, omega, 1e-5).complex.ravel()
+
+    def error(eha):
+        sys = ehsvctl.linearize(eha, ehsvctl.trim(eha, com=0.0, load=0.0, psr=PSR), warn=False)
+        G = sys[sys.output_labels.index("x"), sys.input_labels.index("com")]
+        r = h / np.array([complex(G(1j * w)) for w in omega])
+        return np.abs(20 * np.log10(np.abs(r))), np.abs(np.degrees(np.angle(r)))
+
+    db, deg = error(comp)
+    assert np.all(db <= 1.0) and np.all(deg <= 5.0), (db, deg)
+    db, deg = error(rigid)
+    assert db[-1] > 1.0 and deg[-1] > 5.0, (db, deg)
