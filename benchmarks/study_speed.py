@@ -23,12 +23,17 @@ machine is shared: ratios, medians and spreads, not single times):
 * ``cpu``: CPU seconds per run in one process (plain loop against the study
   engine per solver, C5 and HF): the load-independent view on a shared machine.
 
+``fast(exact graph)`` is the fast solver with Rosenbrock on the exact model
+graph (``integrators.EXP_FLOOR = None``): the solver before the exp-tail cut
+(``integrators.cut_exp_tails``), as a baseline in the same run.
+
     python benchmarks/study_speed.py [--runs 1000] [--rounds 3] [--quick]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
@@ -77,19 +82,47 @@ def stats(xs):
 
 
 # -- 1. running after the build, per solver ---------------------------------------------
-def c5_running(n, rounds, valve="C5", solvers=(("auto", False), ("auto", True), ("fast", False))):
+#: the fast solver on Rosenbrock's exact graph (no exp-tail cut): the solver
+#: before integrators.cut_exp_tails, measured in the same run as a baseline
+EXACT = "fast(exact graph)"
+
+
+@contextlib.contextmanager
+def exp_floor(key):
+    """Rosenbrock's graph for variant ``key``: exact for EXACT, else the default cut."""
+    from ehsvctl.eha import integrators as ig
+
+    keep = ig.EXP_FLOOR
+    ig.EXP_FLOOR = None if key == EXACT else keep
+    try:
+        yield
+    finally:
+        ig.EXP_FLOOR = keep
+
+
+def _key(s, j):
+    return EXACT if s == EXACT else f"{s}{'+jit' if j else ''}"
+
+
+def c5_running(
+    n,
+    rounds,
+    valve="C5",
+    solvers=(("auto", False), ("auto", True), ("fast", False), (EXACT, False)),
+):
     import ehsvctl
 
-    out = {f"{s}{'+jit' if j else ''}": dict(run_s=[], build_s=[], fallbacks=[], failed=[])
-           for s, j in solvers}  # fmt: skip
+    out = {_key(s, j): dict(run_s=[], build_s=[], fallbacks=[], failed=[]) for s, j in solvers}
     for _ in range(rounds):
         for s, j in solvers:
-            key = f"{s}{'+jit' if j else ''}"
+            key = _key(s, j)
             ehsvctl.eha.clear_cache()
             from ehsvctl.study import engine
 
             engine._ENGINES.clear()
-            res = ehsvctl.Study.from_dict(spec(n, valve, s, j)).run(workers=2, progress=False)
+            with exp_floor(key):  # the forked workers inherit it
+                st = ehsvctl.Study.from_dict(spec(n, valve, "fast" if s == EXACT else s, j))
+                res = st.run(workers=2, progress=False)
             t = res.info["timings"]
             out[key]["run_s"].append(t["run_s"])
             out[key]["build_s"].append(t["build_s"])
@@ -343,10 +376,11 @@ def cpu_per_run(n, rounds):
         names = list(base["factors"])
         sc = ehsvctl.seed_scenario()
         engines = {}
-        for s, j in (("auto", False), ("auto", True), ("fast", False)):
-            e = Engine(StudySpec.from_dict(spec(n, valve, s, j)))
-            e.warm()
-            engines[f"{s}{'+jit' if j else ''}"] = e
+        for s, j in (("auto", False), ("auto", True), ("fast", False), (EXACT, False)):
+            with exp_floor(_key(s, j)):
+                e = Engine(StudySpec.from_dict(spec(n, valve, "fast" if s == EXACT else s, j)))
+                e.warm()
+            engines[_key(s, j)] = e
 
         def plain(r, valve=valve, names=names, sc=sc):
             ev = {k: r[k] for k in names if k in ("mass", "kp")}
@@ -359,17 +393,21 @@ def cpu_per_run(n, rounds):
             fns[k] = lambda r, e=e, names=names: e.run_row(0, e.spec.valves[0],
                                                            {m: r[m] for m in names})  # fmt: skip
         cpu = {k: [] for k in fns}
+        fallbacks = dict.fromkeys(engines, 0)
         for _ in range(rounds):
             for k, fn in fns.items():
-                t0 = time.process_time()
-                for r in rows:
-                    fn(r)
-                cpu[k].append((time.process_time() - t0) / len(rows))
+                with exp_floor(k):
+                    t0 = time.process_time()
+                    out_rows = [fn(r) for r in rows]
+                    cpu[k].append((time.process_time() - t0) / len(rows))
+                if k in fallbacks:
+                    fallbacks[k] = sum("fallback" in o["solver"] for o in out_rows)
         med = {k: float(np.median(v)) for k, v in cpu.items()}
         out[valve] = dict(
             cpu_ms_per_run={k: stats(1e3 * np.array(v)) for k, v in cpu.items()},
             plain_over={k: med["plain_loop"] / v for k, v in med.items() if k != "plain_loop"},
             quiet_2core_running_s_for_1000={k: 1000 * v / 2 for k, v in med.items()},
+            fallbacks=fallbacks,
         )
     return out
 
@@ -383,6 +421,7 @@ def main(argv=None):
     ap.add_argument("--runs", type=int, default=1000)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--stream", type=int, default=100_000, help="runs of the streaming study")
+    ap.add_argument("--cpu-runs", type=int, default=100, help="runs per round of 'cpu'")
     ap.add_argument("--quick", action="store_true", help="small sizes (a smoke run)")
     ap.add_argument("--only", default="", help="comma-separated sections")
     a = ap.parse_args(argv)
@@ -406,7 +445,7 @@ def main(argv=None):
     if want("thread_map"):
         out["thread_map"] = thread_map(min(a.runs, 200), a.rounds)
     if want("cpu"):
-        out["cpu"] = cpu_per_run(min(a.runs, 100), a.rounds)
+        out["cpu"] = cpu_per_run(min(a.runs, a.cpu_runs), a.rounds)
     if want("stream_100k"):
         out["stream_100k"] = stream(a.stream)
     out["machine"]["load_avg_end"] = os.getloadavg()

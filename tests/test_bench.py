@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 
@@ -312,14 +313,16 @@ def test_keep_going_skips_failed_model_but_never_hf(monkeypatch):
         ehsvctl.run_bench(models=["C3"], progress=False, keep_going=True)
 
 
-def _default_bench_nrmse():
+def _default_bench_nrmse(models=("C5",)):
     import ehsvctl
 
-    b = ehsvctl.run_bench(models=["C5"], progress=False)
+    b = ehsvctl.run_bench(models=list(models), progress=False)
     return b.nrmse.set_index(["model", "signal"]).nrmse_pct
 
 
-def test_cli_rosenbrock_bench_matches_default_and_skips_c2(tmp_path, capsys):
+def test_cli_rosenbrock_bench_matches_default_c2_included(tmp_path, capsys):
+    # C2 failed here until Rosenbrock's graph cut its exp tails (integrators.cut_exp_tails);
+    # --keep-going on a failing model: tests/test_ergonomics.py
     out = tmp_path / "o"
     code, stdout, err = _cli(
         [
@@ -336,17 +339,17 @@ def test_cli_rosenbrock_bench_matches_default_and_skips_c2(tmp_path, capsys):
         capsys,
     )
     assert code == 0
-    assert "warning: model C2 skipped: model C2: Rosenbrock failed between" in err
-    assert len(err.strip().splitlines()) == 1  # no CasADi chatter around it
+    assert err.strip() == ""  # no skipped model, no CasADi chatter
     info = json.loads((out / "run.json").read_text())
     assert {m: s["solver"] for m, s in info["solver_stats"].items()} == {
         "HF": "rosenbrock",
+        "C2": "rosenbrock",
         "C5": "rosenbrock",
     }
     tab = pd.read_csv(out / "nrmse.csv", comment="#").set_index(["model", "signal"]).nrmse_pct
-    ref = _default_bench_nrmse()
-    for sig in ("x", "v", "xs", "p12"):
-        assert tab["C5", sig] == pytest.approx(ref["C5", sig], abs=0.01)  # % points
+    ref = _default_bench_nrmse(("C2", "C5"))
+    for model, sig in itertools.product(("C2", "C5"), ("x", "v", "xs", "p12")):
+        assert tab[model, sig] == pytest.approx(ref[model, sig], abs=0.01)  # % points
 
 
 def test_cli_bad_solver_exit_2(tmp_path, capsys):

@@ -7,13 +7,15 @@ errors against it at the same (default) tolerances.
 import itertools
 import shutil
 
+import casadi as ca
 import numpy as np
 import pytest
 
 from ehsvctl import EHA, EHAParams, SimulationError, seed_scenario
+from ehsvctl.eha import integrators as ig
 
 SC = seed_scenario()
-SMOOTH_ENOUGH = ["linear", "A", "C5", "HF"]  # C2 fails at the seed bench: below
+SMOOTH_ENOUGH = ["linear", "A", "C5", "HF"]  # C1-C3: exact kinks, errors ~1 um
 
 
 @pytest.fixture(scope="module")
@@ -78,12 +80,65 @@ def test_rosenbrock_failure_names_model_and_time_window(valve):
     assert "max_num_steps=1" in text and "solver='auto'" in text
 
 
-def test_c2_is_a_known_rosenbrock_failure_and_cvodes_is_not():
-    # documented in docs/eha.md: the compact laws' hard kinks defeat the
-    # linearly implicit steps; the default solver copes
-    with pytest.raises(SimulationError, match="model C2: Rosenbrock failed between"):
-        EHA("C2").simulate(SC, solver="rosenbrock")
-    assert EHA("C2").simulate(SC).t[-1] == pytest.approx(1.2)
+def test_casadi_qr_gives_nan_for_a_subnormal_column_norm():
+    """The cause of the Rosenbrock failures on the compact laws: CasADi's sparse QR
+    (Rosenbrock's linear solver) returns NaN when an entry below the diagonal has
+    a subnormal square; the regularised kinks' exp tails put such entries in J.
+    If a CasADi release fixes this, integrators.cut_exp_tails can go."""
+    for e, broken in ((1e-150, False), (1e-158, True), (1e-170, False)):
+        m = ca.DM([[1.0, 0.0], [e, 1.0]])
+        x = np.array(ca.Linsol("q", "qr", m.sparsity()).solve(m, ca.DM([1.0, 1.0])))
+        assert np.isnan(x).any() == broken, e
+        assert np.allclose(np.linalg.solve(np.array(m), [1.0, 1.0]), 1.0)
+
+
+def test_cut_exp_tails_changes_only_the_tails():
+    """Rosenbrock's graph equals the exact one bit for bit where no exp argument is
+    below -EXP_FLOOR; at a saturated current the Jacobian's tail entry is 0, not
+    the ~1e-158 that makes the QR return NaN."""
+    e = EHA("C5", kp=2.7)
+    d = e.dae("closed").dae_dict()
+    cut = ig.cut_exp_tails(d, ig.EXP_FLOOR)
+    f0, f1 = (ca.Function("f", [d["x"], d["u"]], [g["ode"], ca.jacobian(g["ode"], d["x"])])
+              for g in (d, cut))  # fmt: skip
+    rng = np.random.default_rng(1)
+    for _ in range(50):  # the valve near null: every corner term within its floor
+        x, u = 0.01 * rng.normal(size=d["x"].shape), [0.001 * rng.normal(), 0.0, 20e6]
+        for a, b in zip(f0(x, u), f1(x, u), strict=True):
+            np.testing.assert_array_equal(np.array(a), np.array(b))
+    # 47 mm into a 20 mm command at kp 2.7: the current 1.8 i_rated, 366 widths past it
+    x = np.array([1.0, 0.997, 0.0, 0.0472, 1.8, 0.0459])
+    u = [0.02, 0.0, 20e6]
+    i_f, x_j = e.state_names().index("i_f"), e.state_names().index("x")
+    j0, j1 = (np.array(f(x, u)[1]) for f in (f0, f1))
+    assert 1e-170 < abs(j0[i_f, x_j]) < 1e-150 and j1[i_f, x_j] == 0.0
+    np.testing.assert_allclose(np.array(f1(x, u)[0]), np.array(f0(x, u)[0]), rtol=0, atol=1e-30)
+
+
+@pytest.mark.parametrize("valve", ["linear", "A", "C1", "C2", "C3", "C5"])
+def test_rosenbrock_completes_where_the_exp_tails_broke_it(valve, monkeypatch):
+    """Cases of the robustness grid (mass x100, no friction, gain x2, P_SR x1.5;
+    C1-C3 at low mass) and C2 at the seed bench: Rosenbrock failed on each with the
+    exact graph; with the cut one it completes and follows a tight CVODES
+    reference at least as well as CVODES does (errors measured: Rosenbrock 5e-9 to
+    2.9e-6 m, CVODES 1.3e-7 to 3.2e-6 m)."""
+    p = EHAParams()
+    if valve == "C2":
+        case, sc = {}, SC
+    elif valve in ("C1", "C3"):
+        case, sc = dict(mass=0.1 * p.mass, kp=2 * p.kp), SC.scaled(psr=0.5)
+    else:
+        case = dict(mass=100 * p.mass, f_static=0.0, f_dynamic=0.0, kp=2 * p.kp)
+        sc = SC.scaled(psr=1.5)
+    e = EHA(valve, **case)
+    ref = e.simulate(sc, rtol=1e-10, atol=1e-12)
+    ros = e.simulate(sc, solver="rosenbrock")
+    err_ros = np.max(np.abs(ros["x"] - ref["x"]))
+    assert err_ros <= np.max(np.abs(e.simulate(sc)["x"] - ref["x"]))
+    assert err_ros < 5e-6 and ros.stats["solver"] == "rosenbrock"
+    monkeypatch.setattr(ig, "EXP_FLOOR", None)  # the exact graph: the old failure
+    with pytest.raises(SimulationError, match=f"model {valve}: Rosenbrock failed between"):
+        e.simulate(sc, solver="rosenbrock")
 
 
 @pytest.mark.parametrize(

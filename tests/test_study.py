@@ -417,16 +417,44 @@ def test_sobol_and_morris_indices_find_the_factor_that_matters():
 
 
 # -- fast solver ------------------------------------------------------------------------
-def test_fast_solver_falls_back_to_cvodes_where_rosenbrock_fails():
+def test_fast_solver_falls_back_to_cvodes_where_rosenbrock_fails(monkeypatch):
+    from ehsvctl.eha import integrators as ig
+
     sc = ehsvctl.seed_scenario()
-    eha = ehsvctl.EHA("C2")  # Rosenbrock fails on C2's exact kinks (docs/eha.md)
+    eha = ehsvctl.EHA("C2")
+    # Rosenbrock on C2's exact graph fails at the seed bench (CasADi's QR and the
+    # exp tails: integrators.cut_exp_tails); on the cut graph it completes
+    monkeypatch.setattr(ig, "EXP_FLOOR", None)
     r = eha.simulate(sc, solver="fast", jit=False)
     assert r.stats["solver"] == "cvodes" and "Rosenbrock failed" in r.stats["fallback"]
     np.testing.assert_array_equal(r["x"], eha.simulate(sc)["x"])
+    monkeypatch.undo()
+    c2 = eha.simulate(sc, solver="fast", jit=False)
+    assert c2.stats["solver"] == "rosenbrock" and c2.stats["fallback"] is None
+    assert np.max(np.abs(c2["x"] - r["x"])) < 1e-6  # both within their tolerances
     c5 = ehsvctl.EHA("C5").simulate(sc, solver="fast", jit=False)
     assert c5.stats["solver"] == "rosenbrock" and c5.stats["fallback"] is None
     ref = ehsvctl.EHA("C5").simulate(sc)
     assert np.max(np.abs(c5["x"] - ref["x"])) < 1e-4  # both within their tolerances
+
+
+def test_fast_study_runs_rosenbrock_where_it_used_to_fall_back():
+    """kp 2.3-3 A/m: the corner of the benchmark design where every Rosenbrock run
+    failed on the exact graph (the current saturated far past its corner); the cut
+    graph completes each, and the rows agree with CVODES's."""
+    d = spec_dict(samples=6, metrics=["x_max", "p12_max", "track_nrmse"])
+    d["factors"]["kp"] = {"range": [2.3, 3.0]}
+    # the seed bench's first 0.1 s (its 20 mm step): the failures were all before 31 ms
+    d["scenario"] = dict(t_end=0.1, x0=0.0, com=[[0.0, 0.02]], load=[[0.0, 0.0]],
+                         psr=[[0.0, 20e6]])  # fmt: skip
+    auto = Study.from_dict(d).run(workers=1, progress=False).table
+    d["study"].update(solver="fast", jit=False)
+    fast = Study.from_dict(d).run(workers=1, progress=False).table
+    assert (fast["solver"] == "rosenbrock").all() and (fast["status"] == "ok").all()
+    assert (auto["solver"] == "cvodes").all()
+    np.testing.assert_allclose(fast["x_max"], auto["x_max"], rtol=0, atol=1e-6)  # m
+    np.testing.assert_allclose(fast["p12_max"], auto["p12_max"], rtol=1e-4)
+    np.testing.assert_allclose(fast["track_nrmse"], auto["track_nrmse"], rtol=1e-4)
 
 
 def test_scenario_multipliers_scale_the_timelines():

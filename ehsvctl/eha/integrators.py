@@ -15,7 +15,9 @@ Solvers (``simulate(..., solver=...)``):
     switch time, so no step straddles an input discontinuity (the HF DAE keeps
     one integrator per segment; see ``simulate._Runner``).  With ``jit=True`` the whole
     integrator is generated as C and compiled, so its rhs and Jacobian calls
-    cost no per-call overhead; step counters are then not recorded.
+    cost no per-call overhead; step counters are then not recorded.  Its graph
+    has every ``exp`` tail below ``exp(-EXP_FLOOR)`` set to zero
+    (:func:`cut_exp_tails`): the only difference from CVODES's graph.
 """
 
 from __future__ import annotations
@@ -35,6 +37,8 @@ __all__ = [
     "build",
     "ramped",
     "counters",
+    "cut_exp_tails",
+    "EXP_FLOOR",
     "Buffered",
     "jit_options",
     "jit_broken",
@@ -50,6 +54,9 @@ COUNTERS = ("nsteps", "nfevals", "nlinsetups", "netfails", "nniters", "nncfails"
 _ROSENBROCK_NAMES = dict(
     nsteps="n_steps", nfevals="n_rhs", nlinsetups="n_jac", netfails="n_reject"
 )
+
+#: exp(y) is taken as 0 for y < -EXP_FLOOR in Rosenbrock's graph (None: off)
+EXP_FLOOR: float | None = 100.0
 
 _CACHE: OrderedDict = OrderedDict()
 _CACHE_SIZE = 256
@@ -200,6 +207,64 @@ def ramped(dae: dict) -> dict:
     return out
 
 
+_DAE_IN = ("t", "x", "z", "p", "u")
+_DAE_OUT = ("ode", "alg", "quad")
+
+
+def cut_exp_tails(dae: dict, floor: float) -> dict:
+    """The DAE with every ``exp(y)`` of its graph replaced by 0 where ``y < -floor``.
+
+    Why: CasADi 3.8's Rosenbrock factorises ``I - gamma h J`` by its sparse QR,
+    whose Householder step returns NaN for a column whose entries below the
+    diagonal have a subnormal squared norm (entries of ~2e-162 to 1.5e-154:
+    ``casadi.Linsol('qr')`` on ``[[1, 0], [1e-158, 1]]`` gives NaN).  The
+    regularised kinks put exactly such entries in J: the derivative of a
+    corner ``w log1p(exp(-|u|/w))`` is ``exp(-|u|/w)``, 1e-158 where a
+    saturated current sits 364 corner widths past its limit.  Every trial
+    stage is then NaN, the step shrinks to the minimum and the run fails
+    (338 of the 1000 C5 points of the study benchmark; C2 at the seed bench).
+    Below ``exp(-floor)`` (3.7e-44 for 100) the tails are zero in value and
+    derivative, so J holds no entry between 0 and ~1e-44 times its chain
+    factors; the values change by less than ``exp(-floor)`` times the corner
+    width, far below the solver tolerances.  CVODES/IDAS keep the exact graph.
+    A graph without ``exp``, or with operations other than SX's unary and
+    binary ones, is returned unchanged.
+    """
+    ins = [k for k in _DAE_IN if k in dae]
+    outs = [k for k in _DAE_OUT if k in dae]
+    syms = [dae[k] for k in ins]
+    if not all(isinstance(s, ca.SX) for s in syms):
+        return dae
+    f = ca.Function("cut", syms, [dae[k] for k in outs])
+    ops = [f.instruction_id(k) for k in range(f.n_instructions())]
+    if ca.OP_EXP not in ops:
+        return dae
+    w: dict = {}  # the rebuilt graph, instruction by instruction
+    res: list[list] = [[None] * f.nnz_out(i) for i in range(f.n_out())]
+    for k, op in enumerate(ops):
+        a, o = f.instruction_input(k), f.instruction_output(k)
+        if op == ca.OP_INPUT:
+            w[o[0]] = syms[a[0]].nz[a[1]]
+        elif op == ca.OP_OUTPUT:
+            res[o[0]][o[1]] = w[a[0]]
+        elif op == ca.OP_CONST:
+            w[o[0]] = ca.SX(f.instruction_constant(k))
+        elif op == ca.OP_EXP:
+            y = w[a[0]]
+            w[o[0]] = ca.if_else(y < -floor, 0.0, ca.exp(y))
+        elif len(a) == 1:
+            w[o[0]] = ca.SX.unary(op, w[a[0]])
+        elif len(a) == 2:
+            w[o[0]] = ca.SX.binary(op, w[a[0]], w[a[1]])
+        else:  # pragma: no cover - SX graphs of the models hold none
+            return dae
+    out = dict(dae)
+    for i, key in enumerate(outs):
+        sp = f.sparsity_out(i)
+        out[key] = ca.SX(sp, ca.vertcat(*res[i])) if res[i] else ca.SX(sp)
+    return out
+
+
 def build(eha, plugin: str, tout: np.ndarray, opts: dict, groups=None, ramp: bool = False):
     """Integrator over output times ``tout`` from t = 0 (cached): (Buffered, build s).
 
@@ -214,6 +279,7 @@ def build(eha, plugin: str, tout: np.ndarray, opts: dict, groups=None, ramp: boo
         tuple(sorted(opts.items())),
         _JIT["broken"],
         ramp,
+        EXP_FLOOR if plugin == "rosenbrock" else None,
     )
     hit = cached(key)
     if hit is not None:
@@ -223,6 +289,8 @@ def build(eha, plugin: str, tout: np.ndarray, opts: dict, groups=None, ramp: boo
     dae = eha.dae("closed").dae_dict()
     if ramp:
         dae = ramped(dae)
+    if plugin == "rosenbrock" and EXP_FLOOR is not None:
+        dae = cut_exp_tails(dae, EXP_FLOOR)
     try:
         if "jit" in sopts:
             with jit_workdir():  # gcc's temporaries in the private scratch dir

@@ -362,7 +362,16 @@ class _Runner:
 
 def _runner(eha, scenario, t_end: float, dt: float, opts: dict) -> tuple[_Runner, float]:
     """The cached runner for (model, scenario grid, options) and its build time."""
-    key = ("run", eha.cache_key, scenario, t_end, dt, tuple(sorted(opts.items())), ig.jit_broken())
+    key = (
+        "run",
+        eha.cache_key,
+        scenario,
+        t_end,
+        dt,
+        tuple(sorted(opts.items())),
+        ig.jit_broken(),
+        ig.EXP_FLOOR,  # Rosenbrock's graph (integrators.cut_exp_tails)
+    )
     hit = ig.cached(key)
     if hit is not None:
         return hit, 0.0
