@@ -421,6 +421,7 @@ def main(argv=None):
     ap.add_argument("--runs", type=int, default=1000)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--stream", type=int, default=100_000, help="runs of the streaming study")
+    ap.add_argument("--e2e-solver", default="fast", help="the CLI study's solver")
     ap.add_argument("--cpu-runs", type=int, default=100, help="runs per round of 'cpu'")
     ap.add_argument("--quick", action="store_true", help="small sizes (a smoke run)")
     ap.add_argument("--only", default="", help="comma-separated sections")
@@ -435,7 +436,7 @@ def main(argv=None):
         best = min(v["run_s"]["median"] for v in out["c5_1000"].values())
         out["c5_1000"]["target_le_2s_best_solver"] = bool(best <= 2.0)
     if want("end_to_end"):
-        out["end_to_end"] = end_to_end(a.runs, a.rounds, "auto")
+        out["end_to_end"] = end_to_end(a.runs, a.rounds, a.e2e_solver)
     if want("hf_1000"):
         out["hf_1000"] = c5_running(a.runs, a.rounds, "HF", (("auto", False), ("fast", False)))
         best = min(v["run_s"]["median"] for v in out["hf_1000"].values())

@@ -167,8 +167,10 @@ class Buffered:
     (``args``/``res``: name -> (flat array, shape), column-major).
     """
 
-    def __init__(self, f: ca.Function, names_in, names_out):
+    def __init__(self, f: ca.Function, names_in, names_out, compiled: bool = False):
         self.f = f
+        #: generated and compiled as a whole (JIT Rosenbrock): it records no counters
+        self.compiled = compiled
         self.buf, self._eval = f.buffer()
         # CasADi 3.8's stub declares set_arg/set_res(i, a, size); the binding takes
         # (i, a) only and reads the size off the buffer (a third argument raises).
@@ -311,12 +313,15 @@ def build(eha, plugin: str, tout: np.ndarray, opts: dict, groups=None, ramp: boo
     if "p" in dae:
         names_in += ("p",)
     names_out = ("xf", "zf") if eha.implicit else ("xf",)
-    return remember(key, Buffered(F, names_in, names_out)), time.perf_counter() - t0
+    compiled = plugin == "rosenbrock" and "jit" in sopts and not _JIT["broken"]
+    return remember(key, Buffered(F, names_in, names_out, compiled)), time.perf_counter() - t0
 
 
 def counters(B: Buffered, plugin: str) -> dict | None:
     """Step counters of the last run under CVODES names, or None where the
     integrator is compiled (Rosenbrock with JIT records none)."""
+    if B.compiled:  # known without asking: stats() costs ~2 % of a compiled run
+        return None
     try:
         st = B.stats()
     except RuntimeError:
