@@ -779,3 +779,27 @@ def test_parent_kills_a_command_that_ignores_its_budget(tmp_path):
     assert r.returncode == 2, r.stderr  # the 60 s sleep would have returned 0
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "past its --max-time budget" in lines[0], r.stderr
+
+
+def test_a_reader_that_goes_away_is_not_a_failure(tmp_path):
+    """``ehsvctl params --toml | head -0``: the reader closes stdout before the
+    command writes.  Quiet exit 141 (what a shell reports for SIGPIPE), not the
+    failure line 'ehsvctl: error: Broken pipe' with exit 2."""
+    proc = _start(["params", "--toml"], tmp_path)
+    proc.stdout.close()
+    err = proc.stderr.read()
+    assert proc.wait(timeout=60) == 141, err
+    assert err == ""
+
+
+def test_a_broken_pipe_elsewhere_is_still_one_failure_line(monkeypatch, capsys):
+    """Only stdout's reader leaving is quiet: an EPIPE from anything else (a
+    socket, a child's pipe) stays a failure, one line, exit 2."""
+    from ehsvctl import cli
+
+    def broken(*a, **k):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(ehsvctl.EHAParams, "to_toml", broken)
+    assert cli.run(["params", "--toml"]) == 2
+    assert capsys.readouterr().err.strip() == "ehsvctl: error: Broken pipe"

@@ -9,7 +9,9 @@ parent), a solver failure, a budget past ``--max-time``, a parser recursion
 or memory error, an invalid result without ``--allow-invalid``.  Ctrl-C
 (SIGINT) ends any command within 2 s with exit code 130 and nothing written.
 Anything else is a bug: one line ``ehsvctl: internal error: ...``, exit 2
-(``EHSVCTL_TRACEBACK=1`` shows the traceback).
+(``EHSVCTL_TRACEBACK=1`` shows the traceback).  A reader of stdout that goes
+away (``ehsvctl tune | head``) is not a failure: the command stops quietly
+with 141, what a shell reports for a tool ended by SIGPIPE.
 
 Run as ``ehsvctl`` (or ``python -m ehsvctl``) a command runs in a child
 process its parent stops on Ctrl-C or past the budget, even inside gcc or a
@@ -18,6 +20,7 @@ compiled solver (:mod:`._supervise`); ``main(argv)`` from Python runs in-process
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 from collections.abc import Sequence
@@ -42,7 +45,7 @@ COMMAND_MODULES = (
 )
 
 #: exit codes
-EXIT_OK, EXIT_FAIL, EXIT_INTERRUPT = 0, 2, 130
+EXIT_OK, EXIT_FAIL, EXIT_INTERRUPT, EXIT_PIPE = 0, 2, 130, 141
 
 
 def _register() -> None:
@@ -87,6 +90,25 @@ def failure_line(exc: BaseException) -> tuple[int, str]:
     )
 
 
+def _stdout_gone() -> bool:
+    """True if stdout is a pipe whose reader has closed it (POLLERR on our end)."""
+    import select
+
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(ev & select.POLLERR for _, ev in poller.poll(0))
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def _quiet_exit() -> int:
+    # later writes and the interpreter's final flush go nowhere instead of raising
+    with contextlib.suppress(OSError, ValueError):
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return EXIT_PIPE
+
+
 def run(argv: Sequence[str] | None = None) -> int:
     """Run one command in this process; returns the exit code (see the module doc)."""
     from . import _common
@@ -103,6 +125,8 @@ def run(argv: Sequence[str] | None = None) -> int:
     except SystemExit:
         raise
     except BaseException as exc:  # the policy: one line per failure
+        if isinstance(exc, BrokenPipeError) and _stdout_gone():
+            return _quiet_exit()
         code, line = failure_line(exc)
         if os.environ.get("EHSVCTL_TRACEBACK") and code != EXIT_INTERRUPT:
             import traceback
@@ -110,6 +134,10 @@ def run(argv: Sequence[str] | None = None) -> int:
             traceback.print_exc()
         click.echo(line, err=True)
         return code
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        return _quiet_exit()
     return EXIT_OK
 
 
