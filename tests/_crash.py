@@ -19,6 +19,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import tempfile
 import textwrap
 
 _HOOK = """
@@ -67,14 +68,18 @@ def _run(prelude: str, code: str, cwd) -> subprocess.CompletedProcess:
         f"os.chdir({os.fspath(cwd)!r})\n"
     )
     start = root if os.environ.get("MUTANT_UNDER_TEST") else cwd
-    return subprocess.run(
-        [sys.executable, "-c", first + prelude + "\n" + textwrap.dedent(code)],
-        cwd=start,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    # a private temp base: the child's start-up sweep of dead processes' scratch
+    # folders (ehsvctl._scratch) would otherwise add steps whenever another
+    # process has died meanwhile, and shift the step the hook kills at
+    with tempfile.TemporaryDirectory(prefix="crash-tmp-") as private:
+        return subprocess.run(
+            [sys.executable, "-c", first + prelude + "\n" + textwrap.dedent(code)],
+            cwd=start,
+            env=dict(env, TMPDIR=private),
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
 
 
 def killed_at_step(code: str, k: int, cwd) -> subprocess.CompletedProcess:
