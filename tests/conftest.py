@@ -1,8 +1,27 @@
 """Shared fixtures."""
 
+import json
 import os
+from pathlib import Path
 
 import pytest
+
+
+def _under_a_mutant() -> bool:
+    return os.environ.get("MUTANT_UNDER_TEST", "") not in ("", "stats", "fail")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Under a mutation tool, the cheapest tests first (their durations from mutmut's
+    stats pass): mutmut stops a mutant's run at its first failure, so a kill comes
+    sooner; the tests run are the same.  A no-op in ordinary runs."""
+    if not _under_a_mutant():
+        return
+    try:
+        dur = json.loads(Path("mutmut-stats.json").read_text())["duration_by_test"]
+    except (OSError, ValueError, KeyError):
+        return
+    items.sort(key=lambda item: dur.get(item.nodeid, 0.0))
 
 
 @pytest.fixture()
@@ -25,7 +44,7 @@ def _fresh_model_caches_for_a_mutant():
     already ran the suite), start from empty model caches: a mutant of the model code
     must be rebuilt, not read back from an integrator or compiled model its parent built
     from the original code.  A no-op in ordinary runs."""
-    if os.environ.get("MUTANT_UNDER_TEST", "") not in ("", "stats", "fail"):
+    if _under_a_mutant():
         from ehsvctl.eha import clear_cache
         from ehsvctl.linear import _model
 

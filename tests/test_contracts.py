@@ -268,3 +268,21 @@ def test_whole_error_messages(call, message):
     pattern = pattern.replace("<num>", r"-?[0-9.e+-]+").replace("<word>", r"\w+")
     pattern = pattern.replace("<list>", r"[\w-]+(, [\w-]+)*")
     assert re.fullmatch(pattern, str(exc.value)), str(exc.value)
+
+
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda: ehsvctl.EHA(3), "valve=3 must be a valve-law name or a ValveLaw, not int"),
+        (
+            lambda: ehsvctl.EHA("C5", valve_params="xss=1"),
+            "valve_params='xss=1' must be a dict of valve-law parameters, not str",
+        ),
+    ],
+)
+def test_whole_type_error_messages(call, message):
+    """A wrong type raises a TypeError whose whole text names the argument, what it
+    must be and what it was (the CLI's one line)."""
+    with pytest.raises(TypeError) as exc:
+        call()
+    assert str(exc.value) == message

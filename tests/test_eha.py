@@ -257,6 +257,24 @@ def test_integrators_are_cached_between_runs():
     np.testing.assert_array_equal(first["x"], cold["x"])
 
 
+def test_the_cache_tells_parameter_sets_apart():
+    """Two actuators with the same law and scenario but another loop gain must not
+    share a cached integrator: the stiffer loop (kp 4 vs 2 A/m) follows the command
+    closer once the current leaves saturation, and its run equals a cold build of its
+    own parameters."""
+    sc = seed_scenario()
+    ehsvctl.eha.clear_cache()  # from a known state (a process may have run this test)
+    soft = EHA("C5", mass=321.0).simulate(sc, t_end=0.2)
+    stiff = EHA("C5", mass=321.0, kp=4.0).simulate(sc, t_end=0.2)
+    assert stiff.stats["build_time"] > 0  # its own integrator, not the soft one's
+    lag = lambda r: np.mean(np.abs(r["com"] - r["x"]))
+    assert lag(stiff) < lag(soft)
+    assert np.max(np.abs(stiff["x"] - soft["x"])) > 1e-4  # 0.1 mm: not solver noise
+    ehsvctl.eha.clear_cache()
+    cold = EHA("C5", mass=321.0, kp=4.0).simulate(sc, t_end=0.2)
+    np.testing.assert_array_equal(stiff["x"], cold["x"])
+
+
 # -- bad input and failures ---------------------------------------------------------------
 @pytest.mark.parametrize(
     "kwargs, words",

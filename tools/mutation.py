@@ -123,8 +123,8 @@ def _wilson(k: int, n: int, z: float = 1.96) -> list[float] | None:
     return [round(100 * (c - h), 1), round(100 * (c + h), 1)]
 
 
-def _mutmut(args: list[str], log: Path) -> int:
-    cmd = ["nice", "-n", "19", sys.executable, "-m", "mutmut", "run", *args]
+def _mutmut(args: list[str], log: Path, nice: int = 19) -> int:
+    cmd = ["nice", "-n", str(nice), sys.executable, "-m", "mutmut", "run", *args]
     log.parent.mkdir(exist_ok=True)
     with open(log, "a") as fh:
         return subprocess.run(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT).returncode
@@ -239,6 +239,7 @@ def main(argv=None) -> int:
     ap.add_argument("--sample", type=int, default=0, help="mutants per module (0: all)")
     ap.add_argument("--seed", type=int, default=1, help="seed of the sample")
     ap.add_argument("--report-only", action="store_true", help="summarise the last run")
+    ap.add_argument("--nice", type=int, default=19, help="niceness of the mutmut run")
     args = ap.parse_args(argv)
     names = args.modules or list(MODULES)
     unknown = sorted(set(names) - set(MODULES))
@@ -248,7 +249,7 @@ def main(argv=None) -> int:
     jobs = ["--max-children", str(args.max_children)]
     chosen = None
     if args.sample and not args.report_only:
-        _mutmut([*jobs, "no-such-mutant"], log)  # generate mutants and the stats only
+        _mutmut([*jobs, "no-such-mutant"], log, args.nice)  # generate mutants and the stats only
         chosen = sample(names, args.sample, args.seed)
         (ROOT / "mutants" / "sample.json").write_text(json.dumps(chosen, indent=0))
     elif args.sample:
@@ -256,7 +257,7 @@ def main(argv=None) -> int:
     if not args.report_only:
         t0 = time.time()
         targets = chosen if chosen is not None else [MODULES[n] for n in names]
-        rc = _mutmut([*jobs, *targets], log)
+        rc = _mutmut([*jobs, *targets], log, args.nice)
         print(f"mutmut run: exit {rc}, {time.time() - t0:.0f} s (log: {log})", file=sys.stderr)
     report(names, None if chosen is None else set(chosen))
     return 0
