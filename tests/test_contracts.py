@@ -278,6 +278,14 @@ def test_whole_error_messages(call, message):
             lambda: ehsvctl.EHA("C5", valve_params="xss=1"),
             "valve_params='xss=1' must be a dict of valve-law parameters, not str",
         ),
+        (
+            lambda: ehsvctl.linearize("C5", trim(_c5())),
+            "eha='C5' must be an ehsvctl.EHA, not str",
+        ),
+        (
+            lambda: ehsvctl.linearize(_c5(), "op"),
+            "op='op' must be an OperatingPoint from ehsvctl.trim, not str",
+        ),
     ],
 )
 def test_whole_type_error_messages(call, message):

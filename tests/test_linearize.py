@@ -157,6 +157,27 @@ def test_operating_point_of_another_model_is_rejected():
         estimate_frequency_response(ehsvctl.EHA("C5", compressible=True), op, [10.0], 1e-5)
 
 
+def test_singular_algebraic_jacobian_is_refused_with_its_reason(monkeypatch):
+    """HF's dg/dz is diagonal with strictly negative entries (each port's continuity
+    falls with its own pressure), so no shipped law is singular there; a law that is
+    (forced here: the solve fails) must not return a model but say why, in one line."""
+    eha = ehsvctl.EHA("HF", **NOFRIC)
+    op = trim(eha)
+    sys = lin(eha, op)  # the real dg/dz is regular: a model comes out
+
+    def singular(a, b):
+        raise np.linalg.LinAlgError("Singular matrix")
+
+    assert sys.nstates > 0
+    monkeypatch.setattr(np.linalg, "solve", singular)
+    with pytest.raises(ValueError) as exc:
+        lin(eha, op)
+    assert str(exc.value) == (
+        "the algebraic Jacobian dg/dz is singular at this operating point; "
+        "the port pressures are not locally unique"
+    )
+
+
 def test_first_harmonic_recovers_a_known_sine():
     t = np.linspace(0, 2, 2001)
     w = 2 * np.pi * 3
