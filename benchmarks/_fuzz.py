@@ -180,6 +180,18 @@ def _p12_cap(eha, psr_max):
     return float(np.max(np.abs(eha.valve.p12(x, np.zeros(11), np.full(11, psr_max)))))
 
 
+def _outside_neighbours(p12, ref):
+    """How far each sample lies outside the closed form's values at it and its
+    two neighbours.  Where P12 swings steeply (a sign change at a low supply) the
+    closed form at IDAS's loosely integrated x_S, v is far more sensitive than
+    the DAE's own P12: seed 593 at rtol 1e-5 gives P12 -4.13 kPa, the closed form
+    -11.7 kPa, and at rtol 1e-9 both are -3.82 kPa; its neighbours bracket it."""
+    prev, nxt = np.r_[ref[:1], ref[:-1]], np.r_[ref[1:], ref[-1:]]
+    lo = np.minimum(np.minimum(prev, ref), nxt)
+    hi = np.maximum(np.maximum(prev, ref), nxt)
+    return np.maximum(0.0, np.maximum(lo - p12, p12 - hi))
+
+
 def independent_check(eha, res) -> list[str]:
     """Reasons the result is physically wrong by the independent check (module doc)."""
     sig = {k: np.asarray(v, float) for k, v in res.signals.items()}
@@ -192,13 +204,12 @@ def independent_check(eha, res) -> list[str]:
         out.append("current beyond the rated current")
     psr_max = float(np.max(sig["psr"]))
     if not p.compressible:
+        ref = eha.valve.p12(sig["xs"], p.area * sig["v"], sig["psr"])
         if eha.valve.explicit:
-            ref = eha.valve.p12(sig["xs"], p.area * sig["v"], sig["psr"])
-            tol = 1e-6 * psr_max
+            dev, tol = np.abs(sig["p12"] - ref), 1e-6 * psr_max
         else:  # the DAE's ports against the closed form, to IDAS's tolerance
-            ref = eha.valve.p12(sig["xs"], p.area * sig["v"], sig["psr"])
-            tol = 2e-2 * psr_max
-        if np.max(np.abs(sig["p12"] - ref)) > tol:
+            dev, tol = _outside_neighbours(sig["p12"], ref), 2e-2 * psr_max
+        if np.max(dev) > tol:
             out.append("P12 differs from the valve law at the output")
     f = p.area * max(_p12_cap(eha, psr_max), psr_max) + float(np.max(np.abs(sig["load"])))
     span = p.x_max - p.x_min

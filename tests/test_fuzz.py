@@ -59,3 +59,23 @@ def test_cases_are_reproducible_and_inside_the_documented_ranges():
             for name, v in drawn.items():
                 m = meta[name]
                 assert m["lo"] <= v <= m["hi"], (seed, name, v)
+
+
+@pytest.mark.parametrize("law", ["HF", "C5"])
+def test_the_independent_check_can_fail(law):
+    """The oracle catches a wrong P12: one sample moved 5 % of P_SR off the closed
+    form and off its neighbours' values fails the check, for the DAE (HF,
+    neighbour-bracketed at 2 % P_SR) and an explicit law (1e-6 P_SR)."""
+    import numpy as np
+
+    from ehsvctl import EHA
+    from ehsvctl.eha.scenario import seed_scenario
+
+    eha = EHA(law)
+    res = eha.simulate(seed_scenario())
+    assert _fuzz.independent_check(eha, res) == []
+    p12 = np.array(res.signals["p12"], float)
+    k = len(p12) // 2
+    p12[k] = max(p12[k - 1 : k + 2]) + 0.05 * 20e6
+    res.signals["p12"] = p12
+    assert _fuzz.independent_check(eha, res) == ["P12 differs from the valve law at the output"]
