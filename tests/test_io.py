@@ -65,3 +65,75 @@ def test_jsonable_is_strict_json():
     back = json.loads(text)
     assert back["a"] == 1.5 and back["b"] == [0, 1, 2] and back["c"] is None
     assert back["p"]["mass"] == ehsvctl.EHAParams().mass
+
+
+def test_failed_commit_rolls_back_a_file_the_old_set_did_not_have(tmp_path, monkeypatch):
+    """The commit fails at its last rename: OUT is the old set again, so the new
+    file the old set did not have is removed, the replaced one is back, the user's
+    own file is untouched and no staging or backup folder is left."""
+    import ehsvctl.io as eio
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "a.csv").write_text("old a")
+    (out / "notes.txt").write_text("the user's own file")
+    real, calls = eio.os.replace, []
+
+    def replace(src, dst):
+        calls.append(dst)
+        if len(calls) == 3:  # out/a -> backup, tmp/b -> out/b, then tmp/a -> out/a fails
+            raise OSError("disk gone")
+        real(src, dst)
+
+    monkeypatch.setattr(eio.os, "replace", replace)
+    with pytest.raises(OSError, match="disk gone"):
+        with output_dir(out, ["b.csv", "a.csv"], force=True) as tmp:
+            (tmp / "b.csv").write_text("new b")
+            (tmp / "a.csv").write_text("new a")
+    monkeypatch.undo()
+    assert sorted(p.name for p in out.iterdir()) == ["a.csv", "notes.txt"]
+    assert (out / "a.csv").read_text() == "old a"
+    assert (out / "notes.txt").read_text() == "the user's own file"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+@pytest.mark.parametrize(
+    "comm, state, sigpnd, gone",
+    [
+        ("python", "S", "0000000000000000", False),
+        ("x) Z 4 y", "S", "0000000000000000", False),  # a ')' in the name: the last one counts
+        ("python", "Z", "0000000000000000", True),  # zombie
+        ("python", "S", "0000000000000100", True),  # SIGKILL (9: bit 8) pending
+        ("python", "S", "0000000000004000", False),  # SIGTERM (15) pending: may be handled
+    ],
+)
+def test_gone_reads_the_kernels_process_state(monkeypatch, comm, state, sigpnd, gone):
+    """``io._gone`` on proc(5) records: field 3 of /proc/PID/stat after the LAST ')'
+    (the command name may hold one), the PF_EXITING flag 0x4, and the pending-signal
+    masks of /proc/PID/status (bit n-1 for signal n)."""
+    import io as stdio
+
+    import ehsvctl.io as eio
+
+    pid = 4242
+    stat = f"{pid} ({comm}) {state} 1 {pid} {pid} 0 -1 4194560 120 0 0 0\n"
+    status = f"Name:\t{comm}\nSigPnd:\t{sigpnd}\nShdPnd:\t0000000000000000\n"
+    files = {f"/proc/{pid}/stat": stat, f"/proc/{pid}/status": status}
+    monkeypatch.setattr(eio.os, "kill", lambda p, s: None)  # the pid exists
+    monkeypatch.setattr(
+        eio, "open", lambda name, *a, **k: stdio.StringIO(files[name]), raising=False
+    )
+    assert eio._gone(pid) is gone
+
+
+def test_write_csv_names_every_column_without_a_unit(tmp_path):
+    """The whole message lists each unlabelled column, and nothing is written."""
+    import pandas as pd
+
+    from ehsvctl.io import write_csv
+
+    df = pd.DataFrame({"t": [0.0], "x": [1.0], "flag": ["ok"]})
+    with pytest.raises(ValueError) as exc:
+        write_csv(df, tmp_path / "r.csv", {"t": "s"})
+    assert str(exc.value) == "write_csv: no unit for column(s) x, flag"
+    assert not (tmp_path / "r.csv").exists()
