@@ -7,7 +7,7 @@ from typing import Any
 
 import click
 
-from ..io import check_outputs, jsonable, output_dir
+from ..io import jsonable, output_dir, reserve
 from ._common import force_option, main_group, max_time_option, out_option, progress_option
 
 _NAMES = ("fit.json", "fit.png", "params.toml")
@@ -98,22 +98,22 @@ def fit_cmd(
         kw["eha"] = EHAParams.from_toml(eha_file)
     if signals:
         kw["signals"] = tuple(s.strip() for s in signals.split(",") if s.strip())
-    check_outputs(out, _NAMES, force)  # fail before fitting
-    data = load_data(data_file)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", IdentifiabilityWarning)  # printed below, once
-        cal = run_fit(data, law, params, **kw)
-    import matplotlib
+    with reserve(out, _NAMES, force):  # OUT checked and held before the fit
+        data = load_data(data_file)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", IdentifiabilityWarning)  # printed below, once
+            cal = run_fit(data, law, params, **kw)
+        import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
 
-    with output_dir(out, _NAMES, force) as tmp:
-        (tmp / "fit.json").write_text(json.dumps(jsonable(cal.to_dict()), indent=2) + "\n")
-        (tmp / "params.toml").write_text(cal.params_toml())
-        fig = cal.plot()
-        fig.savefig(tmp / "fit.png", dpi=100)
-        plt.close(fig)
+        with output_dir(out, _NAMES, force) as tmp:
+            (tmp / "fit.json").write_text(json.dumps(jsonable(cal.to_dict()), indent=2) + "\n")
+            (tmp / "params.toml").write_text(cal.params_toml())
+            fig = cal.plot()
+            fig.savefig(tmp / "fit.png", dpi=100)
+            plt.close(fig)
     for n in params:
         lo, hi = cal.ci_[n]
         click.echo(f"{n} = {cal.params_[n]:.6g}  (95 % CI {lo:.6g} .. {hi:.6g})")
