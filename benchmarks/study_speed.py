@@ -308,7 +308,8 @@ def thread_map(n, rounds):
 
     import ehsvctl
     from ehsvctl.eha.parametric import ParametricEHA
-    from ehsvctl.eha.simulate import DEFAULT_OPTIONS, _runner
+    from ehsvctl.eha.runner import _runner
+    from ehsvctl.eha.simulate import DEFAULT_OPTIONS
 
     sc = ehsvctl.seed_scenario()
     pm = ParametricEHA(ehsvctl.EHA("C5"), ["mass", "kp", "clk"])

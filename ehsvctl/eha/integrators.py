@@ -13,7 +13,7 @@ Solvers (``simulate(..., solver=...)``):
     index-1 DAEs alike.  On an ODE one integrator covers the whole scenario:
     each segment is a *control group*, a run of steps that starts afresh at the
     switch time, so no step straddles an input discontinuity (the HF DAE keeps
-    one integrator per segment; see ``simulate._Runner``).  With ``jit=True`` the whole
+    one integrator per segment; see ``runner._Runner``).  With ``jit=True`` the whole
     integrator is generated as C and compiled, so its rhs and Jacobian calls
     cost no per-call overhead; step counters are then not recorded.  Its graph
     has every ``exp`` tail below ``exp(-EXP_FLOOR)`` set to zero

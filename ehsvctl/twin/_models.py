@@ -20,7 +20,7 @@ import numpy as np
 from ..eha import EHA
 from ..eha import integrators as ig
 from ..eha.parametric import ParametricEHA, _law_view
-from ..eha.simulate import _plan
+from ..eha.runner import _plan
 
 __all__ = ["MapModel", "SeriesModel"]
 
