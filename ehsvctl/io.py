@@ -20,15 +20,11 @@ dropped.  A failure, or Ctrl-C during the commit, puts the old set back; a
 process killed mid-commit is rolled back by the next run (:func:`recover`).
 Names not in the set are never touched.
 
-CSV files carry their units in one leading comment line (see :func:`write_csv`)::
-
-    # units: model=-, t=s, x=m, v=m/s, p12=Pa
-    model,t,x,v,p12
-    C5,0,0,0,0
-
-``pandas.read_csv(path, comment="#")`` reads them; :func:`read_csv` also
-returns the units in ``df.attrs["units"]``.  An existing output without
-``force`` raises :class:`OutputExists` (the CLI prints it as ``--force``).
+CSV files with a units line (:func:`write_csv`, :func:`read_csv`) and the
+run-record helpers (:func:`jsonable`, :func:`versions`, :func:`file_record`)
+live in :mod:`ehsvctl.formats` and are re-exported here.  An existing output
+without ``force`` raises :class:`OutputExists` (the CLI prints it as
+``--force``).
 """
 
 from __future__ import annotations
@@ -36,7 +32,6 @@ from __future__ import annotations
 import contextlib
 import errno
 import json
-import math
 import os
 import secrets
 import shutil
@@ -47,6 +42,17 @@ import time
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+# CSV and run-record helpers live in .formats; re-exported (NO_UNIT too)
+from .formats import (  # noqa: F401
+    NO_UNIT,
+    csv_units,
+    file_record,
+    jsonable,
+    read_csv,
+    versions,
+    write_csv,
+)
 
 __all__ = [
     "OutputExists",
@@ -69,10 +75,6 @@ __all__ = [
 LOCK_NAME = ".ehsvctl.lock"
 _HELD: dict[str, tuple[int, int, int]] = {}  # realpath -> (fd, depth, thread)
 _HELD_LOCK = threading.Lock()
-
-
-#: Unit of a column that holds names or labels (no physical unit).
-NO_UNIT = "-"
 
 
 class OutputExists(ValueError):
@@ -387,89 +389,3 @@ def write_text(path: str | Path, text: str, force: bool = False) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
-
-
-def file_record(path) -> dict:
-    """Path (absolute), size and SHA-256 of an input file, for run records."""
-    import hashlib
-
-    p = Path(path)
-    h = hashlib.sha256()
-    with p.open("rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return dict(path=str(p.resolve()), bytes=p.stat().st_size, sha256=h.hexdigest())
-
-
-def write_csv(df, path: str | Path, units: dict[str, str], float_format: str | None = None):
-    """Write ``df`` (no index) under a ``# units: col=unit, ...`` line.
-
-    Every column needs a unit (``"-"`` for names, labels and yes/no flags,
-    ``"1"`` for ratios and counts, ``"%"`` for percentages); a missing one
-    raises ValueError, so no file goes out unlabelled.
-    """
-    missing = [c for c in df.columns if c not in units]
-    if missing:
-        raise ValueError(f"write_csv: no unit for column(s) {', '.join(map(str, missing))}")
-    line = "# units: " + ", ".join(f"{c}={units[c]}" for c in df.columns)
-    with open(path, "w", newline="") as fh:
-        fh.write(line + "\n")
-        df.to_csv(fh, index=False, float_format=float_format)
-    return Path(path)
-
-
-def csv_units(path: str | Path) -> dict[str, str]:
-    """The ``# units:`` line of a CSV written by :func:`write_csv` ({} if none)."""
-    with open(path) as fh:
-        first = fh.readline()
-    if not first.startswith("# units:"):
-        return {}
-    pairs = (item.split("=", 1) for item in first[len("# units:") :].split(","))
-    return {k.strip(): v.strip() for k, v in pairs}
-
-
-def read_csv(path: str | Path):
-    """``pandas.read_csv(path, comment="#")`` with ``df.attrs["units"]`` set."""
-    import pandas as pd
-
-    df = pd.read_csv(path, comment="#")
-    df.attrs["units"] = csv_units(path)
-    return df
-
-
-def jsonable(obj):
-    """Plain JSON types from numpy values, mappings and objects with ``to_dict``.
-
-    Non-finite floats become ``None``: JSON has no infinity or NaN.
-    """
-    import numpy as np
-
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return jsonable(obj.item())
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if obj is None or isinstance(obj, (bool, int, str)):
-        return obj
-    if hasattr(obj, "to_dict"):
-        return jsonable(obj.to_dict())
-    return str(obj)
-
-
-def versions(*extra: str) -> dict[str, str]:
-    """Versions of Python, ehsvctl and its core libraries (plus ``extra`` modules),
-    recorded in every run record and report."""
-    import importlib
-    import platform
-
-    from . import __version__
-
-    out = {"ehsvctl": __version__, "python": platform.python_version()}
-    for name in ("numpy", "scipy", "casadi", "matplotlib") + extra:
-        out[name] = importlib.import_module(name).__version__
-    return out
