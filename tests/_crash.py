@@ -11,16 +11,23 @@ Two ways to crash, both independent of how the writer is implemented:
   ``limit`` bytes, or, with ``ignore=True``, makes that write fail with EFBIG
   (disk full, as the writer sees it).
 
+And ``held(out, names, scratch)``: another process holding an output set
+(inside ``io.output_dir``) while the block runs, for the concurrent-run tests.
+
 POSIX only (the audit hook is portable, the file-size limit is not).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
 import tempfile
 import textwrap
+import time
+from collections.abc import Iterator
+from pathlib import Path
 
 _HOOK = """
 import os, signal, sys
@@ -109,3 +116,38 @@ def snapshot(root) -> dict:
             with open(p, "rb") as fh:
                 out[os.path.relpath(p, root)] = fh.read()
     return out
+
+
+_HOLD = """
+import sys, time
+from pathlib import Path
+from ehsvctl.io import output_dir
+with output_dir(sys.argv[1], sys.argv[4].split(","), force=True) as tmp:
+    (tmp / sys.argv[4].split(",")[0]).write_text("first")
+    Path(sys.argv[2]).write_text("holding")
+    for _ in range(1200):
+        if Path(sys.argv[3]).exists():
+            break
+        time.sleep(0.05)
+"""
+
+
+@contextlib.contextmanager
+def held(out, names, scratch) -> Iterator[subprocess.Popen]:
+    """Another process inside ``io.output_dir(out, names)`` for the block's length:
+    it holds OUT's lock, then commits its first name.  Yields the holder; after
+    the block it has exited (check ``returncode``).  ``scratch``: a folder for
+    its ready/go files."""
+    ready, go = Path(scratch) / "ready", Path(scratch) / "go"
+    args = [str(out), str(ready), str(go), ",".join(names)]
+    holder = subprocess.Popen([sys.executable, "-c", _HOLD, *args])
+    try:
+        for _ in range(1200):
+            if ready.exists() or holder.poll() is not None:
+                break
+            time.sleep(0.05)
+        assert ready.exists(), "the holder never took OUT"
+        yield holder
+    finally:
+        go.write_text("go")
+        holder.wait(timeout=60)

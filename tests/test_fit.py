@@ -201,27 +201,10 @@ def test_data_files_are_told_apart_and_checked(tmp_path):
 def test_cli_fails_fast_when_out_is_in_use(tmp_path, capsys, monkeypatch):
     """Another run holding OUT: fit says so at once (one line, exit 2), before
     reading the data or fitting, and leaves the other run's OUT alone."""
-    import subprocess
-    import sys
-    import time
+    from _crash import held
 
-    out, ready, go = tmp_path / "fit", tmp_path / "ready", tmp_path / "go"
-    hold = (
-        "import sys, time\nfrom pathlib import Path\nfrom ehsvctl.io import output_dir\n"
-        "with output_dir(sys.argv[1], ['fit.json'], force=True) as tmp:\n"
-        "    Path(sys.argv[2]).write_text('holding')\n"
-        "    for _ in range(1200):\n"
-        "        if Path(sys.argv[3]).exists():\n"
-        "            break\n"
-        "        time.sleep(0.05)\n"
-    )
-    holder = subprocess.Popen([sys.executable, "-c", hold, str(out), str(ready), str(go)])
-    try:
-        for _ in range(1200):
-            if ready.exists() or holder.poll() is not None:
-                break
-            time.sleep(0.05)
-        assert ready.exists()
+    out = tmp_path / "fit"
+    with held(out, ["fit.json"], tmp_path) as holder:
 
         def no_fit(*a, **k):
             raise AssertionError("fitted although OUT is in use")
@@ -232,6 +215,3 @@ def test_cli_fails_fast_when_out_is_in_use(tmp_path, capsys, monkeypatch):
         assert e.value.code == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and f"in use by another ehsvctl run (pid {holder.pid})" in err[0]
-    finally:
-        go.write_text("go")
-        holder.wait(timeout=60)

@@ -11,11 +11,10 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 import warnings
 
 import pytest
-from _crash import killed_at_step
+from _crash import held, killed_at_step
 
 from ehsvctl import _scratch
 from ehsvctl.io import output_dir, recover, reserve
@@ -127,29 +126,9 @@ def test_killed_at_every_step_the_next_run_finds_old_or_new(tmp_path):
     assert seen >= 8  # the commit has that many steps to be killed at
 
 
-HOLD = """
-import sys, time
-from pathlib import Path
-from ehsvctl.io import output_dir
-with output_dir(sys.argv[1], ["a.csv"], force=True) as tmp:
-    (tmp / "a.csv").write_text("first")
-    Path(sys.argv[2]).write_text("holding")
-    for _ in range(600):
-        if Path(sys.argv[3]).exists():
-            break
-        time.sleep(0.05)
-"""
-
-
 def test_a_concurrent_run_fails_fast_out_is_in_use(tmp_path):
-    out, ready, go = tmp_path / "out", tmp_path / "ready", tmp_path / "go"
-    a = subprocess.Popen([sys.executable, "-c", HOLD, str(out), str(ready), str(go)])
-    try:
-        for _ in range(600):
-            if ready.exists() or a.poll() is not None:
-                break
-            time.sleep(0.05)
-        assert ready.exists()
+    out = tmp_path / "out"
+    with held(out, ["a.csv"], tmp_path) as a:
         b = subprocess.run(
             [sys.executable, "-m", "ehsvctl", "map", "--out", str(out), "--force"],
             capture_output=True,
@@ -159,9 +138,6 @@ def test_a_concurrent_run_fails_fast_out_is_in_use(tmp_path):
         assert b.returncode == 2
         lines = b.stderr.strip().splitlines()
         assert len(lines) == 1 and f"is in use by another ehsvctl run (pid {a.pid})" in lines[0]
-    finally:
-        go.write_text("go")
-        a.wait(timeout=60)
     assert a.returncode == 0
     assert sorted(p.name for p in out.iterdir()) == ["a.csv"]  # b wrote nothing
 

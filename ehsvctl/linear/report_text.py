@@ -41,13 +41,10 @@ COLUMNS = (
     ("binds", "binds", None),
     ("flags", "flags", None),
 )
+#: the columns that say where an operating point is
+_WHERE = ("model", "com", "beta", "psr", "load", "v")
 _PLANT = (
-    "model",
-    "com",
-    "beta",
-    "psr",
-    "load",
-    "v",
+    *_WHERE,
     "wh",
     "zeta_h",
     "kv",
@@ -58,12 +55,7 @@ _PLANT = (
     "binds",
 )
 _MARGINS = (
-    "model",
-    "com",
-    "beta",
-    "psr",
-    "load",
-    "v",
+    *_WHERE,
     "gm_db",
     "pm_deg",
     "gm_u_db",
@@ -74,12 +66,7 @@ _MARGINS = (
     "flags",
 )
 _SHORT = (
-    "model",
-    "com",
-    "beta",
-    "psr",
-    "load",
-    "v",
+    *_WHERE,
     "gm_db",
     "pm_deg",
     "disk_margin",
