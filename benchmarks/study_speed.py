@@ -10,7 +10,10 @@ machine is shared: ratios, medians and spreads, not single times):
   fresh process: import, build, runs, files) against the plain per-point loop
   (a fresh process: ``EHA(...)`` per point, ``simulate``, the same metrics,
   a CSV) and against that loop on a 2-process pool (the strongest plain
-  script); target: CLI >= 6x faster than the plain loop.
+  script); target: CLI >= 6x faster than the plain loop.  ``cli`` finds the
+  study's compiled libraries in the cache (:mod:`ehsvctl.eha.jitcache`:
+  a repeated study, or any later one on the same model and scenario),
+  ``cli_cold`` starts from an empty cache (a first study: gcc runs).
 * ``hf_1000``: HF, 1000 runs, running after the build (target <= 10 s).
 * ``stream_100k``: a 100,000-run study (short 0.05 s scenario: the claim is
   about streaming results, not run length) in a child process: peak RSS of
@@ -22,6 +25,9 @@ machine is shared: ratios, medians and spreads, not single times):
   (2 threads) against 2 forked processes, integration only, the same points.
 * ``cpu``: CPU seconds per run in one process (plain loop against the study
   engine per solver, C5 and HF): the load-independent view on a shared machine.
+
+Compiled libraries (:mod:`ehsvctl.eha.jitcache`) go to a cache of this run
+only: a section's first build compiles, later rounds load them.
 
 ``fast(exact graph)`` is the fast solver with Rosenbrock on the exact model
 graph (``integrators.EXP_FLOOR = None``): the solver before the exp-tail cut
@@ -175,12 +181,16 @@ def end_to_end(n, rounds, solver):
     tmp = Path(tempfile.mkdtemp(prefix="study-bench-"))
     d = spec(n, solver=solver)
     path = write_toml(tmp / "s.toml", d)
-    env = dict(os.environ, OMP_NUM_THREADS="1")
+    # the compiled-library cache (ehsvctl.eha.jitcache): "cli" finds the study's
+    # libraries there (compiled by an untimed first call), "cli_cold" starts empty
+    warm_cache = tmp / "cache-warm"
+    env = dict(os.environ, OMP_NUM_THREADS="1", EHSVCTL_CACHE_DIR=str(warm_cache))
 
-    def cli(k=[0]):  # noqa: B006  (a counter of output folders)
+    def cli(cold=False, k=[0]):  # noqa: B006  (a counter of output folders)
         k[0] += 1
         cmd = [PY, "-m", "ehsvctl", "study", "run", str(path), "--out", str(tmp / f"o{k[0]}")]
-        subprocess.run(cmd + ["--no-progress", "--workers", "2"], check=True, env=env,
+        e = dict(env, EHSVCTL_CACHE_DIR=str(tmp / f"cache-cold{k[0]}")) if cold else env
+        subprocess.run(cmd + ["--no-progress", "--workers", "2"], check=True, env=e,
                        capture_output=True)  # fmt: skip
 
     def plain(workers):
@@ -191,7 +201,13 @@ def end_to_end(n, rounds, solver):
 
         return go
 
-    fns = {"cli": cli, "plain_loop": plain(1), "plain_pool2": plain(2)}
+    cli()  # fills the warm cache
+    fns = {
+        "cli": cli,
+        "cli_cold": lambda: cli(cold=True),
+        "plain_loop": plain(1),
+        "plain_pool2": plain(2),
+    }
     times = {k: [] for k in fns}
     for _ in range(rounds):
         for k, fn in fns.items():
@@ -205,12 +221,16 @@ def end_to_end(n, rounds, solver):
     a = pd.read_csv(tmp / "plain1.csv")
     b = pd.read_parquet(tmp / "o1" / "results.parquet")
     agree = float(np.max(np.abs(a["x_max"].to_numpy() - b["x_max"].to_numpy())))
-    ratios = [p / c for p, c in zip(times["plain_loop"], times["cli"], strict=True)]
-    ratios2 = [p / c for p, c in zip(times["plain_pool2"], times["cli"], strict=True)]
+
+    def ratio(a, b):
+        return [p / c for p, c in zip(times[a], times[b], strict=True)]
+
+    ratios = ratio("plain_loop", "cli")
     return dict(
         seconds={k: stats(v) for k, v in times.items()},
         speedup_over_plain_loop=stats(ratios),
-        speedup_over_plain_pool2=stats(ratios2),
+        speedup_over_plain_loop_cold_cache=stats(ratio("plain_loop", "cli_cold")),
+        speedup_over_plain_pool2=stats(ratio("plain_pool2", "cli")),
         x_max_max_abs_diff_m=agree,
         target_ge_6x=bool(np.median(ratios) >= 6.0),
     )
@@ -429,6 +449,9 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if a.quick:
         a.runs, a.rounds, a.stream = 40, 1, 400
+    # a compiled-library cache of this run only: a section's first build compiles,
+    # its later rounds load (build_s: max = cold, median = from the cache)
+    os.environ["EHSVCTL_CACHE_DIR"] = tempfile.mkdtemp(prefix="study-bench-cache-")
     only = set(filter(None, a.only.split(",")))
     want = lambda k: not only or k in only
     out: dict = dict(machine=dict(cpus=os.cpu_count(), load_avg=os.getloadavg()))

@@ -1,10 +1,19 @@
 """Shared fixtures."""
 
+import atexit
 import json
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import pytest
+
+# compiled libraries (ehsvctl.eha.jitcache) go to this session's own cache, also
+# for the CLI processes the tests start: nothing in the user's ~/.cache
+_JIT_CACHE = tempfile.mkdtemp(prefix="ehsvctl-test-cache-")
+os.environ["EHSVCTL_CACHE_DIR"] = _JIT_CACHE
+atexit.register(shutil.rmtree, _JIT_CACHE, True)
 
 
 def _under_a_mutant() -> bool:

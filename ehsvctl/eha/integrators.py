@@ -14,8 +14,9 @@ Solvers (``simulate(..., solver=...)``):
     each segment is a *control group*, a run of steps that starts afresh at the
     switch time, so no step straddles an input discontinuity (the HF DAE keeps
     one integrator per segment; see ``runner._Runner``).  With ``jit=True`` the whole
-    integrator is generated as C and compiled, so its rhs and Jacobian calls
-    cost no per-call overhead; step counters are then not recorded.  Its graph
+    integrator is generated as C and compiled (once per machine: the library
+    is kept on disk, :mod:`ehsvctl.eha.jitcache`), so its rhs and Jacobian
+    calls cost no per-call overhead; step counters are then not recorded.  Its graph
     has every ``exp`` tail below ``exp(-EXP_FLOOR)`` set to zero
     (:func:`cut_exp_tails`): the only difference from CVODES's graph.
 """
@@ -30,6 +31,7 @@ import numpy as np
 
 from .._scratch import jit_workdir
 from .._warn import warn
+from . import jitcache
 
 __all__ = [
     "SOLVERS",
@@ -41,6 +43,7 @@ __all__ = [
     "EXP_FLOOR",
     "Buffered",
     "jit_options",
+    "compile_or_vm",
     "jit_broken",
     "mark_jit_broken",
     "cached",
@@ -293,28 +296,48 @@ def build(eha, plugin: str, tout: np.ndarray, opts: dict, groups=None, ramp: boo
         dae = ramped(dae)
     if plugin == "rosenbrock" and EXP_FLOOR is not None:
         dae = cut_exp_tails(dae, EXP_FLOOR)
+    name = f"eha_{eha.name}"
     try:
-        if "jit" in sopts:
+        if "jit" in sopts and plugin == "rosenbrock":
+            # generated as a whole: compiled once per machine (jitcache)
+            F = compile_or_vm(ca.integrator(name, plugin, dae, 0.0, tout, _no_jit(sopts)))
+        elif "jit" in sopts:  # SUNDIALS: CasADi JITs its rhs and Jacobians
             with jit_workdir():  # gcc's temporaries in the private scratch dir
-                F = ca.integrator(f"eha_{eha.name}", plugin, dae, 0.0, tout, sopts)
+                F = ca.integrator(name, plugin, dae, 0.0, tout, sopts)
         else:
-            F = ca.integrator(f"eha_{eha.name}", plugin, dae, 0.0, tout, sopts)
+            F = ca.integrator(name, plugin, dae, 0.0, tout, sopts)
     except RuntimeError as exc:
         if "jit" not in sopts:
             raise
-        mark_jit_broken()
-        warn(
-            f"JIT compilation unavailable ({str(exc).splitlines()[-1]}); "
-            "using the CasADi virtual machine from now on",
-            RuntimeWarning,
-        )
-        F = ca.integrator(f"eha_{eha.name}", plugin, dae, 0.0, tout, _no_jit(sopts))
+        _broken(exc)
+        F = ca.integrator(name, plugin, dae, 0.0, tout, _no_jit(sopts))
     names_in: tuple[str, ...] = ("x0", "u", "z0") if eha.implicit else ("x0", "u")
     if "p" in dae:
         names_in += ("p",)
     names_out = ("xf", "zf") if eha.implicit else ("xf",)
     compiled = plugin == "rosenbrock" and "jit" in sopts and not _JIT["broken"]
     return remember(key, Buffered(F, names_in, names_out, compiled)), time.perf_counter() - t0
+
+
+def _broken(exc: Exception) -> None:
+    mark_jit_broken()
+    warn(
+        f"JIT compilation unavailable ({str(exc).splitlines()[-1]}); "
+        "using the CasADi virtual machine from now on",
+        RuntimeWarning,
+    )
+
+
+def compile_or_vm(f: ca.Function) -> ca.Function:
+    """``f`` compiled (:func:`ehsvctl.eha.jitcache.compiled`), or ``f`` itself on
+    CasADi's virtual machine where no C compiler works (warned once)."""
+    if _JIT["broken"]:
+        return f
+    try:
+        return jitcache.compiled(f)
+    except jitcache.CompileError as exc:
+        _broken(exc)
+        return f
 
 
 def counters(B: Buffered, plugin: str) -> dict | None:

@@ -22,7 +22,6 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from .._scratch import jit_workdir
 from ..errors import BudgetExceeded, SimulationError
 from . import integrators as ig
 
@@ -63,13 +62,7 @@ def _outputs(eha, n: int, jit: bool = False):
             syms = [ca.MX.sym(k, f.size1_in(i), n) for i, k in enumerate("xzu")]
             if m.param_names:  # shared by every sample (not mapped)
                 syms.append(ca.MX.sym("p", f.size_in(3)))
-            try:
-                with jit_workdir():
-                    f = ca.Function(
-                        "eha_out_jit", syms, [f(*syms)], names, ["y"], ig.jit_options()
-                    )
-            except RuntimeError:
-                ig.mark_jit_broken()
+            f = ig.compile_or_vm(ca.Function("eha_out_jit", syms, [f(*syms)], names, ["y"]))
         hit = ig.remember(key, (ig.Buffered(f, names, ("y",)), m.output_names))
     return hit
 
@@ -235,9 +228,10 @@ class _Runner:
             counters, wall = self._run_segments(eha, x0, z0, t_end, solver, P, b)
         b.check(t_end)
         self.out.args["u"][0][:] = self.U  # the map may be shared by other grids
-        rows = np.unique(P, axis=0) if n_p else P[:1]
+        # one map call per distinct row (a fault: 2); most runs have one
+        rows = P[:1] if not n_p or (P == P[0]).all() else np.unique(P, axis=0)
         y = None
-        for row in rows:  # one map call per distinct row (a fault: 2)
+        for row in rows:
             if n_p:
                 self.out.args["p"][0][:] = row
             with b.native():

@@ -1,0 +1,208 @@
+"""Compiled CasADi Functions, kept on disk between processes.
+
+CasADi's own JIT (``jit=True``) compiles a Function's generated C with gcc in
+every process that builds it: ~0.7 s for the C5 seed-bench Rosenbrock
+integrator, ~5 s for HF's six, paid again by every ``ehsvctl`` command and
+every study.  :func:`compiled` does the same compilation once: it generates
+the C (``casadi.CodeGenerator``), names the shared library after the SHA-256
+of that source, the compiler command and the platform, and loads it with
+``casadi.external``.  A later process that generates the same source (the
+same model graph, output grid, options and solver; a study's factor values
+are parameters, not part of the source) loads the library in ~1 ms.
+
+Where: ``$EHSVCTL_CACHE_DIR/jit`` if that variable is set (``off`` or the
+empty string: no persistent cache, each library is compiled into the
+process's scratch directory), else ``$XDG_CACHE_HOME/ehsvctl/jit``, else
+``~/.cache/ehsvctl/jit``.  A library is compiled in a private temporary file
+and renamed into place, so concurrent processes never see a partial one; a
+library that does not load, or whose signature differs from the Function's,
+is compiled again.  The folder keeps the :data:`KEEP` most recently used
+libraries (a few hundred kB each).  Only libraries of this name scheme are
+ever removed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import casadi as ca
+
+__all__ = ["compiled", "cache_dir", "clear", "CompileError", "KEEP", "FLAGS"]
+
+#: gcc flags of every compiled Function: -O2 as CasADi's JIT; -fno-math-errno lets
+#: sqrt compile to one instruction (same IEEE results, bit for bit; 9 % off the C5
+#: Rosenbrock run); -w: gcc's warnings on generated code are noise
+FLAGS = ("-O2", "-fno-math-errno", "-w", "-fPIC", "-shared")
+#: most recently used libraries kept in the cache folder
+KEEP = 200
+_PREFIX = "cf-"
+
+
+class CompileError(RuntimeError):
+    """No working C compiler (or it rejected the generated code)."""
+
+
+def cache_dir() -> Path | None:
+    """The persistent cache folder, or None where it is switched off."""
+    env = os.environ.get("EHSVCTL_CACHE_DIR")
+    if env is not None:
+        if env.strip() in ("", "off"):
+            return None
+        return Path(env).expanduser() / "jit"
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg).expanduser() if xdg else Path.home() / ".cache"
+    return base / "ehsvctl" / "jit"
+
+
+def _compiler() -> list[str]:
+    return [os.environ.get("EHSVCTL_CC", "gcc")]
+
+
+def _key(src: str, cmd: list[str]) -> str:
+    h = hashlib.sha256()
+    what = (
+        src,
+        " ".join([*cmd, *FLAGS]),
+        ca.CasadiMeta.version(),
+        platform.platform(),
+        platform.machine(),
+    )
+    for part in what:
+        h.update(part.encode())
+        h.update(b"\0")
+    return h.hexdigest()[:32]
+
+
+def _same_signature(a: ca.Function, b: ca.Function) -> bool:
+    if (a.n_in(), a.n_out()) != (b.n_in(), b.n_out()):
+        return False
+    ins = all(
+        a.name_in(i) == b.name_in(i) and a.sparsity_in(i) == b.sparsity_in(i)
+        for i in range(a.n_in())
+    )
+    return ins and all(
+        a.name_out(i) == b.name_out(i) and a.sparsity_out(i) == b.sparsity_out(i)
+        for i in range(a.n_out())
+    )
+
+
+def _compile(src: str, cmd: list[str], target: Path) -> None:
+    """Compile ``src`` into ``target`` through a temporary file beside it."""
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".so", dir=target.parent)
+    os.close(fd)
+    c_file = tmp[:-3] + ".c"
+    try:
+        Path(c_file).write_text(src)
+        try:
+            run = subprocess.run(
+                [*cmd, *FLAGS, c_file, "-o", tmp, "-lm"],
+                capture_output=True,
+                text=True,
+                check=False,
+            )
+        except OSError as exc:  # no compiler on PATH
+            raise CompileError(f"{cmd[0]}: {exc.strerror or exc}") from None
+        if run.returncode != 0:
+            last = (run.stderr.strip().splitlines() or ["(no message)"])[-1]
+            raise CompileError(f"{cmd[0]} exited {run.returncode}: {last}")
+        os.replace(tmp, target)  # atomic: a reader sees no library or the whole one
+    finally:
+        for p in (tmp, c_file):
+            with contextlib.suppress(OSError):
+                os.remove(p)
+
+
+def _prune(folder: Path) -> None:
+    """Keep the KEEP most recently used libraries; drop a killed compile's leftovers."""
+
+    def mtime(p: Path) -> float:
+        try:
+            return p.stat().st_mtime
+        except OSError:  # removed meanwhile by another process
+            return 0.0
+
+    libs = sorted(folder.glob(f"{_PREFIX}*.so"), key=mtime, reverse=True)
+    stale = time.time() - 3600.0  # a compile takes seconds: older ones were killed
+    leftovers = [p for p in folder.glob(".tmp-*") if 0.0 < mtime(p) < stale]
+    for p in libs[KEEP:] + leftovers:
+        with contextlib.suppress(OSError):
+            p.unlink()
+
+
+def _folder() -> tuple[Path, bool]:
+    """(folder, persistent): the cache folder, or the scratch directory."""
+    d = cache_dir()
+    if d is not None:
+        try:
+            d.mkdir(mode=0o700, parents=True, exist_ok=True)
+            if os.access(d, os.W_OK):
+                return d, True
+        except OSError:
+            pass  # read-only home, say: compile per process
+    from .._scratch import scratch_dir
+
+    return scratch_dir(), False
+
+
+def _load(name: str, lib: Path, f: ca.Function) -> ca.Function | None:
+    """The library's Function if it loads with ``f``'s inputs and outputs, else None."""
+    if not lib.exists():
+        return None
+    try:
+        g = ca.external(name, str(lib))
+    except RuntimeError:
+        return None
+    return g if _same_signature(f, g) else None
+
+
+def compiled(f: ca.Function) -> ca.Function:
+    """``f`` as a compiled shared library (from the disk cache when there).
+
+    Raises :class:`CompileError` when no C compiler works; the caller keeps
+    ``f`` on CasADi's virtual machine.
+    """
+    name = f.name()
+    cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+    cg.add(f)
+    src = cg.dump()
+    cmd = _compiler()
+    key = _key(src, cmd)
+    folder, persistent = _folder()
+    lib = folder / f"{_PREFIX}{name}-{key}.so"
+    g = _load(name, lib, f)
+    if g is None:  # absent, damaged or foreign: compile it (again)
+        with contextlib.suppress(OSError):
+            lib.unlink()
+        _compile(src, cmd, lib)
+        g = _load(name, lib, f)
+        if g is None:
+            raise CompileError(f"the compiled library {lib} does not load as {name}")
+    if persistent:
+        with contextlib.suppress(OSError):
+            now = time.time()
+            os.utime(lib, (now, now))  # most recently used
+            _prune(folder)
+    return g
+
+
+def clear(folder: Path | None = None) -> int:
+    """Remove the cached libraries (of ``folder``, default :func:`cache_dir`); their count."""
+    d = folder if folder is not None else cache_dir()
+    n = 0
+    if d is not None and d.is_dir():
+        for p in d.glob(f"{_PREFIX}*.so"):
+            with contextlib.suppress(OSError):
+                p.unlink()
+                n += 1
+        with contextlib.suppress(OSError):
+            if not any(d.iterdir()):
+                shutil.rmtree(d)
+    return n

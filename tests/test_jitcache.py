@@ -1,0 +1,168 @@
+"""The on-disk cache of compiled CasADi Functions (ehsvctl.eha.jitcache)."""
+
+import multiprocessing as mp
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ehsvctl.eha import jitcache
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
+
+
+def _fn(name="f", k=3.0):
+    x = ca.SX.sym("x", 2)
+    return ca.Function(name, [x], [ca.vertcat(ca.sin(x[0]) * x[1] + k, ca.sqrt(x[1]))],
+                       ["x"], ["y"])  # fmt: skip
+
+
+@pytest.fixture()
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("EHSVCTL_CACHE_DIR", str(tmp_path / "c"))
+    return tmp_path / "c" / "jit"
+
+
+def _libs(folder):
+    return sorted(p.name for p in folder.glob("cf-*.so"))
+
+
+def test_compiled_equals_the_virtual_machine_and_is_kept_on_disk(cache):
+    f = _fn()
+    g = jitcache.compiled(f)
+    assert g.is_a("External") and g.name() == "f"
+    for x in ([0.3, 2.0], [-1.2, 0.0], [4.0, 1e-300]):
+        assert np.array_equal(np.asarray(g(x)), np.asarray(f(x)))  # same IEEE arithmetic
+    assert len(_libs(cache)) == 1 and oct(cache.stat().st_mode & 0o777) == "0o700"
+    jitcache.compiled(f)  # the same source: the same library
+    assert len(_libs(cache)) == 1
+    jitcache.compiled(_fn(k=4.0))  # another constant: another source, another library
+    assert len(_libs(cache)) == 2
+
+
+def test_a_later_process_loads_the_library_without_a_compiler(cache, tmp_path):
+    """The point of the cache: a second process with the same graph finds the library
+    (here no gcc is on PATH, so compiling would fail and warn)."""
+    code = textwrap.dedent(
+        """
+        import numpy as np, ehsvctl
+        from ehsvctl.eha import integrators
+        r = ehsvctl.EHA("C5").simulate(t_end=0.3, solver="fast")
+        print(r.stats["solver"], r.stats["jit"], integrators.jit_broken(), repr(float(r["x"][-1])))
+        """
+    )
+    env = dict(os.environ, EHSVCTL_CACHE_DIR=str(cache.parent))
+    first = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                           text=True, timeout=300)  # fmt: skip
+    assert first.returncode == 0, first.stderr[-2000:]
+    assert first.stdout.split()[:3] == ["rosenbrock", "True", "False"]
+    n = len(_libs(cache))
+    assert n == 2  # the integrator and the output map
+    again = subprocess.run([sys.executable, "-W", "error::RuntimeWarning", "-c", code],
+                           env=dict(env, PATH=str(tmp_path)),
+                           capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert again.stdout == first.stdout  # same solver, compiled, same result to the bit
+    assert len(_libs(cache)) == n
+
+
+def test_without_a_compiler_it_is_a_compile_error_and_nothing_is_left(cache, monkeypatch):
+    monkeypatch.setenv("EHSVCTL_CC", "/nonexistent/cc")
+    with pytest.raises(jitcache.CompileError, match="/nonexistent/cc"):
+        jitcache.compiled(_fn("nocc"))
+    assert list(cache.iterdir()) == []
+
+
+def test_a_damaged_library_is_compiled_again(cache):
+    f = _fn("dmg")
+    jitcache.compiled(f)
+    (lib,) = cache.glob("cf-dmg-*.so")
+    lib.write_bytes(b"\x7fELF not really")  # a truncated or foreign file
+    g = jitcache.compiled(f)  # (dlopen caches by path only what it loaded)
+    assert np.array_equal(np.asarray(g([0.5, 2.0])), np.asarray(f([0.5, 2.0])))
+    assert lib.read_bytes()[:4] == b"\x7fELF" and lib.stat().st_size > 1000
+
+
+def test_off_compiles_into_the_scratch_directory(tmp_path, monkeypatch):
+    from ehsvctl import _scratch
+
+    monkeypatch.setenv("EHSVCTL_CACHE_DIR", "off")
+    monkeypatch.setenv("HOME", str(tmp_path))
+    monkeypatch.delenv("XDG_CACHE_HOME", raising=False)
+    assert jitcache.cache_dir() is None
+    jitcache.compiled(_fn("offf"))
+    assert list(_scratch.scratch_dir().glob("cf-offf-*.so"))
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_default_folder_follows_xdg_then_home(tmp_path, monkeypatch):
+    monkeypatch.delenv("EHSVCTL_CACHE_DIR", raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path / "h"))
+    monkeypatch.delenv("XDG_CACHE_HOME", raising=False)
+    assert jitcache.cache_dir() == tmp_path / "h" / ".cache" / "ehsvctl" / "jit"
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "x"))
+    assert jitcache.cache_dir() == tmp_path / "x" / "ehsvctl" / "jit"
+
+
+def test_the_folder_keeps_the_most_recently_used(cache, monkeypatch):
+    monkeypatch.setattr(jitcache, "KEEP", 2)
+    for k, name in enumerate(("ka", "kb", "kc")):
+        jitcache.compiled(_fn(name))
+        for p in cache.glob(f"cf-{name}-*.so"):  # distinct, increasing use times
+            os.utime(p, (1e9 + k, 1e9 + k))
+    jitcache.compiled(_fn("ka"))  # used again: now the newest
+    names = {p.split("-")[1] for p in _libs(cache)}
+    assert names == {"ka", "kc"}
+    leftover = cache / ".tmp-dead.so"  # what a compile killed an hour ago leaves
+    leftover.write_bytes(b"")
+    os.utime(leftover, (1e9, 1e9))
+    jitcache.compiled(_fn("kd"))
+    assert not leftover.exists()
+
+
+def _compile_in_child(q):
+    g = jitcache.compiled(_fn("race"))
+    q.put(float(g([1.0, 4.0])[1]))
+
+
+def test_processes_compiling_the_same_function_at_once_agree(cache):
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+    procs = [ctx.Process(target=_compile_in_child, args=(q,)) for _ in range(3)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(120)
+        assert p.exitcode == 0
+    assert [q.get(timeout=5) for _ in procs] == [2.0, 2.0, 2.0]
+    assert len(_libs(cache)) == 1 and not list(cache.glob(".tmp-*"))
+
+
+def test_the_compiled_fast_solver_equals_casadis_own_jit(cache):
+    """The cached library is the code CasADi's JIT compiles: the C5 seed bench with
+    solver='fast' through it equals the Rosenbrock integrator built with jit=True."""
+    from ehsvctl.eha import EHA, integrators, seed_scenario
+
+    eha = EHA("C5", mass=333.0)
+    res = eha.simulate(seed_scenario(), solver="fast")
+    keys = [k for k in integrators._CACHE if k[0] == eha.cache_key and k[1] == "rosenbrock"]
+    (plan_key,) = keys
+    tout, groups, opts = np.frombuffer(plan_key[2]), plan_key[3], dict(plan_key[4])
+    sopts = integrators._options(eha, "rosenbrock", dict(opts, jit=True), groups)
+    dae = integrators.cut_exp_tails(eha.dae("closed").dae_dict(), integrators.EXP_FLOOR)
+    from ehsvctl._scratch import jit_workdir
+
+    with jit_workdir():
+        F = ca.integrator("own", "rosenbrock", dae, 0.0, tout, sopts)
+    B = integrators.cached(plan_key)
+    assert B.f.is_a("External") and B.compiled
+    u = B.args["u"][0].reshape(B.args["u"][1], order="F")
+    x0 = eha.initial_state(0.02, 0.0, 20e6)[0]
+    ours, own = B.f(x0=x0, u=u)["xf"], F(x0=x0, u=u)["xf"]
+    assert np.array_equal(np.asarray(ours), np.asarray(own))
+    assert res.stats["solver"] == "rosenbrock" and res.stats["jit"]
