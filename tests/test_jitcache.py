@@ -166,3 +166,33 @@ def test_the_compiled_fast_solver_equals_casadis_own_jit(cache):
     ours, own = B.f(x0=x0, u=u)["xf"], F(x0=x0, u=u)["xf"]
     assert np.array_equal(np.asarray(ours), np.asarray(own))
     assert res.stats["solver"] == "rosenbrock" and res.stats["jit"]
+
+
+def test_a_cache_folder_that_cannot_be_written_falls_back_to_the_scratch_dir(cache):
+    from ehsvctl import _scratch
+
+    cache.parent.mkdir(parents=True)
+    cache.write_text("a file where the folder should be")  # mkdir and writes fail
+    g = jitcache.compiled(_fn("rofs"))
+    assert np.array_equal(np.asarray(g([0.2, 3.0])), np.asarray(_fn("rofs")([0.2, 3.0])))
+    assert list(_scratch.scratch_dir().glob("cf-rofs-*.so"))
+
+
+def test_a_full_cache_folder_falls_back_to_the_scratch_dir(cache, monkeypatch):
+    """A write that fails in the cache folder (disk full; root ignores permissions,
+    so the failure is injected) compiles into the process's scratch directory."""
+    import errno
+
+    from ehsvctl import _scratch
+
+    real = jitcache._compile
+
+    def full_disk(src, cmd, target):
+        if cache in target.parents:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(src, cmd, target)
+
+    monkeypatch.setattr(jitcache, "_compile", full_disk)
+    g = jitcache.compiled(_fn("full"))
+    assert float(g([0.0, 4.0])[1]) == 2.0
+    assert list(_scratch.scratch_dir().glob("cf-full-*.so")) and not _libs(cache)

@@ -8,17 +8,18 @@ the C (``casadi.CodeGenerator``), names the shared library after the SHA-256
 of that source, the compiler command and the platform, and loads it with
 ``casadi.external``.  A later process that generates the same source (the
 same model graph, output grid, options and solver; a study's factor values
-are parameters, not part of the source) loads the library in ~1 ms.
+are parameters, not part of the source) loads the library in milliseconds.
 
 Where: ``$EHSVCTL_CACHE_DIR/jit`` if that variable is set (``off`` or the
 empty string: no persistent cache, each library is compiled into the
 process's scratch directory), else ``$XDG_CACHE_HOME/ehsvctl/jit``, else
-``~/.cache/ehsvctl/jit``.  A library is compiled in a private temporary file
-and renamed into place, so concurrent processes never see a partial one; a
-library that does not load, or whose signature differs from the Function's,
-is compiled again.  The folder keeps the :data:`KEEP` most recently used
-libraries (a few hundred kB each).  Only libraries of this name scheme are
-ever removed.
+``~/.cache/ehsvctl/jit``; where that folder cannot be written (read-only, full),
+the process's scratch directory.  The compiler is ``$EHSVCTL_CC`` (default
+gcc).  A library is compiled in a private temporary file and renamed into
+place, so concurrent processes never see a partial one; a library that does
+not load, or whose signature differs from the Function's, is compiled again.
+The folder keeps the :data:`KEEP` most recently used libraries (70-300 kB
+each).  Only files of this name scheme are ever removed.
 """
 
 from __future__ import annotations
@@ -63,6 +64,7 @@ def cache_dir() -> Path | None:
 
 
 def _compiler() -> list[str]:
+    """The C compiler: ``$EHSVCTL_CC``, else gcc (as CasADi's ``shell`` JIT)."""
     return [os.environ.get("EHSVCTL_CC", "gcc")]
 
 
@@ -163,6 +165,20 @@ def _load(name: str, lib: Path, f: ca.Function) -> ca.Function | None:
     return g if _same_signature(f, g) else None
 
 
+def _load_or_compile(f: ca.Function, src: str, cmd: list[str], lib: Path):
+    """(Function, library path): ``lib`` loaded, compiled first if absent or damaged."""
+    name = f.name()
+    g = _load(name, lib, f)
+    if g is None:  # absent, damaged or foreign: compile it (again)
+        with contextlib.suppress(FileNotFoundError):
+            lib.unlink()
+        _compile(src, cmd, lib)
+        g = _load(name, lib, f)
+        if g is None:
+            raise CompileError(f"the compiled library {lib} does not load as {name}")
+    return g, lib
+
+
 def compiled(f: ca.Function) -> ca.Function:
     """``f`` as a compiled shared library (from the disk cache when there).
 
@@ -176,15 +192,18 @@ def compiled(f: ca.Function) -> ca.Function:
     cmd = _compiler()
     key = _key(src, cmd)
     folder, persistent = _folder()
-    lib = folder / f"{_PREFIX}{name}-{key}.so"
-    g = _load(name, lib, f)
-    if g is None:  # absent, damaged or foreign: compile it (again)
-        with contextlib.suppress(OSError):
-            lib.unlink()
-        _compile(src, cmd, lib)
-        g = _load(name, lib, f)
-        if g is None:
-            raise CompileError(f"the compiled library {lib} does not load as {name}")
+    try:
+        g, lib = _load_or_compile(f, src, cmd, folder / f"{_PREFIX}{name}-{key}.so")
+    except OSError as exc:  # the cache folder is full or read-only: this process only
+        if not persistent:
+            raise CompileError(f"cannot write the compiled library: {exc}") from None
+        from .._scratch import scratch_dir
+
+        folder, persistent = scratch_dir(), False
+        try:
+            g, lib = _load_or_compile(f, src, cmd, folder / f"{_PREFIX}{name}-{key}.so")
+        except OSError as exc2:
+            raise CompileError(f"cannot write the compiled library: {exc2}") from None
     if persistent:
         with contextlib.suppress(OSError):
             now = time.time()
