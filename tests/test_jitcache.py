@@ -196,3 +196,20 @@ def test_a_full_cache_folder_falls_back_to_the_scratch_dir(cache, monkeypatch):
     g = jitcache.compiled(_fn("full"))
     assert float(g([0.0, 4.0])[1]) == 2.0
     assert list(_scratch.scratch_dir().glob("cf-full-*.so")) and not _libs(cache)
+
+
+def test_the_enclosing_budget_stops_gcc(cache):
+    """gcc runs under the command's budget: past it, gcc is killed and the budget's
+    BudgetExceeded names it; no library is left behind (gcc is slowed by a huge source)."""
+    from ehsvctl import guard
+    from ehsvctl.errors import BudgetExceeded
+
+    x = ca.SX.sym("x")
+    y = x
+    for k in range(20000):  # ~2-10 s of gcc -O2
+        y = ca.sin(y) * (1.0 + k * 1e-9) + ca.cos(y + k)
+    f = ca.Function("slowcc", [x], [y])
+    with pytest.raises(BudgetExceeded, match=r"compile stopped .* budget max_wall_time=0.3 s"):
+        with guard.budget("simulate", "C5", 0.3):
+            jitcache.compiled(f)
+    assert not _libs(cache) and not list(cache.glob(".tmp-*"))

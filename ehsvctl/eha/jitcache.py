@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import math
 import os
 import platform
 import shutil
@@ -35,6 +36,8 @@ import time
 from pathlib import Path
 
 import casadi as ca
+
+from .. import guard
 
 __all__ = ["compiled", "cache_dir", "clear", "CompileError", "KEEP", "FLAGS"]
 
@@ -103,15 +106,21 @@ def _compile(src: str, cmd: list[str], target: Path) -> None:
     c_file = tmp[:-3] + ".c"
     try:
         Path(c_file).write_text(src)
+        left = guard.remaining()  # the enclosing budget (--max-time) bounds gcc too
         try:
             run = subprocess.run(
                 [*cmd, *FLAGS, c_file, "-o", tmp, "-lm"],
                 capture_output=True,
                 text=True,
                 check=False,
+                timeout=max(left, 0.01) if left < math.inf else None,
             )
         except OSError as exc:  # no compiler on PATH
             raise CompileError(f"{cmd[0]}: {exc.strerror or exc}") from None
+        except subprocess.TimeoutExpired:  # gcc is killed; the budget names itself
+            with guard.budget("compile", target.name.split("-")[1]) as b:
+                b.check()
+            raise
         if run.returncode != 0:
             last = (run.stderr.strip().splitlines() or ["(no message)"])[-1]
             raise CompileError(f"{cmd[0]} exited {run.returncode}: {last}")
