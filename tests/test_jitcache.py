@@ -213,3 +213,21 @@ def test_the_enclosing_budget_stops_gcc(cache):
         with guard.budget("simulate", "C5", 0.3):
             jitcache.compiled(f)
     assert not _libs(cache) and not list(cache.glob(".tmp-*"))
+    # no compiler pass (cc1 runs as gcc's child) outlives the call
+    assert _running_on(str(cache)) == []
+
+
+def _running_on(path: str) -> list[str]:
+    """Command lines of live (not zombie) processes that name ``path`` (Linux /proc)."""
+    from pathlib import Path
+
+    out = []
+    for d in Path("/proc").glob("[0-9]*"):
+        try:
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            state = (d / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (OSError, IndexError):
+            continue
+        if path in cmd and state != "Z":
+            out.append(cmd)
+    return out

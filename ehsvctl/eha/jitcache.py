@@ -30,6 +30,7 @@ import math
 import os
 import platform
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -99,6 +100,37 @@ def _same_signature(a: ca.Function, b: ca.Function) -> bool:
     )
 
 
+def _run(argv: list[str], name: str) -> tuple[int, str]:
+    """Run the compiler; (exit code, stderr).  Bounded by the enclosing budget.
+
+    gcc runs its passes (cc1, as, ld) as children: it gets a process group of
+    its own, and the whole group is killed if the budget runs out, on Ctrl-C or
+    on any other exception, so no compiler pass outlives the call.
+    """
+    left = guard.remaining()  # the enclosing budget (--max-time) bounds gcc too
+    try:
+        proc = subprocess.Popen(
+            argv,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
+    except OSError as exc:  # no compiler on PATH
+        raise CompileError(f"{argv[0]}: {exc.strerror or exc}") from None
+    try:
+        _, err = proc.communicate(timeout=max(left, 0.01) if left < math.inf else None)
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        if isinstance(exc, subprocess.TimeoutExpired):  # the budget names itself
+            with guard.budget("compile", name) as b:
+                b.check()
+        raise
+    return proc.returncode, err
+
+
 def _compile(src: str, cmd: list[str], target: Path) -> None:
     """Compile ``src`` into ``target`` through a temporary file beside it."""
     fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".so", dir=target.parent)
@@ -106,24 +138,10 @@ def _compile(src: str, cmd: list[str], target: Path) -> None:
     c_file = tmp[:-3] + ".c"
     try:
         Path(c_file).write_text(src)
-        left = guard.remaining()  # the enclosing budget (--max-time) bounds gcc too
-        try:
-            run = subprocess.run(
-                [*cmd, *FLAGS, c_file, "-o", tmp, "-lm"],
-                capture_output=True,
-                text=True,
-                check=False,
-                timeout=max(left, 0.01) if left < math.inf else None,
-            )
-        except OSError as exc:  # no compiler on PATH
-            raise CompileError(f"{cmd[0]}: {exc.strerror or exc}") from None
-        except subprocess.TimeoutExpired:  # gcc is killed; the budget names itself
-            with guard.budget("compile", target.name.split("-")[1]) as b:
-                b.check()
-            raise
-        if run.returncode != 0:
-            last = (run.stderr.strip().splitlines() or ["(no message)"])[-1]
-            raise CompileError(f"{cmd[0]} exited {run.returncode}: {last}")
+        code, err = _run(cmd + [*FLAGS, c_file, "-o", tmp, "-lm"], target.name.split("-")[1])
+        if code != 0:
+            last = (err.strip().splitlines() or ["(no message)"])[-1]
+            raise CompileError(f"{cmd[0]} exited {code}: {last}")
         os.replace(tmp, target)  # atomic: a reader sees no library or the whole one
     finally:
         for p in (tmp, c_file):
