@@ -118,16 +118,16 @@ def _run(argv: list[str], name: str) -> tuple[int, str]:
         )
     except OSError as exc:  # no compiler on PATH
         raise CompileError(f"{argv[0]}: {exc.strerror or exc}") from None
-    try:
-        _, err = proc.communicate(timeout=max(left, 0.01) if left < math.inf else None)
-    except BaseException as exc:
-        with contextlib.suppress(OSError):
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-        if isinstance(exc, subprocess.TimeoutExpired):  # the budget names itself
-            with guard.budget("compile", name) as b:
-                b.check()
-        raise
+    with proc:  # closes the pipe and reaps gcc whatever happens
+        try:
+            _, err = proc.communicate(timeout=max(left, 0.01) if left < math.inf else None)
+        except BaseException as exc:
+            with contextlib.suppress(OSError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            if isinstance(exc, subprocess.TimeoutExpired):  # the budget names itself
+                with guard.budget("compile", name) as b:
+                    b.check()
+            raise
     return proc.returncode, err
 
 
