@@ -221,6 +221,25 @@ def test_dae_names_scales_and_outputs():
     assert mh.state_names[-2:] == ("p1", "p2") and mh.z.numel() == 0
 
 
+@pytest.mark.parametrize("valve", ["C5", "HF"])
+def test_dae_in_mx_symbols_is_the_sx_graph(valve):
+    """``dae(sym=ca.MX)`` builds the graph in MX (what an MX user embeds it in) and
+    it is the SX graph: the same right-hand sides at a state, input and load."""
+    eha = EHA(valve)
+    sx, mx = eha.dae("closed", ca.SX), eha.dae("closed", ca.MX)
+    assert isinstance(mx.x, ca.MX) and isinstance(mx.ode, ca.MX)
+    assert isinstance(sx.x, ca.SX)
+    x = eha.initial_state(0.01, 2e3, 20e6)[0] + 0.01
+    z = np.zeros(sx.z.numel()) if sx.z.numel() == 0 else np.full(sx.z.numel(), 1e7)
+    u = [0.012, 2e3, 20e6]
+    vals = []
+    for m in (sx, mx):
+        f = ca.Function("f", [m.x, m.z, m.u], [m.ode, m.alg])
+        vals.append([np.asarray(r) for r in f(x, z, u)])
+    for a, b in zip(*vals, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=0)
+
+
 def test_simulate_result_columns_stats_and_plot(tmp_path):
     import matplotlib
 
