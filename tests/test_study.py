@@ -363,8 +363,8 @@ def test_resume_after_sigkill_gives_the_uninterrupted_table(tmp_path, capsys):
             "--no-progress",
         ],  # fmt: skip
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        start_new_session=True,
+        stderr=subprocess.DEVNULL,  # a pipe nobody reads: left open, its ResourceWarning
+        start_new_session=True,  # surfaced in a later in-process CLI test's stderr
     )
     partial = out / ".study-partial"
     deadline = time.monotonic() + 120
