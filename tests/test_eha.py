@@ -221,6 +221,25 @@ def test_dae_names_scales_and_outputs():
     assert mh.state_names[-2:] == ("p1", "p2") and mh.z.numel() == 0
 
 
+@pytest.mark.parametrize(
+    "valve, compressible",
+    [
+        (v, c)
+        for v in ehsvctl.VALVE_MODELS
+        for c in (False, True)
+        if not (c and v in ("C1", "C2", "C3"))
+    ],
+)
+def test_dae_has_one_algebraic_residual_per_algebraic_unknown(valve, compressible):
+    """An index-1 DAE: alg has z's shape, empty where the law is explicit or the
+    chambers are states (what ``EHADae.function`` returns beside the ode)."""
+    m = EHA(valve, compressible=compressible).dae()
+    assert m.alg.shape == m.z.shape
+    f = m.function()
+    assert f.size_out("alg") == f.size_in("z") == m.z.shape
+    assert (m.z.numel() > 0) == (valve == "HF" and not compressible)
+
+
 @pytest.mark.parametrize("valve", ["C5", "HF"])
 def test_dae_in_mx_symbols_is_the_sx_graph(valve):
     """``dae(sym=ca.MX)`` builds the graph in MX (what an MX user embeds it in) and
