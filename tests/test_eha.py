@@ -235,6 +235,7 @@ def test_dae_has_one_algebraic_residual_per_algebraic_unknown(valve, compressibl
     chambers are states (what ``EHADae.function`` returns beside the ode)."""
     m = EHA(valve, compressible=compressible).dae()
     assert m.alg.shape == m.z.shape
+    assert isinstance(m.alg_names, tuple) and len(m.alg_names) == m.z.numel()
     f = m.function()
     assert f.size_out("alg") == f.size_in("z") == m.z.shape
     assert (m.z.numel() > 0) == (valve == "HF" and not compressible)
