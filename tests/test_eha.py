@@ -241,6 +241,20 @@ def test_dae_has_one_algebraic_residual_per_algebraic_unknown(valve, compressibl
     assert (m.z.numel() > 0) == (valve == "HF" and not compressible)
 
 
+def test_a_valve_law_instance_with_valve_params_is_that_law_changed():
+    """EHA(law, valve_params=...) keeps the law's class and its other parameters and
+    equals the EHA built from the law's name with the same change."""
+    law = ehsvctl.valve("C5", clk=4e-13)
+    eha = EHA(law, valve_params={"xss": 1.2e-4})
+    assert type(eha.valve) is type(law)
+    assert eha.valve.params.xss == 1.2e-4 and eha.valve.params.clk == 4e-13
+    assert law.params.xss != 1.2e-4  # the given law itself is untouched
+    same = EHA("C5", valve_params={"xss": 1.2e-4, "clk": 4e-13})
+    assert eha.valve.params == same.valve.params
+    args = (2e-4, 0.02, 2e7)
+    assert float(eha.valve.p12(*args)) == float(same.valve.p12(*args))
+
+
 @pytest.mark.parametrize("valve", ["C5", "HF"])
 def test_dae_in_mx_symbols_is_the_sx_graph(valve):
     """``dae(sym=ca.MX)`` builds the graph in MX (what an MX user embeds it in) and
