@@ -334,7 +334,8 @@ def test_the_cache_tells_parameter_sets_apart():
     [
         (dict(valve="C9"), "unknown valve model"),
         (dict(valve="C5", mass=-1.0), "mass"),
-        (dict(valve="C5", masss=1.0), "unknown parameter"),
+        # the whole message: the key, whose it is, and what is allowed
+        (dict(valve="C5", masss=1.0), r"^unknown parameter\(s\) masss for EHA; allowed: area, "),
         (dict(valve="C5", f_static=100.0, f_dynamic=200.0), "f_dynamic"),
         (dict(valve="C5", x_min=0.01), "stroke"),
         (dict(valve="C1", compressible=True), "no flow form"),
