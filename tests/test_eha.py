@@ -341,6 +341,7 @@ def test_the_cache_tells_parameter_sets_apart():
         (dict(valve="C1", compressible=True), "no flow form"),
         (dict(valve="C3", compressible=True), "no flow form"),
         (dict(valve="C5", compressible="yes"), "boolean"),
+        (dict(valve="C5", params={"mass": 300.0}), r"^EHA params must be EHAParams, got dict$"),
     ],
 )
 def test_bad_parameters_raise_valueerror(kwargs, words):
