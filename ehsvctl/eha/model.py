@@ -164,8 +164,6 @@ class EHA:
             params = EHAParams.from_dict(overrides, where=" for EHA")
         elif overrides:
             params = params.replace(**overrides)
-        if not isinstance(params, EHAParams):
-            raise ValueError(f"EHA params must be EHAParams, got {type(params).__name__}")
         self.params = params
         self._check_valve()
         #: identifies (law, valve params, EHA params) in the integrator cache
