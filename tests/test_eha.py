@@ -11,6 +11,10 @@ from ehsvctl.eha import components as cp
 from ehsvctl.eha.results import COLUMNS
 
 P = EHAParams()
+#: every law rigid, and compressible where it has a flow form to drive the chambers
+LAW_MODES = [(v, False) for v in ehsvctl.VALVE_MODELS] + [
+    (v, True) for v in ehsvctl.valves.FLOW_FORM_MODELS
+]
 
 
 # -- smooth primitives ------------------------------------------------------------
@@ -221,15 +225,7 @@ def test_dae_names_scales_and_outputs():
     assert mh.state_names[-2:] == ("p1", "p2") and mh.z.numel() == 0
 
 
-@pytest.mark.parametrize(
-    "valve, compressible",
-    [
-        (v, c)
-        for v in ehsvctl.VALVE_MODELS
-        for c in (False, True)
-        if not (c and v in ("C1", "C2", "C3"))
-    ],
-)
+@pytest.mark.parametrize("valve, compressible", LAW_MODES)
 def test_dae_has_one_algebraic_residual_per_algebraic_unknown(valve, compressible):
     """An index-1 DAE: alg has z's shape, empty where the law is explicit or the
     chambers are states (what ``EHADae.function`` returns beside the ode)."""
@@ -482,15 +478,7 @@ def test_jit_without_compiler_falls_back_with_one_warning(tmp_path, solver):
     assert out.stdout.split()[-3:] == ["1", "False", "0.4"]
 
 
-@pytest.mark.parametrize(
-    "valve, compressible",
-    [
-        (v, c)
-        for v in ehsvctl.VALVE_MODELS
-        for c in (False, True)
-        if not (c and v in ("C1", "C2", "C3"))
-    ],
-)
+@pytest.mark.parametrize("valve, compressible", LAW_MODES)
 def test_rest_state_stays_at_rest(valve, compressible):
     """Command equal to the initial position, no load: the initial state is an
     exact equilibrium (valve at null, P12 = 0), so nothing moves."""
