@@ -187,10 +187,10 @@ def test_a_full_cache_folder_falls_back_to_the_scratch_dir(cache, monkeypatch):
 
     real = jitcache._compile
 
-    def full_disk(src, cmd, target):
+    def full_disk(src, cmd, target, name):
         if cache in target.parents:
             raise OSError(errno.ENOSPC, "No space left on device")
-        return real(src, cmd, target)
+        return real(src, cmd, target, name)
 
     monkeypatch.setattr(jitcache, "_compile", full_disk)
     g = jitcache.compiled(_fn("full"))

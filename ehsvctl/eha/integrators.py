@@ -297,20 +297,18 @@ def build(eha, plugin: str, tout: np.ndarray, opts: dict, groups=None, ramp: boo
     if plugin == "rosenbrock" and EXP_FLOOR is not None:
         dae = cut_exp_tails(dae, EXP_FLOOR)
     name = f"eha_{eha.name}"
-    try:
-        if "jit" in sopts and plugin == "rosenbrock":
-            # generated as a whole: compiled once per machine (jitcache)
-            F = compile_or_vm(ca.integrator(name, plugin, dae, 0.0, tout, _no_jit(sopts)))
-        elif "jit" in sopts:  # SUNDIALS: CasADi JITs its rhs and Jacobians
+    if "jit" in sopts and plugin == "rosenbrock":
+        # generated as a whole: compiled once per machine (jitcache)
+        F = compile_or_vm(ca.integrator(name, plugin, dae, 0.0, tout, _no_jit(sopts)))
+    elif "jit" in sopts:  # SUNDIALS: CasADi JITs its rhs and Jacobians
+        try:
             with jit_workdir():  # gcc's temporaries in the private scratch dir
                 F = ca.integrator(name, plugin, dae, 0.0, tout, sopts)
-        else:
-            F = ca.integrator(name, plugin, dae, 0.0, tout, sopts)
-    except RuntimeError as exc:
-        if "jit" not in sopts:
-            raise
-        _broken(exc)
-        F = ca.integrator(name, plugin, dae, 0.0, tout, _no_jit(sopts))
+        except RuntimeError as exc:
+            _broken(exc)
+            F = ca.integrator(name, plugin, dae, 0.0, tout, _no_jit(sopts))
+    else:
+        F = ca.integrator(name, plugin, dae, 0.0, tout, sopts)
     names_in: tuple[str, ...] = ("x0", "u", "z0") if eha.implicit else ("x0", "u")
     if "p" in dae:
         names_in += ("p",)

@@ -29,7 +29,6 @@ import hashlib
 import math
 import os
 import platform
-import shutil
 import signal
 import subprocess
 import tempfile
@@ -40,7 +39,7 @@ import casadi as ca
 
 from .. import guard
 
-__all__ = ["compiled", "cache_dir", "clear", "CompileError", "KEEP", "FLAGS"]
+__all__ = ["compiled", "cache_dir", "CompileError", "KEEP", "FLAGS"]
 
 #: gcc flags of every compiled Function: -O2 as CasADi's JIT; -fno-math-errno lets
 #: sqrt compile to one instruction (same IEEE results, bit for bit; 9 % off the C5
@@ -131,14 +130,14 @@ def _run(argv: list[str], name: str) -> tuple[int, str]:
     return proc.returncode, err
 
 
-def _compile(src: str, cmd: list[str], target: Path) -> None:
-    """Compile ``src`` into ``target`` through a temporary file beside it."""
+def _compile(src: str, cmd: list[str], target: Path, name: str) -> None:
+    """Compile ``src`` (Function ``name``) into ``target`` through a temporary file beside it."""
     fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".so", dir=target.parent)
     os.close(fd)
     c_file = tmp[:-3] + ".c"
     try:
         Path(c_file).write_text(src)
-        code, err = _run(cmd + [*FLAGS, c_file, "-o", tmp, "-lm"], target.name.split("-")[1])
+        code, err = _run(cmd + [*FLAGS, c_file, "-o", tmp, "-lm"], name)
         if code != 0:
             last = (err.strip().splitlines() or ["(no message)"])[-1]
             raise CompileError(f"{cmd[0]} exited {code}: {last}")
@@ -192,18 +191,18 @@ def _load(name: str, lib: Path, f: ca.Function) -> ca.Function | None:
     return g if _same_signature(f, g) else None
 
 
-def _load_or_compile(f: ca.Function, src: str, cmd: list[str], lib: Path):
-    """(Function, library path): ``lib`` loaded, compiled first if absent or damaged."""
+def _load_or_compile(f: ca.Function, src: str, cmd: list[str], lib: Path) -> ca.Function:
+    """``lib`` loaded as ``f``, compiled first if absent or damaged."""
     name = f.name()
     g = _load(name, lib, f)
     if g is None:  # absent, damaged or foreign: compile it (again)
         with contextlib.suppress(FileNotFoundError):
             lib.unlink()
-        _compile(src, cmd, lib)
+        _compile(src, cmd, lib, name)
         g = _load(name, lib, f)
         if g is None:
             raise CompileError(f"the compiled library {lib} does not load as {name}")
-    return g, lib
+    return g
 
 
 def compiled(f: ca.Function) -> ca.Function:
@@ -217,38 +216,21 @@ def compiled(f: ca.Function) -> ca.Function:
     cg.add(f)
     src = cg.dump()
     cmd = _compiler()
-    key = _key(src, cmd)
+    lib_name = f"{_PREFIX}{name}-{_key(src, cmd)}.so"
     folder, persistent = _folder()
-    try:
-        g, lib = _load_or_compile(f, src, cmd, folder / f"{_PREFIX}{name}-{key}.so")
-    except OSError as exc:  # the cache folder is full or read-only: this process only
-        if not persistent:
-            raise CompileError(f"cannot write the compiled library: {exc}") from None
-        from .._scratch import scratch_dir
-
-        folder, persistent = scratch_dir(), False
+    while True:
         try:
-            g, lib = _load_or_compile(f, src, cmd, folder / f"{_PREFIX}{name}-{key}.so")
-        except OSError as exc2:
-            raise CompileError(f"cannot write the compiled library: {exc2}") from None
+            g = _load_or_compile(f, src, cmd, folder / lib_name)
+            break
+        except OSError as exc:  # a full or read-only cache folder: this process only
+            if not persistent:
+                raise CompileError(f"cannot write the compiled library: {exc}") from None
+            from .._scratch import scratch_dir
+
+            folder, persistent = scratch_dir(), False
     if persistent:
         with contextlib.suppress(OSError):
             now = time.time()
-            os.utime(lib, (now, now))  # most recently used
+            os.utime(folder / lib_name, (now, now))  # most recently used
             _prune(folder)
     return g
-
-
-def clear(folder: Path | None = None) -> int:
-    """Remove the cached libraries (of ``folder``, default :func:`cache_dir`); their count."""
-    d = folder if folder is not None else cache_dir()
-    n = 0
-    if d is not None and d.is_dir():
-        for p in d.glob(f"{_PREFIX}*.so"):
-            with contextlib.suppress(OSError):
-                p.unlink()
-                n += 1
-        with contextlib.suppress(OSError):
-            if not any(d.iterdir()):
-                shutil.rmtree(d)
-    return n
