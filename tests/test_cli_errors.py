@@ -781,6 +781,38 @@ def test_parent_kills_a_command_that_ignores_its_budget(tmp_path):
     assert len(lines) == 1 and "past its --max-time budget" in lines[0], r.stderr
 
 
+@pytest.mark.parametrize("code", [0, 3])
+def test_the_supervised_command_ends_with_python_s_clean_up(tmp_path, code):
+    """The command's child leaves with ``os._exit`` (no module teardown), but
+    only after what ``Py_Finalize`` would do first: a non-daemon thread is
+    joined (its file written), atexit handlers run, buffered stdout is
+    flushed; the exit code is the command's."""
+    prog = textwrap.dedent(
+        f"""
+        import atexit, pathlib, sys, threading, time
+        from ehsvctl.cli import _supervise
+        out = pathlib.Path({str(tmp_path)!r})
+        def command(argv):
+            def late():
+                time.sleep(0.3)
+                (out / "thread").write_text("joined")
+            threading.Thread(target=late).start()
+            atexit.register(lambda: (out / "atexit").write_text("ran"))
+            sys.stdout.write("buffered, no newline")
+            return {code}
+        sys.exit(_supervise.supervised([], command))
+        """
+    )
+    env = {k: v for k, v in os.environ.items() if k != "EHSVCTL_NO_SUPERVISE"}
+    r = subprocess.run(
+        [sys.executable, "-c", prog], capture_output=True, text=True, timeout=60, env=env
+    )
+    assert r.returncode == code, r.stderr
+    assert r.stdout == "buffered, no newline"
+    assert (tmp_path / "thread").read_text() == "joined"
+    assert (tmp_path / "atexit").read_text() == "ran"
+
+
 def test_a_reader_that_goes_away_is_not_a_failure(tmp_path):
     """``ehsvctl params --toml | head -0``: the reader closes stdout before the
     command writes.  Quiet exit 141 (what a shell reports for SIGPIPE), not the

@@ -14,6 +14,10 @@ command runs in the child, the parent waiting:
 * Past ``--max-time`` plus a grace of 5 s + 5 % (the command's own budget
   fires first and exits 2 with its message): SIGKILL, clean-up, exit 2.
 
+The child ends with ``os._exit`` once its outputs are committed, after
+Python's own clean-up (threads joined, atexit handlers, stdout flushed):
+the interpreter's module teardown would add ~0.3 s to every command.
+
 Where there is no ``fork`` (Windows) or ``EHSVCTL_NO_SUPERVISE`` is set, the
 command runs in-process.
 """
@@ -103,6 +107,29 @@ def _clean(pid: int) -> None:
         print(f"ehsvctl: {note}", file=sys.stderr)
 
 
+def _exit_child(code: int) -> NoReturn:
+    """End the forked command: Python's clean-up, then ``os._exit``.
+
+    By now the command's outputs are committed and closed.  What the
+    interpreter's own teardown would add is freeing every module, ~0.3 s
+    with SciPy, pandas and matplotlib loaded, for nothing: a forked child may
+    leave with ``os._exit``.  First, as ``Py_Finalize`` does: join the
+    threads (``threading._shutdown``; not when interrupted, a thread may be
+    the one stuck), run the atexit handlers, flush stdout and stderr.
+    """
+    import atexit
+    import threading
+
+    shutdown = getattr(threading, "_shutdown", None)
+    if code != 130 and shutdown is not None:
+        shutdown()
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):
+            stream.flush()
+    os._exit(code)
+
+
 def supervised(argv: list[str], run: Callable[[list[str]], int]) -> int:
     """Run ``run(argv)`` in a child process; returns the exit code (see module doc)."""
     if not hasattr(os, "fork") or os.environ.get("EHSVCTL_NO_SUPERVISE"):
@@ -110,16 +137,8 @@ def supervised(argv: list[str], run: Callable[[list[str]], int]) -> int:
     sys.stdout.flush()
     sys.stderr.flush()
     pid = os.fork()
-    if pid == 0:  # the command; its exit runs the usual clean-up (atexit)
-        code = run(argv)
-        if code == 130:  # interrupted: clean up and go, without the slow teardown
-            import atexit
-
-            sys.stdout.flush()
-            sys.stderr.flush()
-            atexit._run_exitfuncs()
-            os._exit(code)
-        return code
+    if pid == 0:  # the command
+        _exit_child(run(argv))
     old = {s: signal.signal(s, _raise_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     old[signal.SIGALRM] = signal.signal(signal.SIGALRM, _raise_stop)
     limit = backstop(argv)
