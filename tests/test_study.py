@@ -300,6 +300,67 @@ def test_output_set_and_processes_match_one_process(tmp_path):
         st.run(tmp_path / "out", workers=1, progress=False)
 
 
+def test_design_drawn_in_the_helper_equals_the_in_process_design(tmp_path):
+    """The pooled runner draws the design in a forked helper while the parent
+    imports the writers: the parent never loads SciPy's samplers, and the
+    table is the in-process design's, bit for bit (LHS and Sobol')."""
+    for method, samples in (("lhs", 7), ("sobol", 4)):
+        spec = StudySpec.from_dict(spec_dict(method=method, samples=samples))
+        prog = (
+            "import json, sys\n"
+            "from ehsvctl.study import StudySpec, local\n"
+            f"spec = StudySpec.from_dict(json.loads({json.dumps(json.dumps(spec.to_dict()))}))\n"
+            "assert 'scipy.stats' not in sys.modules and 'pandas' not in sys.modules\n"
+            "d = local.design_overlapped(spec)\n"
+            "assert 'scipy.stats' not in sys.modules, 'the parent imported the sampler'\n"
+            "assert 'pandas' in sys.modules and 'pyarrow.parquet' in sys.modules\n"
+            f"d.to_parquet({str(tmp_path / 'd.parquet')!r})\n"
+        )
+        r = subprocess.run([sys.executable, "-c", prog], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "d.parquet"), design(spec))
+
+
+def test_spearman_equals_scipy_with_ties():
+    """The rank correlation without SciPy (pandas' average ranks) is scipy's
+    ``spearmanr``, ties included (a metric that saturates)."""
+    from scipy.stats import spearmanr
+
+    from ehsvctl.study.sensitivity import sensitivity
+
+    st = Study.from_dict(spec_dict(samples=40))
+    t = st.design()
+    rng = np.random.default_rng(3)
+    t["x_max"] = np.minimum(t["kp"] + 0.3 * rng.standard_normal(len(t)), 2.2)  # ties at 2.2
+    assert (t["x_max"] == 2.2).sum() > 5
+    sens, skipped = sensitivity(t, st.spec)
+    assert not skipped
+    for f in ("mass", "kp", "clk"):
+        rho = sens.set_index("factor").loc[f, "value"]
+        assert rho == pytest.approx(spearmanr(t[f], t["x_max"]).statistic, abs=1e-14)
+
+
+@pytest.mark.skipif("fork" not in __import__("multiprocessing").get_all_start_methods(),
+                    reason="the figure helper is forked")  # fmt: skip
+def test_figures_drawn_on_two_processes_equal_one_process(tmp_path):
+    import matplotlib.image as mpimg
+
+    from ehsvctl.study.figures import write_figures
+
+    st = Study.from_dict(spec_dict(samples=8, metrics=["x_max", "p12_max"],
+                                   pareto=["x_max", "p12_max"]))  # fmt: skip
+    res = st.run(workers=1, progress=False)
+    for n in (1, 2):
+        (tmp_path / str(n)).mkdir()
+        write_figures(res, tmp_path / str(n), processes=n)
+    names = sorted(p.name for p in (tmp_path / "1").iterdir())
+    assert names == ["indices.png", "pareto.png", "scatter.png"]
+    assert sorted(p.name for p in (tmp_path / "2").iterdir()) == names
+    for name in names:
+        a, b = (mpimg.imread(tmp_path / str(n) / name) for n in (1, 2))
+        assert a.shape == b.shape and np.array_equal(a, b), name
+
+
 @pytest.fixture(scope="module")
 def dask_client():
     distributed = pytest.importorskip("distributed")

@@ -44,18 +44,51 @@ def figure_names(spec) -> tuple[str, ...]:
     return out
 
 
-def write_figures(result, folder) -> None:
+#: the figures a study can write, in the order they are drawn
+KINDS = ("indices", "scatter", "pareto", "roc")
+
+
+def write_figures(result, folder, processes: int = 1) -> None:
+    """Draw the study's figures (:func:`figure_names`) into ``folder``.
+
+    With ``processes`` > 1 and ``fork``, a forked helper draws every other
+    figure (each is ~0.2 s of drawing), inheriting the loaded matplotlib and
+    the sensitivity table, which is computed once, first.
+    """
+    from .local import fork_context
+
+    kinds = [k for k in KINDS if f"{k}.png" in figure_names(result.spec)]
+    _agg()
+    if "indices" in kinds:
+        result.sensitivity()
+    ctx = fork_context() if processes > 1 and len(kinds) > 1 else None
+    if ctx is None:
+        _draw(result, kinds, folder)
+        return
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as helper:
+        theirs = helper.submit(_draw, result, kinds[1::2], folder)
+        _draw(result, kinds[::2], folder)
+        theirs.result()
+
+
+def _agg():
+    """matplotlib with the Agg backend (files, no display)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    for kind in ("indices", "scatter", "pareto", "roc"):
-        name = f"{kind}.png"
-        if name in figure_names(result.spec):
-            fig = result.plot(kind)
-            fig.savefig(folder / name, dpi=110)
-            plt.close(fig)
+    return plt
+
+
+def _draw(result, kinds, folder) -> None:
+    plt = _agg()
+    for kind in kinds:
+        fig = result.plot(kind)
+        fig.savefig(folder / f"{kind}.png", dpi=110)
+        plt.close(fig)
 
 
 def factor_unit(name: str, valves, spec=None) -> str:

@@ -116,9 +116,14 @@ class StudyResult:
         return fn(self, **kwargs)
 
     def save(
-        self, out: str | Path, force: bool = False, names: Sequence[str] | None = None
+        self,
+        out: str | Path,
+        force: bool = False,
+        names: Sequence[str] | None = None,
+        processes: int = 1,
     ) -> Path:
-        """Write the whole output set to ``out`` at once (all files or none)."""
+        """Write the whole output set to ``out`` at once (all files or none);
+        ``processes`` > 1 draws the figures on as many (forked) processes."""
         from ..io import jsonable, output_dir, write_csv
         from .figures import figure_names, write_figures
 
@@ -132,7 +137,7 @@ class StudyResult:
             write_csv(self.table, tmp / "results.csv", self.units())
             # value: 1 for Sobol' indices and Spearman, the metric's unit for Morris
             write_csv(sens, tmp / "sensitivity.csv", dict.fromkeys(sens.columns, "-"))
-            write_figures(self, tmp)
+            write_figures(self, tmp, processes)
             (tmp / "study.json").write_text(json.dumps(jsonable(self.info), indent=2))
         return Path(out)
 

@@ -2,9 +2,10 @@
 
 ``Study.from_toml(path).run(out, client=None)``:
 
-* **local** (default): a pool of forked worker processes, one per core.  The
-  parent builds the parametric models (and JIT code) once before forking, so
-  every worker starts with them; each worker then runs whole chunks.  (CasADi's
+* **local** (default): a pool of forked worker processes, one per core
+  (:mod:`.local`).  The parent builds the parametric models (and JIT code)
+  once before forking, so every worker starts with them; each worker then
+  runs whole chunks, and the study's imports overlap on the cores.  (CasADi's
   thread ``map`` of the chained integrators was measured against it:
   ``benchmarks/study_speed.py``.)  ``workers=1`` runs in the calling process.
 * **Dask** (``client=`` a ``distributed.Client`` or ``scheduler=`` an
@@ -19,15 +20,14 @@ killed study keeps them and ``resume=True`` runs only the missing ones.
 from __future__ import annotations
 
 import math
-import multiprocessing as mp
 import os
 import sys
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from . import engine as en
+from . import local
 from .result import StudyResult
 from .spec import StudySpec
 from .store import ChunkStore
@@ -156,7 +156,8 @@ class Study:
         spec = self.spec
         if workers is not None and (int(workers) != workers or workers < 1):
             raise ValueError(f"workers={workers!r}; allowed: an integer >= 1")
-        design = self.design()
+        pooled = client is None and not scheduler and _n_workers(None, workers) > 1
+        design = local.design_overlapped(spec) if pooled else self.design()
         n = len(design)
         own_client = None
         if client is None and scheduler:
@@ -190,7 +191,7 @@ class Study:
                 if client is not None:
                     kind = "dask"
                     _run_dask(client, spec, todo, finished)
-                elif n_workers == 1 or len(todo) <= 1:
+                elif not pooled or len(todo) <= 1:
                     kind = "serial"
                     eng = en.engine(spec.to_dict(), spec.digest())
                     timing["build_s"] = eng.warm()
@@ -198,7 +199,10 @@ class Study:
                         finished(*en.run_chunk(spec.to_dict(), spec.digest(), k, r)[:2])
                 else:
                     kind = "processes"
-                    timing["build_s"] = _run_pool(spec, todo, n_workers, finished)
+                    figures = names[len(FINAL_NAMES) :] if store is not None else ()
+                    timing["build_s"] = local.run_pool(
+                        spec, todo, n_workers, finished, ("matplotlib.pyplot",) if figures else ()
+                    )
             finally:
                 bar.close()
             timing["run_s"] = time.perf_counter() - t_run - timing["build_s"]
@@ -211,7 +215,7 @@ class Study:
             info = _info(spec, table, timing, kind, n_workers, chunk, len(done), client)
             result = StudyResult(table, spec, info)
             if store is not None:
-                result.save(store.out, force=True, names=names)
+                result.save(store.out, force=True, names=names, processes=2 if pooled else 1)
                 store.close(finished=True)
                 store = None
             return result
@@ -257,44 +261,6 @@ def _bar(progress, total, initial):
         smoothing=0.1,
         mininterval=0.5,
     )
-
-
-def _run_pool(spec, todo, n_workers, finished) -> float:
-    """Forked processes: the parent builds (and warms) once, children inherit it."""
-    spec_dict, digest = spec.to_dict(), spec.digest()
-    eng = en.engine(spec_dict, digest)
-    build = eng.warm()
-    # fork where the platform has it, so workers inherit the built models;
-    # elsewhere each worker builds on its first chunk
-    method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-    ctx = mp.get_context(method)
-    pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx)
-    try:
-        pending = {pool.submit(en.run_chunk, spec_dict, digest, k, r) for k, r in todo}
-        while pending:
-            ready, pending = wait(pending, return_when=FIRST_COMPLETED, timeout=1.0)
-            guard_check()
-            for f in ready:
-                k, rows, _ = f.result()
-                finished(k, rows)
-    except BaseException:
-        # Ctrl-C, the command's budget, a failed write: stop the workers now
-        # (finished chunks are on disk for --resume)
-        for p in list(getattr(pool, "_processes", {}).values()):
-            p.kill()
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    pool.shutdown()
-    return build
-
-
-def guard_check():
-    """Raise the enclosing budget's BudgetExceeded once it is spent."""
-    from .. import guard
-
-    if guard.remaining() <= 0:
-        with guard.budget("study", "study") as b:
-            b.check()
 
 
 def _run_dask(client, spec, todo, finished):

@@ -21,7 +21,7 @@ import warnings
 
 import numpy as np
 
-__all__ = ["design", "unit_sample", "to_values", "salib_problem"]
+__all__ = ["design", "design_values", "unit_sample", "to_values", "salib_problem"]
 
 #: keeps an unbounded normal factor finite where a sampler hits the cube's faces
 _EDGE = 1e-9
@@ -67,10 +67,10 @@ def unit_sample(spec) -> np.ndarray:
 
 def _ppf(f, u):
     """SI values of factor ``f`` at unit-cube coordinates ``u``."""
-    from scipy import stats
-
     u = np.asarray(u, dtype=float)
     if f.dist == "normal":
+        from scipy import stats
+
         if f.lo is None:
             return stats.norm.ppf(np.clip(u, _EDGE, 1 - _EDGE), f.mean, f.std)
         a, b = (f.lo - f.mean) / f.std, (f.hi - f.mean) / f.std
@@ -102,20 +102,34 @@ def to_values(spec, U: np.ndarray) -> np.ndarray:
     return np.column_stack([_column(f, U[:, k]) for k, f in enumerate(spec.factors)])
 
 
-def design(spec):
+def design_values(spec) -> np.ndarray:
+    """The design's factor values (SI), one row per point of one law; object
+    dtype where a factor is categorical or the design is a full factorial."""
+    if spec.method == "full":
+        rows = list(itertools.product(*[_levels(f) for f in spec.factors]))
+        return np.array(rows, dtype=object).reshape(len(rows), len(spec.factors))
+    return to_values(spec, unit_sample(spec))
+
+
+def needs_scipy(spec) -> bool:
+    """Whether drawing the design imports SciPy's samplers or distributions
+    (SALib's samplers import them too)."""
+    return spec.method in ("lhs", "sobol", "morris") or any(
+        f.dist == "normal" for f in spec.factors
+    )
+
+
+def design(spec, values: np.ndarray | None = None):
     """The run table before running: ``run``, ``valve`` and every factor (SI).
 
     Every law of the study gets the same factor rows; runs are numbered law by
-    law (0..N-1).  Deterministic for a given spec (seed included).
+    law (0..N-1).  Deterministic for a given spec (seed included).  ``values``:
+    :func:`design_values` of this spec, drawn elsewhere (another process).
     """
     import pandas as pd
 
     names = list(spec.factor_names)
-    if spec.method == "full":
-        rows = list(itertools.product(*[_levels(f) for f in spec.factors]))
-        X = np.array(rows, dtype=object).reshape(len(rows), len(names))
-    else:
-        X = to_values(spec, unit_sample(spec))
+    X = design_values(spec) if values is None else values
     cols = {
         n: X[:, k].astype(str if f.categorical else float)
         for k, (n, f) in enumerate(zip(names, spec.factors, strict=True))

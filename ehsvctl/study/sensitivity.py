@@ -6,7 +6,9 @@
   elementary effect, in the metric's unit per unit of the factor's range
   mapped to [0, 1]) with its confidence, and ``sigma``.
 * other designs (lhs, mc, full): Spearman rank correlation ``spearman``
-  (no SALib index applies), with a 95 % Fisher-z interval half width.
+  (no SALib index applies: the Pearson correlation of the ranks, ties at
+  their mean rank, as ``scipy.stats.spearmanr``), with a 95 % Fisher-z
+  interval half width.
 
 Rows: ``metric, factor, index, value, conf, valve``.  A metric with failed
 runs (NaN) cannot be analysed by SALib's estimators, which need the complete
@@ -84,14 +86,21 @@ def _indices(spec, problem, U, part, y):
                 yield f, "mu_star", float(si["mu_star"][k]), float(si["mu_star_conf"][k])
                 yield f, "sigma", float(si["sigma"][k]), math.nan
             return
-    from scipy.stats import spearmanr
-
     n = len(y)
+    ry = _ranks(y)
     for f in (f.name for f in spec.factors if not f.categorical):
         x = part[f].to_numpy(dtype=float)
         if np.ptp(x) == 0:
             yield f, "spearman", math.nan, math.nan
             continue
-        rho = float(spearmanr(x, y).statistic)
+        rho = float(np.corrcoef(_ranks(x), ry)[0, 1])
         conf = 1.96 / math.sqrt(n - 3) * (1 - rho**2) if n > 3 else math.nan
         yield f, "spearman", rho, conf
+
+
+def _ranks(v):
+    """Ranks 1..n, ties sharing their mean rank (as ``scipy.stats.rankdata``;
+    pandas', which needs no SciPy import in the study's parent process)."""
+    import pandas as pd
+
+    return pd.Series(v).rank(method="average").to_numpy(dtype=float)
