@@ -48,12 +48,13 @@ def figure_names(spec) -> tuple[str, ...]:
 KINDS = ("indices", "scatter", "pareto", "roc")
 
 
-def write_figures(result, folder, processes: int = 1) -> None:
+def write_figures(result, folder, processes: int = 1, meanwhile=None) -> None:
     """Draw the study's figures (:func:`figure_names`) into ``folder``.
 
     With ``processes`` > 1 and ``fork``, a forked helper draws every other
     figure (each is ~0.2 s of drawing), inheriting the loaded matplotlib and
-    the sensitivity table, which is computed once, first.
+    the sensitivity table, which is computed once, first.  ``meanwhile``: a
+    callable run before this process draws (while the helper draws).
     """
     from .local import fork_context
 
@@ -63,12 +64,16 @@ def write_figures(result, folder, processes: int = 1) -> None:
         result.sensitivity()
     ctx = fork_context() if processes > 1 and len(kinds) > 1 else None
     if ctx is None:
+        if meanwhile is not None:
+            meanwhile()
         _draw(result, kinds, folder)
         return
     from concurrent.futures import ProcessPoolExecutor
 
     with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as helper:
         theirs = helper.submit(_draw, result, kinds[1::2], folder)
+        if meanwhile is not None:
+            meanwhile()
         _draw(result, kinds[::2], folder)
         theirs.result()
 

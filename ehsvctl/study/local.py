@@ -12,8 +12,8 @@ cores instead of queueing on one:
 * the design's sampler (SciPy's ``qmc``, SALib: ~0.5 s of imports) is drawn
   in a forked helper while the parent imports what writes the results
   (pandas, pyarrow: ~0.45 s);
-* the parent imports matplotlib for the figures while the workers run;
-* a forked helper, which inherits it, draws every other figure
+* a forked helper, which inherits the parent's matplotlib, draws every other
+  figure while the parent writes the tables and its own figures
   (:func:`~.figures.write_figures`).
 """
 
@@ -57,17 +57,20 @@ def design_overlapped(spec, modules=WRITERS):
         return sampling.design(spec, values=values.result())
 
 
-def run_pool(spec, todo, n_workers, finished, meanwhile=()) -> float:
+def run_pool(spec, todo, n_workers, finished) -> float:
     """Run the chunks ``todo`` on ``n_workers`` forked processes, calling
-    ``finished(k, rows)`` as each arrives, and importing the modules
-    ``meanwhile`` once they are all queued; returns the build seconds."""
+    ``finished(k, rows)`` as each arrives; returns the build seconds.
+
+    The parent imports nothing meanwhile: a third busy process slows the
+    workers by more than its own CPU time (importing matplotlib during the
+    1000-run study's runs: 1.94-2.01 s of running instead of 1.54 s, 2 rounds
+    each, for a 0.3 s import)."""
     spec_dict, digest = spec.to_dict(), spec.digest()
     build = en.engine(spec_dict, digest).warm()
     ctx = fork_context() or mp.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx)
     try:
         pending = {pool.submit(en.run_chunk, spec_dict, digest, k, r) for k, r in todo}
-        _load(meanwhile)
         while pending:
             ready, pending = wait(pending, return_when=FIRST_COMPLETED, timeout=1.0)
             guard_check()

@@ -133,11 +133,14 @@ class StudyResult:
         )  # fmt: skip
         sens = self.sensitivity()
         with output_dir(out, names, force=force) as tmp:
-            self.table.to_parquet(tmp / "results.parquet", index=False)
-            write_csv(self.table, tmp / "results.csv", self.units())
-            # value: 1 for Sobol' indices and Spearman, the metric's unit for Morris
-            write_csv(sens, tmp / "sensitivity.csv", dict.fromkeys(sens.columns, "-"))
-            write_figures(self, tmp, processes)
+
+            def tables():
+                self.table.to_parquet(tmp / "results.parquet", index=False)
+                write_csv(self.table, tmp / "results.csv", self.units())
+                # value: 1 for Sobol' indices and Spearman, the metric's unit for Morris
+                write_csv(sens, tmp / "sensitivity.csv", dict.fromkeys(sens.columns, "-"))
+
+            write_figures(self, tmp, processes, meanwhile=tables)  # tables while a helper draws
             (tmp / "study.json").write_text(json.dumps(jsonable(self.info), indent=2))
         return Path(out)
 

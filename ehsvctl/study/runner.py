@@ -199,10 +199,7 @@ class Study:
                         finished(*en.run_chunk(spec.to_dict(), spec.digest(), k, r)[:2])
                 else:
                     kind = "processes"
-                    figures = names[len(FINAL_NAMES) :] if store is not None else ()
-                    timing["build_s"] = local.run_pool(
-                        spec, todo, n_workers, finished, ("matplotlib.pyplot",) if figures else ()
-                    )
+                    timing["build_s"] = local.run_pool(spec, todo, n_workers, finished)
             finally:
                 bar.close()
             timing["run_s"] = time.perf_counter() - t_run - timing["build_s"]
