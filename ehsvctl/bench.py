@@ -228,7 +228,9 @@ class BenchResult:
         Existing files are kept unless ``force``; a failure leaves none half-written.
         ``progress`` shows a bar on stderr while the figures are drawn (seconds).
         """
-        import matplotlib.pyplot as plt
+        from ._mpl import pyplot_for_files
+
+        plt = pyplot_for_files()
 
         from .eha.results import UNITS
         from .io import NO_UNIT, output_dir, write_csv

@@ -393,3 +393,42 @@ def test_stages_bar_names_the_step_on_stderr(capsys):
     err = capsys.readouterr().err
     assert seen == ["accuracy", "compile"] and "ehsvctl export: c" in err and "compile" in err
     assert list(stages(["a"], "x", False)) == ["a"] and capsys.readouterr().err == ""
+
+
+# -- figure files and the user's matplotlib backend ---------------------------------
+_STUDY = (
+    "from ehsvctl.study import Study\n"
+    "st = Study.from_dict({'study': {'method': 'lhs', 'samples': 3, 'seed': 1,\n"
+    "    'metrics': ['x_max'], 'solver': 'auto'},\n"
+    "    'factors': {'mass': {'range': [200.0, 400.0]}},\n"
+    "    'scenario': {'t_end': 0.05, 'com': [[0.0, 0.01]], 'load': [[0.0, 0.0]],\n"
+    "    'psr': [[0.0, 2e7]]}})\n"
+    "st.run(OUT, workers=1, progress=False)\n"
+)
+
+
+@pytest.mark.parametrize(
+    "setup, env, backend",
+    [
+        ("import matplotlib; matplotlib.use('svg')", {}, "svg"),  # a notebook's inline, say
+        ("", {"MPLBACKEND": "pdf"}, "pdf"),
+        ("", {}, "agg"),  # nothing chosen: Agg, not a GUI toolkit
+    ],
+    ids=["use", "MPLBACKEND", "unchosen"],
+)
+def test_writing_figures_keeps_the_users_backend(tmp_path, setup, env, backend):
+    """``Study.run(out)`` (and every writer through ``ehsvctl._mpl``) picks Agg
+    only where no backend was chosen; an explicit choice stays and still
+    writes the PNGs."""
+    out = tmp_path / "o"
+    prog = (
+        f"{setup}\nOUT = {str(out)!r}\n{_STUDY}"
+        "import matplotlib; print(matplotlib.get_backend().lower())\n"
+    )
+    e = {k: v for k, v in __import__("os").environ.items() if k != "MPLBACKEND"}
+    r = subprocess.run([sys.executable, "-c", prog], capture_output=True, text=True,
+                       env={**e, **env}, timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split()[-1] == backend
+    for name in ("indices.png", "scatter.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

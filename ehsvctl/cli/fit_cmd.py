@@ -103,10 +103,9 @@ def fit_cmd(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IdentifiabilityWarning)  # printed below, once
             cal = run_fit(data, law, params, **kw)
-        import matplotlib
+        from .._mpl import pyplot_for_files
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = pyplot_for_files()
 
         with output_dir(out, _NAMES, force) as tmp:
             (tmp / "fit.json").write_text(json.dumps(jsonable(cal.to_dict()), indent=2) + "\n")

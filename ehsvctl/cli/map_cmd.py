@@ -56,10 +56,9 @@ def map_cmd(
     with reserve(out, _NAMES, force):  # fail before computing anything
         overrides = {k: v for k, v in dict(xss=xss, gpq=gpq, clk=clk).items() if v is not None}
         result = pressure_flow_map(names, psr=psr, **overrides)
-        import matplotlib
+        from .._mpl import pyplot_for_files
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = pyplot_for_files()
 
         with output_dir(out, _NAMES, force) as tmp:
             units = dict(model=NO_UNIT, xs="m", q="m^3/s", psr="Pa", p12="Pa")

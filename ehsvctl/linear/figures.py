@@ -19,14 +19,7 @@ __all__ = [
 
 
 def _plt():
-    import matplotlib
-
-    if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "cairo"):
-        try:
-            matplotlib.use("Agg")
-        except Exception:  # pragma: no cover - backend already fixed
-            pass
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # the user's backend (files: pyplot_for_files)
 
     return plt
 

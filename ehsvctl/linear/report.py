@@ -234,6 +234,7 @@ def write_report(
     (Path, TuneResult)
         The report directory and the result it documents.
     """
+    from .._mpl import pyplot_for_files
     from ..io import check_outputs, jsonable, output_dir, versions
     from .search import p_only_rows
     from .tune import CORNER_RANGE, tune_gain
@@ -257,6 +258,7 @@ def write_report(
     bar = _bar(progress)
     p_rows = p_only_rows(res)
     nom = _nominal(res)
+    pyplot_for_files()  # Agg for the PNGs unless the user chose a backend
     figs, steps = _figures(res, nom, p_rows)
     _tick(bar)
     pngs = {k: _png(f) for k, f in figs.items()}

@@ -79,13 +79,10 @@ def write_figures(result, folder, processes: int = 1, meanwhile=None) -> None:
 
 
 def _agg():
-    """matplotlib with the Agg backend (files, no display)."""
-    import matplotlib
+    """pyplot for the files (Agg unless the user chose a backend)."""
+    from .._mpl import pyplot_for_files
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return pyplot_for_files()
 
 
 def _draw(result, kinds, folder) -> None:

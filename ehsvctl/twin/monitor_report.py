@@ -93,11 +93,9 @@ def _report(res) -> str:
 def save_monitor(res, out, force: bool = False) -> Path:
     """Write ``monitor.json``, ``residuals.csv``, ``residuals.png`` and ``report.md``
     into ``out`` (all or nothing; existing files kept unless ``force``)."""
-    import matplotlib
+    from .._mpl import pyplot_for_files
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot_for_files()
     record = dict(res.to_dict(), calibration=res.calibration.to_dict(), versions=versions())
     with output_dir(out, OUTPUT_NAMES, force=force) as tmp:
         (tmp / "monitor.json").write_text(json.dumps(jsonable(record), indent=2) + "\n")
