@@ -352,7 +352,7 @@ def test_figures_drawn_on_two_processes_equal_one_process(tmp_path):
     res = st.run(workers=1, progress=False)
     for n in (1, 2):
         (tmp_path / str(n)).mkdir()
-        write_figures(res, tmp_path / str(n), processes=n)
+        write_figures(res, tmp_path / str(n), parallel=n == 2)
     names = sorted(p.name for p in (tmp_path / "1").iterdir())
     assert names == ["indices.png", "pareto.png", "scatter.png"]
     assert sorted(p.name for p in (tmp_path / "2").iterdir()) == names

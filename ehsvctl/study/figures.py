@@ -5,6 +5,7 @@ Values stay SI; axis labels carry the unit.  Log factors get log axes.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from typing import Any
 
@@ -48,45 +49,41 @@ def figure_names(spec) -> tuple[str, ...]:
 KINDS = ("indices", "scatter", "pareto", "roc")
 
 
-def write_figures(result, folder, processes: int = 1, meanwhile=None) -> None:
+def write_figures(result, folder, parallel: bool = False, meanwhile=None) -> None:
     """Draw the study's figures (:func:`figure_names`) into ``folder``.
 
-    With ``processes`` > 1 and ``fork``, a forked helper draws every other
+    ``parallel`` (where there is ``fork``): a forked helper draws every other
     figure (each is ~0.2 s of drawing), inheriting the loaded matplotlib and
     the sensitivity table, which is computed once, first.  ``meanwhile``: a
     callable run before this process draws (while the helper draws).
     """
+    from concurrent.futures import ProcessPoolExecutor
+
+    from .._mpl import pyplot_for_files
     from .local import fork_context
 
     kinds = [k for k in KINDS if f"{k}.png" in figure_names(result.spec)]
-    _agg()
+    pyplot_for_files()
     if "indices" in kinds:
         result.sensitivity()
-    ctx = fork_context() if processes > 1 and len(kinds) > 1 else None
-    if ctx is None:
+    ctx = fork_context() if parallel and len(kinds) > 1 else None
+    with contextlib.ExitStack() as stack:
+        theirs = None
+        if ctx is not None:
+            helper = stack.enter_context(ProcessPoolExecutor(max_workers=1, mp_context=ctx))
+            theirs = helper.submit(_draw, result, kinds[1::2], folder)
+            kinds = kinds[::2]
         if meanwhile is not None:
             meanwhile()
         _draw(result, kinds, folder)
-        return
-    from concurrent.futures import ProcessPoolExecutor
-
-    with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as helper:
-        theirs = helper.submit(_draw, result, kinds[1::2], folder)
-        if meanwhile is not None:
-            meanwhile()
-        _draw(result, kinds[::2], folder)
-        theirs.result()
-
-
-def _agg():
-    """pyplot for the files (Agg unless the user chose a backend)."""
-    from .._mpl import pyplot_for_files
-
-    return pyplot_for_files()
+        if theirs is not None:
+            theirs.result()
 
 
 def _draw(result, kinds, folder) -> None:
-    plt = _agg()
+    from .._mpl import pyplot_for_files
+
+    plt = pyplot_for_files()
     for kind in kinds:
         fig = result.plot(kind)
         fig.savefig(folder / f"{kind}.png", dpi=110)

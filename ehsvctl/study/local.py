@@ -37,11 +37,6 @@ def fork_context():
     return mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
 
 
-def _load(modules) -> None:
-    for name in modules:
-        importlib.import_module(name)
-
-
 def design_overlapped(spec, modules=WRITERS):
     """The design table (:func:`~.sampling.design`), its values drawn in a
     forked helper while this process imports ``modules``; in this process
@@ -53,7 +48,8 @@ def design_overlapped(spec, modules=WRITERS):
         return sampling.design(spec)
     with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as helper:
         values = helper.submit(sampling.design_values, spec)
-        _load(modules)
+        for name in modules:
+            importlib.import_module(name)
         return sampling.design(spec, values=values.result())
 
 

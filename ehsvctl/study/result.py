@@ -120,10 +120,10 @@ class StudyResult:
         out: str | Path,
         force: bool = False,
         names: Sequence[str] | None = None,
-        processes: int = 1,
+        parallel: bool = False,
     ) -> Path:
         """Write the whole output set to ``out`` at once (all files or none);
-        ``processes`` > 1 draws the figures on as many (forked) processes."""
+        ``parallel``: a forked helper draws every other figure meanwhile."""
         from ..io import jsonable, output_dir, write_csv
         from .figures import figure_names, write_figures
 
@@ -140,7 +140,7 @@ class StudyResult:
                 # value: 1 for Sobol' indices and Spearman, the metric's unit for Morris
                 write_csv(sens, tmp / "sensitivity.csv", dict.fromkeys(sens.columns, "-"))
 
-            write_figures(self, tmp, processes, meanwhile=tables)  # tables while a helper draws
+            write_figures(self, tmp, parallel, meanwhile=tables)  # tables while a helper draws
             (tmp / "study.json").write_text(json.dumps(jsonable(self.info), indent=2))
         return Path(out)
 

@@ -212,7 +212,7 @@ class Study:
             info = _info(spec, table, timing, kind, n_workers, chunk, len(done), client)
             result = StudyResult(table, spec, info)
             if store is not None:
-                result.save(store.out, force=True, names=names, processes=2 if pooled else 1)
+                result.save(store.out, force=True, names=names, parallel=pooled)
                 store.close(finished=True)
                 store = None
             return result
