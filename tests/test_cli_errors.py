@@ -813,6 +813,42 @@ def test_the_supervised_command_ends_with_python_s_clean_up(tmp_path, code):
     assert (tmp_path / "atexit").read_text() == "ran"
 
 
+def test_the_supervisor_leaves_the_same_way(tmp_path):
+    """``main()`` (the console script): once the command's child is reaped,
+    the parent leaves with its atexit handlers run and stdout flushed, but
+    without module teardown (a module global's ``__del__`` never runs); the
+    exit code is the command's."""
+    prog = textwrap.dedent(
+        f"""
+        import atexit, pathlib, sys
+        from ehsvctl.cli import main
+        out = pathlib.Path({str(tmp_path)!r})
+        class Teardown:
+            def __del__(self):
+                (out / "teardown").write_text("ran")
+        keep = Teardown()
+        atexit.register(lambda: (out / "atexit").write_text(str(__import__("os").getpid())))
+        sys.stdout.write("parent, buffered;")
+        sys.argv = ["ehsvctl", "params", "--toml"]
+        main()
+        """
+    )
+    env = {k: v for k, v in os.environ.items() if k != "EHSVCTL_NO_SUPERVISE"}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", prog], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True, env=env,
+    )  # fmt: skip
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 0, stderr
+    assert stdout.startswith("parent, buffered;") and "[eha]" in stdout, stdout
+    # the child ran the inherited handler first; the parent's ran last
+    assert (tmp_path / "atexit").read_text() == str(proc.pid)
+    assert not (tmp_path / "teardown").exists()
+    bad = prog.replace("main()", "sys.exit(main(sys.argv[1:]))")  # in-process: teardown
+    r = subprocess.run([sys.executable, "-c", bad], capture_output=True, text=True, env=env)
+    assert r.returncode == 0 and (tmp_path / "teardown").read_text() == "ran", r.stderr
+
+
 def test_a_reader_that_goes_away_is_not_a_failure(tmp_path):
     """``ehsvctl params --toml | head -0``: the reader closes stdout before the
     command writes.  Quiet exit 141 (what a shell reports for SIGPIPE), not the

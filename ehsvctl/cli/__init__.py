@@ -144,11 +144,13 @@ def run(argv: Sequence[str] | None = None) -> int:
 def main(argv: Sequence[str] | None = None) -> NoReturn:
     """Console-script entry point (``ehsvctl``, ``python -m ehsvctl``).
 
-    Without ``argv`` the command runs supervised in a child process; with it
-    (tests, scripts) in this process.  Exits with the command's code.
+    Without ``argv`` the command runs supervised in a child process, and the
+    process ends with :func:`~._supervise.leave` (no module teardown); with
+    ``argv`` (tests, scripts) in this process, raising SystemExit.  Exits
+    with the command's code.
     """
     if argv is None:
-        from ._supervise import supervised
+        from ._supervise import leave, supervised
 
-        sys.exit(supervised(sys.argv[1:], run))
+        leave(supervised(sys.argv[1:], run))
     sys.exit(run(argv))

@@ -16,7 +16,9 @@ command runs in the child, the parent waiting:
 
 The child ends with ``os._exit`` once its outputs are committed, after
 Python's own clean-up (threads joined, atexit handlers, stdout flushed):
-the interpreter's module teardown would add ~0.3 s to every command.
+the interpreter's module teardown would add ~0.3 s to every command.  The
+parent, once the child is reaped, leaves the same way (:func:`leave`; its
+teardown, with CasADi and NumPy loaded, is another ~0.05 s).
 
 Where there is no ``fork`` (Windows) or ``EHSVCTL_NO_SUPERVISE`` is set, the
 command runs in-process.
@@ -33,7 +35,7 @@ from collections.abc import Callable, Sequence
 from types import FrameType
 from typing import NoReturn
 
-__all__ = ["supervised", "DEFAULT_MAX_TIME", "backstop"]
+__all__ = ["supervised", "leave", "DEFAULT_MAX_TIME", "backstop"]
 
 #: Default ``--max-time`` of a command [s].
 DEFAULT_MAX_TIME = 600.0
@@ -107,15 +109,16 @@ def _clean(pid: int) -> None:
         print(f"ehsvctl: {note}", file=sys.stderr)
 
 
-def _exit_child(code: int) -> NoReturn:
-    """End the forked command: Python's clean-up, then ``os._exit``.
+def leave(code: int) -> NoReturn:
+    """End the process (the forked command, or its parent once the command
+    is reaped): Python's clean-up, then ``os._exit``.
 
     By now the command's outputs are committed and closed.  What the
     interpreter's own teardown would add is freeing every module, ~0.3 s
-    with SciPy, pandas and matplotlib loaded, for nothing: a forked child may
-    leave with ``os._exit``.  First, as ``Py_Finalize`` does: join the
-    threads (``threading._shutdown``; not when interrupted, a thread may be
-    the one stuck), run the atexit handlers, flush stdout and stderr.
+    with SciPy, pandas and matplotlib loaded, for nothing.  First, as
+    ``Py_Finalize`` does: join the threads (``threading._shutdown``; not when
+    interrupted, a thread may be the one stuck), run the atexit handlers,
+    flush stdout and stderr.
     """
     import atexit
     import threading
@@ -138,7 +141,7 @@ def supervised(argv: list[str], run: Callable[[list[str]], int]) -> int:
     sys.stderr.flush()
     pid = os.fork()
     if pid == 0:  # the command
-        _exit_child(run(argv))
+        leave(run(argv))
     old = {s: signal.signal(s, _raise_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     old[signal.SIGALRM] = signal.signal(signal.SIGALRM, _raise_stop)
     limit = backstop(argv)
