@@ -96,13 +96,24 @@ def jsonable(obj):
 
 def versions(*extra: str) -> dict[str, str]:
     """Versions of Python, ehsvctl and its core libraries (plus ``extra`` modules),
-    recorded in every run record and report."""
+    recorded in every run record and report.
+
+    A module not imported yet is looked up in the installed metadata rather
+    than imported (SciPy and matplotlib are ~0.14 s of a study's tail)."""
     import importlib
     import platform
+    import sys
+    from importlib.metadata import PackageNotFoundError, version
 
     from . import __version__
 
     out = {"ehsvctl": __version__, "python": platform.python_version()}
     for name in ("numpy", "scipy", "casadi", "matplotlib") + extra:
-        out[name] = importlib.import_module(name).__version__
+        if name in sys.modules:
+            out[name] = sys.modules[name].__version__
+            continue
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:  # installed without metadata
+            out[name] = importlib.import_module(name).__version__
     return out

@@ -3,6 +3,7 @@ one line the CLI prints), result records (to_dict, to_pandas, repr), the named
 CasADi functions others call by name, the NRMSE table's order and grid check,
 and the rest state of the compressible HF chambers."""
 
+import json
 import re
 
 import casadi as ca
@@ -181,6 +182,29 @@ def test_versions_record_names_its_libraries():
     v = versions()
     assert set(v) == {"ehsvctl", "python", "numpy", "scipy", "casadi", "matplotlib"}
     assert v["ehsvctl"] == ehsvctl.__version__ and v["numpy"] == np.__version__
+
+
+def test_versions_of_modules_not_imported_are_the_installed_ones():
+    """A fresh process records SciPy's and matplotlib's versions from the
+    installed metadata, without importing them, and they are the versions an
+    import gives."""
+    import subprocess
+    import sys
+
+    import matplotlib
+    import scipy
+
+    prog = (
+        "import json, sys\n"
+        "from ehsvctl.io import versions\n"
+        "v = versions()\n"
+        "assert 'scipy' not in sys.modules and 'matplotlib' not in sys.modules\n"
+        "print(json.dumps(v))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", prog], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    v = json.loads(r.stdout)
+    assert v["scipy"] == scipy.__version__ and v["matplotlib"] == matplotlib.__version__
 
 
 def test_nrmse_of_integer_samples_is_computed_in_floating_point():
