@@ -302,18 +302,23 @@ def test_output_set_and_processes_match_one_process(tmp_path):
 
 def test_design_drawn_in_the_helper_equals_the_in_process_design(tmp_path):
     """The pooled runner draws the design in a forked helper while the parent
-    imports the writers: the parent never loads SciPy's samplers, and the
+    gets ready to run (:func:`local.before_runs`): the parent never loads
+    SciPy's samplers, it has the writers, pyplot and the warm models, and the
     table is the in-process design's, bit for bit (LHS and Sobol')."""
     for method, samples in (("lhs", 7), ("sobol", 4)):
         spec = StudySpec.from_dict(spec_dict(method=method, samples=samples))
         prog = (
             "import json, sys\n"
-            "from ehsvctl.study import StudySpec, local\n"
+            "from ehsvctl.study import StudySpec, engine, local\n"
             f"spec = StudySpec.from_dict(json.loads({json.dumps(json.dumps(spec.to_dict()))}))\n"
             "assert 'scipy.stats' not in sys.modules and 'pandas' not in sys.modules\n"
-            "d = local.design_overlapped(spec)\n"
+            "assert 'matplotlib.pyplot' not in sys.modules and not engine._ENGINES\n"
+            "d, build = local.design_overlapped(spec, lambda: local.before_runs(spec, True))\n"
             "assert 'scipy.stats' not in sys.modules, 'the parent imported the sampler'\n"
             "assert 'pandas' in sys.modules and 'pyarrow.parquet' in sys.modules\n"
+            "assert 'matplotlib.pyplot' in sys.modules\n"
+            "(eng,) = engine._ENGINES.values()\n"
+            "assert eng.warmed and build == eng.build_time > 0\n"
             f"d.to_parquet({str(tmp_path / 'd.parquet')!r})\n"
         )
         r = subprocess.run([sys.executable, "-c", prog], capture_output=True, text=True)

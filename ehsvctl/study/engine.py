@@ -26,7 +26,7 @@ from .spec import OperatingPointSpec, StudySpec
 if TYPE_CHECKING:
     from ..eha import Scenario
 
-__all__ = ["Engine", "engine", "run_chunk", "ROW_STATUS"]
+__all__ = ["Engine", "engine", "run_chunk", "as_frame", "concat", "ROW_STATUS"]
 
 ROW_STATUS = ("ok", "failed")
 _ENGINES: dict[str, Engine] = {}
@@ -57,12 +57,16 @@ class Engine:
         self.monitor = MonitorStage(spec) if spec.monitor is not None else None
         self._scenarios: dict[str, Scenario] = {}
         self._last: tuple = (None, None)  # (key, plant run) of the previous run
+        self.warmed = False
         self.build_time = time.perf_counter() - t0
 
     def warm(self) -> float:
         """Build every law's integrators (and import what the metrics need) with
         one nominal run each, calibrate the monitor of every (law, twin) and run
-        the twins; returns the build seconds so far."""
+        the twins; returns the build seconds so far.  Once is enough: a second
+        call only returns them."""
+        if self.warmed:
+            return self.build_time
         t0 = time.perf_counter()
         spec = self.spec
         first: dict[str, Any] = {f.name: f.names[0] for f in spec.factors if f.categorical}
@@ -80,6 +84,7 @@ class Engine:
                     for name in self._scenario_levels():
                         self.monitor.twin_run(w, self._scenario_named(name))
         self.build_time += time.perf_counter() - t0
+        self.warmed = True
         return self.build_time
 
     def _scenario_levels(self) -> tuple[str, ...]:
@@ -233,6 +238,13 @@ def as_frame(rows, spec):
     for c in ("valve", "status", "message", "solver"):
         df[c] = df[c].astype(str)
     return df
+
+
+def concat(frames):
+    """Chunks' tables (:func:`as_frame`) as one, sorted by run."""
+    import pandas as pd
+
+    return pd.concat(list(frames), ignore_index=True).sort_values("run", ignore_index=True)
 
 
 def _missing(v) -> bool:

@@ -9,9 +9,12 @@ A short study's wall time is as much imports as runs (measured by
 ``benchmarks/study_speed.py``, ``end_to_end``), so they take turns on the
 cores instead of queueing on one:
 
-* the design's sampler (SciPy's ``qmc``, SALib: ~0.5 s of imports) is drawn
-  in a forked helper while the parent imports what writes the results
-  (pandas, pyarrow: ~0.45 s);
+* the design's sampler (SciPy's ``qmc``, SALib: ~0.57 s of imports) is drawn
+  in a forked helper while the parent gets ready to run (:func:`before_runs`):
+  it imports what writes the results (pandas, pyarrow: ~0.22 s) and, where
+  figures will be written, pyplot (~0.3 s, else paid after the runs), then
+  builds and warms the models (~0.03 s from the JIT cache, gcc's ~0.7 s on
+  an empty one);
 * a forked helper, which inherits the parent's matplotlib, draws every other
   figure while the parent writes the tables and its own figures
   (:func:`~.figures.write_figures`).
@@ -26,10 +29,10 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
 from . import engine as en
 
-__all__ = ["design_overlapped", "run_pool", "fork_context"]
+__all__ = ["design_overlapped", "before_runs", "run_pool", "fork_context"]
 
-#: what the parent needs to write the results (chunks, tables)
-WRITERS = ("pandas", "pyarrow.parquet")
+#: what the parent needs to write the results (chunks, tables) and the progress bar
+WRITERS = ("pandas", "pyarrow.parquet", "pyarrow.pandas_compat", "tqdm")
 
 
 def fork_context():
@@ -37,25 +40,39 @@ def fork_context():
     return mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
 
 
-def design_overlapped(spec, modules=WRITERS):
-    """The design table (:func:`~.sampling.design`), its values drawn in a
-    forked helper while this process imports ``modules``; in this process
-    where SciPy is loaded already (nothing to overlap) or there is no fork."""
+def design_overlapped(spec, meanwhile):
+    """The design table (:func:`~.sampling.design`) and ``meanwhile()``'s
+    value: the design's values are drawn in a forked helper while this process
+    calls ``meanwhile``; both in this process, one after the other, where SciPy
+    is loaded already (nothing to overlap) or there is no fork."""
     from . import sampling
 
     ctx = fork_context()
     if ctx is None or not sampling.needs_scipy(spec) or "scipy.stats" in sys.modules:
-        return sampling.design(spec)
+        return sampling.design(spec), meanwhile()
     with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as helper:
         values = helper.submit(sampling.design_values, spec)
-        for name in modules:
-            importlib.import_module(name)
-        return sampling.design(spec, values=values.result())
+        ready = meanwhile()
+        return sampling.design(spec, values=values.result()), ready
+
+
+def before_runs(spec, figures: bool = False) -> float:
+    """Get this process ready to run and write the study: import the writers
+    (and pyplot, choosing Agg where no backend was chosen, if ``figures``),
+    then build and warm the models; returns the build seconds."""
+    for name in WRITERS:
+        importlib.import_module(name)
+    if figures:
+        from .._mpl import pyplot_for_files
+
+        pyplot_for_files()
+    return en.engine(spec.to_dict(), spec.digest()).warm()
 
 
 def run_pool(spec, todo, n_workers, finished) -> float:
     """Run the chunks ``todo`` on ``n_workers`` forked processes, calling
-    ``finished(k, rows)`` as each arrives; returns the build seconds.
+    ``finished(k, rows)`` as each arrives; returns the build seconds (the
+    models are built and warmed first, unless :func:`before_runs` did).
 
     The parent imports nothing meanwhile: a third busy process slows the
     workers by more than its own CPU time (importing matplotlib during the

@@ -157,7 +157,15 @@ class Study:
         if workers is not None and (int(workers) != workers or workers < 1):
             raise ValueError(f"workers={workers!r}; allowed: an integer >= 1")
         pooled = client is None and not scheduler and _n_workers(None, workers) > 1
-        design = local.design_overlapped(spec) if pooled else self.design()
+        timing = dict(build_s=0.0)
+        names = self.output_names()
+        if pooled:
+            figures = out is not None and len(names) > len(FINAL_NAMES)
+            design, timing["build_s"] = local.design_overlapped(
+                spec, lambda: local.before_runs(spec, figures)
+            )
+        else:
+            design = self.design()
         n = len(design)
         own_client = None
         if client is None and scheduler:
@@ -166,7 +174,6 @@ class Study:
         chunk = spec.chunk or max(4, min(250, math.ceil(n / (8 * n_workers))))
         store = None
         done: set[int] = set()
-        names = self.output_names()
         try:
             if out is not None:
                 store = ChunkStore(out, spec.digest(), n, chunk)
@@ -175,16 +182,15 @@ class Study:
             rows = design.to_dict("records")
             chunks = [(k, rows[a : a + chunk]) for k, a in enumerate(range(0, n, chunk))]
             todo = [(k, r) for k, r in chunks if k not in done]
-            collected: dict[int, list] = {}
-            timing = dict(build_s=0.0)
+            collected: dict[int, pd.DataFrame] = {}  # this call's chunks
+            built_before = timing["build_s"]  # by before_runs, alongside the design
             t_run = time.perf_counter()
             bar = _bar(progress, n, sum(len(r) for k, r in chunks if k in done))
 
             def finished(k, out_rows):
+                collected[k] = en.as_frame(out_rows, spec)
                 if store is not None:
-                    store.write(k, en.as_frame(out_rows, spec))
-                else:
-                    collected[k] = out_rows
+                    store.write(k, collected[k])
                 bar.update(len(out_rows))
 
             try:
@@ -202,11 +208,10 @@ class Study:
                     timing["build_s"] = local.run_pool(spec, todo, n_workers, finished)
             finally:
                 bar.close()
-            timing["run_s"] = time.perf_counter() - t_run - timing["build_s"]
-            if store is not None:
-                table = store.read_all()
-            else:
-                table = en.as_frame([r for k in sorted(collected) for r in collected[k]], spec)
+            timing["run_s"] = time.perf_counter() - t_run - (timing["build_s"] - built_before)
+            # the chunks of an earlier call (resume) from disk, this call's as they came
+            table = (store.read_all(have=collected) if store is not None
+                     else en.concat(collected.values()))  # fmt: skip
             timing["total_s"] = time.perf_counter() - t_start
             timing["runs_this_call"] = sum(len(r) for _, r in todo)
             info = _info(spec, table, timing, kind, n_workers, chunk, len(done), client)

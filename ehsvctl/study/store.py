@@ -110,14 +110,18 @@ class ChunkStore:
             Path(tmp).unlink(missing_ok=True)
             raise
 
-    def read_all(self):
-        """Every chunk as one table, sorted by run."""
+    def read_all(self, have=None):
+        """Every chunk as one table, sorted by run; ``have``: chunks already in
+        memory (k -> the frame written), read from disk only for the others."""
         import pandas as pd
 
-        parts = [pd.read_parquet(p) for p in sorted(self.dir.glob("chunk-*.parquet"))]
-        if not parts:
-            return None
-        return pd.concat(parts, ignore_index=True).sort_values("run", ignore_index=True)
+        from .engine import concat
+
+        have = have or {}
+        parts = [
+            have[k] if k in have else pd.read_parquet(self.path(k)) for k in sorted(self.done())
+        ]
+        return concat(parts) if parts else None
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
