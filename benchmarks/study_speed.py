@@ -184,7 +184,10 @@ def end_to_end(n, rounds, solver):
     # the compiled-library cache (ehsvctl.eha.jitcache): "cli" finds the study's
     # libraries there (compiled by an untimed first call), "cli_cold" starts empty
     warm_cache = tmp / "cache-warm"
-    env = dict(os.environ, OMP_NUM_THREADS="1", EHSVCTL_CACHE_DIR=str(warm_cache))
+    # Python's own bytecode caching, as on a user's machine (an environment with
+    # PYTHONDONTWRITEBYTECODE set recompiles every edited module in every process)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env.update(OMP_NUM_THREADS="1", EHSVCTL_CACHE_DIR=str(warm_cache))
 
     def cli(cold=False, k=[0]):  # noqa: B006  (a counter of output folders)
         k[0] += 1
@@ -201,7 +204,7 @@ def end_to_end(n, rounds, solver):
 
         return go
 
-    cli()  # fills the warm cache
+    cli()  # fills the warm cache (and writes the bytecode of what it imports)
     fns = {
         "cli": cli,
         "cli_cold": lambda: cli(cold=True),
