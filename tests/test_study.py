@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -459,10 +460,64 @@ def test_resume_refuses_another_spec(tmp_path):
     out = tmp_path / "out"
     from ehsvctl.study.store import ChunkStore
 
-    ChunkStore(out, "aaaa", 4, 2).open((), resume=False, force=False)
+    ChunkStore(out, "aaaa").open((), 4, 2, resume=False, force=False)
     st = Study.from_dict(spec_dict(samples=4))
     with pytest.raises(ValueError, match="another spec"):
         st.run(out, resume=True, progress=False)
+
+
+def test_a_folder_is_refused_before_the_design_and_the_build(tmp_path):
+    """An output folder the study may not write is refused first: no design
+    drawn, no model built (a build may be seconds of gcc on an empty cache)."""
+    from ehsvctl.study import engine, sampling
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "results.csv").write_text("a user's file\n")
+    st = Study.from_dict(spec_dict(samples=4))
+    engine._ENGINES.clear()
+    drawn = []
+    real = sampling.design_values
+    sampling.design_values = lambda spec: drawn.append(1) or real(spec)
+    try:
+        with pytest.raises(ValueError, match="would overwrite results.csv"):
+            st.run(out, workers=2, progress=False)
+    finally:
+        sampling.design_values = real
+    assert not drawn and not engine._ENGINES
+    assert (out / "results.csv").read_text() == "a user's file\n"
+
+
+def test_a_run_refused_as_in_use_leaves_the_other_run_alone(tmp_path):
+    """A second run on a folder a live study holds (``--resume`` or ``--force``)
+    is refused, and the live study's partial folder, not yet with a chunk,
+    stays: the refused run removes nothing it did not create."""
+    from ehsvctl.study.runner import FINAL_NAMES
+    from ehsvctl.study.store import ChunkStore
+
+    st = Study.from_dict(spec_dict(samples=4))
+    out = tmp_path / "out"
+    live = ChunkStore(out, st.spec.digest())
+    opened, stop = threading.Event(), threading.Event()
+
+    def other_run():  # the lock is re-entrant within a thread: hold it from another
+        live.open(st.output_names(), 4, 2, resume=False, force=False)
+        opened.set()
+        stop.wait(60)
+        live.close(finished=False)
+
+    holder = threading.Thread(target=other_run)
+    holder.start()
+    try:
+        assert opened.wait(60)
+        for kw in (dict(resume=True), dict(force=True)):
+            with pytest.raises(ValueError, match="in use"):
+                st.run(out, workers=1, progress=False, **kw)
+            assert (live.dir / "manifest.json").exists(), kw
+    finally:
+        stop.set()
+        holder.join()
+    assert FINAL_NAMES[0] not in {p.name for p in out.iterdir()}
 
 
 # -- sensitivity ------------------------------------------------------------------------

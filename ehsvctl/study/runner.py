@@ -159,6 +159,10 @@ class Study:
         pooled = client is None and not scheduler and _n_workers(None, workers) > 1
         timing = dict(build_s=0.0)
         names = self.output_names()
+        store = None
+        if out is not None:  # refuse a folder before the design and the build
+            store = ChunkStore(out, spec.digest())
+            store.check(names, resume=resume, force=force)
         if pooled:
             figures = out is not None and len(names) > len(FINAL_NAMES)
             design, timing["build_s"] = local.design_overlapped(
@@ -172,12 +176,10 @@ class Study:
             client = own_client = _connect(scheduler)
         n_workers = _n_workers(client, workers)
         chunk = spec.chunk or max(4, min(250, math.ceil(n / (8 * n_workers))))
-        store = None
         done: set[int] = set()
         try:
-            if out is not None:
-                store = ChunkStore(out, spec.digest(), n, chunk)
-                done = store.open(names, resume=resume, force=force)
+            if store is not None:
+                done = store.open(names, n, chunk, resume=resume, force=force)
                 chunk = store.chunk
             rows = design.to_dict("records")
             chunks = [(k, rows[a : a + chunk]) for k, a in enumerate(range(0, n, chunk))]

@@ -30,21 +30,19 @@ PARTIAL = ".study-partial"
 class ChunkStore:
     """The partial results of one study in ``out`` (see module docstring)."""
 
-    def __init__(self, out: str | Path, digest: str, n_runs: int, chunk: int):
+    def __init__(self, out: str | Path, digest: str):
         self.out = Path(out)
         self.dir = self.out / PARTIAL
-        self.digest, self.n_runs, self.chunk = digest, n_runs, chunk
+        self.digest = digest
+        self.chunk = 0
         self._stack: contextlib.ExitStack | None = None
 
     # -- life cycle ------------------------------------------------------------------
-    def open(self, final_names, *, resume: bool, force: bool) -> set[int]:
-        """Check the folder, reserve it, start or resume; returns the done chunk ids.
-
-        Every check runs before anything is created; the folder stays reserved
-        (:func:`ehsvctl.io.reserve`: its lock, "OUT is in use" for a second
-        run) until :meth:`close`.
-        """
-        from ..io import check_outputs, reserve
+    def check(self, final_names, *, resume: bool, force: bool) -> tuple[Path, dict | None]:
+        """ValueError if the study may not write here (nothing is created);
+        returns the folder and the unfinished study's manifest, if any.  Cheap:
+        the runner calls it first, before the design and the models' build."""
+        from ..io import check_outputs
 
         out = check_outputs(self.out, final_names, force)
         manifest = self.dir / "manifest.json"
@@ -64,8 +62,22 @@ class ChunkStore:
                     f"the unfinished study in {out} was started from another spec "
                     f"(digest {old.get('digest')} vs {self.digest}); use --force to start again"
                 )
-        self._stack = contextlib.ExitStack()
-        self._stack.enter_context(reserve(out, final_names, force))
+        return out, old
+
+    def open(self, final_names, n_runs: int, chunk: int, *, resume: bool, force: bool) -> set[int]:
+        """Check the folder (:meth:`check`), reserve it, start or resume (``n_runs``
+        runs in chunks of ``chunk``); returns the done chunk ids.
+
+        Every check runs before anything is created; the folder stays reserved
+        (:func:`ehsvctl.io.reserve`: its lock, "OUT is in use" for a second
+        run) until :meth:`close`.
+        """
+        from ..io import reserve
+
+        out, old = self.check(final_names, resume=resume, force=force)
+        stack = contextlib.ExitStack()
+        stack.enter_context(reserve(out, final_names, force))  # "in use": not ours
+        self._stack = stack
         if self.dir.exists() and not (resume and old is not None):
             shutil.rmtree(self.dir)
         if resume and old is not None:
@@ -73,19 +85,23 @@ class ChunkStore:
             self.chunk = int(old["chunk"])
         else:
             self.dir.mkdir()
-            head = dict(digest=self.digest, n_runs=self.n_runs, chunk=self.chunk)
-            _atomic_write(manifest, json.dumps(head).encode())
+            self.chunk = chunk
+            head = dict(digest=self.digest, n_runs=n_runs, chunk=chunk)
+            _atomic_write(self.dir / "manifest.json", json.dumps(head).encode())
         return self.done()
 
     def close(self, *, finished: bool):
         """Release the folder.  A finished study drops its partial folder; an
-        unfinished one keeps its chunks for --resume, or nothing if none is done."""
+        unfinished one keeps its chunks for --resume, or nothing if none is done.
+        A store that never held the folder (refused, or in use by another run)
+        touches nothing."""
+        if self._stack is None:
+            return
         if finished or (self.dir.exists() and not self.done()):
             shutil.rmtree(self.dir, ignore_errors=True)
-        if self._stack is not None:
-            stack, self._stack = self._stack, None
-            # the reserve sees the exception in flight (a failed first run leaves no OUT)
-            stack.__exit__(*sys.exc_info())
+        stack, self._stack = self._stack, None
+        # the reserve sees the exception in flight (a failed first run leaves no OUT)
+        stack.__exit__(*sys.exc_info())
 
     # -- chunks ----------------------------------------------------------------------------
     def path(self, k: int) -> Path:
