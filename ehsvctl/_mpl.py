@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["pyplot_for_files"]
+__all__ = ["pyplot_for_files", "warm_drawing"]
 
 
 def _chosen() -> str | None:
@@ -33,3 +33,22 @@ def pyplot_for_files() -> Any:
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def warm_drawing() -> None:
+    """Draw a small log-scale axes once, off screen and outside pyplot.
+
+    The first drawing in a process loads the fonts and builds mathtext's
+    parser (a log axis labels its decades as ``$10^{k}$``): ~60 ms that a
+    process about to draw figures, and the helpers it forks to draw them
+    (:func:`ehsvctl.study.figures.write_figures`), can pay ahead of time.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(1.0, 1.0), dpi=50)
+    ax = fig.add_subplot()
+    ax.set_xscale("log")
+    ax.set_xlim(1e-13, 1e-11)
+    ax.set_xlabel("x [m]")
+    FigureCanvasAgg(fig).draw()

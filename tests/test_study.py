@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import textwrap
 import threading
 import time
 from pathlib import Path
@@ -364,6 +365,42 @@ def test_figures_drawn_on_two_processes_equal_one_process(tmp_path):
     assert sorted(p.name for p in (tmp_path / "2").iterdir()) == names
     for name in names:
         a, b = (mpimg.imread(tmp_path / str(n) / name) for n in (1, 2))
+        assert a.shape == b.shape and np.array_equal(a, b), name
+
+
+def test_drawing_warmed_ahead_gives_the_same_figures(tmp_path):
+    """The runner draws once ahead (``_mpl.warm_drawing``: fonts, mathtext's
+    parser for the log axis of clk): no pixel of the figures changes against a
+    fresh process, and pyplot is left without a figure."""
+    import matplotlib.image as mpimg
+
+    st = Study.from_dict(spec_dict(samples=8, metrics=["x_max", "p12_max"]))
+    st.run(tmp_path / "study", workers=1, progress=False)
+    prog = textwrap.dedent(
+        """
+        import pathlib, sys
+        from ehsvctl._mpl import pyplot_for_files, warm_drawing
+        from ehsvctl.study.figures import write_figures
+        from ehsvctl.study.result import StudyResult
+        plt = pyplot_for_files()
+        if sys.argv[2] == "warm":
+            warm_drawing()
+            assert plt.get_fignums() == [], plt.get_fignums()
+        out = pathlib.Path(sys.argv[3])
+        out.mkdir()
+        write_figures(StudyResult.load(sys.argv[1]), out)
+        """
+    )
+    for how in ("fresh", "warm"):
+        r = subprocess.run(
+            [sys.executable, "-c", prog, str(tmp_path / "study"), how, str(tmp_path / how)],
+            capture_output=True, text=True,
+        )  # fmt: skip
+        assert r.returncode == 0, r.stderr
+    names = sorted(p.name for p in (tmp_path / "fresh").iterdir())
+    assert names == ["indices.png", "scatter.png"]
+    for name in names:
+        a, b = (mpimg.imread(tmp_path / how / name) for how in ("fresh", "warm"))
         assert a.shape == b.shape and np.array_equal(a, b), name
 
 
