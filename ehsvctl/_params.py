@@ -94,16 +94,29 @@ def check_value(name: str, value: Any, m: Mapping[str, Any]) -> float:
     return v
 
 
+#: per Params class: (validated fields as (name, metadata), init field names),
+#: worked out once (``dataclasses.fields`` was a third of a design point's cost)
+_FIELDS: dict[type, tuple[tuple[tuple[str, Mapping[str, Any]], ...], frozenset[str]]] = {}
+
+
+def _fields_of(cls: type) -> tuple[tuple[tuple[str, Mapping[str, Any]], ...], frozenset[str]]:
+    hit = _FIELDS.get(cls)
+    if hit is None:
+        fs = fields(cls)
+        hit = _FIELDS[cls] = (
+            tuple((f.name, f.metadata) for f in fs if "unit" in f.metadata),
+            frozenset(f.name for f in fs if f.init),
+        )
+    return hit
+
+
 @dataclass(frozen=True)
 class Params:
     """Base class: float fields validated against their metadata."""
 
     def __post_init__(self):
-        for f in fields(self):
-            if "unit" in f.metadata:
-                object.__setattr__(
-                    self, f.name, check_value(f.name, getattr(self, f.name), f.metadata)
-                )
+        for name, m in _fields_of(type(self))[0]:
+            object.__setattr__(self, name, check_value(name, getattr(self, name), m))
         self._check()
 
     def _check(self):
@@ -124,7 +137,7 @@ class Params:
     def replace(self, **changes):
         """Copy with some fields changed (validated again)."""
         cls = type(self)
-        known = {f.name for f in fields(cls) if f.init}
+        known = _fields_of(cls)[1]
         unknown = sorted(set(changes) - known)
         if unknown:
             raise ValueError(

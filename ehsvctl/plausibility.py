@@ -223,8 +223,9 @@ def check_result(res, eha) -> tuple[str, ...]:
     the jack went past a stop by more than its smoothing band.
     """
     reasons = []
-    bad = [n for n, s in res.signals.items() if not np.all(np.isfinite(np.asarray(s, float)))]
-    if bad:
+    arrays = [np.ravel(np.asarray(s, float)) for s in res.signals.values()]
+    if arrays and not np.isfinite(np.concatenate(arrays)).all():  # one pass; names if needed
+        bad = [n for n, a in zip(res.signals, arrays, strict=True) if not np.isfinite(a).all()]
         return (f"non-finite values in {', '.join(bad)}",)
     p = eha.params
     x, v = np.asarray(res["x"]), np.asarray(res["v"])

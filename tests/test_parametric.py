@@ -131,6 +131,20 @@ def test_one_build_serves_every_point():
     assert isinstance(pm.at(mass=400.0), EHAPoint) and pm.at().params.mass == 300.0
 
 
+@pytest.mark.parametrize("solver", ["auto", "fast"])
+def test_a_result_keeps_its_values_after_the_next_run(solver):
+    """The integrators and the output map run through persistent buffers: every
+    signal of a result is its own memory, untouched by the next point's run."""
+    pm = ParametricEHA(EHA("C5"), ["mass"])
+    a = pm.simulate(dict(mass=200.0), seed_scenario(), solver=solver)
+    kept = {n: np.array(v) for n, v in a.signals.items()}
+    b = pm.simulate(dict(mass=550.0), seed_scenario(), solver=solver)
+    assert not np.array_equal(a["x"], b["x"])
+    for n, v in a.signals.items():
+        np.testing.assert_array_equal(v, kept[n], err_msg=n)
+        assert not np.shares_memory(v, b[n]), n
+
+
 @pytest.mark.parametrize("valve", ["C5", "HF"])
 def test_trim_and_linearize_at_points_equal_the_plain_ones(valve):
     pm = ParametricEHA(EHA(valve), ["mass", "kp", "f_static", "f_dynamic", "area"])

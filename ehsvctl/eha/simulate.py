@@ -161,8 +161,9 @@ def simulate(
             f"model {eha.name}: non-finite trajectory from {solver}", model=eha.name
         )
     signals = {k: np.array(val) for k, val in plan.inputs.items()}  # own copies
+    kept = y[:, plan.mask]  # a copy: y is the output map's buffer, reused by the next run
     for k, n in enumerate(names):
-        signals[n] = y[k, plan.mask]
+        signals[n] = kept[k]
     # a compiled Rosenbrock integrator records no counters
     stats = dict(counters) if counters is not None else dict.fromkeys(ig.COUNTERS)
     stats.update(
