@@ -503,7 +503,7 @@ def test_resume_refuses_another_spec(tmp_path):
         st.run(out, resume=True, progress=False)
 
 
-def test_a_folder_is_refused_before_the_design_and_the_build(tmp_path):
+def test_a_folder_is_refused_before_the_design_and_the_build(tmp_path, monkeypatch):
     """An output folder the study may not write is refused first: no design
     drawn, no model built (a build may be seconds of gcc on an empty cache)."""
     from ehsvctl.study import engine, sampling
@@ -515,12 +515,9 @@ def test_a_folder_is_refused_before_the_design_and_the_build(tmp_path):
     engine._ENGINES.clear()
     drawn = []
     real = sampling.design_values
-    sampling.design_values = lambda spec: drawn.append(1) or real(spec)
-    try:
-        with pytest.raises(ValueError, match="would overwrite results.csv"):
-            st.run(out, workers=2, progress=False)
-    finally:
-        sampling.design_values = real
+    monkeypatch.setattr(sampling, "design_values", lambda spec: drawn.append(1) or real(spec))
+    with pytest.raises(ValueError, match="would overwrite results.csv"):
+        st.run(out, workers=2, progress=False)
     assert not drawn and not engine._ENGINES
     assert (out / "results.csv").read_text() == "a user's file\n"
 
