@@ -8,7 +8,6 @@ never reach a model.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import tomllib
 from collections.abc import Mapping
@@ -135,7 +134,9 @@ class Params:
         return cls(**dict(data))
 
     def replace(self, **changes):
-        """Copy with some fields changed (validated again)."""
+        """Copy with some fields changed: the changed fields are checked against
+        their ranges, then the cross-field rules of the whole set (the others
+        were checked when this set was made, and a frozen set keeps them)."""
         cls = type(self)
         known = _fields_of(cls)[1]
         unknown = sorted(set(changes) - known)
@@ -144,7 +145,16 @@ class Params:
                 f"unknown parameter(s) {', '.join(unknown)} for "
                 f"{cls.__name__}; allowed: {', '.join(sorted(known))}"
             )
-        return dataclasses.replace(self, **changes)
+        # a study's design point is a replace: __init__ re-checking every field
+        # was ~20 us of its ~30.  Field order, as __post_init__: the same error
+        # for the same changes.
+        new = object.__new__(cls)
+        new.__dict__.update(self.__dict__, **changes)
+        for name, m in _fields_of(cls)[0]:
+            if name in changes:
+                object.__setattr__(new, name, check_value(name, changes[name], m))
+        new._check()
+        return new
 
     def to_dict(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self) if f.init}
