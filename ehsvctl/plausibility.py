@@ -216,14 +216,17 @@ def _port_check(res, eha) -> str | None:
     return None
 
 
-def check_result(res, eha) -> tuple[str, ...]:
+def check_result(res, eha, finite: bool = False) -> tuple[str, ...]:
     """Reasons a simulation result leaves the valid region (empty: valid).
 
-    Cheap on the fast path: the end-stop allowance is only worked out when
-    the jack went past a stop by more than its smoothing band.
+    ``finite``: the caller has checked every signal is finite (the
+    simulator, which raises on a non-finite trajectory, and whose inputs are
+    the scenario's checked values).  Cheap on the fast path: the end-stop
+    allowance is only worked out when the jack went past a stop by more than
+    its smoothing band.
     """
     reasons = []
-    arrays = [np.ravel(np.asarray(s, float)) for s in res.signals.values()]
+    arrays = [] if finite else [np.ravel(np.asarray(s, float)) for s in res.signals.values()]
     if arrays and not np.isfinite(np.concatenate(arrays)).all():  # one pass; names if needed
         bad = [n for n, a in zip(res.signals, arrays, strict=True) if not np.isfinite(a).all()]
         return (f"non-finite values in {', '.join(bad)}",)

@@ -143,6 +143,11 @@ def test_a_result_keeps_its_values_after_the_next_run(solver):
     for n, v in a.signals.items():
         np.testing.assert_array_equal(v, kept[n], err_msg=n)
         assert not np.shares_memory(v, b[n]), n
+    t = np.array(b.t)
+    a.t[:] = -1.0  # editing one result's times reaches no later result
+    c = pm.simulate(dict(mass=300.0), seed_scenario(), solver=solver)
+    np.testing.assert_array_equal(c.t, t)
+    assert not np.shares_memory(c.t, b.t)
 
 
 @pytest.mark.parametrize("valve", ["C5", "HF"])

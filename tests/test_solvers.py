@@ -205,3 +205,23 @@ def test_rosenbrock_completes_the_compressible_one_factor_grid(valve):
             kp=p.kp * case.get("kp", 1),
         ).simulate(SC.scaled(psr=case.get("psr", 1)), solver="rosenbrock")
         assert np.all(np.isfinite(res["p12"])) and res.t[-1] == pytest.approx(1.2), case
+
+
+@pytest.mark.parametrize("solver", ["auto", "fast"])
+def test_a_non_finite_trajectory_is_an_error_not_a_result(solver, monkeypatch):
+    """The simulator checks the integrated outputs once (the result's
+    validity check then skips that pass): a NaN in any output sample raises,
+    whichever solver ran, after the fast path's CVODES retry too."""
+    from ehsvctl.eha import runner
+
+    run = runner._Runner.run
+
+    def poisoned(self, *a, **k):
+        y, counters, wall = run(self, *a, **k)
+        y = np.array(y)
+        y[3, 500] = np.nan
+        return y, counters, wall
+
+    monkeypatch.setattr(runner._Runner, "run", poisoned)
+    with pytest.raises(SimulationError, match="non-finite trajectory"):
+        EHA("C5").simulate(seed_scenario(), solver=solver, jit=False)

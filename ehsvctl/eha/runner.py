@@ -81,6 +81,8 @@ class _Plan:
     u0: np.ndarray  # inputs at t = 0
     U: np.ndarray  # inputs on the grid columns (3 x len(grid))
     inputs: dict  # com, load, psr at the output instants
+    t_out: np.ndarray  # the output instants, grid[mask] (read-only)
+    every: bool  # every grid point is an output (mask all true)
 
     @property
     def ramped(self) -> bool:
@@ -133,8 +135,10 @@ def _plan(scenario, t_end: float, dt: float) -> _Plan:
         else:
             at = scenario.inputs_at(a + rel[:keep])
             cols.append(np.array([at[n] for n in _NAMES], dtype=float).reshape(3, keep))
-    inputs = scenario.inputs_at(grid[mask])
-    return _Plan(grid, mask, tuple(segs), u0, np.hstack(cols), inputs)
+    t_out = grid[mask]
+    t_out.setflags(write=False)
+    inputs = scenario.inputs_at(t_out)
+    return _Plan(grid, mask, tuple(segs), u0, np.hstack(cols), inputs, t_out, bool(mask.all()))
 
 
 class _Runner:

@@ -120,8 +120,48 @@ def simulate(
             f"unknown simulate option(s) {', '.join(unknown)}; "
             f"allowed: {', '.join(DEFAULT_OPTIONS)}"
         )
-    if options.get("solver") == "fast":
-        return _fast(eha, scenario, t_end, dt, segment_params, max_wall_time, options)
+    fast = options.get("solver") == "fast"
+    first = dict(options, solver="rosenbrock", jit=options.get("jit", True)) if fast else options
+    checked = _checked_options(eha, first)
+    t_end = float(scenario.t_end if t_end is None else t_end)
+    if not (np.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"t_end={t_end!r} s; allowed range (0, inf) s")
+    if not (np.isfinite(dt) and 0 < dt <= t_end):
+        raise ValueError(f"dt={dt!r} s; allowed range (0, t_end={t_end:g}] s")
+    guard.check_count("t_end/dt", t_end / dt, guard.MAX_SAMPLES, "output samples")
+    plausibility.check_scenario(eha, scenario, t_end)  # supply, load, stroke
+    P = None
+    if segment_params is not None:
+        P = array("segment_params", segment_params)
+        shape = (len(_plan(scenario, t_end, float(dt)).segments), len(eha.p_values))
+        if P.shape != shape or not np.all(np.isfinite(P)):
+            raise ValueError(
+                f"segment_params must be finite with shape {shape} (segments x free "
+                f"parameters), got shape {P.shape}"
+            )
+    run = (eha, scenario, t_end, float(dt), P)
+    if not fast:
+        return _run(*run, max_wall_time, *checked, t_call)
+    # one wall-time budget covers both attempts; running out of it is not retried
+    with guard.budget("simulate", eha.name, max_wall_time, horizon=t_end):
+        try:
+            res = _run(*run, None, *checked, t_call)
+            res.stats["fallback"] = None
+            return res
+        except BudgetExceeded:
+            raise
+        except SimulationError as exc:
+            reason = " ".join(str(exc).split())
+        # CVODES/IDAS for a run Rosenbrock cannot finish (JIT only if asked for)
+        again = dict(options, solver="auto", jit=options.get("jit", False))
+        res = _run(*run, None, *_checked_options(eha, again), t_call)
+    res.stats["fallback"] = reason
+    return res
+
+
+def _checked_options(eha, options: dict) -> tuple[dict, str]:
+    """The integrator options (defaults filled in), each checked, and the
+    CasADi plugin that runs them."""
     opts = {**DEFAULT_OPTIONS, **options}
     for name in ("rtol", "atol"):
         val = opts[name]
@@ -131,29 +171,16 @@ def simulate(
         raise ValueError(f"max_num_steps={opts['max_num_steps']!r}; allowed: integer >= 1")
     if not isinstance(opts["jit"], bool):
         raise ValueError(f"jit={opts['jit']!r}; allowed: True or False")
-    plugin = ig.resolve_solver(eha, opts["solver"])
-    t_end = float(scenario.t_end if t_end is None else t_end)
-    if not (np.isfinite(t_end) and t_end > 0):
-        raise ValueError(f"t_end={t_end!r} s; allowed range (0, inf) s")
-    if not (np.isfinite(dt) and 0 < dt <= t_end):
-        raise ValueError(f"dt={dt!r} s; allowed range (0, t_end={t_end:g}] s")
-    guard.check_count("t_end/dt", t_end / dt, guard.MAX_SAMPLES, "output samples")
-    plausibility.check_scenario(eha, scenario, t_end)  # supply, load, stroke
+    return opts, ig.resolve_solver(eha, opts["solver"])
 
+
+def _run(eha, scenario, t_end, dt, P, max_wall_time, opts, plugin, t_call) -> SimResult:
+    """Integrate a checked simulation and assemble its result."""
     with guard.budget("simulate", eha.name, max_wall_time, horizon=t_end) as b:
-        plan = _plan(scenario, t_end, float(dt))
+        plan = _plan(scenario, t_end, dt)
         solver = dict(cvodes="CVODES", idas="IDAS", rosenbrock="Rosenbrock")[plugin]
         x0, z0 = eha.initial_state(scenario.x0, plan.u0[1], plan.u0[2])
-        R, build = _runner(eha, scenario, t_end, float(dt), opts)
-        P = None
-        if segment_params is not None:
-            P = array("segment_params", segment_params)
-            shape = (len(plan.segments), len(eha.p_values))
-            if P.shape != shape or not np.all(np.isfinite(P)):
-                raise ValueError(
-                    f"segment_params must be finite with shape {shape} (segments x free "
-                    f"parameters), got shape {P.shape}"
-                )
+        R, build = _runner(eha, scenario, t_end, dt, opts)
         y, counters, wall = R.run(eha, x0, z0, t_end, solver, b, P)
     names = R.names
     if not np.all(np.isfinite(y)):
@@ -161,7 +188,8 @@ def simulate(
             f"model {eha.name}: non-finite trajectory from {solver}", model=eha.name
         )
     signals = {k: np.array(val) for k, val in plan.inputs.items()}  # own copies
-    kept = y[:, plan.mask]  # a copy: y is the output map's buffer, reused by the next run
+    # a copy: y is the output map's buffer, reused by the next run
+    kept = y.copy() if plan.every else y[:, plan.mask]
     for k, n in enumerate(names):
         signals[n] = kept[k]
     # a compiled Rosenbrock integrator records no counters
@@ -178,36 +206,12 @@ def simulate(
         jit=bool(opts["jit"]) and not ig.jit_broken(),
     )
     res = SimResult(
-        t=plan.grid[plan.mask],
+        t=np.array(plan.t_out),
         signals=signals,
         model=eha.name,
         stats=stats,
         params=eha.params,
         scenario=scenario,
     )
-    res.invalid = plausibility.check_result(res, eha)
-    return res
-
-
-def _fast(eha, scenario, t_end, dt, segment_params, max_wall_time, options) -> SimResult:
-    """Rosenbrock (JIT unless jit=False) first; CVODES/IDAS for a run it cannot finish.
-
-    One wall-time budget covers both attempts; running out of it is not retried.
-    """
-    t0 = time.perf_counter()
-    kw = dict(segment_params=segment_params)
-    first = dict(options, solver="rosenbrock", jit=options.get("jit", True))
-    with guard.budget("simulate", eha.name, max_wall_time, horizon=t_end):
-        try:
-            res = simulate(eha, scenario, t_end, dt, **kw, **first)
-            res.stats["fallback"] = None
-            return res
-        except BudgetExceeded:
-            raise
-        except SimulationError as exc:
-            reason = " ".join(str(exc).split())
-        again = dict(options, solver="auto", jit=options.get("jit", False))
-        res = simulate(eha, scenario, t_end, dt, **kw, **again)
-    res.stats["fallback"] = reason
-    res.stats["total_time"] = time.perf_counter() - t0
+    res.invalid = plausibility.check_result(res, eha, finite=True)  # y checked above
     return res
