@@ -369,12 +369,18 @@ def test_figures_drawn_on_two_processes_equal_one_process(tmp_path):
 
 
 def test_drawing_warmed_ahead_gives_the_same_figures(tmp_path):
-    """The runner draws once ahead (``_mpl.warm_drawing``: fonts, mathtext's
-    parser for the log axis of clk): no pixel of the figures changes against a
-    fresh process, and pyplot is left without a figure."""
+    """The runner draws once ahead where a figure labels with mathtext
+    (``_mpl.warm_drawing``: fonts, mathtext's parser for the decades of a
+    wide log factor): no pixel of the figures changes against a fresh
+    process, and pyplot is left without a figure."""
     import matplotlib.image as mpimg
 
-    st = Study.from_dict(spec_dict(samples=8, metrics=["x_max", "p12_max"]))
+    from ehsvctl.study.figures import uses_mathtext
+
+    d = spec_dict(samples=8, metrics=["x_max", "p12_max"])
+    d["factors"]["clk"]["range"] = [2e-14, 2e-11]  # three decades: labelled 10^k
+    st = Study.from_dict(d)
+    assert uses_mathtext(st.spec)
     st.run(tmp_path / "study", workers=1, progress=False)
     prog = textwrap.dedent(
         """
@@ -402,6 +408,71 @@ def test_drawing_warmed_ahead_gives_the_same_figures(tmp_path):
     for name in names:
         a, b = (mpimg.imread(tmp_path / how / name) for how in ("fresh", "warm"))
         assert a.shape == b.shape and np.array_equal(a, b), name
+
+
+def _drawn_labels(axis):
+    """The tick labels a drawn axis shows (inside its view, visible, not empty)."""
+    lo, hi = sorted(axis.get_view_interval())
+    return [
+        t.label1.get_text()
+        for t in axis.get_major_ticks(len(axis.get_majorticklocs()))
+        if lo <= t.get_loc() <= hi and t.label1.get_visible() and t.label1.get_text()
+    ]
+
+
+def test_scatter_shares_axes_and_labels_a_narrow_log_factor_at_1_2_5():
+    """Rows share a metric's axis and columns a factor's; clk over one decade
+    is labelled 2e-13 ... 2e-12 (matplotlib's default labels only 1e-12), a
+    factor over three decades keeps the default decades (mathtext)."""
+    import matplotlib.pyplot as plt
+
+    from ehsvctl.study.figures import uses_mathtext
+    from ehsvctl.study.result import StudyResult
+
+    for lo, labels in ((2e-13, {"2e-13", "5e-13", "1e-12", "2e-12"}), (2e-14, None)):
+        d = spec_dict(samples=40, metrics=["x_max", "p12_max"])
+        d["factors"]["clk"]["range"] = [lo, 2e-12 if labels else 2e-11]
+        st = Study.from_dict(d)
+        t = st.design()
+        rng = np.random.default_rng(0)
+        t["x_max"], t["p12_max"] = rng.uniform(0.02, 0.03, len(t)), rng.uniform(2e7, 4e7, len(t))
+        t["status"] = "ok"
+        fig = StudyResult(t, st.spec, {}).plot("scatter")
+        fig.canvas.draw()
+        axes = np.array(fig.axes).reshape(2, 3)
+        for i in range(2):
+            assert all(axes[i, 0].get_shared_y_axes().joined(axes[i, 0], a) for a in axes[i])
+            assert _drawn_labels(axes[i, 0].yaxis) and not _drawn_labels(axes[i, 1].yaxis)
+        assert all(axes[0, j].get_shared_x_axes().joined(axes[0, j], axes[1, j]) for j in range(3))
+        clk = axes[1, 2].xaxis
+        assert not _drawn_labels(axes[0, 2].xaxis)
+        if labels:
+            assert not uses_mathtext(st.spec)
+            assert set(_drawn_labels(clk)) == labels
+            assert len(clk.get_minorticklocs()) == 0
+        else:
+            assert uses_mathtext(st.spec)
+            assert all(s.startswith("$") and "10^" in s for s in _drawn_labels(clk))
+        plt.close(fig)
+
+
+def test_spearman_bars_share_factors_and_the_correlation_range(tmp_path):
+    import matplotlib.pyplot as plt
+
+    from ehsvctl.study.result import StudyResult
+
+    st = Study.from_dict(spec_dict(samples=30, metrics=["x_max", "p12_max"]))
+    t = st.design()
+    t["x_max"], t["p12_max"] = t["kp"] * 0.01, -t["mass"]
+    t["status"] = "ok"
+    fig = StudyResult(t, st.spec, {}).plot("indices")
+    fig.canvas.draw()
+    a, b = fig.axes[:2]
+    assert a.get_shared_y_axes().joined(a, b)
+    assert _drawn_labels(a.yaxis) == ["mass", "kp", "clk"] and not _drawn_labels(b.yaxis)
+    assert a.get_xlim() == b.get_xlim() == (-1.05, 1.05)
+    assert a.get_legend() is None  # one index: the title names it
+    plt.close(fig)
 
 
 @pytest.fixture(scope="module")

@@ -48,6 +48,18 @@ def figure_names(spec) -> tuple[str, ...]:
 #: the figures a study can write, in the order they are drawn
 KINDS = ("indices", "scatter", "pareto", "roc")
 
+#: a log factor over at most this ratio is marked at 1, 2, 5 per decade (plain
+#: text); a wider one gets matplotlib's decades, labelled with mathtext
+LOG_125_SPAN = 100.0
+
+
+def uses_mathtext(spec) -> bool:
+    """Whether the scatter matrix labels a log axis with mathtext (``$10^{k}$``):
+    a log factor spanning more than :data:`LOG_125_SPAN`."""
+    return any(
+        f.scale == "log" and f.lo is not None and f.hi > LOG_125_SPAN * f.lo for f in spec.factors
+    )
+
 
 def write_figures(result, folder, parallel: bool = False, meanwhile=None) -> None:
     """Draw the study's figures (:func:`figure_names`) into ``folder``.
@@ -125,9 +137,13 @@ def _metric_label(name):
 
 
 def plot_scatter(result, factors=None, metrics=None, max_points: int = 5000):
-    """Every metric (rows) against every factor (columns), one colour per law."""
+    """Every metric (rows) against every factor (columns), one colour per law.
+
+    A row shares its metric's axis and a column its factor's, labelled on the
+    outer panels only; a log factor over two decades or less is marked at 1,
+    2 and 5 per decade.
+    """
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import NullFormatter
 
     spec = result.spec
     factors = list(factors or numeric_factors(spec))
@@ -137,13 +153,16 @@ def plot_scatter(result, factors=None, metrics=None, max_points: int = 5000):
         t = t.iloc[np.linspace(0, len(t) - 1, max_points).astype(int)]
     nr, nc = len(metrics), len(factors)
     # a fixed grid: constrained layout costs seconds per figure at 30+ panels
-    fig, axes = plt.subplots(nr, nc, figsize=(2.3 * nc + 0.9, 1.7 * nr + 0.8), squeeze=False)
+    fig, axes = plt.subplots(
+        nr, nc, figsize=(2.3 * nc + 0.9, 1.7 * nr + 0.8), squeeze=False,
+        sharex="col", sharey="row",
+    )  # fmt: skip
     fig.subplots_adjust(
         left=0.75 / (2.3 * nc + 0.9) * 1.4,
         right=0.98,
         bottom=0.5 / (1.7 * nr + 0.8) * 1.3,
         top=1 - 0.55 / (1.7 * nr + 0.8),
-        wspace=0.35,
+        wspace=0.12,
         hspace=0.3,
     )
     logs = {f.name for f in spec.factors if f.scale == "log"}
@@ -153,31 +172,46 @@ def plot_scatter(result, factors=None, metrics=None, max_points: int = 5000):
             for c, law in zip(_COLORS, spec.valves, strict=False):
                 g = t[t["valve"] == law]
                 ax.scatter(g[f], g[m], s=4, alpha=0.5, color=c, label=law, linewidths=0)
-            if f in logs:
-                ax.set_xscale("log")
-            ax.tick_params(labelsize=7)
-            ax.locator_params(axis="y", nbins=4)
-            if f not in logs:
-                ax.locator_params(axis="x", nbins=4)
-            if f in logs:
-                ax.xaxis.set_minor_formatter(NullFormatter())
-            if i < nr - 1:
-                ax.tick_params(which="both", labelbottom=False)
-            ax.xaxis.get_offset_text().set_fontsize(7)
-            ax.yaxis.get_offset_text().set_fontsize(7)
-            if i == nr - 1:
-                ax.set_xlabel(_label(f, factor_unit(f, spec.valves, spec)), fontsize=8)
-            if j == 0:
-                ax.set_ylabel(_metric_label(m), fontsize=8)
             ax.grid(True, alpha=0.3)
+        top = axes[0, j]  # the column's shared axis
+        if f in logs:
+            top.set_xscale("log")
+            x = t[f].to_numpy(float)
+            if len(x) and x.min() > 0 and x.max() <= LOG_125_SPAN * x.min():
+                _log_ticks(top.xaxis)  # else matplotlib's decades read well
+        else:
+            top.locator_params(axis="x", nbins=4)
+        axes[-1, j].set_xlabel(_label(f, factor_unit(f, spec.valves, spec)), fontsize=8)
+    for i, m in enumerate(metrics):
+        axes[i, 0].locator_params(axis="y", nbins=4)
+        axes[i, 0].set_ylabel(_metric_label(m), fontsize=8)
+    for ax in axes.flat:
+        ax.tick_params(which="both", labelsize=7)
+        ax.xaxis.get_offset_text().set_fontsize(7)
+        ax.yaxis.get_offset_text().set_fontsize(7)
     if len(spec.valves) > 1:
         axes[0, -1].legend(fontsize=7, markerscale=3)
     fig.suptitle(f"{'/'.join(spec.valves)}: {len(t)} runs ({spec.method})", fontsize=9, y=0.997)
     return fig
 
 
+def _log_ticks(axis) -> None:
+    """A log axis marked and labelled at 1, 2 and 5 per decade (``2e-13``),
+    no minor ticks: over a decade or two, matplotlib's default labels one
+    tick or none."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
+
+    axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.0e}".replace("e-0", "e-")))
+    axis.set_minor_locator(NullLocator())
+
+
 def plot_indices(result, metrics=None):
-    """Sensitivity indices per metric: bars per factor with their confidence."""
+    """Sensitivity indices per metric: bars per factor with their confidence.
+
+    The panels share the factor axis (named on the left), and Spearman's
+    correlations a [-1, 1] value axis, so bars compare across metrics.
+    """
     import matplotlib.pyplot as plt
 
     spec = result.spec
@@ -192,12 +226,13 @@ def plot_indices(result, metrics=None):
         ncol,
         figsize=(3.6 * ncol + 0.4, (0.42 * nf + 1.3) * nrow),
         squeeze=False,
+        sharey=True,
         layout="constrained",
     )
     groups = [(law, idx) for law in spec.valves for idx in sens["index"].unique()]
     h = 0.8 / len(groups)
     y = np.arange(nf)
-    for ax, m in zip(axes.flat, metrics, strict=False):
+    for k, (ax, m) in enumerate(zip(axes.flat, metrics, strict=False)):
         s = sens[sens["metric"] == m]
         for g, (law, idx) in enumerate(groups):
             r = s[(s["valve"] == law) & (s["index"] == idx)].set_index("factor")
@@ -212,13 +247,17 @@ def plot_indices(result, metrics=None):
                 label=f"{law} {idx}" if len(spec.valves) > 1 else idx,
                 error_kw=dict(lw=0.8, capsize=2),
             )
-        ax.set_yticks(y, names, fontsize=8)
-        ax.invert_yaxis()
         ax.axvline(0.0, color="k", lw=0.6)
         ax.set_title(_metric_label(m), fontsize=9)
         ax.tick_params(axis="x", labelsize=7)
         ax.grid(True, axis="x", alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+        if spec.method not in ("sobol", "morris"):
+            ax.set_xlim(-1.05, 1.05)  # a correlation
+        if k == 0 and len(groups) > 1:  # the same groups in every panel
+            ax.legend(fontsize=7, loc="best")
+    first = axes[0, 0]
+    first.set_yticks(y, names, fontsize=8)
+    first.invert_yaxis()  # shared: every panel's first factor on top
     for ax in list(axes.flat)[len(metrics) :]:
         ax.set_visible(False)
     what = {"sobol": "Sobol' indices", "morris": "Morris elementary effects"}.get(

@@ -12,9 +12,10 @@ cores instead of queueing on one:
 * the design's sampler (SciPy's ``qmc``, SALib: ~0.57 s of imports) is drawn
   in a forked helper while the parent gets ready to run (:func:`before_runs`):
   it imports what writes the results (pandas, pyarrow: ~0.22 s) and, where
-  figures will be written, pyplot (~0.3 s, else paid after the runs) and the
-  fonts and mathtext of a first drawing (~60 ms), then builds and warms the
-  models (~0.03 s from the JIT cache, gcc's ~0.7 s on an empty one);
+  figures will be written, pyplot (~0.3 s, else paid after the runs) and,
+  where a figure labels with mathtext, its parser (a first drawing, ~60 ms),
+  then builds and warms the models (~0.03 s from the JIT cache, gcc's ~0.7 s
+  on an empty one);
 * a forked helper, which inherits the parent's matplotlib, draws every other
   figure while the parent writes the tables and its own figures
   (:func:`~.figures.write_figures`).
@@ -59,15 +60,18 @@ def design_overlapped(spec, meanwhile):
 def before_runs(spec, figures: bool = False) -> float:
     """Get this process ready to run and write the study: import the writers
     (and, if ``figures``, pyplot, choosing Agg where no backend was chosen, and
-    draw once: :func:`ehsvctl._mpl.warm_drawing`), then build and warm the
-    models; returns the build seconds."""
+    where a figure will label with mathtext, draw once:
+    :func:`ehsvctl._mpl.warm_drawing`), then build and warm the models;
+    returns the build seconds."""
     for name in WRITERS:
         importlib.import_module(name)
     if figures:
         from .._mpl import pyplot_for_files, warm_drawing
+        from .figures import uses_mathtext
 
         pyplot_for_files()
-        warm_drawing()
+        if uses_mathtext(spec):  # else its ~65 ms buy nothing
+            warm_drawing()
     return en.engine(spec.to_dict(), spec.digest()).warm()
 
 
