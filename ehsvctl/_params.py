@@ -149,7 +149,7 @@ class Params:
         # was ~20 us of its ~30.  Field order, as __post_init__: the same error
         # for the same changes.
         new = object.__new__(cls)
-        new.__dict__.update(self.__dict__, **changes)
+        new.__dict__.update({n: self.__dict__[n] for n in known}, **changes)  # fields only
         for name, m in _fields_of(cls)[0]:
             if name in changes:
                 object.__setattr__(new, name, check_value(name, changes[name], m))
