@@ -133,13 +133,13 @@ def simulate(
     P = None
     if segment_params is not None:
         P = array("segment_params", segment_params)
-        shape = (len(_plan(scenario, t_end, float(dt)).segments), len(eha.p_values))
+        shape = (len(_plan(scenario, t_end, dt).segments), len(eha.p_values))
         if P.shape != shape or not np.all(np.isfinite(P)):
             raise ValueError(
                 f"segment_params must be finite with shape {shape} (segments x free "
                 f"parameters), got shape {P.shape}"
             )
-    run = (eha, scenario, t_end, float(dt), P)
+    run = (eha, scenario, t_end, dt, P)
     if not fast:
         return _run(*run, max_wall_time, *checked, t_call)
     # one wall-time budget covers both attempts; running out of it is not retried
