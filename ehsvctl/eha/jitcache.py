@@ -42,9 +42,13 @@ from .. import guard
 __all__ = ["compiled", "cache_dir", "CompileError", "KEEP", "FLAGS"]
 
 #: gcc flags of every compiled Function: -O2 as CasADi's JIT; -fno-math-errno lets
-#: sqrt compile to one instruction (same IEEE results, bit for bit; 9 % off the C5
-#: Rosenbrock run); -w: gcc's warnings on generated code are noise
-FLAGS = ("-O2", "-fno-math-errno", "-w", "-fPIC", "-shared")
+#: sqrt compile to one instruction (9 % off the C5 Rosenbrock run);
+#: -fno-semantic-interposition lets gcc inline and call directly the generated
+#: runtime helpers (axpy, copy, the linear solve...), which are global symbols:
+#: with -fPIC each call went through the PLT, never inlined (25 % off the C5
+#: Rosenbrock run).  Both keep the IEEE results, bit for bit (tests/test_jitcache.py).
+#: -w: gcc's warnings on generated code are noise
+FLAGS = ("-O2", "-fno-math-errno", "-fno-semantic-interposition", "-w", "-fPIC", "-shared")
 #: most recently used libraries kept in the cache folder
 KEEP = 200
 _PREFIX = "cf-"
