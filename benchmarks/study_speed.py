@@ -41,6 +41,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import resource
 import subprocess
@@ -80,6 +81,17 @@ def write_toml(path, d):
 
     Path(path).write_text(tomli_w.dumps(d))
     return path
+
+
+def steal_s() -> float:
+    """CPU seconds stolen by the hypervisor since boot, all CPUs (/proc/stat;
+    NaN where there is none): a host's slow spell shows here, not in the load."""
+    try:
+        with open("/proc/stat") as fh:
+            fields = fh.readline().split()
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return math.nan
 
 
 def stats(xs):
@@ -212,11 +224,13 @@ def end_to_end(n, rounds, solver):
         "plain_pool2": plain(2),
     }
     times = {k: [] for k in fns}
+    steal = {k: [] for k in fns}  # CPU time the hypervisor gave to others meanwhile
     for _ in range(rounds):
         for k, fn in fns.items():
-            t0 = time.perf_counter()
+            s0, t0 = steal_s(), time.perf_counter()
             fn()
             times[k].append(time.perf_counter() - t0)
+            steal[k].append(steal_s() - s0)
     # the plain loop scores the same rows (the study runs a parametric model:
     # solver-tolerance agreement, docs/eha.md)
     import pandas as pd
@@ -229,11 +243,14 @@ def end_to_end(n, rounds, solver):
         return [p / c for p, c in zip(times[a], times[b], strict=True)]
 
     ratios = ratio("plain_loop", "cli")
+    ncpu = os.cpu_count() or 1
     return dict(
         seconds={k: stats(v) for k, v in times.items()},
         speedup_over_plain_loop=stats(ratios),
         speedup_over_plain_loop_cold_cache=stats(ratio("plain_loop", "cli_cold")),
         speedup_over_plain_pool2=stats(ratio("plain_pool2", "cli")),
+        # the hypervisor's steal over each call, as a share of its wall time x cpus
+        steal_share={k: stats(np.divide(steal[k], times[k]) / ncpu) for k in fns},
         x_max_max_abs_diff_m=agree,
         target_ge_6x=bool(np.median(ratios) >= 6.0),
     )
