@@ -14,6 +14,8 @@ machine is shared: ratios, medians and spreads, not single times):
   study's compiled libraries in the cache (:mod:`ehsvctl.eha.jitcache`:
   a repeated study, or any later one on the same model and scenario),
   ``cli_cold`` starts from an empty cache (a first study: gcc runs).
+  ``steal_share``: the hypervisor's steal time over each call (/proc/stat),
+  so a slow spell of the host can be told from one of the code.
 * ``hf_1000``: HF, 1000 runs, running after the build (target <= 10 s).
 * ``stream_100k``: a 100,000-run study (short 0.05 s scenario: the claim is
   about streaming results, not run length) in a child process: peak RSS of
