@@ -138,7 +138,7 @@ class Params:
         their ranges, then the cross-field rules of the whole set (the others
         were checked when this set was made, and a frozen set keeps them)."""
         cls = type(self)
-        known = _fields_of(cls)[1]
+        checked, known = _fields_of(cls)
         unknown = sorted(set(changes) - known)
         if unknown:
             raise ValueError(
@@ -150,7 +150,7 @@ class Params:
         # for the same changes.
         new = object.__new__(cls)
         new.__dict__.update({n: self.__dict__[n] for n in known}, **changes)  # fields only
-        for name, m in _fields_of(cls)[0]:
+        for name, m in checked:
             if name in changes:
                 object.__setattr__(new, name, check_value(name, changes[name], m))
         new._check()
