@@ -210,10 +210,15 @@ class EHA:
     # -- the graph ---------------------------------------------------------------
     def x_scale(self) -> np.ndarray:
         """Physical state = x_scale * scaled state (see the module table)."""
-        return np.array(x_scales(self.params, self.valve), dtype=float)
+        return np.array(x_scales(self._layout(), self.valve), dtype=float)
+
+    def _layout(self) -> Any:
+        """The parameters that decide which states the graph has (``params``; a
+        parametric point overrides it with its model's)."""
+        return self.params
 
     def state_names(self) -> tuple[str, ...]:
-        return state_names(self.params, self.valve)
+        return state_names(self._layout(), self.valve)
 
     def dae(self, loop: str = "closed", sym: type[ca.SX] | type[ca.MX] = ca.SX) -> EHADae:
         """The symbolic model (built once per loop and symbol type, then cached).
@@ -255,7 +260,7 @@ class EHA:
                 phys += list(self._rest_chamber_pressures(p12_0, psr0))
         elif not v.explicit:
             z0 = np.asarray(v.alg_guess(0.0, 0.0, psr0), dtype=float).ravel()
-        phys += ctl.rest_states(p12_0, p)
+        phys += ctl.rest_states(p12_0, self._layout())
         return np.asarray(phys) / self.x_scale(), z0
 
     def alg_guess(self, x_scaled: np.ndarray, u: np.ndarray) -> np.ndarray:

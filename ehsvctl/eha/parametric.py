@@ -83,17 +83,24 @@ def _law_view(valve, symbols):
     return law
 
 
-#: pressure-feedback fields: structural while k_pf = 0 (the filter state is not built)
+_K_PF = ca.SX.sym("k_pf")  # marks the gain symbolic in a point's layout
+
+#: pressure-feedback fields: no graph of their own while k_pf = 0 and fixed
 PRESSURE_FEEDBACK = ("k_pf", "w_pf")
 
 
-def free_names(eha: EHA) -> dict[str, str]:
+def free_names(eha: EHA, *, feedback: bool = False) -> dict[str, str]:
     """Names that can be free parameters of ``eha``: name -> ``"eha"`` or ``"valve"``.
 
-    Without pressure feedback (``k_pf == 0``) its fields are not among them: the
-    controller's filter state exists only for a non-zero gain.
+    Every field but the structural ones.  ``feedback=False`` leaves out the
+    pressure feedback's fields where ``k_pf == 0`` (the parameters of the graph
+    as built, e.g. for an export); ``feedback=True`` keeps them: a free ``k_pf``
+    builds the filter state even where the nominal gain is 0 (at ``k_pf = 0``
+    that state is fed back with zero gain: the trajectory without it).
     """
-    fixed = STRUCTURAL + (PRESSURE_FEEDBACK if eha.params.k_pf == 0.0 else ())
+    fixed: tuple[str, ...] = STRUCTURAL
+    if not feedback and eha.params.k_pf == 0.0:
+        fixed += PRESSURE_FEEDBACK
     out = {f.name: "eha" for f in dataclasses.fields(eha.params) if f.name not in fixed}
     for f in dataclasses.fields(eha.valve.params):
         out[f.name] = "both" if f.name in out else "valve"
@@ -137,7 +144,7 @@ class ParametricEHA:
         if isinstance(free, str):
             free = [free]
         self.nominal = eha
-        allowed = free_names(eha)
+        allowed = free_names(eha, feedback=True)
         names, where = [], {}
         for raw in free:
             kind, _, name = raw.rpartition(".") if "." in str(raw) else ("", "", raw)
@@ -145,11 +152,6 @@ class ParametricEHA:
                 raise ValueError(
                     f"parameter {name!r} changes the model's structure and cannot be free; "
                     "build one ParametricEHA per value"
-                )
-            if name in PRESSURE_FEEDBACK and name not in allowed:
-                raise ValueError(
-                    f"parameter {name!r} cannot be free while the pressure feedback is off "
-                    "(k_pf = 0: its filter state is not built); give the EHA a non-zero k_pf"
                 )
             if name not in allowed or kind not in ("", "eha", "valve"):
                 raise ValueError(
@@ -244,6 +246,19 @@ class ParametricEHA:
             self._dae[key] = dataclasses.replace(m, x_scale=self.nominal.x_scale())
         return self._dae[key]
 
+    def inert(self) -> tuple[str, ...]:
+        """Free names that no equation, output or state scale of the model depends
+        on: changing them changes no run (``beta`` on the rigid plant, ``w_pf``
+        while ``k_pf`` is 0 and fixed)."""
+        m = self.dae()
+        graph = ca.vertcat(m.ode, m.alg, *[ca.SX(v) for v in m.outputs.values()])
+        scale = ca.SX(m.x_scale_expr)
+        return tuple(
+            n
+            for k, n in enumerate(self.free)
+            if not (ca.depends_on(graph, m.p[k]) or ca.depends_on(scale, m.p[k]))
+        )
+
     def rest_solver(self) -> ca.Function:
         """Newton solve of the mean chamber pressure at rest (compressible HF),
         parameters ``[p12_0, psr0, p]``; built once."""
@@ -305,6 +320,12 @@ class EHAPoint(EHA):
         self.p_values = p_values
         self.cache_key = model.cache_key
         self._dae = {}
+
+    def _layout(self) -> Any:
+        # a free k_pf builds the filter state whatever this point's gain (0 included)
+        if "k_pf" in self.model.free:
+            return _View(self.params, {"k_pf": _K_PF})
+        return self.params
 
     def __repr__(self):
         vals = ", ".join(f"{n}={v:g}" for n, v in zip(self.model.free, self.p_values, strict=True))

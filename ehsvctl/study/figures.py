@@ -216,6 +216,7 @@ def plot_indices(result, metrics=None):
 
     spec = result.spec
     sens = result.sensitivity()
+    sens = sens[sens["index"] != "S2"]  # pairs: in sensitivity.csv, not as bars
     metrics = list(metrics or numeric_metrics(spec))
     names = list(dict.fromkeys(sens["factor"])) or list(spec.factor_names)
     ncol = min(3, len(metrics))

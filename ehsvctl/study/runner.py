@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .._warn import warn
 from . import engine as en
 from . import local
 from .result import StudyResult
@@ -78,6 +79,11 @@ class Study:
         if not isinstance(spec, StudySpec):
             raise ValueError(f"Study takes a StudySpec, got {type(spec).__name__}")
         self.spec = spec
+        for law, name in spec.inert_factors():
+            hint = dict(beta=" (the rigid plant: set [eha] compressible = true)",
+                        w_pf=" (k_pf is 0 and fixed: make k_pf a factor too)")  # fmt: skip
+            warn(f"[factors] {name}: no equation of valve law {law}'s model depends on "
+                 f"it{hint.get(name, '')}; every metric is constant in it")  # fmt: skip
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Study:
@@ -112,6 +118,29 @@ class Study:
         from .figures import figure_names
 
         return FINAL_NAMES + figure_names(self.spec)
+
+    def plan(self, workers: int | None = None) -> dict[str, Any]:
+        """What :meth:`run` would do on local cores, without running anything.
+
+        Returns ``runs``, ``chunks``, ``chunk`` (runs per chunk), ``workers`` and
+        ``estimate_s``, a rough wall time: the measured CPU cost of one run of
+        each law and solver on the seed bench (docs/study.md, "Performance"),
+        scaled by the scenario's length, plus each operating point's
+        linearisation and the monitor's runs, spread over the workers; and
+        ``build_s``, the one-off compile on an empty cache.
+        """
+        if workers is not None and (int(workers) != workers or workers < 1):
+            raise ValueError(f"workers={workers!r}; allowed: an integer >= 1")
+        design = self.design()
+        n_workers = _n_workers(None, workers)
+        n = len(design)
+        chunk = chunk_size(self.spec, n, n_workers)
+        cost = design["valve"].map(lambda law: run_cost_s(self.spec, law)).sum()
+        build = sum(_BUILD_S["HF" if law == "HF" else "law"] for law in self.spec.valves)
+        return dict(
+            runs=n, chunks=math.ceil(n / chunk), chunk=chunk, workers=n_workers,
+            estimate_s=float(cost) / min(n_workers, max(1, n)), build_s=build,
+        )  # fmt: skip
 
     # -- running ---------------------------------------------------------------------
     def run(
@@ -175,7 +204,7 @@ class Study:
         if client is None and scheduler:
             client = own_client = _connect(scheduler)
         n_workers = _n_workers(client, workers)
-        chunk = spec.chunk or max(4, min(250, math.ceil(n / (8 * n_workers))))
+        chunk = chunk_size(spec, n, n_workers)
         done: set[int] = set()
         try:
             if store is not None:
@@ -230,6 +259,31 @@ class Study:
                 own_client.close()
 
 
+def chunk_size(spec: StudySpec, n: int, n_workers: int) -> int:
+    """Runs per chunk: the spec's, else ~8 chunks per worker within [4, 250]."""
+    return spec.chunk or max(4, min(250, math.ceil(n / (8 * n_workers))))
+
+
+#: CPU seconds of one seed-bench run (1.2 s of scenario) by solver family, compact
+#: laws and HF, measured on the 2-core reference machine (docs/study.md)
+_RUN_S = {"fast": dict(law=2.5e-3, HF=14e-3), "sundials": dict(law=6.5e-3, HF=24e-3)}
+_LINEAR_POINT_S = 8e-3  # one operating point's trim + linearisation + margins
+_BUILD_S = dict(law=1.0, HF=6.0)  # JIT build on an empty cache (a warm one: ~0.1 s)
+
+
+def run_cost_s(spec: StudySpec, law: str) -> float:
+    """Rough CPU seconds of one run of ``law`` in ``spec`` (see :meth:`Study.plan`)."""
+    from .metrics import METRICS
+
+    family = "fast" if spec.solver in ("fast", "rosenbrock") else "sundials"
+    per = _RUN_S[family]["HF" if law == "HF" else "law"]
+    plant = per * spec.get_scenario().t_end / 1.2
+    kinds = {METRICS[m].kind for m in spec.metrics if m in METRICS}
+    linear = _LINEAR_POINT_S * len(spec.operating_points or (None,)) if "linear" in kinds else 0.0
+    monitor = 2.0 * _RUN_S["sundials"]["law"] if spec.monitor is not None else 0.0
+    return plant + linear + monitor
+
+
 def _n_workers(client, workers) -> int:
     if client is not None:
         return max(1, len(client.scheduler_info().get("workers", {})))
@@ -267,8 +321,20 @@ def _bar(progress, total, initial):
     )
 
 
+def _warn_threads(client) -> None:
+    """One chunk at a time per worker process: its other threads idle."""
+    workers = client.scheduler_info().get("workers", {})
+    many = sorted(a for a, w in workers.items() if int(w.get("nthreads", 1)) > 1)
+    if many:
+        warn(f"{len(many)} Dask worker(s) have more than one thread (e.g. {many[0]}); each "
+             "process runs one chunk at a time: start workers with --nthreads 1 "
+             "--nworkers N (docs/study.md)")  # fmt: skip
+
+
 def _run_dask(client, spec, todo, finished):
     from distributed import as_completed
+
+    _warn_threads(client)
 
     spec_dict, digest = spec.to_dict(), spec.digest()
     metrics = en.user_metrics(spec.metrics)

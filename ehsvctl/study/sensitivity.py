@@ -1,7 +1,9 @@
 """Global sensitivity of the study's metrics to its factors.
 
 * ``sobol`` designs: SALib's Sobol' analyser, first-order ``S1`` and total
-  ``ST`` indices with bootstrap confidence (95 %), per metric and law.
+  ``ST`` indices with bootstrap confidence (95 %), per metric and law; with
+  ``second_order = true`` also ``S2`` for every factor pair, named
+  ``"a:b"`` in the factor column.
 * ``morris`` designs: SALib's Morris analyser, ``mu_star`` (mean absolute
   elementary effect, in the metric's unit per unit of the factor's range
   mapped to [0, 1]) with its confidence, and ``sigma``.
@@ -77,6 +79,10 @@ def _indices(spec, problem, U, part, y):
             for k, f in enumerate(names):
                 yield f, "S1", float(si["S1"][k]), float(si["S1_conf"][k])
                 yield f, "ST", float(si["ST"][k]), float(si["ST_conf"][k])
+            if spec.second_order:  # SALib's upper triangle: S2[j, k], j < k
+                for a, b in zip(*np.triu_indices(len(names), 1), strict=True):
+                    s2, c2 = float(si["S2"][a, b]), float(si["S2_conf"][a, b])
+                    yield f"{names[a]}:{names[b]}", "S2", s2, c2
             return
         if spec.method == "morris":
             from SALib.analyze import morris

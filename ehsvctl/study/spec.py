@@ -269,6 +269,21 @@ class StudySpec:
             d["monitor"] = self.monitor.to_dict()
         return d
 
+    def inert_factors(self) -> list[tuple[str, str]]:
+        """(law, factor) pairs where no equation of the law's model depends on the
+        factor, so every metric is constant in it (``beta`` on the rigid plant)."""
+        from ..eha import EHA
+        from ..eha.parametric import ParametricEHA
+
+        names = self.model_factors
+        if not names:
+            return []
+        out = []
+        for law in self.valves:
+            model = EHA(law, valve_params=self.valve_params, **self.eha)
+            out += [(law, n) for n in ParametricEHA(model, names).inert()]
+        return out
+
     def digest(self) -> str:
         """Hash of everything that determines the results table (resume check)."""
         d = self.to_dict()
@@ -338,7 +353,7 @@ def _check_factor_names(factors, valves, eha, valve_params):
             model = EHA(law, valve_params=valve_params, **eha)
         except ValueError as exc:
             raise ValueError(f"[eha]/[valve_params] for valve {law}: {exc}") from None
-        allowed = free_names(model)
+        allowed = free_names(model, feedback=True)
         for f in factors:
             if f.name in _NOT_MODEL:
                 continue
