@@ -284,3 +284,181 @@ def test_cli_export_c_json_and_no_silent_overwrite(tmp_path, capsys):
         main(["export", "--format", "c", "--out", str(tmp_path), "--h", "1e-3"])
     assert exc.value.code == 2 and "--force" in capsys.readouterr().err
     assert (tmp_path / "eha.h").read_text() == before
+
+
+# -- checks that can fail (issue 28), offset starts (issue 30) --------------------------------
+def test_judge_names_every_signal_beyond_its_tolerance():
+    from ehsvctl.twin.export import CHECK_TOL, judge
+
+    tol = CHECK_TOL["c"]
+    ok = {"x_nrmse_pct": 0.4, "v_nrmse_pct": 4.9, "xs_nrmse_pct": 9.0, "p12_nrmse_pct": 0.1}
+    assert judge(ok, tol) == []
+    bad = dict(ok, x_nrmse_pct=0.51, p12_nrmse_pct=float("nan"))
+    assert judge(bad, tol) == ["x 0.51 % > 0.5 %", "p12 nan % > 10 %"]
+    assert judge({}, {"x": 1.0}) == ["x nan % > 1 %"]  # a missing score fails too
+
+
+def test_export_tolerances_are_checked(tmp_path):
+    for tol, exc, msg in (
+        ({"q": 1.0}, ValueError, "unknown signal 'q'"),
+        ({"x": True}, ValueError, "tol x=True"),
+        ({"x": 0.0}, ValueError, r"allowed range \(0, inf\)"),
+        (5, TypeError, "tol=5 must be a dict"),
+    ):
+        with pytest.raises(exc, match=msg):
+            export("C5", "c", out=tmp_path / "t", tol=tol)
+    assert not (tmp_path / "t").exists()
+
+
+def test_cli_export_check_fails_beyond_the_tolerances(tmp_path, capsys):
+    """kp = 1000 at the 2 ms step: the fixed step misses the stiff loop (x 23 %)."""
+    from ehsvctl.twin.export import ExportCheckFailed
+
+    if c_compiler() is None:
+        pytest.skip(NO_CC)
+    params = tmp_path / "k.toml"
+    params.write_text("[eha]\nkp = 1000\n")
+    with pytest.raises(SystemExit) as exc:
+        main(["export", "--params", str(params), "--check", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert exc.value.code == 2 and len(err.splitlines()) == 1
+    assert "export check failed: x " in err and "% > 0.5 %" in err and "v " in err
+    rec = json.loads((tmp_path / "o" / "export.json").read_text())["check"]
+    assert rec["passed"] is False and rec["x_nrmse_pct"] > 10
+    assert rec["tolerances"] == {"x": 0.5, "v": 5.0, "xs": 10.0, "p12": 10.0}
+    # the API raises the same (a ValueError), the files and their record kept
+    with pytest.raises(ExportCheckFailed, match="export check failed") as info:
+        export("C5", "c", out=tmp_path / "o", params=params, check=True, force=True)
+    assert isinstance(info.value, ValueError) and not info.value.result.info["check"]["passed"]
+    # the same export passes with tolerances a user widened on purpose
+    res = export("C5", "c", out=tmp_path / "o", params=params, check=True, force=True,
+                 tol={"x": 50, "v": 50, "xs": 500, "p12": 50})  # fmt: skip
+    assert res.info["check"]["passed"] is True
+
+
+OFFSET = ehsvctl.Scenario(
+    com=[[0.0, 0.03], [0.3, 0.01]],
+    load=[[0.0, 8000.0], [0.35, -5000.0]],
+    psr=[[0.0, 2e7]],
+    t_end=0.5,
+    x0=0.02,
+)
+
+
+@pytest.mark.parametrize("compressible", [True, False], ids=["compressible", "rigid"])
+def test_c_export_with_offset_start_and_load_from_t0(tmp_path, compressible):
+    """x0 = 20 mm and 8 kN from t = 0: the harness starts where ehsvctl does and
+    follows it; started at x = 0 it misses by far more than the tolerance."""
+    from ehsvctl.twin.export import CHECK_TOL, _compare, judge
+
+    if c_compiler() is None:
+        pytest.skip(NO_CC)
+    eha = ehsvctl.EHA("C5", compressible=compressible)
+    res = export("C5", "c", out=tmp_path, params=eha.params, scenario=OFFSET, check=True)
+    c = res.info["check"]
+    assert c["passed"] and c["x_nrmse_pct"] <= 0.1, c
+    df, _ = run_harness(tmp_path / "harness", tmp_path / "scenario.csv", H_DOC, OFFSET.x0)
+    assert df["x"][0] == pytest.approx(0.02, abs=1e-12) and df["v"][0] == pytest.approx(0.0)
+    if compressible:  # at rest the chambers carry the load: P12 = F_R / A
+        assert df["p12"][0] == pytest.approx(8000.0 / eha.params.area, rel=1e-9)
+    wrong, _ = run_harness(tmp_path / "harness", tmp_path / "scenario.csv", H_DOC, 0.0)
+    assert judge(_compare(wrong, eha, OFFSET, H_DOC), CHECK_TOL["c"])[0].startswith("x ")
+
+
+@pytest.mark.parametrize("compressible", [True, False], ids=["compressible", "rigid"])
+def test_fmu_with_offset_start_and_load_from_t0(tmp_path, compressible):
+    """The same for the FMU, in FMPy and in the reference-style C importer; an FMU
+    built for x0 = 0 fails the check against the x0 = 20 mm scenario."""
+    import dataclasses
+
+    from ehsvctl.twin.fmu import build_fmu, check_fmu
+
+    pytest.importorskip("fmpy", reason="FMPy is not installed (pip install 'ehsvctl[fmu]')")
+    if c_compiler() is None:
+        pytest.skip(NO_CC)
+    eha = ehsvctl.EHA("C5", compressible=compressible)
+    res = export("C5", "fmu", out=tmp_path / "ok", params=eha.params, scenario=OFFSET, check=True)
+    c = res.info["check"]
+    assert c["passed"] and c["failed"] == [], c
+    assert c["x_nrmse_pct"] <= 0.01 and c["importer"]["x_nrmse_pct"] <= 0.01
+    assert c["importer"]["p12_nrmse_pct"] <= 0.01
+    build_fmu(eha, tmp_path / "zero.fmu", dataclasses.replace(OFFSET, x0=0.0))
+    bad = check_fmu(tmp_path / "zero.fmu", eha, OFFSET)
+    assert not bad["passed"] and bad["x_nrmse_pct"] > 5
+    assert any(f.startswith("C importer x ") for f in bad["failed"])
+
+
+# -- the FMU driven the way the FMI reference importer drives it -----------------------------
+def test_fmu_wrapper_is_bounds_checked(fmu_export, tmp_path):
+    import zipfile
+
+    with zipfile.ZipFile(fmu_export.out / "eha_C5.fmu") as z:
+        wrap = z.read("sources/eha_C5_wrap.c").decode()
+    assert wrap.count("if (EHSVCTL_BAD_VR(vr)) return fmi3Error;") == 8
+    assert "values[val_ind++] = m->t;" in wrap  # time served from fmi3SetTime
+
+
+def test_patch_wrapper_refuses_a_wrapper_it_does_not_know(tmp_path):
+    from ehsvctl.twin.fmu import patch_wrapper
+
+    md = tmp_path / "modelDescription.xml"
+    md.write_text('<fmiModelDescription><ModelVariables><Float64 name="time" '
+                  'causality="independent" valueReference="4294967295"/><Float64 name="a" '
+                  'valueReference="1"/></ModelVariables></fmiModelDescription>')  # fmt: skip
+    wrap = tmp_path / "m_wrap.c"
+    wrap.write_text("#define N_VAR 2\nFMI3_Export fmi3Status fmi3SetFloat64(\n}\n")
+    with pytest.raises(RuntimeError, match="CasADi changed"):
+        patch_wrapper(wrap, md)
+
+
+def test_fmu_in_the_c_importer(fmu_export, c5, seed):
+    """dlopen, instantiate (Model Exchange), Get every declared value reference and
+    time, Get/Set undeclared ones (fmi3Error, no crash), RK4 against ehsvctl."""
+    from ehsvctl.twin.export import CHECK_TOL
+    from ehsvctl.twin.fmi_importer import FMI_ERROR, run_importer
+    from ehsvctl.twin.fmu import probe_failures
+
+    df, p = run_importer(fmu_export.out / "eha_C5.fmu", seed)
+    assert p["declared"] == 65 and p["get_each_ok"] and p["get_all_ok"]
+    assert p["time_ok"] and p["time_at_start"] == 0.0 and p["time_mismatch"] == 0
+    assert p["bad_vrs"][1] == 4294967294
+    assert p["bad_get"] == [FMI_ERROR] * 3 and p["bad_set"] == [FMI_ERROR] * 3
+    assert p["set_time"] == FMI_ERROR and p["short_get"] == FMI_ERROR
+    assert p["event_indicators"] == 0  # fmi3OK for a model without event indicators
+    assert probe_failures(p) == []
+    assert probe_failures(dict(p, bad_get=[FMI_ERROR, 0, FMI_ERROR])) != []
+    ref = c5.simulate(seed, dt=1e-3)
+    np.testing.assert_allclose(df["t"], ref.t, atol=1e-12)
+    for k in ("x", "v", "xs", "p12"):
+        assert nrmse(df[k].to_numpy(), ref[k]) <= min(CHECK_TOL["fmu"][k], 0.01), k
+
+
+def test_fmu_time_and_bad_references_under_fmpy(fmu_export):
+    """FMPy's own low-level API: time readable by its value reference, bad ones refused."""
+    import fmpy
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi3 import FMU3Model
+
+    path = str(fmu_export.out / "eha_C5.fmu")
+    md = fmpy.read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    ident = md.modelExchange.modelIdentifier
+    fmu = FMU3Model(
+        guid=md.guid, unzipDirectory=fmpy.extract(path), modelIdentifier=ident, instanceName="t"
+    )
+    fmu.instantiate()
+    fmu.enterInitializationMode(startTime=0.25)
+    fmu.exitInitializationMode()
+    assert fmu.getFloat64([vr["time"]]) == [0.25]
+    fmu.enterContinuousTimeMode()
+    fmu.setTime(0.5)
+    assert fmu.getFloat64([vr["time"], vr["com"]]) == [0.5, 0.02]
+    for bad in (0, 66, 4294967294):  # 0 and 66 are not declared; 66 is past the table
+        with pytest.raises(FMICallException, match=r"status 3 \(error\)"):
+            fmu.getFloat64([bad])
+        with pytest.raises(FMICallException, match=r"status 3 \(error\)"):
+            fmu.setFloat64([bad], [1.0])
+    with pytest.raises(FMICallException, match=r"status 3 \(error\)"):
+        fmu.setFloat64([vr["time"]], [1.0])  # time is set by fmi3SetTime only
+    fmu.terminate()
+    fmu.freeInstance()

@@ -49,8 +49,9 @@ from ._common import force_option, main_group, out_option, progress_option
 @click.option(
     "--check",
     is_flag=True,
-    help="C: build and replay scenario.csv; FMU: FMPy validate_fmu and simulation; both "
-    "scored against ehsvctl's own trajectory (export.json 'check').",
+    help="C: build and replay scenario.csv; FMU: FMPy validate_fmu and simulation, and "
+    "the reference-style C importer; scored against ehsvctl's own trajectory "
+    "(export.json 'check'); beyond the tolerances of docs/export.md: exit 2.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the export record as JSON.")
 @force_option
@@ -106,7 +107,12 @@ def export_cmd(
         click.echo("validate_fmu: " + ("passed" if not msgs else "; ".join(msgs)))
     if "check" in info:
         c = info["check"]
-        click.echo(
-            "check against ehsvctl: NRMSE % "
-            + ", ".join(f"{k} {c[k + '_nrmse_pct']:.2g}" for k in ("x", "v", "xs", "p12"))
-        )
+        scored = [("", c)]
+        if isinstance(c.get("importer"), dict):
+            scored.append(("C importer ", c["importer"]))
+        for what, rec in scored:
+            click.echo(
+                f"check {what}against ehsvctl: NRMSE % "
+                + ", ".join(f"{k} {rec[k + '_nrmse_pct']:.2g}" for k in ("x", "v", "xs", "p12"))
+                + " (within the tolerances, docs/export.md)"
+            )

@@ -43,11 +43,63 @@ __all__ = [
     "load_params_file",
     "scenario_csv",
     "scenario_rows",
+    "CHECK_TOL",
+    "ExportCheckFailed",
+    "judge",
 ]
 
 #: documented step of the C export [s] (accuracy measured at export time)
 H_DOC = 2e-3
 FORMATS = ("c", "fmu")
+#: ``--check`` tolerances: largest NRMSE [%] against ``eha.simulate`` per signal.
+#: C: the fixed step at ``h`` (x is the documented accuracy of the step; v, xs
+#: and p12 carry the 200 Hz EHSV and the pressure transients, which a fixed
+#: step resolves less well); FMU: an adaptive or fine fixed-step integration of
+#: the same ODE (the default C5 run scores < 1e-3 %).  See docs/export.md.
+CHECK_TOL = {
+    "c": {"x": 0.5, "v": 5.0, "xs": 10.0, "p12": 10.0},
+    "fmu": {"x": 0.5, "v": 0.5, "xs": 0.5, "p12": 0.5},
+}
+_CHECKED = ("x", "v", "xs", "p12")
+
+
+class ExportCheckFailed(ValueError):
+    """``export(check=True)``: the exported model misses ehsvctl's trajectory by
+    more than the tolerances (:data:`CHECK_TOL`).  The files are written (their
+    ``export.json`` records the failed check); ``result`` is the
+    :class:`ExportResult`."""
+
+    def __init__(self, message: str, result: ExportResult):
+        super().__init__(message)
+        self.result = result
+
+
+def judge(scores: dict, tol: dict) -> list[str]:
+    """The signals whose NRMSE [%] exceeds ``tol`` (or is not finite), as text."""
+    bad = []
+    for k, lim in tol.items():
+        v = scores.get(f"{k}_nrmse_pct", float("nan"))
+        if not (np.isfinite(v) and v <= lim):
+            bad.append(f"{k} {v:.3g} % > {lim:g} %")
+    return bad
+
+
+def _tolerances(format: str, tol) -> dict:
+    """The format's tolerances with the caller's overrides, checked."""
+    out = dict(CHECK_TOL[format])
+    if tol is None:
+        return out
+    if not isinstance(tol, dict):
+        raise TypeError(
+            f"tol={tol!r} must be a dict of signal -> NRMSE %, not {type(tol).__name__}"
+        )
+    for k, v in tol.items():
+        if k not in out:
+            raise ValueError(f"tol names unknown signal {k!r}; allowed: {', '.join(_CHECKED)}")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (0 < v < np.inf):
+            raise ValueError(f"tol {k}={v!r} %; allowed range (0, inf) %")
+        out[k] = float(v)
+    return out
 
 
 @dataclass(frozen=True)
@@ -133,6 +185,7 @@ def export(
     check: bool = False,
     force: bool = False,
     progress: bool | None = False,
+    tol: dict | None = None,
 ) -> ExportResult:
     """Export the EHA with valve law ``law`` for real-time use.
 
@@ -160,11 +213,18 @@ def export(
     check : bool
         C: build, replay ``scenario.csv`` and score it against
         ``eha.simulate``; FMU: ``validate_fmu`` and an FMPy run scored the
-        same way.  The scores go to ``export.json`` under ``"check"``.
+        same way, plus the project's reference-style C importer when a C
+        compiler is present.  The scores, the tolerances and ``passed`` go to
+        ``export.json`` under ``"check"``; beyond the tolerances
+        :class:`ExportCheckFailed` (a ValueError) is raised after the files
+        are written.
     progress : bool
         Show the steps (accuracy runs, code, compilation, check) on stderr.
     force : bool
         Replace existing files.
+    tol : dict, optional
+        Check tolerances (NRMSE %, by signal ``x, v, xs, p12``) replacing
+        those of :data:`CHECK_TOL`.
 
     Returns
     -------
@@ -185,6 +245,7 @@ def export(
     scenario = scenario or seed_scenario()
     if not (np.isfinite(h) and 0 < h <= 0.1):
         raise ValueError(f"step h={h!r} s; allowed range (0, 0.1] s")
+    tol = _tolerances(format, tol)
     fs.step_function(eha, method, n_newton)  # validates law, method, n_newton early
     names: tuple[str, ...]
     if format == "c":
@@ -199,9 +260,19 @@ def export(
     with reserve(out, names, force):  # OUT checked and held before any work
         steps = stages(_steps(format, build, check), f"ehsvctl export: {format}", progress)
         info = _write(
-            eha, format, out, names, scenario, h, method, n_newton, build, check, force, steps
+            eha, format, out, names, scenario, h, method, n_newton, build, check, force, steps,
+            tol,
+        )  # fmt: skip
+    res = ExportResult(Path(out), names, info)
+    if check and not info["check"]["passed"]:
+        c = info["check"]
+        why = c.get("error") or ", ".join(c["failed"])
+        raise ExportCheckFailed(
+            f"export check failed: {why} ({c['against']}; tolerances in docs/export.md); "
+            f"files kept in {out}, see export.json 'check'",
+            res,
         )
-    return ExportResult(Path(out), names, info)
+    return res
 
 
 def _steps(format, build, check) -> list[str]:
@@ -212,7 +283,9 @@ def _steps(format, build, check) -> list[str]:
     return ["accuracy", "FMU", *(["check run"] if check else [])]
 
 
-def _write(eha, format, out, names, scenario, h, method, n_newton, build, check, force, steps):
+def _write(
+    eha, format, out, names, scenario, h, method, n_newton, build, check, force, steps, tol
+):
     next(steps)
     acc = accuracy(eha, scenario, h, method, n_newton)
     info = dict(
@@ -234,8 +307,7 @@ def _write(eha, format, out, names, scenario, h, method, n_newton, build, check,
                 exe = build_harness(tmp)
             if check:
                 next(steps)
-                df, summary = run_harness(exe, tmp / "scenario.csv", h, scenario.x0)
-                info["check"] = dict(_compare(df, eha, scenario, h), harness=summary)
+                info["check"] = _check_c(exe, tmp / "scenario.csv", eha, scenario, h, tol)
             _finish(tmp, info, names)
     else:
         from . import fmu
@@ -247,10 +319,23 @@ def _write(eha, format, out, names, scenario, h, method, n_newton, build, check,
             (tmp / "scenario.csv").write_text(scenario_csv(scenario))
             if check:
                 next(steps)
-                info["check"] = fmu.check_fmu(tmp / fmu_name, eha, scenario)
+                info["check"] = fmu.check_fmu(tmp / fmu_name, eha, scenario, tol=tol)
             _finish(tmp, info, names)
     next(steps, None)  # closes the bar
     return info
+
+
+def _check_c(exe, csv, eha, scenario, h, tol) -> dict:
+    """The C check record: scores, tolerances, ``passed`` (and ``failed``/``error``)."""
+    rec: dict = dict(against=f"C harness at h = {h:g} s against ehsvctl", tolerances=tol)
+    try:
+        df, summary = run_harness(exe, csv, h, scenario.x0)
+    except RuntimeError as exc:  # a step went non-finite: the export fails its check
+        return dict(rec, passed=False, error=str(exc))
+    rec.update(_compare(df, eha, scenario, h), harness=summary)
+    rec["failed"] = judge(rec, tol)
+    rec["passed"] = not rec["failed"]
+    return rec
 
 
 def _compare(df, eha, scenario, h) -> dict:

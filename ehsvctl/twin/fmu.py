@@ -16,9 +16,21 @@ them:
   one helper variable per binding equation named ``__assign__der(x)__``, which
   the structured grammar does not allow; flat names may be any string.
 
-``check_fmu`` runs ``fmpy.validate_fmu`` and simulates the FMU with FMPy's
+CasADi's FMI wrapper (``<model>_wrap.c``) is patched before it is compiled
+(:func:`patch_wrapper`): its Get/Set functions index an offset table with the
+value reference unchecked, so the ``time`` reference 4294967295 that the FMI
+reference importer ``fmusim`` reads at its first sample (or any undeclared
+reference) read out of bounds and crashed.  The patched functions return
+``fmi3Error`` for an undeclared reference or a too short value array, serve
+``time`` from ``fmi3SetTime`` (FMI 3.0: for Model Exchange the independent
+variable's value is the last one set by ``fmi3SetTime``; it cannot be set),
+and ``fmi3GetEventIndicators`` returns ``fmi3OK`` for a model without event
+indicators instead of ``fmi3Fatal``.
+
+``check_fmu`` runs ``fmpy.validate_fmu``, simulates the FMU with FMPy's
 CVODE on a scenario (step inputs as repeated time points, which FMPy turns
-into events) against ehsvctl's own trajectory.
+into events) and, with a C compiler, with the project's reference-style
+importer (:mod:`.fmi_importer`), each against ehsvctl's own trajectory.
 """
 
 from __future__ import annotations
@@ -36,7 +48,7 @@ from . import ccode
 from ._signals import INPUTS, STATE_UNITS
 from ._signals import OUTPUTS as _OUT
 
-__all__ = ["build_fmu", "check_fmu", "fmi_headers", "unit_xml", "OUTPUTS"]
+__all__ = ["build_fmu", "check_fmu", "fmi_headers", "unit_xml", "patch_wrapper", "OUTPUTS"]
 
 OUTPUTS = tuple(_OUT)
 # SI base-unit exponents (kg, m, s, A, rad) of the symbols used in ehsvctl's units
@@ -52,6 +64,7 @@ _BASE = {
     "-": (0, 0, 0, 0, 0),
 }
 _BASE_NAMES = ("kg", "m", "s", "A", "rad")
+_SIGNALS = ("x", "v", "xs", "p12")  # the checked outputs
 
 
 def _fmpy():
@@ -159,6 +172,85 @@ def _patch_description(path: Path, units) -> None:
     path.write_text(text)
 
 
+# the unchecked lookups of CasADi 3.8's wrapper, and what each function does with
+# a reference: Get serves time, everything else refuses undeclared references
+_LOOKUP = re.compile(r"\n( +)vr = (valueReferences|knowns|unknowns)\[i\];\n"
+                     r"( +// Get offset, size of variable\n +var_off = var_offset\[vr\];\n"
+                     r" +var_sz = var_offset\[vr \+ 1\] - var_off;\n)")  # fmt: skip
+_GUARDED = {
+    "fmi3SetFloat64(": (1, True),
+    "fmi3GetFloat64(": (1, True),
+    "fmi3GetDirectionalDerivative(": (3, False),
+    "fmi3GetAdjointDerivative(": (3, False),
+}
+_NO_EVENTS = "  // No zero crossings\n  return fmi3Fatal;\n"
+
+
+def _description_vrs(xml_text: str) -> tuple[list[int], int]:
+    """Declared value references of a modelDescription, and the time reference."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(xml_text)
+    declared, time_vr = [], None
+    for v in root.find("ModelVariables") or []:
+        vr = int(v.attrib["valueReference"])
+        if v.attrib.get("causality") == "independent":
+            time_vr = vr
+        else:
+            declared.append(vr)
+    if time_vr is None:
+        raise RuntimeError("internal error: no independent variable in modelDescription.xml")
+    return declared, time_vr
+
+
+def patch_wrapper(wrap_c: Path, description: Path) -> None:
+    """Bounds-check value references in CasADi's FMI wrapper source (see the module doc)."""
+    declared, time_vr = _description_vrs(description.read_text())
+    text = wrap_c.read_text()
+    m = re.search(r"#define N_VAR (\d+)\n", text)
+    if m is None:
+        raise RuntimeError(f"internal error: no N_VAR in {wrap_c.name} (CasADi changed?)")
+    n_var = int(m.group(1))
+    if any(not 0 <= vr < n_var for vr in declared) or time_vr < n_var:
+        raise RuntimeError(f"internal error: value references of {wrap_c.name} out of its table")
+    flags = ", ".join("1" if k in set(declared) else "0" for k in range(n_var))
+    helpers = (
+        "/* ehsvctl: value references are checked (see ehsvctl.twin.fmu.patch_wrapper) */\n"
+        f"static const unsigned char ehsvctl_declared[N_VAR] = {{{flags}}};\n"
+        f"#define EHSVCTL_TIME_VR {time_vr}u\n"
+        "#define EHSVCTL_BAD_VR(vr) ((vr) >= N_VAR || !ehsvctl_declared[(vr)])\n"
+    )
+    text = text[: m.end()] + helpers + text[m.end() :]
+    for sig, (count, sized) in _GUARDED.items():
+        start = text.index(sig)
+        end = text.index("\n}\n", start)
+        body = text[start:end]
+
+        def guard(mo, sig=sig, sized=sized):
+            ind, arr = mo.group(1), mo.group(2)
+            pre = f"\n{ind}vr = {arr}[i];\n"
+            if sig.startswith("fmi3GetFloat64"):
+                pre += (f"{ind}if (vr == EHSVCTL_TIME_VR) {{\n{ind}  if (val_ind >= nValues) "
+                        f"return fmi3Error;\n{ind}  values[val_ind++] = m->t;\n{ind}  continue;\n"
+                        f"{ind}}}\n")  # fmt: skip
+            pre += f"{ind}if (EHSVCTL_BAD_VR(vr)) return fmi3Error;\n" + mo.group(3)
+            if sized:
+                pre += f"{ind}if (val_ind + var_sz > nValues) return fmi3Error;\n"
+            return pre
+
+        body, n = _LOOKUP.subn(guard, body)
+        if n != count:
+            raise RuntimeError(
+                f"internal error: {sig[:-1]} of {wrap_c.name} has {n} value-reference "
+                f"lookups, expected {count} (CasADi changed?)"
+            )
+        text = text[:start] + body + text[end:]
+    if text.count(_NO_EVENTS) != 1:
+        raise RuntimeError(f"internal error: fmi3GetEventIndicators of {wrap_c.name} changed")
+    text = text.replace(_NO_EVENTS, "  return nEventIndicators == 0 ? fmi3OK : fmi3Error;\n")
+    wrap_c.write_text(text)
+
+
 def build_fmu(eha, path, scenario) -> dict:
     """Write the FMU of ``eha`` to ``path``; returns a record for export.json.
 
@@ -176,6 +268,10 @@ def build_fmu(eha, path, scenario) -> dict:
     with contextlib.chdir(path.parent):  # CasADi writes every file to the cwd
         files = d.export_fmu({"no_warning": True})
         _patch_description(Path("modelDescription.xml"), units)
+        wrappers = [f for f in files if str(f).endswith("_wrap.c")]
+        if len(wrappers) != 1:
+            raise RuntimeError(f"internal error: CasADi wrote {len(wrappers)} FMI wrappers")
+        patch_wrapper(Path(wrappers[0]), Path("modelDescription.xml"))
         try:
             files = d.compile_fmu(files, {"include_dirs": [include]})
         except RuntimeError as exc:
@@ -233,9 +329,21 @@ def simulate_fmu(path, scenario, output_interval=1e-3, rtol=1e-6, start_values=N
     )
 
 
-def check_fmu(path, eha, scenario, output_interval=1e-3, start_values=None) -> dict:
-    """``validate_fmu`` messages and NRMSE [%] of FMPy's run (parameters set from
-    ``start_values``, by name) against ``eha.simulate``."""
+def check_fmu(path, eha, scenario, output_interval=1e-3, start_values=None, tol=None) -> dict:
+    """Check an FMU against ``eha.simulate``: ``validate_fmu`` messages, NRMSE [%]
+    of FMPy's run (parameters set from ``start_values``, by name) and, with a C
+    compiler, of the reference-style C importer's run with its probes of every
+    declared and some undeclared value references (:mod:`.fmi_importer`).
+
+    ``passed`` is False, with the reasons in ``failed``, if validation reports
+    anything, a probe misbehaves or a score exceeds ``tol`` (NRMSE % per signal;
+    default ``export.CHECK_TOL["fmu"]``).
+    """
+    from . import fmi_importer
+    from .export import CHECK_TOL, judge
+    from .harness import c_compiler
+
+    tol = dict(CHECK_TOL["fmu"] if tol is None else tol)
     msgs = validate(path)
     res = simulate_fmu(path, scenario, output_interval, start_values=start_values)
     ref = eha.simulate(scenario, dt=output_interval)
@@ -245,5 +353,39 @@ def check_fmu(path, eha, scenario, output_interval=1e-3, start_values=None) -> d
     t, rows = t[keep], res[keep]
     if len(t) != len(ref.t) or not np.allclose(t, ref.t, atol=1e-9):
         raise RuntimeError("internal error: FMPy's output grid differs from ehsvctl's")
-    scores = {f"{k}_nrmse_pct": nrmse(rows[k], ref[k]) for k in ("x", "v", "xs", "p12")}
-    return dict(validate_fmu=msgs, **scores)
+    scores = {f"{k}_nrmse_pct": nrmse(rows[k], ref[k]) for k in _SIGNALS}
+    failed = [f"validate_fmu: {m}" for m in msgs] + [f"FMPy {b}" for b in judge(scores, tol)]
+    rec = dict(validate_fmu=msgs, **scores)
+    if c_compiler() is None:
+        rec["importer"] = "skipped: no C compiler"
+    else:
+        try:
+            df, probes = fmi_importer.run_importer(
+                path, scenario, output_interval, params=start_values
+            )
+        except RuntimeError as exc:
+            failed.append(f"C importer: {exc}")
+        else:
+            if len(df) != len(ref.t) or not np.allclose(df["t"], ref.t, atol=1e-9):
+                raise RuntimeError("internal error: the importer's grid differs from ehsvctl's")
+            imp = {f"{k}_nrmse_pct": nrmse(df[k].to_numpy(), ref[k]) for k in _SIGNALS}
+            rec["importer"] = dict(imp, h=fmi_importer.H_RK4, probes=probes)
+            failed += [f"C importer {b}" for b in judge(imp, tol) + probe_failures(probes)]
+    both = isinstance(rec["importer"], dict)
+    against = "FMPy CVODE" + (" and C importer RK4" if both else "") + " against ehsvctl"
+    return dict(rec, against=against, tolerances=tol, failed=failed, passed=not failed)
+
+
+def probe_failures(p: dict) -> list[str]:
+    """What the importer's probes found wrong (empty: every declared variable read,
+    ``time`` served as 0 at the start, every bad reference refused with fmi3Error)."""
+    bad = []
+    if not (p["get_each_ok"] and p["get_all_ok"]):
+        bad.append("a declared variable could not be read")
+    if not p["time_ok"] or p["time_at_start"] != 0.0 or p["time_mismatch"]:
+        bad.append("time is not served as set by fmi3SetTime")
+    from .fmi_importer import FMI_ERROR
+
+    if any(s != FMI_ERROR for s in [*p["bad_get"], *p["bad_set"], p["set_time"], p["short_get"]]):
+        bad.append("an undeclared value reference or a short array was not refused")
+    return bad
