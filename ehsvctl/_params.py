@@ -16,6 +16,8 @@ from os import PathLike
 from pathlib import Path
 from typing import Any
 
+from ._args import clip, is_bool, show
+
 #: Largest TOML file read [bytes]: configs are a few kB; this bounds the parser.
 MAX_TOML_BYTES = 16 * 2**20
 
@@ -28,6 +30,7 @@ __all__ = [
     "write_table",
     "toml_value",
     "finite_number",
+    "read_regular",
 ]
 
 
@@ -63,24 +66,37 @@ def _range_text(m: Mapping[str, Any]) -> str:
 
 
 def finite_number(name: str, value: Any, unit: str) -> float:
-    """``value`` as a finite float, or ValueError naming ``name=value`` and the unit."""
+    """``value`` as a finite float, or ValueError naming ``name=value`` and the unit
+    (a boolean is not a number)."""
+    if is_bool(value):
+        raise ValueError(f"{clip(name)}={value!r} is a boolean, not a number [{unit}]")
     try:
         v = float(value)
+    except OverflowError:
+        raise ValueError(
+            f"{clip(name)}={show(value)} is beyond the float range [{unit}]"
+        ) from None
     except (TypeError, ValueError):
-        raise ValueError(f"{name}={value!r} is not a number [{unit}]") from None
+        raise ValueError(f"{clip(name)}={show(value)} is not a number [{unit}]") from None
     if not math.isfinite(v):
-        raise ValueError(f"{name}={value!r} must be finite [{unit}]")
+        raise ValueError(f"{clip(name)}={show(value)} must be finite [{unit}]")
     return v
 
 
 def check_value(name: str, value: Any, m: Mapping[str, Any]) -> float:
     """Return ``value`` as float or raise ValueError naming it and its range."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"parameter {name}={value!r} is not a number; allowed range {_range_text(m)}"
-        ) from None
+    why = None
+    if is_bool(value):
+        why = "is a boolean, not a number"
+    else:
+        try:
+            v = float(value)
+        except OverflowError:
+            why = "is beyond the float range"
+        except (TypeError, ValueError):
+            why = "is not a number"
+    if why:
+        raise ValueError(f"parameter {name}={show(value)} {why}; allowed range {_range_text(m)}")
     bad = (
         not math.isfinite(v)
         or (v <= m["lo"] if m["lo_open"] else v < m["lo"])
@@ -88,7 +104,7 @@ def check_value(name: str, value: Any, m: Mapping[str, Any]) -> float:
     )
     if bad:
         raise ValueError(
-            f"parameter {name}={value!r} is out of range; allowed range {_range_text(m)}"
+            f"parameter {name}={show(value)} is out of range; allowed range {_range_text(m)}"
         )
     return v
 
@@ -128,7 +144,7 @@ class Params:
         unknown = sorted(set(data) - known)
         if unknown:
             raise ValueError(
-                f"unknown parameter(s) {', '.join(unknown)}{where}; "
+                f"unknown parameter(s) {', '.join(clip(u, 60) for u in unknown)}{where}; "
                 f"allowed: {', '.join(sorted(known))}"
             )
         return cls(**dict(data))
@@ -142,7 +158,7 @@ class Params:
         unknown = sorted(set(changes) - known)
         if unknown:
             raise ValueError(
-                f"unknown parameter(s) {', '.join(unknown)} for "
+                f"unknown parameter(s) {', '.join(clip(u, 60) for u in unknown)} for "
                 f"{cls.__name__}; allowed: {', '.join(sorted(known))}"
             )
         # a study's design point is a replace: __init__ re-checking every field
@@ -193,31 +209,93 @@ class Params:
         return out
 
 
-def load_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file; a missing, oversized or malformed file raises ValueError
-    naming it (also for non-UTF-8 bytes and nesting too deep for the parser)."""
-    if not isinstance(path, (str, PathLike)):
-        raise TypeError(f"path={path!r} must be a file path (str or os.PathLike)")
+def read_regular(path: str | PathLike, limit: int = MAX_TOML_BYTES, what: str = "config") -> bytes:
+    """The bytes of a regular file (at most ``limit``), or ValueError naming it.
+
+    A FIFO, device or socket is refused before it is opened (a FIFO would block
+    in ``open()``), and again after (opened ``O_NONBLOCK``, so a file swapped
+    for a FIFO in between cannot block either).
+    """
+    import os
+    import stat
+
     p = Path(path)
     try:
-        with p.open("rb") as fh:
-            data = fh.read(MAX_TOML_BYTES + 1)
+        st = os.stat(p)
     except FileNotFoundError:
-        raise ValueError(f"TOML file not found: {p}") from None
-    except IsADirectoryError:
-        raise ValueError(f"{p} is a directory, not a TOML file") from None
-    if len(data) > MAX_TOML_BYTES:
-        raise ValueError(f"{p} is larger than {MAX_TOML_BYTES // 2**20} MiB; not a config file")
+        raise ValueError(f"{what} file not found: {clip(p)}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise ValueError(f"{clip(p)} is a directory, not a {what} file")
+    if not stat.S_ISREG(st.st_mode):
+        raise ValueError(
+            f"{clip(p)} is not a regular file ({_kind(st.st_mode)}); give a {what} file"
+        )
+    fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    with os.fdopen(fd, "rb") as fh:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            raise ValueError(
+                f"{clip(p)} is not a regular file ({_kind(mode)}); give a {what} file"
+            )
+        data = fh.read(limit + 1)
+    if len(data) > limit:
+        raise ValueError(f"{clip(p)} is larger than {limit // 2**20} MiB; not a {what} file")
+    return data
+
+
+def _kind(mode: int) -> str:
+    import stat
+
+    for test, name in ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):  # fmt: skip
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+#: the largest integer a float holds (TOML integers beyond it cannot be SI values)
+_FLOAT_MAX = 2**1024 - 2**971
+
+
+def _check_ints(data: Any, where: str, p: Path) -> None:
+    """ValueError naming the key of an integer beyond the float range."""
+    if isinstance(data, dict):
+        for k, v in data.items():
+            _check_ints(v, f"{where}.{k}" if where else str(k), p)
+    elif isinstance(data, list):
+        for i, v in enumerate(data):
+            _check_ints(v, f"{where}[{i}]", p)
+    elif isinstance(data, int) and not isinstance(data, bool) and abs(data) > _FLOAT_MAX:
+        raise ValueError(
+            f"{clip(p)}: {clip(where)} = an integer of {len(str(data))} digits is beyond the "
+            "float range (|x| <= 1.8e308)"
+        )
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file; a missing, oversized, non-regular or malformed file raises
+    ValueError naming it (also for non-UTF-8 bytes, nesting too deep for the parser
+    and integers beyond the float range, named by key).  A UTF-8 byte-order mark
+    is skipped."""
+    if not isinstance(path, (str, PathLike)):
+        raise TypeError(f"path={clip(repr(path))} must be a file path (str or os.PathLike)")
+    p = Path(path)
+    data = read_regular(p, MAX_TOML_BYTES, "TOML")
+    data = data.removeprefix(b"\xef\xbb\xbf")  # editors on Windows write one
     try:
-        return tomllib.loads(data.decode("utf-8"))
+        out = tomllib.loads(data.decode("utf-8"))
     except UnicodeDecodeError as exc:
         raise ValueError(
-            f"{p} is not UTF-8 text (byte {exc.start}); TOML files must be UTF-8"
+            f"{clip(p)} is not UTF-8 text (byte {exc.start}); TOML files must be UTF-8"
         ) from None
     except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"malformed TOML in {p}: {exc}") from None
+        raise ValueError(f"malformed TOML in {clip(p)}: {clip(exc)}") from None
     except RecursionError:
-        raise ValueError(f"{p}: TOML nested too deeply to parse") from None
+        raise ValueError(f"{clip(p)}: TOML nested too deeply to parse") from None
+    except ValueError as exc:  # Python's limit on digits of an integer literal
+        raise ValueError(f"malformed TOML in {clip(p)}: {clip(exc, 120)}") from None
+    _check_ints(out, "", p)
+    return out
 
 
 def dumps_toml(data: Mapping[str, Any]) -> str:

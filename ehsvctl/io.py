@@ -370,6 +370,17 @@ def _commit(tmp: Path, out: Path, names: list[str], force: bool) -> None:
         shutil.rmtree(bak, ignore_errors=True)
 
 
+def _new_file_mode(path: Path) -> int:
+    """The mode ``open()`` would give a new file (0666 less the umask), or the mode of
+    the file being replaced."""
+    try:
+        return path.stat().st_mode & 0o7777
+    except OSError:
+        mask = os.umask(0o022)  # read the umask (no call returns it without setting it)
+        os.umask(mask)
+        return 0o666 & ~mask
+
+
 def write_text(path: str | Path, text: str, force: bool = False) -> Path:
     """Write ``text`` to ``path`` atomically; an existing file needs ``force``
     (:class:`OutputExists` otherwise)."""
@@ -382,6 +393,7 @@ def write_text(path: str | Path, text: str, force: bool = False) -> Path:
         raise ValueError(f"directory {path.parent} does not exist; create it first")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
     try:
+        os.fchmod(fd, _new_file_mode(path))  # mkstemp makes 0600; a saved file is 0644
         with os.fdopen(fd, "w") as fh:
             fh.write(text)
         os.replace(tmp, path)

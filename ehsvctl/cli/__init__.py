@@ -56,7 +56,9 @@ def _register() -> None:
 
 
 def _one_line(text: object) -> str:
-    return " ".join(str(text).split())
+    from ._common import clip_line
+
+    return clip_line(str(text))
 
 
 def failure_line(exc: BaseException) -> tuple[int, str]:

@@ -65,6 +65,21 @@ def warnings_as_notes() -> Iterator[None]:
         yield
 
 
+#: longest stderr line of a failure [characters]: a 1 MB key is not echoed whole
+MAX_LINE = 1000
+
+
+def clip_line(text: str, limit: int = MAX_LINE) -> str:
+    """``text`` on one line, at most ``limit`` characters: the middle of a longer
+    line is replaced by an ellipsis (its start names the problem, its end often
+    lists what is allowed)."""
+    line = " ".join(str(text).split())
+    if len(line) <= limit:
+        return line
+    tail = limit // 4
+    return f"{line[: limit - tail - 3]} \u2026 {line[-tail:]}"
+
+
 def parse_models(text: str | None, default: Iterable[str] = VALVE_MODELS) -> tuple[str, ...]:
     """Comma-separated model names, validated (known, distinct, at least one)."""
     if text is None:

@@ -162,6 +162,10 @@ class ScenarioChoice:
         from ..eha import Scenario, seed_scenario
 
         base = Scenario.from_toml(self.file) if self.file else (default or seed_scenario())
+        if self.file:
+            from ..twin.faults import unused_faults
+
+            unused_faults(self.file, f"ehsvctl {click.get_current_context().info_name}")
         if not self.edits:
             return base
         try:

@@ -38,6 +38,7 @@ from typing import Any, cast
 
 import numpy as np
 
+from .._args import clip, no_bools, show
 from .._params import read_table, toml_value, write_table
 from .._typing import ArrayLike
 from .._warn import warn
@@ -109,11 +110,14 @@ class Scenario:
         object.__setattr__(self, "interp", modes)
         for name, mode in zip(SIGNALS, modes, strict=True):
             object.__setattr__(self, name, _timeline(name, getattr(self, name), mode))
+        no_bools("scenario t_end", self.t_end, "s")
+        no_bools("scenario x0", self.x0, "m")
         try:
             t_end, x0 = float(self.t_end), float(self.x0)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise ValueError(
-                f"scenario t_end={self.t_end!r} and x0={self.x0!r} must be numbers"
+                f"scenario t_end={show(self.t_end)} and x0={show(self.x0)} must be numbers "
+                "(numeric, within the float range)"
             ) from None
         if not (math.isfinite(t_end) and t_end > 0):
             raise ValueError(f"scenario t_end={self.t_end!r} s; allowed range (0, inf) s")
@@ -136,8 +140,10 @@ class Scenario:
 
     @property
     def label(self) -> str:
-        """:attr:`name`, or "custom scenario" when unnamed."""
-        return self.name or "custom scenario"
+        """:attr:`name` for titles and records, cut to 120 characters with an
+        ellipsis (a 200,000-character name does not fill a figure), or "custom
+        scenario" when unnamed."""
+        return clip(self.name, 120) if self.name else "custom scenario"
 
     @classmethod
     def from_series(

@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from .._args import no_bools, show
+
 __all__ = ["SIGNALS", "INTERP", "Timeline", "TimelineLike"]
 
 Timeline = tuple[tuple[float, float], ...]
@@ -29,12 +31,15 @@ _UNITS = {"com": "m", "load": "N", "psr": "Pa"}
 
 def _timeline(name: str, data: Any, mode: str) -> Timeline:
     """Validate one timeline: pairs, first time 0, finite, times in order."""
+    no_bools(f"scenario {name}", data, f"s, {_UNITS[name]}")
     try:
         pairs = tuple((float(t), float(val)) for t, val in data)
+    except OverflowError:
+        raise ValueError(f"scenario {name} holds a number beyond the float range") from None
     except (TypeError, ValueError):
         raise ValueError(
             f"scenario {name} must be a list of [time_s, value_{_UNITS[name]}] "
-            f"pairs of numbers, got {data!r}"
+            f"pairs of numbers, got {show(data)}"
         ) from None
     if not pairs:
         raise ValueError(f"scenario {name} is empty; give at least [[0.0, value]]")

@@ -241,7 +241,10 @@ def export(
         valve_params = {**file_valve, **(valve_params or {})}
     eha = EHA(law, params=params, valve_params=valve_params)
     if isinstance(scenario, (str, Path)):
-        scenario = Scenario.from_toml(scenario)
+        from .faults import unused_faults
+
+        path, scenario = scenario, Scenario.from_toml(scenario)
+        unused_faults(path, "ehsvctl export")
     scenario = scenario or seed_scenario()
     if not (np.isfinite(h) and 0 < h <= 0.1):
         raise ValueError(f"step h={h!r} s; allowed range (0, 0.1] s")

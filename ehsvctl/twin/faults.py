@@ -166,6 +166,22 @@ def faults_from_toml(path) -> tuple[Fault, ...]:
     return parse_faults(data)
 
 
+def unused_faults(path, command: str) -> None:
+    """For a command that does not inject faults: the ``[[fault]]`` tables of the
+    scenario file ``path`` are checked (an unknown name is refused, naming it) and,
+    if there are any, a note says they are not applied."""
+    from .._warn import warn
+    from ..eha import ScenarioWarning
+
+    faults = faults_from_toml(path)
+    if faults:
+        warn(
+            f"{command} does not apply the [[fault]] tables of {path} "
+            f"({', '.join(map(str, faults))}); ehsvctl monitor does",
+            ScenarioWarning,
+        )
+
+
 def check_onsets(faults, scenario) -> None:
     """Every onset inside the scenario, [0, t_end)."""
     for f in faults:

@@ -310,10 +310,8 @@ def simulate_fmu(path, scenario, output_interval=1e-3, rtol=1e-6, start_values=N
     """FMPy (CVODE) simulation of the FMU over ``scenario``: structured array
     (time and the outputs; both sides of each input event are recorded).
 
-    FMPy's fixed-step ``"Euler"`` solver is not offered: it stops on CasADi
-    3.8's FMUs (their ``fmi3GetEventIndicators`` returns ``fmi3Fatal`` for a
-    model without event indicators), and explicit Euler is unstable on this
-    model above ~0.1 ms anyway.
+    FMPy's fixed-step ``"Euler"`` solver is not offered: explicit Euler is
+    unstable on this stiff model (it diverges at a 20 us step).
     """
     fmpy = _fmpy()
     return fmpy.simulate_fmu(
