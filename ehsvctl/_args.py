@@ -17,7 +17,7 @@ _repr.maxstring = 40
 _repr.maxother = 40
 
 
-def clip(text: str, limit: int = 200) -> str:
+def clip(text: object, limit: int = 200) -> str:
     """``text`` cut to ``limit`` characters with an ellipsis (names and values echoed
     in messages, figure titles: a 1 MB key is not printed whole)."""
     text = str(text)
