@@ -7,7 +7,12 @@ can stop a native call); a case that does not come back within its budget
 plus a minute counts as a hang and its worker is replaced.
 
     python benchmarks/fuzz_envelope.py [--cases 10000] [--budget 5] [--workers 2]
-        [--seed 0] [--out fuzz.json]
+        [--seed 0] [--out fuzz.json] [--kind envelope|files]
+
+``--kind files`` fuzzes input files instead (``benchmarks/_fuzz_files.py``):
+study specs, fit data and export parameters, one mutation each, loaded in
+this process; bar: zero silent booleans, nameless or non-ValueError errors
+and hangs.
 """
 
 from __future__ import annotations
@@ -28,6 +33,31 @@ def _one(args):
     return _fuzz.run_case(_fuzz.sample_case(seed), budget)
 
 
+def _files(a) -> dict:
+    import tempfile
+
+    import _fuzz_files
+
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="ehsvctl-fuzz-") as tmp:
+        records = [
+            _fuzz_files.run_file_case(_fuzz_files.sample_file_case(s, Path(tmp)), a.budget)
+            for s in range(a.seed, a.seed + a.cases)
+        ]
+    out = _fuzz_files.summarise_files(records)
+    out.update(
+        first_seed=a.seed,
+        total_wall_s=time.perf_counter() - t0,
+        bar_met=out["failures"] == 0,
+        failing=[r for r in records if r["outcome"] in _fuzz_files.FILE_FAILURES][:50],
+    )
+    text = json.dumps(out, indent=2)
+    print(text)
+    if a.out:
+        Path(a.out).write_text(json.dumps(dict(out, records=records), indent=1))
+    return out
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=10_000)
@@ -35,7 +65,10 @@ def main(argv=None) -> dict:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0, help="first case seed")
     ap.add_argument("--out", default=None, help="also write the JSON (and every record) here")
+    ap.add_argument("--kind", choices=("envelope", "files"), default="envelope")
     a = ap.parse_args(argv)
+    if a.kind == "files":
+        return _files(a)
     t0 = time.perf_counter()
     seeds = list(range(a.seed, a.seed + a.cases))
     records, hung = [], []

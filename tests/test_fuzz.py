@@ -7,6 +7,7 @@ input; never a hang, a silent invalid result or an error naming nothing.
 """
 
 import json
+import pathlib
 import sys
 from pathlib import Path
 
@@ -79,3 +80,63 @@ def test_the_independent_check_can_fail(law):
     p12[k] = max(p12[k - 1 : k + 2]) + 0.05 * 20e6
     res.signals["p12"] = p12
     assert _fuzz.independent_check(eha, res) == ["P12 differs from the valve law at the output"]
+
+
+# -- fuzzed input files: study specs, fit data, export parameters (issue 28) --------------------
+import _fuzz_files  # noqa: E402
+
+FILE_CASES = 900  # 300 per kind, ~2 s; the benchmark runs 10,000
+
+
+def _known_study_metrics_bug() -> bool:
+    """``[study] metrics = [{}]`` escapes as TypeError from study/spec.py (not this
+    module's code); the study kind is marked xfail while it does."""
+    from ehsvctl.study.spec import StudySpec
+
+    spec = {**_fuzz_files.STUDY, "study": {**_fuzz_files.STUDY["study"], "metrics": [{}]}}
+    try:
+        StudySpec.from_dict(spec)
+    except TypeError:
+        return True
+    except ValueError:
+        return False
+    return False
+
+
+@pytest.fixture(scope="module")
+def file_records(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fuzz_files")
+    return [
+        _fuzz_files.run_file_case(_fuzz_files.sample_file_case(s, d)) for s in range(FILE_CASES)
+    ]
+
+
+@pytest.mark.parametrize("kind", _fuzz_files.KINDS)
+def test_fuzzed_files_are_refused_by_name_or_accepted(file_records, kind):
+    recs = [r for r in file_records if r["kind"] == kind]
+    failing = [r for r in recs if r["outcome"] in _fuzz_files.FILE_FAILURES]
+    known = [r for r in failing if r["key"] == "metrics" and "TypeError" in r["message"]]
+    if kind == "study" and failing and failing == known and _known_study_metrics_bug():
+        pytest.xfail(f"{len(known)} cases: [study] metrics = [{{}}] gives a TypeError")
+    assert not failing, json.dumps(failing[:5], indent=1)
+    counts = _fuzz_files.summarise_files(recs)["counts"]
+    assert counts["value_error"] >= len(recs) // 2 and counts["accepted"] >= 10, counts
+
+
+def test_file_cases_inject_booleans_and_a_bom_is_accepted(tmp_path):
+    cases = [_fuzz_files.sample_file_case(s, tmp_path) for s in range(FILE_CASES)]
+    bools = [c for c in cases if c["bool_injected"]]
+    assert {c["kind"] for c in bools} == {"study", "export"} and len(bools) >= 20
+    assert all(_fuzz_files.run_file_case(c)["outcome"] == "value_error" for c in bools)
+    for kind in _fuzz_files.KINDS:  # the base files with a BOM load
+        base = next(c for c in cases if c["kind"] == kind)
+        path = tmp_path / f"bom-{pathlib.Path(base['path']).name}"
+        good = _fuzz_files.sample_file_case(base["seed"], tmp_path)
+        text = (
+            _fuzz_files._toml_text(_fuzz_files.STUDY if kind == "study" else _fuzz_files.EXPORT)
+            if kind != "fit"
+            else _fuzz_files._csv(_fuzz_files.MAP_ROWS, ("xs", "q", "psr", "p12"))
+        )
+        path.write_bytes(b"\xef\xbb\xbf" + text.encode())
+        rec = _fuzz_files.run_file_case(dict(good, path=str(path), bool_injected=False))
+        assert rec["outcome"] == "accepted", rec

@@ -66,7 +66,7 @@ def _header(path, raw: list[str]) -> list[str]:
 
 def _rows(path):
     """(line number, cells) of the non-comment, non-blank lines."""
-    with open(path, newline="", encoding="utf-8") as fh:
+    with open(path, newline="", encoding="utf-8-sig") as fh:
         lineno = 0
         try:
             for lineno, cells in enumerate(csv.reader(fh), start=1):
