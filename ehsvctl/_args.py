@@ -71,9 +71,10 @@ def require(name: str, value, types, what: str):
 
 
 def array(name: str, value) -> np.ndarray:
-    """``numpy.asarray(value, float)``, a ValueError naming ``name`` if it is not numeric
-    (booleans included)."""
-    no_bools(name, value)
+    """``numpy.asarray(value, float)``, a ValueError naming ``name`` if it is not numeric.
+
+    Booleans pass here (a 0/1 data series is a number series, e.g. a valve-open
+    flag in ``nrmse``); parameter, timeline and study values use :func:`no_bools`."""
     try:
         return np.asarray(value, dtype=float)
     except (TypeError, ValueError):
