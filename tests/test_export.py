@@ -460,5 +460,7 @@ def test_fmu_time_and_bad_references_under_fmpy(fmu_export):
             fmu.setFloat64([bad], [1.0])
     with pytest.raises(FMICallException, match=r"status 3 \(error\)"):
         fmu.setFloat64([vr["time"]], [1.0])  # time is set by fmi3SetTime only
+    with pytest.raises(FMICallException, match=r"status 3 \(error\)"):
+        fmu.getInt32([vr["com"]])  # a Float64 variable asked for as another type
     fmu.terminate()
     fmu.freeInstance()

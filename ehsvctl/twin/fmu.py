@@ -23,9 +23,10 @@ reference importer ``fmusim`` reads at its first sample (or any undeclared
 reference) read out of bounds and crashed.  The patched functions return
 ``fmi3Error`` for an undeclared reference or a too short value array, serve
 ``time`` from ``fmi3SetTime`` (FMI 3.0: for Model Exchange the independent
-variable's value is the last one set by ``fmi3SetTime``; it cannot be set),
-and ``fmi3GetEventIndicators`` returns ``fmi3OK`` for a model without event
-indicators instead of ``fmi3Fatal``.
+variable's value is the last one set by ``fmi3SetTime``; it cannot be set);
+Get/Set of the types the model has no variable of (Int32, Boolean, ...) return
+``fmi3Error`` instead of ``fmi3Fatal``, and ``fmi3GetEventIndicators`` returns
+``fmi3OK`` for a model without event indicators instead of ``fmi3Fatal``.
 
 ``check_fmu`` runs ``fmpy.validate_fmu``, simulates the FMU with FMPy's
 CVODE on a scenario (step inputs as repeated time points, which FMPy turns
@@ -184,6 +185,8 @@ _GUARDED = {
     "fmi3GetAdjointDerivative(": (3, False),
 }
 _NO_EVENTS = "  // No zero crossings\n  return fmi3Fatal;\n"
+# Get/Set of a type the model has no variable of: every reference is undeclared
+_NO_TYPE = "  // Type not implemented\n  return fmi3Fatal;\n"
 
 
 def _description_vrs(xml_text: str) -> tuple[list[int], int]:
@@ -248,6 +251,9 @@ def patch_wrapper(wrap_c: Path, description: Path) -> None:
     if text.count(_NO_EVENTS) != 1:
         raise RuntimeError(f"internal error: fmi3GetEventIndicators of {wrap_c.name} changed")
     text = text.replace(_NO_EVENTS, "  return nEventIndicators == 0 ? fmi3OK : fmi3Error;\n")
+    if text.count(_NO_TYPE) < 20:  # Get and Set of the 12 other types, String, Binary...
+        raise RuntimeError(f"internal error: the typed Get/Set functions of {wrap_c.name} changed")
+    text = text.replace(_NO_TYPE, "  return nValueReferences == 0 ? fmi3OK : fmi3Error;\n")
     wrap_c.write_text(text)
 
 
