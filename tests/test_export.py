@@ -464,3 +464,24 @@ def test_fmu_time_and_bad_references_under_fmpy(fmu_export):
         fmu.getInt32([vr["com"]])  # a Float64 variable asked for as another type
     fmu.terminate()
     fmu.freeInstance()
+
+
+def test_fmu_check_of_linear_inputs_is_judged_by_the_c_importer(fmu_export, c5):
+    """FMPy holds inputs between output points (its ramp error is not the FMU's):
+    a linear-input scenario is judged by the C importer, which interpolates."""
+    from ehsvctl.twin.fmu import check_fmu
+
+    ramps = ehsvctl.Scenario(
+        com=[[0.0, 0.0], [0.2, 0.03], [0.5, 0.01]],
+        load=[[0.0, 0.0], [0.3, 6000.0]],
+        psr=[[0.0, 2e7], [0.25, 1.5e7], [0.4, 2e7]],
+        t_end=0.6,
+        interp="linear",
+    )
+    path = fmu_export.out / "eha_C5.fmu"
+    rec = check_fmu(path, c5, ramps)
+    assert rec["passed"] and not rec["fmpy_judged"] and rec["against"].startswith("C importer")
+    assert rec["importer"]["x_nrmse_pct"] <= 0.01 and rec["importer"]["p12_nrmse_pct"] <= 0.05
+    assert rec["v_nrmse_pct"] > 10 * rec["importer"]["v_nrmse_pct"]  # FMPy's hold error
+    other = check_fmu(path, ehsvctl.EHA("C5", mass=600.0, tm_gain=0.5), ramps)
+    assert not other["passed"] and any(f.startswith("C importer x") for f in other["failed"])

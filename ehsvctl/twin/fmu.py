@@ -341,7 +341,10 @@ def check_fmu(path, eha, scenario, output_interval=1e-3, start_values=None, tol=
 
     ``passed`` is False, with the reasons in ``failed``, if validation reports
     anything, a probe misbehaves or a score exceeds ``tol`` (NRMSE % per signal;
-    default ``export.CHECK_TOL["fmu"]``).
+    default ``export.CHECK_TOL["fmu"]``).  FMPy's scores are judged only for a
+    scenario of steps (``fmpy_judged``): FMPy holds the inputs between its output
+    points, so a linear input carries a sample-and-hold error there (0.86 % in v at
+    1 ms on a ramp scenario) that is FMPy's, not the FMU's.
     """
     from . import fmi_importer
     from .export import CHECK_TOL, judge
@@ -358,8 +361,12 @@ def check_fmu(path, eha, scenario, output_interval=1e-3, start_values=None, tol=
     if len(t) != len(ref.t) or not np.allclose(t, ref.t, atol=1e-9):
         raise RuntimeError("internal error: FMPy's output grid differs from ehsvctl's")
     scores = {f"{k}_nrmse_pct": nrmse(rows[k], ref[k]) for k in _SIGNALS}
-    failed = [f"validate_fmu: {m}" for m in msgs] + [f"FMPy {b}" for b in judge(scores, tol)]
-    rec = dict(validate_fmu=msgs, **scores)
+    # FMPy holds the inputs between its output points: exact for steps (set at
+    # events), a sample-and-hold error for linear inputs, so only steps are judged
+    fmpy_judged = all(m == "step" for m in scenario.interp)
+    failed = [f"validate_fmu: {m}" for m in msgs]
+    failed += [f"FMPy {b}" for b in judge(scores, tol)] if fmpy_judged else []
+    rec = dict(validate_fmu=msgs, **scores, fmpy_judged=fmpy_judged)
     if c_compiler() is None:
         rec["importer"] = "skipped: no C compiler"
     else:
@@ -376,7 +383,10 @@ def check_fmu(path, eha, scenario, output_interval=1e-3, start_values=None, tol=
             rec["importer"] = dict(imp, h=fmi_importer.H_RK4, probes=probes)
             failed += [f"C importer {b}" for b in judge(imp, tol) + probe_failures(probes)]
     both = isinstance(rec["importer"], dict)
-    against = "FMPy CVODE" + (" and C importer RK4" if both else "") + " against ehsvctl"
+    if not (both or fmpy_judged):
+        failed.append("nothing judged the FMU: linear inputs need the C importer (a C compiler)")
+    legs = ["FMPy CVODE"] * fmpy_judged + ["C importer RK4"] * both
+    against = " and ".join(legs or ["nothing"]) + " against ehsvctl"
     return dict(rec, against=against, tolerances=tol, failed=failed, passed=not failed)
 
 
