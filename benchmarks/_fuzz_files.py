@@ -16,7 +16,7 @@ from its seed:
 
 The kinds: ``study`` (``StudySpec.from_toml``), ``fit`` (``twin.data.load_data``
 on a valve map or a time series CSV) and ``export`` (``load_params_file`` and
-the EHA it builds).
+the EHA it builds, whose exported parameter rows must be finite and in range).
 
 Outcomes (:func:`run_file_case`)
 --------------------------------
@@ -247,10 +247,17 @@ def _load(kind: str, path: str):
 
         return load_data(path)
     from ehsvctl import EHA
+    from ehsvctl.twin import ccode
     from ehsvctl.twin.export import load_params_file
 
     params, valve = load_params_file(path)
-    return EHA("C5", params=params, valve_params=valve)
+    eha = EHA("C5", params=params, valve_params=valve)
+    # what the export writes into eha.h / the FMU: finite values inside their ranges
+    for r in ccode.parameter_rows(ccode.parametric_point(eha)):
+        v = r["value"]
+        if not (math.isfinite(v) and r["lo"] <= v <= r["hi"]) or isinstance(v, bool):
+            raise AssertionError(f"exported parameter {r['name']} = {v!r} outside its range")
+    return eha
 
 
 def run_file_case(case: dict, budget: float = 5.0) -> dict:
