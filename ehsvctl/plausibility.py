@@ -35,7 +35,14 @@ exits 2 unless ``--allow-invalid``)
   twice that with F = A P12_cap + max |F_R| (P12_cap: the law's blocked-port
   P12 at the spool's end of travel and the highest supply) and v the run's
   peak speed (capped at sqrt(2 F S / m), what F gives the mass over one stroke
-  S), plus 5 stop widths.
+  S), plus 5 stop widths; and, whatever k_stop is, never more than
+  :data:`OVERTRAVEL_SHARE` = 1 % of the stroke x_max - x_min (a real stop,
+  metal or cushioned, gives way by well under a millimetre: a deeper
+  penetration is a stop too soft to be one);
+* a chamber's **absolute pressure** (``p1``, ``p2`` of a compressible run)
+  below the fluid's vapour pressure ``p_vap`` by more than :data:`CAVITATION_TOL`
+  = 1 kPa: a liquid cannot be in tension; the mixture modulus keeps the states
+  above p_vap by construction, so this flags a solver that stepped through it.
 """
 
 from __future__ import annotations
@@ -57,6 +64,8 @@ __all__ = [
     "check_dwell",
     "overtravel_allowance",
     "check_result",
+    "OVERTRAVEL_SHARE",
+    "CAVITATION_TOL",
 ]
 
 #: Highest P_SR accepted [Pa]: 1.5 x 34.5 MPa (proof pressure of 5000-psi systems).
@@ -174,6 +183,10 @@ def overtravel_allowance(eha, psr_max: float, load_max: float, v_peak: float) ->
     return 2.0 * (2.0 * f / p.k_stop + v * math.sqrt(p.mass / p.k_stop)) + 5.0 * p.stop_width
 
 
+#: end-stop penetration allowed whatever the contact model, as a share of the stroke
+OVERTRAVEL_SHARE = 1e-2
+#: a chamber's absolute pressure may undershoot the vapour pressure by this much [Pa]
+CAVITATION_TOL = 1e3
 #: DAE port pressures may depart from the closed form by this share of P_SR
 PORT_TOL = 1e-2
 #: the spool may pass its end of travel x_SM by this share (the regularised stop)
@@ -244,17 +257,42 @@ def check_result(res, eha, finite: bool = False) -> tuple[str, ...]:
             f"(> {SPOOL_TOL:.0%}: the first stage drives it far past a hard stop; "
             "check tm_gain, i_null against i_rated and spool_stop_gain)"
         )
+    reasons += _cavitation(res, p)
     overs = (("extended", x.max() - p.x_max), ("retracted", p.x_min - x.min()))
     if max(o for _, o in overs) <= 5.0 * p.stop_width:  # inside the smoothing band
         return tuple(reasons)
     psr_max = float(np.max(res["psr"]))
     load_max = float(np.max(np.abs(res["load"])))
     allow = overtravel_allowance(eha, psr_max, load_max, float(np.max(np.abs(v))))
+    fixed = OVERTRAVEL_SHARE * (p.x_max - p.x_min)
     for side, over in overs:
-        if over > allow:
+        if over > min(allow, fixed):
             k = int(np.argmax(x) if side == "extended" else np.argmin(x))
+            why = (
+                f"the contact model allows {allow * 1e3:.3g} mm"
+                if allow <= fixed
+                else f"a physical stop gives way by at most {OVERTRAVEL_SHARE:.0%} of the "
+                f"stroke, {fixed * 1e3:.3g} mm: k_stop={p.k_stop:g} N/m is too soft"
+            )
             reasons.append(
                 f"jack {over * 1e3:.4g} mm beyond the {side} end stop at t = "
-                f"{res.t[k]:.6g} s (the contact model allows {allow * 1e3:.3g} mm)"
+                f"{res.t[k]:.6g} s ({why})"
             )
     return tuple(reasons)
+
+
+def _cavitation(res, p) -> list[str]:
+    """Chamber absolute pressures below p_vap - CAVITATION_TOL (compressible runs)."""
+    out = []
+    for name in ("p1", "p2"):
+        if name not in res.signals or not len(res.t):
+            continue
+        a = np.asarray(res[name])
+        k = int(np.argmin(a))
+        if a[k] < p.p_vap - CAVITATION_TOL:
+            out.append(
+                f"chamber pressure {name} = {a[k] / 1e3:.4g} kPa absolute at t = "
+                f"{res.t[k]:.6g} s, below the vapour pressure p_vap = {p.p_vap / 1e3:.3g} kPa "
+                f"by more than {CAVITATION_TOL / 1e3:g} kPa (a liquid cannot be in tension)"
+            )
+    return out

@@ -1,9 +1,12 @@
 """Compressible chambers against hand calculations: the oil spring of the jack.
 
-dP1/dt = beta / V1 (q1 - A v),  dP2/dt = beta / V2 (A v - q2),
+dP1/dt = beta1 / V1 (q1 - A v),  dP2/dt = beta2 / V2 (A v - q2),
+beta_k = beta_eff(P_k): the liquid-and-entrained-air modulus at the chamber's
+absolute pressure (hand formula in ``test_fluid.beta_mix_hand``),
 V1 = V_dead + A (x - x_min),   V2 = V_dead + A (x_max - x);
-blocked valve: hydraulic stiffness k_h = beta A^2 (1/V1 + 1/V2), natural
-frequency w_h = sqrt(k_h / m) (defaults at mid-stroke: 268 rad/s, 42.7 Hz).
+blocked valve: hydraulic stiffness k_h = A^2 (beta1/V1 + beta2/V2), natural
+frequency w_h = sqrt(k_h / m) (defaults at mid-stroke, air-free: 268.3 rad/s, 42.7 Hz;
+with the default 0.5 % air at the 10.3 MPa trim pressure: 267.5 rad/s).
 """
 
 import math
@@ -11,6 +14,7 @@ import warnings
 
 import numpy as np
 import pytest
+from test_fluid import beta_mix_hand
 
 import ehsvctl
 from ehsvctl.eha import components as cp
@@ -39,16 +43,19 @@ def _lin(eha, op, loop="open"):
 @pytest.mark.parametrize("x0", [0.0, 0.03])
 def test_hf_chamber_rows_are_the_oil_spring(x0):
     """Linearised HF with chambers, friction off, holding at x0: the pressure rows'
-    velocity entries are -beta A / V1 and +beta A / V2, the jack row's pressure
-    entries +-A / m (hand, from the chamber volumes at x0)."""
+    velocity entries are -beta1 A / V1 and +beta2 A / V2 (beta_k the mixture modulus
+    at the trimmed chamber pressure), the jack row's pressure entries +-A / m (hand,
+    from the chamber volumes at x0)."""
     eha = ehsvctl.EHA("HF", compressible=True, f_static=0.0, f_dynamic=0.0)
     op = trim(eha, com=x0)
     sys = _lin(eha, op, loop="closed")
     s = {n: k for k, n in enumerate(sys.state_labels)}
     v1, v2 = P.chamber_volumes(x0)
+    b1, b2 = beta_mix_hand(op["p1"]), beta_mix_hand(op["p2"])
+    assert 0.99 * P.beta < min(b1, b2) <= max(b1, b2) < P.beta  # 10.3 MPa: a little air
     A = sys.A
-    assert A[s["p1"], s["v"]] == pytest.approx(-P.beta * P.area / v1, rel=1e-9)
-    assert A[s["p2"], s["v"]] == pytest.approx(P.beta * P.area / v2, rel=1e-9)
+    assert A[s["p1"], s["v"]] == pytest.approx(-b1 * P.area / v1, rel=1e-9)
+    assert A[s["p2"], s["v"]] == pytest.approx(b2 * P.area / v2, rel=1e-9)
     assert A[s["v"], s["p1"]] == pytest.approx(P.area / P.mass, rel=1e-12)
     assert A[s["v"], s["p2"]] == pytest.approx(-P.area / P.mass, rel=1e-12)
 
@@ -56,15 +63,22 @@ def test_hf_chamber_rows_are_the_oil_spring(x0):
 @pytest.mark.parametrize("law, rel", [("HF", 1e-3), ("C5", 5e-3)])
 def test_hydraulic_natural_frequency_of_the_blocked_jack(law, rel):
     """Valve held at null (loop open, err = 0), friction off, mid-stroke: the
-    jack-on-oil-spring pole pair sits at w_h = sqrt(beta A^2 (1/V1 + 1/V2) / m)
-    (268.3 rad/s; measured HF 268.37, C5 269.1 with zeta 0.03 and 0.14): the valve's
-    flow-pressure coefficient damps it and shifts it by well under 1 %."""
+    jack-on-oil-spring pole pair sits at w_h = sqrt(A^2 (beta1/V1 + beta2/V2) / m),
+    beta_k the mixture modulus at the trimmed chamber pressures (P_R + P_SR / 2 =
+    10.3 MPa: 0.9940 beta, so 267.5 rad/s against 268.3 air-free; C5 measured within
+    0.5 %): the valve's flow-pressure coefficient damps it and shifts it by well
+    under 1 %."""
     eha = ehsvctl.EHA(law, compressible=True, f_static=0.0, f_dynamic=0.0)
     op = trim(eha)
     poles = _lin(eha, op).poles()
     v1, v2 = P.chamber_volumes(0.0)
-    w_h = math.sqrt(P.beta * P.area**2 * (1 / v1 + 1 / v2) / P.mass)
-    assert w_h == pytest.approx(268.3, rel=1e-3)
+    assert math.sqrt(P.beta * P.area**2 * (1 / v1 + 1 / v2) / P.mass) == pytest.approx(
+        268.3, rel=1e-3
+    )
+    b1, b2 = beta_mix_hand(op["p1"]), beta_mix_hand(op["p2"])
+    assert op["p1"] == pytest.approx(10.3e6, rel=1e-3)  # both laws: P_R + P_SR / 2
+    w_h = math.sqrt(P.area**2 * (b1 / v1 + b2 / v2) / P.mass)
+    assert w_h == pytest.approx(267.5, rel=1e-3)
     osc = poles[np.abs(poles.imag) > 1.0]
     k = np.argmin(np.abs(np.abs(osc) - w_h))
     assert abs(osc[k]) == pytest.approx(w_h, rel=rel)

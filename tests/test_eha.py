@@ -220,7 +220,7 @@ def test_dae_names_scales_and_outputs():
     assert {"x", "v", "xs", "p12", "q", "i"} <= set(m.outputs)
     assert m.x_scale.shape == (6,)
     mc = EHA("C5", compressible=True).dae()
-    assert mc.state_names[-1] == "p12" and mc.x_scale[-1] == 1e7
+    assert mc.state_names[-2:] == ("p1", "p2") and tuple(mc.x_scale[-2:]) == (1e7, 1e7)
     mh = EHA("HF", compressible=True).dae()
     assert mh.state_names[-2:] == ("p1", "p2") and mh.z.numel() == 0
 
@@ -331,7 +331,10 @@ def test_the_cache_tells_parameter_sets_apart():
         (dict(valve="C9"), "unknown valve model"),
         (dict(valve="C5", mass=-1.0), "mass"),
         # the whole message: the key, whose it is, and what is allowed
-        (dict(valve="C5", masss=1.0), r"^unknown parameter\(s\) masss for EHA; allowed: area, "),
+        (
+            dict(valve="C5", masss=1.0),
+            r"^unknown parameter\(s\) masss for EHA; allowed: air_fraction, area, ",
+        ),
         (dict(valve="C5", f_static=100.0, f_dynamic=200.0), "f_dynamic"),
         (dict(valve="C5", x_min=0.01), "stroke"),
         (dict(valve="C1", compressible=True), "no flow form"),

@@ -25,6 +25,10 @@ __all__ = [
     "end_stop_force",
     "backlash_rate",
     "chamber_rate",
+    "air_pressure",
+    "bulk_modulus",
+    "P_ATM",
+    "P_CAV_WIDTH",
 ]
 
 
@@ -113,9 +117,49 @@ def backlash_rate(x, y, p):
 
 
 # -- compressible chambers ----------------------------------------------------------
-def chamber_rate(q_in, v, volume, p, sign):
+#: Atmospheric pressure [Pa]: the reference at which the entrained-air fraction is given.
+P_ATM = 101325.0
+#: Smoothing scale [Pa] of the air partial pressure at the vapour pressure (chosen:
+#: 5 % of the 2 kPa vapour pressure; it bounds how far below p_vap a chamber can be
+#: pushed, a few widths over any horizon, far inside the 1 kPa result check).
+P_CAV_WIDTH = 100.0
+
+
+def air_pressure(pa, p):
+    """Partial pressure [Pa] of the entrained air in a chamber at absolute ``pa``.
+
+    The bubbles hold air and saturated vapour (Dalton): p_g = pa - p_vap, made
+    smooth and positive as softplus(pa - p_vap, P_CAV_WIDTH) (exact to
+    w exp(-|u|/w) away from p_vap), plus 1e-9 w so that every power of it
+    stays finite.
+    """
+    return softplus(pa - p.p_vap, P_CAV_WIDTH) + 1e-9 * P_CAV_WIDTH
+
+
+def bulk_modulus(pa, p):
+    """Effective bulk modulus [Pa] of liquid with entrained air at absolute ``pa``.
+
+    Mixture volume V = V_l + V_a with V_l = V_l0 exp(-(pa - P_ATM)/beta) and
+    V_a = V_a0 (p_g0 / p_g)^(1/n) (polytropic air at its partial pressure p_g,
+    p_g0 = P_ATM - p_vap), V_a0 / (V_l0 + V_a0) = air_fraction at P_ATM.  With
+    r = V_a / V_l:  beta_eff = -V dp/dV = (1 + r) / (1/beta + r / (n p_g)),
+    written with s = 1/r as n p_g (1 + s) / (1 + n p_g s / beta), which stays
+    finite as p_g -> 0 (beta_eff -> 0: the chamber cannot be pulled below p_vap).
+    With p_vap = 0 this is the entrained-air mixture of Simscape Fluids (see
+    ``docs/eha.md``).
+    """
+    n, a0 = p.polytropic, p.air_fraction
+    pg = air_pressure(pa, p)
+    s = (1.0 - a0) / a0 * (pg / (P_ATM - p.p_vap)) ** (1.0 / n) * op.exp(-(pa - P_ATM) / p.beta)
+    return n * pg * (1.0 + s) / (1.0 + n * pg * s / p.beta)
+
+
+def chamber_rate(q_in, v, volume, p, sign, pa=None):
     """dP/dt [Pa/s] of a chamber of ``volume`` receiving ``q_in`` [m^3/s].
 
-    ``sign`` = +1 for chamber 1 (grows with x), -1 for chamber 2.
+    ``sign`` = +1 for chamber 1 (grows with x), -1 for chamber 2.  ``pa``: the
+    chamber's absolute pressure [Pa]; given, the modulus is the mixture's
+    :func:`bulk_modulus` (entrained air, vapour floor), else the constant ``beta``.
     """
-    return p.beta / volume * (q_in - sign * p.area * v)
+    beta = p.beta if pa is None else bulk_modulus(pa, p)
+    return beta / volume * (q_in - sign * p.area * v)

@@ -11,10 +11,8 @@ vs        spool velocity [m/s]                   x_SM wn_sv
 x         jack (rod) position x_J [m]            stroke
 v         jack velocity [m/s]                    0.1 m/s
 x_load    load-side position behind the play     stroke
-p12       differential pressure [Pa] (explicit   1e7 Pa
-          laws, compressible only)
-p1, p2    chamber pressures [Pa] (HF,            1e7 Pa
-          compressible only)
+p1, p2    absolute chamber pressures [Pa]        1e7 Pa
+          (compressible only, every law)
 p12_lp    pressure-feedback filter state [Pa]    1e7 Pa
           (only with k_pf != 0, ``controller``)
 ========  =====================================  ==============
@@ -250,7 +248,7 @@ class EHA:
         p12_0 = float(np.clip(load0 / p.area, -psr0, psr0))
         if p.compressible:
             if v.explicit:
-                phys.append(p12_0)
+                phys += list(rest_pressures_explicit(p12_0, psr0, p.p_return))
             else:
                 phys += list(self._rest_chamber_pressures(p12_0, psr0))
         elif not v.explicit:
@@ -300,20 +298,45 @@ class EHA:
         return simulate(self, scenario, t_end=t_end, dt=dt, **options)
 
 
+def chamber_flows(p, v, p1, p2, xs, psr):
+    """(q1, q2) [m^3/s]: valve flow into chamber 1 and out of chamber 2 at
+    absolute chamber pressures p1, p2.
+
+    HF: its own four passages.  An explicit law with a flow form Q_J(x_S, P12,
+    P_SR) describes a symmetric valve whose chamber-1 flow depends on P1 only
+    and whose chamber-2 flow mirrors it, q2(P2) = q1(P_S + P_R - P2), so
+    q1 = Q_J(x_S, 2 P1 - P_S - P_R), q2 = Q_J(x_S, P_S + P_R - 2 P2) (exact for
+    the ideal four-way valve; with q1 = q2 it gives back P1 + P2 = P_S + P_R
+    and the law itself), P_R = ``p_return``, P_S = P_R + P_SR.
+    """
+    if not v.explicit:
+        return v.chamber_flows(p1, p2, xs, psr)
+    total = 2.0 * p.p_return + psr
+    return v.flow(xs, 2.0 * p1 - total, psr), v.flow(xs, total - 2.0 * p2, psr)
+
+
+def rest_pressures_explicit(p12_0, psr0, p_return):
+    """(P1, P2) at rest of an explicit law's chambers: mean P_R + P_SR / 2 (the
+    mirror symmetry of :func:`chamber_flows`), difference ``p12_0``; numbers or
+    CasADi expressions."""
+    mean = p_return + 0.5 * psr0
+    return mean + 0.5 * p12_0, mean - 0.5 * p12_0
+
+
 def x_scales(p, v) -> list:
     """State scales of an EHA with parameters ``p`` and valve law ``v`` (floats,
     or CasADi expressions where ``p`` holds symbols)."""
     stroke = op.fmax(op.fabs(p.x_min), op.fabs(p.x_max))
     s = [p.i_rated, p.x_sm, p.x_sm * p.wn_sv, stroke, V_SCALE, stroke]
     if p.compressible:
-        s += [P_SCALE] if v.explicit else [P_SCALE, P_SCALE]
+        s += [P_SCALE, P_SCALE]
     return s + ctl.state_scales(p)
 
 
 def state_names(p, v) -> tuple[str, ...]:
     names: tuple[str, ...] = ("i_f", "xs", "vs", "x", "v", "x_load")
     if p.compressible:
-        names += ("p12",) if v.explicit else ("p1", "p2")
+        names += ("p1", "p2")
     return names + ctl.state_names(p)
 
 
@@ -350,20 +373,16 @@ def build_dae(p, v, loop: str, sym=ca.SX, psym=None, param_names=()) -> EHADae:
             alg_names = tuple(f"z{k + 1}" for k in range(v.n_alg))
     else:
         v1, v2 = (ca.fmax(vol, 0.1 * p.v_dead) for vol in p.chamber_volumes(xj))
-        if v.explicit:
-            p12 = X["p12"]
-            q = v.flow(X["xs"], p12, psr)
-            extra_rates = [p.beta * (1.0 / v1 + 1.0 / v2) * (q - p.area * vj)]
-        else:
-            p1, p2 = X["p1"], X["p2"]
-            q1, q2 = v.chamber_flows(p1, p2, X["xs"], psr)
-            p12 = p1 - p2
-            q = 0.5 * (q1 + q2)
-            extra_rates = [
-                cp.chamber_rate(q1, vj, v1, p, 1.0),
-                cp.chamber_rate(-q2, vj, v2, p, -1.0),
-            ]
-            extra_out = {"p1": p1, "p2": p2}
+        p1, p2 = X["p1"], X["p2"]
+        q1, q2 = chamber_flows(p, v, p1, p2, X["xs"], psr)
+        p12 = p1 - p2
+        q = 0.5 * (q1 + q2)
+        # absolute chamber pressures through the mixture modulus (entrained air, vapour floor)
+        extra_rates = [
+            cp.chamber_rate(q1, vj, v1, p, 1.0, pa=p1),
+            cp.chamber_rate(-q2, vj, v2, p, -1.0, pa=p2),
+        ]
+        extra_out = {"p1": p1, "p2": p2}
     # servo current (P + pressure feedback, controller.py) once P12 is known
     i = first if loop == "current" else ctl.servo_current(err, p12, X, p)
     d_if, d_xs, d_vs = cp.ehsv_rhs(i, X["i_f"], X["xs"], X["vs"], p)

@@ -14,7 +14,7 @@ from typing import Any
 
 from .._params import Params, param, read_table, write_table
 from .._typing import Expr
-from ..valves.base import X_SM
+from ..valves.base import P_VAP, X_SM
 
 __all__ = ["EHAParams"]
 
@@ -67,8 +67,8 @@ class EHAParams(Params):
                          lo=0.0, lo_open=True, hi=0.1)
     x_min: float = param(-0.05, "m", "retracted end-stop position", lo=-10.0, hi=10.0)
     x_max: float = param(0.05, "m", "extended end-stop position", lo=-10.0, hi=10.0)
-    k_stop: float = param(1e8, "N/m", "end-stop contact stiffness", lo=0.0, lo_open=True,
-                          hi=1e12)
+    k_stop: float = param(1e8, "N/m", "end-stop contact stiffness (>= 1e6: softer than any "
+                          "actuator end cushion)", lo=1e6, hi=1e12)
     c_stop: float = param(2e5, "N s/m", "end-stop contact damping", lo=0.0, hi=1e10)
     stop_width: float = param(1e-5, "m", "end-stop contact regularisation length",
                               lo=0.0, lo_open=True, hi=1e-2)
@@ -84,10 +84,20 @@ class EHAParams(Params):
     spool_stop_width: float = param(0.001, "1", "spool end-stop regularisation / x_SM",
                                     lo=1e-6, hi=0.2)
     # -- optional chamber compressibility ----------------------------------
-    beta: float = param(1.2e9, "Pa", "effective bulk modulus (fluid, entrained air, hoses)",
-                        lo=1e6, hi=1e11, source="textbook")
+    beta: float = param(1.2e9, "Pa", "bulk modulus of the air-free liquid with hose and wall "
+                        "compliance (air: air_fraction)", lo=1e6, hi=1e11, source="textbook")
     v_dead: float = param(2e-5, "m^3", "dead plus line volume of each chamber",
                           lo=1e-9, hi=1.0)
+    air_fraction: float = param(0.005, "1", "entrained (undissolved) air volume fraction of "
+                                "the mixture at atmospheric pressure", lo=1e-6, hi=0.2,
+                                source="textbook")
+    polytropic: float = param(1.0, "1", "polytropic index of the entrained air (1 isothermal, "
+                              "1.4 adiabatic)", lo=1.0, hi=1.4, source="chosen")
+    p_vap: float = param(P_VAP, "Pa", "vapour pressure of the fluid: absolute floor of the "
+                         "chamber pressures", lo=0.0, hi=5e4, source="textbook")
+    p_return: float = param(0.3e6, "Pa", "absolute return pressure P_R of the explicit laws' "
+                            "chambers (P_S = P_R + P_SR; HF uses its own pr)", lo=0.0,
+                            lo_open=True, hi=5e6, source="textbook")
     # -- health terms (fault injection, ehsvctl.twin.faults); healthy defaults ----
     tm_gain: float = param(1.0, "1", "torque-motor gain factor: first stage driven by "
                            "tm_gain i + i_null (healthy 1)", lo=0.0, lo_open=True, hi=2.0)
@@ -108,6 +118,11 @@ class EHAParams(Params):
             raise ValueError(
                 f"parameter f_dynamic={self.f_dynamic:g} N exceeds "
                 f"f_static={self.f_static:g} N; allowed: f_dynamic <= f_static"
+            )
+        if self.p_return <= self.p_vap:
+            raise ValueError(
+                f"parameter p_return={self.p_return:g} Pa must exceed the vapour pressure "
+                f"p_vap={self.p_vap:g} Pa; allowed range ({self.p_vap:g}, 5e6] Pa"
             )
         if not self.x_min < 0.0 < self.x_max:
             raise ValueError(

@@ -16,4 +16,6 @@ OUTPUTS = {
     "i": ("A", "servo current (amplifier output)"),
 }
 #: physical units of the model's states
-STATE_UNITS = dict(i_f="A", xs="m", vs="m/s", x="m", v="m/s", x_load="m", p12="Pa")
+STATE_UNITS = dict(
+    i_f="A", xs="m", vs="m/s", x="m", v="m/s", x_load="m", p12="Pa", p1="Pa", p2="Pa"
+)

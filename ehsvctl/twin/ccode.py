@@ -17,6 +17,7 @@ from typing import Any
 
 import casadi as ca
 
+from ..eha.model import rest_pressures_explicit
 from ..eha.parametric import ParametricEHA, free_names
 from ..io import versions
 from . import fixed_step as fs
@@ -63,7 +64,10 @@ def _initial_state_expr(point, x0, load0, psr0):
     phys = [0.0, 0.0, 0.0, x0, 0.0, x0]
     if point.params.compressible:
         area = m.p[m.param_names.index("area")]
-        phys.append(ca.fmin(ca.fmax(load0 / area, -psr0), psr0))
+        p12_0 = ca.fmin(ca.fmax(load0 / area, -psr0), psr0)
+        names = m.param_names
+        pr = m.p[names.index("p_return")] if "p_return" in names else point.params.p_return
+        phys += list(rest_pressures_explicit(p12_0, psr0, pr))
     return ca.vertcat(*phys) / m.x_scale_expr
 
 
