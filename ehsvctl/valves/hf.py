@@ -140,13 +140,13 @@ class HF(ValveLaw[HFParams]):
 
         Opening sp(u), overlap sp(-u), sp = ``_ops.smooth_ramp`` with scale eps_c * c.
         Orifice area w sp(u) in quadrature with the clearance annulus
-        w_leak c; laminar clearance channel of length sp(-u); orifice laminar
+        w_edge c; laminar clearance channel of length sp(-u); orifice laminar
         term mu / (2 delta^2 D_h A) (Cd = delta sqrt(Re)), D_h = 2 sqrt(sp^2 + c^2).
         """
         p = self.params
         eps = p.eps_c * p.c
         s_open, s_lap = op.smooth_ramp(u, eps), op.smooth_ramp(-u, eps)
-        area = op.sqrt((p.w * s_open) ** 2 + (p.w_leak * p.c) ** 2)
+        area = op.sqrt((p.w * s_open) ** 2 + (p.w_edge * p.c) ** 2)
         d_h = 2.0 * op.sqrt(s_open * s_open + p.c * p.c)
         r_lam = 12.0 * p.mu * s_lap / (p.w_leak * p.c**3) + p.mu / (2.0 * p.delta**2 * d_h * area)
         r_turb = p.rho / (2.0 * p.cd**2 * area * area)

@@ -16,11 +16,12 @@ from .base import P_VAP, X_SM
 __all__ = ["HFParams", "PRESETS"]
 
 #: Named alternative HF geometries (field overrides, SI), see ``docs/hf.md``.
-#: ``near-zero-lap``: a flight-control valve lapped to 1 um overlap with a 2 um
-#: radial clearance; the port width keeps the rated no-load flow G_Q x_SM and
-#: the null leakage comes out at the seed's C_Lk P_SR (4.0e-6 m^3/s at 20 MPa).
+#: ``near-zero-lap``: a flight-control valve lapped to a 2 um underlap (one radial
+#: clearance, c = 2 um) on slotted ports: the clearance gap at each metering edge
+#: spans the port width (w_edge = w), the port width keeps the rated no-load flow
+#: G_Q x_SM; measured null flow gain 1.37 G_Q, null leakage 0.083 L/min at 20 MPa.
 PRESETS: dict[str, dict[str, float]] = {
-    "near-zero-lap": {"lap_s": 1e-6, "lap_r": 1e-6, "c": 2e-6, "w": 2.91e-3},
+    "near-zero-lap": {"lap_s": -2e-6, "lap_r": -2e-6, "c": 2e-6, "w": 2.89e-3, "w_edge": 2.89e-3},
 }
 
 
@@ -44,6 +45,10 @@ class HFParams(Params):
                      source="chosen")
     w_leak: float = param(math.pi * 5e-3, "m", "width of the laminar leakage path across an "
                           "overlapped land: circumference of a 5 mm land",
+                          lo=0.0, lo_open=True, hi=0.2, source="chosen")
+    w_edge: float = param(math.pi * 5e-3, "m", "width of the clearance annulus in quadrature "
+                          "with a metering edge's opening (w sqrt(x^2 + c^2) for slotted "
+                          "ports: w_edge = w); default the land circumference, as w_leak",
                           lo=0.0, lo_open=True, hi=0.2, source="chosen")
     cd: float = param(0.61, "-", "turbulent discharge coefficient of a sharp-edged orifice",
                       lo=0.0, lo_open=True, hi=1.0, source="textbook")
