@@ -50,7 +50,8 @@ class SimResult:
         Output times [s].
     signals : dict of ndarray
         ``com, load, psr`` (inputs) and ``x, v, xs, p12, q, i, i_f, x_load,
-        f_fric`` (plus ``p1, p2`` for compressible HF), SI units.
+        f_fric`` (plus the absolute chamber pressures ``p1, p2`` of every
+        compressible run), SI units.
     model : str
         Valve-law name.
     stats : dict
