@@ -65,7 +65,7 @@ def test_hydraulic_natural_frequency_of_the_blocked_jack(law, rel):
     """Valve held at null (loop open, err = 0), friction off, mid-stroke: the
     jack-on-oil-spring pole pair sits at w_h = sqrt(A^2 (beta1/V1 + beta2/V2) / m),
     beta_k the mixture modulus at the trimmed chamber pressures (P_R + P_SR / 2 =
-    10.3 MPa: 0.9940 beta, so 267.5 rad/s against 268.3 air-free; C5 measured within
+    10.3 MPa: 0.9944 beta, so 267.5 rad/s against 268.3 air-free; C5 measured within
     0.5 %): the valve's flow-pressure coefficient damps it and shifts it by well
     under 1 %."""
     eha = ehsvctl.EHA(law, compressible=True, f_static=0.0, f_dynamic=0.0)

@@ -8,13 +8,18 @@ plant-plus-controller composition the tuner uses (``Controller`` on
     servo-amplifier  i = kp err                      (saturation slope 1 here)
     torque motor     i_f = i / (tau_tm s + 1)
     spool            x_S = k_sv wn^2 / (s^2 + 2 zeta wn s + wn^2) i_f
-    valve (C5)       Q = K_q x_S - K_c P12,  K_q = dQ/dx_S, K_c = -dQ/dP12
-    chambers         s P12 = b (Q - A v),    b = beta (1/V1 + 1/V2)
+    valve (C5)       Q(P12) = K_q x_S - K_c P12,  K_q = dQ/dx_S, K_c = -dQ/dP12,
+                     per chamber q1 = Q(2 P1 - P_S - P_R), q2 = Q(P_S + P_R - 2 P2)
+    chambers         s P1 = b1 (q1 - A v),  s P2 = -b2 (q2 - A v),  b_k = beta_k / V_k
     jack             m s v = A P12 - c v,    c = c_visc + dF_dry/dv
-    so               v / x_S = b K_q A / ((s + b K_c)(m s + c) + b A^2),  x = v / s
+    so               P12 = H (K_q x_S - A v),  H = b1 / (s + 2 K_c b1) + b2 / (s + 2 K_c b2)
+                     v / x_S = H K_q A / (m s + c + A^2 H),  x = v / s
+    (equal b1 = b2 = b / 2: the one-state b K_q A / ((s + b K_c)(m s + c) + b A^2))
 
 K_q and K_c come from C5's flow form written out by hand (seed eqs 3-4),
-V1, V2 from the chamber volumes at the jack position.
+V1, V2 from the chamber volumes at the jack position, beta_k the entrained-air
+mixture modulus at the trimmed chamber pressure (``test_fluid.beta_mix_hand``; its
+slope multiplies q_k - A v = 0 at a steady point, so it drops out).
 """
 
 import math
@@ -27,6 +32,7 @@ import ehsvctl
 from ehsvctl.linear import loop_transfer, trim
 from ehsvctl.linear.plant import actuator_plant, hydraulic_mode, velocity_constant
 from ehsvctl.linear.structured import Controller, disk_margin, input_margins
+from test_fluid import beta_mix_hand
 
 V = 0.05  # m/s: a moving point, off the dry-friction stick, spool beyond x_SS
 COM, LOAD, PSR = 0.01, 2000.0, 20e6  # off mid-stroke: unequal chambers
@@ -34,7 +40,7 @@ W = np.array([3.0, 30.0, 150.0, 300.0, 900.0, 3000.0])  # rad/s, across the band
 
 
 def _hand(eha, op):
-    """(valve-to-velocity numerator/denominator pieces, K_q, K_c, b, c) by hand."""
+    """(K_q, K_c, (b1, b2), c): the valve-to-velocity pieces by hand."""
     p, vp = eha.params, eha.valve.params
     xs, p12 = op["xs"], op["p12"]
     assert abs(abs(xs) - vp.xss) > 0.05 * vp.xss  # off the max(|x_S|, x_SS) kink
@@ -44,7 +50,7 @@ def _hand(eha, op):
     k_q = (1.0 - p12 * dden / PSR) * PSR / (vp.gpq * vp.xss)
     k_c = den / (vp.gpq * vp.xss)
     v1, v2 = p.chamber_volumes(op["x"])
-    b = p.beta * (1.0 / v1 + 1.0 / v2)
+    b = (beta_mix_hand(op["p1"]) / v1, beta_mix_hand(op["p2"]) / v2)
     # dry friction (F_d + (F_s - F_d) exp(-(v/v_St)^2)) tanh(v/v_eps): its slope at v
     e = math.exp(-((V / p.v_stribeck) ** 2))
     level = p.f_dynamic + (p.f_static - p.f_dynamic) * e
@@ -52,6 +58,12 @@ def _hand(eha, op):
     th = math.tanh(V / p.v_eps)
     c = p.c_visc + dlevel * th + level * (1.0 - th * th) / p.v_eps
     return k_q, k_c, b, c
+
+
+def _h(b, k_c, s):
+    """P12 / (K_q x_S - A v) of the two chambers fed by the mirrored valve flows."""
+    b1, b2 = b
+    return b1 / (s + 2 * k_c * b1) + b2 / (s + 2 * k_c * b2)
 
 
 def _stages(eha, s):
@@ -73,7 +85,8 @@ def test_linear_compressible_loop_equals_the_hand_derived_transfer_function(poin
     p = eha.params
     k_q, k_c, b, c = _hand(eha, op)
     s = 1j * W
-    v_xs = b * k_q * p.area / ((s + b * k_c) * (p.mass * s + c) + b * p.area**2)
+    h = _h(b, k_c, s)
+    v_xs = h * k_q * p.area / (p.mass * s + c + p.area**2 * h)
     L_hand = p.kp * _stages(eha, s) * v_xs / s
     L = loop_transfer(eha, op, warn=False)
     got = np.array([complex(L(si)) for si in s])
@@ -95,9 +108,10 @@ def test_pressure_feedback_loop_equals_the_hand_derived_transfer_function(point)
     p = eha.params
     k_q, k_c, b, c = _hand(eha, op)
     s = 1j * W
-    d = (s + b * k_c) * (p.mass * s + c) + b * p.area**2
-    g_x = _stages(eha, s) * b * k_q * p.area / d / s
-    g_p = _stages(eha, s) * b * k_q * (p.mass * s + c) / d
+    h = _h(b, k_c, s)
+    d = p.mass * s + c + p.area**2 * h
+    g_x = _stages(eha, s) * h * k_q * p.area / d / s
+    g_p = _stages(eha, s) * h * k_q * (p.mass * s + c) / d
     L_hand = p.kp * g_x / (1.0 + k_pf * s / (s + w_pf) * g_p)
     L = loop_transfer(eha, op, warn=False)  # the EHA's own graph, filter state included
     assert np.allclose([complex(L(si)) for si in s], L_hand, rtol=1e-6)
@@ -108,12 +122,19 @@ def test_pressure_feedback_loop_equals_the_hand_derived_transfer_function(point)
 
 
 def test_hydraulic_mode_and_velocity_gain_from_the_plant_poles(point):
-    """(w_h, zeta_h) = the complex root pair of (s + b K_c)(m s + c) + b A^2, which
-    the valve stages do not touch; v/u at low frequency = k_sv b K_q A / (b K_c c + b A^2)."""
+    """(w_h, zeta_h) = the complex root pair of (m s + c)(s + 2 K_c b1)(s + 2 K_c b2)
+    + A^2 (b1 (s + 2 K_c b2) + b2 (s + 2 K_c b1)), which the valve stages do not touch
+    (the third, real root is the mean chamber pressure settling); v/u at low
+    frequency = k_sv K_q A / (K_c c + A^2) (H(0) = 1 / K_c)."""
     eha, op = point
     p = eha.params
-    k_q, k_c, b, c = _hand(eha, op)
-    roots = np.roots([p.mass, c + b * k_c * p.mass, b * k_c * c + b * p.area**2])
+    k_q, k_c, (b1, b2), c = _hand(eha, op)
+    a1, a2 = 2 * k_c * b1, 2 * k_c * b2
+    poly = np.polyadd(
+        np.polymul([p.mass, c], np.polymul([1.0, a1], [1.0, a2])),
+        p.area**2 * np.array([b1 + b2, b1 * a2 + b2 * a1]),
+    )
+    roots = np.roots(poly)
     r = roots[roots.imag > 0][0]
     G = actuator_plant(eha, op)
     wh, zh = hydraulic_mode(G, eha)
@@ -122,7 +143,7 @@ def test_hydraulic_mode_and_velocity_gain_from_the_plant_poles(point):
     # mid-stroke textbook limit sqrt(4 beta A^2 / (V_t m)) is within 20 % off-centre
     v_t = 2 * p.v_dead + p.area * (p.x_max - p.x_min)
     assert wh == pytest.approx(math.sqrt(4 * p.beta * p.area**2 / (v_t * p.mass)), rel=0.2)
-    vu = p.k_sv * b * k_q * p.area / (b * k_c * c + b * p.area**2)
+    vu = p.k_sv * k_q * p.area / (k_c * c + p.area**2)
     assert velocity_constant(G) == pytest.approx(vu, rel=1e-5)
 
 
