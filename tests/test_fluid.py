@@ -14,6 +14,7 @@ import pytest
 import ehsvctl
 from ehsvctl import Scenario
 from ehsvctl.eha import components as cp
+from ehsvctl.eha.results import UNITS
 
 P = ehsvctl.EHAParams()
 P_ATM = 101325.0
@@ -98,6 +99,7 @@ def test_compressible_chambers_stay_above_the_vapour_pressure(law, name):
     p_vap (the result check allows 1 kPa) and the results are valid."""
     res = ehsvctl.EHA(law, compressible=True).simulate(SCENARIOS[name])
     assert res.valid, res.invalid
+    assert UNITS["p1"] == UNITS["p2"] == "Pa"  # named signals, absolute, SI
     for k in ("p1", "p2"):
         assert float(np.min(res[k])) >= P.p_vap - 1e3
     np.testing.assert_allclose(res["p12"], res["p1"] - res["p2"], rtol=0, atol=1e-6)
