@@ -27,12 +27,12 @@ import math
 import control as ct
 import numpy as np
 import pytest
+from test_fluid import beta_mix_hand
 
 import ehsvctl
 from ehsvctl.linear import loop_transfer, trim
 from ehsvctl.linear.plant import actuator_plant, hydraulic_mode, velocity_constant
 from ehsvctl.linear.structured import Controller, disk_margin, input_margins
-from test_fluid import beta_mix_hand
 
 V = 0.05  # m/s: a moving point, off the dry-friction stick, spool beyond x_SS
 COM, LOAD, PSR = 0.01, 2000.0, 20e6  # off mid-stroke: unequal chambers
