@@ -420,8 +420,13 @@ def test_fmu_in_the_c_importer(fmu_export, c5, seed):
     from ehsvctl.twin.fmi_importer import FMI_ERROR, run_importer
     from ehsvctl.twin.fmu import probe_failures
 
+    import fmpy
+
     df, p = run_importer(fmu_export.out / "eha_C5.fmu", seed)
-    assert p["declared"] == 65 and p["get_each_ok"] and p["get_all_ok"]
+    # every variable the model description declares (read by FMPy, not by our importer)
+    md = fmpy.read_model_description(str(fmu_export.out / "eha_C5.fmu"))
+    declared = sum(v.name != "time" for v in md.modelVariables)  # time: its own reference
+    assert declared > 60 and p["declared"] == declared and p["get_each_ok"] and p["get_all_ok"]
     assert p["time_ok"] and p["time_at_start"] == 0.0 and p["time_mismatch"] == 0
     assert p["bad_vrs"][1] == 4294967294
     assert p["bad_get"] == [FMI_ERROR] * 3 and p["bad_set"] == [FMI_ERROR] * 3
@@ -455,7 +460,9 @@ def test_fmu_time_and_bad_references_under_fmpy(fmu_export):
     fmu.enterContinuousTimeMode()
     fmu.setTime(0.5)
     assert fmu.getFloat64([vr["time"], vr["com"]]) == [0.5, 0.02]
-    for bad in (0, 66, 4294967294):  # 0 and 66 are not declared; 66 is past the table
+    past = max(v for n, v in vr.items() if n != "time") + 1
+    assert past not in vr.values()
+    for bad in (0, past, 4294967294):  # 0 and past are not declared; past is past the table
         with pytest.raises(FMICallException, match=r"status 3 \(error\)"):
             fmu.getFloat64([bad])
         with pytest.raises(FMICallException, match=r"status 3 \(error\)"):
