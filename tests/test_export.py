@@ -416,11 +416,11 @@ def test_patch_wrapper_refuses_a_wrapper_it_does_not_know(tmp_path):
 def test_fmu_in_the_c_importer(fmu_export, c5, seed):
     """dlopen, instantiate (Model Exchange), Get every declared value reference and
     time, Get/Set undeclared ones (fmi3Error, no crash), RK4 against ehsvctl."""
+    import fmpy
+
     from ehsvctl.twin.export import CHECK_TOL
     from ehsvctl.twin.fmi_importer import FMI_ERROR, run_importer
     from ehsvctl.twin.fmu import probe_failures
-
-    import fmpy
 
     df, p = run_importer(fmu_export.out / "eha_C5.fmu", seed)
     # every variable the model description declares (read by FMPy, not by our importer)
