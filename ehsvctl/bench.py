@@ -54,6 +54,8 @@ DT_MAX = 0.1
 OUTPUT_NAMES = (
     "trajectories.csv",
     "nrmse.csv",
+    "trajectories.csv-metadata.json",  # the CSVs' units (W3C CSVW)
+    "nrmse.csv-metadata.json",
     "bench.png",
     "signals.png",
     "nrmse.png",

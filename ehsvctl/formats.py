@@ -1,14 +1,24 @@
-"""File contents: CSV with a units line, plain-JSON values, run-record provenance.
+"""File contents: plain CSV with a units sidecar, Parquet with units, JSON values,
+run-record provenance.
 
-CSV files carry their units in one leading comment line (see :func:`write_csv`)::
+A CSV file written here is plain: one header row, then the data, so every
+reader opens it with its defaults (``pandas.read_csv(path)``, polars, duckdb,
+Excel, :mod:`csv`).  Its units live beside it in a W3C CSVW metadata file
+(`CSV on the Web <https://www.w3.org/TR/tabular-metadata/>`_),
+``<name>.csv-metadata.json`` (:func:`write_csv`)::
 
-    # units: model=-, t=s, x=m, v=m/s, p12=Pa
-    model,t,x,v,p12
-    C5,0,0,0,0
+    {"@context": "http://www.w3.org/ns/csvw", "url": "map.csv",
+     "dialect": {"header": true},
+     "tableSchema": {"columns": [
+        {"name": "psr", "titles": "psr", "datatype": "number",
+         "schema:unitText": "Pa"}, ...]}}
 
-``pandas.read_csv(path, comment="#")`` reads them; :func:`read_csv` also
-returns the units in ``df.attrs["units"]``.  Every name here is re-exported
-by :mod:`ehsvctl.io`, which commits whole output sets.
+A Parquet file (:func:`write_parquet`) carries each column's unit in its
+field metadata (``b"unit"``) and ``ehsvctl.*`` keys (a study's spec digest)
+in its schema metadata.  :func:`read_csv` and :func:`csv_units` also read the
+files of earlier ehsvctl versions, whose units were a leading ``# units: ...`` line.
+Every name here is re-exported by :mod:`ehsvctl.io`, which commits whole
+output sets (a CSV's sidecar goes with it).
 """
 
 from __future__ import annotations
@@ -16,10 +26,27 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-__all__ = ["NO_UNIT", "write_csv", "read_csv", "csv_units", "jsonable", "versions", "file_record"]
+__all__ = [
+    "NO_UNIT",
+    "SIDECAR_SUFFIX",
+    "write_csv",
+    "read_csv",
+    "csv_units",
+    "sidecar_of",
+    "csvw_metadata",
+    "write_parquet",
+    "parquet_units",
+    "jsonable",
+    "versions",
+    "file_record",
+]
 
 #: Unit of a column that holds names or labels (no physical unit).
 NO_UNIT = "-"
+#: a CSV's CSVW metadata file is the CSV's name plus this (W3C's sidecar name)
+SIDECAR_SUFFIX = "-metadata.json"
+#: the first line of a CSV written by earlier versions (units before the header)
+_LEGACY = "# units:"
 
 
 def file_record(path) -> dict:
@@ -34,40 +61,133 @@ def file_record(path) -> dict:
     return dict(path=str(p.resolve()), bytes=p.stat().st_size, sha256=h.hexdigest())
 
 
+def sidecar_of(path: str | Path) -> Path:
+    """The CSVW metadata file of a CSV: ``<path>-metadata.json`` (W3C's name for it)."""
+    p = Path(path)
+    return p.with_name(p.name + SIDECAR_SUFFIX)
+
+
+def _csvw_name(col: str) -> str:
+    """A CSVW column name: letters, digits, ``_`` and ``.`` kept, the rest %-encoded."""
+    return (
+        "".join(
+            ch
+            if ch.isascii() and (ch.isalnum() or ch in "_.")
+            else "".join(f"%{b:02X}" for b in ch.encode())
+            for ch in str(col)
+        ).lstrip(".")
+        or "_col"
+    )
+
+
+def _csvw_datatype(dtype) -> str | dict:
+    kind = getattr(dtype, "kind", "O")
+    if kind == "b" or str(dtype) == "boolean":
+        return {"base": "boolean", "format": "True|False"}  # pandas writes True/False
+    if kind in "iu":
+        return "integer"
+    if kind == "f":
+        return "number"
+    return "string"
+
+
+def csvw_metadata(df, name: str, units: dict[str, str]) -> dict:
+    """The W3C CSVW table description of ``df`` written as ``name`` (units as
+    ``schema:unitText``, SI; ``-`` for labels)."""
+    cols = [
+        {
+            "name": _csvw_name(c),
+            "titles": str(c),
+            "datatype": _csvw_datatype(df[c].dtype),
+            "schema:unitText": units[c],
+        }
+        for c in df.columns
+    ]
+    return {
+        "@context": "http://www.w3.org/ns/csvw",
+        "url": name,
+        "dialect": {"header": True, "encoding": "utf-8"},
+        "tableSchema": {"columns": cols},
+    }
+
+
 def write_csv(df, path: str | Path, units: dict[str, str], float_format: str | None = None):
-    """Write ``df`` (no index) under a ``# units: col=unit, ...`` line.
+    """Write ``df`` (no index) as plain CSV, its units in the CSVW sidecar
+    (:func:`sidecar_of`).
 
     Every column needs a unit (``"-"`` for names, labels and yes/no flags,
     ``"1"`` for ratios and counts, ``"%"`` for percentages); a missing one
     raises ValueError, so no file goes out unlabelled.
     """
+    import json
+
     missing = [c for c in df.columns if c not in units]
     if missing:
         raise ValueError(f"write_csv: no unit for column(s) {', '.join(map(str, missing))}")
-    line = "# units: " + ", ".join(f"{c}={units[c]}" for c in df.columns)
-    with open(path, "w", newline="") as fh:
-        fh.write(line + "\n")
-        df.to_csv(fh, index=False, float_format=float_format)
-    return Path(path)
+    path = Path(path)
+    df.to_csv(path, index=False, float_format=float_format)
+    meta = csvw_metadata(df, path.name, units)
+    sidecar_of(path).write_text(json.dumps(meta, indent=1) + "\n")
+    return path
 
 
 def csv_units(path: str | Path) -> dict[str, str]:
-    """The ``# units:`` line of a CSV written by :func:`write_csv` ({} if none)."""
+    """Column -> unit of a CSV: from its CSVW sidecar, else from the ``# units:``
+    line of an older file ({} if neither)."""
+    import json
+
+    side = sidecar_of(path)
+    if side.is_file():
+        cols = json.loads(side.read_text())["tableSchema"]["columns"]
+        return {c["titles"]: c.get("schema:unitText", "") for c in cols}
     with open(path) as fh:
         first = fh.readline()
-    if not first.startswith("# units:"):
+    if not first.startswith(_LEGACY):
         return {}
-    pairs = (item.split("=", 1) for item in first[len("# units:") :].split(","))
+    pairs = (item.split("=", 1) for item in first[len(_LEGACY) :].split(","))
     return {k.strip(): v.strip() for k, v in pairs}
 
 
 def read_csv(path: str | Path):
-    """``pandas.read_csv(path, comment="#")`` with ``df.attrs["units"]`` set."""
+    """``pandas.read_csv(path)`` with ``df.attrs["units"]`` set; an older file's
+    ``# units:`` line is skipped."""
     import pandas as pd
 
-    df = pd.read_csv(path, comment="#")
+    with open(path) as fh:
+        legacy = fh.readline().startswith(_LEGACY)
+    df = pd.read_csv(path, skiprows=1 if legacy else None)
     df.attrs["units"] = csv_units(path)
     return df
+
+
+def write_parquet(df, path: str | Path, units: dict[str, str], meta: dict[str, str] | None = None):
+    """Write ``df`` (no index) as Parquet: each column's unit in its field
+    metadata (``b"unit"``), ``meta`` in the schema metadata (keys prefixed
+    ``ehsvctl.``).  ``pandas.read_parquet`` reads back the same frame."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    missing = [c for c in df.columns if c not in units]
+    if missing:
+        raise ValueError(f"write_parquet: no unit for column(s) {', '.join(map(str, missing))}")
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    fields = [f.with_metadata({b"unit": units[f.name].encode()}) for f in table.schema]
+    extra = {f"ehsvctl.{k}".encode(): str(v).encode() for k, v in (meta or {}).items()}
+    schema = pa.schema(fields, metadata={**(table.schema.metadata or {}), **extra})
+    pq.write_table(table.cast(schema), path)
+    return Path(path)
+
+
+def parquet_units(path: str | Path) -> dict[str, str]:
+    """Column -> unit of a Parquet file written by :func:`write_parquet` ({} if none)."""
+    import pyarrow.parquet as pq
+
+    schema = pq.read_schema(path)
+    return {
+        f.name: f.metadata[b"unit"].decode()
+        for f in schema
+        if f.metadata and b"unit" in f.metadata
+    }
 
 
 def jsonable(obj):

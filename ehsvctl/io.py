@@ -20,9 +20,12 @@ dropped.  A failure, or Ctrl-C during the commit, puts the old set back; a
 process killed mid-commit is rolled back by the next run (:func:`recover`).
 Names not in the set are never touched.
 
-CSV files with a units line (:func:`write_csv`, :func:`read_csv`) and the
-run-record helpers (:func:`jsonable`, :func:`versions`, :func:`file_record`)
-live in :mod:`ehsvctl.formats` and are re-exported here.  An existing output
+A CSV name in a set brings its CSVW units sidecar ``NAME-metadata.json``
+(:func:`write_csv`) along: checked, committed or, if the new set has none,
+removed with it.  CSV and Parquet writers with units (:func:`write_csv`,
+:func:`read_csv`, :func:`write_parquet`) and the run-record helpers
+(:func:`jsonable`, :func:`versions`, :func:`file_record`) live in
+:mod:`ehsvctl.formats` and are re-exported here.  An existing output
 without ``force`` raises :class:`OutputExists` (the CLI prints it as
 ``--force``).
 """
@@ -46,17 +49,22 @@ from pathlib import Path
 # CSV and run-record helpers live in .formats; re-exported (NO_UNIT too)
 from .formats import (  # noqa: F401
     NO_UNIT,
+    SIDECAR_SUFFIX,
     csv_units,
     file_record,
     jsonable,
+    parquet_units,
     read_csv,
+    sidecar_of,
     versions,
     write_csv,
+    write_parquet,
 )
 
 __all__ = [
     "OutputExists",
     "check_outputs",
+    "with_sidecars",
     "reserve",
     "output_dir",
     "recover",
@@ -64,6 +72,9 @@ __all__ = [
     "write_csv",
     "read_csv",
     "csv_units",
+    "sidecar_of",
+    "write_parquet",
+    "parquet_units",
     "jsonable",
     "versions",
     "file_record",
@@ -101,13 +112,21 @@ def _out_path(out) -> Path:
     return Path(out)
 
 
+def with_sidecars(names: Iterable[str]) -> list[str]:
+    """``names`` and the CSVW sidecar of every CSV among them (a set's whole names)."""
+    names = list(names)
+    return names + [
+        side for n in names if n.endswith(".csv") and (side := n + SIDECAR_SUFFIX) not in names
+    ]
+
+
 def check_outputs(out: str | Path, names: Iterable[str], force: bool) -> Path:
-    """Raise ValueError if OUT is a file, a name is a directory, or a name exists
-    and ``force`` is false (nothing is created)."""
+    """Raise ValueError if OUT is a file, a name (or a CSV's sidecar) is a
+    directory, or one exists and ``force`` is false (nothing is created)."""
     out = _out_path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"output path {out} exists and is not a directory")
-    names = list(names)
+    names = with_sidecars(names)
     blocked = [n for n in names if (out / n).is_dir()]
     if blocked:
         raise ValueError(
@@ -329,7 +348,7 @@ def output_dir(out: str | Path, names: Iterable[str], force: bool = False) -> It
             missing = [n for n in names if not (tmp / n).is_file()]
             if missing:
                 raise RuntimeError(f"internal error: {', '.join(missing)} not produced")
-            _commit(tmp, out_p, names, force)
+            _commit(tmp, out_p, with_sidecars(names), force)
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
 
@@ -360,7 +379,8 @@ def _commit(tmp: Path, out: Path, names: list[str], force: bool) -> None:
             for n in existed:
                 os.replace(out / n, bak / n)
             for n in names:
-                os.replace(tmp / n, out / n)
+                if (tmp / n).exists():  # a sidecar the new set lacks: the old one goes
+                    os.replace(tmp / n, out / n)
             if hasattr(signal, "sigpending") and signal.SIGINT in signal.sigpending():
                 raise KeyboardInterrupt
         except BaseException:

@@ -163,11 +163,11 @@ def test_warn_once_per_object_and_message():
 
 
 # -- CSV units and TOML comments --------------------------------------------------------
-def test_csv_units_line_round_trip(tmp_path):
+def test_csv_units_sidecar_round_trip(tmp_path):
     df = pd.DataFrame(dict(model=["C5", "HF"], t=[0.0, 0.1], p12=[1e6, 2e6]))
     f = write_csv(df, tmp_path / "a.csv", dict(model="-", t="s", p12="Pa"))
-    assert f.read_text().splitlines()[0] == "# units: model=-, t=s, p12=Pa"
-    back = pd.read_csv(f, comment="#")  # the documented one-liner
+    assert f.read_text().splitlines()[0] == "model,t,p12"
+    back = pd.read_csv(f)  # the defaults
     pd.testing.assert_frame_equal(back, df)
     assert read_csv(f).attrs["units"] == dict(model="-", t="s", p12="Pa")
     with pytest.raises(ValueError, match="no unit for column.*p12"):

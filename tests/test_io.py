@@ -137,3 +137,87 @@ def test_write_csv_names_every_column_without_a_unit(tmp_path):
         write_csv(df, tmp_path / "r.csv", {"t": "s"})
     assert str(exc.value) == "write_csv: no unit for column(s) x, flag"
     assert not (tmp_path / "r.csv").exists()
+
+
+# -- files every reader opens: plain CSV, CSVW units sidecar, Parquet field units --------
+def _table():
+    import pandas as pd
+
+    return pd.DataFrame(
+        {
+            "model": ["C5", "HF#2", "a,b"],  # a '#' and a comma in a label survive
+            "t": [0.0, 0.1, 0.2],
+            "n": [1, 2, 3],
+            "ok": pd.array([True, None, False], dtype="boolean"),
+        }
+    )
+
+
+UNITS = dict(model="-", t="s", n="1", ok="-")
+
+
+def test_csv_is_plain_and_its_units_are_a_csvw_sidecar(tmp_path):
+    import csv
+
+    import pandas as pd
+
+    from ehsvctl.io import read_csv, write_csv
+
+    df = _table()
+    f = write_csv(df, tmp_path / "r.csv", UNITS)
+    back = pd.read_csv(f)  # pandas defaults: the header is the first line
+    assert list(back.columns) == list(df.columns)
+    pd.testing.assert_series_equal(back["t"], df["t"])
+    assert list(back["model"]) == list(df["model"])
+    with open(f, newline="") as fh:
+        rows = list(csv.reader(fh))  # the csv module's defaults too
+    assert rows[0] == list(df.columns) and len(rows) == 1 + len(df)
+    meta = json.loads((tmp_path / "r.csv-metadata.json").read_text())
+    assert meta["@context"] == "http://www.w3.org/ns/csvw" and meta["url"] == "r.csv"
+    cols = meta["tableSchema"]["columns"]
+    assert {c["titles"]: c["schema:unitText"] for c in cols} == UNITS
+    assert [c["datatype"] for c in cols][:3] == ["string", "number", "integer"]
+    assert read_csv(f).attrs["units"] == UNITS
+
+
+def test_old_units_line_files_are_still_read(tmp_path):
+    from ehsvctl.io import csv_units, read_csv
+
+    f = tmp_path / "old.csv"
+    f.write_text("# units: model=-, t=s\nmodel,t\nC5#1,0.5\n")
+    df = read_csv(f)
+    assert list(df.columns) == ["model", "t"] and df["model"][0] == "C5#1"
+    assert df.attrs["units"] == csv_units(f) == dict(model="-", t="s")
+
+
+def test_parquet_carries_units_and_metadata(tmp_path):
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    from ehsvctl.io import parquet_units, write_parquet
+
+    df = _table()
+    f = write_parquet(df, tmp_path / "r.parquet", UNITS, dict(spec_digest="0123abcd"))
+    pd.testing.assert_frame_equal(pd.read_parquet(f), df)
+    schema = pq.read_schema(f)
+    assert {n: schema.field(n).metadata[b"unit"].decode() for n in df.columns} == UNITS
+    assert schema.metadata[b"ehsvctl.spec_digest"] == b"0123abcd"
+    assert parquet_units(f) == UNITS
+    with pytest.raises(ValueError, match="no unit for column.*ok"):
+        write_parquet(df, tmp_path / "s.parquet", dict(model="-", t="s", n="1"))
+
+
+def test_a_csvs_sidecar_is_part_of_its_output_set(tmp_path):
+    from ehsvctl.io import OutputExists, write_csv
+
+    out = tmp_path / "out"
+    with output_dir(out, ["r.csv"]) as tmp:
+        write_csv(_table(), tmp / "r.csv", UNITS)
+    assert sorted(p.name for p in out.iterdir()) == ["r.csv", "r.csv-metadata.json"]
+    (out / "r.csv").unlink()  # only the sidecar is left: still an existing output
+    with pytest.raises(OutputExists, match="would overwrite r.csv-metadata.json"):
+        with output_dir(out, ["r.csv"]):
+            pass
+    with output_dir(out, ["r.csv"], force=True) as tmp:  # a CSV without units now
+        (tmp / "r.csv").write_text("a\n1\n")
+    assert sorted(p.name for p in out.iterdir()) == ["r.csv"]  # no stale sidecar

@@ -158,7 +158,8 @@ def test_cli_writes_and_refuses_overwrite(tmp_path, capsys):
     assert code == 0
     df = pd.read_csv(out / "map.csv", comment="#")
     assert set(df.model) == {"C1"} and (df.psr == 1e7).all()
-    assert sorted(p.name for p in out.iterdir()) == ["map.csv", "map.png"]  # no temp left
+    names = ["map.csv", "map.csv-metadata.json", "map.png"]
+    assert sorted(p.name for p in out.iterdir()) == names  # no temp left
 
 
 @pytest.mark.parametrize(

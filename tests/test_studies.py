@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import json
 import re
 import sys
 from pathlib import Path
@@ -12,6 +13,7 @@ import matplotlib
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
+import pandas as pd
 import pytest
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
@@ -29,6 +31,10 @@ WRITES = {
     "tolerance_mc": {"tolerance_mc.csv", "study_tolerance.png"},
     "twin_monitoring": {"monitoring.csv", "monitor_roc.png", "monitor_seed_tm_gain.png"},
     "c5lq": {"heldout.csv", "heldout.png"},
+}
+# every CSV comes with its CSVW units sidecar
+WRITES = {
+    k: v | {f"{f}-metadata.json" for f in v if f.endswith(".csv")} for k, v in WRITES.items()
 }
 
 
@@ -68,9 +74,11 @@ def test_script_runs_fast_and_makes_its_folder(name, tmp_path, capsys):
     plt.close("all")
     text = capsys.readouterr().out
     assert {p.name for p in out.iterdir()} == WRITES[name]
-    for f in WRITES[name]:
+    for f in (f for f in WRITES[name] if not f.endswith("-metadata.json")):  # its CSV's
         assert f"wrote {out / f}" in text or str(out / f) in text
     # numbers print as numbers, not numpy reprs
     assert "np.float64" not in text and "array(" not in text and "np.int" not in text
-    for f in out.glob("*.csv"):
-        assert f.read_text().startswith("# units: ")
+    for f in out.glob("*.csv"):  # plain CSV: the defaults read the header; units beside it
+        cols = json.loads(Path(f"{f}-metadata.json").read_text())["tableSchema"]["columns"]
+        assert [c["titles"] for c in cols] == list(pd.read_csv(f).columns)
+        assert all(c["schema:unitText"] for c in cols)

@@ -284,7 +284,7 @@ def test_output_set_and_processes_match_one_process(tmp_path):
     assert files == sorted(st.output_names()) and ".study-partial" not in files
     t = pd.read_parquet(tmp_path / "out" / "results.parquet")
     pd.testing.assert_frame_equal(t, res.table)
-    csv = pd.read_csv(tmp_path / "out" / "results.csv", keep_default_na=False, skiprows=1)
+    csv = pd.read_csv(tmp_path / "out" / "results.csv", keep_default_na=False)
     units = ehsvctl.io.csv_units(tmp_path / "out" / "results.csv")
     assert units["mass"] == "kg" and units["p12_max"] == "Pa" and units["bandwidth"] == "rad/s"
     np.testing.assert_array_equal(csv["p12_max"].to_numpy(float), t["p12_max"].to_numpy())
@@ -293,7 +293,7 @@ def test_output_set_and_processes_match_one_process(tmp_path):
     assert set(info["versions"]) >= {"casadi", "pyarrow", "dask", "SALib"}
     serial = st.run(workers=1, progress=False)
     pd.testing.assert_frame_equal(serial.table, res.table)
-    sens = pd.read_csv(tmp_path / "out" / "sensitivity.csv", skiprows=1)
+    sens = pd.read_csv(tmp_path / "out" / "sensitivity.csv")
     assert list(sens.columns) == ["metric", "factor", "index", "value", "conf", "valve"]
     # bandwidth rises with the loop gain: the strongest rank correlation
     bw = sens[sens["metric"] == "bandwidth"].set_index("factor")["value"]

@@ -7,7 +7,7 @@ import click
 from ..io import NO_UNIT, output_dir, reserve, write_csv
 from ._common import force_option, main_group, models_option, out_option, parse_models, plural
 
-_NAMES = ("map.csv", "map.png")
+_NAMES = ("map.csv", "map.csv-metadata.json", "map.png")
 
 
 @main_group.command("map")
@@ -45,7 +45,7 @@ def map_cmd(
     clk: float | None,
     force: bool,
 ) -> None:
-    """Write DIR/map.csv (model,xs,q,psr,p12 in SI; units line first) and DIR/map.png.
+    """Write DIR/map.csv (model,xs,q,psr,p12 in SI; units beside it) and DIR/map.png.
 
     One panel per model: P12 [MPa] against x_S [mm] for Q_J in
     {0, +-1, +-2, +-3} L/min over +-0.3 mm, common scales (seed Figure 6).

@@ -124,19 +124,23 @@ class StudyResult:
     ) -> Path:
         """Write the whole output set to ``out`` at once (all files or none);
         ``parallel``: a forked helper draws every other figure meanwhile."""
-        from ..io import jsonable, output_dir, write_csv
+        from .. import __version__
+        from ..io import jsonable, output_dir, write_csv, write_parquet
         from .figures import figure_names, write_figures
 
         names = tuple(names) if names else (
             "results.parquet", "results.csv", "study.json", "sensitivity.csv",
+            "results.csv-metadata.json", "sensitivity.csv-metadata.json",
             *figure_names(self.spec),
         )  # fmt: skip
         sens = self.sensitivity()
         with output_dir(out, names, force=force) as tmp:
 
             def tables():
-                self.table.to_parquet(tmp / "results.parquet", index=False)
-                write_csv(self.table, tmp / "results.csv", self.units())
+                units = self.units()
+                meta = dict(spec_digest=self.spec.digest(), version=__version__)
+                write_parquet(self.table, tmp / "results.parquet", units, meta)
+                write_csv(self.table, tmp / "results.csv", units)
                 # value: 1 for Sobol' indices and Spearman, the metric's unit for Morris
                 write_csv(sens, tmp / "sensitivity.csv", dict.fromkeys(sens.columns, "-"))
 

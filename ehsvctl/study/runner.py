@@ -39,7 +39,14 @@ if TYPE_CHECKING:
 __all__ = ["Study", "FINAL_NAMES"]
 
 #: files of a finished study (figures added by the spec's method and pareto)
-FINAL_NAMES = ("results.parquet", "results.csv", "study.json", "sensitivity.csv")
+FINAL_NAMES = (
+    "results.parquet",
+    "results.csv",
+    "study.json",
+    "sensitivity.csv",
+    "results.csv-metadata.json",  # the CSVs' units (W3C CSVW)
+    "sensitivity.csv-metadata.json",
+)
 SCHEDULER_TIMEOUT = 5.0  # s to connect: with import and spec checks the CLI answers in < 10 s
 
 
