@@ -1,12 +1,12 @@
 """ehsvctl: servovalve laws, EHA test bench and loop design with CasADi and python-control."""
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from ._version import __version__  # the one source (pyproject reads it there)
 from .characterise import Characterisation, characterise
 from .maps import PressureFlowMap, pressure_flow_map
 from .valves import VALVE_MODELS, valve
 
-__version__ = "0.1.0"
 __all__ = ["VALVE_MODELS", "valve", "__version__"]
 __all__ += ["characterise", "Characterisation", "pressure_flow_map", "PressureFlowMap"]
 
@@ -27,8 +27,13 @@ __all__ += ["ParametricEHA", "EHAPoint", "ScenarioWarning"]
 
 from .bench import BenchResult, run_bench  # noqa: E402
 from .metrics import nrmse  # noqa: E402
+from .plugins import register_metric  # noqa: E402
 
-__all__ += ["run_bench", "BenchResult", "nrmse"]
+# the twin's study plug-in (scenario, fault, twin factors; monitor metrics) is
+# known to every study of a process that imports ehsvctl (cheap: no SciPy)
+from .twin import study as _twin_study  # noqa: E402, F401
+
+__all__ += ["run_bench", "BenchResult", "nrmse", "register_metric"]
 
 # Loop design (issue 4) pulls in python-control (~1 s to import), so it is
 # loaded on first use rather than with every CLI call.
@@ -49,9 +54,7 @@ _LAZY = dict.fromkeys(
 _LAZY.update(dict.fromkeys(("tune_gain", "Envelope", "TuneResult"), "ehsvctl.linear.tune"))
 _LAZY["write_report"] = "ehsvctl.linear.report"
 # Studies pull in pandas/pyarrow/SALib on use only.
-_LAZY.update(
-    dict.fromkeys(("Study", "StudySpec", "StudyResult", "register_metric"), "ehsvctl.study")
-)
+_LAZY.update(dict.fromkeys(("Study", "StudySpec", "StudyResult"), "ehsvctl.study"))
 # the digital twin in real time (issue 12): export, faults, health monitor
 _LAZY["export"] = "ehsvctl.twin.export"
 _LAZY["Fault"] = "ehsvctl.twin.faults"
@@ -60,13 +63,30 @@ _LAZY.update(dict.fromkeys(("monitor", "MonitorResult"), "ehsvctl.twin.monitor")
 _LAZY.update(dict.fromkeys(("fit", "Calibration", "MapData", "SeriesData"), "ehsvctl.twin"))
 __all__ += list(_LAZY)
 
+if TYPE_CHECKING:
+    # the lazy names as type checkers see them (tests/test_types.py keeps this
+    # list equal to _LAZY); at run time __getattr__ loads them on first use
+    # (from the defining modules: mypy reads ehsvctl.linear.trim as the submodule)
+    from .linear.analysis import LoopMetrics, loop_metrics  # noqa: F401
+    from .linear.linearize import LinearizationWarning, linearize, loop_transfer  # noqa: F401
+    from .linear.report import write_report  # noqa: F401
+    from .linear.sinedwell import estimate_frequency_response  # noqa: F401
+    from .linear.trim import OperatingPoint, stall_force, trim  # noqa: F401
+    from .linear.tune import Envelope, TuneResult, tune_gain  # noqa: F401
+    from .study import Study, StudyResult, StudySpec  # noqa: F401
+    from .twin.data import MapData, SeriesData  # noqa: F401
+    from .twin.export import export  # noqa: F401
+    from .twin.faults import Fault  # noqa: F401
+    from .twin.fit import Calibration, fit  # noqa: F401
+    from .twin.monitor import MonitorResult, monitor  # noqa: F401
+else:  # hidden from type checkers: with it, any name (a typo too) would be Any
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        import importlib
+    def __getattr__(name: str) -> Any:
+        if name in _LAZY:
+            import importlib
 
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'ehsvctl' has no attribute {name!r}")
+            return getattr(importlib.import_module(_LAZY[name]), name)
+        raise AttributeError(f"module 'ehsvctl' has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:

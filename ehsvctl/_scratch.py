@@ -10,8 +10,11 @@ them, and the directory itself is removed at exit.
 A process killed before exit (SIGKILL, a crash) leaves its directory behind:
 :func:`sweep` (run by the next ehsvctl process that needs a scratch directory,
 and by the CLI's parent when it kills its child) removes the directories of
-dead processes and rolls back any output set they were committing
-(:func:`ehsvctl.io.recover`), whose paths they recorded here.
+dead processes and rolls back any output set they were committing, whose
+paths they recorded here, with the recovery :mod:`ehsvctl.io` registers
+(:func:`on_dead_outputs`; this module imports nothing of ehsvctl).  Without
+one (a process that never imported ``ehsvctl.io``) such a directory is left
+for the next process that has it.
 
 Layout: ``<tempdir>/ehsvctl-<uid>/p<pid>-<token>/`` (mode 0700), with
 ``outputs`` listing one OUT path per line (``made <path>`` if the process
@@ -27,13 +30,21 @@ import secrets
 import shutil
 import tempfile
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
-__all__ = ["scratch_dir", "jit_workdir", "note_output", "sweep", "alive"]
+__all__ = ["scratch_dir", "jit_workdir", "note_output", "sweep", "alive", "on_dead_outputs"]
 
 _DIR: dict[int, Path] = {}  # pid -> directory (a forked child makes its own)
 _CHDIR = threading.Lock()
+#: recover(out) -> notes, for the output sets of dead processes (io's)
+_RECOVER: list[Callable[[str], list[str]]] = []
+
+
+def on_dead_outputs(recover: Callable[[str], list[str]]) -> None:
+    """Register how an output set a dead process was committing is recovered
+    (:func:`ehsvctl.io.recover`, registered when :mod:`ehsvctl.io` is imported)."""
+    _RECOVER[:] = [recover]
 
 
 def _base() -> Path:
@@ -67,11 +78,9 @@ def _pid_of(path: Path) -> int | None:
 def sweep(pid: int | None = None) -> list[str]:
     """Clean up after dead processes (or only ``pid``, once it has exited).
 
-    Their open output sets are recovered (:func:`ehsvctl.io.recover`), then
+    Their open output sets are recovered (:func:`on_dead_outputs`), then
     their scratch directories removed.  Returns one note per action.
     """
-    from .io import recover
-
     notes: list[str] = []
     try:
         entries = list(_base().iterdir())
@@ -82,10 +91,13 @@ def sweep(pid: int | None = None) -> list[str]:
         if p is None or p == os.getpid() or (pid is not None and p != pid) or alive(p):
             continue
         with contextlib.suppress(OSError):
-            for line in (d / "outputs").read_text().splitlines():
+            lines = (d / "outputs").read_text().splitlines()
+            if lines and not _RECOVER:
+                continue  # its output sets need io's recovery: left for a process with it
+            for line in lines:
                 made, _, out = line.partition(" ")
                 if out:
-                    notes += recover(out)
+                    notes += _RECOVER[0](out)
                     if made == "made":  # it created OUT: leave no empty folder
                         with contextlib.suppress(OSError):
                             Path(out).rmdir()

@@ -6,7 +6,15 @@
 
 from __future__ import annotations
 
-__all__ = ["SimulationError", "BudgetExceeded", "InvalidResult"]
+__all__ = ["SimulationError", "BudgetExceeded", "InvalidResult", "ScenarioWarning"]
+
+
+class ScenarioWarning(UserWarning):
+    """A scenario was completed or adjusted (e.g. a timeline taken from the seed).
+
+    Defined here (re-exported by :mod:`ehsvctl.eha.scenario`) so the scenario
+    and its edits (:mod:`ehsvctl.eha.scenario_edit`) both raise it without
+    importing each other."""
 
 
 class SimulationError(RuntimeError):

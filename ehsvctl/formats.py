@@ -225,7 +225,7 @@ def versions(*extra: str) -> dict[str, str]:
     import sys
     from importlib.metadata import PackageNotFoundError, version
 
-    from . import __version__
+    from ._version import __version__
 
     out = {"ehsvctl": __version__, "python": platform.python_version()}
     for name in ("numpy", "scipy", "casadi", "matplotlib") + extra:

@@ -46,6 +46,8 @@ from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from . import _scratch
+
 # CSV and run-record helpers live in .formats; re-exported (NO_UNIT too)
 from .formats import (  # noqa: F401
     NO_UNIT,
@@ -160,6 +162,10 @@ def recover(out) -> list[str]:
             return _recover_locked(out)
     except (OSError, ValueError):
         return []
+
+
+# a dead process's open output sets, found by the scratch sweep, are ours to recover
+_scratch.on_dead_outputs(recover)
 
 
 def _owner(folder: Path) -> int | None:
@@ -314,8 +320,6 @@ def reserve(out: str | Path, names: Iterable[str], force: bool = False) -> Itera
     out.mkdir(parents=True, exist_ok=True)
     try:
         with _locked(out):
-            from . import _scratch
-
             for note in _recover_locked(out):
                 import warnings
 

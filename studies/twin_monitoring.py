@@ -15,7 +15,7 @@ the validation family plus the seed scenario, which calibration never saw
   alarm before a fault's onset).
 
 The cases are one study (studies/twin_monitoring.toml, run by the study
-runner; ehsvctl.study.detection analyses its table).  Writes monitoring.csv,
+runner; ehsvctl.twin.detection analyses its table).  Writes monitoring.csv,
 monitor_roc.png and monitor_seed_tm_gain.png into --out and prints the
 Markdown tables of docs/monitor.md.  ``--fast``: the C5 twin calibrated on 3
 scenarios, the seed scenario and one validation scenario, nominal and the
@@ -36,7 +36,7 @@ from _cli import parse, parser
 import ehsvctl
 from ehsvctl._params import load_toml
 from ehsvctl.io import write_csv
-from ehsvctl.study import detection
+from ehsvctl.twin import detection
 
 SPEC = Path(__file__).with_name("twin_monitoring.toml")
 COLUMNS = (
@@ -78,7 +78,7 @@ def thresholds(res) -> dict:
     from ehsvctl.twin.monitor import calibrate
     from ehsvctl.twin.scenarios import scenario_named
 
-    mon = res.spec.monitor
+    mon = res.spec.table("monitor")
     scenarios = [scenario_named(n) for n in mon.scenario_names()]
     settings = mon.monitor_settings(res.spec.dt)
     twins = dict.fromkeys(detection.cases(res)["twin"])

@@ -19,7 +19,7 @@ def test_version_has_one_source():
     project = PYPROJECT["project"]
     assert "version" not in project and "version" in project["dynamic"]
     attr = PYPROJECT["tool"]["setuptools"]["dynamic"]["version"]["attr"]
-    assert attr == "ehsvctl.__version__"
+    assert attr == "ehsvctl._version.__version__"  # read without importing the package
     assert importlib.metadata.version("ehsvctl") == ehsvctl.__version__, (
         "installed metadata is stale: re-run pip install -e '.[test]'"
     )

@@ -7,10 +7,12 @@ import pytest
 
 import ehsvctl
 from ehsvctl.eha.parametric import EHAPoint
-from ehsvctl.study import Study, StudyResult, StudySpec, detection
+from ehsvctl.study import Study, StudyResult, StudySpec
 from ehsvctl.study.sampling import design, unit_sample
+from ehsvctl.twin import detection
 from ehsvctl.twin import faults as flt
 from ehsvctl.twin.scenarios import calibration_scenarios, scenario_named
+from ehsvctl.twin.study import faulted
 
 MONITOR = ["alarm", "t_alarm", "delay", "channel", "isolated", "candidates",
            "score_before", "score_after"]  # fmt: skip
@@ -104,7 +106,7 @@ def test_bad_fault_factor_ranges(levels, factors, words):
 def test_categorical_designs_cross_or_sample_the_levels_and_round_trip():
     s = StudySpec.from_dict(monitor_spec(scenario={"levels": ["seed", "validation"]}))
     assert s.factors[0].levels == ("seed", *(f"validation[{k}]" for k in range(18)))
-    assert s.model_factors == () and s.faulted
+    assert s.model_factors == () and faulted(s)
     d = design(s)
     assert len(d) == 19 * 3 * 2 and list(d["twin"][:4]) == ["linear", "C5"] * 2  # twin fastest
     assert d.groupby(["scenario", "fault", "twin"]).size().eq(1).all()
@@ -135,7 +137,7 @@ def test_fault_factors_on_a_design_point_equal_fault_injection_by_hand():
         StudySpec.from_dict(d)
     d["factors"]["fault"] = {"levels": ["tm_gain"]}
     st = Study.from_dict(d)
-    assert st.spec.faulted and st.spec.model_factors == ("mass",)
+    assert faulted(st.spec) and st.spec.model_factors == ("mass",)
     res = st.run(workers=1, progress=False)
     row = res.table.iloc[0]
     assert row["status"] == "ok", row["message"]
@@ -244,13 +246,14 @@ def test_monitor_study_output_set_keeps_text_and_flag_columns(tmp_path):
     d["monitor"] = {"twin": "C5", "calibration": [f"calibration[{k}]" for k in (3, 13, 27)]}
     res = Study.from_dict(d).run(tmp_path / "out", workers=1, progress=False)
     names = sorted(p.name for p in (tmp_path / "out").iterdir())
-    assert names == ["results.csv", "results.parquet", "roc.png", "sensitivity.csv", "study.json"]
+    assert names == ["results.csv", "results.csv-metadata.json", "results.parquet", "roc.png",
+                     "sensitivity.csv", "sensitivity.csv-metadata.json", "study.json"]  # fmt: skip
     back = StudyResult.load(tmp_path / "out")
     pd.testing.assert_frame_equal(back.table, res.table)
     assert str(back.table["alarm"].dtype) == "boolean"
-    assert back.spec.monitor.calibration == tuple(d["monitor"]["calibration"])
-    csv = (tmp_path / "out" / "results.csv").read_text().splitlines()[0]
-    assert "scenario=-" in csv and "delay=s" in csv and "alarm=-" in csv
+    assert back.spec.table("monitor").calibration == tuple(d["monitor"]["calibration"])
+    units = ehsvctl.io.csv_units(tmp_path / "out" / "results.csv")  # from the CSVW sidecar
+    assert units["scenario"] == "-" and units["delay"] == "s" and units["alarm"] == "-"
     c = detection.cases(back)
     assert dict(zip(c["scenario"], c["set"], strict=True)) == {
         "calibration[3]": "calibration", "validation[1]": "validation"}  # fmt: skip

@@ -57,13 +57,17 @@ def _unannotated(qual, f):
 
 
 def test_public_api_is_fully_annotated():
-    """Every name in ehsvctl.__all__ (lazy ones too) and its public methods, properties
-    and constructor carry complete annotations (mypy then checks them)."""
+    """Every name in ehsvctl.__all__ (lazy ones too), the valve-law base class and the
+    plug-in classes, and their public methods, properties and constructors carry
+    complete annotations (mypy then checks them)."""
     import ehsvctl
+    from ehsvctl import plugins, valves
 
+    objects = {name: getattr(ehsvctl, name) for name in ehsvctl.__all__}
+    objects.update(ValveLaw=valves.ValveLaw, StudyPlugin=plugins.StudyPlugin)
+    objects.update(RunStage=plugins.RunStage, register_plugin=plugins.register_plugin)
     missing = []
-    for name in ehsvctl.__all__:
-        obj = getattr(ehsvctl, name)
+    for name, obj in objects.items():
         if inspect.isfunction(obj):
             missing += _unannotated(name, obj)
         elif inspect.isclass(obj):
@@ -86,3 +90,34 @@ def test_cli_modules_are_checked_strictly():
     strict = [ov for ov in cfg["overrides"] if ov.get("disallow_untyped_defs") is True]
     assert any("ehsvctl.cli.*" in ov["module"] for ov in strict)
     assert any("ehsvctl" in ov["module"] for ov in strict)
+
+
+def test_lazy_names_are_typed_and_a_typo_fails_mypy(tmp_path):
+    """The lazily loaded names are real to mypy (TYPE_CHECKING imports in the package
+    root, the same list as its _LAZY table), and a misspelt public name is an error."""
+    import ast
+
+    import ehsvctl
+
+    tree = ast.parse((ROOT / "ehsvctl" / "__init__.py").read_text())
+    (guard,) = [
+        n for n in tree.body if isinstance(n, ast.If) and ast.unparse(n.test) == "TYPE_CHECKING"
+    ]
+    typed = {a.asname or a.name for n in guard.body if isinstance(n, ast.ImportFrom)
+             for a in n.names}  # fmt: skip
+    assert typed == set(ehsvctl._LAZY)
+    script = tmp_path / "user.py"
+    script.write_text(
+        "import ehsvctl\n\n"
+        "eha = ehsvctl.EHA('C5')\n"
+        "op = ehsvctl.trim(eha, com=0.01)\n"
+        "n: int = ehsvctl.loop_metrics\n"  # a function is no int: the name is typed
+        "ehsvctl.linearise(eha, op)\n"  # British spelling: no such name
+        "ehsvctl.valve('C5').p12(0.0, 0.0, 'x')\n"
+    )
+    r = _mypy("--config-file", str(ROOT / "pyproject.toml"), "--no-incremental", str(script))
+    out = r.stdout
+    assert r.returncode == 1, out + r.stderr
+    assert 'Module has no attribute "linearise"' in out, out
+    assert "user.py:5: error: Incompatible types in assignment" in out, out
+    assert out.count("error:") == 2, out  # trim's call and p12's ArrayLike accept the rest

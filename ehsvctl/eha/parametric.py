@@ -38,7 +38,6 @@ import numpy as np
 from .model import EHA, LOOPS, build_dae, rest_rootfinder
 
 if TYPE_CHECKING:
-    from ..linear.trim import OperatingPoint
     from ..valves import ValveLaw
     from .model import EHADae
     from .params import EHAParams
@@ -272,18 +271,6 @@ class ParametricEHA:
     ) -> SimResult:
         """Simulate the point at ``values``; see :func:`ehsvctl.eha.simulate.simulate`."""
         return self.at(values).simulate(scenario, **options)
-
-    def trim(self, values: Mapping | None = None, **kwargs: Any) -> OperatingPoint:
-        """:func:`ehsvctl.trim` at the point ``values``."""
-        from ..linear.trim import trim
-
-        return trim(self.at(values), **kwargs)
-
-    def linearize(self, values: Mapping | None, op: OperatingPoint, **kwargs: Any) -> Any:
-        """:func:`ehsvctl.linearize` at the point ``values`` (``op`` from :meth:`trim`)."""
-        from ..linear.linearize import linearize
-
-        return linearize(self.at(values), op, **kwargs)
 
 
 class EHAPoint(EHA):

@@ -41,6 +41,7 @@ import numpy as np
 from .._params import read_table, toml_value, write_table
 from .._typing import ArrayLike
 from .._warn import warn
+from ..errors import ScenarioWarning
 
 # timelines and their validation live in .timeline; re-exported for existing importers
 from .timeline import (  # noqa: F401
@@ -69,10 +70,6 @@ _HEADER = """EHA test-bench scenario, SI units. Each timeline is a list of [time
 pairs, first time 0: steps (a value holds until the next time), or a table
 {interp = "linear", points = [...]} for a sampled series (straight lines).
 A timeline (or t_end) left out takes the seed's (section 7), with a note."""
-
-
-class ScenarioWarning(UserWarning):
-    """A scenario was completed or adjusted (e.g. a timeline taken from the seed)."""
 
 
 @dataclass(frozen=True)

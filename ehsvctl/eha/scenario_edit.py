@@ -10,11 +10,15 @@ re-spell it as its option.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .._params import finite_number, toml_value
 from .._warn import warn
-from .scenario import SIGNALS, Scenario, ScenarioWarning, _timeline
+from ..errors import ScenarioWarning
+from .timeline import SIGNALS, _timeline
+
+if TYPE_CHECKING:
+    from .scenario import Scenario
 
 __all__ = ["edit", "SEED_DROP_WINDOW"]
 
@@ -109,7 +113,8 @@ def edit(
         changes.append(text)
     name = ", ".join([sc.label, *changes]) if changes else sc.name
     interp = (modes["com"], modes["load"], modes["psr"])
-    return Scenario(**lines, t_end=t_end_new, x0=sc.x0, interp=interp, name=name)
+    # the scenario's own class: this module does not import the one it edits
+    return type(sc)(**lines, t_end=t_end_new, x0=sc.x0, interp=interp, name=name)
 
 
 def _edit_supply(line, level, depth, window, t_end):

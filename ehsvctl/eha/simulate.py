@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from .. import guard, plausibility
-from .._args import array, require
+from .._args import array, require, require_like
 from .._params import finite_number
 from ..errors import BudgetExceeded, SimulationError
 from . import integrators as ig
@@ -106,10 +106,10 @@ def simulate(
         and budget).  Ctrl-C raises KeyboardInterrupt, also inside SUNDIALS.
     """
     t_call = time.perf_counter()
-    from .model import EHA
     from .scenario import Scenario
 
-    require("eha", eha, EHA, "an ehsvctl.EHA")
+    # the model (which calls this from EHA.simulate) is checked by what is used
+    require_like("eha", eha, ("initial_state", "p_values", "name"), "an ehsvctl.EHA")
     require("scenario", scenario, Scenario, "an ehsvctl.Scenario (seed_scenario(), from_toml)")
     dt = finite_number("dt", dt, "s")
     if t_end is not None:

@@ -21,8 +21,6 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .._args import require
-
 __all__ = ["CompiledDAE", "compiled", "OUTPUTS"]
 
 #: outputs the linearisation exposes, in this order (when the model has them)
@@ -94,37 +92,6 @@ class CompiledDAE:
         if name not in names:
             raise ValueError(f"unknown {kind} signal {name!r}; allowed: {', '.join(names)}")
         return names.index(name)
-
-    def check_op(self, eha, op):
-        from .trim import OperatingPoint
-
-        require("op", op, OperatingPoint, "an OperatingPoint from ehsvctl.trim")
-        """Raise ValueError if ``op`` was not trimmed on a model like ``eha``
-        (for a parametric point: at the same parameter values)."""
-        if (
-            op.valve != eha.valve.name
-            or np.size(op.x_scaled) != self.nx
-            or np.size(op.z_scaled) != self.nz
-        ):
-            raise ValueError(
-                f"operating point of valve law {op.valve} with "
-                f"{np.size(op.x_scaled)} states does not belong to this EHA "
-                f"({eha.valve.name}, {self.nx} states); trim this EHA first"
-            )
-        if not np.array_equal(np.asarray(op.p, float), np.asarray(eha.p_values, float)):
-            raise ValueError(
-                "operating point was trimmed at other parameter values than this "
-                "design point; trim this point first"
-            )
-        from .trim import FOREIGN_TOL, steady_residual
-
-        res = steady_residual(eha, op)
-        if not res < FOREIGN_TOL:  # another parameter set, or a hand-edited point
-            raise ValueError(
-                f"operating point does not belong to this EHA: its steady-state residual "
-                f"on this model is {res:.3g} (> {FOREIGN_TOL:g}); it was trimmed on another "
-                "model or parameter set: trim this EHA first"
-            )
 
     def u_vector(self, **values) -> np.ndarray:
         u = np.zeros(self.nu)

@@ -28,6 +28,7 @@ from .._args import require
 from .._warn import warn as _warn
 from ._model import compiled
 from .flags import STICK
+from .trim import check_op
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -115,7 +116,7 @@ def linearize(
     if STICK in flags and friction == "viscous":
         source = _viscous_twin(eha)
     cm = compiled(source, loop)
-    cm.check_op(eha, op)
+    check_op(cm, eha, op)
     u = np.array(op.u, float)
     if loop == "open":
         u[0] = op.com - op.outputs["x"]

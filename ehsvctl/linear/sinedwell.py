@@ -27,6 +27,7 @@ from .._params import finite_number
 from ..errors import SimulationError
 from ..plausibility import check_dwell
 from ._model import compiled
+from .trim import check_op
 
 if TYPE_CHECKING:
     from .._typing import ArrayLike
@@ -158,7 +159,7 @@ def estimate_frequency_response(
     if int(periods_fit) < 1 or int(samples) < 8:
         raise ValueError("periods_fit must be >= 1 and samples >= 8 per period")
     cm = compiled(eha, "closed")
-    cm.check_op(eha, op)
+    check_op(cm, eha, op)
     drive = cm.index(input)
     check_dwell(eha, op, input, a)  # the excursion stays in the physical envelope
     iy = cm.index(output, "output")

@@ -255,6 +255,36 @@ def steady_residual(eha, op) -> float:
     return float(np.max(np.abs(np.asarray(F(w, np.concatenate([u, [vs], D, pv]))))))
 
 
+def check_op(cm, eha, op) -> None:
+    """Raise ValueError if ``op`` was not trimmed on a model like ``eha``
+    (for a parametric point: at the same parameter values); ``cm``: the
+    compiled model of ``eha`` (moved here from ``CompiledDAE.check_op``: the
+    check needs trim's residual, and trim the compiled model)."""
+    require("op", op, OperatingPoint, "an OperatingPoint from ehsvctl.trim")
+    if (
+        op.valve != eha.valve.name
+        or np.size(op.x_scaled) != cm.nx
+        or np.size(op.z_scaled) != cm.nz
+    ):
+        raise ValueError(
+            f"operating point of valve law {op.valve} with "
+            f"{np.size(op.x_scaled)} states does not belong to this EHA "
+            f"({eha.valve.name}, {cm.nx} states); trim this EHA first"
+        )
+    if not np.array_equal(np.asarray(op.p, float), np.asarray(eha.p_values, float)):
+        raise ValueError(
+            "operating point was trimmed at other parameter values than this "
+            "design point; trim this point first"
+        )
+    res = steady_residual(eha, op)
+    if not res < FOREIGN_TOL:  # another parameter set, or a hand-edited point
+        raise ValueError(
+            f"operating point does not belong to this EHA: its steady-state residual "
+            f"on this model is {res:.3g} (> {FOREIGN_TOL:g}); it was trimmed on another "
+            "model or parameter set: trim this EHA first"
+        )
+
+
 def trim(
     eha: EHA,
     com: float | None = None,

@@ -1,5 +1,9 @@
 """Trade studies: a spec as data, samplers, metrics, a runner (local or Dask),
-resumable chunked results, global sensitivity and figures."""
+resumable chunked results, global sensitivity and figures.
+
+Metrics, categorical factors and run stages come from the plug-in registry
+:mod:`ehsvctl.plugins` (the twin's: :mod:`ehsvctl.twin.study`); this package
+imports nothing of ``ehsvctl.twin``."""
 
 from .metrics import METRICS, Metric, register_metric
 from .result import StudyResult

@@ -3,10 +3,11 @@
 A worker (the calling process, a forked pool process or a Dask worker)
 builds one :class:`~ehsvctl.eha.parametric.ParametricEHA` per valve law of
 the study on its first chunk and keeps it for the study's digest, so every
-later run is a parameter vector, not a graph build.  With faults or monitor
-metrics the fault parameters are free too, and each run's faults switch per
-segment (:func:`ehsvctl.twin.faults.simulate`); consecutive runs that differ
-only in the twin share one plant run.
+later run is a parameter vector, not a graph build.  A plug-in's run stage
+(:class:`ehsvctl.plugins.RunStage`; the twin's faults and monitor) adds its
+free parameters, prepares each run, may run the plant itself and gives its
+metrics their input; consecutive runs with the same plant inputs share one
+plant run.
 """
 
 from __future__ import annotations
@@ -18,8 +19,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .. import guard
+from .. import guard, plugins
 from ..errors import BudgetExceeded
+from ..plugins import StageRun
 from .metrics import METRICS, Metric, MetricError, evaluate
 from .spec import OperatingPointSpec, StudySpec
 
@@ -41,7 +43,6 @@ class Engine:
     def __init__(self, spec: StudySpec):
         from ..eha import EHA
         from ..eha.parametric import ParametricEHA
-        from .monitoring import MonitorStage
 
         t0 = time.perf_counter()
         self.spec = spec
@@ -54,7 +55,7 @@ class Engine:
         self.options: dict[str, Any] = dict(solver=spec.solver, rtol=spec.rtol, atol=spec.atol)
         if spec.jit or spec.solver == "fast":
             self.options["jit"] = spec.jit or spec.solver == "fast"
-        self.monitor = MonitorStage(spec) if spec.monitor is not None else None
+        self.stages = [(p, st) for p in plugins.plugins() if (st := p.stage(spec)) is not None]
         self._scenarios: dict[str, Scenario] = {}
         self._last: tuple = (None, None)  # (key, plant run) of the previous run
         self.warmed = False
@@ -62,8 +63,9 @@ class Engine:
 
     def warm(self) -> float:
         """Build every law's integrators (and import what the metrics need) with
-        one nominal run each, calibrate the monitor of every (law, twin) and run
-        the twins; returns the build seconds so far.  Once is enough: a second
+        one nominal run each, then warm the plug-ins' stages (the twin: calibrate
+        the monitor of every (law, twin), run the twins); returns the build
+        seconds so far.  Once is enough: a second
         call only returns them."""
         if self.warmed:
             return self.build_time
@@ -71,72 +73,63 @@ class Engine:
         spec = self.spec
         first: dict[str, Any] = {f.name: f.names[0] for f in spec.factors if f.categorical}
         first.update({n: 1.0 for n in spec.factor_names if n.startswith("scenario.")})
+        own = [n for n in spec.factor_names if n in plugins.plugin_factor_names()]
         for law, pm in self.models.items():
-            if "fault.severity" in spec.factor_names:  # a value the design has
+            if own:  # values the design has (a fault severity)
                 row = design_first(spec, law)
-                first.update({n: row[n] for n in ("fault.severity", "fault.onset") if n in row})
+                first.update({n: row[n] for n in own})
             self.run_row(-1, law, {**pm.nominal_values(), **first})  # failing still builds
-        if self.monitor is not None:
-            twin = next((f.names for f in spec.factors if f.name == "twin"), None)
-            for pm in self.models.values():
-                for w in twin or (self.monitor.default_twin,):
-                    self.monitor.calibration(pm.nominal, w)
-                    for name in self._scenario_levels():
-                        self.monitor.twin_run(w, self._scenario_named(name))
+        for _, stage in self.stages:
+            stage.warm(self)
         self.build_time += time.perf_counter() - t0
         self.warmed = True
         return self.build_time
 
-    def _scenario_levels(self) -> tuple[str, ...]:
-        return next((f.names for f in self.spec.factors if f.name == "scenario"), ())
-
-    def _scenario_named(self, name: str) -> Scenario:
+    def scenario_named(self, name: str) -> Scenario:
+        """The scenario of a ``scenario`` level (its plug-in's), kept."""
         if name not in self._scenarios:
-            from ..twin.scenarios import scenario_named
-
-            self._scenarios[name] = scenario_named(name)
+            owner = plugins.owner("scenario")
+            if owner is None:
+                raise ValueError(f"scenario {name!r}: no plug-in gives named scenarios")
+            self._scenarios[name] = owner.scenario(name)
         return self._scenarios[name]
 
     def scenario_of(self, values: dict) -> Scenario:
         """The run's scenario: its level (or the study's), scaled by the multipliers."""
-        sc = self._scenario_named(values["scenario"]) if "scenario" in values else self.scenario
+        sc = self.scenario_named(values["scenario"]) if "scenario" in values else self.scenario
         scales = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("scenario.")}
         return sc.scaled(**scales) if scales else sc
 
-    def plant_run(self, valve, point, scenario, faults, values):
-        """The plant's run (faults switched per segment); the previous run is
-        reused by a run that differs only in the twin."""
-        key = (valve, scenario, faults, tuple(point.p_values.tolist()))
+    def plant_run(self, valve, point, scenario, contexts, values):
+        """The plant's run (by the first stage that runs it, e.g. with faults
+        switched per segment); the previous run is reused by a run with the
+        same inputs (one that differs only in the twin)."""
+        key = (valve, scenario, contexts, tuple(point.p_values.tolist()))
         if self._last[0] == key:
             return self._last[1]
-        if self.spec.faulted:
-            from ..twin.faults import simulate
-
-            res = simulate(point, scenario, faults, dt=self.spec.dt, **self.options)
-        else:
+        res = None
+        for (_, stage), ctx in zip(self.stages, contexts, strict=True):
+            res = stage.simulate(point, scenario, ctx, self.spec.dt, **self.options)
+            if res is not None:
+                break
+        if res is None:
             res = point.simulate(scenario, dt=self.spec.dt, **self.options)
         self._last = (key, res)
         return res
 
     def run_row(self, run: int, valve: str, values: dict) -> dict:
         """One run: design point, simulation, metrics; failures become a status."""
-        from .categorical import row_faults
-
         row: dict = {"run": run, "valve": valve, **values}
         row.update(dict.fromkeys(self.spec.metrics, math.nan))
         row.update(status="ok", message="", solver="")
         try:
             point = self.models[valve].at({k: values[k] for k in self.spec.model_factors})
             scenario = self.scenario_of(values)
-            faults = row_faults(values)
-            if faults:
-                from ..twin.faults import check_onsets
-
-                check_onsets(faults, scenario)
+            contexts = tuple(stage.prepare(values, scenario) for _, stage in self.stages)
         except ValueError as exc:
             return _failed(row, "design point", exc)
         try:
-            res = self.plant_run(valve, point, scenario, faults, values)
+            res = self.plant_run(valve, point, scenario, contexts, values)
         except BudgetExceeded as exc:
             if guard.remaining() <= 0:  # the study's own budget is spent: stop it
                 raise
@@ -145,13 +138,17 @@ class Engine:
             return _failed(row, "simulate", exc)
         row["solver"] = res.stats["solver"] + (" (fallback)" if res.stats.get("fallback") else "")
 
-        def monitor():
-            assert self.monitor is not None
-            nominal = self.models[valve].nominal
-            return self.monitor.assess(nominal, point, values, scenario, res, faults)
+        def given(stage, ctx):
+            run = StageRun(point, self.models[valve].nominal, values, scenario, res, ctx)
+            return lambda: stage.result(run)
 
+        stages = {
+            p.kind: given(stage, ctx)
+            for (p, stage), ctx in zip(self.stages, contexts, strict=True)
+            if p.kind
+        }
         try:
-            row.update(evaluate(self.spec.metrics, point, res, self.points, monitor))
+            row.update(evaluate(self.spec.metrics, point, res, self.points, stages))
         except MetricError as exc:
             if isinstance(exc.__cause__, BudgetExceeded) and guard.remaining() <= 0:
                 raise exc.__cause__ from None
@@ -160,14 +157,12 @@ class Engine:
 
 
 def _free(spec, eha) -> list[str]:
-    """Free parameters of a law's model: the design factors, then the fault
-    parameters where the plant runs faults (the same model faults.simulate
-    builds when there are no design factors)."""
+    """Free parameters of a law's model: the design factors, then those the
+    plug-ins set per run (the twin's fault parameters: the same model
+    faults.simulate builds when there are no design factors)."""
     free = list(spec.model_factors)
-    if spec.faulted:
-        from ..twin.faults import fault_parameters
-
-        free += [n for n in fault_parameters(eha) if n not in free]
+    for p in plugins.plugins():
+        free += [n for n in p.free_parameters(spec, eha) if n not in free]
     return free
 
 

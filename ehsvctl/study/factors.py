@@ -1,8 +1,9 @@
 """Study factors and operating points as data, each validated from its TOML table.
 
 A numeric :class:`Factor` is uniform (linear or log scale), truncated normal,
-or a list/count of full-factorial levels; a categorical one (``scenario``,
-``fault``, ``twin``) has levels of names (:mod:`.categorical`).
+or a list/count of full-factorial levels; a categorical one (a plug-in's,
+such as the twin's ``scenario``, ``fault``, ``twin``) has levels of names
+(:mod:`.categorical`).
 :class:`OperatingPointSpec` is one ``[[operating_points]]`` row.  Every error
 names the key and what is allowed.
 """
@@ -14,7 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from .categorical import CATEGORICAL
+from ..plugins import categorical_names
 
 __all__ = ["Factor", "OperatingPointSpec", "DISTS", "SCALES"]
 
@@ -42,8 +43,8 @@ class Factor:
     ``range`` bounds a uniform (``scale="linear"``) or log-uniform
     (``scale="log"``) factor, and truncates a normal one; ``levels`` lists the
     values of a full-factorial design (or an integer count spread over the
-    range on its scale).  A categorical factor (``scenario``, ``fault``,
-    ``twin``) has ``levels`` of names only.
+    range on its scale).  A categorical factor (a plug-in's: ``scenario``,
+    ``fault``, ``twin``) has ``levels`` of names only.
     """
 
     name: str
@@ -58,7 +59,7 @@ class Factor:
     @property
     def categorical(self) -> bool:
         """Levels are names (a scenario, a fault, a twin), not numbers."""
-        return self.name in CATEGORICAL
+        return self.name in categorical_names()
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -70,7 +71,7 @@ class Factor:
     @classmethod
     def from_dict(cls, name: str, d: Any) -> Factor:
         where = f"[factors] {name}"
-        if name in CATEGORICAL:
+        if name in categorical_names():
             from .categorical import check_levels
 
             return cls(name, levels=check_levels(name, d, where))
@@ -119,7 +120,7 @@ class Factor:
                 if any(isinstance(v, str) for v in levels):
                     raise ValueError(
                         f"{where}.levels = {list(levels)!r}: numbers for a parameter; names "
-                        f"are levels of the categorical factors {', '.join(CATEGORICAL)}"
+                        f"are levels of the categorical factors {', '.join(categorical_names())}"
                     )
                 levels = tuple(_num(f"{where}.levels", v) for v in levels)
             else:

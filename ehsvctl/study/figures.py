@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from .. import plugins
+
 __all__ = ["plot_indices", "plot_scatter", "plot_pareto", "figure_names", "write_figures"]
 
 _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "k")
@@ -31,7 +33,7 @@ def numeric_metrics(spec) -> list[str]:
 def figure_names(spec) -> tuple[str, ...]:
     """Figures of a finished study: sensitivity bars and scatter matrix where
     there are numeric factors and metrics, the Pareto front with ``pareto``,
-    the ROC with the monitor scores (:mod:`.detection`)."""
+    then the plug-ins' (the twin's ROC with the monitor scores)."""
     out: tuple[str, ...] = ()
     metrics = numeric_metrics(spec)
     if metrics and (numeric_factors(spec) or spec.method in ("sobol", "morris")):
@@ -40,13 +42,25 @@ def figure_names(spec) -> tuple[str, ...]:
         out += ("scatter.png",)
     if spec.pareto:
         out += ("pareto.png",)
-    if {"score_before", "score_after"} <= set(spec.metrics):
-        out += ("roc.png",)
+    out += tuple(f"{k}.png" for p in plugins.plugins() for k in p.figures(spec))
     return out
 
 
-#: the figures a study can write, in the order they are drawn
-KINDS = ("indices", "scatter", "pareto", "roc")
+#: the engine's figures, in the order they are drawn (the plug-ins' after them)
+KINDS = ("indices", "scatter", "pareto")
+
+
+def plot_kinds() -> dict[str, Any]:
+    """Figure kind -> ``plot(result, **kw)``: the engine's, then the plug-ins'."""
+    out: dict[str, Any] = {
+        "scatter": plot_scatter,
+        "indices": plot_indices,
+        "pareto": plot_pareto,
+    }
+    for p in plugins.plugins():
+        out.update(p.plots())
+    return out
+
 
 #: a log factor over at most this ratio is marked at 1, 2, 5 per decade (plain
 #: text); a wider one gets matplotlib's decades, labelled with mathtext
@@ -72,9 +86,11 @@ def write_figures(result, folder, parallel: bool = False, meanwhile=None) -> Non
     from concurrent.futures import ProcessPoolExecutor
 
     from .._mpl import pyplot_for_files
-    from .local import fork_context
+    from ._fork import fork_context
 
-    kinds = [k for k in KINDS if f"{k}.png" in figure_names(result.spec)]
+    names = figure_names(result.spec)
+    kinds = [k for k in (*KINDS, *plot_kinds()) if f"{k}.png" in names]
+    kinds = list(dict.fromkeys(kinds))
     pyplot_for_files()
     if "indices" in kinds:
         result.sensitivity()
@@ -104,17 +120,16 @@ def _draw(result, kinds, folder) -> None:
 
 def factor_unit(name: str, valves, spec=None) -> str:
     """SI unit of a factor (an EHAParams or valve-law field; 1 for a scenario
-    multiplier; "-" for a categorical one; a fault severity's own unit)."""
-    from .categorical import CATEGORICAL, severity_unit
-
+    multiplier; "-" for a categorical one; a plug-in's factor: its unit, such
+    as a fault severity's)."""
     if name.startswith("scenario."):
         return "1"
-    if name in CATEGORICAL:
+    if name in plugins.categorical_names():
         return "-"
-    if name == "fault.onset":
-        return "s"
-    if name == "fault.severity":
-        return severity_unit(spec)
+    for p in plugins.plugins():
+        unit = p.factor_unit(name, spec)
+        if unit is not None:
+            return unit
     from ..eha import EHAParams
     from ..valves.registry import law_class
 
@@ -273,7 +288,7 @@ def plot_pareto(result, metrics=None):
     import matplotlib.pyplot as plt
 
     from .metrics import METRICS
-    from .result import pareto_mask
+    from .pareto import pareto_mask
 
     spec = result.spec
     m = tuple(metrics or spec.pareto or spec.metrics[:2])

@@ -29,16 +29,12 @@ import sys
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
 from . import engine as en
+from ._fork import fork_context
 
 __all__ = ["design_overlapped", "before_runs", "run_pool", "fork_context"]
 
 #: what the parent needs to write the results (chunks, tables) and the progress bar
 WRITERS = ("pandas", "pyarrow.parquet", "pyarrow.pandas_compat", "tqdm")
-
-
-def fork_context():
-    """multiprocessing's ``fork`` context, None where the platform has none."""
-    return mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
 
 
 def design_overlapped(spec, meanwhile):

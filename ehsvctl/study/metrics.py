@@ -36,123 +36,27 @@ Overshoot and settling time need a stepped command (NaN for interpolated
 commands), back_travel a supply drop (NaN without one), wh a compressible
 plant (NaN otherwise).
 
-Monitor metrics (``alarm``, ``t_alarm``, ``delay``, ``channel``, ``isolated``,
-``candidates``, ``score_before``, ``score_after``) score a twin watching the
-run's plant: :mod:`.monitoring`.
+The registry itself (:class:`Metric`, :data:`METRICS`, :func:`register_metric`)
+lives in the core, :mod:`ehsvctl.plugins`, and is re-exported here: plug-ins
+add metrics of their own stage's kind there, such as the twin's monitor
+metrics (``alarm``, ``t_alarm``, ``delay``, ``channel``, ``isolated``,
+``candidates``, ``score_before``, ``score_after``: :mod:`ehsvctl.twin.study`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
+
+from ..plugins import BUILTIN, METRICS, Metric, register_metric
 
 __all__ = ["Metric", "METRICS", "BUILTIN", "register_metric", "check_metrics", "evaluate"]
 
 #: settling band, fraction of the step seen by the jack
 SETTLE_BAND = 0.02
-
-
-KINDS = ("sim", "monitor")
-DTYPES = ("float", "bool", "str")
-
-
-@dataclass(frozen=True)
-class Metric:
-    """A named metric: ``kind`` ``"sim"`` (fn(res)), ``"design"`` (fn(eha, res)),
-    ``"linear"`` (taken from the loop metrics at the operating points) or
-    ``"monitor"`` (fn(monitor_result)); ``dtype`` the table column's type."""
-
-    name: str
-    fn: Any
-    unit: str
-    doc: str
-    kind: str = "sim"
-    #: "min" or "max": the better direction (Pareto fronts)
-    sense: str = "min"
-    #: "float", "bool" (nullable: NA where a run failed) or "str" ("" where it failed)
-    dtype: str = "float"
-
-    @property
-    def numeric(self) -> bool:
-        """A number per run (sensitivity and scatter figures take it)."""
-        return self.dtype != "str"
-
-
-METRICS: dict[str, Metric] = {}
-
-
-def register_metric(
-    name: str,
-    fn: Callable,
-    unit: str = "",
-    doc: str = "",
-    sense: str = "min",
-    kind: str = "sim",
-    dtype: str = "float",
-) -> Metric:
-    """Add a study metric computed from a simulation or a monitor result.
-
-    Parameters
-    ----------
-    name : str
-        Metric name (an identifier; an existing name raises ValueError).
-    fn : callable
-        ``fn(res) -> float`` of a :class:`~ehsvctl.eha.results.SimResult` (SI),
-        or, with ``kind="monitor"``, of the run's
-        :class:`~ehsvctl.twin.monitor.MonitorResult`.
-    unit : str
-        SI unit, for tables and axis labels.
-    doc : str
-        One-line definition (default: the first line of ``fn``'s docstring).
-    sense : {"min", "max"}
-        The better direction, for Pareto fronts.
-    kind : {"sim", "monitor"}
-        What ``fn`` takes: the plant run, or the monitor's verdict on it (the
-        study then runs a twin beside the plant: ``[monitor]``).
-    dtype : {"float", "bool", "str"}
-        The value's type (the table column's).
-
-    Returns
-    -------
-    Metric
-        The registered record.
-
-    Notes
-    -----
-    Forked local workers inherit the registry; Dask workers get the function
-    with each task (cloudpickle), so a lambda works on both.
-
-    Examples
-    --------
-    >>> import ehsvctl
-    >>> m = ehsvctl.register_metric("x_final_doc", lambda r: float(r["x"][-1]), unit="m")
-    >>> m.unit, m.sense
-    ('m', 'min')
-    """
-    if not (isinstance(name, str) and name.isidentifier()):
-        raise ValueError(f"metric name {name!r} must be an identifier")
-    if name in METRICS:
-        raise ValueError(f"metric {name!r} is already registered")
-    if not callable(fn):
-        raise ValueError(f"metric {name!r}: fn must be callable")
-    if sense not in ("min", "max"):
-        raise ValueError(f"metric {name!r}: sense={sense!r}; allowed: 'min', 'max'")
-    if kind not in KINDS:
-        raise ValueError(f"metric {name!r}: kind={kind!r}; allowed: {', '.join(KINDS)}")
-    if dtype not in DTYPES:
-        raise ValueError(f"metric {name!r}: dtype={dtype!r}; allowed: {', '.join(DTYPES)}")
-    doc = doc or (fn.__doc__ or "").strip().split("\n")[0]
-    METRICS[name] = Metric(name, fn, unit, doc, kind=kind, sense=sense, dtype=dtype)
-    return METRICS[name]
-
-
-def monitored(names) -> bool:
-    """Whether a list of metrics needs the monitor (a twin beside the plant)."""
-    return any(METRICS[n].kind == "monitor" for n in names if n in METRICS)
 
 
 def check_metrics(names, where: str = "metrics") -> None:
@@ -248,6 +152,8 @@ _LINEAR = {
     "wh": ("rad/s", "hydraulic natural frequency, lowest over the operating points"),
 }
 
+# registered before this module (plug-ins, users) are listed after the built-ins
+_BEFORE = {n: METRICS.pop(n) for n in list(METRICS)}
 for _m in (
     Metric("x_max", lambda r: float(np.max(r["x"])), "m", "max x_J"),
     Metric("x_min", lambda r: float(np.min(r["x"])), "m", "min x_J"),
@@ -261,19 +167,8 @@ for _m in (
     *(_linear(n) for n in _LINEAR),
 ):
     METRICS[_m.name] = _m
-
-
-def _register_monitor_metrics():
-    from .monitoring import MONITOR_METRICS
-
-    for name, (fn, unit, doc, dtype) in MONITOR_METRICS.items():
-        register_metric(name, fn, unit, doc, kind="monitor", dtype=dtype)
-
-
-_register_monitor_metrics()
-
-#: names of the built-in metrics (user metrics are shipped to Dask workers)
-BUILTIN = frozenset(METRICS)
+    BUILTIN.add(_m.name)
+METRICS.update(_BEFORE)
 
 
 # -- linear metrics ----------------------------------------------------------------------
@@ -310,11 +205,15 @@ def linear_metrics(eha, points) -> dict[str, float]:
 _CAST = {"float": float, "bool": bool, "str": str}
 
 
-def evaluate(names, eha, res, points, monitor: Callable | None = None) -> dict[str, Any]:
+def evaluate(
+    names, eha, res, points, stages: Mapping[str, Callable[[], Any]] | None = None
+) -> dict[str, Any]:
     """Every metric in ``names`` for one run (exceptions propagate, named);
-    ``monitor()`` gives the run's monitor result (called once, if needed)."""
+    ``stages[kind]()`` gives the input of a plug-in's metrics of that kind
+    (the twin's ``"monitor"``: the run's monitor result; called once, if needed)."""
     out: dict[str, Any] = {}
-    lin = mon = None
+    lin = None
+    given: dict[str, Any] = {}
     for n in names:
         m = METRICS[n]
         cast = _CAST[m.dtype]
@@ -325,14 +224,14 @@ def evaluate(names, eha, res, points, monitor: Callable | None = None) -> dict[s
                 out[n] = lin[n]
             elif m.kind == "design":
                 out[n] = cast(m.fn(eha, res))
-            elif m.kind == "monitor":
-                if monitor is None:
-                    raise ValueError("a monitor metric needs the study's monitor")
-                if mon is None:
-                    mon = monitor()
-                out[n] = cast(m.fn(mon))
-            else:
+            elif m.kind == "sim":
                 out[n] = cast(m.fn(res))
+            else:
+                if m.kind not in given:
+                    if not stages or m.kind not in stages:
+                        raise ValueError(f"a {m.kind} metric needs the study's {m.kind}")
+                    given[m.kind] = stages[m.kind]()
+                out[n] = cast(m.fn(given[m.kind]))
         except Exception as exc:
             raise MetricError(f"metric {n}: {' '.join(str(exc).split())}") from exc
     return out

@@ -7,7 +7,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
+# the front lives in .pareto (the figures read it too); re-exported
+from .pareto import pareto_mask
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -17,27 +18,6 @@ if TYPE_CHECKING:
 
 
 __all__ = ["StudyResult", "pareto_mask"]
-
-
-def pareto_mask(a: np.ndarray, b: np.ndarray, senses=("min", "min")) -> np.ndarray:
-    """Rows not dominated in (a, b) under each metric's better direction.
-
-    A row is dominated if another is at least as good in both and better in
-    one.  NaN rows are never on the front.
-    """
-    a = np.asarray(a, float) * (1 if senses[0] == "min" else -1)
-    b = np.asarray(b, float) * (1 if senses[1] == "min" else -1)
-    ok = np.isfinite(a) & np.isfinite(b)
-    idx = np.flatnonzero(ok)
-    order = idx[np.lexsort((b[idx], a[idx]))]  # by a, then b
-    front = np.zeros(a.size, bool)
-    best_a, best_b = np.nan, np.inf
-    for i in order:
-        if b[i] < best_b:
-            front[i], best_a, best_b = True, a[i], b[i]
-        elif b[i] == best_b and a[i] == best_a:  # a duplicate of a front point
-            front[i] = True
-    return front
 
 
 @dataclass
@@ -101,18 +81,14 @@ class StudyResult:
 
     def plot(self, kind: str = "scatter", **kwargs: Any) -> Figure:
         """``"scatter"`` (factors against metrics), ``"indices"`` (sensitivity
-        bars), ``"pareto"`` or ``"roc"`` (a monitor study: :mod:`.detection`);
-        returns the figure."""
-        from . import detection, figures
+        bars), ``"pareto"`` or a plug-in's (``"roc"``: a monitor study,
+        :mod:`ehsvctl.twin.detection`); returns the figure."""
+        from .figures import plot_kinds
 
-        fn: Any = {
-            "scatter": figures.plot_scatter,
-            "indices": figures.plot_indices,
-            "pareto": figures.plot_pareto,
-            "roc": detection.plot_roc,
-        }.get(kind)
+        kinds = plot_kinds()
+        fn: Any = kinds.get(kind)
         if fn is None:
-            raise ValueError(f"kind={kind!r}; allowed: 'scatter', 'indices', 'pareto', 'roc'")
+            raise ValueError(f"kind={kind!r}; allowed: {', '.join(map(repr, kinds))}")
         return fn(self, **kwargs)
 
     def save(
@@ -124,7 +100,7 @@ class StudyResult:
     ) -> Path:
         """Write the whole output set to ``out`` at once (all files or none);
         ``parallel``: a forked helper draws every other figure meanwhile."""
-        from .. import __version__
+        from .._version import __version__
         from ..io import jsonable, output_dir, write_csv, write_parquet
         from .figures import figure_names, write_figures
 

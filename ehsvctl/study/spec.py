@@ -16,10 +16,10 @@
 
 Factors ``scenario.com``, ``scenario.load`` and ``scenario.psr`` multiply every
 value of that scenario timeline (the supply/load envelope).  Categorical
-factors ``scenario``, ``fault`` and ``twin`` take ``levels`` of names (a
-scenario family member, a fault ``NAME:SEVERITY@ONSET``, a twin law), with
-``fault.severity`` and ``fault.onset`` as numeric factors of bare fault names
-(:mod:`.categorical`); monitor metrics and ``[monitor]``: :mod:`.monitoring`.
+factors take ``levels`` of names (:mod:`.categorical`); they, their numeric
+companions and extra tables come from plug-ins (:mod:`ehsvctl.plugins`): the
+twin's ``scenario``, ``fault``, ``twin``, ``fault.severity``/``fault.onset``
+and ``[monitor]`` (:mod:`ehsvctl.twin.study`).
 
 Optional: ``[study]`` keys ``solver``, ``rtol``, ``atol``, ``dt``, ``chunk``,
 ``second_order`` (Sobol), ``levels`` (Morris grid), ``pareto`` (two metrics);
@@ -39,13 +39,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .. import plugins
 from .._params import load_toml
-from .categorical import CATEGORICAL, FAULT_FACTORS
 from .factors import DISTS, Factor, OperatingPointSpec, _num
 
 if TYPE_CHECKING:
     from ..eha import Scenario
-    from .monitoring import MonitorSpec
 
 
 __all__ = ["StudySpec", "Factor", "OperatingPointSpec", "METHODS", "DISTS"]
@@ -70,7 +69,12 @@ _STUDY_KEYS = {
     "levels",
     "pareto",
 }
-_TOP_KEYS = {"study", "factors", "eha", "valve_params", "scenario", "operating_points", "monitor"}
+_BASE_KEYS = {"study", "factors", "eha", "valve_params", "scenario", "operating_points"}
+
+
+def _top_keys() -> set[str]:
+    """The spec's tables: the engine's and the plug-ins' (``[monitor]``)."""
+    return _BASE_KEYS | {t for p in plugins.plugins() for t in p.tables}
 
 
 @dataclass(frozen=True)
@@ -101,7 +105,8 @@ class StudySpec:
     second_order: bool = False
     levels: int = 4
     pareto: tuple[str, ...] = ()
-    monitor: MonitorSpec | None = None
+    #: the plug-ins' parsed tables, (name, value) pairs (:meth:`table`)
+    tables: tuple[tuple[str, Any], ...] = ()
     source: str = ""
 
     # -- construction -------------------------------------------------------------
@@ -119,9 +124,10 @@ class StudySpec:
         """Validate a parsed spec; errors name the key (``[study] samples``...)."""
         from .metrics import check_metrics
 
-        bad = sorted(set(data) - _TOP_KEYS)
+        top = _top_keys()
+        bad = sorted(set(data) - top)
         if bad:
-            raise ValueError(f"unknown table(s) {', '.join(bad)}; allowed: {sorted(_TOP_KEYS)}")
+            raise ValueError(f"unknown table(s) {', '.join(bad)}; allowed: {sorted(top)}")
         st = data.get("study")
         if not isinstance(st, Mapping):
             raise ValueError("no [study] table (valve, method, samples, seed, metrics)")
@@ -159,9 +165,8 @@ class StudySpec:
                 raise ValueError("[scenario] must be a table (the bench's format)")
             Scenario.from_dict(scenario, where=" in [scenario]")
             scenario = dict(scenario)
-        from .categorical import check_factors
-
-        check_factors(factors, scenario)
+        for p in plugins.plugins():
+            p.check(factors, scenario)
         ops = data.get("operating_points", [])
         if not isinstance(ops, list):
             raise ValueError("operating_points must be an array of tables [[operating_points]]")
@@ -192,9 +197,9 @@ class StudySpec:
                 raise ValueError(
                     f"[study] pareto = {list(pareto)}: give two of the study's metrics"
                 )
-        from .monitoring import monitor_of
-
-        monitor = monitor_of(data, metrics, factors, dt)
+        tables: dict[str, Any] = {}
+        for p in plugins.plugins():
+            tables.update(p.parse(data, metrics, factors, dt))
         return cls(
             valves=valves,
             method=method,
@@ -215,7 +220,7 @@ class StudySpec:
             second_order=second,
             levels=levels,
             pareto=pareto,
-            monitor=monitor,
+            tables=tuple(tables.items()),
             source=source,
         )
 
@@ -228,12 +233,12 @@ class StudySpec:
     @property
     def model_factors(self) -> tuple[str, ...]:
         """Factors that are EHA or valve-law parameters (free in the model)."""
-        return tuple(n for n in self.factor_names if n not in _NOT_MODEL)
+        not_model = _not_model()
+        return tuple(n for n in self.factor_names if n not in not_model)
 
-    @property
-    def faulted(self) -> bool:
-        """The plant runs through fault injection (a fault factor or the monitor)."""
-        return "fault" in self.factor_names or self.monitor is not None
+    def table(self, name: str) -> Any:
+        """A plug-in's parsed table (``"monitor"``: the twin's), None if absent."""
+        return dict(self.tables).get(name)
 
     def to_dict(self) -> dict[str, Any]:
         """The spec as TOML-shaped data (round-trips through :meth:`from_dict`)."""
@@ -265,8 +270,8 @@ class StudySpec:
             d["scenario"] = dict(self.scenario)
         if self.operating_points:
             d["operating_points"] = [vars(o).copy() for o in self.operating_points]
-        if self.monitor is not None:
-            d["monitor"] = self.monitor.to_dict()
+        for name, value in self.tables:
+            d[name] = value.to_dict()
         return d
 
     def digest(self) -> str:
@@ -283,7 +288,9 @@ class StudySpec:
         return seed_scenario() if self.scenario is None else Scenario.from_dict(self.scenario)
 
 
-_NOT_MODEL = (*SCENARIO_FACTORS, *CATEGORICAL, *FAULT_FACTORS)
+def _not_model() -> tuple[str, ...]:
+    """Factors that are no model parameters: multipliers and the plug-ins' factors."""
+    return (*SCENARIO_FACTORS, *plugins.categorical_names(), *plugins.plugin_factor_names())
 
 
 def _valves(v) -> tuple[str, ...]:
@@ -333,6 +340,8 @@ def _check_factor_names(factors, valves, eha, valve_params):
     from ..eha import EHA
     from ..eha.parametric import free_names
 
+    not_model = _not_model()
+    others = (*plugins.categorical_names(), *plugins.plugin_factor_names())
     for law in valves:
         try:
             model = EHA(law, valve_params=valve_params, **eha)
@@ -340,14 +349,14 @@ def _check_factor_names(factors, valves, eha, valve_params):
             raise ValueError(f"[eha]/[valve_params] for valve {law}: {exc}") from None
         allowed = free_names(model)
         for f in factors:
-            if f.name in _NOT_MODEL:
+            if f.name in not_model:
                 continue
             if f.name not in allowed:
                 raise ValueError(
                     f"[factors] {f.name}: unknown factor for valve law {law}; allowed: "
                     f"{', '.join(sorted(allowed))}, the scenario multipliers "
                     f"{', '.join(SCENARIO_FACTORS)} and the factors "
-                    f"{', '.join(CATEGORICAL + FAULT_FACTORS)}"
+                    f"{', '.join(others)}"
                 )
 
 

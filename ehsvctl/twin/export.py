@@ -34,6 +34,7 @@ from ..metrics import nrmse
 from . import ccode
 from . import fixed_step as fs
 from .harness import build_harness, run_harness
+from .replay import scenario_csv, scenario_rows  # moved there; public here too
 
 __all__ = [
     "export",
@@ -81,30 +82,6 @@ def load_params_file(path) -> tuple[EHAParams, dict]:
     return EHAParams.from_dict(data.get("eha", {}), where=f" in {path}"), dict(
         data.get("valve", {})
     )
-
-
-def scenario_rows(scenario) -> list[tuple[float, float, float, float]]:
-    """(t, com, load, psr) rows that replay ``scenario`` with linear interpolation:
-    every switch time twice (left, then right value), every sample of a linear
-    signal once, and the ends."""
-    jumps = set(scenario.switch_times)
-    times = sorted({0.0, *jumps, *scenario.knots, scenario.t_end})
-    rows = []
-    for t in times:
-        if t in jumps:
-            rows.append(_row(t, scenario.inputs_at(np.nextafter(t, -np.inf))))
-        rows.append(_row(t, scenario.inputs_at(t)))
-    return rows
-
-
-def scenario_csv(scenario) -> str:
-    """The scenario as CSV ``t,com,load,psr`` (SI): a step is a time given twice."""
-    lines = ["t,com,load,psr"] + [",".join(repr(v) for v in r) for r in scenario_rows(scenario)]
-    return "\n".join(lines) + "\n"
-
-
-def _row(t, ins) -> tuple[float, float, float, float]:
-    return (float(t), float(ins["com"]), float(ins["load"]), float(ins["psr"]))
 
 
 def accuracy(eha, scenario, h, method="sdirk2", n_newton=2, reference=None) -> dict:

@@ -204,7 +204,7 @@ def validate(path) -> list[str]:
 
 def fmu_input(scenario) -> np.ndarray:
     """FMPy input table of a scenario: each switch time twice (left, right value)."""
-    from .export import scenario_rows
+    from .replay import scenario_rows
 
     dtype = [("time", float), ("com", float), ("load", float), ("psr", float)]
     return np.array(scenario_rows(scenario), dtype=dtype)

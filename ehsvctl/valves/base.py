@@ -11,6 +11,7 @@ import numpy as np
 
 from .._args import array
 from .._params import Params, param
+from .._typing import ArrayLike, Expr, FloatArray
 from . import _extreme
 
 P = TypeVar("P", bound=Params)
@@ -50,7 +51,9 @@ class SemiEmpiricalParams(Params):
     # fmt: on
 
 
-def check_operating_inputs(xs, q, psr):
+def check_operating_inputs(
+    xs: ArrayLike, q: ArrayLike, psr: ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Validate numpy inputs of ``p12``: finite, P_SR > 0."""
     xs, q, psr = (array(n, a) for n, a in (("x_S", xs), ("Q_J", q), ("P_SR", psr)))
     for name, a in (("x_S", xs), ("Q_J", q), ("P_SR", psr)):
@@ -61,6 +64,12 @@ def check_operating_inputs(xs, q, psr):
             f"P_SR={float(np.min(psr)):g} Pa is not positive; allowed range (0, inf) Pa"
         )
     return xs, q, psr
+
+
+#: names of the laws with a flow form, in the registry's order: the registry
+#: (:mod:`.registry`, which imports every law) fills it, as this module cannot
+#: import it
+FLOW_FORMS: list[str] = []
 
 
 class ValveLaw(Generic[P]):
@@ -104,17 +113,15 @@ class ValveLaw(Generic[P]):
         return f"{type(self).__name__}({self.params!r})"
 
     # -- the law ---------------------------------------------------------
-    def law(self, xs, q, psr):
+    def law(self, xs: Expr, q: Expr, psr: Expr) -> Expr:
         """P12 [Pa] from x_S [m], Q_J [m^3/s], P_SR [Pa] (numpy or CasADi)."""
         raise NotImplementedError
 
-    def flow(self, xs, p12, psr):
+    def flow(self, xs: Expr, p12: Expr, psr: Expr) -> Expr:
         """Inverse law Q_J = g(x_S, P12, P_SR) for the compressible jack."""
-        from .registry import FLOW_FORM_MODELS
-
         raise ValueError(
             f"valve law {self.name} has no flow form (its P12 saturates "
-            f"independently of flow); use {', '.join(FLOW_FORM_MODELS)} with "
+            f"independently of flow); use {', '.join(FLOW_FORMS)} with "
             "compressible chambers"
         )
 
@@ -127,24 +134,24 @@ class ValveLaw(Generic[P]):
             f"valve law {self.name} is explicit; {member} exists only for implicit laws (HF)"
         )
 
-    def alg_residual(self, z, xs, q, psr):
+    def alg_residual(self, z: Expr, xs: Expr, q: Expr, psr: Expr) -> Expr:
         """Scaled algebraic residuals of the DAE (implicit laws)."""
         raise self._explicit_only("alg_residual")
 
-    def p12_from_alg(self, z, psr):
+    def p12_from_alg(self, z: Expr, psr: Expr) -> Expr:
         """P12 [Pa] from the algebraic unknowns z (implicit laws)."""
         raise self._explicit_only("p12_from_alg")
 
-    def alg_guess(self, xs, q, psr):
+    def alg_guess(self, xs: float, q: float, psr: float) -> Any:
         """Numeric initial guess of z (implicit laws)."""
         raise self._explicit_only("alg_guess")
 
-    def chamber_flows(self, p1, p2, xs, psr):
+    def chamber_flows(self, p1: Expr, p2: Expr, xs: Expr, psr: Expr) -> tuple[Expr, Expr]:
         """(q1, q2) [m^3/s] at absolute port pressures (implicit laws)."""
         raise self._explicit_only("chamber_flows")
 
     # -- evaluation -----------------------------------------------------
-    def p12(self, xs, q, psr):
+    def p12(self, xs: ArrayLike, q: ArrayLike, psr: ArrayLike) -> FloatArray:
         """Vectorised P12 [Pa]; inputs broadcast together.  Finite, with the law's
         sign, for any finite input (:mod:`ehsvctl.valves._extreme`).
 
@@ -167,7 +174,7 @@ class ValveLaw(Generic[P]):
             flat[sl] = self.law(fx[sl], fq[sl], fp[sl])
         return out
 
-    def expr(self, xs, q, psr):
+    def expr(self, xs: Expr, q: Expr, psr: Expr) -> Expr:
         """The CasADi expression of the law for symbolic inputs."""
         return self.law(xs, q, psr)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from .a import ModelA
-from .base import ValveLaw
+from .base import FLOW_FORMS, ValveLaw
 from .c1 import ModelC1
 from .c2 import ModelC2
 from .c3 import ModelC3
@@ -35,6 +35,7 @@ VALVE_MODELS: tuple[str, ...] = tuple(_LAWS)
 SEED_MODELS: tuple[str, ...] = ("linear", "A", "C1", "C2", "C3", "C5", "HF")
 #: The laws with a flow form Q_J(x_S, P12, P_SR): they can drive compressible chambers.
 FLOW_FORM_MODELS: tuple[str, ...] = tuple(n for n, c in _LAWS.items() if c.has_flow_form)
+FLOW_FORMS[:] = FLOW_FORM_MODELS  # the base class's messages name them
 
 
 def check_models(models, what: str = "models") -> tuple[str, ...]:

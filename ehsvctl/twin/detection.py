@@ -1,6 +1,7 @@
-"""Analysers of a monitor study's case table: detection, false alarms, ROC.
+"""Analysers of a monitor study's case table: detection, false alarms, ROC
+(moved from ``ehsvctl.study.detection``).
 
-Each run of a study with monitor metrics (:mod:`.monitoring`) is a case:
+Each run of a study with monitor metrics (:mod:`.study_monitor`) is a case:
 its twin, its scenario's set (``calibration`` where the scenario is one the
 thresholds were calibrated on, unscaled; ``validation`` otherwise), its
 fault and severity (``nominal`` for a healthy run) and the monitor's
@@ -48,19 +49,20 @@ def cases(result: Any) -> pd.DataFrame:
     """The ok runs of a monitor study with ``twin``, ``set``, ``fault``
     (names joined by ``+``; ``nominal``), ``severity`` (NaN for nominal or
     several faults), ``onset`` [s], ``detected``, ``early`` and ``false_alarm``."""
-    from .categorical import FAULT_FACTORS, row_faults
+    from .study_factors import FAULT_FACTORS, row_faults
 
     spec = result.spec
+    monitor = spec.table("monitor")
     missing = [m for m in _NEEDED if m not in spec.metrics]
-    if spec.monitor is None or missing:
+    if monitor is None or missing:
         raise ValueError(
             f"a detection analysis needs the monitor metrics {', '.join(_NEEDED)} "
             f"(missing: {', '.join(missing) or 'the [monitor]'})"
         )
     t = result.table[result.table["status"] == "ok"].copy()
     if "twin" not in t:
-        t["twin"] = spec.monitor.twin or "C5"
-    cal = set(spec.monitor.scenario_names())
+        t["twin"] = monitor.twin or "C5"
+    cal = set(monitor.scenario_names())
     scaled = np.zeros(len(t), dtype=bool)
     for c in (c for c in t.columns if c.startswith("scenario.")):
         scaled |= ~np.isclose(t[c].to_numpy(float), 1.0)

@@ -1,8 +1,9 @@
-"""Monitor metrics in studies: a compact-law twin watching each run's plant.
+"""Monitor metrics in studies: a compact-law twin watching each run's plant
+(moved from ``ehsvctl.study.monitoring``; registered by :mod:`.study`).
 
 With a metric below in ``[study] metrics``, every run simulates its plant (the
 study's valve law at the design point) with the run's faults switched at
-their onsets (the ``fault`` factor, :mod:`.categorical`), runs the twin (the
+their onsets (the ``fault`` factor, :mod:`.study`), runs the twin (the
 ``twin`` factor, else ``[monitor] twin``) on the plant's measured inputs, and
 scores the residuals with :func:`ehsvctl.twin.monitor.assess`.  Bands and
 thresholds are calibrated once per (plant law, twin), on nominal runs of the
@@ -46,7 +47,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from ..twin.monitor import Calibration, MonitorResult, MonitorSettings
+    from .monitor import Calibration, MonitorResult, MonitorSettings
 
 __all__ = ["MONITOR_METRICS", "MonitorSpec", "MonitorStage"]
 
@@ -79,7 +80,7 @@ MONITOR_METRICS: dict[str, tuple[Any, str, str, str]] = {
 
 
 def _settings_fields() -> tuple[str, ...]:
-    from ..twin.monitor import MonitorSettings
+    from .monitor import MonitorSettings
 
     return tuple(f.name for f in fields(MonitorSettings) if f.name != "dt")
 
@@ -94,8 +95,8 @@ class MonitorSpec:
 
     @classmethod
     def from_dict(cls, d: Any, dt: float) -> MonitorSpec:
-        from ..twin.scenarios import expand_names
         from ..valves import VALVE_MODELS
+        from .scenarios import expand_names
 
         if d is None:
             d = {}
@@ -139,20 +140,25 @@ class MonitorSpec:
 
     def scenario_names(self) -> tuple[str, ...]:
         """The calibration scenarios, families expanded (``calibration[0]``, ...)."""
-        from ..twin.scenarios import expand_names
+        from .scenarios import expand_names
 
         return expand_names(self.calibration)
 
     def monitor_settings(self, dt: float) -> MonitorSettings:
-        from ..twin.monitor import MonitorSettings
+        from .monitor import MonitorSettings
 
         return MonitorSettings(dt=dt, **dict(self.settings))
 
 
+def monitored(names) -> bool:
+    """Whether a list of metrics needs the monitor (a twin beside the plant)."""
+    from ..plugins import METRICS
+
+    return any(METRICS[n].kind == "monitor" for n in names if n in METRICS)
+
+
 def monitor_of(data, metrics, factors, dt) -> MonitorSpec | None:
     """The monitor of a study with monitor metrics (None without them)."""
-    from .metrics import monitored
-
     table = data.get("monitor")
     names = {f.name for f in factors}
     if not monitored(metrics):
@@ -174,10 +180,10 @@ class MonitorStage:
     KEEP = 512
 
     def __init__(self, spec):
-        from ..twin.scenarios import scenario_named
+        from .scenarios import scenario_named
 
         self.spec = spec
-        mon = spec.monitor or MonitorSpec()
+        mon = spec.table("monitor") or MonitorSpec()
         self.default_twin = mon.twin or "C5"
         self.settings = mon.monitor_settings(spec.dt)
         self.scenarios = [scenario_named(n) for n in mon.scenario_names()]
@@ -189,7 +195,7 @@ class MonitorStage:
 
     def calibration(self, plant, twin: str) -> Calibration:
         """Bands and thresholds for the nominal ``plant`` (an EHA) and ``twin``."""
-        from ..twin.monitor import calibrate
+        from .monitor import calibrate
 
         key = (plant.cache_key, twin)
         if key not in self._cal:
@@ -213,7 +219,7 @@ class MonitorStage:
 
     def assess(self, plant, point, values, scenario, run, faults) -> MonitorResult:
         """Score one plant run (``faults.simulate`` of ``point``) with its twin."""
-        from ..twin.monitor import assess
+        from .monitor import assess
 
         twin = self.twin_of(values)
         cal = self.calibration(plant, twin)
