@@ -90,8 +90,11 @@ def test_cli_monitor_json_out_and_bad_input(cal, tmp_path, capsys):
         "monitor.json",
         "report.md",
         "residuals.csv",
+        "residuals.csv-metadata.json",
         "residuals.png",
     ]
+    units = ehsvctl.io.read_csv(tmp_path / "residuals.csv").attrs["units"]
+    assert (units["t"], units["x_meas"], units["sensor_residual"]) == ("s", "m", "m/s")
     for args, msg in (
         (["monitor", "--fault", "seized:1@0.3"], "unknown fault 'seized'"),
         (["monitor", "--fault", "friction:100@0.3"], "allowed range [1, 50]"),

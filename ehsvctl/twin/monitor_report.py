@@ -7,12 +7,27 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io import jsonable, output_dir, versions
+from ..io import jsonable, output_dir, versions, write_csv
 
 __all__ = ["plot_monitor", "save_monitor", "OUTPUT_NAMES"]
 
 #: the files of ``--out``
-OUTPUT_NAMES = ("monitor.json", "residuals.csv", "residuals.png", "report.md")
+OUTPUT_NAMES = (
+    "monitor.json",
+    "residuals.csv",
+    "residuals.csv-metadata.json",  # its units (W3C CSVW)
+    "residuals.png",
+    "report.md",
+)
+#: SI unit of every column of ``residuals.csv`` (``MonitorResult.to_pandas``):
+#: the flow residual is a velocity ratio, the hold one a current over i_rated,
+#: the sensor one an apparent speed; scores are multiples of the acceptance
+RESIDUAL_UNITS = dict(
+    t="s", com="m", x_meas="m", i="A", p12="Pa", psr_meas="Pa",
+    twin_x="m", twin_i="A", twin_p12="Pa",
+    flow_residual="1", flow_score="1", hold_residual="1", hold_score="1",
+    sensor_residual="m/s", sensor_score="1",
+)  # fmt: skip
 
 
 def plot_monitor(res):
@@ -99,7 +114,7 @@ def save_monitor(res, out, force: bool = False) -> Path:
     record = dict(res.to_dict(), calibration=res.calibration.to_dict(), versions=versions())
     with output_dir(out, OUTPUT_NAMES, force=force) as tmp:
         (tmp / "monitor.json").write_text(json.dumps(jsonable(record), indent=2) + "\n")
-        res.to_pandas().to_csv(tmp / "residuals.csv", index=False)
+        write_csv(res.to_pandas(), tmp / "residuals.csv", RESIDUAL_UNITS)
         fig = res.plot()
         fig.savefig(tmp / "residuals.png", dpi=110)
         plt.close(fig)
