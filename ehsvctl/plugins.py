@@ -21,27 +21,40 @@ Two ways in:
 Example: a user metric and a plug-in that scores each run against a limit
 given in its own ``[limits]`` table::
 
+    from dataclasses import dataclass
+
     import ehsvctl
     from ehsvctl.plugins import RunStage, StudyPlugin, register_plugin
+
+    @dataclass(frozen=True)
+    class Limit:  # the parsed table: frozen, with to_dict() (the spec's digest)
+        x_max: float
+
+        def to_dict(self):
+            return {"x_max": self.x_max}
 
     class Limits(StudyPlugin):
         name, kind, tables = "limits", "limits", ("limits",)
 
         def parse(self, data, metrics, factors, dt):
-            return {"limits": float(data.get("limits", {}).get("x_max", 0.1))}
+            t = data.get("limits")
+            return {} if t is None else {"limits": Limit(float(t["x_max"]))}
 
         def stage(self, spec):
-            return LimitStage(spec.table("limits")) if spec.table("limits") else None
+            return LimitStage(spec.table("limits").x_max) if spec.table("limits") else None
 
     class LimitStage(RunStage):
         def __init__(self, x_max):
             self.x_max = x_max
 
-        def result(self, run):
+        def result(self, run):  # a StageRun: point, values, scenario, res, ...
             return float(run.res["x"].max()) / self.x_max
 
     register_plugin(Limits())
     ehsvctl.register_metric("x_ratio", lambda r: r, unit="1", kind="limits")
+
+A spec with ``[limits] x_max = 0.02`` and ``metrics = ["x_ratio"]`` then has
+the column ``x_ratio`` (``tests/test_architecture.py`` runs this plug-in).
 """
 
 from __future__ import annotations

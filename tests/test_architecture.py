@@ -174,11 +174,13 @@ def test_a_monitor_study_gives_the_table_it_gave_before_the_registry(tmp_path):
 @pytest.fixture
 def limits_plugin():
     """The plug-in of ehsvctl.plugins' module docstring, registered for one test."""
+    from dataclasses import dataclass
+
     from ehsvctl.plugins import RunStage, StudyPlugin, register_plugin
 
+    @dataclass(frozen=True)
     class Limit:
-        def __init__(self, x_max):
-            self.x_max = x_max
+        x_max: float
 
         def to_dict(self):
             return {"x_max": self.x_max}
@@ -225,8 +227,9 @@ def test_a_users_plugin_adds_a_table_a_stage_and_its_metric(limits_plugin):
     t = Study.from_dict(d).run(workers=1, progress=False).table
     assert (t["status"] == "ok").all()
     assert list(t["x_ratio"]) == list(t["x_max"] / 0.02)  # the stage saw the same run
-    again = StudySpec.from_dict(StudySpec.from_dict(d).to_dict())
-    assert again.table("limits").x_max == 0.02
+    spec = StudySpec.from_dict(d)
+    again = StudySpec.from_dict(spec.to_dict())
+    assert again == spec and again.digest() == spec.digest()  # the table round-trips
     del d["limits"]  # without its table the stage is off: its metric cannot be computed
     t = Study.from_dict(d).run(workers=1, progress=False).table
     assert set(t["message"]) == {"metric x_ratio: a limits metric needs the study's limits"}
