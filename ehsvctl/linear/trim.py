@@ -241,20 +241,6 @@ def _solver(cm):
 FOREIGN_TOL = 1e-6
 
 
-def steady_residual(eha, op) -> float:
-    """Max row-normalised residual of ``eha``'s steady-state equations at ``op``'s
-    states and inputs (trim's own measure, rows scaled by the Jacobian there)."""
-    cm = compiled(eha, "closed")
-    _, F, J = _solver(cm)
-    w = np.concatenate([np.asarray(op.x_scaled, float), np.asarray(op.z_scaled, float)])
-    pv = np.asarray(eha.p_values, float)
-    vs = op.v / eha.x_scale()[cm.ix]
-    u = np.asarray(op.u, float)
-    J0 = np.asarray(J(w, np.concatenate([u, [vs], np.ones(w.size), pv])))
-    D = 1.0 / np.maximum(np.abs(J0).max(axis=1), 1e-12)
-    return float(np.max(np.abs(np.asarray(F(w, np.concatenate([u, [vs], D, pv]))))))
-
-
 def check_op(cm, eha, op) -> None:
     """Raise ValueError if ``op`` was not trimmed on a model like ``eha``
     (for a parametric point: at the same parameter values); ``cm``: the
@@ -283,6 +269,20 @@ def check_op(cm, eha, op) -> None:
             f"on this model is {res:.3g} (> {FOREIGN_TOL:g}); it was trimmed on another "
             "model or parameter set: trim this EHA first"
         )
+
+
+def steady_residual(eha, op) -> float:
+    """Max row-normalised residual of ``eha``'s steady-state equations at ``op``'s
+    states and inputs (trim's own measure, rows scaled by the Jacobian there)."""
+    cm = compiled(eha, "closed")
+    _, F, J = _solver(cm)
+    w = np.concatenate([np.asarray(op.x_scaled, float), np.asarray(op.z_scaled, float)])
+    pv = np.asarray(eha.p_values, float)
+    vs = op.v / eha.x_scale()[cm.ix]
+    u = np.asarray(op.u, float)
+    J0 = np.asarray(J(w, np.concatenate([u, [vs], np.ones(w.size), pv])))
+    D = 1.0 / np.maximum(np.abs(J0).max(axis=1), 1e-12)
+    return float(np.max(np.abs(np.asarray(F(w, np.concatenate([u, [vs], D, pv]))))))
 
 
 def trim(
