@@ -1,6 +1,6 @@
 """ehsvctl: servovalve laws, EHA test bench and loop design with CasADi and python-control."""
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from ._version import __version__  # the one source (pyproject reads it there)
 from .characterise import Characterisation, characterise
@@ -62,6 +62,8 @@ _LAZY.update(dict.fromkeys(("monitor", "MonitorResult"), "ehsvctl.twin.monitor")
 # Digital-twin calibration (ehsvctl.twin; scipy.optimize on first use).
 _LAZY.update(dict.fromkeys(("fit", "Calibration", "MapData", "SeriesData"), "ehsvctl.twin"))
 __all__ += list(_LAZY)
+
+from typing import TYPE_CHECKING  # noqa: E402
 
 if TYPE_CHECKING:
     # the lazy names as type checkers see them (tests/test_types.py keeps this

@@ -10,7 +10,7 @@ import reprlib
 
 import numpy as np
 
-__all__ = ["require", "require_like", "array"]
+__all__ = ["require", "array"]
 
 _repr = reprlib.Repr()
 _repr.maxstring = 40
@@ -20,14 +20,6 @@ _repr.maxother = 40
 def require(name: str, value, types, what: str):
     """``value`` if it is an instance of ``types``, else TypeError naming ``name``."""
     if not isinstance(value, types):
-        raise TypeError(f"{name}={_repr.repr(value)} must be {what}, not {type(value).__name__}")
-    return value
-
-
-def require_like(name: str, value, attrs: tuple[str, ...], what: str):
-    """``value`` if it has every attribute in ``attrs`` (the duck type of a
-    class a module must not import), else TypeError naming ``name``."""
-    if not all(hasattr(value, a) for a in attrs):
         raise TypeError(f"{name}={_repr.repr(value)} must be {what}, not {type(value).__name__}")
     return value
 

@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from .. import guard, plausibility
-from .._args import array, require, require_like
+from .._args import array, require
 from .._params import finite_number
 from ..errors import BudgetExceeded, SimulationError
 from . import integrators as ig
@@ -108,8 +108,9 @@ def simulate(
     t_call = time.perf_counter()
     from .scenario import Scenario
 
-    # the model (which calls this from EHA.simulate) is checked by what is used
-    require_like("eha", eha, ("initial_state", "p_values", "name"), "an ehsvctl.EHA")
+    # the model (EHA.simulate calls this) is checked by what is used, not imported
+    if not all(hasattr(eha, a) for a in ("initial_state", "p_values", "name")):
+        require("eha", eha, (), "an ehsvctl.EHA")  # no type passes: the TypeError
     require("scenario", scenario, Scenario, "an ehsvctl.Scenario (seed_scenario(), from_toml)")
     dt = finite_number("dt", dt, "s")
     if t_end is not None:

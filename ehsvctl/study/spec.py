@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -72,9 +72,25 @@ _STUDY_KEYS = {
 _BASE_KEYS = {"study", "factors", "eha", "valve_params", "scenario", "operating_points"}
 
 
-def _top_keys() -> set[str]:
-    """The spec's tables: the engine's and the plug-ins' (``[monitor]``)."""
-    return _BASE_KEYS | {t for p in plugins.plugins() for t in p.tables}
+class _Live:
+    """A set of names looked up when used (``in``, iteration, ``set - it``): the
+    engine's and the registered plug-ins' (one may register after this import)."""
+
+    def __init__(self, names: Callable[[], Iterable[str]]):
+        self._names = names
+
+    def __contains__(self, name: object) -> bool:
+        return name in set(self._names())
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(tuple(self._names()))
+
+    def __rsub__(self, other: Iterable[str]) -> set[str]:
+        return set(other) - set(self._names())
+
+
+#: the spec's tables: the engine's and the plug-ins' (``[monitor]``)
+_TOP_KEYS = _Live(lambda: _BASE_KEYS | {t for p in plugins.plugins() for t in p.tables})
 
 
 @dataclass(frozen=True)
@@ -124,10 +140,9 @@ class StudySpec:
         """Validate a parsed spec; errors name the key (``[study] samples``...)."""
         from .metrics import check_metrics
 
-        top = _top_keys()
-        bad = sorted(set(data) - top)
+        bad = sorted(set(data) - _TOP_KEYS)
         if bad:
-            raise ValueError(f"unknown table(s) {', '.join(bad)}; allowed: {sorted(top)}")
+            raise ValueError(f"unknown table(s) {', '.join(bad)}; allowed: {sorted(_TOP_KEYS)}")
         st = data.get("study")
         if not isinstance(st, Mapping):
             raise ValueError("no [study] table (valve, method, samples, seed, metrics)")
@@ -233,8 +248,7 @@ class StudySpec:
     @property
     def model_factors(self) -> tuple[str, ...]:
         """Factors that are EHA or valve-law parameters (free in the model)."""
-        not_model = _not_model()
-        return tuple(n for n in self.factor_names if n not in not_model)
+        return tuple(n for n in self.factor_names if n not in _NOT_MODEL)
 
     def table(self, name: str) -> Any:
         """A plug-in's parsed table (``"monitor"``: the twin's), None if absent."""
@@ -288,9 +302,10 @@ class StudySpec:
         return seed_scenario() if self.scenario is None else Scenario.from_dict(self.scenario)
 
 
-def _not_model() -> tuple[str, ...]:
-    """Factors that are no model parameters: multipliers and the plug-ins' factors."""
-    return (*SCENARIO_FACTORS, *plugins.categorical_names(), *plugins.plugin_factor_names())
+#: factors that are no model parameters: the multipliers and the plug-ins' factors
+_NOT_MODEL = _Live(
+    lambda: (*SCENARIO_FACTORS, *plugins.categorical_names(), *plugins.plugin_factor_names())
+)
 
 
 def _valves(v) -> tuple[str, ...]:
@@ -340,8 +355,6 @@ def _check_factor_names(factors, valves, eha, valve_params):
     from ..eha import EHA
     from ..eha.parametric import free_names
 
-    not_model = _not_model()
-    others = (*plugins.categorical_names(), *plugins.plugin_factor_names())
     for law in valves:
         try:
             model = EHA(law, valve_params=valve_params, **eha)
@@ -349,14 +362,14 @@ def _check_factor_names(factors, valves, eha, valve_params):
             raise ValueError(f"[eha]/[valve_params] for valve {law}: {exc}") from None
         allowed = free_names(model)
         for f in factors:
-            if f.name in not_model:
+            if f.name in _NOT_MODEL:
                 continue
             if f.name not in allowed:
                 raise ValueError(
                     f"[factors] {f.name}: unknown factor for valve law {law}; allowed: "
                     f"{', '.join(sorted(allowed))}, the scenario multipliers "
                     f"{', '.join(SCENARIO_FACTORS)} and the factors "
-                    f"{', '.join(others)}"
+                    f"{', '.join((*plugins.categorical_names(), *plugins.plugin_factor_names()))}"
                 )
 
 
