@@ -71,6 +71,7 @@ __all__ = [
     "output_dir",
     "recover",
     "write_text",
+    "save_csv",
     "write_csv",
     "read_csv",
     "csv_units",
@@ -412,4 +413,24 @@ def write_text(path: str | Path, text: str, force: bool = False) -> Path:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return path
+
+
+def save_csv(
+    path: str | Path,
+    df,
+    units: dict[str, str],
+    force: bool = False,
+    float_format: str | None = None,
+) -> Path:
+    """Write one table as ``path`` (plain CSV) and its CSVW units sidecar beside it,
+    both or neither (:func:`write_csv` through an output set of the folder); an
+    existing file needs ``force`` (:class:`OutputExists` otherwise)."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path} is a directory; give a file path")
+    if not path.parent.is_dir():
+        raise ValueError(f"directory {path.parent} does not exist; create it first")
+    with output_dir(path.parent, [path.name], force=force) as tmp:
+        write_csv(df, tmp / path.name, units, float_format=float_format)
     return path

@@ -221,3 +221,22 @@ def test_a_csvs_sidecar_is_part_of_its_output_set(tmp_path):
     with output_dir(out, ["r.csv"], force=True) as tmp:  # a CSV without units now
         (tmp / "r.csv").write_text("a\n1\n")
     assert sorted(p.name for p in out.iterdir()) == ["r.csv"]  # no stale sidecar
+
+
+def test_save_csv_writes_the_table_and_its_units_both_or_neither(tmp_path):
+    import pandas as pd
+
+    from ehsvctl.io import OutputExists, read_csv, save_csv
+
+    f = save_csv(tmp_path / "rows.csv", _table(), UNITS)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rows.csv", "rows.csv-metadata.json"]
+    assert read_csv(f).attrs["units"] == UNITS and list(pd.read_csv(f).columns) == list(UNITS)
+    with pytest.raises(OutputExists, match="would overwrite rows.csv"):
+        save_csv(f, _table().head(1), UNITS)
+    assert len(pd.read_csv(f)) == 3  # kept
+    with pytest.raises(ValueError, match="no unit for column"):  # nothing half-written
+        save_csv(f, _table(), dict(model="-"), force=True)
+    assert len(pd.read_csv(f)) == 3 and read_csv(f).attrs["units"] == UNITS
+    save_csv(f, _table().head(1), UNITS, force=True)
+    assert len(pd.read_csv(f)) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rows.csv", "rows.csv-metadata.json"]
