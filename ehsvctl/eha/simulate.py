@@ -106,10 +106,11 @@ def simulate(
         and budget).  Ctrl-C raises KeyboardInterrupt, also inside SUNDIALS.
     """
     t_call = time.perf_counter()
-    from .model import EHA
     from .scenario import Scenario
 
-    require("eha", eha, EHA, "an ehsvctl.EHA")
+    # the model (EHA.simulate calls this) is checked by what is used, not imported
+    if not all(hasattr(eha, a) for a in ("initial_state", "p_values", "name")):
+        require("eha", eha, (), "an ehsvctl.EHA")  # no type passes: the TypeError
     require("scenario", scenario, Scenario, "an ehsvctl.Scenario (seed_scenario(), from_toml)")
     dt = finite_number("dt", dt, "s")
     if t_end is not None:

@@ -16,10 +16,10 @@
 
 Factors ``scenario.com``, ``scenario.load`` and ``scenario.psr`` multiply every
 value of that scenario timeline (the supply/load envelope).  Categorical
-factors ``scenario``, ``fault`` and ``twin`` take ``levels`` of names (a
-scenario family member, a fault ``NAME:SEVERITY@ONSET``, a twin law), with
-``fault.severity`` and ``fault.onset`` as numeric factors of bare fault names
-(:mod:`.categorical`); monitor metrics and ``[monitor]``: :mod:`.monitoring`.
+factors take ``levels`` of names (:mod:`.categorical`); they, their numeric
+companions and extra tables come from plug-ins (:mod:`ehsvctl.plugins`): the
+twin's ``scenario``, ``fault``, ``twin``, ``fault.severity``/``fault.onset``
+and ``[monitor]`` (:mod:`ehsvctl.twin.study`).
 
 Optional: ``[study]`` keys ``solver``, ``rtol``, ``atol``, ``dt``, ``chunk``,
 ``second_order`` (Sobol), ``levels`` (Morris grid), ``pareto`` (two metrics);
@@ -34,18 +34,17 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .. import plugins
 from .._params import load_toml
-from .categorical import CATEGORICAL, FAULT_FACTORS
 from .factors import DISTS, Factor, OperatingPointSpec, _num
 
 if TYPE_CHECKING:
     from ..eha import Scenario
-    from .monitoring import MonitorSpec
 
 
 __all__ = ["StudySpec", "Factor", "OperatingPointSpec", "METHODS", "DISTS"]
@@ -70,7 +69,28 @@ _STUDY_KEYS = {
     "levels",
     "pareto",
 }
-_TOP_KEYS = {"study", "factors", "eha", "valve_params", "scenario", "operating_points", "monitor"}
+_BASE_KEYS = {"study", "factors", "eha", "valve_params", "scenario", "operating_points"}
+
+
+class _Live:
+    """A set of names looked up when used (``in``, iteration, ``set - it``): the
+    engine's and the registered plug-ins' (one may register after this import)."""
+
+    def __init__(self, names: Callable[[], Iterable[str]]):
+        self._names = names
+
+    def __contains__(self, name: object) -> bool:
+        return name in set(self._names())
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(tuple(self._names()))
+
+    def __rsub__(self, other: Iterable[str]) -> set[str]:
+        return set(other) - set(self._names())
+
+
+#: the spec's tables: the engine's and the plug-ins' (``[monitor]``)
+_TOP_KEYS = _Live(lambda: _BASE_KEYS | {t for p in plugins.plugins() for t in p.tables})
 
 
 @dataclass(frozen=True)
@@ -101,7 +121,8 @@ class StudySpec:
     second_order: bool = False
     levels: int = 4
     pareto: tuple[str, ...] = ()
-    monitor: MonitorSpec | None = None
+    #: the plug-ins' parsed tables, (name, value) pairs (:meth:`table`)
+    tables: tuple[tuple[str, Any], ...] = ()
     source: str = ""
 
     # -- construction -------------------------------------------------------------
@@ -159,9 +180,8 @@ class StudySpec:
                 raise ValueError("[scenario] must be a table (the bench's format)")
             Scenario.from_dict(scenario, where=" in [scenario]")
             scenario = dict(scenario)
-        from .categorical import check_factors
-
-        check_factors(factors, scenario)
+        for p in plugins.plugins():
+            p.check(factors, scenario)
         ops = data.get("operating_points", [])
         if not isinstance(ops, list):
             raise ValueError("operating_points must be an array of tables [[operating_points]]")
@@ -192,9 +212,9 @@ class StudySpec:
                 raise ValueError(
                     f"[study] pareto = {list(pareto)}: give two of the study's metrics"
                 )
-        from .monitoring import monitor_of
-
-        monitor = monitor_of(data, metrics, factors, dt)
+        tables: dict[str, Any] = {}
+        for p in plugins.plugins():
+            tables.update(p.parse(data, metrics, factors, dt))
         return cls(
             valves=valves,
             method=method,
@@ -215,7 +235,7 @@ class StudySpec:
             second_order=second,
             levels=levels,
             pareto=pareto,
-            monitor=monitor,
+            tables=tuple(tables.items()),
             source=source,
         )
 
@@ -230,10 +250,9 @@ class StudySpec:
         """Factors that are EHA or valve-law parameters (free in the model)."""
         return tuple(n for n in self.factor_names if n not in _NOT_MODEL)
 
-    @property
-    def faulted(self) -> bool:
-        """The plant runs through fault injection (a fault factor or the monitor)."""
-        return "fault" in self.factor_names or self.monitor is not None
+    def table(self, name: str) -> Any:
+        """A plug-in's parsed table (``"monitor"``: the twin's), None if absent."""
+        return dict(self.tables).get(name)
 
     def to_dict(self) -> dict[str, Any]:
         """The spec as TOML-shaped data (round-trips through :meth:`from_dict`)."""
@@ -265,8 +284,8 @@ class StudySpec:
             d["scenario"] = dict(self.scenario)
         if self.operating_points:
             d["operating_points"] = [vars(o).copy() for o in self.operating_points]
-        if self.monitor is not None:
-            d["monitor"] = self.monitor.to_dict()
+        for name, value in self.tables:
+            d[name] = value.to_dict()
         return d
 
     def inert_factors(self) -> list[tuple[str, str]]:
@@ -298,7 +317,10 @@ class StudySpec:
         return seed_scenario() if self.scenario is None else Scenario.from_dict(self.scenario)
 
 
-_NOT_MODEL = (*SCENARIO_FACTORS, *CATEGORICAL, *FAULT_FACTORS)
+#: factors that are no model parameters: the multipliers and the plug-ins' factors
+_NOT_MODEL = _Live(
+    lambda: (*SCENARIO_FACTORS, *plugins.categorical_names(), *plugins.plugin_factor_names())
+)
 
 
 def _valves(v) -> tuple[str, ...]:
@@ -362,7 +384,7 @@ def _check_factor_names(factors, valves, eha, valve_params):
                     f"[factors] {f.name}: unknown factor for valve law {law}; allowed: "
                     f"{', '.join(sorted(allowed))}, the scenario multipliers "
                     f"{', '.join(SCENARIO_FACTORS)} and the factors "
-                    f"{', '.join(CATEGORICAL + FAULT_FACTORS)}"
+                    f"{', '.join((*plugins.categorical_names(), *plugins.plugin_factor_names()))}"
                 )
 
 
