@@ -95,11 +95,12 @@ def test_free_pressure_feedback_equals_the_plain_actuator(compressible):
     sc = ehsvctl.Scenario.from_dict(SHORT)
     pm = ParametricEHA(ehsvctl.EHA("C5", compressible=compressible), ["k_pf", "w_pf"])
     assert pm.inert() == ()
+    tight = dict(rtol=1e-9, atol=1e-11)  # two graphs of one model: only round-off apart
     for vals in (dict(k_pf=6e-10, w_pf=40.0), dict(k_pf=0.0, w_pf=50.0)):
-        got = pm.simulate(vals, sc)
-        ref = ehsvctl.EHA("C5", compressible=compressible, **vals).simulate(sc)
-        assert np.max(np.abs(got["x"] - ref["x"])) < 1e-6  # both within the solver's tolerance
-        assert np.max(np.abs(got["p12"] - ref["p12"])) < 1e3
+        got = pm.simulate(vals, sc, **tight)
+        ref = ehsvctl.EHA("C5", compressible=compressible, **vals).simulate(sc, **tight)
+        assert np.max(np.abs(got["x"] - ref["x"])) < 1e-8
+        assert np.max(np.abs(got["p12"] - ref["p12"])) < 1e-6 * np.max(np.abs(ref["p12"]))
     # the feedback changes the run: the comparison above can fail
     a, b = pm.simulate(dict(k_pf=9e-10), sc), pm.simulate(dict(k_pf=0.0), sc)
     assert np.max(np.abs(a["x"] - b["x"])) > 1e-5

@@ -287,7 +287,7 @@ def run_cost_s(spec: StudySpec, law: str) -> float:
     plant = per * spec.get_scenario().t_end / 1.2
     kinds = {METRICS[m].kind for m in spec.metrics if m in METRICS}
     linear = _LINEAR_POINT_S * len(spec.operating_points or (None,)) if "linear" in kinds else 0.0
-    monitor = 2.0 * _RUN_S["sundials"]["law"] if spec.monitor is not None else 0.0
+    monitor = 2.0 * _RUN_S["sundials"]["law"] if "monitor" in kinds else 0.0
     return plant + linear + monitor
 
 

@@ -20,6 +20,7 @@ import zipfile
 from importlib import resources
 from pathlib import Path
 
+from ._fmi import FMI_ERROR, fmi_headers
 from ._signals import INPUTS
 from .harness import c_compiler
 
@@ -28,12 +29,10 @@ __all__ = ["build_importer", "run_importer", "H_RK4", "FMI_ERROR"]
 #: RK4 step [s]: explicit, so below the stiff modes' stability limit (the spool
 #: end-stop and the friction at stick, ~1e4-1e5 1/s); 1.2 s of the seed take ~1 s
 H_RK4 = 1e-5
-FMI_ERROR = 3  # fmi3Error in fmi3Status
 
 
 def build_importer(directory, cc: str | None = None) -> Path:
     """Compile ``fmi3_importer`` into ``directory``; ValueError without a compiler."""
-    from .fmu import fmi_headers
 
     cc = cc or c_compiler()
     if cc is None:
@@ -71,7 +70,7 @@ def run_importer(path, scenario, dt=1e-3, h=H_RK4, params=None, exe=None):
     """
     import pandas as pd
 
-    from .export import scenario_csv
+    from .replay import scenario_csv
 
     with tempfile.TemporaryDirectory(prefix="ehsvctl-fmi-") as tmp:
         d = Path(tmp)

@@ -46,6 +46,7 @@ import numpy as np
 
 from ..metrics import nrmse
 from . import ccode
+from ._fmi import _fmpy, fmi_headers  # fmi_headers: public here too
 from ._signals import INPUTS, STATE_UNITS
 from ._signals import OUTPUTS as _OUT
 
@@ -66,25 +67,6 @@ _BASE = {
 }
 _BASE_NAMES = ("kg", "m", "s", "A", "rad")
 _SIGNALS = ("x", "v", "xs", "p12")  # the checked outputs
-
-
-def _fmpy():
-    try:
-        import fmpy
-    except ImportError:
-        raise ValueError(
-            "FMU export and checks need FMPy (its FMI 3 headers, validate_fmu and "
-            "simulate_fmu): pip install 'ehsvctl[fmu]'"
-        ) from None
-    return fmpy
-
-
-def fmi_headers() -> str:
-    """Directory of the FMI 3 headers shipped with FMPy (``fmpy/c-code``)."""
-    d = Path(_fmpy().__file__).parent / "c-code"
-    if not (d / "fmi3Functions.h").exists():
-        raise ValueError(f"FMPy's FMI 3 headers are missing in {d}; reinstall fmpy")
-    return str(d)
 
 
 def unit_exponents(unit: str) -> tuple[int, ...]:
@@ -347,7 +329,7 @@ def check_fmu(path, eha, scenario, output_interval=1e-3, start_values=None, tol=
     1 ms on a ramp scenario) that is FMPy's, not the FMU's.
     """
     from . import fmi_importer
-    from .export import CHECK_TOL, judge
+    from .checks import CHECK_TOL, judge
     from .harness import c_compiler
 
     tol = dict(CHECK_TOL["fmu"] if tol is None else tol)
@@ -398,7 +380,7 @@ def probe_failures(p: dict) -> list[str]:
         bad.append("a declared variable could not be read")
     if not p["time_ok"] or p["time_at_start"] != 0.0 or p["time_mismatch"]:
         bad.append("time is not served as set by fmi3SetTime")
-    from .fmi_importer import FMI_ERROR
+    from ._fmi import FMI_ERROR
 
     if any(s != FMI_ERROR for s in [*p["bad_get"], *p["bad_set"], p["set_time"], p["short_get"]]):
         bad.append("an undeclared value reference or a short array was not refused")
