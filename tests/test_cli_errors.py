@@ -19,6 +19,7 @@ from __future__ import annotations
 import os
 import pathlib
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -726,14 +727,89 @@ def _start(args, cwd):
     )
 
 
-def _interrupt(proc, after):
-    time.sleep(after)
+def _descendants(pid):
+    """Processes below ``pid`` (from /proc), nearest first."""
+    children = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as fh:
+                    ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue  # gone meanwhile
+            children.setdefault(ppid, []).append(int(d))
+    out, todo = [], [pid]
+    while todo:
+        for c in children.get(todo.pop(0), []):
+            out.append(c)
+            todo.append(c)
+    return out
+
+
+def _catches(pid, signum):
+    """True once process ``pid`` has its own handler for ``signum`` (SigCgt)."""
+    with open(f"/proc/{pid}/status") as fh:
+        for line in fh:
+            if line.startswith("SigCgt:"):
+                return bool(int(line.split()[1], 16) >> (signum - 1) & 1)
+    return False
+
+
+def _maps(pid, name):
+    try:
+        with open(f"/proc/{pid}/maps") as fh:
+            return name in fh.read()
+    except OSError:
+        return False
+
+
+def _wait_for(proc, what, ready, timeout=600.0):
+    """Poll the child's state until ``ready()``: a marker, not a guess of how long
+    its imports take (at a load of 20 on 2 cores they take tens of seconds)."""
+    end = time.monotonic() + timeout
+    while not ready():
+        if proc.poll() is not None:
+            pytest.fail(
+                f"the command ended ({proc.returncode}) before {what}: {proc.stderr.read()}"
+            )
+        if time.monotonic() > end:
+            proc.kill()
+            pytest.fail(f"no {what} after {timeout:g} s")
+        time.sleep(0.005)
+
+
+def _in_command(proc, where):
+    """Wait until the supervisor handles SIGTERM (its SIGINT handler is set just
+    before) and its forked command is ``where``: in SUNDIALS (the CVODES/IDAS
+    plugin loaded: the integrator exists, the 200 s scenario is integrating) or
+    in gcc (a process below the command: the compiler's shell under
+    ``system()``).  Returns the command's pid."""
+    pid = []
+
+    def ready():
+        if not _catches(proc.pid, signal.SIGTERM):
+            return False
+        below = _descendants(proc.pid)
+        if not below:
+            return False
+        cmd = below[0]
+        pid[:] = [cmd]
+        if where == "gcc":
+            return bool(_descendants(cmd))
+        return _maps(cmd, "libcasadi_integrator_cvodes") or _maps(cmd, "libcasadi_integrator_idas")
+
+    _wait_for(proc, f"the command {where}", ready)
+    return pid[0]
+
+
+def _interrupt(proc):
     proc.send_signal(signal.SIGINT)
     t0 = time.monotonic()
-    out, err = proc.communicate(timeout=60)
+    out, err = proc.communicate(timeout=120)
     return proc.returncode, err, time.monotonic() - t0
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 @pytest.mark.parametrize(
     "args, where",
     [
@@ -742,19 +818,28 @@ def _interrupt(proc, after):
     ],
     ids=["in-sundials", "in-gcc"],
 )
-def test_sigint_ends_the_command_with_130_and_writes_nothing(tmp_path, args, where):
-    """Ctrl-C while IDAS integrates a 200 s scenario, or while gcc compiles the
-    JIT model: exit 130, one line, no OUT, nothing in the working directory, the
-    child's scratch directory removed."""
+def test_sigint_ends_the_command_with_130_and_writes_nothing(
+    tmp_path, tmp_path_factory, monkeypatch, args, where
+):
+    """Ctrl-C while CVODES integrates a 200 s scenario, or while gcc compiles the
+    JIT model (the signal sent once the child is there, read from /proc): exit
+    130, one line, no OUT, nothing in the working directory, the scratch
+    directories of the supervisor and of its command removed."""
     from ehsvctl import _scratch
 
+    if where == "gcc" and shutil.which("gcc") is None:
+        pytest.skip("no gcc")
+    # an empty compiled-library cache: the JIT build must run gcc in this command
+    monkeypatch.setenv("EHSVCTL_CACHE_DIR", str(tmp_path_factory.mktemp("jit")))
+    monkeypatch.delenv("EHSVCTL_NO_SUPERVISE", raising=False)
     (tmp_path / "long.toml").write_text(LONG_SCENARIO)
     proc = _start(["bench", "--out", "o", "--no-progress", *args], tmp_path)
-    code, err, took = _interrupt(proc, 2.0)
+    cmd = _in_command(proc, where)
+    code, err, took = _interrupt(proc)
     assert code == 130, err
     assert err.strip().splitlines()[-1] == "ehsvctl: interrupted", err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.toml"]
-    left = [d for d in _scratch._base().iterdir() if _scratch._pid_of(d) == proc.pid]
+    left = [d for d in _scratch._base().iterdir() if _scratch._pid_of(d) in (proc.pid, cmd)]
     assert not left
     # (the 2 s bound is measured by benchmarks/robustness.py, not asserted here)
     print(f"{where}: stopped {took:.2f} s after SIGINT")
@@ -765,11 +850,14 @@ def test_parent_kills_a_command_that_ignores_its_budget(tmp_path):
     past --max-time plus the grace: the parent kills it, one line, exit 2."""
     code = textwrap.dedent(
         """
-        import signal, sys, time
+        import os, signal, sys, time
         from ehsvctl.cli import _supervise
         _supervise.GRACE = (0.0, 0.3)
+        # blocked in the command's child as it is forked, whatever the load: a
+        # signal that came before the block would end it another way
+        os.register_at_fork(after_in_child=lambda: signal.pthread_sigmask(
+            signal.SIG_BLOCK, {signal.SIGINT, signal.SIGALRM}))
         def stuck(argv):
-            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGALRM})
             time.sleep(60)
             return 0
         sys.exit(_supervise.supervised(["bench", "--max-time", "0.2"], stuck))
@@ -852,9 +940,16 @@ def test_the_supervisor_leaves_the_same_way(tmp_path):
 def test_a_reader_that_goes_away_is_not_a_failure(tmp_path):
     """``ehsvctl params --toml | head -0``: the reader closes stdout before the
     command writes.  Quiet exit 141 (what a shell reports for SIGPIPE), not the
-    failure line 'ehsvctl: error: Broken pipe' with exit 2."""
-    proc = _start(["params", "--toml"], tmp_path)
-    proc.stdout.close()
+    failure line 'ehsvctl: error: Broken pipe' with exit 2.  The reader is gone
+    before the command starts (not a race with its imports)."""
+    r, w = os.pipe()
+    os.close(r)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ehsvctl", "params", "--toml"],
+        cwd=tmp_path, env=dict(os.environ, PYTHONDONTWRITEBYTECODE="1"),
+        stdout=w, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    os.close(w)
     err = proc.stderr.read()
     assert proc.wait(timeout=60) == 141, err
     assert err == ""

@@ -506,44 +506,5 @@ def test_results_do_not_share_arrays_with_the_cache():
     assert again["com"][0] == 0.02 and abs(again["x"][-1] - 0.02) < 1e-3
 
 
-# -- independent integration path ----------------------------------------------------------
-@pytest.mark.parametrize("valve", ["C5", "HF"])
-def test_casadi_model_matches_scipy_radau_on_the_same_equations(valve):
-    """The assembled CasADi graph (scaling, force balance, restarts; IDAS DAE
-    for HF) against scipy's Radau on the physical, unscaled equations written
-    here from the components and the valve's numpy law (HF: closed form)."""
-    from scipy.integrate import solve_ivp
-
-    law = ehsvctl.valve(valve)
-    sc = seed_scenario()
-
-    def rhs(t, s, com, load, psr):
-        i_f, xs, vs, x, v, y = s
-        i = cp.control_current(com - x, P)
-        d_if, d_xs, d_vs = cp.ehsv_rhs(i, i_f, xs, vs, P)
-        p12 = law.law(xs, P.area * v, psr)
-        f = P.area * p12 - load - cp.friction_force(v, P) - cp.end_stop_force(x, v, P)
-        return [d_if, d_xs, d_vs, v, f / P.mass, cp.backlash_rate(x, y, P)]
-
-    s = np.zeros(6)
-    xs_ref = []
-    for a, b in ((0.0, 0.2), (0.2, 0.3)):
-        u = sc.inputs_at(0.5 * (a + b))
-        t_eval = np.linspace(a, b, int(round((b - a) / 1e-3)) + 1)
-        sol = solve_ivp(
-            rhs,
-            (a, b),
-            s,
-            method="Radau",
-            t_eval=t_eval,
-            rtol=1e-9,
-            atol=[1e-14, 1e-12, 1e-10, 1e-12, 1e-11, 1e-12],
-            args=(float(u["com"]), float(u["load"]), float(u["psr"])),
-        )
-        assert sol.status == 0
-        xs_ref.append(sol.y[3][:-1])
-        s = sol.y[:, -1]
-    xs_ref = np.concatenate(xs_ref + [[s[3]]])
-    res = EHA(valve).simulate(sc, t_end=0.3, rtol=1e-9, atol=1e-11)
-    assert len(res.t) == len(xs_ref)
-    np.testing.assert_allclose(res["x"], xs_ref, rtol=0, atol=1e-8)
+# -- independent integration path: tests/test_oracles.py (scipy Radau on the documented
+# equations, written there without the package's components or valve laws)
