@@ -10,20 +10,49 @@ from pathlib import Path
 import pytest
 
 # compiled libraries (ehsvctl.eha.jitcache) go to this session's own cache, also
-# for the CLI processes the tests start: nothing in the user's ~/.cache
-_JIT_CACHE = tempfile.mkdtemp(prefix="ehsvctl-test-cache-")
+# for the CLI processes the tests start: nothing in the user's ~/.cache.  The
+# pytest-xdist workers inherit the controller's environment and share its cache
+# (a library is compiled once per session; the cache is safe for concurrent
+# processes, tests/test_jitcache.py); the controller removes it at exit.
+if os.environ.get("PYTEST_XDIST_WORKER") and os.environ.get("EHSVCTL_TEST_SESSION_CACHE"):
+    _JIT_CACHE = os.environ["EHSVCTL_TEST_SESSION_CACHE"]
+else:
+    _JIT_CACHE = tempfile.mkdtemp(prefix="ehsvctl-test-cache-")
+    os.environ["EHSVCTL_TEST_SESSION_CACHE"] = _JIT_CACHE
+    atexit.register(shutil.rmtree, _JIT_CACHE, True)
 os.environ["EHSVCTL_CACHE_DIR"] = _JIT_CACHE
-atexit.register(shutil.rmtree, _JIT_CACHE, True)
 
 
 def _under_a_mutant() -> bool:
     return os.environ.get("MUTANT_UNDER_TEST", "") not in ("", "stats", "fail")
 
 
+_SHARED_SCOPES = ("module", "class", "package")
+
+
+def _group_by_shared_fixture(items):
+    """pytest-xdist (``--dist loadgroup``, pyproject.toml): the tests of a file that
+    use one of its module- or class-scoped fixtures (a tuned design, an export, a
+    bench run) go to one worker, so that fixture is built once, not once per
+    worker; every other test is handed to whichever worker is free.  Session
+    fixtures are cheap here and built once per worker."""
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        if info is None:
+            continue
+        for name in info.names_closure:
+            defs = info.name2fixturedefs.get(name, ())
+            if any(d.scope in _SHARED_SCOPES for d in defs):
+                item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
+                break
+
+
 def pytest_collection_modifyitems(config, items):
-    """Under a mutation tool, the cheapest tests first (their durations from mutmut's
-    stats pass): mutmut stops a mutant's run at its first failure, so a kill comes
-    sooner; the tests run are the same.  A no-op in ordinary runs."""
+    """Group the tests that share a costly fixture (above).  Under a mutation tool,
+    also the cheapest tests first (their durations from mutmut's stats pass):
+    mutmut stops a mutant's run at its first failure, so a kill comes sooner; the
+    tests run are the same."""
+    _group_by_shared_fixture(items)
     if not _under_a_mutant():
         return
     try:

@@ -3,6 +3,8 @@ pre-commit hooks pinned like the test extra."""
 
 import importlib.metadata
 import re
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -67,3 +69,25 @@ def test_pre_commit_runs_the_pinned_ruff_and_mypy():
     assert hooked == {pins["ruff"]}, (hooked, pins["ruff"])
     for hook in ("ruff check", "ruff format", "python -m mypy"):
         assert f"entry: {hook}" in cfg, hook
+
+
+def test_ci_runs_the_readme_command_and_a_run_without_tests_fails():
+    """.ci/run is the README's install-and-test line under ``set -e``, with nothing
+    after it that could hide pytest's exit code; and pytest, with this project's
+    options (pytest-xdist workers), exits 5 when it collects no test, so an empty
+    or mis-configured run fails CI instead of passing silently."""
+    ci = (ROOT / ".ci" / "run").read_text()
+    readme = (ROOT / "README.md").read_text()
+    line = next(s for s in readme.splitlines() if s.endswith("-m pytest -q"))
+    assert line in ci.splitlines(), line
+    assert "set -euo pipefail" in ci.splitlines()
+    after = ci.split(line, 1)[1]
+    assert after.strip() == "", after  # pytest's code is the script's code
+    r = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-c",
+         str(ROOT / "pyproject.toml"), "--rootdir", str(ROOT), "-k", "no_test_has_this_name",
+         str(ROOT / "tests" / "test_project.py")],
+        cwd=ROOT, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    # (4, a usage error, if pytest-xdist were missing: -n comes from addopts)
+    assert r.returncode == 5, r.stdout + r.stderr

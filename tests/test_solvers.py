@@ -11,7 +11,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from ehsvctl import EHA, EHAParams, SimulationError, seed_scenario
+from ehsvctl import EHA, VALVE_MODELS, EHAParams, SimulationError, seed_scenario
 from ehsvctl.eha import integrators as ig
 
 SC = seed_scenario()
@@ -162,21 +162,57 @@ def test_rosenbrock_compressible_hf_runs_and_agrees():
     assert np.max(np.abs(ros["x"] - auto["x"])) < 1e-6
 
 
-def test_rosenbrock_completes_the_hf_robustness_grid():
-    """HF (smooth orifices) passes the issue's full 3^4 grid with Rosenbrock too."""
+#: the robustness grid's factors (tests/test_robustness.py): mass, dry friction,
+#: loop gain, P_SR, as multiples of the defaults; its corners are the extremes
+GRID = ((0.1, 1, 100), (0, 1, 2), (0.5, 1, 2), (0.5, 1, 1.5))
+CORNERS = list(itertools.product(*((lv[0], lv[-1]) for lv in GRID)))
+
+
+def _grid_run(valve, mass, fric, gain, psr, **opts):
     p = EHAParams()
-    for mass, fric, gain, psr in itertools.product(
-        (0.1, 1, 100), (0, 1, 2), (0.5, 1, 2), (0.5, 1, 1.5)
-    ):
-        res = EHA(
-            "HF",
-            mass=p.mass * mass,
-            f_static=p.f_static * fric,
-            f_dynamic=p.f_dynamic * fric,
-            kp=p.kp * gain,
-        ).simulate(SC.scaled(psr=psr), solver="rosenbrock")
-        assert np.all(np.isfinite(res["x"])) and res.t[-1] == pytest.approx(1.2)
-        assert np.max(np.abs(res["xs"])) <= 1.01 * p.x_sm
+    res = EHA(
+        valve,
+        mass=p.mass * mass,
+        f_static=p.f_static * fric,
+        f_dynamic=p.f_dynamic * fric,
+        kp=p.kp * gain,
+    ).simulate(SC.scaled(psr=psr), **opts)
+    case = (valve, mass, fric, gain, psr, opts)
+    assert np.all(np.isfinite(res["x"])) and res.t[-1] == pytest.approx(1.2), case
+    assert np.max(np.abs(res["xs"])) <= 1.01 * p.x_sm, case
+    return res
+
+
+def test_rosenbrock_completes_the_corners_of_the_hf_robustness_grid():
+    """HF with Rosenbrock at the 16 extreme corners of the 3^4 grid (mass x0.1 and
+    x100, no or double friction, half or double gain, P_SR x0.5 and x1.5), where
+    the failures of the exact graph were; the whole grid is the slow pass."""
+    for case in CORNERS:
+        _grid_run("HF", *case, solver="rosenbrock")
+
+
+@pytest.mark.slow
+def test_rosenbrock_completes_the_hf_robustness_grid():
+    """HF (smooth orifices) passes the issue's full 3^4 grid with Rosenbrock too
+    (the 65 points that are not corners; those run in the default suite)."""
+    rest = [c for c in itertools.product(*GRID) if c not in CORNERS]
+    assert len(rest) == 81 - 16
+    for case in rest:
+        _grid_run("HF", *case, solver="rosenbrock")
+
+
+@pytest.mark.parametrize("valve", VALVE_MODELS)
+def test_default_solvers_complete_the_corners_of_the_robustness_grid(valve):
+    """CVODES / IDAS at the grid's 16 corners, every law, in the default suite (the
+    whole 3^4 grid per law is tests/test_robustness.py, marked slow): the run
+    completes, stays physical (current within i_rated, the stroke within a few mm
+    of its stops) and is not flagged invalid."""
+    p = EHAParams()
+    for case in CORNERS:
+        res = _grid_run(valve, *case)
+        assert np.max(np.abs(res["i"])) <= p.i_rated * (1 + 1e-9), case
+        assert p.x_min - 5e-3 < np.min(res["x"]) and np.max(res["x"]) < p.x_max + 5e-3, case
+        assert res.valid, (case, res.invalid)
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
