@@ -28,23 +28,30 @@ def _under_a_mutant() -> bool:
 
 
 _SHARED_SCOPES = ("module", "class", "package")
+#: costly session fixtures of this file: their users share one worker
+_COSTLY_SESSION = ("default_tune",)
 
 
 def _group_by_shared_fixture(items):
     """pytest-xdist (``--dist loadgroup``, pyproject.toml): the tests of a file that
     use one of its module- or class-scoped fixtures (a tuned design, an export, a
     bench run) go to one worker, so that fixture is built once, not once per
-    worker; every other test is handed to whichever worker is free.  Session
-    fixtures are cheap here and built once per worker."""
+    worker, and so do all users of a costly session fixture of this file; every
+    other test is handed to whichever worker is free."""
     for item in items:
         info = getattr(item, "_fixtureinfo", None)
         if info is None:
             continue
+        group = None
         for name in info.names_closure:
             defs = info.name2fixturedefs.get(name, ())
-            if any(d.scope in _SHARED_SCOPES for d in defs):
-                item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
+            if name in _COSTLY_SESSION and defs and defs[-1].scope == "session":
+                group = name
                 break
+            if group is None and any(d.scope in _SHARED_SCOPES for d in defs):
+                group = item.nodeid.split("::", 1)[0]
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
 
 
 def pytest_collection_modifyitems(config, items):
@@ -89,3 +96,14 @@ def _fresh_model_caches_for_a_mutant():
         clear_cache()
         _model._CACHE.clear()
     yield
+
+
+@pytest.fixture(scope="session")
+def default_tune():
+    """``tune_gain()`` with its defaults (compressible plant, P + pressure feedback,
+    nonlinear verification): the package's default design, built once per session
+    for every test that reads it (tests/test_oracles.py; a test file's own fixture
+    of this name takes precedence in that file)."""
+    from ehsvctl import tune_gain
+
+    return tune_gain()

@@ -218,3 +218,142 @@ def test_valve_laws_match_the_documented_equations_over_the_envelope(valve):
     got = law.p12(xs, q, psr)
     want = np.array([ref(a, b, c, vp) for a, b, c in zip(xs, q, psr, strict=True)])
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-3)
+
+
+# -- the tuned loop design, checked on trajectories simulated here --------------------------
+OLD_RIGID_GAIN = 7.264  # A/m: the first version's default tune (P only, rigid oil)
+
+
+@pytest.fixture(scope="module")
+def design(default_tune):
+    """The default ``tune`` design (compressible plant, P + pressure feedback;
+    tests/conftest.py): its parameters, on the compressible actuator.  Its own
+    verification record is not read here: these tests do their own."""
+    res = default_tune
+    assert res.plant == "compressible" and res.controller["k_pf"] > 0
+    return res.params.replace(compressible=True)
+
+
+def _step(params, model, height, t_end, t_step=0.01, dt=5e-4):
+    from ehsvctl import Scenario
+
+    sc = Scenario(
+        com=((0.0, 0.0), (t_step, height)), load=((0.0, 0.0),), psr=((0.0, 20e6),),
+        t_end=t_end, x0=0.0,
+    )  # fmt: skip
+    r = EHA(model, params=params).simulate(sc, dt=dt)
+    after = r.t >= t_step
+    return r.t[after], np.asarray(r["x"])[after]
+
+
+def _envelope(t, x, height):
+    """The oscillation of x about its final value, read off the trajectory: the
+    extrema of the error (where its slope changes sign) above 0.2 % of the step,
+    the slope of log|extremum| against time (< 0: it decays), and the
+    peak-to-peak of x over the last fifth of the window about its straight-line
+    trend (what still oscillates, not what creeps: HF's leaky overlap creeps)."""
+    e = x - x[-1]
+    de = np.diff(e)
+    k = np.nonzero(de[:-1] * de[1:] < 0)[0] + 1
+    k = k[np.abs(e[k]) > 2e-3 * abs(height)]
+    slope = np.polyfit(t[k], np.log(np.abs(e[k])), 1)[0] if k.size >= 3 else -np.inf
+    tail = t >= t[0] + 0.8 * (t[-1] - t[0])
+    tt, xt = t[tail], x[tail]
+    ptp = float(np.ptp(xt - np.polyval(np.polyfit(tt, xt, 1), tt)))
+    return slope, ptp, k.size
+
+
+@pytest.mark.parametrize("model", ["C5", "HF"])
+def test_tuned_design_steps_settle_on_the_compressible_actuator(design, model):
+    """Replaces reading the tuner's own verification record for its steps: a
+    0.2 mm and a 10 mm command step of the compressible EHA carrying the tuned
+    kp, k_pf, w_pf, simulated here; any oscillation's extrema shrink, what is
+    left of it over the last fifth of the window is within 2 % of the step, and
+    the jack is within 10 % of the command (measured: C5 within 0.6 %; HF 4.8 %
+    after the 0.2 mm step, its leaky overlap still creeping)."""
+    for height, t_end in ((2e-4, 0.6), (1e-2, 0.8)):
+        t, x = _step(design, model, height, t_end)
+        slope, tail, n = _envelope(t, x, height)
+        assert slope < 0, (model, height, slope, n)
+        assert tail <= 0.02 * height, (model, height, tail)
+        assert abs(x[-1] - height) < 0.1 * height, (model, height, x[-1])
+
+
+def test_the_step_check_catches_the_old_rigid_gain():
+    """The same check on what it must refuse: 7.264 A/m, P only, tuned on rigid
+    oil, on the compressible C5 grows an oscillation after a 0.1 mm step."""
+    params = EHAParams(kp=OLD_RIGID_GAIN, compressible=True)
+    t, x = _step(params, "C5", 1e-4, 0.4)
+    slope, tail, n = _envelope(t, x, 1e-4)
+    assert n >= 3 and slope > 0 and tail > 0.02 * 1e-4
+
+
+def _dwell(eha, x_op, a, w, settle, periods=4, per=64):
+    """Steady sine response of x to com = x_op + a sin(w t), fitted here by least
+    squares over the last ``periods`` periods (sin, cos, offset, drift): the
+    complex amplitude ratio X / a."""
+    from ehsvctl import Scenario
+
+    T = 2 * np.pi / w
+    t_end = settle + periods * T
+    n = int(np.ceil(t_end / T * per))
+    t = np.linspace(0.0, t_end, n + 1)
+    sc = Scenario.from_series(t, x_op + a * np.sin(w * t), 0.0, 20e6, x0=x_op)
+    r = eha.simulate(sc, dt=T / per, rtol=1e-9, atol=1e-11)
+    keep = r.t >= t_end - periods * T - 1e-12
+    tt, xx = r.t[keep], np.asarray(r["x"])[keep] - x_op
+    basis = np.column_stack([np.sin(w * tt), np.cos(w * tt), np.ones_like(tt), tt - tt[0]])
+    (s, c, _, _), *_ = np.linalg.lstsq(basis, xx, rcond=None)
+    return complex(s, c) / a
+
+
+def _visible_poles(G, tol=1e-6):
+    """Poles of the modes com reaches and x sees (the play's load side, which x
+    never sees, dropped): eigenvalues whose unit right eigenvector shows in C and
+    whose left one is driven by B, relative to the best seen and driven mode
+    (the states are in SI units: m beside Pa)."""
+    from scipy.linalg import eig
+
+    lam, left, right = eig(G.A, left=True, right=True)
+    seen = np.abs(G.C @ right).ravel()
+    driven = np.abs(left.conj().T @ G.B).ravel()
+    return lam[(seen > tol * seen.max()) & (driven > tol * driven.max())]
+
+
+@pytest.mark.parametrize("model", ["C5", "HF"])
+def test_tuned_design_sine_dwell_matches_its_linearisation(design, model):
+    """Replaces reading the tuner's sine-dwell record: 10 um dwells of the
+    nonlinear compressible EHA with the tuned controller (dry friction removed:
+    its regularised stick would set so small a dwell, docs/linearisation.md),
+    simulated and fitted here, against the EHA's AD linearisation com -> x at the
+    hold point, at 0.2, 1 and 3 times the closed-loop bandwidth (python-control's)
+    and at the hydraulic pole pair (damping below 0.7): within 1 dB and 5 deg.  A
+    controller without the pressure feedback differs from it by more than that."""
+    import control as ct
+
+    from ehsvctl.linear import linearize, trim
+
+    p = design.replace(f_static=0.0, f_dynamic=0.0)
+    eha = EHA(model, params=p)
+    op = trim(eha, com=p.x_mid, load=0.0, psr=20e6)
+    sys = linearize(eha, op, warn=False)
+    G = sys[sys.output_labels.index("x"), sys.input_labels.index("com")]
+    poles = _visible_poles(ct.ss(G))
+    bw = float(ct.bandwidth(G))
+    osc = [q for q in poles if q.imag > 0 and -q.real / abs(q) < 0.7]
+    omega = [0.2 * bw, bw, 3.0 * bw]
+    if osc:
+        omega.append(abs(max(osc, key=lambda q: q.imag)))
+    # a transient e^-8 down; a slower mode's rest, near constant over the fit
+    # window, is taken by the fit's offset and drift terms
+    settle = float(np.clip(8.0 / min(-q.real for q in poles), 0.05, 2.0))
+    for w in omega:
+        ratio = _dwell(eha, p.x_mid, 1e-5, w, settle) / complex(G(1j * w))
+        db, deg = 20 * np.log10(abs(ratio)), np.degrees(np.angle(ratio))
+        assert abs(db) <= 1.0 and abs(deg) <= 5.0, (model, w, db, deg)
+    # the tolerance tells designs apart: P only, same kp, is another response
+    eha0 = EHA(model, params=p.replace(k_pf=0.0))
+    sys0 = linearize(eha0, trim(eha0, com=p.x_mid, load=0.0, psr=20e6), warn=False)
+    G0 = sys0[sys0.output_labels.index("x"), sys0.input_labels.index("com")]
+    far = [abs(20 * np.log10(abs(complex(G0(1j * w)) / complex(G(1j * w))))) for w in omega]
+    assert max(far) > 1.0, far
