@@ -10,6 +10,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import textwrap
 import warnings
 
@@ -179,16 +180,24 @@ os.kill(os.getpid(), signal.SIGKILL)
 """
 
 
-def test_jit_temporaries_stay_out_of_cwd_and_a_killed_process_is_swept(tmp_path):
+def test_jit_temporaries_stay_out_of_cwd_and_a_killed_process_is_swept(
+    tmp_path, tmp_path_factory, monkeypatch
+):
+    # a private temp base: any other ehsvctl process starting meanwhile (another
+    # test worker, another user of the machine) would sweep the dead child's folder
+    private = tmp_path_factory.mktemp("scratch-base")
     r = subprocess.run(
-        [sys.executable, "-c", JIT_KILLED], cwd=tmp_path, capture_output=True, text=True
-    )
+        [sys.executable, "-c", JIT_KILLED], cwd=tmp_path, capture_output=True, text=True,
+        env=dict(os.environ, TMPDIR=str(private)),
+    )  # fmt: skip
     assert r.returncode == -signal.SIGKILL, r.stderr
     d = r.stdout.strip()
+    assert d.startswith(str(private)), d
     if not os.path.isdir(d):
         pytest.skip("no working C compiler (CasADi fell back)")
     assert list(tmp_path.iterdir()) == []  # nothing in the working directory
     assert any(n.endswith((".c", ".so")) for n in os.listdir(d))
+    monkeypatch.setattr(tempfile, "tempdir", str(private))
     _scratch.sweep()  # what the next ehsvctl process does on start
     assert not os.path.exists(d)
 
