@@ -33,7 +33,7 @@ def test_chamber_rate_hand_values():
 def _lin(eha, op, loop="open"):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", LinearizationWarning)
-        return linearize(eha, op, loop=loop)
+        return linearize(eha, op, loop=loop, units="physical")
 
 
 @pytest.mark.parametrize("x0", [0.0, 0.03])

@@ -87,7 +87,7 @@ def test_all_channels_match_central_differences(law, compressible, loop):
     eha = ehsvctl.EHA(law, compressible=compressible)
     op = trim(eha, load=2000.0, v=0.03)
     assert op.flags == ()
-    sys = linearize(eha, op, loop=loop)
+    sys = linearize(eha, op, loop=loop, units="physical")
     cm = compiled(eha, loop)
     f, y = _nonlinear(eha, cm)
     x0 = op.x_scaled * cm.x_scale

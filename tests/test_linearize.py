@@ -37,7 +37,7 @@ def test_c5_entries_match_hand_derivation():
     row dv/dt = (A dP12 - dF_R - c dv)/m; physical units after unscaling."""
     eha = ehsvctl.EHA("C5", **NOFRIC)
     op = trim(eha, load=3000.0, psr=20e6)
-    sys = linearize(eha, op)
+    sys = linearize(eha, op, units="physical")
     s = {n: k for k, n in enumerate(sys.state_labels)}
     A, B, C = sys.A, sys.B, sys.C
     kx = P.area * 20e6 / (VP.xss * (1 + G)) / P.mass
@@ -64,7 +64,7 @@ def test_ad_jacobian_matches_central_differences(law):
     eha = ehsvctl.EHA(law)
     op = trim(eha, load=2000.0, v=0.03)
     assert op.flags == ()
-    sys = linearize(eha, op)
+    sys = linearize(eha, op, units="physical")
     cm = compiled(eha, "closed")
     S = cm.x_scale
 
@@ -116,8 +116,8 @@ def test_stick_point_warns_and_friction_modes_differ():
     eha = ehsvctl.EHA("C5")
     op = trim(eha, load=1000.0)
     with pytest.warns(LinearizationWarning, match="dry-friction stick"):
-        visc = linearize(eha, op)
-    reg = lin(eha, op, friction="regularised")
+        visc = linearize(eha, op, units="physical")
+    reg = lin(eha, op, friction="regularised", units="physical")
     k = visc.state_labels.index("v")
     kv = -(P.c_visc + P.area**2 * VP.gpq / (1 + G)) / P.mass
     assert visc.A[k, k] == pytest.approx(kv, rel=1e-12)

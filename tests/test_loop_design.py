@@ -12,8 +12,10 @@ actuator-input loop is composed from the plant.
 
 import itertools
 
+import control as ct
 import numpy as np
 import pytest
+from _slycot import has_slycot, no_slycot, slycot_mode  # noqa: F401 (fixture)
 
 import ehsvctl
 from ehsvctl.linear import loop_metrics, loop_transfer, trim
@@ -81,6 +83,97 @@ def test_default_tune_holds_the_specs_on_the_compressible_plant_at_every_done_wh
     assert not bad, bad
 
 
+@pytest.mark.usefixtures("slycot_mode")
+def test_default_controller_margins_are_the_same_with_and_without_slycot(default_tune):
+    """The Done-when margins of the tuned controller, read on the EHA's own
+    linearisation, hold in both of python-control's code paths."""
+    rows = _margins_at(default_tune.params)
+    assert all(np.isfinite(m.gm_db) and np.isfinite(m.pm_deg) for _w, m, _gu, _pu in rows)
+    assert all(
+        m.stable and m.gm_db >= GM - 1e-6 and m.pm_deg >= PM - 1e-6 for _w, m, _g, _p in rows
+    )
+
+
+def _c5_hold():
+    eha = ehsvctl.EHA("C5", params=ehsvctl.EHAParams(compressible=True))
+    return loop_transfer(eha, trim(eha, com=0.0, load=0.0, psr=20e6), warn=False)
+
+
+def _physical(L):
+    from ehsvctl.linear.linearize import physical_units
+
+    return physical_units(L)
+
+
+def test_c5_hold_margins_are_the_same_with_and_without_slycot():
+    """Issue 25 Done when: loop_metrics on the compressible C5 hold, slycot or not,
+    within 0.01 dB / 0.01 deg; both equal an independent reading of the margins off
+    the frequency response (brentq on the phase and gain crossings of L(jw))."""
+    from ehsvctl.linear.analysis import modal_response
+
+    L = _c5_hold()
+    with no_slycot():
+        m0 = loop_metrics(L)
+        m_phys = loop_metrics(_physical(L))  # SciPy's ss2tf copes with physical units
+    assert np.isfinite(m0.gm_db) and np.isfinite(m0.pm_deg) and 0 < m0.gm_db < 60
+    assert abs(m_phys.gm_db - m0.gm_db) < 0.01 and abs(m_phys.pm_deg - m0.pm_deg) < 0.01
+    # the frequency response alone (no polynomial): the phase crossover and |L| there
+    from scipy.optimize import brentq
+
+    H = modal_response(L)
+    ph = lambda w: np.degrees(np.angle(H(np.array([1j * w]))[0])) % 360.0 - 180.0
+    mag = lambda w: abs(H(np.array([1j * w]))[0]) - 1.0
+    w = np.logspace(0, 4, 2000)
+    a = np.abs(H(1j * w))
+    k = int(np.nonzero(a < 1.0)[0][0])
+    wc = brentq(mag, w[k - 1], w[k])
+    assert 180.0 + np.degrees(np.angle(H(np.array([1j * wc]))[0])) == pytest.approx(
+        m0.pm_deg, abs=1e-6
+    )
+    ang = np.unwrap(np.angle(H(1j * w)))
+    j = int(np.nonzero(ang < -np.pi)[0][0])
+    w180 = brentq(lambda x: ph(x) if x > w[j - 1] else ph(x), w[j - 1], w[j])
+    gm_db = -20 * np.log10(abs(H(np.array([1j * w180]))[0]))
+    assert gm_db == pytest.approx(m0.gm_db, abs=1e-6)
+    if not has_slycot():
+        pytest.skip("slycot is not installed: the slycot half cannot run")
+    m1 = loop_metrics(L)
+    assert abs(m1.gm_db - m0.gm_db) < 0.01 and abs(m1.pm_deg - m0.pm_deg) < 0.01
+    assert m1.wcg == pytest.approx(m0.wcg, rel=1e-6) and m1.wcp == pytest.approx(m0.wcp, rel=1e-6)
+
+
+@pytest.mark.usefixtures("slycot_mode")
+def test_tf_and_root_locus_are_the_loop_with_and_without_slycot():
+    """control.tf of the linearisation is L itself (on the frequency response), and
+    the root locus is the closed-loop eigenvalues of k L, in both code paths."""
+    L = _c5_hold()
+    w = np.logspace(0, 3.5, 30)
+    Ltf = ct.tf(L)
+    np.testing.assert_allclose(Ltf(1j * w), L(1j * w), rtol=1e-6)
+    A, B, C = (np.asarray(M, float) for M in (L.A, L.B, L.C))
+    gains = np.array([0.5, 1.0, 2.0])
+    rl = ct.root_locus_map(L, gains)
+    for k, row in zip(gains, rl.loci, strict=True):
+        eig = np.linalg.eigvals(A - k * B @ C)
+        got = np.sort_complex(np.asarray(row)[np.isfinite(row)])
+        want = np.sort_complex(eig)
+        np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6 * np.abs(want).max())
+
+
+def test_no_slycot_really_hides_slycot():
+    """The switch the two-way tests rely on: inside no_slycot, python-control's
+    slycot imports fail and its check says False; after it, all is back."""
+    from control.exception import slycot_check
+
+    before = has_slycot()
+    with no_slycot():
+        with pytest.raises(ImportError):
+            from slycot import tb04ad  # noqa: F401
+        assert not slycot_check()
+    assert has_slycot() == before
+
+
+@pytest.mark.usefixtures("slycot_mode")
 def test_the_first_versions_rigid_gain_fails_on_the_compressible_plant():
     """7.264 A/m (P only, tuned on rigid oil) misses the specs on the compressible
     plant: the same check as above fails, and the loop is even unstable somewhere."""
@@ -152,6 +245,21 @@ def test_sine_dwell_agrees_with_the_linear_model_at_the_tuned_gains(default_tune
         sd = v["sine_dwell"]
         assert len(sd["omega"]) >= 3
         assert sd["max_db"] <= 1.0 and sd["max_deg"] <= 5.0, (model, sd)
+
+
+def test_the_tuner_chooses_the_same_controller_with_and_without_slycot():
+    """A reduced envelope tuned in both code paths: the same controller."""
+    env = Envelope(psr=(20e6,), models=("C5",), load=(0.0, 0.5), velocity=(0.0,))
+    with no_slycot():
+        a = tune_gain(envelope=env, verify=False)
+    if not has_slycot():
+        pytest.skip("slycot is not installed: the slycot half cannot run")
+    b = tune_gain(envelope=env, verify=False)
+    for k in ("kp", "k_pf", "w_pf"):
+        assert b.controller[k] == pytest.approx(a.controller[k], rel=1e-9), k
+    for ra, rb in zip(a.points, b.points, strict=True):
+        assert rb["gm_db"] == pytest.approx(ra["gm_db"], abs=0.01)
+        assert rb["pm_deg"] == pytest.approx(ra["pm_deg"], abs=0.01)
 
 
 def test_rigid_plant_is_asked_for_by_name_and_allows_a_higher_gain():

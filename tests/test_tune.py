@@ -254,3 +254,29 @@ def test_regularised_friction_tuning_reaches_the_point_limits():
         friction="regularised", envelope=env, verify=False, plant="rigid", pressure_feedback=False
     )
     assert res.gain == pytest.approx(min(p["kp_max"] for p in res.points), rel=1e-6)
+
+
+_HAND_LOOPS = [
+    L1,
+    0.01 * L1,
+    ct.tf([50.0, 100.0], [1.0, 3.0, 0.0, 0.0]),  # type 2, lead: PM only
+    ct.tf([2.0e4], [1.0, 0.4, 1.0e4]) * ct.tf([1.0], [1.0, 1.0, 0.0]),  # lightly damped mode
+]
+
+
+@pytest.mark.parametrize("L", _HAND_LOOPS)
+def test_margins_from_the_frequency_response_equal_python_controls_polynomial_ones(L):
+    """stability_margins (frequency response, no polynomial) = python-control's "poly"
+    margins on well-conditioned hand-made loops, computed without slycot."""
+    from _slycot import no_slycot
+
+    from ehsvctl.linear.analysis import stability_margins
+
+    with no_slycot():
+        ref = ct.stability_margins(L, returnall=True)
+    got = stability_margins(L, returnall=True)
+    inside = np.asarray(ref[3]) < 1e4  # phase crossovers within the loops' band
+    for k, sel in ((0, inside), (3, inside), (1, slice(None)), (4, slice(None))):
+        want = np.sort(np.asarray(ref[k], float)[sel])  # GM, PM, their frequencies
+        np.testing.assert_allclose(np.sort(got[k]), want, rtol=1e-7)
+    assert float(np.min(got[2])) == pytest.approx(float(np.min(ref[2])), rel=1e-6)

@@ -2,7 +2,14 @@
 
 Everything here takes plain ``control.StateSpace`` / ``TransferFunction``
 objects, so it works on the EHA linearisation and on hand-made systems alike.
-Margins come from :func:`control.stability_margins`.  The closed-loop
+Margins (:func:`stability_margins`) have the definitions of
+:func:`control.stability_margins` but are read off the frequency response
+(modal form, crossings refined by brentq), never through a polynomial
+conversion: python-control's default ``"poly"`` method converts to a transfer
+function, through slycot's ``tb04ad`` when slycot is installed, and on stiff
+loops (a dry-friction stick point, 4e6 N s/m) that conversion returns a
+different, wrong, polynomial than SciPy's, so the margins depended on an
+optional package.  The closed-loop
 bandwidth has the definition of :func:`control.bandwidth` (first frequency
 where |T| falls 3 dB below its DC gain), but it is evaluated on the modal
 (pole-residue) form of a SISO system: python-control's bisection calls the
@@ -23,6 +30,7 @@ from scipy.optimize import brentq
 __all__ = [
     "LoopMetrics",
     "loop_metrics",
+    "stability_margins",
     "closed_loop",
     "modal_response",
     "fast_bandwidth",
@@ -67,6 +75,10 @@ class LoopMetrics:
         )
 
 
+#: eigenvector condition number below which the modal form is used (error ~1e-10)
+MODAL_COND = 1e6
+
+
 def _siso(sys, what="system"):
     sys = ct.ss(sys)
     if sys.ninputs != 1 or sys.noutputs != 1:
@@ -86,23 +98,37 @@ def modal_response(sys):
     """Fast vectorised frequency response of a SISO state-space system.
 
     Returns a function ``H(s)`` (complex array in, complex array out) using the
-    eigen-decomposition of A; falls back to direct solves if A is defective.
+    eigen-decomposition of A; falls back to direct solves if A is defective or
+    nearly so (cond(V) >= ``MODAL_COND``: the modal form loses ~eps cond(V) of
+    relative accuracy), or if the modal form misses direct solves by more than
+    1e-8 at 7 probe frequencies across the poles' band.
     """
     sys = _siso(sys)
     A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
     d = float(D[0, 0])
     if A.shape[0] == 0:
         return lambda s: np.full(np.shape(s), d, dtype=complex)
-    lam, V = np.linalg.eig(A)
-    if np.linalg.cond(V) < 1e10:
-        r = (C @ V).ravel() * np.linalg.solve(V, B).ravel()
-        return lambda s: (
-            (r[None, :] / (np.asarray(s, complex).reshape(-1, 1) - lam[None, :]))
-            .sum(1)
-            .reshape(np.shape(s))
-            + d
-        )
     eye = np.eye(A.shape[0])
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) < MODAL_COND:
+        r = (C @ V).ravel() * np.linalg.solve(V, B).ravel()
+
+        def modal(s):
+            return (r[None, :] / (np.asarray(s, complex).reshape(-1, 1) - lam[None, :])).sum(
+                1
+            ).reshape(np.shape(s)) + d
+
+        # checked against direct solves across the poles' band: a mode the
+        # eigenvectors resolve badly (a near-zero pole beside the integrator, as
+        # at an end stop) can lose its residue although cond(V) is small
+        mag = np.abs(lam)
+        mag = mag[mag > 1e-9]
+        lo, hi = (mag.min(), mag.max()) if mag.size else (1.0, 1.0)
+        probe = 1j * np.logspace(math.log10(lo) - 1.0, math.log10(hi) + 1.0, 7)
+        ref = np.array([_solve_at(A, B, C, d, eye, si) for si in probe])
+        got = modal(probe)
+        if np.all(np.abs(got - ref) <= 1e-8 * np.abs(ref) + 1e-300):
+            return modal
 
     def H(s):
         s = np.asarray(s, complex)
@@ -195,6 +221,109 @@ def bandwidth_vs_gain(L0, gains, dbdrop=-3.0):
     return np.array(out)
 
 
+def _margin_grid(sys, n=3000):
+    """Log grid over the system's poles (``_grid``) with 17 extra points across
+    each lightly damped mode, where crossings can lie close together."""
+    w = _grid(sys, n)
+    sys = ct.ss(sys)
+    if not sys.nstates:
+        return w
+    lam = np.linalg.eigvals(np.asarray(sys.A, float))
+    extra = [
+        abs(p) * (1.0 + (-p.real / abs(p)) * np.arange(-8, 9) / 4.0)
+        for p in lam
+        if p.imag > 0 and -p.real < 0.3 * abs(p)
+    ]
+    w = np.unique(np.concatenate([w, *extra])) if extra else w
+    return w[w > 0]
+
+
+def _roots(f, w, vals):
+    """Every sign change of ``vals = f(w)`` on the grid, refined by brentq."""
+    out = []
+    for i in np.nonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) <= 0)[0]:
+        a, b = w[i], w[i + 1]
+        fa, fb = vals[i], vals[i + 1]
+        if fa == 0.0:
+            out.append(a)
+        elif fb != 0.0:
+            out.append(brentq(f, a, b, xtol=1e-14 * b, rtol=1e-12))
+    return np.unique(np.array(out, float))
+
+
+def stability_margins(L, returnall: bool = False):
+    """:func:`control.stability_margins` of a continuous-time SISO loop, from its
+    frequency response (see the module docstring for why).
+
+    Phase crossovers are the roots of Im L(jw) with Re L <= 0 (GM = 1/|L|),
+    gain crossovers the roots of |L(jw)| - 1 (PM = remainder(angle L, 360) -
+    180 deg), stability margins the local minima of |1 + L(jw)|; all found on
+    a log grid spanning the poles (100 x beyond them, denser across lightly
+    damped modes; widened downwards by decades while |L| < 1 at its start)
+    and refined by brentq on the exact modal response.  Returns ``(gm, pm,
+    sm, wpc, wgc, wms)`` as python-control: with ``returnall`` the arrays,
+    else the smallest |log GM|, smallest |PM| and smallest SM (inf / nan when
+    none).  Unlike python-control, ``sm`` holds only the global minimum.
+    """
+    from scipy.optimize import minimize_scalar
+
+    L = _siso(L, "loop transfer")
+    H = modal_response(L)
+    w = _margin_grid(L)
+    h = H(1j * w)
+    while np.isfinite(h[0]) and abs(h[0]) < 1.0 and w[0] > 1e-12:  # crossover below the grid
+        lo = np.logspace(math.log10(w[0]) - 2.0, math.log10(w[0]), 50)[:-1]
+        w, h = np.concatenate([lo, w]), np.concatenate([H(1j * lo), h])
+        if abs(h[0]) >= 1.0 or not _has_integrator(L):
+            break
+    one = lambda x: complex(H(np.array([1j * x]))[0])
+    ok = np.isfinite(h)
+    w, h = w[ok], h[ok]
+    w180 = _roots(lambda x: one(x).imag, w, h.imag)
+    r180 = np.array([one(x) for x in w180], complex)
+    keep = r180.real <= 0.0
+    w180, r180 = w180[keep], r180[keep]
+    wc = _roots(lambda x: abs(one(x)) - 1.0, w, np.abs(h) - 1.0)
+    rc = np.array([one(x) for x in wc], complex)
+    d = np.abs(h + 1.0)
+    i = int(np.argmin(d))  # the smallest distance to -1, refined around its grid minimum
+    r = minimize_scalar(
+        lambda x: abs(one(x) + 1.0),
+        bounds=(w[max(i - 1, 0)], w[min(i + 1, w.size - 1)]),
+        method="bounded",
+        options=dict(xatol=1e-10 * w[i]),
+    )
+    ws_a = np.array([float(r.x)]) if w.size else np.zeros(0)
+    with np.errstate(divide="ignore"):
+        gm = 1.0 / np.abs(r180)
+    pm = np.remainder(np.degrees(np.angle(rc)), 360.0) - 180.0
+    sm = np.array([abs(one(x) + 1.0) for x in ws_a], float)
+    if returnall:
+        return gm, pm, sm, w180, wc, ws_a
+    if gm.size and not np.isinf(gm).all():
+        with np.errstate(divide="ignore"):
+            i = int(np.argmin(np.abs(np.log(gm))))
+        gm1, w1 = float(gm[i]), float(w180[i])
+    else:
+        gm1, w1 = math.inf, math.nan
+    if pm.size:
+        j = int(np.argmin(np.abs(pm)))
+        pm1, w2 = float(pm[j]), float(wc[j])
+    else:
+        pm1, w2 = math.inf, math.nan
+    if sm.size:
+        k = int(np.argmin(sm))
+        sm1, w3 = float(sm[k]), float(ws_a[k])
+    else:
+        sm1, w3 = math.inf, math.nan
+    return gm1, pm1, sm1, w1, w2, w3
+
+
+def _has_integrator(L) -> bool:
+    A = np.asarray(ct.ss(L).A, float)
+    return bool(A.size and np.min(np.abs(np.linalg.eigvals(A))) < 1e-9)
+
+
 def loop_metrics(L: ct.LTI, *, fast: bool = True) -> LoopMetrics:
     """Gain/phase margins of a SISO loop transfer and closed-loop bandwidth.
 
@@ -206,7 +335,7 @@ def loop_metrics(L: ct.LTI, *, fast: bool = True) -> LoopMetrics:
         Use :func:`fast_bandwidth` (default) instead of ``control.bandwidth``.
     """
     L = _siso(L, "loop transfer")
-    gm, pm, _sm, wpc, wgc, _wms = ct.stability_margins(L)
+    gm, pm, _sm, wpc, wgc, _wms = stability_margins(L)
     A, B, C, D = (np.asarray(M, float) for M in (L.A, L.B, L.C, L.D))
     if D.size and D[0, 0] == 0.0:  # strictly proper: T = (A - B C, B, C), no interconnection
         T = ct.ss(A - B @ C, B, C, D)

@@ -1,9 +1,19 @@
 """Exact linearisation of the EHA into a ``control.StateSpace``.
 
 The Jacobians are CasADi AD of the EHA graph at the operating point, in the
-scaled states the model integrates; they are converted back to physical
-units (x = S x_s, S = diag(x_scale)): A = S A_s S^-1, B = S B_s,
-C = C_s S^-1.  For HF the algebraic port pressures z (g(x, z, u) = 0) are
+scaled states the model integrates, x_s = x / S with S = diag(x_scale)
+(currents by i_rated, the spool by x_SM, pressures by 1e7 Pa, ...).  By
+default the realisation is returned in those states (``units="scaled"``):
+inputs and outputs stay SI, only the state coordinates differ from physical
+ones, by the similarity transform x = S x_s, so every transfer function is the
+same.  In physical states the matrices span ~30 decades (cond(A) ~ 3e29 for
+the compressible C5), and a polynomial conversion (``control.tf``, the
+``"poly"`` margins of ``control.stability_margins``) through slycot's
+``tb04ad`` then returns L = 0, while SciPy's ``ss2tf`` does not: results
+would depend on an optional package.  ``units="physical"`` gives A = S A_s
+S^-1, B = S B_s, C = C_s S^-1 for reading entries by hand.  The result's
+``state_scale`` attribute is S (ones in physical units), so x = state_scale
+* state either way.  For HF the algebraic port pressures z (g(x, z, u) = 0) are
 eliminated by the implicit-function theorem, dz = -g_z^-1 (g_x dx + g_u du).
 
 Dry friction at v = 0 is the "stick" point of ``tanh(v / v_eps)``: its exact
@@ -42,9 +52,13 @@ __all__ = [
     "drop_unobservable",
     "LinearizationWarning",
     "FRICTION_MODES",
+    "UNITS",
+    "physical_units",
 ]
 
 FRICTION_MODES = ("viscous", "regularised")
+#: state coordinates of a linearisation (module docstring)
+UNITS = ("scaled", "physical")
 
 
 class LinearizationWarning(UserWarning):
@@ -78,6 +92,7 @@ def linearize(
     friction: str = "viscous",
     outputs: Sequence[str] | None = None,
     warn: bool = True,
+    units: str = "scaled",
 ) -> ct.StateSpace:
     """Linear model of the EHA at an operating point.
 
@@ -98,18 +113,25 @@ def linearize(
     warn : bool
         Issue :class:`LinearizationWarning` when ``op.flags`` is not empty
         (at the caller's line, once per operating point and message).
+    units : {"scaled", "physical"}
+        State coordinates: the model's scaled states x / x_scale (default,
+        well conditioned) or physical units (see the module docstring).  The
+        transfer functions are the same.
 
     Returns
     -------
     control.StateSpace
-        Named states (physical units), inputs and outputs, with extra
-        attributes ``flags`` (tuple of str), ``op`` and ``friction``.
+        Named states, SI inputs and outputs, with extra attributes ``flags``
+        (tuple of str), ``op``, ``friction`` and ``state_scale`` (physical
+        state = ``state_scale`` x state).
     """
     _check_args(eha, op)
     if friction not in FRICTION_MODES:
         raise ValueError(f"friction={friction!r}; allowed: {', '.join(FRICTION_MODES)}")
     if loop not in ("closed", "open"):
         raise ValueError(f"loop={loop!r}; allowed: 'closed', 'open'")
+    if units not in UNITS:
+        raise ValueError(f"units={units!r}; allowed: {', '.join(map(repr, UNITS))}")
     flags = tuple(op.flags)
     source = eha
     if STICK in flags and friction == "viscous":
@@ -133,10 +155,12 @@ def linearize(
             ) from None
         fx, fu = fx + fz @ Zx, fu + fz @ Zu
         yx, yu = yx + yz @ Zx, yu + yz @ Zu
-    S = eha.x_scale()
-    A = (S[:, None] * fx) / S[None, :]
-    B = S[:, None] * fu
-    C = yx / S[None, :]
+    S = np.asarray(eha.x_scale(), float)
+    if units == "physical":
+        A, B, C = (S[:, None] * fx) / S[None, :], S[:, None] * fu, yx / S[None, :]
+        S = np.ones_like(S)
+    else:
+        A, B, C = fx, fu, yx
     D = yu
     names = list(cm.output_names)
     if outputs is not None:
@@ -161,6 +185,7 @@ def linearize(
     sys.flags = flags
     sys.op = op
     sys.friction = friction
+    sys.state_scale = S
     if flags and warn:
         how = (
             " (dry friction linearised as viscous only)"
@@ -176,11 +201,38 @@ def linearize(
     return sys
 
 
+def physical_units(sys) -> ct.StateSpace:
+    """The realisation of a linearisation in physical state units.
+
+    x = S x_s: A = S A_s S^-1, B = S B_s, C = C_s S^-1 with S =
+    ``sys.state_scale`` (a system without it is returned as it is).  For reading
+    entries by hand: analysis on it is ill-conditioned (module docstring).
+    """
+    S = np.asarray(getattr(sys, "state_scale", np.ones(sys.nstates)), float)
+    A, B, C, D = (np.asarray(M, float) for M in (sys.A, sys.B, sys.C, sys.D))
+    out = ct.ss(
+        (S[:, None] * A) / S[None, :],
+        S[:, None] * B,
+        C / S[None, :],
+        D,
+        inputs=sys.input_labels,
+        outputs=sys.output_labels,
+        states=sys.state_labels,
+        name=sys.name,
+    )
+    for k in ("flags", "op", "friction"):
+        if hasattr(sys, k):
+            setattr(out, k, getattr(sys, k))
+    out.state_scale = np.ones_like(S)
+    return out
+
+
 def drop_unobservable(sys) -> ct.StateSpace:
     """Remove states that structurally feed neither other states nor outputs.
 
     Such a state (e.g. the load side of the play, driven by x_J but acting on
     nothing) is unobservable: dropping it leaves every transfer unchanged.
+    The kept states' ``state_scale`` (if any) is carried over.
     """
     A, B, C, D = (np.asarray(M, float) for M in (sys.A, sys.B, sys.C, sys.D))
     keep = list(range(A.shape[0]))
@@ -193,7 +245,7 @@ def drop_unobservable(sys) -> ct.StateSpace:
                 keep.remove(j)
                 changed = True
     names = [sys.state_labels[k] for k in keep]
-    return ct.ss(
+    out = ct.ss(
         A[np.ix_(keep, keep)],
         B[keep],
         C[:, keep],
@@ -203,25 +255,29 @@ def drop_unobservable(sys) -> ct.StateSpace:
         states=names,
         name=sys.name,
     )
+    if hasattr(sys, "state_scale"):
+        out.state_scale = np.asarray(sys.state_scale, float)[keep]
+    return out
 
 
 def loop_transfer(eha: EHA, op: OperatingPoint, **kwargs: Any) -> ct.StateSpace:
     """L(s) = x_J / err: the position loop broken at the error (SISO).
 
     Structurally unobservable states are dropped (:func:`drop_unobservable`).
+    States are scaled as :func:`linearize`'s (``units`` keyword).
     """
     sys = linearize(eha, op, loop="open", outputs=["x"], **kwargs)
-    L = drop_unobservable(
-        ct.ss(
-            sys.A,
-            sys.B[:, :1],
-            sys.C,
-            sys.D[:, :1],
-            inputs=["err"],
-            outputs=["x"],
-            states=sys.state_labels,
-            name=f"L_{eha.valve.name}",
-        )
+    L = ct.ss(
+        sys.A,
+        sys.B[:, :1],
+        sys.C,
+        sys.D[:, :1],
+        inputs=["err"],
+        outputs=["x"],
+        states=sys.state_labels,
+        name=f"L_{eha.valve.name}",
     )
+    L.state_scale = sys.state_scale
+    L = drop_unobservable(L)
     L.flags, L.op, L.friction = sys.flags, sys.op, sys.friction
     return L

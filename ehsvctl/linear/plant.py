@@ -66,8 +66,9 @@ def actuator_plant(eha, op, *, friction: str = "viscous", warn: bool = False) ->
     Returns
     -------
     control.StateSpace
-        Input ``u``, outputs ``x, v, p12``, named physical states (the play's
-        load side dropped); attributes ``flags``, ``op``.
+        Input ``u``, outputs ``x, v, p12``, named states scaled as
+        :func:`ehsvctl.linearize`'s (the play's load side dropped); attributes
+        ``flags``, ``op``, ``state_scale``.
     """
     twin, drop = proportional_twin(eha)
     op = drop(op)
@@ -75,18 +76,18 @@ def actuator_plant(eha, op, *, friction: str = "viscous", warn: bool = False) ->
         twin, op, loop="open", outputs=list(PLANT_OUTPUTS), friction=friction, warn=warn
     )
     kp = twin.params.kp  # the open loop's input is err, its current sat(kp err)
-    G = drop_unobservable(
-        ct.ss(
-            sys.A,
-            sys.B[:, :1] / kp,
-            sys.C,
-            sys.D[:, :1] / kp,
-            inputs=["u"],
-            outputs=list(PLANT_OUTPUTS),
-            states=sys.state_labels,
-            name=f"G_{eha.valve.name}",
-        )
+    G = ct.ss(
+        sys.A,
+        sys.B[:, :1] / kp,
+        sys.C,
+        sys.D[:, :1] / kp,
+        inputs=["u"],
+        outputs=list(PLANT_OUTPUTS),
+        states=sys.state_labels,
+        name=f"G_{eha.valve.name}",
     )
+    G.state_scale = sys.state_scale
+    G = drop_unobservable(G)
     G.flags, G.op = sys.flags, op
     return G
 
@@ -97,8 +98,9 @@ def hydraulic_mode(G, eha=None) -> tuple[float, float]:
     The hydraulic mode is the complex pole pair whose eigenvector, in the
     EHA's scaled states (``eha.x_scale()``: currents by i_rated, the spool by
     x_SM, pressures by 1e7 Pa, ...; default: ``G.op``'s actuator), lies most in
-    the chamber-pressure states (``p12`` or ``p1``, ``p2``).  A rigid-oil plant
-    has no pressure state and no such mode: (nan, nan).
+    the chamber-pressure states (``p12`` or ``p1``, ``p2``).  ``G``'s states are
+    taken in the units of its ``state_scale`` (physical if it has none).  A
+    rigid-oil plant has no pressure state and no such mode: (nan, nan).
     """
     names = list(G.state_labels)
     press = [k for k, n in enumerate(names) if n in _PRESSURE_STATES]
@@ -107,6 +109,7 @@ def hydraulic_mode(G, eha=None) -> tuple[float, float]:
     scale = dict(zip(eha.state_names(), eha.x_scale(), strict=True)) if eha is not None else {}
     default = {"p12": 1e7, "p1": 1e7, "p2": 1e7, "v": 0.1, "xs": 5e-4, "vs": 0.6, "i_f": 0.01}
     sc = np.array([scale.get(n, default.get(n, 1.0)) for n in names])
+    sc = sc / np.asarray(getattr(G, "state_scale", np.ones(len(names))), float)
     lam, V = np.linalg.eig(np.asarray(G.A, float))
     W = np.abs(V / sc[:, None]) ** 2
     share = W[press].sum(0) / np.maximum(W.sum(0), 1e-300)

@@ -35,7 +35,7 @@ from dataclasses import asdict, dataclass
 import control as ct
 import numpy as np
 
-from .analysis import modal_response
+from .analysis import modal_response, stability_margins
 
 __all__ = ["Controller", "LoopSet", "input_margins", "disk_margin"]
 
@@ -78,10 +78,13 @@ class Controller:
             return A, B, Cx, Cp, None
         n = A.shape[0]
         w = self.w_pf
-        Aw = np.block([[A, np.zeros((n, 1))], [w * Cp, -w * np.ones((1, 1))]])
+        # the filter state in units of the plant's pressure row (sigma ~ 1e7 Pa on a
+        # scaled plant), so the composed loop stays as well conditioned as G
+        sigma = float(np.abs(Cp).max()) or 1.0
+        Aw = np.block([[A, np.zeros((n, 1))], [w * Cp / sigma, -w * np.ones((1, 1))]])
         Bw = np.vstack([B, np.zeros((1, 1))])
-        # the high-passed pressure is P12 - w
-        Cpw = np.hstack([Cp, -np.ones((1, 1))])
+        # the high-passed pressure is P12 - sigma w
+        Cpw = np.hstack([Cp, -sigma * np.ones((1, 1))])
         return Aw, Bw, np.hstack([Cx, np.zeros((1, 1))]), Cpw, n
 
     def input_loop(self, G) -> ct.StateSpace:
@@ -117,7 +120,8 @@ class Controller:
 
 
 def input_margins(L) -> tuple[float, float]:
-    """Loop-at-a-time margins at the actuator input, from python-control.
+    """Loop-at-a-time margins at the actuator input (python-control's definitions,
+    read off the frequency response: :func:`~ehsvctl.linear.analysis.stability_margins`).
 
     GM [dB]: the smallest |20 log10 |L|| over the phase crossovers, i.e. how far
     the loop gain may grow *or shrink* before the curve reaches -1 (a loop that
@@ -129,7 +133,7 @@ def input_margins(L) -> tuple[float, float]:
     plane, where python-control's lag-only PM (remainder(angle, 360) - 180)
     reads a stable crossing at +90 deg as -90 deg.
     """
-    gm, pm, _sm, w180, _wc, _ws = ct.stability_margins(L, returnall=True)
+    gm, pm, _sm, w180, _wc, _ws = stability_margins(L, returnall=True)
     gm, w180 = np.atleast_1d(np.asarray(gm, float)), np.atleast_1d(np.asarray(w180, float))
     # w = 0 is the integrator's pole, not a phase crossover
     gm = gm[np.isfinite(gm) & (gm > 0) & (w180 > 1e-9)]
