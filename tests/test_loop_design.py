@@ -218,7 +218,7 @@ def test_hydraulic_mode_is_read_at_every_point(default_tune):
     assert (df["wh"] > 150).all() and (df["wh"] < 600).all()  # 25-95 Hz oil-spring modes
     assert (df["zeta_h"] > 0).all() and (df["zeta_h"] < 1).all()
     # softer oil, lower mode: w_h ~ sqrt(beta)
-    mid = df[(df.com == 0) & (df.v == 0) & (df.load_fraction == 0) & (df.model == "C5")]
+    mid = df[(df.x == 0) & (df.v == 0) & (df.load_fraction == 0) & (df.model == "C5")]
     ratio = mid.groupby("beta_fraction")["wh"].mean()
     assert ratio[2 / 3] / ratio[1.0] == pytest.approx(np.sqrt(2 / 3), rel=0.02)
 

@@ -231,7 +231,8 @@ def test_save_writes_a_complete_eha_toml_used_by_bench_and_report(small, tmp_pat
     p = ehsvctl.EHAParams.from_toml(saved)
     assert p.k_pf > 0 and p.kp != ehsvctl.EHAParams().kp
     assert set(ehsvctl.EHAParams().to_dict()) == set(p.to_dict())  # every field written
-    assert p.compressible is False  # the bench stays rigid, with the tuned controller
+    # the design names its plant (issue 25 item 5): compressible, the nominal bulk modulus
+    assert p.compressible is True and p.beta == ehsvctl.EHAParams().beta
     # never over an existing file silently
     code, out, err = run(
         ["tune", "--params", str(small), "--no-verify", "--save", str(saved), "--no-progress"],
@@ -273,3 +274,115 @@ def test_save_writes_a_complete_eha_toml_used_by_bench_and_report(small, tmp_pat
 def test_progress_bar_on_stderr(small, capsys):
     code, out, err = run(["tune", "--params", str(small), "--no-verify", "--progress"], capsys)
     assert code == 0 and "ehsvctl tune" in err
+
+
+# -- issue 25 items 4, 5; issue 28: the saved design, --no-tune, crash cases
+def _numbers(a, b, path=""):
+    """Every number of two JSON trees equal to 1e-6 (relative), same keys and strings."""
+    if isinstance(a, dict):
+        assert set(a) == set(b), (path, set(a) ^ set(b))
+        for k in a:
+            _numbers(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), path
+        for j, (x, y) in enumerate(zip(a, b, strict=True)):
+            _numbers(x, y, f"{path}[{j}]")
+    elif isinstance(a, (int, float)) and not isinstance(a, bool):
+        assert b == pytest.approx(a, rel=1e-6, abs=1e-12), path
+    else:
+        assert a == b, path
+
+
+def test_rigid_save_round_trips_the_plant_and_report_uses_it(small, tmp_path, capsys):
+    """tune --rigid --save writes compressible = false and the nominal beta; report
+    --no-tune on that file (no [tune] table) evaluates it on the rigid plant."""
+    saved = tmp_path / "rigid.toml"
+    argv = ["tune", "--params", str(small), "--rigid", "--p-only", "--no-verify"]
+    code, out, err = run([*argv, "--save", str(saved), "--no-progress"], capsys)
+    assert code == 0, err
+    assert "compressible = false" in out
+    p = ehsvctl.EHAParams.from_toml(saved)
+    assert p.compressible is False and p.beta == ehsvctl.EHAParams().beta
+    from ehsvctl.linear.config import load_config
+
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(saved.read_text() + SMALL)
+    _params, _env, tune, _vp = load_config(cfg)
+    assert tune["compressible"] is False  # from [eha], as designed
+
+
+def test_no_tune_report_equals_the_tuned_report(small, tmp_path, capsys):
+    """Issue 25 item 4: report (tuning) and report --no-tune on the design it saved agree
+    to 1e-6 in every row, the binding point, the P-only design and the verification
+    (the points are trimmed where the jack holds, so they do not depend on kp0)."""
+    saved = tmp_path / "tuned.toml"
+    code, out, err = run(
+        ["tune", "--params", str(small), "--no-verify", "--save", str(saved), "--no-progress"],
+        capsys,
+    )
+    assert code == 0, err
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(saved.read_text() + SMALL)
+    rep = {}
+    for name, conf, extra in (("tuned", small, []), ("fixed", cfg, ["--no-tune"])):
+        code, out, err = run(
+            ["report", "--out", str(tmp_path / name), "--params", str(conf), *extra,
+             "--no-progress"],
+            capsys,
+        )  # fmt: skip
+        assert code == 0, err
+        rep[name] = json.loads((tmp_path / name / "margins.json").read_text())
+    a, b = rep["tuned"], rep["fixed"]
+    assert a["plant"] == b["plant"] == "compressible" and b["fixed"] is True
+    for key in ("controller", "points", "binding", "p_only", "verification", "small_step"):
+        _numbers(a[key], b[key], key)
+    assert a["nominal"]["gm_db"] == pytest.approx(b["nominal"]["gm_db"], rel=1e-6)
+    assert min(r["disk_margin"] for r in b["points"]) == pytest.approx(
+        min(r["disk_margin"] for r in a["points"]), rel=1e-6
+    )
+
+
+@pytest.mark.parametrize("argv", [["--rigid", "--no-verify"], ["--pm", "89.9", "--no-verify"]])
+def test_tune_runs_where_pressure_feedback_does_not_pay(small, argv, capsys):
+    """Issue 28: these crashed after tuning ('NoneType' object is not subscriptable):
+    the P-only design was the result, with only its near-binding rows evaluated."""
+    code, out, err = run(["tune", "--params", str(small), *argv, "--no-progress"], capsys)
+    assert code == 0, err
+    assert "binding point:" in out and "every envelope point" in out and err == ""
+    code, out, err = run(
+        ["tune", "--params", str(small), *argv, "--json", "--no-progress"], capsys
+    )
+    d = json.loads(out)
+    assert all(r is not None and r["bandwidth"] > 0 for r in d["points"])
+    # pressure feedback is dropped, or kept at the bottom of its range and said so
+    k_pf = d["controller"]["k_pf"]
+    assert k_pf == 0.0 or any(w.startswith("k_pf = ") for w in d["at_bounds"]), d["at_bounds"]
+
+
+def test_tables_show_command_and_jack_position_apart(small, capsys):
+    code, out, err = run(["tune", "--params", str(small), "--no-verify", "--no-progress"], capsys)
+    assert code == 0, err
+    assert "x_J[mm]" in out and "com[mm]" in out and "compressible plant" in out
+    code, out, err = run(
+        ["tune", "--params", str(small), "--no-verify", "--json", "--no-progress"], capsys
+    )
+    d = json.loads(out)
+    kp = d["controller"]["kp"]
+    for r in d["points"]:
+        assert r["x"] == 0.0  # the envelope's jack position, whatever the controller
+        # moving points lag: the command leads the jack by v / K_v (K_v = kp v/u)
+        if r["v"]:
+            assert r["com"] - r["x"] == pytest.approx(r["v"] / r["kv"], rel=0.05)
+    assert kp > 0
+
+
+def test_hf_presets_key_is_read_and_checked(tmp_path, capsys):
+    from ehsvctl.linear.config import load_config
+
+    p = tmp_path / "h.toml"
+    p.write_text(SMALL.replace('models = ["C5"]', 'models = ["HF"]')
+                 + '\n[tune]\nhf_presets = ["seed", "near-zero-lap"]\n')  # fmt: skip
+    assert load_config(p)[2]["hf_presets"] == ["seed", "near-zero-lap"]
+    p.write_text(SMALL + '\n[tune]\nhf_presets = ["nope"]\n')
+    code, out, err = run(["tune", "--params", str(p), "--no-verify", "--no-progress"], capsys)
+    assert code == 2 and "hf_presets" in err and err.count("\n") == 1

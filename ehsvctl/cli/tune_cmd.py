@@ -53,6 +53,8 @@ def design_options(rigid: bool, p_only: bool, tune: dict[str, Any]) -> dict[str,
     out: dict[str, Any] = dict(plant=plant, pressure_feedback=bool(pf))
     if "corner_range" in tune:
         out["corner_range"] = tuple(tune["corner_range"])
+    if "hf_presets" in tune:
+        out["hf_presets"] = tuple(tune["hf_presets"])
     return out
 
 
@@ -130,10 +132,12 @@ def echo_summary(res: TuneResult) -> None:
         f"{pw:.4g} rad/s; tuned: {worst:.4g} rad/s ({worst / pw:.3g}x)"
     )
     b = res.binding
+    preset = f" ({b['preset']})" if b.get("preset") else ""
     click.echo(
-        f"binding point: {b['model']} P_SR={b['psr'] / 1e6:g} MPa F_R={b['load']:.0f} N "
-        f"v={b['v'] * 1e3:.3g} mm/s x={b['com'] * 1e3:.3g} mm beta={b['beta'] / 1e9:.3g} GPa "
-        f"({b['limit_by']}): GM {b['gm_db']:.2f} dB, PM {b['pm_deg']:.2f} deg, "
+        f"binding point: {b['model']}{preset} P_SR={b['psr'] / 1e6:g} MPa F_R={b['load']:.0f} N "
+        f"v={b['v'] * 1e3:.3g} mm/s x_J={b['x'] * 1e3:.3g} mm (command {b['com'] * 1e3:.4g} mm) "
+        f"beta={b['beta'] / 1e9:.3g} GPa ({b['limit_by']}): "
+        f"GM {b['gm_db']:.2f} dB, PM {b['pm_deg']:.2f} deg, "
         f"input GM {b['gm_u_db']:.2f} dB, PM {b['pm_u_deg']:.2f} deg, "
         + (
             f"pressure loop GM {b['gm_p_db']:.2f} dB, PM {b['pm_p_deg']:.2f} deg, "
@@ -151,9 +155,11 @@ def echo_summary(res: TuneResult) -> None:
     df = res.to_pandas()
     df["v"] = df["v"] * 1e3
     df["com"] = df["com"] * 1e3
+    df["x"] = df["x"] * 1e3
     df["psr"] = df["psr"] / 1e6
     cols = [
         "model",
+        "x",
         "com",
         "psr",
         "load",
@@ -172,7 +178,8 @@ def echo_summary(res: TuneResult) -> None:
         "limit_by",
     ]
     head = {
-        "com": "x[mm]",
+        "x": "x_J[mm]",
+        "com": "com[mm]",
         "psr": "P_SR[MPa]",
         "load": "F_R[N]",
         "v": "v[mm/s]",
@@ -180,6 +187,14 @@ def echo_summary(res: TuneResult) -> None:
         "bandwidth": "bw[rad/s]",
         "wh": "w_h[rad/s]",
     }
+    if any(r.get("preset") for r in res.points):
+        cols.insert(1, "preset")
+    for why in res.at_bounds:
+        click.echo(f"search bound reached: {why}")
+    click.echo(
+        f"every envelope point, tuned controller, {res.plant} plant (x_J the jack position, "
+        "com the command holding it):"
+    )
     click.echo(df[cols].rename(columns=head).to_string(index=False, float_format=_fmt))
     for label, ver in (("tuned", res.verification), ("P only", p.get("verification", {}))):
         for model, v in ver.items():
@@ -201,7 +216,8 @@ def echo_summary(res: TuneResult) -> None:
 
 
 def save_params(res: TuneResult, path: str, force: bool = False) -> None:
-    """Write the tuned actuator as a complete [eha] TOML (never over an existing file)."""
+    """Write the tuned actuator as a complete [eha] TOML (never over an existing file):
+    the controller, and the plant it was designed on (``compressible``, nominal ``beta``)."""
     res.params.to_toml(path, force=force)
 
 
@@ -285,5 +301,8 @@ def tune_cmd(
     else:
         echo_summary(res)
         if save_file is not None:
-            click.echo(f"wrote {save_file} ([eha] with kp, k_pf, w_pf)")
+            click.echo(
+                f"wrote {save_file} ([eha] with kp, k_pf, w_pf; compressible = "
+                f"{str(res.params.compressible).lower()}, beta = {res.params.beta:.4g} Pa)"
+            )
     report_invalid(res.invalid, allow_invalid)

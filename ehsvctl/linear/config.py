@@ -19,6 +19,7 @@ Example::
     compressible = true      # false: design on the rigid-oil plant
     pressure_feedback = true # false: P only
     corner_range = [10.0, 300.0]   # rad/s, searched w_pf
+    hf_presets = ["seed", "near-zero-lap"]  # HF geometries the envelope covers
 
     [valve.HF]               # valve-law parameter overrides (any law)
     lap_s = 1e-6
@@ -41,14 +42,17 @@ _OTHERS = ("scenario", "valve", "bench")
 
 #: [tune] keys and their types
 TUNE_KEYS = {"gm": float, "pm": float, "compressible": bool, "pressure_feedback": bool,
-             "corner_range": list}  # fmt: skip
+             "corner_range": list, "hf_presets": list}  # fmt: skip
 
 
 def load_config(path: str | Path | None):
     """``(EHAParams, Envelope or None, tune options, valve_params)`` from a TOML file.
 
     tune options: ``gm``, ``pm`` [dB, deg], ``compressible`` (false: the rigid
-    plant), ``pressure_feedback`` (false: P only), ``corner_range`` [rad/s];
+    plant; if absent, ``[eha] compressible`` where given, so a design saved by
+    ``tune --save`` is reported on its plant), ``pressure_feedback`` (false: P
+    only), ``corner_range`` [rad/s], ``hf_presets`` (HF geometries, see
+    :func:`~ehsvctl.linear.tune.tune_gain`);
     valve_params: ``[valve.<law>]`` tables of valve-law parameter overrides.
     """
     from ..eha import EHAParams
@@ -87,9 +91,24 @@ def load_config(path: str | Path | None):
         )
         if want is float:
             ok = isinstance(v, (int, float)) and not isinstance(v, bool)
+        if k == "hf_presets" and ok:
+            ok = all(isinstance(n, str) for n in v)
         if not ok or (k == "corner_range" and len(v) != 2):
-            what = "[lo, hi] in rad/s" if k == "corner_range" else want.__name__
-            raise ValueError(f"[tune] {k} = {v!r} in {path}; allowed: {what}")
+            what = {"corner_range": "[lo, hi] in rad/s", "hf_presets": "a list of HF preset names"}
+            raise ValueError(
+                f"[tune] {k} = {v!r} in {path}; allowed: {what.get(k, want.__name__)}"
+            )
+    if "hf_presets" in tune:
+        from .tune import _check_presets
+
+        try:
+            _check_presets(tune["hf_presets"], envelope or Envelope())
+        except ValueError as exc:
+            raise ValueError(f"[tune] {exc} (in {path})") from None
+    # a saved design names its plant: [eha] compressible sets it unless [tune] does
+    eha = data.get("eha", {})
+    if "compressible" in eha and "compressible" not in tune:
+        tune["compressible"] = bool(params.compressible)
     return params, envelope, tune, _valve_tables(data.get("valve", {}), path)
 
 

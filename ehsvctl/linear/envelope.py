@@ -17,8 +17,18 @@ Defaults and where they come from (``docs/linearisation.md``, section 5):
   only the compressible plant has it;
 * ``models`` C5 and HF: the seed's proposed law and its reference.
 
-``com`` (absolute positions [m]) and ``speed`` (fractions of the no-load speed)
-are accepted in place of ``position`` and ``velocity`` (the first version's keys).
+``x`` (absolute jack positions [m]; ``com``, the first version's key, is the
+same) and ``speed`` (fractions of the no-load speed) are accepted in place of
+``position`` and ``velocity``.
+
+Positions are where the **jack** holds or passes (x_J), not commands: every
+point is trimmed at the command that puts the jack there
+(:func:`~ehsvctl.linear.trim.trim` with ``x=``), so its states (current, spool,
+pressures, chamber volumes) do not depend on the controller's gains, and the
+plant linearised there is the one any candidate controller meets at that
+point.  The command holding it under a controller, com = x_J + u_0 / kp
+(u_0 the steady servo command, set by the load and velocity), is a column of
+every result row beside x_J.
 """
 
 from __future__ import annotations
@@ -45,7 +55,7 @@ __all__ = [
 DEFAULT_MODELS = ("C5", "HF")
 #: the two plants a loop can be designed on
 PLANTS = ("compressible", "rigid")
-_KEYS = ("psr", "load", "velocity", "speed", "position", "com", "beta", "models")
+_KEYS = ("psr", "load", "velocity", "speed", "position", "x", "com", "beta", "models")
 DEFAULT_VELOCITY = (-0.05, 0.0, 0.05)  # m/s
 DEFAULT_POSITION = (0.0, 0.9)  # of the half stroke
 
@@ -62,18 +72,20 @@ class Envelope:
 
     ``psr`` [Pa]; ``load`` fractions of the static stall force at each P_SR, in
     (-1, 1); ``velocity`` [m/s] (and/or ``speed``, fractions of the no-load
-    speed); ``position`` fractions of the half stroke from mid-stroke, in
-    [-0.98, 0.98] (and/or ``com``, absolute [m]); ``beta`` fractions of the
-    nominal bulk modulus, in [0.1, 2]; ``models`` valve laws.  Giving ``speed``
-    (``com``) without ``velocity`` (``position``) drops the latter's default.
+    speed); ``position`` jack positions as fractions of the half stroke from
+    mid-stroke, in [-0.98, 0.98] (and/or ``x``, or its old name ``com``: absolute
+    jack positions [m]); ``beta`` fractions of the nominal bulk modulus, in
+    [0.1, 2]; ``models`` valve laws.  Giving ``speed`` (``x``/``com``) without
+    ``velocity`` (``position``) drops the latter's default.
     """
 
     psr: tuple = (12e6, 20e6)
     load: tuple = (-0.5, 0.0, 0.5)
     velocity: tuple | None = None  # default (-0.05, 0, 0.05), or () where speed is given
     speed: tuple = ()
-    position: tuple | None = None  # default (0, 0.9), or () where com is given
-    com: tuple = ()
+    position: tuple | None = None  # default (0, 0.9), or () where x or com is given
+    x: tuple = ()
+    com: tuple = ()  # the first version's name of x
     beta: tuple = (1.0, 2.0 / 3.0)
     models: tuple = DEFAULT_MODELS
 
@@ -84,7 +96,7 @@ class Envelope:
         if self.velocity is None:
             object.__setattr__(self, "velocity", () if self.speed else DEFAULT_VELOCITY)
         if self.position is None:
-            object.__setattr__(self, "position", () if self.com else DEFAULT_POSITION)
+            object.__setattr__(self, "position", () if (self.com or self.x) else DEFAULT_POSITION)
         for name in _KEYS:
             val = getattr(self, name)
             val = (val,) if isinstance(val, (int, float, str)) else tuple(val)
@@ -94,8 +106,8 @@ class Envelope:
                 raise ValueError(f"envelope {name} is empty; give at least one value")
         if not (self.velocity or self.speed):
             raise ValueError("envelope velocity and speed are both empty; give at least one")
-        if not (self.position or self.com):
-            raise ValueError("envelope position and com are both empty; give at least one")
+        if not (self.position or self.com or self.x):
+            raise ValueError("envelope position, x and com are all empty; give at least one")
         for v in self.psr:
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ValueError(f"envelope psr={v!r}; allowed: pressures [Pa]")
@@ -109,6 +121,7 @@ class Envelope:
         _fractions("velocity", self.velocity, -10.0, 10.0, "m/s")
         _fractions("position", self.position, -0.98, 0.98, "of the half stroke")
         _fractions("com", self.com, -10.0, 10.0, "m")
+        _fractions("x", self.x, -10.0, 10.0, "m")
         _fractions("beta", self.beta, 0.1, 2.0, "of the nominal bulk modulus")
         object.__setattr__(self, "models", check_models(self.models, "envelope models"))
 
@@ -134,14 +147,14 @@ class Envelope:
         return dataclasses.replace(self, beta=(1.0,)) if plant == "rigid" else self
 
     def positions(self, params: EHAParams) -> tuple:
-        """Jack positions [m] for an EHA with ``params``: ``com`` and ``position``."""
+        """Jack positions [m] for an EHA with ``params``: ``position``, ``x`` and ``com``."""
         assert self.position is not None  # resolved in __post_init__
         mid = params.x_mid
         pos = [
             mid + f * ((params.x_max if f >= 0 else mid) - (mid if f >= 0 else params.x_min))
             for f in self.position
         ]
-        return tuple(dict.fromkeys([*pos, *self.com]))
+        return tuple(dict.fromkeys([*pos, *self.x, *self.com]))
 
     def velocities(self, eha: EHA, psr: float) -> tuple:
         """Jack velocities [m/s] at ``psr``: ``velocity`` and ``speed`` x no-load speed."""
@@ -150,7 +163,7 @@ class Envelope:
         return tuple(dict.fromkeys(v))
 
     def __len__(self):
-        n_pos = len(set(self.position or ())) + len(set(self.com))
+        n_pos = len(set(self.position or ())) + len(set(self.x)) + len(set(self.com))
         n_vel = len(set(self.velocity or ())) + len(set(self.speed))
         return len(self.models) * len(self.beta) * n_pos * len(self.psr) * len(self.load) * n_vel
 
@@ -176,15 +189,18 @@ def no_load_speed(eha, psr: float) -> float:
 
 def _label(w):
     beta = f" beta={w['beta_fraction']:.3g}" if w.get("beta_fraction", 1.0) != 1.0 else ""
+    preset = f" ({w['preset']})" if w.get("preset") else ""
     return (
-        f"{w['model']} P_SR={w['psr'] / 1e6:g} MPa load={w['load']:.0f} N "
-        f"v={w['v']:.3g} m/s com={w['com']:g} m{beta}"
+        f"{w['model']}{preset} P_SR={w['psr'] / 1e6:g} MPa load={w['load']:.0f} N "
+        f"v={w['v']:.3g} m/s x_J={w['x']:g} m{beta}"
     )
 
 
 @dataclass
 class EnvelopePoint:
-    """One trimmed, linearised envelope point: where, the operating point, the plant."""
+    """One trimmed, linearised envelope point: where (jack position ``x``), the
+    operating point, the plant; ``u_servo`` the steady servo command [A] there
+    (kp err, the same for every controller: com = x + u_servo / kp)."""
 
     where: dict
     op: Any
@@ -192,48 +208,92 @@ class EnvelopePoint:
     wh: float
     zeta_h: float
     v_per_u: float
+    u_servo: float = 0.0
+    #: (x_min, x_max) [m]: a command outside it cannot be given (the row is flagged)
+    stroke: tuple = (-math.inf, math.inf)
+
+    def command(self, kp: float) -> float:
+        """The position command [m] holding this point under proportional gain ``kp``."""
+        return float(self.where["x"] + self.u_servo / kp)
 
 
 def build_points(
-    params, envelope, plant="compressible", friction="viscous", progress=None, valve_params=None
+    params,
+    envelope,
+    plant="compressible",
+    friction="viscous",
+    progress=None,
+    valve_params=None,
+    hf_presets=(),
 ):
     """Trim and linearise every envelope point on ``plant``; a list of :class:`EnvelopePoint`.
 
-    ``valve_params`` maps a law name to overrides of its parameters (e.g.
-    ``{"HF": HFParams.preset("near-zero-lap")}``).
+    Each point is trimmed where the jack holds (``trim(x=...)``; the module
+    docstring), so the list serves every controller.  ``valve_params`` maps a
+    law name to overrides of its parameters (e.g. ``{"HF": HFParams.preset("near-zero-lap")}``);
+    ``hf_presets`` repeats every HF point per named HF geometry (``"seed"``: the
+    default one), the row's ``preset`` naming it ("" for every other law).
     """
     from ..eha import EHA
-    from .plant import actuator_plant, hydraulic_mode, velocity_constant
-    from .trim import stall_force, trim
 
     envelope = envelope.for_plant(plant)
     out = []
     for model, bf, psr, lf in envelope.grid():
-        p = params.replace(compressible=plant == "compressible", beta=params.beta * bf, k_pf=0.0)
-        eha = EHA(model, params=p, valve_params=(valve_params or {}).get(model))
-        fmin, fmax = stall_force(eha, psr, 0.0)
-        load = lf * (fmax if lf >= 0 else -fmin)
-        for com in envelope.positions(p):
-            for v in envelope.velocities(eha, psr):
-                where = dict(
-                    model=model,
-                    com=com,
-                    psr=psr,
-                    load=load,
-                    v=v,
-                    load_fraction=lf,
-                    beta=p.beta,
-                    beta_fraction=bf,
-                )
-                try:
-                    op = trim(eha, com=com, load=load, psr=psr, v=v)
-                except ValueError as exc:
-                    raise ValueError(
-                        f"envelope point {_label(where)} has no operating point: {exc}"
-                    ) from None
-                G = actuator_plant(eha, op, friction=friction)
-                wh, zh = hydraulic_mode(G, eha)
-                out.append(EnvelopePoint(where, op, G, wh, zh, velocity_constant(G)))
-                if progress is not None:
-                    progress.update(1)
+        for preset, vp in _variants(model, valve_params, hf_presets):
+            p = params.replace(
+                compressible=plant == "compressible", beta=params.beta * bf, k_pf=0.0
+            )
+            eha = EHA(model, params=p, valve_params=vp)
+            out += _points_of(
+                eha, envelope, plant, friction, progress, (model, preset, bf, psr, lf)
+            )
+    return out
+
+
+def _variants(model, valve_params, hf_presets):
+    """(preset name, valve-law overrides) of the law: one, or one per HF preset."""
+    from ..valves.hf_params import HFParams
+
+    base = dict((valve_params or {}).get(model) or {})
+    if model != "HF" or not hf_presets:
+        return [("", base or None)]
+    return [(n, dict(base, **({} if n == "seed" else HFParams.preset(n)))) for n in hf_presets]
+
+
+def _points_of(eha, envelope, plant, friction, progress, key):
+    """The envelope points of one actuator (law, preset, beta) at one P_SR and load."""
+    from .plant import actuator_plant, hydraulic_mode, velocity_constant
+    from .trim import stall_force, trim
+
+    model, preset, bf, psr, lf = key
+    p = eha.params
+    out = []
+    fmin, fmax = stall_force(eha, psr, 0.0)
+    load = lf * (fmax if lf >= 0 else -fmin)
+    for x in envelope.positions(p):
+        for v in envelope.velocities(eha, psr):
+            where = dict(
+                model=model,
+                preset=preset,
+                x=x,
+                psr=psr,
+                load=load,
+                v=v,
+                load_fraction=lf,
+                beta=p.beta,
+                beta_fraction=bf,
+            )
+            try:
+                op = trim(eha, x=x, load=load, psr=psr, v=v)
+            except ValueError as exc:
+                raise ValueError(
+                    f"envelope point {_label(where)} has no operating point: {exc}"
+                ) from None
+            G = actuator_plant(eha, op, friction=friction)
+            wh, zh = hydraulic_mode(G, eha)
+            u0 = p.kp * (op.com - op.outputs["x"])  # the steady servo command kp err
+            stroke = (p.x_min, p.x_max)
+            out.append(EnvelopePoint(where, op, G, wh, zh, velocity_constant(G), u0, stroke))
+            if progress is not None:
+                progress.update(1)
     return out

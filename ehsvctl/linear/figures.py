@@ -143,7 +143,7 @@ def plot_margin_map(result, designs=None):
     )
     for i, (lab, rows) in enumerate(designs):
         df = pd.DataFrame(rows)
-        df["x_mm"] = (df["com"] * 1e3).round(1)
+        df["x_mm"] = (df["x"] * 1e3).round(1)
         df["beta_gpa"] = (df["beta"] / 1e9).round(3)
         for j, (key, name, spec) in enumerate(cols):
             ax = axes[i, j]

@@ -64,14 +64,14 @@ def _nominal(res):
         and pt.where["model"] == res.envelope.models[0]
         and pt.where["beta_fraction"] == 1.0
     ]
-    j = max(cands, key=lambda j: (res.loops[j].where["psr"], -abs(res.loops[j].where["com"])))
+    j = max(cands, key=lambda j: (res.loops[j].where["psr"], -abs(res.loops[j].where["x"])))
     pt = res.loops[j]
     ctrl = Controller(**res.controller)
     L = ctrl.position_loop(pt.G)
     w = pt.where
     p = res.params.replace(compressible=res.plant == "compressible")
     eha = EHA(w["model"], params=p, valve_params=res.valve_params.get(w["model"]))
-    op = trim(eha, com=w["com"], load=w["load"], psr=w["psr"], v=w["v"])
+    op = trim(eha, x=w["x"], load=w["load"], psr=w["psr"], v=w["v"])
     sys = linearize(eha, op, loop="closed", warn=False)
     G_xF = sys[sys.output_labels.index("x"), sys.input_labels.index("load")]
     return dict(
@@ -103,7 +103,8 @@ def _figures(res, nom, p_rows):
     pt, b = res.loops[res.binding_index], res.binding
     where = (
         f"{b['model']}, {b['psr'] / 1e6:g} MPa, F_R {b['load'] / 1e3:.3g} kN, "
-        f"v {b['v'] * 1e3:.3g} mm/s, x_J {b['com'] * 1e3:.3g} mm, beta {b['beta'] / 1e9:.3g} GPa"
+        f"v {b['v'] * 1e3:.3g} mm/s, x_J {b['x'] * 1e3:.3g} mm (com {b['com'] * 1e3:.4g} mm), "
+        f"beta {b['beta'] / 1e9:.3g} GPa"
     )
     loops = [("tuned", ctrl.position_loop(pt.G))]
     if ctrl.k_pf:
@@ -119,7 +120,8 @@ def _figures(res, nom, p_rows):
             res.kp0,
             ctrl.kp,
             wh=pt.wh,
-            title=f"Root locus vs kp at the binding point ({b['model']}), k_pf, w_pf fixed",
+            title=f"Root locus vs kp at the binding point ({b['model']}, {res.plant} plant), "
+            "k_pf, w_pf fixed",
         ),
         "margin_map.png": plot_margin_map(
             res,
@@ -138,7 +140,7 @@ def _figures(res, nom, p_rows):
         small += [(f"{model} nonlinear", t, yn, "-"), (f"{model} linear", t, yl, "--")]
         d = float(np.max(np.abs(yl - yn)))
         steps[model] = dict(max_abs_diff=d, rel=d / STEP_HEIGHT)
-    panels = [("Small step 0.2 mm, tuned: linear vs nonlinear", small, "")]
+    panels = [(f"Small step 0.2 mm, tuned, {res.plant}: linear vs nonlinear", small, "")]
     large: list[tuple[str, Any, Any, str]] = []
     note: list[str] = []
     for lab, ver in (("tuned", res.verification), ("P only", res.p_only.get("verification", {}))):
@@ -210,6 +212,7 @@ def write_report(
     pressure_feedback: bool = True,
     corner_range: tuple[float, float] | None = None,
     valve_params: dict[str, dict[str, float]] | None = None,
+    hf_presets: tuple[str, ...] = (),
     fixed: bool = False,
     progress: bool | None = False,
 ) -> tuple[Path, TuneResult]:
@@ -222,6 +225,8 @@ def write_report(
     params : EHAParams or path, optional
         EHA parameters, or a TOML file with an ``[eha]`` table.
     gm, pm, envelope, friction, plant, pressure_feedback, corner_range, valve_params, fixed
+        As :func:`ehsvctl.tune_gain`.
+    hf_presets : sequence of str
         As :func:`ehsvctl.tune_gain`.
     invocation : dict, optional
         Run record of the calling command, written into margins.json.
@@ -252,6 +257,7 @@ def write_report(
         pressure_feedback=pressure_feedback,
         corner_range=corner_range or CORNER_RANGE,
         valve_params=valve_params,
+        hf_presets=hf_presets,
         fixed=fixed,
         progress=progress,
     )
@@ -288,6 +294,9 @@ def write_report(
                     "verification",
                     "envelope",
                     "invalid",
+                    "at_bounds",
+                    "beta",
+                    "hf_presets",
                 )
             },
             p_only=dict(d["p_only"], points=p_rows),
@@ -348,11 +357,12 @@ def _html(meta, summary, tables, pngs):
     e = html.escape
     parts = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'>",
-        "<title>ehsvctl stability report</title><style>body{font-family:sans-serif;"
+        f"<title>ehsvctl stability report ({e(meta['plant'])} plant)</title>",
+        "<style>body{font-family:sans-serif;"
         "max-width:1300px;margin:auto}table{border-collapse:collapse;font-size:80%}"
         "td,th{border:1px solid #bbb;padding:2px 4px}img{max-width:100%;height:auto}"
         "</style></head><body>",
-        "<h1>ehsvctl linearised stability report</h1>",
+        f"<h1>ehsvctl linearised stability report: {e(meta['plant'])} plant</h1>",
         f"<p>{e(intro(meta))}</p>",
         "<h2>Summary</h2><table>",
     ]

@@ -19,7 +19,9 @@ def _fmt(v, spec=".3g"):
 #: two (the plant, then the margins) so each fits a laptop-width page
 COLUMNS = (
     ("model", "law", None),
-    ("com", "x_J [mm]", 1e3),
+    ("preset", "HF preset", None),
+    ("x", "x_J [mm]", 1e3),
+    ("com", "com [mm]", 1e3),
     ("beta", "beta [GPa]", 1e-9),
     ("psr", "P_SR [MPa]", 1e-6),
     ("load", "F_R [kN]", 1e-3),
@@ -42,7 +44,7 @@ COLUMNS = (
     ("flags", "flags", None),
 )
 #: the columns that say where an operating point is
-_WHERE = ("model", "com", "beta", "psr", "load", "v")
+_WHERE = ("model", "preset", "x", "com", "beta", "psr", "load", "v")
 _PLANT = (
     *_WHERE,
     "wh",
@@ -77,6 +79,8 @@ _SHORT = (
 
 
 def _table(rows, ib, keys):
+    if not any(r.get("preset") for r in rows):  # one HF geometry: no preset column
+        keys = tuple(k for k in keys if k != "preset")
     cols = [c for c in COLUMNS if c[0] in keys]
     out = []
     for j, p in enumerate(rows):
@@ -103,12 +107,15 @@ def point_tables(res, p_rows):
             *_table(res.points, res.binding_index, _PLANT),
         ),
         (
-            "Every operating point, tuned controller: margins at the three break points",
+            f"Every operating point, tuned controller ({res.plant} plant): margins at the "
+            "three break points",
             *_table(res.points, res.binding_index, _MARGINS),
         ),
     ]
     if res.controller.get("k_pf"):
-        t.append(("Every operating point, P only", *_table(p_rows, ib_p, _SHORT)))
+        t.append(
+            (f"Every operating point, P only ({res.plant} plant)", *_table(p_rows, ib_p, _SHORT))
+        )
     return t
 
 
@@ -120,7 +127,8 @@ def _design(c):
 def _where(b):
     return (
         f"{b['model']}, P_SR = {b['psr'] / 1e6:g} MPa, F_R = {b['load'] / 1e3:.3g} kN, "
-        f"v = {b['v'] * 1e3:.3g} mm/s, x_J = {b['com'] * 1e3:.3g} mm, "
+        f"v = {b['v'] * 1e3:.3g} mm/s, x_J = {b['x'] * 1e3:.3g} mm "
+        f"(com = {b['com'] * 1e3:.4g} mm), "
         f"beta = {b['beta'] / 1e9:.3g} GPa ({b['limit_by']}-limited)"
     )
 
@@ -202,6 +210,8 @@ def summary_lines(res, nom, steps):
     ):
         for model, v in ver.items():
             lines.append((f"nonlinear verification, {label} ({model})", _verif_text(v)))
+    for why in getattr(res, "at_bounds", ()):
+        lines.append(("search bound reached", why))
     if res.invalid:
         lines.append(("INVALID", "; ".join(res.invalid)))
     return lines
@@ -260,8 +270,9 @@ def intro(meta):
         f"Parameter file: {meta['params_file']}. Generated {meta['date']} with "
         + ", ".join(f"{k} {v}" for k, v in meta["versions"].items())
         + f". Plant: {meta['plant']}. Dry friction at hold points linearised as: "
-        f"{meta['friction']}. Margins from python-control (stability_margins; the disk margin "
-        "by the formula of control.disk_margins) on the CasADi AD linearisation; "
+        f"{meta['friction']}. Margins with python-control's definitions (stability_margins, "
+        "read off the frequency response; the disk margin by the formula of "
+        "control.disk_margins) on the CasADi AD linearisation; "
         + (
             "the controller of the parameter file, evaluated as it is."
             if meta.get("fixed")
@@ -272,7 +283,7 @@ def intro(meta):
 
 def markdown_report(meta, summary, tables, captions):
     out = [
-        "# ehsvctl linearised stability report",
+        f"# ehsvctl linearised stability report: {meta['plant']} plant",
         "",
         intro(meta),
         "",

@@ -22,7 +22,7 @@ import numpy as np
 from .analysis import crossing_gain_limits, loop_metrics, modal_response
 from .structured import Controller, disk_margin, input_margins
 
-__all__ = ["evaluate", "point_row", "meets"]
+__all__ = ["evaluate", "point_row", "meets", "exact_limits"]
 
 #: relative tolerance on the specs when checking an exact result
 SPEC_TOL = 1e-6
@@ -31,7 +31,9 @@ EXACT_WITHIN = 1.2
 
 
 def point_row(pt, ctrl: Controller, omega) -> dict:
-    """Margins, bandwidth, disk margin, hydraulic mode and K_v of one point at ``ctrl``."""
+    """Margins, bandwidth, disk margin, hydraulic mode and K_v of one point at ``ctrl``;
+    ``x`` the jack position, ``com`` the command holding it under ``ctrl`` (``err``
+    the steady position error com - x)."""
     Le = ctrl.position_loop(pt.G)
     m = loop_metrics(Le).to_dict()
     if ctrl.k_pf:
@@ -45,8 +47,11 @@ def point_row(pt, ctrl: Controller, omega) -> dict:
         gp = pp = math.inf
     dm, dgm_db, dpm = disk_margin(modal_response(Lu)(1j * omega))
     kv = ctrl.kp * pt.v_per_u
+    com = pt.command(ctrl.kp)
     return dict(
         pt.where,
+        com=com,
+        err=com - pt.where["x"],
         **m,
         gm_u_db=gu,
         pm_u_deg=pu,
@@ -59,8 +64,17 @@ def point_row(pt, ctrl: Controller, omega) -> dict:
         zeta_h=pt.zeta_h,
         kv=kv,
         kv_bound=2.0 * pt.zeta_h * pt.wh,
-        flags="; ".join(pt.op.flags),
+        flags="; ".join((*pt.op.flags, *_command_flags(com, pt.stroke))),
     )
+
+
+def _command_flags(com, stroke) -> tuple:
+    """A point the controller cannot reach: its command is off the stroke (a ramp
+    at this speed lags more than the stroke allows at this gain)."""
+    lo, hi = stroke
+    if lo < com < hi:
+        return ()
+    return (f"command {com * 1e3:.4g} mm outside the stroke ({lo * 1e3:g}, {hi * 1e3:g}) mm",)
 
 
 def meets(row, gm, pm, tol=SPEC_TOL) -> bool:
@@ -71,7 +85,7 @@ def meets(row, gm, pm, tol=SPEC_TOL) -> bool:
     return bool(ok and row["stable"])
 
 
-def _exact_limits(pts, ls, ctrl, gm, pm):
+def exact_limits(pts, ls, ctrl, gm, pm):
     """Per point (kp_max, limit_by) at (k_pf, w_pf) of ``ctrl``: position-loop
     limits within ``EXACT_WITHIN`` of the binding one refined exactly (brentq),
     the others from the grid."""
@@ -99,7 +113,7 @@ def evaluate(pts, ls, ctrl: Controller, gm, pm, kp_range=(1e-3, 1e3), fraction=1
     specs with that much gain to spare); their rows are None.  Returns
     ``(rows, controller, binding_index)``.
     """
-    limits = _exact_limits(pts, ls, ctrl, gm, pm)
+    limits = exact_limits(pts, ls, ctrl, gm, pm)
     kmax = np.array([k for k, _ in limits])
     ib = int(np.argmin(kmax))
     todo = range(len(pts)) if full else np.nonzero(kmax <= EXACT_WITHIN * kmax[ib])[0]

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .envelope import _label
-from .results import point_row
+from .results import exact_limits, point_row
 from .structured import Controller, LoopSet
 
 if TYPE_CHECKING:
@@ -31,19 +31,25 @@ K_PF_RANGE = (1e-11, 3e-9)
 
 
 def _given(pts, ls, ctrl, gm, pm):
-    """Rows of a controller evaluated as it is; binding: the smallest kp_max / kp."""
-    kmax, by = ls.gain_limits(ctrl.k_pf, ctrl.w_pf, gm, pm)
+    """Rows of a controller evaluated as it is; binding: the smallest kp_max.
+
+    The per-point limits are :func:`~ehsvctl.linear.results.exact_limits`, as
+    for a tuned result, so a saved design evaluated as it is reports the rows
+    the tuner reported for it."""
+    limits = exact_limits(pts, ls, ctrl, gm, pm)
     rows = [
         dict(point_row(pt, ctrl, ls.omega), kp_max=float(k), limit_by=str(b))
-        for pt, k, b in zip(pts, kmax, by, strict=True)
+        for pt, (k, b) in zip(pts, limits, strict=True)
     ]
-    return rows, ctrl, int(np.argmin(kmax))
+    return rows, ctrl, int(np.argmin([k for k, _ in limits]))
 
 
 def _p_only_summary(pts, ls, ctrl, rows, ib) -> dict:
     """P-only design: controller, binding row and the exact row of its worst bandwidth."""
     iw = int(np.argmin(ls.bandwidths(ctrl.kp, 0.0, 1.0)))
     worst = rows[iw] or point_row(pts[iw], ctrl, ls.omega)
+    # where the point is, its margins and bandwidth (its kp limit is in the rows)
+    worst = {k: v for k, v in worst.items() if k not in ("kp_max", "limit_by")}
     return dict(
         controller=ctrl.overrides(),
         binding=dict(rows[ib]),
@@ -60,9 +66,11 @@ def p_only_rows(res: TuneResult) -> list:
     if any(r is None for r in rows):
         ctrl = Controller(**res.p_only["controller"])
         ls = LoopSet([p.G for p in res.loops])
+        limits = exact_limits(res.loops, ls, ctrl, res.gm_spec, res.pm_spec)
         for j, pt in enumerate(res.loops):
             if rows[j] is None:
-                rows[j] = dict(point_row(pt, ctrl, ls.omega), kp_max=None, limit_by=None)
+                k, by = limits[j]
+                rows[j] = dict(point_row(pt, ctrl, ls.omega), kp_max=k, limit_by=by)
     return rows
 
 

@@ -322,10 +322,12 @@ class LoopSet:
         disc = b * b - 4.0 * a * c
         sq = np.sqrt(np.maximum(disc, 0.0))
         k_pm = np.full(len(self), math.inf)
-        for r in ((-b - sq) / (2.0 * a), (-b + sq) / (2.0 * a)):
-            ph = np.degrees(np.angle(r * H + F))
-            bad = (disc >= 0.0) & (r > 0.0) & (180.0 - np.abs(ph) < pm)
-            k_pm = np.minimum(k_pm, np.where(bad, r, math.inf).min(-1))
+        with np.errstate(divide="ignore", invalid="ignore"):  # |H| = 0: no crossover there
+            roots = ((-b - sq) / (2.0 * a), (-b + sq) / (2.0 * a))
+            for r in roots:
+                ph = np.degrees(np.angle(r * H + F))
+                bad = (disc >= 0.0) & (r > 0.0) & (180.0 - np.abs(ph) < pm)
+                k_pm = np.minimum(k_pm, np.where(bad, r, math.inf).min(-1))
         with np.errstate(divide="ignore", invalid="ignore"):
             r = -F.imag / H.imag
         L = r * H.real + F.real  # real where r is the phase-crossover gain
@@ -351,8 +353,10 @@ class LoopSet:
             k_u, by_u = self.input_limits(k_pf, w_pf, gm, pm)
             k = np.minimum(k_e, k_u)
             by = np.where(k_e <= k_u, by_e, np.char.add(by_u, "_u"))
-        # no margin limit (loop gain ~ 0, e.g. the spool near its end stop): cap it
-        k = np.where(np.isfinite(k), k, NO_LIMIT)
+        # no margin limit (loop gain ~ 0, e.g. the spool near its end stop), or one
+        # beyond any gain a servo amplifier has: cap it (a gain of 1e200 A/m would
+        # overflow the stability check's matrices)
+        k = np.where(np.isfinite(k) & (k < NO_LIMIT), k, NO_LIMIT)
         ok = self._ok(k, k_pf, w_pf, gm, pm)
         if ok.all():
             return k, by

@@ -255,6 +255,10 @@ def steady_residual(eha, op) -> float:
     return float(np.max(np.abs(np.asarray(F(w, np.concatenate([u, [vs], D, pv]))))))
 
 
+#: jack-position tolerance [m] of ``trim(x=...)`` (the command's iteration)
+HOLD_TOL = 1e-12
+
+
 def trim(
     eha: EHA,
     com: float | None = None,
@@ -262,6 +266,7 @@ def trim(
     psr: float = 20e6,
     v: float = 0.0,
     *,
+    x: float | None = None,
     max_wall_time: float | None = None,
 ) -> OperatingPoint:
     """Steady state of the EHA at constant inputs.
@@ -271,7 +276,13 @@ def trim(
     eha : ehsvctl.EHA
         The actuator (any valve law, incompressible or compressible).
     com : float, optional
-        Position command [m]; default mid-stroke.
+        Position command [m]; default mid-stroke (or: see ``x``).
+    x : float, optional
+        Jack position to hold [m] instead of a command: the command that holds
+        it (x_J + the steady error of this EHA's controller) is solved for, to
+        ``HOLD_TOL``.  Every state of the point but the controller's is then
+        independent of the controller's gains, so an actuator plant taken there
+        serves any controller.
     load : float
         External load F_R [N] (+ opposes +x).
     psr : float
@@ -295,6 +306,10 @@ def trim(
     from ..eha import EHA
 
     require("eha", eha, EHA, "an ehsvctl.EHA")
+    if x is not None:
+        if com is not None:
+            raise ValueError("give com (a command) or x (a jack position to hold), not both")
+        return _hold(eha, _num("x", x, "m"), load, psr, v, max_wall_time)
     p = eha.params
     com = p.x_mid if com is None else _num("com", com, "m")
     load, psr, v = _num("load", load, "N"), _num("psr", psr, "Pa"), _num("v", v, "m/s")
@@ -362,4 +377,28 @@ def trim(
         residual=res,
         flags=flags,
         p=pv.copy(),
+    )
+
+
+def _hold(eha, x, load, psr, v, max_wall_time) -> OperatingPoint:
+    """Trim at the command that holds the jack at ``x``: x_J = com - err with err
+    set by the load and velocity (not by com, off the end stops), so
+    com <- com + (x - x_J) converges in one or two steps."""
+    p = eha.params
+    if not p.x_min < x < p.x_max:
+        raise ValueError(
+            f"x={x:g} m is outside the stroke ({p.x_min:g}, {p.x_max:g}) m; "
+            "no steady state off the end-stops"
+        )
+    com = x
+    with guard.budget("trim", eha.valve.name, max_wall_time):
+        for _ in range(8):
+            op = trim(eha, com=com, load=load, psr=psr, v=v)
+            miss = x - op.outputs["x"]
+            if abs(miss) <= HOLD_TOL:
+                return op
+            com += miss
+    raise ValueError(
+        f"no command holds the jack at x={x:g} m (load={load:g} N, v={v:g} m/s, "
+        f"valve law {eha.valve.name}): {abs(miss):.3g} m off after 8 steps"
     )

@@ -132,13 +132,26 @@ class TuneResult:
     #: why the result is not to be trusted as is (empty: fine): a gain set by the
     #: kp_range cap, a verification run flagged by ehsvctl.plausibility
     invalid: tuple = ()
+    #: searched gains that ended on an end of their search range (and why that
+    #: range is kept); empty when the optimum is inside every range
+    at_bounds: tuple = ()
+    #: HF geometries (``HFParams`` preset names) the envelope's HF points cover;
+    #: empty: the default (the seed's overlapped valve) only
+    hf_presets: tuple = ()
 
     def __repr__(self):
         from .._repr import si
 
         b = self.binding or {}
         where = ", ".join(
-            f"{k} {si(b[k], u)}" for k, u in (("com", "m"), ("psr", "Pa"), ("load", "N")) if k in b
+            f"{n} {si(b[k], u)}"
+            for k, n, u in (
+                ("x", "x_J", "m"),
+                ("com", "com", "m"),
+                ("psr", "psr", "Pa"),
+                ("load", "load", "N"),
+            )
+            if k in b
         )
         seeds = {m: v.get("seed", v) for m, v in self.verification.items()}
         ver = "; ".join(
@@ -162,11 +175,12 @@ class TuneResult:
         import html
 
         head = html.escape(repr(self).removeprefix("TuneResult(").removesuffix(")"))
-        cols = ["model", "com", "psr", "load", "v", "wh", "zeta_h", "kp_max", "gm_db", "pm_deg"]
+        cols = ["model", "x", "com", "psr", "load", "v", "wh", "zeta_h", "kp_max", "gm_db"]
+        cols += ["pm_deg"]
         cols += ["gm_u_db", "pm_u_deg", "disk_margin", "bandwidth"]
         df = self.to_pandas()
         df = df[[c for c in cols if c in df.columns]]
-        units = dict(com="m", psr="Pa", load="N", v="m/s", wh="rad/s", kp_max="A/m")
+        units = dict(x="m", com="m", psr="Pa", load="N", v="m/s", wh="rad/s", kp_max="A/m")
         units.update(gm_db="dB", gm_u_db="dB", pm_deg="deg", pm_u_deg="deg", bandwidth="rad/s")
         df.columns = [f"{c} [{units[c]}]" if c in units else c for c in df.columns]
         return f"<p><b>TuneResult</b>: {head}</p>" + df.to_html(float_format=lambda v: f"{v:.4g}")
@@ -185,6 +199,9 @@ class TuneResult:
 
         keys = ("gain", "kp0", "gm_spec", "pm_spec", "plant", "controller", "binding")
         d = {k: getattr(self, k) for k in keys}
+        d["beta"] = self.params.beta
+        d["at_bounds"] = list(self.at_bounds)
+        d["hf_presets"] = list(self.hf_presets)
         d.update(params=self.params_overrides(), points=self.points)
         d["verification"] = _no_traces(self.verification)
         d["p_only"] = _no_traces({k: v for k, v in self.p_only.items() if k != "points"})
@@ -213,6 +230,7 @@ def tune_gain(
     pressure_feedback: bool = True,
     corner_range: tuple[float, float] = CORNER_RANGE,
     valve_params: dict | None = None,
+    hf_presets: tuple[str, ...] = (),
     fixed: bool = False,
     progress: bool | None = False,
     max_wall_time: float | None = None,
@@ -245,6 +263,10 @@ def tune_gain(
         Searched corners w_pf [rad/s].
     valve_params : dict, optional
         Valve-law name -> parameter overrides (e.g. HF's ``near-zero-lap`` preset).
+    hf_presets : sequence of str
+        Also hold the specs with these HF geometries (:data:`ehsvctl.valves.hf_params.PRESETS`
+        names; ``"seed"`` is the default geometry): every HF envelope point is
+        repeated per preset (its row's ``preset``).  Empty: the default only.
     fixed : bool
         Evaluate the controller in ``params`` (kp, k_pf, w_pf) as it is instead
         of tuning it (the P-only design beside it is still tuned); points where
@@ -290,11 +312,25 @@ def tune_gain(
                 corners=(lo, hi),
                 pf=pressure_feedback and not fixed,
                 valve_params=valve_params or {},
+                hf_presets=_check_presets(hf_presets, envelope),
             )
             return _tune(params, envelope, gm, pm, design, bar)
         finally:
             if bar is not None:
                 bar.close()
+
+
+def _check_presets(hf_presets, envelope) -> tuple[str, ...]:
+    from ..valves.hf_params import PRESETS
+
+    names = (hf_presets,) if isinstance(hf_presets, str) else tuple(hf_presets or ())
+    allowed = ("seed", *PRESETS)
+    bad = [n for n in names if n not in allowed]
+    if bad:
+        raise ValueError(f"hf_presets {', '.join(map(repr, bad))}; allowed: {', '.join(allowed)}")
+    if names and "HF" not in envelope.models:
+        raise ValueError("hf_presets given but HF is not among the envelope's models")
+    return tuple(dict.fromkeys(names))
 
 
 def _check_kp_range(kp_range) -> tuple[float, float]:
@@ -336,7 +372,7 @@ def _tune(params, envelope, gm, pm, design, bar) -> TuneResult:
             f"valve_params for {', '.join(unknown)}, not in the envelope's models "
             f"{', '.join(envelope.models)}"
         )
-    pts = build_points(params, envelope, plant, friction, bar, valve_params)
+    pts = build_points(params, envelope, plant, friction, bar, valve_params, design["hf_presets"])
     ls = LoopSet([p.G for p in pts])
     p_ctrl, p_scan = _best_kp(ls, 0.0, 1.0, gm, pm, kp_range, pts)
     search: dict = dict(p_only=p_scan)
@@ -345,8 +381,11 @@ def _tune(params, envelope, gm, pm, design, bar) -> TuneResult:
         ctrl, search["pf"] = _search_pf(ls, gm, pm, kp_range, corners, p_ctrl, p_scan, pts)
     if bar is not None:
         bar.update(1)
+    # every P-only row where it is the design (no pressure feedback searched, or
+    # none that pays: the rigid plant, a PM spec near 90 deg); else on demand
+    p_full = not pf or ctrl.k_pf == 0
     p_rows, p_ctrl, p_ib = evaluate(
-        pts, ls, p_ctrl, gm, pm, kp_range, p_scan["fraction"], full=not pf
+        pts, ls, p_ctrl, gm, pm, kp_range, p_scan["fraction"], full=p_full
     )
     if fixed:
         rows, ctrl, ib = _given(pts, ls, Controller(params.kp, params.k_pf, params.w_pf), gm, pm)
@@ -356,7 +395,8 @@ def _tune(params, envelope, gm, pm, design, bar) -> TuneResult:
         rows, ctrl, ib = evaluate(pts, ls, ctrl, gm, pm, kp_range, search["pf"]["fraction"])
     if bar is not None:
         bar.update(1)
-    tuned = params.replace(**ctrl.overrides())
+    # the design names its plant: a saved TOML re-creates the actuator designed on
+    tuned = params.replace(**ctrl.overrides(), compressible=plant == "compressible")
     res = TuneResult(
         gain=ctrl.kp,
         kp0=params.kp,
@@ -374,7 +414,10 @@ def _tune(params, envelope, gm, pm, design, bar) -> TuneResult:
         loops=pts,
         bandwidth_scan=(search["pf"] if "pf" in search and ctrl.k_pf else p_scan)["scan"],
         search=search,
+        hf_presets=design["hf_presets"],
     )
+    if not fixed:
+        res.at_bounds = _at_bounds(ctrl, p_ctrl, kp_range, corners, pf)
     if fixed:
         res.bandwidth_scan = {}
         res.invalid = tuple(
@@ -399,3 +442,37 @@ def _tune(params, envelope, gm, pm, design, bar) -> TuneResult:
             for why in r.get("invalid", ())
         )
     return res
+
+
+def _at_bounds(ctrl, p_ctrl, kp_range, corners, pf) -> tuple:
+    """Searched gains that ended on an end of their range, with the range's reason."""
+    from .search import K_PF_RANGE
+
+    out = []
+
+    def on(v, lo, hi):
+        return "lower" if v <= lo * (1 + 1e-6) else ("upper" if v >= hi * (1 - 1e-6) else "")
+
+    if pf and ctrl.k_pf:
+        end = on(ctrl.w_pf, *corners)
+        if end:
+            why = (
+                "lower corners buy little bandwidth and slow the dry-friction creep "
+                "(docs/linearisation.md)"
+                if end == "lower"
+                else "beyond it the feedback is washed out at the hydraulic mode"
+            )
+            out.append(
+                f"w_pf = {ctrl.w_pf:.4g} rad/s is on the {end} end of corner_range "
+                f"({corners[0]:g}-{corners[1]:g} rad/s): {why}"
+            )
+        end = on(ctrl.k_pf, *K_PF_RANGE)
+        if end:
+            out.append(
+                f"k_pf = {ctrl.k_pf:.4g} A/Pa is on the {end} end of the searched gains "
+                f"({K_PF_RANGE[0]:g}-{K_PF_RANGE[1]:g} A/Pa)"
+            )
+    for lab, c in (("kp", ctrl), ("P-only kp", p_ctrl)):
+        if on(c.kp, *kp_range) == "lower":
+            out.append(f"{lab} = {c.kp:.4g} A/m is on the lower end of kp_range")
+    return tuple(out)
