@@ -93,6 +93,22 @@ def _params_source(given, params) -> str:
     return "built-in defaults" if params in (None, EHAParams()) else "EHAParams (custom)"
 
 
+def _skipped(names, params) -> dict:
+    """Laws that cannot run with ``params`` and why: on the compressible plant the
+    chambers are driven by the valve's flow, so a law without a flow form (its P12
+    saturates independently of flow: C1, C2, C3) has no compressible version."""
+    from .valves import valve
+
+    if params is None or not params.compressible:
+        return {}
+    return {
+        n: "no flow form (its P12 saturates independently of flow), so it cannot drive "
+        "compressible chambers; run it with compressible = false"
+        for n in names
+        if n != REFERENCE and not valve(n).has_flow_form
+    }
+
+
 def _load_scenario(scenario):
     from .eha import Scenario, seed_scenario
 
@@ -184,7 +200,12 @@ class BenchResult:
         """Figure title naming the scenario and the parameter source."""
         sc = self.run_info.get("scenario_name", "")
         par = self.run_info.get("params_source", "")
-        parts = [f"scenario: {sc}" if sc else "", f"parameters: {par}" if par else ""]
+        plant = self.run_info.get("plant", "")
+        parts = [
+            f"{plant} plant" if plant else "",
+            f"scenario: {sc}" if sc else "",
+            f"parameters: {par}" if par else "",
+        ]
         return "; ".join(["EHA test bench", *filter(None, parts)])
 
     def plot(
@@ -335,6 +356,8 @@ def run_bench(
         raise ValueError(f"dt={dt!r} is out of range; allowed range (0, {DT_MAX:g}] s")
     names = _order(models)
     eha_params = _load_params(params)
+    skipped = _skipped(names, eha_params)
+    names = tuple(n for n in names if n not in skipped)
     sc = _load_scenario(scenario)
     t_end = float(sc.t_end)
     guard.check_count("t_end/dt", t_end / dt, guard.MAX_SAMPLES, "output samples")
@@ -407,6 +430,9 @@ def run_bench(
         wall_time_s=dict(per_model=walls, total=time.perf_counter() - t_all),
         nrmse_pct={f"{r.model}/{r.signal}": r.nrmse_pct for r in scores.itertuples()},
         failures=failures,
+        plant="compressible" if eha_record and eha_record.get("compressible") else "rigid",
+        # laws left out of a compressible bench, with the reason (no flow form)
+        skipped=skipped,
         options=dict(keep_going=bool(keep_going), solver=solver, jit=bool(jit)),
         inputs={
             k: file_record(v)

@@ -357,3 +357,27 @@ def test_cli_bad_solver_exit_2(tmp_path, capsys):
         ["bench", "--out", str(tmp_path / "o"), "--no-progress", "--solver", "rk4"], capsys
     )
     assert code == 2 and "rk4" in err
+
+
+def test_compressible_bench_runs_the_flow_form_laws_and_names_the_skipped(tmp_path, capsys):
+    """Issue 25 item 5: a compressible parameter set (as `tune --save` writes) runs every
+    law with a flow form; C1 (none: P12 saturates independently of flow) is left out
+    with the reason, on stderr and in run.json; the plant is named."""
+    import ehsvctl
+
+    params = tmp_path / "comp.toml"
+    ehsvctl.EHAParams(compressible=True).to_toml(params)
+    out = tmp_path / "o"
+    argv = ["bench", "--out", str(out), "--models", "C1,C5", "--params", str(params)]
+    code, stdout, err = _cli([*argv, "--no-progress"], capsys)
+    assert code == 0, err
+    assert "C1 not run on the compressible plant: no flow form" in err
+    assert "compressible plant" in stdout
+    info = json.loads((out / "run.json").read_text())
+    assert info["plant"] == "compressible" and set(info["skipped"]) == {"C1"}
+    assert info["models"] == ["C5", "HF"] and info["parameters"]["eha"]["compressible"]
+    traj = pd.read_csv(out / "trajectories.csv", comment="#")
+    assert set(traj["model"]) == {"C5", "HF"}
+    # a rigid bench skips nothing
+    rigid = BenchResult(traj, pd.DataFrame(), dict(plant="rigid", scenario_name="seed"))
+    assert "rigid plant" in rigid.title

@@ -115,8 +115,11 @@ def bench(
         result.run_info["scenario_edits"] = dict(scenario.edits)
         path = result.save(out, force=force, progress=progress)
     table = result.nrmse_wide()
-    click.echo(f"NRMSE % against HF (files in {path}):")
+    plant = result.run_info.get("plant", "rigid")
+    click.echo(f"NRMSE % against HF, {plant} plant (files in {path}):")
     click.echo(table.to_string(float_format=lambda v: f"{v:8.3f}"))
+    for m, msg in result.run_info.get("skipped", {}).items():
+        click.echo(f"ehsvctl: model {m} not run on the compressible plant: {msg}", err=True)
     for m, msg in result.run_info["failures"].items():
         click.echo(f"ehsvctl: warning: model {m} skipped: {msg}", err=True)
     walls = result.run_info["wall_time_s"]["per_model"]
