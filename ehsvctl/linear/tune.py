@@ -457,8 +457,9 @@ def _at_bounds(ctrl, p_ctrl, kp_range, corners, pf) -> tuple:
         end = on(ctrl.w_pf, *corners)
         if end:
             why = (
-                "lower corners buy little bandwidth and slow the dry-friction creep "
-                "(docs/linearisation.md)"
+                "kept: the linear optimum lies lower, but below ~30 rad/s the washout is "
+                "slow enough that under dry friction a small step creeps in with time "
+                "constant ~1/w_pf (docs/linearisation.md, section 5)"
                 if end == "lower"
                 else "beyond it the feedback is washed out at the hydraulic mode"
             )
