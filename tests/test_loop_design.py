@@ -269,3 +269,72 @@ def test_rigid_plant_is_asked_for_by_name_and_allows_a_higher_gain():
     assert rigid.plant == "rigid" and comp.plant == "compressible"
     assert rigid.gain > 2 * comp.gain  # the oil spring is what limits the real loop
     assert all(np.isnan(r["wh"]) for r in rigid.points)
+
+
+def test_every_row_is_where_the_tuned_actuator_holds_its_command(default_tune):
+    """Issue 25 item 4, checked on the EHA's own graph (pressure-feedback filter
+    included): the tuned actuator given a row's command holds the jack at the row's
+    x, and its loop there has the row's margins; the command differs from x_J."""
+    res = default_tune
+    p = res.params
+    assert p.compressible is True and p.kp == res.gain  # the design names its plant
+    picks = [
+        j
+        for j, r in enumerate(res.points)
+        if r["v"] != 0 and r["x"] != 0 and r["load_fraction"] != 0 and r["psr"] == 20e6
+    ][::3] + [res.binding_index]
+    assert len(picks) >= 4
+    for j in picks:
+        r = res.points[j]
+        eha = ehsvctl.EHA(r["model"], params=p.replace(beta=r["beta"]))
+        op = trim(eha, com=r["com"], load=r["load"], psr=r["psr"], v=r["v"])
+        assert op.outputs["x"] == pytest.approx(r["x"], abs=1e-9)
+        assert abs(r["com"] - r["x"]) > 1e-5  # a moving, loaded point lags
+        m = loop_metrics(loop_transfer(eha, op, warn=False))
+        assert m.gm_db == pytest.approx(r["gm_db"], abs=1e-5), r
+        assert m.pm_deg == pytest.approx(r["pm_deg"], abs=1e-5), r
+
+
+def test_trim_at_a_jack_position_is_independent_of_the_gain():
+    """trim(x=...) solves for the command; every state but the command is the same
+    for any kp (hence one plant per point for every candidate controller)."""
+    ops = []
+    for kp in (0.5, 2.0, 6.0):
+        eha = ehsvctl.EHA("HF", params=ehsvctl.EHAParams(compressible=True, kp=kp))
+        ops.append(trim(eha, x=0.03, load=-4000.0, psr=12e6, v=0.04))
+    for op in ops:
+        assert op.outputs["x"] == pytest.approx(0.03, abs=1e-12)
+        np.testing.assert_allclose(op.x_scaled, ops[0].x_scaled, rtol=1e-9, atol=1e-12)
+    # err = u0 / kp: the command's offset scales with 1/kp
+    e = [op.com - op.outputs["x"] for op in ops]
+    assert e[0] * 0.5 == pytest.approx(e[1] * 2.0, rel=1e-6) == e[2] * 6.0
+    with pytest.raises(ValueError, match="not both"):
+        trim(ehsvctl.EHA("C5"), com=0.0, x=0.0)
+    with pytest.raises(ValueError, match="outside the stroke"):
+        trim(ehsvctl.EHA("C5"), x=1.0)
+
+
+def test_search_bounds_that_bind_are_reported():
+    env = Envelope(psr=(20e6,), models=("C5",), load=(0.0, 0.5), velocity=(0.0,))
+    res = tune_gain(envelope=env, verify=False, corner_range=(40.0, 40.0))
+    assert res.controller["k_pf"] > 0 and res.controller["w_pf"] == pytest.approx(40.0)
+    assert any(w.startswith("w_pf = 40 rad/s is on the lower end") for w in res.at_bounds)
+    assert res.to_dict()["at_bounds"] == list(res.at_bounds)
+
+
+def test_hf_presets_repeat_the_hf_points_per_geometry():
+    env = Envelope(psr=(20e6,), models=("HF",), load=(0.0,), velocity=(0.0, 0.05))
+    res = tune_gain(
+        envelope=env, verify=False, pressure_feedback=False, hf_presets=("seed", "near-zero-lap")
+    )
+    presets = [r["preset"] for r in res.points]
+    assert presets.count("seed") == presets.count("near-zero-lap") == len(presets) // 2 == 8
+    # different valves, different plants: the null flow gain sets the hold points' loop
+    by = {(r["preset"], r["x"], r["v"], r["beta_fraction"]): r for r in res.points}
+    assert any(
+        abs(by[("seed", *k[1:])]["kv"] - r["kv"]) > 0.1 * r["kv"]
+        for k, r in by.items()
+        if k[0] == "near-zero-lap"
+    )
+    with pytest.raises(ValueError, match="allowed: seed"):
+        tune_gain(envelope=env, verify=False, hf_presets=("nope",))
