@@ -386,3 +386,39 @@ def test_hf_presets_key_is_read_and_checked(tmp_path, capsys):
     p.write_text(SMALL + '\n[tune]\nhf_presets = ["nope"]\n')
     code, out, err = run(["tune", "--params", str(p), "--no-verify", "--no-progress"], capsys)
     assert code == 2 and "hf_presets" in err and err.count("\n") == 1
+
+
+def test_tune_prints_a_summary_and_writes_the_full_table_to_csv(toml_file, tmp_path, capsys):
+    """Issue 31 item 2: the text shows the rows closest to a spec; --table every row;
+    --csv FILE writes every row (SI, a units line), never over a file without --force."""
+    from ehsvctl.cli import tune_cmd
+    from ehsvctl.formats import read_csv
+
+    base = ["tune", "--params", str(toml_file), "--no-verify", "--no-progress"]
+    csv = tmp_path / "rows.csv"
+    old = tune_cmd.SHORT_ROWS
+    tune_cmd.SHORT_ROWS = 2  # the fast envelope has 4 points
+    try:
+        code, out, err = run([*base, "--csv", str(csv)], capsys)
+        assert code == 0, err
+        assert "the 2 of 4 envelope points closest to a spec" in out
+        assert f"wrote {csv} (4 envelope rows)" in out
+        body = out.split("closest to a spec")[1].splitlines()[2:]
+        assert len([ln for ln in body if ln.strip().startswith("C5")]) == 2
+        df = read_csv(csv)
+        assert (
+            len(df) == 4 and df.attrs["units"]["x"] == "m" and df.attrs["units"]["gm_db"] == "dB"
+        )
+        code, out2, err = run([*base, "--json"], capsys)
+        rows = json.loads(out2)["points"]
+        assert list(df["gm_db"]) == pytest.approx([r["gm_db"] for r in rows], rel=1e-8)
+        # the two printed are the two with the least slack over the specs
+        slack = sorted(tune_cmd._slack(r, 8.0, 50.0) for r in rows)
+        assert slack[1] < slack[2] or slack[1] == slack[2]
+        code, out, err = run([*base, "--table"], capsys)
+        assert code == 0 and "every envelope point" in out
+        stamp = csv.stat().st_mtime_ns
+        code, out, err = run([*base, "--csv", str(csv)], capsys)
+        assert code == 2 and "--force" in err and csv.stat().st_mtime_ns == stamp
+    finally:
+        tune_cmd.SHORT_ROWS = old

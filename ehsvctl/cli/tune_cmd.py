@@ -111,8 +111,42 @@ def _fmt(v: float | None, spec: str = ".4g") -> str:
     return "-" if v is None else format(v, spec)
 
 
-def echo_summary(res: TuneResult) -> None:
-    """The text report of a TuneResult (also used by `ehsvctl report`)."""
+#: rows the summary prints (those closest to a spec); --table prints all
+SHORT_ROWS = 10
+
+#: units of the envelope table's columns (`tune --csv`; SI, "-" for labels)
+TABLE_UNITS = dict(
+    model="-", preset="-", x="m", com="m", err="m", psr="Pa", load="N", v="m/s",
+    load_fraction="1", beta="Pa", beta_fraction="1", gm_db="dB", pm_deg="deg",
+    wcg="rad/s", wcp="rad/s", bandwidth="rad/s", stable="-", gm_u_db="dB", pm_u_deg="deg",
+    gm_p_db="dB", pm_p_deg="deg", disk_margin="1", disk_gm_db="dB", disk_pm_deg="deg",
+    wh="rad/s", zeta_h="1", kv="1/s", kv_bound="1/s", flags="-", kp_max="A/m", limit_by="-",
+)  # fmt: skip
+
+
+def _slack(r: dict, gm: float, pm: float) -> float:
+    """The smallest margin over the specs at a row (dB or deg; inf/None: no limit)."""
+    keys = [("gm_db", gm), ("pm_deg", pm), ("gm_u_db", gm), ("pm_u_deg", pm)]
+    keys += [("gm_p_db", gm), ("pm_p_deg", pm)]
+    vals = [r[k] - spec for k, spec in keys if r.get(k) is not None]
+    return min(vals) if vals else float("inf")
+
+
+def table_csv(res: TuneResult) -> str:
+    """Every envelope row as CSV text (SI) under the project's ``# units:`` line."""
+    import io as _io
+
+    df = res.to_pandas()
+    df = df[[c for c in TABLE_UNITS if c in df.columns]]
+    buf = _io.StringIO()
+    buf.write("# units: " + ", ".join(f"{c}={TABLE_UNITS[c]}" for c in df.columns) + "\n")
+    df.to_csv(buf, index=False, float_format="%.9g")
+    return buf.getvalue()
+
+
+def echo_summary(res: TuneResult, table: bool = False) -> None:
+    """The text report of a TuneResult: summary, then the rows closest to a spec
+    (every row with ``table``)."""
     c, p = res.controller, res.p_only
     plant = f"{res.plant} plant" + (
         " (chamber volumes by position, bulk modulus)"
@@ -153,6 +187,17 @@ def echo_summary(res: TuneResult) -> None:
             f"2 zeta_h w_h = {b['kv_bound']:.3g} 1/s"
         )
     df = res.to_pandas()
+    n = len(df)
+    if not table and n > SHORT_ROWS:
+        slack = [_slack(r, res.gm_spec, res.pm_spec) for r in res.points]
+        keep = sorted(range(n), key=lambda j: slack[j])[:SHORT_ROWS]
+        df = df.iloc[sorted(keep)]
+        what = (
+            f"the {SHORT_ROWS} of {n} envelope points closest to a spec (--table prints "
+            "every point, --csv FILE writes them)"
+        )
+    else:
+        what = "every envelope point"
     df["v"] = df["v"] * 1e3
     df["com"] = df["com"] * 1e3
     df["x"] = df["x"] * 1e3
@@ -192,7 +237,7 @@ def echo_summary(res: TuneResult) -> None:
     for why in res.at_bounds:
         click.echo(f"search bound reached: {why}")
     click.echo(
-        f"every envelope point, tuned controller, {res.plant} plant (x_J the jack position, "
+        f"{what}, tuned controller, {res.plant} plant (x_J the jack position, "
         "com the command holding it):"
     )
     click.echo(df[cols].rename(columns=head).to_string(index=False, float_format=_fmt))
@@ -243,7 +288,22 @@ def save_params(res: TuneResult, path: str, force: bool = False) -> None:
     type=click.Path(dir_okay=False),
     help="Write the tuned actuator as a complete [eha] TOML (for bench/report --params).",
 )
-@click.option("--force", is_flag=True, default=False, help="Replace an existing --save file.")
+@click.option(
+    "--csv",
+    "csv_file",
+    default=None,
+    type=click.Path(dir_okay=False),
+    help="Write every envelope row (SI units, a '# units:' line) to this CSV file.",
+)
+@click.option(
+    "--table",
+    is_flag=True,
+    default=False,
+    help=f"Print every envelope row (default: the {SHORT_ROWS} closest to a spec).",
+)
+@click.option(
+    "--force", is_flag=True, default=False, help="Replace an existing --save or --csv file."
+)
 @progress_option
 @allow_invalid_option
 @max_time_option
@@ -258,6 +318,8 @@ def tune_cmd(
     no_verify: bool,
     as_json: bool,
     save_file: str | None,
+    csv_file: str | None,
+    table: bool,
     force: bool,
     progress: bool | None,
     allow_invalid: bool,
@@ -270,14 +332,15 @@ def tune_cmd(
     with its hydraulic mode, margins at every point and the nonlinear
     verification (seed scenario, small and large steps and their decay).
     """
+    from pathlib import Path
+
     from ..io import check_outputs
     from ..linear.config import load_config
     from ..linear.tune import check_specs, tune_gain
 
-    if save_file is not None and not force:
-        from pathlib import Path
-
-        check_outputs(Path(save_file).parent or ".", (Path(save_file).name,), False)
+    for f in (save_file, csv_file):  # refused before the work, not after it
+        if f is not None and not force:
+            check_outputs(Path(f).parent or ".", (Path(f).name,), False)
     params, envelope, tune, valve_params = load_config(params_file)
     gm, pm = check_specs(*_specs(gm, pm, tune))
     res = tune_gain(
@@ -293,13 +356,19 @@ def tune_cmd(
     )
     if save_file is not None:
         save_params(res, save_file, force)
+    if csv_file is not None:
+        from ..io import write_text
+
+        write_text(csv_file, table_csv(res), force=force)
     if as_json:
         run = provenance(dict(params=params_file))
         click.echo(
             json.dumps(dict(res.to_dict(), params_file=params_file, invocation=run), indent=2)
         )
     else:
-        echo_summary(res)
+        echo_summary(res, table)
+        if csv_file is not None:
+            click.echo(f"wrote {csv_file} ({len(res.points)} envelope rows)")
         if save_file is not None:
             click.echo(
                 f"wrote {save_file} ([eha] with kp, k_pf, w_pf; compressible = "
