@@ -12,8 +12,10 @@ actuator-input loop is composed from the plant.
 
 import itertools
 
+import control as ct
 import numpy as np
 import pytest
+from _slycot import has_slycot, no_slycot, slycot_mode  # noqa: F401 (fixture)
 
 import ehsvctl
 from ehsvctl.linear import loop_metrics, loop_transfer, trim
@@ -81,6 +83,97 @@ def test_default_tune_holds_the_specs_on_the_compressible_plant_at_every_done_wh
     assert not bad, bad
 
 
+@pytest.mark.usefixtures("slycot_mode")
+def test_default_controller_margins_are_the_same_with_and_without_slycot(default_tune):
+    """The Done-when margins of the tuned controller, read on the EHA's own
+    linearisation, hold in both of python-control's code paths."""
+    rows = _margins_at(default_tune.params)
+    assert all(np.isfinite(m.gm_db) and np.isfinite(m.pm_deg) for _w, m, _gu, _pu in rows)
+    assert all(
+        m.stable and m.gm_db >= GM - 1e-6 and m.pm_deg >= PM - 1e-6 for _w, m, _g, _p in rows
+    )
+
+
+def _c5_hold():
+    eha = ehsvctl.EHA("C5", params=ehsvctl.EHAParams(compressible=True))
+    return loop_transfer(eha, trim(eha, com=0.0, load=0.0, psr=20e6), warn=False)
+
+
+def _physical(L):
+    from ehsvctl.linear.linearize import physical_units
+
+    return physical_units(L)
+
+
+def test_c5_hold_margins_are_the_same_with_and_without_slycot():
+    """Issue 25 Done when: loop_metrics on the compressible C5 hold, slycot or not,
+    within 0.01 dB / 0.01 deg; both equal an independent reading of the margins off
+    the frequency response (brentq on the phase and gain crossings of L(jw))."""
+    from ehsvctl.linear.analysis import modal_response
+
+    L = _c5_hold()
+    with no_slycot():
+        m0 = loop_metrics(L)
+        m_phys = loop_metrics(_physical(L))  # SciPy's ss2tf copes with physical units
+    assert np.isfinite(m0.gm_db) and np.isfinite(m0.pm_deg) and 0 < m0.gm_db < 60
+    assert abs(m_phys.gm_db - m0.gm_db) < 0.01 and abs(m_phys.pm_deg - m0.pm_deg) < 0.01
+    # the frequency response alone (no polynomial): the phase crossover and |L| there
+    from scipy.optimize import brentq
+
+    H = modal_response(L)
+    ph = lambda w: np.degrees(np.angle(H(np.array([1j * w]))[0])) % 360.0 - 180.0
+    mag = lambda w: abs(H(np.array([1j * w]))[0]) - 1.0
+    w = np.logspace(0, 4, 2000)
+    a = np.abs(H(1j * w))
+    k = int(np.nonzero(a < 1.0)[0][0])
+    wc = brentq(mag, w[k - 1], w[k])
+    assert 180.0 + np.degrees(np.angle(H(np.array([1j * wc]))[0])) == pytest.approx(
+        m0.pm_deg, abs=1e-6
+    )
+    ang = np.unwrap(np.angle(H(1j * w)))
+    j = int(np.nonzero(ang < -np.pi)[0][0])
+    w180 = brentq(lambda x: ph(x) if x > w[j - 1] else ph(x), w[j - 1], w[j])
+    gm_db = -20 * np.log10(abs(H(np.array([1j * w180]))[0]))
+    assert gm_db == pytest.approx(m0.gm_db, abs=1e-6)
+    if not has_slycot():
+        pytest.skip("slycot is not installed: the slycot half cannot run")
+    m1 = loop_metrics(L)
+    assert abs(m1.gm_db - m0.gm_db) < 0.01 and abs(m1.pm_deg - m0.pm_deg) < 0.01
+    assert m1.wcg == pytest.approx(m0.wcg, rel=1e-6) and m1.wcp == pytest.approx(m0.wcp, rel=1e-6)
+
+
+@pytest.mark.usefixtures("slycot_mode")
+def test_tf_and_root_locus_are_the_loop_with_and_without_slycot():
+    """control.tf of the linearisation is L itself (on the frequency response), and
+    the root locus is the closed-loop eigenvalues of k L, in both code paths."""
+    L = _c5_hold()
+    w = np.logspace(0, 3.5, 30)
+    Ltf = ct.tf(L)
+    np.testing.assert_allclose(Ltf(1j * w), L(1j * w), rtol=1e-6)
+    A, B, C = (np.asarray(M, float) for M in (L.A, L.B, L.C))
+    gains = np.array([0.5, 1.0, 2.0])
+    rl = ct.root_locus_map(L, gains)
+    for k, row in zip(gains, rl.loci, strict=True):
+        eig = np.linalg.eigvals(A - k * B @ C)
+        got = np.sort_complex(np.asarray(row)[np.isfinite(row)])
+        want = np.sort_complex(eig)
+        np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6 * np.abs(want).max())
+
+
+def test_no_slycot_really_hides_slycot():
+    """The switch the two-way tests rely on: inside no_slycot, python-control's
+    slycot imports fail and its check says False; after it, all is back."""
+    from control.exception import slycot_check
+
+    before = has_slycot()
+    with no_slycot():
+        with pytest.raises(ImportError):
+            from slycot import tb04ad  # noqa: F401
+        assert not slycot_check()
+    assert has_slycot() == before
+
+
+@pytest.mark.usefixtures("slycot_mode")
 def test_the_first_versions_rigid_gain_fails_on_the_compressible_plant():
     """7.264 A/m (P only, tuned on rigid oil) misses the specs on the compressible
     plant: the same check as above fails, and the loop is even unstable somewhere."""
@@ -125,7 +218,7 @@ def test_hydraulic_mode_is_read_at_every_point(default_tune):
     assert (df["wh"] > 150).all() and (df["wh"] < 600).all()  # 25-95 Hz oil-spring modes
     assert (df["zeta_h"] > 0).all() and (df["zeta_h"] < 1).all()
     # softer oil, lower mode: w_h ~ sqrt(beta)
-    mid = df[(df.com == 0) & (df.v == 0) & (df.load_fraction == 0) & (df.model == "C5")]
+    mid = df[(df.x == 0) & (df.v == 0) & (df.load_fraction == 0) & (df.model == "C5")]
     ratio = mid.groupby("beta_fraction")["wh"].mean()
     assert ratio[2 / 3] / ratio[1.0] == pytest.approx(np.sqrt(2 / 3), rel=0.02)
 
@@ -154,6 +247,21 @@ def test_sine_dwell_agrees_with_the_linear_model_at_the_tuned_gains(default_tune
         assert sd["max_db"] <= 1.0 and sd["max_deg"] <= 5.0, (model, sd)
 
 
+def test_the_tuner_chooses_the_same_controller_with_and_without_slycot():
+    """A reduced envelope tuned in both code paths: the same controller."""
+    env = Envelope(psr=(20e6,), models=("C5",), load=(0.0, 0.5), velocity=(0.0,))
+    with no_slycot():
+        a = tune_gain(envelope=env, verify=False)
+    if not has_slycot():
+        pytest.skip("slycot is not installed: the slycot half cannot run")
+    b = tune_gain(envelope=env, verify=False)
+    for k in ("kp", "k_pf", "w_pf"):
+        assert b.controller[k] == pytest.approx(a.controller[k], rel=1e-9), k
+    for ra, rb in zip(a.points, b.points, strict=True):
+        assert rb["gm_db"] == pytest.approx(ra["gm_db"], abs=0.01)
+        assert rb["pm_deg"] == pytest.approx(ra["pm_deg"], abs=0.01)
+
+
 def test_rigid_plant_is_asked_for_by_name_and_allows_a_higher_gain():
     env = Envelope(psr=(20e6,), models=("C5",), beta=(1.0,))
     rigid = tune_gain(envelope=env, plant="rigid", pressure_feedback=False, verify=False)
@@ -161,3 +269,72 @@ def test_rigid_plant_is_asked_for_by_name_and_allows_a_higher_gain():
     assert rigid.plant == "rigid" and comp.plant == "compressible"
     assert rigid.gain > 2 * comp.gain  # the oil spring is what limits the real loop
     assert all(np.isnan(r["wh"]) for r in rigid.points)
+
+
+def test_every_row_is_where_the_tuned_actuator_holds_its_command(default_tune):
+    """Issue 25 item 4, checked on the EHA's own graph (pressure-feedback filter
+    included): the tuned actuator given a row's command holds the jack at the row's
+    x, and its loop there has the row's margins; the command differs from x_J."""
+    res = default_tune
+    p = res.params
+    assert p.compressible is True and p.kp == res.gain  # the design names its plant
+    picks = [
+        j
+        for j, r in enumerate(res.points)
+        if r["v"] != 0 and r["x"] != 0 and r["load_fraction"] != 0 and r["psr"] == 20e6
+    ][::3] + [res.binding_index]
+    assert len(picks) >= 4
+    for j in picks:
+        r = res.points[j]
+        eha = ehsvctl.EHA(r["model"], params=p.replace(beta=r["beta"]))
+        op = trim(eha, com=r["com"], load=r["load"], psr=r["psr"], v=r["v"])
+        assert op.outputs["x"] == pytest.approx(r["x"], abs=1e-9)
+        assert abs(r["com"] - r["x"]) > 1e-5  # a moving, loaded point lags
+        m = loop_metrics(loop_transfer(eha, op, warn=False))
+        assert m.gm_db == pytest.approx(r["gm_db"], abs=1e-5), r
+        assert m.pm_deg == pytest.approx(r["pm_deg"], abs=1e-5), r
+
+
+def test_trim_at_a_jack_position_is_independent_of_the_gain():
+    """trim(x=...) solves for the command; every state but the command is the same
+    for any kp (hence one plant per point for every candidate controller)."""
+    ops = []
+    for kp in (0.5, 2.0, 6.0):
+        eha = ehsvctl.EHA("HF", params=ehsvctl.EHAParams(compressible=True, kp=kp))
+        ops.append(trim(eha, x=0.03, load=-4000.0, psr=12e6, v=0.04))
+    for op in ops:
+        assert op.outputs["x"] == pytest.approx(0.03, abs=1e-12)
+        np.testing.assert_allclose(op.x_scaled, ops[0].x_scaled, rtol=1e-9, atol=1e-12)
+    # err = u0 / kp: the command's offset scales with 1/kp
+    e = [op.com - op.outputs["x"] for op in ops]
+    assert e[0] * 0.5 == pytest.approx(e[1] * 2.0, rel=1e-6) == e[2] * 6.0
+    with pytest.raises(ValueError, match="not both"):
+        trim(ehsvctl.EHA("C5"), com=0.0, x=0.0)
+    with pytest.raises(ValueError, match="outside the stroke"):
+        trim(ehsvctl.EHA("C5"), x=1.0)
+
+
+def test_search_bounds_that_bind_are_reported():
+    env = Envelope(psr=(20e6,), models=("C5",), load=(0.0, 0.5), velocity=(0.0,))
+    res = tune_gain(envelope=env, verify=False, corner_range=(40.0, 40.0))
+    assert res.controller["k_pf"] > 0 and res.controller["w_pf"] == pytest.approx(40.0)
+    assert any(w.startswith("w_pf = 40 rad/s is on the lower end") for w in res.at_bounds)
+    assert res.to_dict()["at_bounds"] == list(res.at_bounds)
+
+
+def test_hf_presets_repeat_the_hf_points_per_geometry():
+    env = Envelope(psr=(20e6,), models=("HF",), load=(0.0,), velocity=(0.0, 0.05))
+    res = tune_gain(
+        envelope=env, verify=False, pressure_feedback=False, hf_presets=("seed", "near-zero-lap")
+    )
+    presets = [r["preset"] for r in res.points]
+    assert presets.count("seed") == presets.count("near-zero-lap") == len(presets) // 2 == 8
+    # different valves, different plants: the null flow gain sets the hold points' loop
+    by = {(r["preset"], r["x"], r["v"], r["beta_fraction"]): r for r in res.points}
+    assert any(
+        abs(by[("seed", *k[1:])]["kv"] - r["kv"]) > 0.1 * r["kv"]
+        for k, r in by.items()
+        if k[0] == "near-zero-lap"
+    )
+    with pytest.raises(ValueError, match="allowed: seed"):
+        tune_gain(envelope=env, verify=False, hf_presets=("nope",))

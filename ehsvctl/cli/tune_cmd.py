@@ -53,6 +53,8 @@ def design_options(rigid: bool, p_only: bool, tune: dict[str, Any]) -> dict[str,
     out: dict[str, Any] = dict(plant=plant, pressure_feedback=bool(pf))
     if "corner_range" in tune:
         out["corner_range"] = tuple(tune["corner_range"])
+    if "hf_presets" in tune:
+        out["hf_presets"] = tuple(tune["hf_presets"])
     return out
 
 
@@ -109,8 +111,42 @@ def _fmt(v: float | None, spec: str = ".4g") -> str:
     return "-" if v is None else format(v, spec)
 
 
-def echo_summary(res: TuneResult) -> None:
-    """The text report of a TuneResult (also used by `ehsvctl report`)."""
+#: rows the summary prints (those closest to a spec); --table prints all
+SHORT_ROWS = 10
+
+#: units of the envelope table's columns (`tune --csv`; SI, "-" for labels)
+TABLE_UNITS = dict(
+    model="-", preset="-", x="m", com="m", err="m", psr="Pa", load="N", v="m/s",
+    load_fraction="1", beta="Pa", beta_fraction="1", gm_db="dB", pm_deg="deg",
+    wcg="rad/s", wcp="rad/s", bandwidth="rad/s", stable="-", gm_u_db="dB", pm_u_deg="deg",
+    gm_p_db="dB", pm_p_deg="deg", disk_margin="1", disk_gm_db="dB", disk_pm_deg="deg",
+    wh="rad/s", zeta_h="1", kv="1/s", kv_bound="1/s", flags="-", kp_max="A/m", limit_by="-",
+)  # fmt: skip
+
+
+def _slack(r: dict, gm: float, pm: float) -> float:
+    """The smallest margin over the specs at a row (dB or deg; inf/None: no limit)."""
+    keys = [("gm_db", gm), ("pm_deg", pm), ("gm_u_db", gm), ("pm_u_deg", pm)]
+    keys += [("gm_p_db", gm), ("pm_p_deg", pm)]
+    vals = [r[k] - spec for k, spec in keys if r.get(k) is not None]
+    return min(vals) if vals else float("inf")
+
+
+def table_csv(res: TuneResult) -> str:
+    """Every envelope row as CSV text (SI) under the project's ``# units:`` line."""
+    import io as _io
+
+    df = res.to_pandas()
+    df = df[[c for c in TABLE_UNITS if c in df.columns]]
+    buf = _io.StringIO()
+    buf.write("# units: " + ", ".join(f"{c}={TABLE_UNITS[c]}" for c in df.columns) + "\n")
+    df.to_csv(buf, index=False, float_format="%.9g")
+    return buf.getvalue()
+
+
+def echo_summary(res: TuneResult, table: bool = False) -> None:
+    """The text report of a TuneResult: summary, then the rows closest to a spec
+    (every row with ``table``)."""
     c, p = res.controller, res.p_only
     plant = f"{res.plant} plant" + (
         " (chamber volumes by position, bulk modulus)"
@@ -130,10 +166,12 @@ def echo_summary(res: TuneResult) -> None:
         f"{pw:.4g} rad/s; tuned: {worst:.4g} rad/s ({worst / pw:.3g}x)"
     )
     b = res.binding
+    preset = f" ({b['preset']})" if b.get("preset") else ""
     click.echo(
-        f"binding point: {b['model']} P_SR={b['psr'] / 1e6:g} MPa F_R={b['load']:.0f} N "
-        f"v={b['v'] * 1e3:.3g} mm/s x={b['com'] * 1e3:.3g} mm beta={b['beta'] / 1e9:.3g} GPa "
-        f"({b['limit_by']}): GM {b['gm_db']:.2f} dB, PM {b['pm_deg']:.2f} deg, "
+        f"binding point: {b['model']}{preset} P_SR={b['psr'] / 1e6:g} MPa F_R={b['load']:.0f} N "
+        f"v={b['v'] * 1e3:.3g} mm/s x_J={b['x'] * 1e3:.3g} mm (command {b['com'] * 1e3:.4g} mm) "
+        f"beta={b['beta'] / 1e9:.3g} GPa ({b['limit_by']}): "
+        f"GM {b['gm_db']:.2f} dB, PM {b['pm_deg']:.2f} deg, "
         f"input GM {b['gm_u_db']:.2f} dB, PM {b['pm_u_deg']:.2f} deg, "
         + (
             f"pressure loop GM {b['gm_p_db']:.2f} dB, PM {b['pm_p_deg']:.2f} deg, "
@@ -149,11 +187,24 @@ def echo_summary(res: TuneResult) -> None:
             f"2 zeta_h w_h = {b['kv_bound']:.3g} 1/s"
         )
     df = res.to_pandas()
+    n = len(df)
+    if not table and n > SHORT_ROWS:
+        slack = [_slack(r, res.gm_spec, res.pm_spec) for r in res.points]
+        keep = sorted(range(n), key=lambda j: slack[j])[:SHORT_ROWS]
+        df = df.iloc[sorted(keep)]
+        what = (
+            f"the {SHORT_ROWS} of {n} envelope points closest to a spec (--table prints "
+            "every point, --csv FILE writes them)"
+        )
+    else:
+        what = "every envelope point"
     df["v"] = df["v"] * 1e3
     df["com"] = df["com"] * 1e3
+    df["x"] = df["x"] * 1e3
     df["psr"] = df["psr"] / 1e6
     cols = [
         "model",
+        "x",
         "com",
         "psr",
         "load",
@@ -172,7 +223,8 @@ def echo_summary(res: TuneResult) -> None:
         "limit_by",
     ]
     head = {
-        "com": "x[mm]",
+        "x": "x_J[mm]",
+        "com": "com[mm]",
         "psr": "P_SR[MPa]",
         "load": "F_R[N]",
         "v": "v[mm/s]",
@@ -180,6 +232,14 @@ def echo_summary(res: TuneResult) -> None:
         "bandwidth": "bw[rad/s]",
         "wh": "w_h[rad/s]",
     }
+    if any(r.get("preset") for r in res.points):
+        cols.insert(1, "preset")
+    for why in res.at_bounds:
+        click.echo(f"search bound reached: {why}")
+    click.echo(
+        f"{what}, tuned controller, {res.plant} plant (x_J the jack position, "
+        "com the command holding it):"
+    )
     click.echo(df[cols].rename(columns=head).to_string(index=False, float_format=_fmt))
     for label, ver in (("tuned", res.verification), ("P only", p.get("verification", {}))):
         for model, v in ver.items():
@@ -201,7 +261,8 @@ def echo_summary(res: TuneResult) -> None:
 
 
 def save_params(res: TuneResult, path: str, force: bool = False) -> None:
-    """Write the tuned actuator as a complete [eha] TOML (never over an existing file)."""
+    """Write the tuned actuator as a complete [eha] TOML (never over an existing file):
+    the controller, and the plant it was designed on (``compressible``, nominal ``beta``)."""
     res.params.to_toml(path, force=force)
 
 
@@ -227,7 +288,22 @@ def save_params(res: TuneResult, path: str, force: bool = False) -> None:
     type=click.Path(dir_okay=False),
     help="Write the tuned actuator as a complete [eha] TOML (for bench/report --params).",
 )
-@click.option("--force", is_flag=True, default=False, help="Replace an existing --save file.")
+@click.option(
+    "--csv",
+    "csv_file",
+    default=None,
+    type=click.Path(dir_okay=False),
+    help="Write every envelope row (SI units, a '# units:' line) to this CSV file.",
+)
+@click.option(
+    "--table",
+    is_flag=True,
+    default=False,
+    help=f"Print every envelope row (default: the {SHORT_ROWS} closest to a spec).",
+)
+@click.option(
+    "--force", is_flag=True, default=False, help="Replace an existing --save or --csv file."
+)
 @progress_option
 @allow_invalid_option
 @max_time_option
@@ -242,6 +318,8 @@ def tune_cmd(
     no_verify: bool,
     as_json: bool,
     save_file: str | None,
+    csv_file: str | None,
+    table: bool,
     force: bool,
     progress: bool | None,
     allow_invalid: bool,
@@ -254,14 +332,15 @@ def tune_cmd(
     with its hydraulic mode, margins at every point and the nonlinear
     verification (seed scenario, small and large steps and their decay).
     """
+    from pathlib import Path
+
     from ..io import check_outputs
     from ..linear.config import load_config
     from ..linear.tune import check_specs, tune_gain
 
-    if save_file is not None and not force:
-        from pathlib import Path
-
-        check_outputs(Path(save_file).parent or ".", (Path(save_file).name,), False)
+    for f in (save_file, csv_file):  # refused before the work, not after it
+        if f is not None and not force:
+            check_outputs(Path(f).parent or ".", (Path(f).name,), False)
     params, envelope, tune, valve_params = load_config(params_file)
     gm, pm = check_specs(*_specs(gm, pm, tune))
     res = tune_gain(
@@ -277,13 +356,22 @@ def tune_cmd(
     )
     if save_file is not None:
         save_params(res, save_file, force)
+    if csv_file is not None:
+        from ..io import write_text
+
+        write_text(csv_file, table_csv(res), force=force)
     if as_json:
         run = provenance(dict(params=params_file))
         click.echo(
             json.dumps(dict(res.to_dict(), params_file=params_file, invocation=run), indent=2)
         )
     else:
-        echo_summary(res)
+        echo_summary(res, table)
+        if csv_file is not None:
+            click.echo(f"wrote {csv_file} ({len(res.points)} envelope rows)")
         if save_file is not None:
-            click.echo(f"wrote {save_file} ([eha] with kp, k_pf, w_pf)")
+            click.echo(
+                f"wrote {save_file} ([eha] with kp, k_pf, w_pf; compressible = "
+                f"{str(res.params.compressible).lower()}, beta = {res.params.beta:.4g} Pa)"
+            )
     report_invalid(res.invalid, allow_invalid)

@@ -35,7 +35,7 @@ from dataclasses import asdict, dataclass
 import control as ct
 import numpy as np
 
-from .analysis import modal_response
+from .analysis import modal_response, stability_margins
 
 __all__ = ["Controller", "LoopSet", "input_margins", "disk_margin"]
 
@@ -78,10 +78,13 @@ class Controller:
             return A, B, Cx, Cp, None
         n = A.shape[0]
         w = self.w_pf
-        Aw = np.block([[A, np.zeros((n, 1))], [w * Cp, -w * np.ones((1, 1))]])
+        # the filter state in units of the plant's pressure row (sigma ~ 1e7 Pa on a
+        # scaled plant), so the composed loop stays as well conditioned as G
+        sigma = float(np.abs(Cp).max()) or 1.0
+        Aw = np.block([[A, np.zeros((n, 1))], [w * Cp / sigma, -w * np.ones((1, 1))]])
         Bw = np.vstack([B, np.zeros((1, 1))])
-        # the high-passed pressure is P12 - w
-        Cpw = np.hstack([Cp, -np.ones((1, 1))])
+        # the high-passed pressure is P12 - sigma w
+        Cpw = np.hstack([Cp, -sigma * np.ones((1, 1))])
         return Aw, Bw, np.hstack([Cx, np.zeros((1, 1))]), Cpw, n
 
     def input_loop(self, G) -> ct.StateSpace:
@@ -117,7 +120,8 @@ class Controller:
 
 
 def input_margins(L) -> tuple[float, float]:
-    """Loop-at-a-time margins at the actuator input, from python-control.
+    """Loop-at-a-time margins at the actuator input (python-control's definitions,
+    read off the frequency response: :func:`~ehsvctl.linear.analysis.stability_margins`).
 
     GM [dB]: the smallest |20 log10 |L|| over the phase crossovers, i.e. how far
     the loop gain may grow *or shrink* before the curve reaches -1 (a loop that
@@ -129,7 +133,7 @@ def input_margins(L) -> tuple[float, float]:
     plane, where python-control's lag-only PM (remainder(angle, 360) - 180)
     reads a stable crossing at +90 deg as -90 deg.
     """
-    gm, pm, _sm, w180, _wc, _ws = ct.stability_margins(L, returnall=True)
+    gm, pm, _sm, w180, _wc, _ws = stability_margins(L, returnall=True)
     gm, w180 = np.atleast_1d(np.asarray(gm, float)), np.atleast_1d(np.asarray(w180, float))
     # w = 0 is the integrator's pole, not a phase crossover
     gm = gm[np.isfinite(gm) & (gm > 0) & (w180 > 1e-9)]
@@ -318,10 +322,12 @@ class LoopSet:
         disc = b * b - 4.0 * a * c
         sq = np.sqrt(np.maximum(disc, 0.0))
         k_pm = np.full(len(self), math.inf)
-        for r in ((-b - sq) / (2.0 * a), (-b + sq) / (2.0 * a)):
-            ph = np.degrees(np.angle(r * H + F))
-            bad = (disc >= 0.0) & (r > 0.0) & (180.0 - np.abs(ph) < pm)
-            k_pm = np.minimum(k_pm, np.where(bad, r, math.inf).min(-1))
+        with np.errstate(divide="ignore", invalid="ignore"):  # |H| = 0: no crossover there
+            roots = ((-b - sq) / (2.0 * a), (-b + sq) / (2.0 * a))
+            for r in roots:
+                ph = np.degrees(np.angle(r * H + F))
+                bad = (disc >= 0.0) & (r > 0.0) & (180.0 - np.abs(ph) < pm)
+                k_pm = np.minimum(k_pm, np.where(bad, r, math.inf).min(-1))
         with np.errstate(divide="ignore", invalid="ignore"):
             r = -F.imag / H.imag
         L = r * H.real + F.real  # real where r is the phase-crossover gain
@@ -347,8 +353,10 @@ class LoopSet:
             k_u, by_u = self.input_limits(k_pf, w_pf, gm, pm)
             k = np.minimum(k_e, k_u)
             by = np.where(k_e <= k_u, by_e, np.char.add(by_u, "_u"))
-        # no margin limit (loop gain ~ 0, e.g. the spool near its end stop): cap it
-        k = np.where(np.isfinite(k), k, NO_LIMIT)
+        # no margin limit (loop gain ~ 0, e.g. the spool near its end stop), or one
+        # beyond any gain a servo amplifier has: cap it (a gain of 1e200 A/m would
+        # overflow the stability check's matrices)
+        k = np.where(np.isfinite(k) & (k < NO_LIMIT), k, NO_LIMIT)
         ok = self._ok(k, k_pf, w_pf, gm, pm)
         if ok.all():
             return k, by
