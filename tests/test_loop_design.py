@@ -153,9 +153,14 @@ def test_tf_and_root_locus_are_the_loop_with_and_without_slycot():
     A, B, C = (np.asarray(M, float) for M in (L.A, L.B, L.C))
     gains = np.array([0.5, 1.0, 2.0])
     rl = ct.root_locus_map(L, gains)
-    for k, row in zip(gains, rl.loci, strict=True):
-        eig = np.linalg.eigvals(A - k * B @ C)
+    eigs = [np.linalg.eigvals(A - k * B @ C) for k in gains]
+    for row, eig in zip(rl.loci, eigs, strict=True):
         got = np.sort_complex(np.asarray(row)[np.isfinite(row)])
+        if len(got) < len(eig):
+            # a minimal realisation (slycot) drops the modes no gain moves: at a
+            # mid-stroke hold the mean chamber pressure, invisible in x_J
+            fixed = [all(np.min(np.abs(o - e)) <= 1e-9 * abs(e) for o in eigs) for e in eig]
+            eig = eig[~np.asarray(fixed)]
         want = np.sort_complex(eig)
         np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6 * np.abs(want).max())
 
@@ -237,7 +242,8 @@ def test_the_rigid_gain_grows_an_oscillation_on_the_compressible_actuator():
     eha = ehsvctl.EHA("C5", compressible=True, kp=OLD_RIGID_GAIN)
     r = step_run(eha, 1e-4, 0.4)
     assert r["decay"]["oscillating"] and not r["decay"]["decays"]
-    assert r["decay"]["decay_rate"] < 0  # the envelope grows
+    # the envelope grows into a limit cycle 16 times the step (its tail no longer grows)
+    assert r["decay"]["tail_ptp"] > 10 * 1e-4
 
 
 def test_sine_dwell_agrees_with_the_linear_model_at_the_tuned_gains(default_tune):

@@ -1,8 +1,10 @@
 """`ehsvctl tune` and `ehsvctl report`: outputs, reproducibility from TOML, bad input."""
 
 import base64
+import io
 import json
 
+import pandas as pd
 import pytest
 
 import ehsvctl
@@ -420,5 +422,18 @@ def test_tune_prints_a_summary_and_writes_the_full_table_to_csv(toml_file, tmp_p
         stamp = csv.stat().st_mtime_ns
         code, out, err = run([*base, "--csv", str(csv)], capsys)
         assert code == 2 and "--force" in err and csv.stat().st_mtime_ns == stamp
+        # a plain CSV for any reader, its units in the CSVW sidecar
+        plain = pd.read_csv(csv)
+        assert list(plain.columns) == list(df.columns) and len(plain) == 4
+        meta = json.loads((tmp_path / "rows.csv-metadata.json").read_text())
+        cols = {c["name"]: c for c in meta["tableSchema"]["columns"]}
+        assert cols["gm_db"]["schema:unitText"] == "dB" and cols["x"]["schema:unitText"] == "m"
+        # '-': the table alone on stdout
+        code, out, err = run([*base, "--csv", "-"], capsys)
+        assert code == 0 and pd.read_csv(io.StringIO(out))["gm_db"].tolist() == pytest.approx(
+            list(plain["gm_db"]), rel=1e-8
+        )
+        code, out, err = run([*base, "--csv", "-", "--json"], capsys)
+        assert code == 2 and "stdout" in err
     finally:
         tune_cmd.SHORT_ROWS = old

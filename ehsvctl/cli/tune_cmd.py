@@ -132,16 +132,21 @@ def _slack(r: dict, gm: float, pm: float) -> float:
     return min(vals) if vals else float("inf")
 
 
-def table_csv(res: TuneResult) -> str:
-    """Every envelope row as CSV text (SI) under the project's ``# units:`` line."""
-    import io as _io
-
+def table_frame(res: TuneResult):
+    """Every envelope row (SI), in the columns of :data:`TABLE_UNITS`."""
     df = res.to_pandas()
-    df = df[[c for c in TABLE_UNITS if c in df.columns]]
-    buf = _io.StringIO()
-    buf.write("# units: " + ", ".join(f"{c}={TABLE_UNITS[c]}" for c in df.columns) + "\n")
-    df.to_csv(buf, index=False, float_format="%.9g")
-    return buf.getvalue()
+    return df[[c for c in TABLE_UNITS if c in df.columns]]
+
+
+def write_table(res: TuneResult, path: str, force: bool) -> None:
+    """``--csv``: plain CSV and its CSVW units sidecar (``-``: CSV on stdout)."""
+    df = table_frame(res)
+    if path == "-":
+        click.echo(df.to_csv(index=False, float_format="%.9g"), nl=False)
+        return
+    from ..io import save_csv
+
+    save_csv(path, df, {c: TABLE_UNITS[c] for c in df.columns}, force=force, float_format="%.9g")
 
 
 def echo_summary(res: TuneResult, table: bool = False) -> None:
@@ -293,7 +298,8 @@ def save_params(res: TuneResult, path: str, force: bool = False) -> None:
     "csv_file",
     default=None,
     type=click.Path(dir_okay=False),
-    help="Write every envelope row (SI units, a '# units:' line) to this CSV file.",
+    help="Write every envelope row (SI) to this CSV file, its units in the CSVW "
+    "sidecar FILE-metadata.json ('-': the CSV on stdout).",
 )
 @click.option(
     "--table",
@@ -334,13 +340,17 @@ def tune_cmd(
     """
     from pathlib import Path
 
+    from ..formats import sidecar_of
     from ..io import check_outputs
     from ..linear.config import load_config
     from ..linear.tune import check_specs, tune_gain
 
+    if as_json and csv_file == "-":
+        raise click.UsageError("--json and --csv - both write to stdout; give --csv a file")
     for f in (save_file, csv_file):  # refused before the work, not after it
-        if f is not None and not force:
-            check_outputs(Path(f).parent or ".", (Path(f).name,), False)
+        if f is not None and f != "-" and not force:
+            names = (Path(f).name, sidecar_of(f).name) if f == csv_file else (Path(f).name,)
+            check_outputs(Path(f).parent or ".", names, False)
     params, envelope, tune, valve_params = load_config(params_file)
     gm, pm = check_specs(*_specs(gm, pm, tune))
     res = tune_gain(
@@ -357,15 +367,13 @@ def tune_cmd(
     if save_file is not None:
         save_params(res, save_file, force)
     if csv_file is not None:
-        from ..io import write_text
-
-        write_text(csv_file, table_csv(res), force=force)
+        write_table(res, csv_file, force)
     if as_json:
         run = provenance(dict(params=params_file))
         click.echo(
             json.dumps(dict(res.to_dict(), params_file=params_file, invocation=run), indent=2)
         )
-    else:
+    elif csv_file != "-":  # stdout carries the table alone
         echo_summary(res, table)
         if csv_file is not None:
             click.echo(f"wrote {csv_file} ({len(res.points)} envelope rows)")
