@@ -132,7 +132,7 @@ def _slack(r: dict, gm: float, pm: float) -> float:
     return min(vals) if vals else float("inf")
 
 
-def table_frame(res: TuneResult):
+def table_frame(res: TuneResult) -> Any:
     """Every envelope row (SI), in the columns of :data:`TABLE_UNITS`."""
     df = res.to_pandas()
     return df[[c for c in TABLE_UNITS if c in df.columns]]
