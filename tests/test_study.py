@@ -720,3 +720,138 @@ def test_default_study_solver_is_fast_and_records_which_solver_ran():
     t = Study(spec).run(workers=1, progress=False).table
     assert (t["status"] == "ok").all()
     assert set(t["solver"]) <= {"rosenbrock", "cvodes (fallback)"} and len(t) == 3
+
+
+# -- resume keeps only chunks that prove they are this study's ----------------------------
+@pytest.fixture(scope="module")
+def resume_case(tmp_path_factory):
+    """A 10-run study in chunks of 2 and its uninterrupted table."""
+    d = spec_dict(samples=10, chunk=2)
+    st = Study.from_dict(d)
+    return d, st, st.run(workers=1, progress=False).table
+
+
+def _partial(out, st, table, chunks, digest=None):
+    """An unfinished study in ``out`` holding ``chunks`` of ``table`` (as a killed run leaves it)."""
+    from ehsvctl.study.store import ChunkStore
+
+    store = ChunkStore(out, digest or st.spec.digest())
+    store.open(st.output_names(), len(table), 2, resume=False, force=False)
+    for k in chunks:
+        store.write(k, table.iloc[2 * k : 2 * k + 2].reset_index(drop=True))
+    store.close(finished=False)
+    return out / ".study-partial"
+
+
+def _tamper_copy(p, st, table):
+    (p / "chunk-000003.parquet").write_bytes((p / "chunk-000001.parquet").read_bytes())
+
+
+def _tamper_foreign(p, st, table):
+    other = _partial(p.parent.parent / "other", st, table, [3], digest="f" * 16)
+    os.replace(other / "chunk-000003.parquet", p / "chunk-000003.parquet")
+
+
+def _tamper_empty(p, st, table):
+    (p / "chunk-000001.parquet").write_bytes(b"")
+
+
+def _tamper_truncated(p, st, table):
+    data = (p / "chunk-000001.parquet").read_bytes()
+    (p / "chunk-000001.parquet").write_bytes(data[: len(data) // 2])
+
+
+def _tamper_garbage(p, st, table):
+    (p / "chunk-000001.parquet").write_bytes(os.urandom(4000))
+
+
+def _tamper_extra(p, st, table):
+    from ehsvctl.study.store import ChunkStore
+
+    store = ChunkStore(p.parent, st.spec.digest())
+    store.dir = p
+    store.write(7, table.iloc[0:2].reset_index(drop=True))
+
+
+def _tamper_rows(p, st, table):
+    import pyarrow.parquet as pq
+
+    f = p / "chunk-000001.parquet"
+    t = pq.read_table(f)
+    df = t.to_pandas()
+    df["x_max"] = df["x_max"] * 2.0  # another result under the same record
+    import pyarrow as pa
+
+    pq.write_table(pa.Table.from_pandas(df, preserve_index=False).replace_schema_metadata(
+        t.schema.metadata), f)  # fmt: skip
+
+
+def _tamper_unrecorded(p, st, table):
+    table.iloc[2:4].to_parquet(p / "chunk-000001.parquet", index=False)
+
+
+@pytest.mark.parametrize(
+    "tamper, words, rerun",
+    [
+        (_tamper_copy, "chunk-000003.parquet: holds chunk 1", 2 * 2),
+        (_tamper_foreign, "chunk-000003.parquet: from another spec", 2 * 2),
+        (_tamper_empty, "chunk-000001.parquet: empty", 2 * 3),
+        (_tamper_truncated, "chunk-000001.parquet: unreadable", 2 * 3),
+        (_tamper_garbage, "chunk-000001.parquet: unreadable", 2 * 3),
+        (_tamper_extra, "chunk-000007.parquet: chunk 7 is beyond this study's 5 chunks", 2 * 2),
+        (_tamper_rows, "chunk-000001.parquet: its rows do not match", 2 * 3),
+        (_tamper_unrecorded, "chunk-000001.parquet: no chunk record", 2 * 3),
+    ],
+)
+def test_resume_drops_what_does_not_prove_itself_and_reruns_it(
+    tmp_path, capsys, resume_case, tamper, words, rerun
+):
+    """Chunks 0, 1 and 4 done, then one file tampered with: --resume names
+    what it dropped (before any run), re-runs those runs and chunks 2, 3, and the
+    table equals the uninterrupted one, run ids 0..9 once each."""
+    d, st, whole = resume_case
+    out = tmp_path / "out"
+    partial = _partial(out, st, whole, [0, 1, 4])
+    tamper(partial, st, whole)
+    path = write_spec(tmp_path / "s.toml", d)
+    with pytest.raises(SystemExit) as ex:
+        main(["study", "run", str(path), "--out", str(out), "--resume", "--workers", "1",
+              "--no-progress"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert ex.value.code == 0, err
+    assert "ehsvctl: warning: --resume dropped 1 file(s)" in err and words in err, err
+    info = json.loads((out / "study.json").read_text())
+    assert info["timings"]["runs_this_call"] == rerun
+    assert [x["file"] for x in info["dropped_chunks"]] == [words.split(":")[0]]
+    resumed = pd.read_parquet(out / "results.parquet")
+    assert resumed["run"].tolist() == list(range(10))
+    pd.testing.assert_frame_equal(resumed, whole)
+
+
+def test_resume_with_a_manifest_of_another_chunk_count_starts_again(tmp_path, resume_case):
+    d, st, whole = resume_case
+    out = tmp_path / "out"
+    partial = _partial(out, st, whole, [0, 1])
+    m = json.loads((partial / "manifest.json").read_text())
+    (partial / "manifest.json").write_text(json.dumps(dict(m, n_chunks=9)))
+    with pytest.warns(UserWarning, match=r"manifest.json: records 9 chunks, 10 runs in chunks "
+                      r"of 2 are 5"):  # fmt: skip
+        res = st.run(out, workers=1, resume=True, progress=False)
+    assert res.info["timings"]["runs_this_call"] == 10 and res.info["resumed_chunks"] == 0
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "results.parquet"), whole)
+
+
+def test_a_table_with_a_run_twice_or_missing_is_never_committed(tmp_path, resume_case):
+    from ehsvctl.study.store import check_runs
+
+    _, _, whole = resume_case
+    check_runs(whole, 10)
+    dup = pd.concat([whole, whole.iloc[:1]], ignore_index=True)
+    with pytest.raises(ValueError, match=r"11 rows for 10 runs \(1 duplicated, 0 missing\)"):
+        check_runs(dup, 10)
+    with pytest.raises(ValueError, match=r"9 rows for 10 runs \(0 duplicated, 1 missing\)"):
+        check_runs(whole.iloc[1:], 10)
+    swapped = whole.copy()
+    swapped.loc[0, "run"] = 1
+    with pytest.raises(ValueError, match=r"1 duplicated, 1 missing"):
+        check_runs(swapped, 10)

@@ -30,7 +30,7 @@ from . import engine as en
 from . import local
 from .result import StudyResult
 from .spec import StudySpec
-from .store import ChunkStore
+from .store import ChunkStore, check_runs
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -179,7 +179,7 @@ class Study:
         done: set[int] = set()
         try:
             if store is not None:
-                done = store.open(names, n, chunk, resume=resume, force=force)
+                done = store.open(names, design["run"].tolist(), chunk, resume=resume, force=force)
                 chunk = store.chunk
             rows = design.to_dict("records")
             chunks = [(k, rows[a : a + chunk]) for k, a in enumerate(range(0, n, chunk))]
@@ -214,9 +214,12 @@ class Study:
             # the chunks of an earlier call (resume) from disk, this call's as they came
             table = (store.read_all(have=collected) if store is not None
                      else en.concat(collected.values()))  # fmt: skip
+            check_runs(table, design["run"].tolist())  # once each, before any commit
             timing["total_s"] = time.perf_counter() - t_start
             timing["runs_this_call"] = sum(len(r) for _, r in todo)
             info = _info(spec, table, timing, kind, n_workers, chunk, len(done), client)
+            if store is not None:
+                info["dropped_chunks"] = [dict(file=f, reason=r) for f, r in store.dropped]
             result = StudyResult(table, spec, info)
             if store is not None:
                 result.save(store.out, force=True, names=names, parallel=pooled)
