@@ -732,7 +732,7 @@ def resume_case(tmp_path_factory):
 
 
 def _partial(out, st, table, chunks, digest=None):
-    """An unfinished study in ``out`` holding ``chunks`` of ``table`` (as a killed run leaves it)."""
+    """An unfinished study in ``out`` with ``chunks`` of ``table`` (as a killed run leaves it)."""
     from ehsvctl.study.store import ChunkStore
 
     store = ChunkStore(out, digest or st.spec.digest())

@@ -241,8 +241,9 @@ def _manifest_problem(old, n_runs: int) -> str | None:
         return f"chunk size {chunk}"
     if n_old != n_runs:
         return f"records {n_old} runs, the design has {n_runs}"
-    if n_chunks != -(-n_runs // chunk):
-        return f"records {n_chunks} chunks, {n_runs} runs in chunks of {chunk} are {-(-n_runs // chunk)}"
+    want = -(-n_runs // chunk)
+    if n_chunks != want:
+        return f"records {n_chunks} chunks, {n_runs} runs in chunks of {chunk} are {want}"
     return None
 
 
