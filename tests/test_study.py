@@ -92,6 +92,25 @@ def _bad(d, section, key, value):
             lambda d: d["factors"].update(fault={"levels": ["tm_gain:0.5@0.7"]}),
             r"tm_gain:0.5@0.7 onset 0.7 s is outside the scenario; allowed range \[0, 0.5\) s",
         ),
+        # errors every run would hit: refused before any run
+        (
+            lambda d: _bad(d, "study", "dt", 0.6),
+            r"\[study\] dt = 0.6 s is longer than the "
+            r"scenario's t_end = 0.5 s",
+        ),  # fmt: skip
+        (
+            lambda d: _bad(d, "study", "dt", 1e-7),
+            r"\[study\] dt = 1e-07 s gives t_end/dt = "
+            r"5e\+06 samples per run; allowed at most 1e\+06",
+        ),  # fmt: skip
+        (
+            lambda d: _bad(d, "scenario", "psr", [[0.0, 20.0], [0.3, 10.0]]),
+            r"\[scenario\] psr = 20 Pa is at or below the vapour pressure.*in MPa",
+        ),  # fmt: skip
+        (
+            lambda d: d["factors"].update(x_max={"range": [0.02, 0.03]}),
+            r"\[factors\] x_max: the name of a metric of the results table",
+        ),  # fmt: skip
     ],
 )
 def test_bad_spec_one_line_exit_2_nothing_written(tmp_path, capsys, edit, words):
@@ -107,6 +126,39 @@ def test_bad_spec_one_line_exit_2_nothing_written(tmp_path, capsys, edit, words)
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("ehsvctl: error:") and "s.toml" in lines[0]
     assert not out.exists()
+
+
+def test_api_type_errors_name_the_argument(tmp_path):
+    with pytest.raises(TypeError, match=r"from_dict\(data\): data must be a mapping.*got list"):
+        StudySpec.from_dict([])
+    with pytest.raises(TypeError, match=r"data must be a mapping"):
+        Study.from_dict("study.toml")
+    st = Study.from_dict(spec_dict(samples=2))
+    for kw, words in [
+        (dict(client=5), r"client=5 must be a distributed.Client"),
+        (dict(scheduler=8786), r"scheduler=8786 must be an address string"),
+        (dict(workers=2.0), r"workers=2.0 must be an integer"),
+        (dict(workers=True), r"workers=True must be an integer"),
+    ]:
+        with pytest.raises(TypeError, match=words):
+            st.run(tmp_path / "out", progress=False, **kw)
+    assert not (tmp_path / "out").exists()
+
+
+def test_worker_count_is_capped_with_a_reason(tmp_path, capsys):
+    from ehsvctl.study.runner import max_workers
+
+    st = Study.from_dict(spec_dict(samples=2))
+    cap = max_workers()
+    for n in (0, cap + 1, 10**6):
+        with pytest.raises(ValueError, match=rf"workers={n}; allowed: 1 \.\. {cap} \(4 processes"):
+            st.run(tmp_path / "out", workers=n, progress=False)
+    path = write_spec(tmp_path / "s.toml", spec_dict(samples=2))
+    with pytest.raises(SystemExit) as ex:
+        main(["study", "run", str(path), "--out", str(tmp_path / "out"), "--workers", "1000000"])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert ex.value.code == 2 and len(lines) == 1 and "allowed: 1 .." in lines[0], lines
+    assert not (tmp_path / "out").exists()
 
 
 def test_unreachable_scheduler_is_a_value_error_naming_it(tmp_path, monkeypatch):

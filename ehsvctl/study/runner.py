@@ -154,8 +154,7 @@ class Study:
         """
         t_start = time.perf_counter()
         spec = self.spec
-        if workers is not None and (int(workers) != workers or workers < 1):
-            raise ValueError(f"workers={workers!r}; allowed: an integer >= 1")
+        _check_run_args(client, scheduler, workers)
         pooled = client is None and not scheduler and _n_workers(None, workers) > 1
         timing = dict(build_s=0.0)
         names = self.output_names()
@@ -207,7 +206,10 @@ class Study:
                         finished(*en.run_chunk(spec.to_dict(), spec.digest(), k, r)[:2])
                 else:
                     kind = "processes"
-                    timing["build_s"] = local.run_pool(spec, todo, n_workers, finished)
+                    # no more processes than chunks to run
+                    timing["build_s"] = local.run_pool(
+                        spec, todo, min(n_workers, len(todo)), finished
+                    )
             finally:
                 bar.close()
             timing["run_s"] = time.perf_counter() - t_run - (timing["build_s"] - built_before)
@@ -231,6 +233,32 @@ class Study:
                 store.close(finished=False)
             if own_client is not None:
                 own_client.close()
+
+
+def max_workers() -> int:
+    """Most local worker processes a study starts: 4 per core (more only share the
+    cores, each holding the built models, ~100 MB)."""
+    return 4 * _cpus()
+
+
+def _check_run_args(client, scheduler, workers) -> None:
+    """TypeError/ValueError naming a bad argument of :meth:`Study.run`."""
+    if client is not None and not (
+        hasattr(client, "submit") and hasattr(client, "scheduler_info")
+    ):
+        raise TypeError(f"client={client!r} must be a distributed.Client (or None: local)")
+    if scheduler is not None and not isinstance(scheduler, str):
+        raise TypeError(f"scheduler={scheduler!r} must be an address string (tcp://host:8786)")
+    if workers is None:
+        return
+    if isinstance(workers, bool) or not isinstance(workers, int):
+        raise TypeError(f"workers={workers!r} must be an integer (or None: every core)")
+    cap = max_workers()
+    if not 1 <= workers <= cap:
+        raise ValueError(
+            f"workers={workers!r}; allowed: 1 .. {cap} (4 processes per core of the "
+            f"{_cpus()} here; more only share the cores, each holding the built models)"
+        )
 
 
 def _n_workers(client, workers) -> int:

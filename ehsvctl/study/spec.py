@@ -119,6 +119,11 @@ class StudySpec:
         """Validate a parsed spec; errors name the key (``[study] samples``...)."""
         from .metrics import check_metrics
 
+        if not isinstance(data, Mapping):
+            raise TypeError(
+                f"StudySpec.from_dict(data): data must be a mapping (the parsed TOML), "
+                f"got {type(data).__name__}"
+            )
         bad = sorted(set(data) - _TOP_KEYS)
         if bad:
             raise ValueError(f"unknown table(s) {', '.join(bad)}; allowed: {sorted(_TOP_KEYS)}")
@@ -149,8 +154,9 @@ class StudySpec:
         factors = tuple(Factor.from_dict(n, d) for n, d in fac.items())
         eha = _table(data, "eha")
         valve_params = _table(data, "valve_params")
-        _check_factor_names(factors, valves, eha, valve_params)
+        models = _check_factor_names(factors, valves, eha, valve_params)
         _check_method(method, factors)
+        _check_columns(factors, metrics)
         scenario = data.get("scenario")
         if scenario is not None:
             from ..eha import Scenario
@@ -192,6 +198,7 @@ class StudySpec:
                 raise ValueError(
                     f"[study] pareto = {list(pareto)}: give two of the study's metrics"
                 )
+        _check_every_run(scenario, dt, models, factors)
         from .monitoring import monitor_of
 
         monitor = monitor_of(data, metrics, factors, dt)
@@ -333,11 +340,13 @@ def _check_factor_names(factors, valves, eha, valve_params):
     from ..eha import EHA
     from ..eha.parametric import free_names
 
+    models = []
     for law in valves:
         try:
             model = EHA(law, valve_params=valve_params, **eha)
         except ValueError as exc:
             raise ValueError(f"[eha]/[valve_params] for valve {law}: {exc}") from None
+        models.append(model)
         allowed = free_names(model)
         for f in factors:
             if f.name in _NOT_MODEL:
@@ -349,6 +358,51 @@ def _check_factor_names(factors, valves, eha, valve_params):
                     f"{', '.join(SCENARIO_FACTORS)} and the factors "
                     f"{', '.join(CATEGORICAL + FAULT_FACTORS)}"
                 )
+    return models
+
+
+#: the table's own columns besides factors and metrics
+_COLUMNS = ("run", "valve", "status", "message", "solver")
+
+
+def _check_columns(factors, metrics):
+    """A factor is a column of the table: it may not share a metric's name."""
+    for f in factors:
+        if f.name in metrics or f.name in _COLUMNS:
+            what = "metric" if f.name in metrics else "column"
+            raise ValueError(
+                f"[factors] {f.name}: the name of a {what} of the results table "
+                f"([study] metrics, or {', '.join(_COLUMNS)}); a factor and a metric cannot "
+                "share a name, drop one of them"
+            )
+
+
+def _check_every_run(scenario, dt, models, factors):
+    """What every run of the study would fail on, refused before any run:
+    a step longer than the scenario, too many samples, a supply pressure
+    outside the envelope (in MPa by mistake)."""
+    from ..eha import Scenario, seed_scenario
+    from ..guard import MAX_SAMPLES
+    from ..plausibility import check_psr
+
+    sc = seed_scenario() if scenario is None else Scenario.from_dict(scenario)
+    if dt > sc.t_end:
+        raise ValueError(
+            f"[study] dt = {dt:g} s is longer than the scenario's t_end = {sc.t_end:g} s; "
+            f"allowed range (0, {sc.t_end:g}] s"
+        )
+    if sc.t_end / dt > MAX_SAMPLES:
+        raise ValueError(
+            f"[study] dt = {dt:g} s gives t_end/dt = {sc.t_end / dt:.3g} samples per run; "
+            f"allowed at most {MAX_SAMPLES:g} (dt >= {sc.t_end / MAX_SAMPLES:g} s)"
+        )
+    if "scenario.psr" in {f.name for f in factors}:
+        return  # the multiplier sets each run's P_SR: checked per run
+    for model in models:
+        try:
+            check_psr([v for _, v in sc.psr], model.valve, "psr")
+        except ValueError as exc:
+            raise ValueError(f"[scenario] {exc}") from None
 
 
 def _check_method(method, factors):
