@@ -83,7 +83,8 @@ def test_a_damaged_library_is_compiled_again(cache):
     jitcache.compiled(f)
     (lib,) = cache.glob("cf-dmg-*.so")
     lib.write_bytes(b"\x7fELF not really")  # a truncated or foreign file
-    g = jitcache.compiled(f)  # (dlopen caches by path only what it loaded)
+    with pytest.warns(RuntimeWarning, match="bytes that differ from the build's"):
+        g = jitcache.compiled(f)  # (dlopen caches by path only what it loaded)
     assert np.array_equal(np.asarray(g([0.5, 2.0])), np.asarray(f([0.5, 2.0])))
     assert lib.read_bytes()[:4] == b"\x7fELF" and lib.stat().st_size > 1000
 
@@ -231,3 +232,94 @@ def _running_on(path: str) -> list[str]:
         if path in cmd and state != "Z":
             out.append(cmd)
     return out
+
+
+# -- a cached library proves its bytes before dlopen ----------------------------------------
+def _build_elsewhere(cache, *fns):
+    """Compile ``fns`` (names, k) into ``cache`` in another process: this one never
+    dlopen()ed those paths, so it loads whatever file is there."""
+    code = "import sys; from tests.test_jitcache import _fn; from ehsvctl.eha import jitcache\n"
+    code += "".join(f"jitcache.compiled(_fn({n!r}, {k!r}))\n" for n, k in fns)
+    env = dict(os.environ, EHSVCTL_CACHE_DIR=str(cache.parent))
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=300, cwd=os.path.dirname(os.path.dirname(__file__)))  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+
+
+def _lib_of(cache, f):
+    name = f"cf-{f.name()}-"
+    cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
+    cg.add(f)
+    key = jitcache._key(cg.dump(), jitcache._compiler())
+    return cache / f"{name}{key}.so"
+
+
+@pytest.mark.parametrize("how", ["truncated", "flipped", "swapped", "swapped with its record"])
+def test_a_tampered_library_is_quarantined_and_rebuilt_before_loading(cache, how):
+    """A truncated or flipped library would crash dlopen (SIGBUS/SIGSEGV); one
+    swapped for another parameter set's (k = 4 instead of 3, the same Function
+    name and signature) would load and give the other set's numbers."""
+    a, b = _fn("sw", 3.0), _fn("sw", 4.0)
+    _build_elsewhere(cache, ("sw", 3.0), ("sw", 4.0))
+    lib_a, lib_b = _lib_of(cache, a), _lib_of(cache, b)
+    assert lib_a.exists() and lib_b.exists() and lib_a != lib_b
+    data = lib_a.read_bytes()
+    if how == "truncated":
+        lib_a.write_bytes(data[: len(data) // 3])
+    elif how == "flipped":
+        mid = len(data) // 2
+        lib_a.write_bytes(
+            data[:mid] + bytes(c ^ 0xFF for c in data[mid : mid + 64]) + data[mid + 64 :]
+        )
+    else:
+        shutil.copyfile(lib_b, lib_a)
+        if how == "swapped with its record":
+            shutil.copyfile(jitcache._sidecar(lib_b), jitcache._sidecar(lib_a))
+    with pytest.warns(RuntimeWarning, match=r"cached library .*cf-sw-.*has .*moved aside"):
+        g = jitcache.compiled(a)
+    x = [0.3, 2.0]
+    assert np.array_equal(np.asarray(g(x)), np.asarray(a(x)))  # k = 3's numbers, not 4's
+    assert float(g(x)[0]) != float(b(x)[0])
+    assert (cache / f".bad-{lib_a.name}").exists()
+    assert jitcache._verify(lib_a) is None  # rebuilt with its own record
+
+
+def test_a_library_without_a_record_is_not_loaded(cache):
+    f = _fn("norec")
+    jitcache.compiled(f)
+    (lib,) = cache.glob("cf-norec-*.so")
+    jitcache._sidecar(lib).unlink()
+    assert jitcache._verify(lib) == "no recorded digest"
+
+
+@pytest.mark.parametrize("mode", [0o770, 0o707, 0o777])
+def test_a_cache_folder_others_may_write_is_refused_with_one_line(cache, mode, tmp_path):
+    cache.mkdir(parents=True)
+    cache.chmod(mode)
+    with pytest.raises(ValueError, match=rf"JIT cache folder {cache} is writable by group or "
+                       rf"others \(mode {mode:04o}\).*chmod go-w"):  # fmt: skip
+        jitcache.compiled(_fn("open"))
+    assert not list(cache.iterdir())
+    spec = tmp_path / "s.toml"
+    spec.write_text(textwrap.dedent(
+        """
+        [study]
+        samples = 2
+        metrics = ["x_max"]
+        solver = "fast"
+        [factors]
+        mass = { range = [200.0, 400.0] }
+        [scenario]
+        t_end = 0.05
+        com = [[0.0, 0.01]]
+        load = [[0.0, 0.0]]
+        psr = [[0.0, 2e7]]
+        """))  # fmt: skip
+    env = dict(os.environ, EHSVCTL_CACHE_DIR=str(cache.parent))
+    r = subprocess.run([sys.executable, "-m", "ehsvctl", "study", "run", str(spec), "--out",
+                        str(tmp_path / "out"), "--workers", "1", "--no-progress"],
+                       env=env, capture_output=True, text=True, timeout=300)  # fmt: skip
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, r.stderr[-2000:]
+    assert lines[0].startswith("ehsvctl: error: the JIT cache folder"), lines
+    assert not (tmp_path / "out").exists()

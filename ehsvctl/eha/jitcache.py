@@ -20,16 +20,29 @@ place, so concurrent processes never see a partial one; a library that does
 not load, or whose signature differs from the Function's, is compiled again.
 The folder keeps the :data:`KEEP` most recently used libraries (70-300 kB
 each).  Only files of this name scheme are ever removed.
+
+A cached library is verified before it is loaded: beside each one a sidecar
+``NAME.so.sha256`` written at build records its cache key and the SHA-256 of
+its bytes.  A library without a sidecar, with another key's sidecar (a file
+swapped for another parameter set's library) or whose bytes differ
+(truncated, flipped) is never handed to ``dlopen``, where a damaged ELF file
+crashes the process with SIGBUS or SIGSEGV: it is moved aside as
+``.bad-NAME.so`` (with a warning) and compiled again, once.  A cache folder
+that is not the user's own or that group or others may write is refused
+(ValueError, one line): anybody who can write there could plant code this
+process would run.
 """
 
 from __future__ import annotations
 
 import contextlib
 import hashlib
+import json
 import math
 import os
 import platform
 import signal
+import stat
 import subprocess
 import tempfile
 import time
@@ -39,7 +52,7 @@ import casadi as ca
 
 from .. import guard
 
-__all__ = ["compiled", "cache_dir", "CompileError", "KEEP", "FLAGS"]
+__all__ = ["compiled", "cache_dir", "check_cache", "CompileError", "KEEP", "FLAGS"]
 
 #: gcc flags of every compiled Function: -O2 as CasADi's JIT; -fno-math-errno lets
 #: sqrt compile to one instruction (9 % off the C5 Rosenbrock run);
@@ -135,21 +148,75 @@ def _run(argv: list[str], name: str) -> tuple[int, str]:
 
 
 def _compile(src: str, cmd: list[str], target: Path, name: str) -> None:
-    """Compile ``src`` (Function ``name``) into ``target`` through a temporary file beside it."""
+    """Compile ``src`` (Function ``name``) into ``target`` through a temporary file
+    beside it, with its sidecar (key and SHA-256, :func:`_verify`)."""
     fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".so", dir=target.parent)
     os.close(fd)
     c_file = tmp[:-3] + ".c"
+    side_tmp = tmp[:-3] + ".sha256"
     try:
         Path(c_file).write_text(src)
         code, err = _run(cmd + [*FLAGS, c_file, "-o", tmp, "-lm"], name)
         if code != 0:
             last = (err.strip().splitlines() or ["(no message)"])[-1]
             raise CompileError(f"{cmd[0]} exited {code}: {last}")
+        record = dict(key=_lib_key(target), sha256=_sha256(Path(tmp)))
+        Path(side_tmp).write_text(json.dumps(record))
+        # the sidecar first: a reader finding the new library finds its record (a
+        # concurrent compile's pair mismatching for a moment only costs a rebuild)
+        os.replace(side_tmp, _sidecar(target))
         os.replace(tmp, target)  # atomic: a reader sees no library or the whole one
     finally:
-        for p in (tmp, c_file):
+        for p in (tmp, c_file, side_tmp):
             with contextlib.suppress(OSError):
                 os.remove(p)
+
+
+def _sidecar(lib: Path) -> Path:
+    return lib.with_name(lib.name + ".sha256")
+
+
+def _lib_key(lib: Path) -> str:
+    """The cache key in a library's name (``cf-NAME-KEY.so``)."""
+    return lib.stem.rsplit("-", 1)[-1]
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _verify(lib: Path) -> str | None:
+    """Why ``lib`` may not be loaded (no record, another key's, other bytes), or None."""
+    try:
+        record = json.loads(_sidecar(lib).read_text())
+        key, digest = str(record["key"]), str(record["sha256"])
+    except FileNotFoundError:
+        return "no recorded digest"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "an unreadable digest record"
+    if key != _lib_key(lib):
+        return f"the record of another build (key {key[:12]})"
+    try:
+        if _sha256(lib) != digest:
+            return "bytes that differ from the build's (truncated, changed or swapped)"
+    except OSError as exc:
+        return f"an unreadable file ({exc.strerror or exc})"
+    return None
+
+
+def _quarantine(lib: Path, why: str) -> None:
+    """Move a library that failed its check aside (``.bad-NAME``), with a warning."""
+    from .._warn import warn
+
+    with contextlib.suppress(OSError):
+        os.replace(lib, lib.with_name(f".bad-{lib.name}"))
+    with contextlib.suppress(OSError):
+        _sidecar(lib).unlink()
+    warn(f"the cached library {lib} has {why}; moved aside and compiled again", RuntimeWarning)
 
 
 def _prune(folder: Path) -> None:
@@ -164,7 +231,8 @@ def _prune(folder: Path) -> None:
     libs = sorted(folder.glob(f"{_PREFIX}*.so"), key=mtime, reverse=True)
     stale = time.time() - 3600.0  # a compile takes seconds: older ones were killed
     leftovers = [p for p in folder.glob(".tmp-*") if 0.0 < mtime(p) < stale]
-    for p in libs[KEEP:] + leftovers:
+    bad = [p for p in folder.glob(f".bad-{_PREFIX}*.so") if 0.0 < mtime(p) < stale]
+    for p in [*libs[KEEP:], *(_sidecar(p) for p in libs[KEEP:]), *leftovers, *bad]:
         with contextlib.suppress(OSError):
             p.unlink()
 
@@ -175,6 +243,7 @@ def _folder() -> tuple[Path, bool]:
     if d is not None:
         try:
             d.mkdir(mode=0o700, parents=True, exist_ok=True)
+            _check_private(d)
             if os.access(d, os.W_OK):
                 return d, True
         except OSError:
@@ -184,24 +253,57 @@ def _folder() -> tuple[Path, bool]:
     return scratch_dir(), False
 
 
+def check_cache() -> None:
+    """ValueError if the persistent cache folder exists but may not be used (not
+    the user's own, or others may write it); a caller about to compile many
+    times (a study) asks once, up front."""
+    d = cache_dir()
+    if d is not None and d.is_dir():
+        _check_private(d)
+
+
+def _check_private(d: Path) -> None:
+    """ValueError unless ``d`` is the user's own folder that nobody else may write."""
+    st = d.stat()
+    uid = getattr(os, "getuid", lambda: st.st_uid)()
+    if not stat.S_ISDIR(st.st_mode):
+        raise NotADirectoryError(20, "not a directory", str(d))  # the caller falls back
+    if st.st_uid != uid or st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        who = "owned by another user" if st.st_uid != uid else (
+            f"writable by group or others (mode {stat.S_IMODE(st.st_mode):04o})")  # fmt: skip
+        raise ValueError(
+            f"the JIT cache folder {d} is {who}: anybody who can write there could plant "
+            f"code this process would run; chmod go-w {d} (or set EHSVCTL_CACHE_DIR)"
+        )
+
+
 def _load(name: str, lib: Path, f: ca.Function) -> ca.Function | None:
     """The library's Function if it loads with ``f``'s inputs and outputs, else None."""
     if not lib.exists():
         return None
+    why = _verify(lib)  # before dlopen: a damaged ELF file crashes the process there
+    if why is not None:
+        _quarantine(lib, why)
+        return None
     try:
         g = ca.external(name, str(lib))
     except RuntimeError:
+        _quarantine(lib, "a digest that matches but does not load")
         return None
-    return g if _same_signature(f, g) else None
+    if not _same_signature(f, g):
+        _quarantine(lib, f"another signature than {name}'s")
+        return None
+    return g
 
 
 def _load_or_compile(f: ca.Function, src: str, cmd: list[str], lib: Path) -> ca.Function:
     """``lib`` loaded as ``f``, compiled first if absent or damaged."""
     name = f.name()
     g = _load(name, lib, f)
-    if g is None:  # absent, damaged or foreign: compile it (again)
-        with contextlib.suppress(FileNotFoundError):
-            lib.unlink()
+    if g is None:  # absent, damaged or foreign: compile it (again), once
+        for p in (lib, _sidecar(lib)):
+            with contextlib.suppress(FileNotFoundError):
+                p.unlink()
         _compile(src, cmd, lib, name)
         g = _load(name, lib, f)
         if g is None:

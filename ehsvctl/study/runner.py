@@ -155,6 +155,10 @@ class Study:
         t_start = time.perf_counter()
         spec = self.spec
         _check_run_args(client, scheduler, workers)
+        if spec.jit or spec.solver == "fast":  # every run would compile there
+            from ..eha.jitcache import check_cache
+
+            check_cache()
         pooled = client is None and not scheduler and _n_workers(None, workers) > 1
         timing = dict(build_s=0.0)
         names = self.output_names()

@@ -158,12 +158,13 @@ class StudySpec:
         _check_method(method, factors)
         _check_columns(factors, metrics)
         scenario = data.get("scenario")
+        built = None
         if scenario is not None:
             from ..eha import Scenario
 
             if not isinstance(scenario, Mapping):
                 raise ValueError("[scenario] must be a table (the bench's format)")
-            Scenario.from_dict(scenario, where=" in [scenario]")
+            built = Scenario.from_dict(scenario, where=" in [scenario]")
             scenario = dict(scenario)
         from .categorical import check_factors
 
@@ -198,7 +199,7 @@ class StudySpec:
                 raise ValueError(
                     f"[study] pareto = {list(pareto)}: give two of the study's metrics"
                 )
-        _check_every_run(scenario, dt, models, factors)
+        _check_every_run(built, dt, models, factors)
         from .monitoring import monitor_of
 
         monitor = monitor_of(data, metrics, factors, dt)
@@ -381,11 +382,11 @@ def _check_every_run(scenario, dt, models, factors):
     """What every run of the study would fail on, refused before any run:
     a step longer than the scenario, too many samples, a supply pressure
     outside the envelope (in MPa by mistake)."""
-    from ..eha import Scenario, seed_scenario
+    from ..eha import seed_scenario
     from ..guard import MAX_SAMPLES
     from ..plausibility import check_psr
 
-    sc = seed_scenario() if scenario is None else Scenario.from_dict(scenario)
+    sc = seed_scenario() if scenario is None else scenario
     if dt > sc.t_end:
         raise ValueError(
             f"[study] dt = {dt:g} s is longer than the scenario's t_end = {sc.t_end:g} s; "
