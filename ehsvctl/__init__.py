@@ -2,6 +2,7 @@
 
 from typing import Any
 
+from . import _startup  # noqa: F401  (first: a Ctrl-C during the CLI's start-up is one line)
 from .characterise import Characterisation, characterise
 from .maps import PressureFlowMap, pressure_flow_map
 from .valves import VALVE_MODELS, valve

@@ -49,6 +49,7 @@ _getsignal = getattr(importlib.import_module("_signal"), "getsignal", signal.get
 __all__ = [
     "DEFAULT_WALL_TIME",
     "MAX_SAMPLES",
+    "MAX_WALL_TIME",
     "budget",
     "remaining",
     "Budget",
@@ -68,6 +69,9 @@ DEFAULT_WALL_TIME = {
     "report": 1800.0,
 }
 _KINDS_OTHER = 600.0
+#: Longest finite budget [s] (~116 days): a longer one is no budget (use inf), and
+#: the interval timer cannot be set that far (OverflowError past ~9e9 s).
+MAX_WALL_TIME = 1e7
 #: Output samples of one simulation at most (t_end / dt), checked before any
 #: array is made: 1e6 samples of ~15 signals are ~120 MB.
 MAX_SAMPLES = 1e6
@@ -123,18 +127,22 @@ def _install() -> bool:
     return _getsignal(signal.SIGALRM) is _on_alarm
 
 
-def resolve_wall_time(max_wall_time, kind: str = "simulate") -> float | None:
+def resolve_wall_time(
+    max_wall_time, kind: str = "simulate", name: str = "max_wall_time"
+) -> float | None:
     """Validated budget [s]; None stays None (inherit or default)."""
     if max_wall_time is None:
         return None
     if isinstance(max_wall_time, bool) or not isinstance(max_wall_time, (int, float)):
         raise TypeError(
-            f"max_wall_time={max_wall_time!r} must be a number of seconds (or None: default, "
+            f"{name}={max_wall_time!r} must be a number of seconds (or None: default, "
             "math.inf: no limit)"
         )
     v = float(max_wall_time)
-    if not v > 0 or math.isnan(v):
-        raise ValueError(f"max_wall_time={max_wall_time!r} s; allowed range (0, inf] s")
+    if not (0 < v <= MAX_WALL_TIME or v == math.inf):
+        raise ValueError(
+            f"{name}={v:g} s; allowed range (0, {MAX_WALL_TIME:g}] s, or inf (no limit)"
+        )
     return v
 
 
@@ -148,7 +156,8 @@ class Budget:
 
     def __init__(self, kind, model, max_wall_time, horizon, source):
         self.kind, self.model, self.horizon = kind, model, horizon
-        self._max, self.source = resolve_wall_time(max_wall_time), source
+        name = source.split("=", 1)[0] if source else "max_wall_time"  # --max-time
+        self._max, self.source = resolve_wall_time(max_wall_time, kind, name), source
         self.reached = 0.0 if horizon is not None else None  # simulated time reached [s]
         self._buf = None
 

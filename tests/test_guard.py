@@ -6,9 +6,15 @@ model, the time and the budget.
 """
 
 import math
+import os
 import re
 import signal
+import subprocess
+import sys
+import textwrap
 import threading
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -163,3 +169,131 @@ def test_sample_counts_checked_before_allocation():
     long = Scenario(com=[(0, 0.0)], load=[(0, 0.0)], psr=[(0, 20e6)], t_end=2e5)
     with pytest.raises(ValueError, match=r"t_end/dt = 2e\+08 output samples"):
         ehsvctl.run_bench(models=["C5"], scenario=long, progress=False)
+
+
+# -- the supervised CLI: Ctrl-C at any moment, no orphans, the child's own deadline ------------
+_LONG_TOML = """[scenario]
+t_end = 200.0
+com = [[0.0, 0.02], [60.0, -0.02], [140.0, 0.01]]
+load = [[0.0, 0.0], [100.0, 5000.0]]
+psr = [[0.0, 20e6]]
+"""
+
+
+def _sigint_default():
+    # a non-interactive shell starts background jobs with SIGINT ignored: restore it
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def _cli(args, cwd, **env):
+    env = {k: v for k, v in os.environ.items() if k != "EHSVCTL_NO_SUPERVISE"} | env
+    return subprocess.run([sys.executable, "-m", "ehsvctl", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=300,
+                          preexec_fn=_sigint_default)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "point, args",
+    [
+        ("import", ["scenario"]),  # during the start-up imports (ehsvctl.cli's)
+        ("command", ["scenario"]),  # in the command, before it parses its options
+        # the parent's, just after the fork: it stops the child (a 200 s bench)
+        ("supervise", ["bench", "--scenario", "long.toml", "--models", "C5", "--out", "o"]),
+    ],
+)
+def test_ctrl_c_at_a_named_moment_is_one_line_and_130(tmp_path, point, args):
+    """SIGINT raised by the process itself at a named point (EHSVCTL_SIGINT_AT):
+    no timing, so the same moment under any load."""
+    (tmp_path / "long.toml").write_text(_LONG_TOML)
+    r = _cli(args, tmp_path, EHSVCTL_SIGINT_AT=point)
+    assert r.returncode == 130, r.stderr[-3000:]
+    assert r.stderr == "ehsvctl: interrupted\n" and r.stdout == ""
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["long.toml"]
+
+
+def test_ctrl_c_as_the_command_ends_gives_its_own_exit(tmp_path):
+    """The parent's SIGINT lands just after waitpid() returned the child's
+    status (it used to give a ChildProcessError traceback): the command had
+    finished, its output and exit code stand."""
+    r = _cli(["scenario"], tmp_path, EHSVCTL_SIGINT_AT="reaped")
+    want = _cli(["scenario"], tmp_path)
+    assert (r.returncode, r.stderr) == (0, "") and r.stdout == want.stdout != ""
+
+
+def test_max_time_beyond_the_timer_range_is_one_line(tmp_path):
+    r = _cli(["bench", "--models", "C5", "--t-end", "0.05", "--out", "o", "--max-time", "1e10"],
+             tmp_path)  # fmt: skip
+    assert r.returncode == 2, r.stderr[-3000:]
+    assert r.stderr == (
+        "ehsvctl: error: --max-time=1e+10 s; allowed range (0, 1e+07] s, or inf (no limit)\n"
+    )
+    assert not (tmp_path / "o").exists()
+    with pytest.raises(ValueError, match=r"max_wall_time=1e\+10 s; allowed range \(0, 1e\+07\]"):
+        EHA("C5").simulate(max_wall_time=1e10)
+
+
+def test_the_command_dies_with_its_parent_and_commits_nothing(tmp_path):
+    """SIGKILL of the ``ehsvctl`` parent once the study's first chunk is on disk:
+    the command (its child) and the study's pool workers end too, and nothing
+    is committed."""
+    from ehsvctl.cli._supervise import _descendants
+
+    spec = tmp_path / "s.toml"
+    spec.write_text(textwrap.dedent(
+        """
+        [study]
+        samples = 60
+        chunk = 2
+        metrics = ["x_max"]
+        solver = "auto"
+        [factors]
+        mass = { range = [150.0, 600.0] }
+        [scenario]
+        t_end = 0.5
+        com = [[0.0, 0.01], [0.25, 0.02]]
+        load = [[0.0, 0.0]]
+        psr = [[0.0, 2e7]]
+        """))  # fmt: skip
+    env = {k: v for k, v in os.environ.items() if k != "EHSVCTL_NO_SUPERVISE"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ehsvctl", "study", "run", str(spec), "--out", "out",
+         "--workers", "2", "--no-progress"],
+        cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )  # fmt: skip
+    partial = tmp_path / "out" / ".study-partial"
+    deadline = time.monotonic() + 240
+    while not list(partial.glob("chunk-*.parquet")) and time.monotonic() < deadline:
+        time.sleep(0.02)  # the readiness marker: a chunk written by the command
+    kids = _descendants(proc.pid)
+    assert len(kids) >= 3, kids  # the command and its two pool workers
+    proc.kill()
+    proc.wait()
+
+    def running(pid):
+        try:
+            return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+        except OSError:
+            return False
+
+    deadline = time.monotonic() + 60
+    while any(running(k) for k in kids) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert not any(running(k) for k in kids), "the command outlived its parent"
+    assert not (tmp_path / "out" / "results.parquet").exists()
+    assert len(list(partial.glob("chunk-*.parquet"))) < 30  # stopped part-way
+
+
+def test_the_child_s_own_deadline_holds_inside_a_call_that_holds_the_gil(tmp_path):
+    """hard_deadline: a kernel timer, so even a native call that never returns
+    to Python (libc sleep through PyDLL keeps the GIL) is killed at it."""
+    code = textwrap.dedent(
+        """
+        import ctypes
+        from ehsvctl._lifeline import hard_deadline
+        hard_deadline(0.2)
+        ctypes.PyDLL(None).sleep(120)
+        """
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=100)
+    assert r.returncode == -signal.SIGKILL, r.stderr

@@ -28,7 +28,10 @@ from typing import NoReturn
 
 import click
 
+from .._lifeline import signal_point
 from ._common import main_group, warnings_as_notes
+
+signal_point("import")  # a Ctrl-C during start-up imports (tests)
 
 #: command modules, each registering one command on import (add yours here)
 COMMAND_MODULES = (
@@ -111,12 +114,13 @@ def _quiet_exit() -> int:
 
 def run(argv: Sequence[str] | None = None) -> int:
     """Run one command in this process; returns the exit code (see the module doc)."""
-    from . import _common
-
-    _register()
-    args = list(sys.argv[1:] if argv is None else argv)
-    _common.INVOCATION[:] = ["ehsvctl", *args]
     try:
+        from . import _common
+
+        _register()  # the command modules' imports: a Ctrl-C here is one line too
+        args = list(sys.argv[1:] if argv is None else argv)
+        _common.INVOCATION[:] = ["ehsvctl", *args]
+        signal_point("command")
         # not main_group.main(): it prints a blank line on Ctrl-C before raising Abort
         with warnings_as_notes(), main_group.make_context("ehsvctl", args) as ctx:
             main_group.invoke(ctx)

@@ -42,6 +42,8 @@ DEFAULT_MAX_TIME = 600.0
 _STOP_GRACE = 0.8  # s a stopping child gets before SIGKILL
 #: (fraction, seconds) the parent waits past --max-time before killing
 GRACE = (0.05, 5.0)
+#: s after the parent's kill at which the child kills itself (no parent left to)
+_CHILD_EXTRA = 2.0
 
 
 class _Stop(BaseException):
@@ -67,8 +69,10 @@ def backstop(argv: Sequence[str]) -> float:
                 limit = float(val)
             except ValueError:
                 pass  # click reports the bad value
-    if not (limit > 0) or limit == float("inf"):
-        return 0.0  # no backstop (math.inf: unlimited, or a value click rejects)
+    from ..guard import MAX_WALL_TIME
+
+    if not (0 < limit <= MAX_WALL_TIME):
+        return 0.0  # no backstop (math.inf: unlimited, or a value the command rejects)
     return limit * (1.0 + GRACE[0]) + GRACE[1]
 
 
@@ -76,7 +80,10 @@ def _reap(pid: int, grace: float) -> int | None:
     """Wait up to ``grace`` s for the child; its wait status, or None if still running."""
     end = time.monotonic() + grace
     while True:
-        done, status = os.waitpid(pid, os.WNOHANG)
+        try:
+            done, status = os.waitpid(pid, os.WNOHANG)
+        except ChildProcessError:  # reaped already: the signal came as it ended
+            return 0
         if done:
             return status
         if time.monotonic() >= end:
@@ -133,51 +140,63 @@ def leave(code: int) -> NoReturn:
     os._exit(code)
 
 
+def _child(parent: int, limit: float) -> None:
+    """Set up the forked command: its own signal handlers, tied to its parent
+    (:mod:`ehsvctl._lifeline`), and its own deadline after the parent's kill."""
+    from .._lifeline import die_with_parent, hard_deadline
+
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGALRM, signal.SIG_DFL)
+    die_with_parent(parent)
+    if limit:
+        hard_deadline(limit + _CHILD_EXTRA)
+
+
 def supervised(argv: list[str], run: Callable[[list[str]], int]) -> int:
     """Run ``run(argv)`` in a child process; returns the exit code (see module doc)."""
+    from .._lifeline import signal_point
+
     if not hasattr(os, "fork") or os.environ.get("EHSVCTL_NO_SUPERVISE"):
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # past start-up
         return run(argv)
+    limit = backstop(argv)
     sys.stdout.flush()
     sys.stderr.flush()
+    stops = (signal.SIGINT, signal.SIGTERM, signal.SIGALRM)
+    # no signal between the fork and the handlers: each side sets its own first
+    signal.pthread_sigmask(signal.SIG_BLOCK, stops)
+    parent = os.getpid()
     pid = os.fork()
     if pid == 0:  # the command
+        _child(parent, limit)
+        try:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, stops)  # a pending Ctrl-C lands here
+        except KeyboardInterrupt:
+            print("ehsvctl: interrupted", file=sys.stderr)
+            leave(130)
         leave(run(argv))
-    old = {s: signal.signal(s, _raise_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    old[signal.SIGALRM] = signal.signal(signal.SIGALRM, _raise_stop)
-    limit = backstop(argv)
-    if limit:
-        signal.setitimer(signal.ITIMER_REAL, limit)
+    for s in stops:
+        signal.signal(s, _raise_stop)
+    status = None
     try:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, stops)  # a pending Ctrl-C: _Stop here
+        if limit:
+            signal.setitimer(signal.ITIMER_REAL, limit)
+        signal_point("supervise")
         _, status = os.waitpid(pid, 0)
+        signal_point("reaped")  # the Ctrl-C that lands as the child ends
     except _Stop as stop:
         signal.setitimer(signal.ITIMER_REAL, 0.0)
-        for s in (signal.SIGINT, signal.SIGTERM, signal.SIGALRM):
+        for s in stops:
             signal.signal(s, signal.SIG_IGN)
-        if stop.signum != signal.SIGALRM:
-            time.sleep(0.05)  # a terminal's Ctrl-C reached the child as well
-        if _reap(pid, 0.0) is None:
-            os.kill(pid, signal.SIGINT)
-        killed = _reap(pid, _STOP_GRACE) is None
-        if killed:
-            for p in [pid, *_descendants(pid)]:  # gcc under system() ignores SIGINT
-                with contextlib.suppress(OSError):
-                    os.kill(p, signal.SIGKILL)
-            os.waitpid(pid, 0)
-        _clean(pid)
-        if killed and stop.signum != signal.SIGALRM:
-            print("ehsvctl: interrupted", file=sys.stderr)
-        if stop.signum == signal.SIGALRM:
-            print(
-                f"ehsvctl: error: the command ran {limit:.3g} s, past its --max-time budget "
-                "and the grace, without stopping (a native call with no signal check) "
-                "and was killed",
-                file=sys.stderr,
-            )
-            return 2
-        return 130 if stop.signum == signal.SIGINT else 143
+        if status is None:
+            return _stopped(pid, stop.signum, limit)
+        # the child had ended (and said why, a Ctrl-C reaching it too): its code
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+        # the command is over: the parent only reports and leaves
+        for s in stops:
+            signal.signal(s, signal.SIG_IGN)
     signal.setitimer(signal.ITIMER_REAL, 0.0)
     if os.WIFEXITED(status):
         return os.WEXITSTATUS(status)
@@ -185,3 +204,34 @@ def supervised(argv: list[str], run: Callable[[list[str]], int]) -> int:
     _clean(pid)
     print(f"ehsvctl: error: the command was killed by signal {sig}", file=sys.stderr)
     return 2
+
+
+def _stopped(pid: int, signum: int, limit: float) -> int:
+    """Stop the child after Ctrl-C, SIGTERM or the backstop; the exit code."""
+    if signum != signal.SIGALRM:
+        time.sleep(0.05)  # a terminal's Ctrl-C reached the child as well
+    status = _reap(pid, 0.0)
+    if status is not None and os.WIFEXITED(status):
+        # it ended by itself (finished, or stopped on the terminal's Ctrl-C with its line)
+        return os.WEXITSTATUS(status)
+    if status is None:
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGINT)
+    killed = _reap(pid, _STOP_GRACE) is None
+    if killed:
+        for p in [pid, *_descendants(pid)]:  # gcc under system() ignores SIGINT
+            with contextlib.suppress(OSError):
+                os.kill(p, signal.SIGKILL)
+        with contextlib.suppress(ChildProcessError):
+            os.waitpid(pid, 0)
+    _clean(pid)
+    if signum == signal.SIGALRM:
+        print(
+            f"ehsvctl: error: the command ran {limit:.3g} s, past its --max-time budget "
+            "and the grace, without stopping at its own deadline, and was killed",
+            file=sys.stderr,
+        )
+        return 2
+    if killed:
+        print("ehsvctl: interrupted", file=sys.stderr)
+    return 130 if signum == signal.SIGINT else 143

@@ -200,6 +200,12 @@ def engine(spec_dict: dict, digest: str, metrics: dict | None = None) -> Engine:
 
 def run_chunk(spec_dict: dict, digest: str, k: int, rows, metrics: dict | None = None):
     """Run chunk ``k`` (``rows``: records of run, valve, factors); returns (k, rows, seconds)."""
+    import multiprocessing as mp
+
+    if mp.parent_process() is not None:  # a local pool's worker: ends with the study
+        from .._lifeline import die_with_parent
+
+        die_with_parent()
     with _LOCK:
         t0 = time.perf_counter()
         eng = engine(spec_dict, digest, metrics)
