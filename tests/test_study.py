@@ -570,6 +570,73 @@ def test_dask_monitor_study_gives_the_local_table(dask_client, tmp_path):
     assert faulty["alarm"].all() and set(faulty["isolated"]) == {"sensor_bias"}
 
 
+def test_a_server_that_accepts_but_never_answers_fails_within_seconds(tmp_path, monkeypatch):
+    """Not a Dask scheduler: TCP accepted, no handshake.  distributed's own
+    timeout never fires here (it waited 120 s and more)."""
+    import socket
+
+    from ehsvctl.study import runner
+
+    monkeypatch.setattr(runner, "SCHEDULER_TIMEOUT", 1.0)
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+    held = []
+    stop = threading.Event()
+
+    def accept():
+        srv.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                held.append(srv.accept()[0])
+            except OSError:
+                pass
+
+    th = threading.Thread(target=accept, daemon=True)
+    th.start()
+    address = f"tcp://127.0.0.1:{srv.getsockname()[1]}"
+    try:
+        st = Study.from_dict(spec_dict(samples=2))
+        with pytest.raises(ValueError, match=rf"scheduler at {address} accepted the connection "
+                           r"but did not complete the handshake within 3 s"):  # fmt: skip
+            st.run(tmp_path / "out", scheduler=address, progress=False)
+        assert held, "the server saw the connection"
+    finally:
+        stop.set()
+        th.join()
+        for c in held:
+            c.close()
+        srv.close()
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_dask_study_with_no_live_worker_fails_naming_the_cause(tmp_path, monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    from ehsvctl.study import runner
+
+    monkeypatch.setattr(runner, "NO_WORKERS_WAIT", 1.0)
+    cluster = distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None)
+    client = distributed.Client(cluster, set_as_default=False)
+    try:
+        st = Study.from_dict(spec_dict(samples=4, chunk=2))
+        with pytest.raises(ValueError, match=r"the Dask cluster at \S+ has had no live "
+                           r"workers for 1 s, 2 chunk\(s\) of the study not run"):  # fmt: skip
+            st.run(tmp_path / "out", client=client, progress=False)
+        # a budget shorter than the wait: the budget's message, with the cause
+        monkeypatch.setattr(runner, "NO_WORKERS_WAIT", 600.0)
+        from ehsvctl import guard
+        from ehsvctl.errors import BudgetExceeded
+
+        with guard.budget("command", "ehsvctl study", 2.0, source="--max-time=2 s"):
+            with pytest.raises(BudgetExceeded, match=r"--max-time=2 s exceeded; the Dask cluster "
+                               r"at \S+ has had no live workers for"):  # fmt: skip
+                st.run(tmp_path / "out", client=client, progress=False, force=True)
+    finally:
+        client.close()
+        cluster.close(timeout=20)
+    assert not (tmp_path / "out" / "results.parquet").exists()
+
+
 def test_resume_after_sigkill_gives_the_uninterrupted_table(tmp_path, capsys):
     # 32 chunks of 2 runs: the kill lands part-way even on a quiet machine
     d = spec_dict(samples=64, metrics=["x_max", "back_travel"], chunk=2)

@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ..errors import BudgetExceeded
 from . import engine as en
 from . import local
 from .result import StudyResult
@@ -41,6 +42,8 @@ __all__ = ["Study", "FINAL_NAMES"]
 #: files of a finished study (figures added by the spec's method and pareto)
 FINAL_NAMES = ("results.parquet", "results.csv", "study.json", "sensitivity.csv")
 SCHEDULER_TIMEOUT = 5.0  # s to connect: with import and spec checks the CLI answers in < 10 s
+#: s a Dask study waits with no live worker before it fails, naming the cause
+NO_WORKERS_WAIT = 30.0
 
 
 def _cpus() -> int:
@@ -272,17 +275,42 @@ def _n_workers(client, workers) -> int:
 
 
 def _connect(address: str):
+    """A Client of the scheduler at ``address``, or ValueError within
+    SCHEDULER_TIMEOUT + 2 s: distributed's own timeout does not bound the
+    handshake (a server that accepts TCP but never answers held it 120 s and
+    more), so the Client is made on a helper thread the caller stops waiting for."""
+    import threading
+
     try:
         from distributed import Client
     except ImportError:  # pragma: no cover - a core dependency
         raise ValueError("--scheduler needs dask distributed") from None
-    try:
-        return Client(address, timeout=SCHEDULER_TIMEOUT, set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
+    box: dict[str, Any] = {}
+
+    def make():
+        try:
+            box["client"] = Client(address, timeout=SCHEDULER_TIMEOUT, set_as_default=False)
+        except BaseException as exc:  # reported on the caller's thread
+            box["error"] = exc
+
+    helper = threading.Thread(target=make, name="ehsvctl-dask-connect", daemon=True)
+    helper.start()
+    helper.join(SCHEDULER_TIMEOUT + 2.0)
+    exc = box.get("error")
+    if helper.is_alive():
+        raise ValueError(
+            f"the Dask scheduler at {address} accepted the connection but did not complete "
+            f"the handshake within {SCHEDULER_TIMEOUT + 2.0:g} s (not a Dask scheduler, "
+            "or stuck)"
+        )
+    if isinstance(exc, (OSError, TimeoutError, ValueError)):
         raise ValueError(
             f"cannot reach the Dask scheduler at {address} within {SCHEDULER_TIMEOUT:g} s "
             f"({type(exc).__name__}: {' '.join(str(exc).split())[:120]})"
         ) from None
+    if exc is not None:
+        raise exc
+    return box["client"]
 
 
 def _bar(progress, total, initial):
@@ -303,6 +331,9 @@ def _bar(progress, total, initial):
 
 
 def _run_dask(client, spec, todo, finished):
+    """Run the chunks on Dask as they finish; the study's budget and the
+    cluster's workers are checked every second (a cluster whose workers all
+    died would otherwise be waited on forever)."""
     from distributed import as_completed
 
     spec_dict, digest = spec.to_dict(), spec.digest()
@@ -313,12 +344,47 @@ def _run_dask(client, spec, todo, finished):
         )
         for k, r in todo
     ]
+    ready = as_completed(futures, loop=client.loop)
+    no_workers_since, checked = None, time.monotonic()
     try:
-        for fut in as_completed(futures, loop=client.loop):
-            k, rows, _ = fut.result()
-            finished(k, rows)
+        while not ready.is_empty():
+            if ready.has_ready():
+                for fut in ready.next_batch(block=False):
+                    k, rows, _ = fut.result()
+                    finished(k, rows)
+                continue
+            with ready.thread_condition:  # notified as a future finishes
+                ready.thread_condition.wait(0.2)
+            now = time.monotonic()
+            if now - checked < 1.0:
+                continue
+            checked = now
+            idle = not client.scheduler_info().get("workers")
+            no_workers_since = (no_workers_since or now) if idle else None
+            try:
+                local.guard_check()  # the study's budget (--max-time)
+            except BudgetExceeded as exc:
+                if not idle:
+                    raise
+                raise BudgetExceeded(
+                    f"{exc}; the Dask cluster{_where(client)} has had no live workers for "
+                    f"{now - no_workers_since:.3g} s"
+                ) from None
+            if not idle:
+                continue
+            if now - no_workers_since >= NO_WORKERS_WAIT:
+                raise ValueError(
+                    f"the Dask cluster{_where(client)} has had no live workers for "
+                    f"{NO_WORKERS_WAIT:g} s, {ready.count()} chunk(s) of the study not run "
+                    "(finished chunks are kept for --resume)"
+                )
     finally:
         client.cancel(futures)
+
+
+def _where(client) -> str:
+    address = getattr(getattr(client, "scheduler", None), "address", None)
+    return f" at {address}" if address else ""
 
 
 def _versions() -> dict:
