@@ -361,6 +361,7 @@ def _run_dask(client, spec, todo, finished):
             checked = now
             idle = not client.scheduler_info().get("workers")
             no_workers_since = (no_workers_since or now) if idle else None
+            idle_s = now - no_workers_since if no_workers_since is not None else 0.0
             try:
                 local.guard_check()  # the study's budget (--max-time)
             except BudgetExceeded as exc:
@@ -368,11 +369,11 @@ def _run_dask(client, spec, todo, finished):
                     raise
                 raise BudgetExceeded(
                     f"{exc}; the Dask cluster{_where(client)} has had no live workers for "
-                    f"{now - no_workers_since:.3g} s"
+                    f"{idle_s:.3g} s"
                 ) from None
             if not idle:
                 continue
-            if now - no_workers_since >= NO_WORKERS_WAIT:
+            if idle_s >= NO_WORKERS_WAIT:
                 raise ValueError(
                     f"the Dask cluster{_where(client)} has had no live workers for "
                     f"{NO_WORKERS_WAIT:g} s, {ready.count()} chunk(s) of the study not run "
