@@ -36,7 +36,16 @@ SEED_XS_RANGE = 3e-4
 _LPM = 6e4
 
 
+#: Points of the (q, x_S) grid of one law at most, checked before anything is
+#: computed (8 bytes each, ~80 MB per law); each axis at most MAX_N, as characterise's.
+MAX_GRID = 10**7
+
+
 def _check_grid(name, values, unit):
+    from .characterise import MAX_N
+
+    if np.size(values) > MAX_N:  # before a float copy of a huge input
+        raise ValueError(f"{name} has {np.size(values)} values; allowed at most {MAX_N}")
     a = np.atleast_1d(np.asarray(values, dtype=float))
     if a.ndim != 1 or a.size == 0:
         raise ValueError(f"{name} must be a non-empty 1-D sequence of {unit} values")
@@ -203,6 +212,11 @@ def pressure_flow_map(
         else _check_grid("xs", xs, "m")
     )
     q = np.asarray(SEED_Q_FAMILY_LPM) / _LPM if q is None else _check_grid("q", q, "m^3/s")
+    if xs.size * q.size > MAX_GRID:
+        raise ValueError(
+            f"xs x q = {xs.size} x {q.size} = {xs.size * q.size} points per law; allowed at "
+            f"most {MAX_GRID:.0e}"
+        )
     known = set().union(*({f.name for f in fields(c.Params)} for c in classes))
     unknown = sorted(set(params) - known)
     if unknown:

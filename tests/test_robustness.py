@@ -25,6 +25,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import ehsvctl
 from ehsvctl import EHA, VALVE_MODELS, EHAParams, Scenario, seed_scenario
 from ehsvctl.plausibility import LOAD_STALL_MULTIPLE
 
@@ -144,3 +145,19 @@ def test_hf_supply_drop_under_load_restarts_consistently():
     hf = EHA("HF").valve
     p12 = hf.p12(res["xs"], P.area * res["v"], res["psr"])
     np.testing.assert_allclose(res["p12"], p12, atol=2e-3 * 20e6)
+
+
+def test_pressure_flow_map_sizes_are_capped_before_anything_is_computed():
+    from ehsvctl.characterise import MAX_N
+    from ehsvctl.maps import MAX_GRID
+
+    with pytest.raises(ValueError, match=rf"xs has {MAX_N + 1} values; allowed at most {MAX_N}"):
+        ehsvctl.pressure_flow_map(["C5"], xs=np.zeros(MAX_N + 1))
+    with pytest.raises(ValueError, match=rf"q has {10**6} values; allowed at most {MAX_N}"):
+        ehsvctl.pressure_flow_map(["C5"], q=range(10**6))
+    with pytest.raises(ValueError, match=r"xs x q = 4000 x 4000 = 16000000 points per law; "
+                       r"allowed at most 1e\+07"):  # fmt: skip
+        ehsvctl.pressure_flow_map(["C5"], xs=np.linspace(-1e-4, 1e-4, 4000), q=np.zeros(4000))
+    assert 4000 * 4000 > MAX_GRID
+    m = ehsvctl.pressure_flow_map(["C5"], xs=np.linspace(-1e-4, 1e-4, 1000), q=np.zeros(1000))
+    assert m.p12["C5"].shape == (1000, 1000)  # just below the cap: computed
