@@ -597,8 +597,8 @@ def test_a_server_that_accepts_but_never_answers_fails_within_seconds(tmp_path, 
     address = f"tcp://127.0.0.1:{srv.getsockname()[1]}"
     try:
         st = Study.from_dict(spec_dict(samples=2))
-        with pytest.raises(ValueError, match=rf"scheduler at {address} accepted the connection "
-                           r"but did not complete the handshake within 3 s"):  # fmt: skip
+        with pytest.raises(ValueError, match=rf"cannot reach the Dask scheduler at {address} "
+                           r"within 1.5 s \(no answer to the Dask handshake"):  # fmt: skip
             st.run(tmp_path / "out", scheduler=address, progress=False)
         assert held, "the server saw the connection"
     finally:

@@ -276,7 +276,7 @@ def _n_workers(client, workers) -> int:
 
 def _connect(address: str):
     """A Client of the scheduler at ``address``, or ValueError within
-    SCHEDULER_TIMEOUT + 2 s: distributed's own timeout does not bound the
+    SCHEDULER_TIMEOUT + 0.5 s: distributed's own timeout does not bound the
     handshake (a server that accepts TCP but never answers held it 120 s and
     more), so the Client is made on a helper thread the caller stops waiting for."""
     import threading
@@ -295,13 +295,12 @@ def _connect(address: str):
 
     helper = threading.Thread(target=make, name="ehsvctl-dask-connect", daemon=True)
     helper.start()
-    helper.join(SCHEDULER_TIMEOUT + 2.0)
+    helper.join(SCHEDULER_TIMEOUT + 0.5)  # its own OSError comes at SCHEDULER_TIMEOUT
     exc = box.get("error")
-    if helper.is_alive():
+    if helper.is_alive():  # TCP accepted (or still trying) but no Dask handshake
         raise ValueError(
-            f"the Dask scheduler at {address} accepted the connection but did not complete "
-            f"the handshake within {SCHEDULER_TIMEOUT + 2.0:g} s (not a Dask scheduler, "
-            "or stuck)"
+            f"cannot reach the Dask scheduler at {address} within {SCHEDULER_TIMEOUT + 0.5:g} s "
+            "(no answer to the Dask handshake: not a Dask scheduler, or stuck)"
         )
     if isinstance(exc, (OSError, TimeoutError, ValueError)):
         raise ValueError(
