@@ -12,6 +12,7 @@ only in the twin share one plant run.
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from typing import TYPE_CHECKING, Any
@@ -44,6 +45,7 @@ class Engine:
         from .monitoring import MonitorStage
 
         t0 = time.perf_counter()
+        self.pid = os.getpid()  # the process that built it (forked workers inherit it)
         self.spec = spec
         self.models = {}
         for law in spec.valves:
@@ -200,15 +202,13 @@ def engine(spec_dict: dict, digest: str, metrics: dict | None = None) -> Engine:
 
 def run_chunk(spec_dict: dict, digest: str, k: int, rows, metrics: dict | None = None):
     """Run chunk ``k`` (``rows``: records of run, valve, factors); returns (k, rows, seconds)."""
-    import multiprocessing as mp
-
-    if mp.parent_process() is not None:  # a local pool's worker: ends with the study
-        from .._lifeline import die_with_parent
-
-        die_with_parent()
     with _LOCK:
         t0 = time.perf_counter()
         eng = engine(spec_dict, digest, metrics)
+        if eng.pid != os.getpid():  # a fork of the process that built it: a local pool's
+            from .._lifeline import die_with_parent  # worker, which ends with the study
+
+            die_with_parent()
         kinds = [(f.name, str if f.categorical else float) for f in eng.spec.factors]
         out = [
             eng.run_row(int(r["run"]), r["valve"], {n: cast(r[n]) for n, cast in kinds})
