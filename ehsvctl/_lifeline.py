@@ -122,6 +122,8 @@ def hard_deadline(seconds: float) -> None:
 
 def signal_point(name: str) -> None:
     """Test hook: SIGINT to this process at the named point if ``EHSVCTL_SIGINT_AT``
-    names it (Ctrl-C at a moment a test cannot hit by timing; ``docs/robustness.md``)."""
+    names it (Ctrl-C at a moment a test cannot hit by timing; ``docs/robustness.md``).
+    Points: ``startup`` (:mod:`ehsvctl._startup`), ``import`` (``ehsvctl.cli``),
+    ``command`` (the child, before parsing), ``supervise`` and ``reaped`` (the parent)."""
     if os.environ.get("EHSVCTL_SIGINT_AT") == name:
         signal.raise_signal(signal.SIGINT)

@@ -36,3 +36,5 @@ def _interrupted(signum, frame):  # pragma: no cover - exits
 
 if _is_cli() and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
     signal.signal(signal.SIGINT, _interrupted)
+    if os.environ.get("EHSVCTL_SIGINT_AT") == "startup":  # test hook (ehsvctl._lifeline)
+        signal.raise_signal(signal.SIGINT)  # before CasADi, NumPy... are imported

@@ -195,6 +195,7 @@ def _cli(args, cwd, **env):
 @pytest.mark.parametrize(
     "point, args",
     [
+        ("startup", ["scenario"]),  # as ehsvctl starts importing CasADi, NumPy...
         ("import", ["scenario"]),  # during the start-up imports (ehsvctl.cli's)
         ("command", ["scenario"]),  # in the command, before it parses its options
         # the parent's, just after the fork: it stops the child (a 200 s bench)
