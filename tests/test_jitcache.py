@@ -323,3 +323,32 @@ def test_a_cache_folder_others_may_write_is_refused_with_one_line(cache, mode, t
     assert r.returncode == 2 and len(lines) == 1, r.stderr[-2000:]
     assert lines[0].startswith("ehsvctl: error: the JIT cache folder"), lines
     assert not (tmp_path / "out").exists()
+
+
+def test_a_library_that_crashes_its_loader_is_quarantined_by_the_next_process(cache, tmp_path):
+    """A library whose bytes match its record but whose load kills the process
+    (a constructor that segfaults stands for a miscompiled library): the process
+    dies once, the next one moves the library aside and compiles it again."""
+    f = _fn("boom")
+    _build_elsewhere(cache, ("boom", 3.0))
+    lib = _lib_of(cache, f)
+    src = tmp_path / "boom.c"
+    src.write_text(
+        "#include <signal.h>\n"
+        "__attribute__((constructor)) static void boom(void) { raise(SIGSEGV); }\n"
+    )
+    subprocess.run(["gcc", "-shared", "-fPIC", str(src), "-o", str(lib)], check=True)
+    record = {"key": jitcache._lib_key(lib), "sha256": jitcache._sha256(lib)}
+    jitcache._sidecar(lib).write_text(__import__("json").dumps(record))
+    code = "from tests.test_jitcache import _fn; from ehsvctl.eha import jitcache\n"
+    code += "print(float(jitcache.compiled(_fn('boom', 3.0))([0.0, 4.0])[1]))\n"
+    env = dict(os.environ, EHSVCTL_CACHE_DIR=str(cache.parent))
+    root = os.path.dirname(os.path.dirname(__file__))
+    first = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                           timeout=300, cwd=root)  # fmt: skip
+    assert first.returncode == -11, first.stderr[-2000:]  # SIGSEGV inside dlopen
+    again = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                           timeout=300, cwd=root)  # fmt: skip
+    assert again.returncode == 0 and again.stdout.strip() == "2.0", again.stderr[-2000:]
+    assert "crashed process" in again.stderr and (cache / f".bad-{lib.name}").exists()
+    assert not list(cache.glob(".loading-*"))

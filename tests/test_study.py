@@ -162,9 +162,9 @@ def test_worker_count_is_capped_with_a_reason(tmp_path, capsys):
 
 
 def test_unreachable_scheduler_is_a_value_error_naming_it(tmp_path, monkeypatch):
-    from ehsvctl.study import runner
+    from ehsvctl.study import dask_run
 
-    monkeypatch.setattr(runner, "SCHEDULER_TIMEOUT", 1.0)  # the CLI's is 10 s
+    monkeypatch.setattr(dask_run, "SCHEDULER_TIMEOUT", 1.0)  # the CLI's is 10 s
     st = Study.from_dict(spec_dict())
     with pytest.raises(ValueError, match=r"cannot reach the Dask scheduler at tcp://127.0.0.1:9"):
         st.run(tmp_path / "out", scheduler="tcp://127.0.0.1:9", progress=False)
@@ -575,9 +575,9 @@ def test_a_server_that_accepts_but_never_answers_fails_within_seconds(tmp_path, 
     timeout never fires here (it waited 120 s and more)."""
     import socket
 
-    from ehsvctl.study import runner
+    from ehsvctl.study import dask_run
 
-    monkeypatch.setattr(runner, "SCHEDULER_TIMEOUT", 1.0)
+    monkeypatch.setattr(dask_run, "SCHEDULER_TIMEOUT", 1.0)
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))
     srv.listen(8)
@@ -612,9 +612,9 @@ def test_a_server_that_accepts_but_never_answers_fails_within_seconds(tmp_path, 
 
 def test_a_dask_study_with_no_live_worker_fails_naming_the_cause(tmp_path, monkeypatch):
     distributed = pytest.importorskip("distributed")
-    from ehsvctl.study import runner
+    from ehsvctl.study import dask_run
 
-    monkeypatch.setattr(runner, "NO_WORKERS_WAIT", 1.0)
+    monkeypatch.setattr(dask_run, "NO_WORKERS_WAIT", 1.0)
     cluster = distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None)
     client = distributed.Client(cluster, set_as_default=False)
     try:
@@ -623,7 +623,7 @@ def test_a_dask_study_with_no_live_worker_fails_naming_the_cause(tmp_path, monke
                            r"workers for 1 s, 2 chunk\(s\) of the study not run"):  # fmt: skip
             st.run(tmp_path / "out", client=client, progress=False)
         # a budget shorter than the wait: the budget's message, with the cause
-        monkeypatch.setattr(runner, "NO_WORKERS_WAIT", 600.0)
+        monkeypatch.setattr(dask_run, "NO_WORKERS_WAIT", 600.0)
         from ehsvctl import guard
         from ehsvctl.errors import BudgetExceeded
 

@@ -27,7 +27,10 @@ its bytes.  A library without a sidecar, with another key's sidecar (a file
 swapped for another parameter set's library) or whose bytes differ
 (truncated, flipped) is never handed to ``dlopen``, where a damaged ELF file
 crashes the process with SIGBUS or SIGSEGV: it is moved aside as
-``.bad-NAME.so`` (with a warning) and compiled again, once.  A cache folder
+``.bad-NAME.so`` (with a warning) and compiled again, once.  A process keeps a
+marker ``.loading-NAME.so.PID`` beside the library while it loads it; a marker
+of a dead process means that load crashed it, and the next process moves the
+library aside the same way instead of crashing too.  A cache folder
 that is not the user's own or that group or others may write is refused
 (ValueError, one line): anybody who can write there could plant code this
 process would run.
@@ -208,6 +211,30 @@ def _verify(lib: Path) -> str | None:
     return None
 
 
+def _marker(lib: Path, pid: int) -> Path:
+    """The file a process keeps beside ``lib`` while it loads it."""
+    return lib.with_name(f".loading-{lib.name}.{pid}")
+
+
+def _crashed_loading(lib: Path) -> str | None:
+    """A process that died while loading ``lib`` (its marker left behind), or None.
+
+    The load itself crashed it (SIGSEGV, SIGBUS), or it was killed just then
+    (a rebuild too many, never a crash the next time)."""
+    from .._scratch import alive
+
+    for m in lib.parent.glob(f".loading-{lib.name}.*"):
+        try:
+            pid = int(m.name.rsplit(".", 1)[1])
+        except ValueError:
+            continue
+        if pid != os.getpid() and not alive(pid):
+            with contextlib.suppress(OSError):
+                m.unlink()
+            return f"crashed process {pid} that was loading it"
+    return None
+
+
 def _quarantine(lib: Path, why: str) -> None:
     """Move a library that failed its check aside (``.bad-NAME``), with a warning."""
     from .._warn import warn
@@ -232,6 +259,7 @@ def _prune(folder: Path) -> None:
     stale = time.time() - 3600.0  # a compile takes seconds: older ones were killed
     leftovers = [p for p in folder.glob(".tmp-*") if 0.0 < mtime(p) < stale]
     bad = [p for p in folder.glob(f".bad-{_PREFIX}*.so") if 0.0 < mtime(p) < stale]
+    bad += [p for p in folder.glob(f".loading-{_PREFIX}*") if 0.0 < mtime(p) < stale]
     for p in [*libs[KEEP:], *(_sidecar(p) for p in libs[KEEP:]), *leftovers, *bad]:
         with contextlib.suppress(OSError):
             p.unlink()
@@ -281,15 +309,21 @@ def _load(name: str, lib: Path, f: ca.Function) -> ca.Function | None:
     """The library's Function if it loads with ``f``'s inputs and outputs, else None."""
     if not lib.exists():
         return None
-    why = _verify(lib)  # before dlopen: a damaged ELF file crashes the process there
+    why = _verify(lib) or _crashed_loading(lib)  # before dlopen, where a bad file crashes
     if why is not None:
         _quarantine(lib, why)
         return None
+    marker = _marker(lib, os.getpid())
     try:
+        with contextlib.suppress(OSError):  # a read-only folder: no crash record
+            marker.touch()
         g = ca.external(name, str(lib))
     except RuntimeError:
         _quarantine(lib, "a digest that matches but does not load")
         return None
+    finally:
+        with contextlib.suppress(OSError):
+            marker.unlink()
     if not _same_signature(f, g):
         _quarantine(lib, f"another signature than {name}'s")
         return None

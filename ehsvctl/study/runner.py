@@ -26,9 +26,8 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..errors import BudgetExceeded
+from . import dask_run, local
 from . import engine as en
-from . import local
 from .result import StudyResult
 from .spec import StudySpec
 from .store import ChunkStore, check_runs
@@ -41,9 +40,6 @@ __all__ = ["Study", "FINAL_NAMES"]
 
 #: files of a finished study (figures added by the spec's method and pareto)
 FINAL_NAMES = ("results.parquet", "results.csv", "study.json", "sensitivity.csv")
-SCHEDULER_TIMEOUT = 5.0  # s to connect: with import and spec checks the CLI answers in < 10 s
-#: s a Dask study waits with no live worker before it fails, naming the cause
-NO_WORKERS_WAIT = 30.0
 
 
 def _cpus() -> int:
@@ -179,7 +175,7 @@ class Study:
         n = len(design)
         own_client = None
         if client is None and scheduler:
-            client = own_client = _connect(scheduler)
+            client = own_client = dask_run.connect(scheduler)
         n_workers = _n_workers(client, workers)
         chunk = spec.chunk or max(4, min(250, math.ceil(n / (8 * n_workers))))
         done: set[int] = set()
@@ -204,7 +200,7 @@ class Study:
             try:
                 if client is not None:
                     kind = "dask"
-                    _run_dask(client, spec, todo, finished)
+                    dask_run.run(client, spec, todo, finished)
                 elif not pooled or len(todo) <= 1:
                     kind = "serial"
                     eng = en.engine(spec.to_dict(), spec.digest())
@@ -274,44 +270,6 @@ def _n_workers(client, workers) -> int:
     return int(workers) if workers else _cpus()
 
 
-def _connect(address: str):
-    """A Client of the scheduler at ``address``, or ValueError within
-    SCHEDULER_TIMEOUT + 0.5 s: distributed's own timeout does not bound the
-    handshake (a server that accepts TCP but never answers held it 120 s and
-    more), so the Client is made on a helper thread the caller stops waiting for."""
-    import threading
-
-    try:
-        from distributed import Client
-    except ImportError:  # pragma: no cover - a core dependency
-        raise ValueError("--scheduler needs dask distributed") from None
-    box: dict[str, Any] = {}
-
-    def make():
-        try:
-            box["client"] = Client(address, timeout=SCHEDULER_TIMEOUT, set_as_default=False)
-        except BaseException as exc:  # reported on the caller's thread
-            box["error"] = exc
-
-    helper = threading.Thread(target=make, name="ehsvctl-dask-connect", daemon=True)
-    helper.start()
-    helper.join(SCHEDULER_TIMEOUT + 0.5)  # its own OSError comes at SCHEDULER_TIMEOUT
-    exc = box.get("error")
-    if helper.is_alive():  # TCP accepted (or still trying) but no Dask handshake
-        raise ValueError(
-            f"cannot reach the Dask scheduler at {address} within {SCHEDULER_TIMEOUT + 0.5:g} s "
-            "(no answer to the Dask handshake: not a Dask scheduler, or stuck)"
-        )
-    if isinstance(exc, (OSError, TimeoutError, ValueError)):
-        raise ValueError(
-            f"cannot reach the Dask scheduler at {address} within {SCHEDULER_TIMEOUT:g} s "
-            f"({type(exc).__name__}: {' '.join(str(exc).split())[:120]})"
-        ) from None
-    if exc is not None:
-        raise exc
-    return box["client"]
-
-
 def _bar(progress, total, initial):
     from tqdm import tqdm
 
@@ -327,64 +285,6 @@ def _bar(progress, total, initial):
         smoothing=0.1,
         mininterval=0.5,
     )
-
-
-def _run_dask(client, spec, todo, finished):
-    """Run the chunks on Dask as they finish; the study's budget and the
-    cluster's workers are checked every second (a cluster whose workers all
-    died would otherwise be waited on forever)."""
-    from distributed import as_completed
-
-    spec_dict, digest = spec.to_dict(), spec.digest()
-    metrics = en.user_metrics(spec.metrics)
-    futures = [
-        client.submit(
-            en.run_chunk, spec_dict, digest, k, r, metrics, pure=False, key=f"study-{digest}-{k}"
-        )
-        for k, r in todo
-    ]
-    ready = as_completed(futures, loop=client.loop)
-    no_workers_since, checked = None, time.monotonic()
-    try:
-        while not ready.is_empty():
-            if ready.has_ready():
-                for fut in ready.next_batch(block=False):
-                    k, rows, _ = fut.result()
-                    finished(k, rows)
-                continue
-            with ready.thread_condition:  # notified as a future finishes
-                ready.thread_condition.wait(0.2)
-            now = time.monotonic()
-            if now - checked < 1.0:
-                continue
-            checked = now
-            idle = not client.scheduler_info().get("workers")
-            no_workers_since = (no_workers_since or now) if idle else None
-            idle_s = now - no_workers_since if no_workers_since is not None else 0.0
-            try:
-                local.guard_check()  # the study's budget (--max-time)
-            except BudgetExceeded as exc:
-                if not idle:
-                    raise
-                raise BudgetExceeded(
-                    f"{exc}; the Dask cluster{_where(client)} has had no live workers for "
-                    f"{idle_s:.3g} s"
-                ) from None
-            if not idle:
-                continue
-            if idle_s >= NO_WORKERS_WAIT:
-                raise ValueError(
-                    f"the Dask cluster{_where(client)} has had no live workers for "
-                    f"{NO_WORKERS_WAIT:g} s, {ready.count()} chunk(s) of the study not run "
-                    "(finished chunks are kept for --resume)"
-                )
-    finally:
-        client.cancel(futures)
-
-
-def _where(client) -> str:
-    address = getattr(getattr(client, "scheduler", None), "address", None)
-    return f" at {address}" if address else ""
 
 
 def _versions() -> dict:
