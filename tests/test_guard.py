@@ -180,6 +180,14 @@ psr = [[0.0, 20e6]]
 """
 
 
+def _running(pid):
+    """Process ``pid`` exists and is not a zombie (Linux /proc)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
 def _sigint_default():
     # a non-interactive shell starts background jobs with SIGINT ignored: restore it
     signal.signal(signal.SIGINT, signal.SIG_DFL)
@@ -271,16 +279,10 @@ def test_the_command_dies_with_its_parent_and_commits_nothing(tmp_path):
     proc.kill()
     proc.wait()
 
-    def running(pid):
-        try:
-            return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-        except OSError:
-            return False
-
     deadline = time.monotonic() + 60
-    while any(running(k) for k in kids) and time.monotonic() < deadline:
+    while any(_running(k) for k in kids) and time.monotonic() < deadline:
         time.sleep(0.02)
-    assert not any(running(k) for k in kids), "the command outlived its parent"
+    assert not any(_running(k) for k in kids), "the command outlived its parent"
     assert not (tmp_path / "out" / "results.parquet").exists()
     assert len(list(partial.glob("chunk-*.parquet"))) < 30  # stopped part-way
 
@@ -298,3 +300,39 @@ def test_the_child_s_own_deadline_holds_inside_a_call_that_holds_the_gil(tmp_pat
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=100)
     assert r.returncode == -signal.SIGKILL, r.stderr
+
+
+@pytest.mark.parametrize("platform", ["linux", "elsewhere"])
+def test_a_child_tied_to_its_parent_ends_when_the_parent_is_killed(tmp_path, platform):
+    """die_with_parent: PR_SET_PDEATHSIG on Linux; elsewhere (sys.platform
+    patched) the thread watching getppid().  The parent is SIGKILLed once the
+    child says it is tied; the child, asleep for 120 s, must be gone."""
+    code = textwrap.dedent(
+        f"""
+        import os, sys, time
+        from ehsvctl import _lifeline
+        pid = os.fork()
+        if pid == 0:
+            if {platform!r} != "linux":
+                sys.platform = "darwin"
+            _lifeline.die_with_parent()
+            print(os.getpid(), flush=True)
+            time.sleep(120)
+            os._exit(0)
+        time.sleep(120)
+        """
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+                            start_new_session=True)  # fmt: skip
+    child = int(proc.stdout.readline())  # the readiness marker: tied
+    proc.kill()
+    proc.wait()
+    proc.stdout.close()
+
+    deadline = time.monotonic() + 60
+    while _running(child) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    alive = _running(child)
+    if alive:
+        os.kill(child, signal.SIGKILL)
+    assert not alive, "the child outlived its parent"
