@@ -92,6 +92,25 @@ def _bad(d, section, key, value):
             lambda d: d["factors"].update(fault={"levels": ["tm_gain:0.5@0.7"]}),
             r"tm_gain:0.5@0.7 onset 0.7 s is outside the scenario; allowed range \[0, 0.5\) s",
         ),
+        # errors every run would hit: refused before any run
+        (
+            lambda d: _bad(d, "study", "dt", 0.6),
+            r"\[study\] dt = 0.6 s is longer than the "
+            r"scenario's t_end = 0.5 s",
+        ),  # fmt: skip
+        (
+            lambda d: _bad(d, "study", "dt", 1e-7),
+            r"\[study\] dt = 1e-07 s gives t_end/dt = "
+            r"5e\+06 samples per run; allowed at most 1e\+06",
+        ),  # fmt: skip
+        (
+            lambda d: _bad(d, "scenario", "psr", [[0.0, 20.0], [0.3, 10.0]]),
+            r"\[scenario\] psr = 20 Pa is at or below the vapour pressure.*in MPa",
+        ),  # fmt: skip
+        (
+            lambda d: d["factors"].update(x_max={"range": [0.02, 0.03]}),
+            r"\[factors\] x_max: the name of a metric of the results table",
+        ),  # fmt: skip
     ],
 )
 def test_bad_spec_one_line_exit_2_nothing_written(tmp_path, capsys, edit, words):
@@ -109,10 +128,43 @@ def test_bad_spec_one_line_exit_2_nothing_written(tmp_path, capsys, edit, words)
     assert not out.exists()
 
 
-def test_unreachable_scheduler_is_a_value_error_naming_it(tmp_path, monkeypatch):
-    from ehsvctl.study import runner
+def test_api_type_errors_name_the_argument(tmp_path):
+    with pytest.raises(TypeError, match=r"from_dict\(data\): data must be a mapping.*got list"):
+        StudySpec.from_dict([])
+    with pytest.raises(TypeError, match=r"data must be a mapping"):
+        Study.from_dict("study.toml")
+    st = Study.from_dict(spec_dict(samples=2))
+    for kw, words in [
+        (dict(client=5), r"client=5 must be a distributed.Client"),
+        (dict(scheduler=8786), r"scheduler=8786 must be an address string"),
+        (dict(workers=2.0), r"workers=2.0 must be an integer"),
+        (dict(workers=True), r"workers=True must be an integer"),
+    ]:
+        with pytest.raises(TypeError, match=words):
+            st.run(tmp_path / "out", progress=False, **kw)
+    assert not (tmp_path / "out").exists()
 
-    monkeypatch.setattr(runner, "SCHEDULER_TIMEOUT", 1.0)  # the CLI's is 10 s
+
+def test_worker_count_is_capped_with_a_reason(tmp_path, capsys):
+    from ehsvctl.study.runner import max_workers
+
+    st = Study.from_dict(spec_dict(samples=2))
+    cap = max_workers()
+    for n in (0, cap + 1, 10**6):
+        with pytest.raises(ValueError, match=rf"workers={n}; allowed: 1 \.\. {cap} \(4 processes"):
+            st.run(tmp_path / "out", workers=n, progress=False)
+    path = write_spec(tmp_path / "s.toml", spec_dict(samples=2))
+    with pytest.raises(SystemExit) as ex:
+        main(["study", "run", str(path), "--out", str(tmp_path / "out"), "--workers", "1000000"])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert ex.value.code == 2 and len(lines) == 1 and "allowed: 1 .." in lines[0], lines
+    assert not (tmp_path / "out").exists()
+
+
+def test_unreachable_scheduler_is_a_value_error_naming_it(tmp_path, monkeypatch):
+    from ehsvctl.study import dask_run
+
+    monkeypatch.setattr(dask_run, "SCHEDULER_TIMEOUT", 1.0)  # the CLI's is 10 s
     st = Study.from_dict(spec_dict())
     with pytest.raises(ValueError, match=r"cannot reach the Dask scheduler at tcp://127.0.0.1:9"):
         st.run(tmp_path / "out", scheduler="tcp://127.0.0.1:9", progress=False)
@@ -518,6 +570,73 @@ def test_dask_monitor_study_gives_the_local_table(dask_client, tmp_path):
     assert faulty["alarm"].all() and set(faulty["isolated"]) == {"sensor_bias"}
 
 
+def test_a_server_that_accepts_but_never_answers_fails_within_seconds(tmp_path, monkeypatch):
+    """Not a Dask scheduler: TCP accepted, no handshake.  distributed's own
+    timeout never fires here (it waited 120 s and more)."""
+    import socket
+
+    from ehsvctl.study import dask_run
+
+    monkeypatch.setattr(dask_run, "SCHEDULER_TIMEOUT", 1.0)
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+    held = []
+    stop = threading.Event()
+
+    def accept():
+        srv.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                held.append(srv.accept()[0])
+            except OSError:
+                pass
+
+    th = threading.Thread(target=accept, daemon=True)
+    th.start()
+    address = f"tcp://127.0.0.1:{srv.getsockname()[1]}"
+    try:
+        st = Study.from_dict(spec_dict(samples=2))
+        with pytest.raises(ValueError, match=rf"cannot reach the Dask scheduler at {address} "
+                           r"within 1.5 s \(no answer to the Dask handshake"):  # fmt: skip
+            st.run(tmp_path / "out", scheduler=address, progress=False)
+        assert held, "the server saw the connection"
+    finally:
+        stop.set()
+        th.join()
+        for c in held:
+            c.close()
+        srv.close()
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_dask_study_with_no_live_worker_fails_naming_the_cause(tmp_path, monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    from ehsvctl.study import dask_run
+
+    monkeypatch.setattr(dask_run, "NO_WORKERS_WAIT", 1.0)
+    cluster = distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None)
+    client = distributed.Client(cluster, set_as_default=False)
+    try:
+        st = Study.from_dict(spec_dict(samples=4, chunk=2))
+        with pytest.raises(ValueError, match=r"the Dask cluster at \S+ has had no live "
+                           r"workers for 1 s, 2 chunk\(s\) of the study not run"):  # fmt: skip
+            st.run(tmp_path / "out", client=client, progress=False)
+        # a budget shorter than the wait: the budget's message, with the cause
+        monkeypatch.setattr(dask_run, "NO_WORKERS_WAIT", 600.0)
+        from ehsvctl import guard
+        from ehsvctl.errors import BudgetExceeded
+
+        with guard.budget("command", "ehsvctl study", 2.0, source="--max-time=2 s"):
+            with pytest.raises(BudgetExceeded, match=r"--max-time=2 s exceeded; the Dask cluster "
+                               r"at \S+ has had no live workers for"):  # fmt: skip
+                st.run(tmp_path / "out", client=client, progress=False, force=True)
+    finally:
+        client.close()
+        cluster.close(timeout=20)
+    assert not (tmp_path / "out" / "results.parquet").exists()
+
+
 def test_resume_after_sigkill_gives_the_uninterrupted_table(tmp_path, capsys):
     # 32 chunks of 2 runs: the kill lands part-way even on a quiet machine
     d = spec_dict(samples=64, metrics=["x_max", "back_travel"], chunk=2)
@@ -720,3 +839,138 @@ def test_default_study_solver_is_fast_and_records_which_solver_ran():
     t = Study(spec).run(workers=1, progress=False).table
     assert (t["status"] == "ok").all()
     assert set(t["solver"]) <= {"rosenbrock", "cvodes (fallback)"} and len(t) == 3
+
+
+# -- resume keeps only chunks that prove they are this study's ----------------------------
+@pytest.fixture(scope="module")
+def resume_case(tmp_path_factory):
+    """A 10-run study in chunks of 2 and its uninterrupted table."""
+    d = spec_dict(samples=10, chunk=2)
+    st = Study.from_dict(d)
+    return d, st, st.run(workers=1, progress=False).table
+
+
+def _partial(out, st, table, chunks, digest=None):
+    """An unfinished study in ``out`` with ``chunks`` of ``table`` (as a killed run leaves it)."""
+    from ehsvctl.study.store import ChunkStore
+
+    store = ChunkStore(out, digest or st.spec.digest())
+    store.open(st.output_names(), len(table), 2, resume=False, force=False)
+    for k in chunks:
+        store.write(k, table.iloc[2 * k : 2 * k + 2].reset_index(drop=True))
+    store.close(finished=False)
+    return out / ".study-partial"
+
+
+def _tamper_copy(p, st, table):
+    (p / "chunk-000003.parquet").write_bytes((p / "chunk-000001.parquet").read_bytes())
+
+
+def _tamper_foreign(p, st, table):
+    other = _partial(p.parent.parent / "other", st, table, [3], digest="f" * 16)
+    os.replace(other / "chunk-000003.parquet", p / "chunk-000003.parquet")
+
+
+def _tamper_empty(p, st, table):
+    (p / "chunk-000001.parquet").write_bytes(b"")
+
+
+def _tamper_truncated(p, st, table):
+    data = (p / "chunk-000001.parquet").read_bytes()
+    (p / "chunk-000001.parquet").write_bytes(data[: len(data) // 2])
+
+
+def _tamper_garbage(p, st, table):
+    (p / "chunk-000001.parquet").write_bytes(os.urandom(4000))
+
+
+def _tamper_extra(p, st, table):
+    from ehsvctl.study.store import ChunkStore
+
+    store = ChunkStore(p.parent, st.spec.digest())
+    store.dir = p
+    store.write(7, table.iloc[0:2].reset_index(drop=True))
+
+
+def _tamper_rows(p, st, table):
+    import pyarrow.parquet as pq
+
+    f = p / "chunk-000001.parquet"
+    t = pq.read_table(f)
+    df = t.to_pandas()
+    df["x_max"] = df["x_max"] * 2.0  # another result under the same record
+    import pyarrow as pa
+
+    pq.write_table(pa.Table.from_pandas(df, preserve_index=False).replace_schema_metadata(
+        t.schema.metadata), f)  # fmt: skip
+
+
+def _tamper_unrecorded(p, st, table):
+    table.iloc[2:4].to_parquet(p / "chunk-000001.parquet", index=False)
+
+
+@pytest.mark.parametrize(
+    "tamper, words, rerun",
+    [
+        (_tamper_copy, "chunk-000003.parquet: holds chunk 1", 2 * 2),
+        (_tamper_foreign, "chunk-000003.parquet: from another spec", 2 * 2),
+        (_tamper_empty, "chunk-000001.parquet: empty", 2 * 3),
+        (_tamper_truncated, "chunk-000001.parquet: unreadable", 2 * 3),
+        (_tamper_garbage, "chunk-000001.parquet: unreadable", 2 * 3),
+        (_tamper_extra, "chunk-000007.parquet: chunk 7 is beyond this study's 5 chunks", 2 * 2),
+        (_tamper_rows, "chunk-000001.parquet: its rows do not match", 2 * 3),
+        (_tamper_unrecorded, "chunk-000001.parquet: no chunk record", 2 * 3),
+    ],
+)
+def test_resume_drops_what_does_not_prove_itself_and_reruns_it(
+    tmp_path, capsys, resume_case, tamper, words, rerun
+):
+    """Chunks 0, 1 and 4 done, then one file tampered with: --resume names
+    what it dropped (before any run), re-runs those runs and chunks 2, 3, and the
+    table equals the uninterrupted one, run ids 0..9 once each."""
+    d, st, whole = resume_case
+    out = tmp_path / "out"
+    partial = _partial(out, st, whole, [0, 1, 4])
+    tamper(partial, st, whole)
+    path = write_spec(tmp_path / "s.toml", d)
+    with pytest.raises(SystemExit) as ex:
+        main(["study", "run", str(path), "--out", str(out), "--resume", "--workers", "1",
+              "--no-progress"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert ex.value.code == 0, err
+    assert "ehsvctl: warning: --resume dropped 1 file(s)" in err and words in err, err
+    info = json.loads((out / "study.json").read_text())
+    assert info["timings"]["runs_this_call"] == rerun
+    assert [x["file"] for x in info["dropped_chunks"]] == [words.split(":")[0]]
+    resumed = pd.read_parquet(out / "results.parquet")
+    assert resumed["run"].tolist() == list(range(10))
+    pd.testing.assert_frame_equal(resumed, whole)
+
+
+def test_resume_with_a_manifest_of_another_chunk_count_starts_again(tmp_path, resume_case):
+    d, st, whole = resume_case
+    out = tmp_path / "out"
+    partial = _partial(out, st, whole, [0, 1])
+    m = json.loads((partial / "manifest.json").read_text())
+    (partial / "manifest.json").write_text(json.dumps(dict(m, n_chunks=9)))
+    with pytest.warns(UserWarning, match=r"manifest.json: records 9 chunks, 10 runs in chunks "
+                      r"of 2 are 5"):  # fmt: skip
+        res = st.run(out, workers=1, resume=True, progress=False)
+    assert res.info["timings"]["runs_this_call"] == 10 and res.info["resumed_chunks"] == 0
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "results.parquet"), whole)
+
+
+def test_a_table_with_a_run_twice_or_missing_is_never_committed(tmp_path, resume_case):
+    from ehsvctl.study.store import check_runs
+
+    _, _, whole = resume_case
+    check_runs(whole, 10)
+    dup = pd.concat([whole, whole.iloc[:1]], ignore_index=True)
+    with pytest.raises(ValueError, match=r"11 rows for 10 runs \(1 duplicated, 0 missing\)"):
+        check_runs(dup, 10)
+    with pytest.raises(ValueError, match=r"9 rows for 10 runs \(0 duplicated, 1 missing\)"):
+        check_runs(whole.iloc[1:], 10)
+    swapped = whole.copy()
+    swapped.loc[0, "run"] = 1
+    with pytest.raises(ValueError, match=r"1 duplicated, 1 missing"):
+        check_runs(swapped, 10)

@@ -166,13 +166,13 @@ class _Client:
 
 
 def test_threaded_dask_workers_get_a_warning():
-    from ehsvctl.study.runner import _warn_threads
+    from ehsvctl.study.dask_run import warn_threads
 
     with pytest.warns(UserWarning, match=r"1 Dask worker\(s\) .* --nthreads 1"):
-        _warn_threads(_Client([1, 2]))
+        warn_threads(_Client([1, 2]))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        _warn_threads(_Client([1, 1]))
+        warn_threads(_Client([1, 1]))
 
 
 def test_dashboard_extra_brings_bokeh():

@@ -13,6 +13,7 @@ plant run.
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from typing import TYPE_CHECKING, Any
@@ -45,6 +46,7 @@ class Engine:
         from ..eha.parametric import ParametricEHA
 
         t0 = time.perf_counter()
+        self.pid = os.getpid()  # the process that built it (forked workers inherit it)
         self.spec = spec
         self.models = {}
         for law in spec.valves:
@@ -198,6 +200,10 @@ def run_chunk(spec_dict: dict, digest: str, k: int, rows, metrics: dict | None =
     with _LOCK:
         t0 = time.perf_counter()
         eng = engine(spec_dict, digest, metrics)
+        if eng.pid != os.getpid():  # a fork of the process that built it: a local pool's
+            from .._lifeline import die_with_parent  # worker, which ends with the study
+
+            die_with_parent()
         kinds = [(f.name, str if f.categorical else float) for f in eng.spec.factors]
         out = [
             eng.run_row(int(r["run"]), r["valve"], {n: cast(r[n]) for n, cast in kinds})

@@ -27,11 +27,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .._warn import warn
+from . import dask_run, local
 from . import engine as en
-from . import local
 from .result import StudyResult
 from .spec import StudySpec
-from .store import ChunkStore
+from .store import ChunkStore, check_runs
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -48,7 +48,6 @@ FINAL_NAMES = (
     "results.csv-metadata.json",  # the CSVs' units (W3C CSVW)
     "sensitivity.csv-metadata.json",
 )
-SCHEDULER_TIMEOUT = 5.0  # s to connect: with import and spec checks the CLI answers in < 10 s
 
 
 def _cpus() -> int:
@@ -136,8 +135,7 @@ class Study:
         linearisation and the monitor's runs, spread over the workers; and
         ``build_s``, the one-off compile on an empty cache.
         """
-        if workers is not None and (int(workers) != workers or workers < 1):
-            raise ValueError(f"workers={workers!r}; allowed: an integer >= 1")
+        _check_run_args(None, None, workers)
         design = self.design()
         n_workers = _n_workers(None, workers)
         n = len(design)
@@ -190,8 +188,11 @@ class Study:
         """
         t_start = time.perf_counter()
         spec = self.spec
-        if workers is not None and (int(workers) != workers or workers < 1):
-            raise ValueError(f"workers={workers!r}; allowed: an integer >= 1")
+        _check_run_args(client, scheduler, workers)
+        if spec.jit or spec.solver == "fast":  # every run would compile there
+            from ..eha.jitcache import check_cache
+
+            check_cache()
         pooled = client is None and not scheduler and _n_workers(None, workers) > 1
         timing = dict(build_s=0.0)
         names = self.output_names()
@@ -209,13 +210,13 @@ class Study:
         n = len(design)
         own_client = None
         if client is None and scheduler:
-            client = own_client = _connect(scheduler)
+            client = own_client = dask_run.connect(scheduler)
         n_workers = _n_workers(client, workers)
         chunk = chunk_size(spec, n, n_workers)
         done: set[int] = set()
         try:
             if store is not None:
-                done = store.open(names, n, chunk, resume=resume, force=force)
+                done = store.open(names, design["run"].tolist(), chunk, resume=resume, force=force)
                 chunk = store.chunk
             rows = design.to_dict("records")
             chunks = [(k, rows[a : a + chunk]) for k, a in enumerate(range(0, n, chunk))]
@@ -234,7 +235,7 @@ class Study:
             try:
                 if client is not None:
                     kind = "dask"
-                    _run_dask(client, spec, todo, finished)
+                    dask_run.run(client, spec, todo, finished)
                 elif not pooled or len(todo) <= 1:
                     kind = "serial"
                     eng = en.engine(spec.to_dict(), spec.digest())
@@ -243,16 +244,22 @@ class Study:
                         finished(*en.run_chunk(spec.to_dict(), spec.digest(), k, r)[:2])
                 else:
                     kind = "processes"
-                    timing["build_s"] = local.run_pool(spec, todo, n_workers, finished)
+                    # no more processes than chunks to run
+                    timing["build_s"] = local.run_pool(
+                        spec, todo, min(n_workers, len(todo)), finished
+                    )
             finally:
                 bar.close()
             timing["run_s"] = time.perf_counter() - t_run - (timing["build_s"] - built_before)
             # the chunks of an earlier call (resume) from disk, this call's as they came
             table = (store.read_all(have=collected) if store is not None
                      else en.concat(collected.values()))  # fmt: skip
+            check_runs(table, design["run"].tolist())  # once each, before any commit
             timing["total_s"] = time.perf_counter() - t_start
             timing["runs_this_call"] = sum(len(r) for _, r in todo)
             info = _info(spec, table, timing, kind, n_workers, chunk, len(done), client)
+            if store is not None:
+                info["dropped_chunks"] = [dict(file=f, reason=r) for f, r in store.dropped]
             result = StudyResult(table, spec, info)
             if store is not None:
                 result.save(store.out, force=True, names=names, parallel=pooled)
@@ -291,24 +298,36 @@ def run_cost_s(spec: StudySpec, law: str) -> float:
     return plant + linear + monitor
 
 
+def max_workers() -> int:
+    """Most local worker processes a study starts: 4 per core (more only share the
+    cores, each holding the built models, ~100 MB)."""
+    return 4 * _cpus()
+
+
+def _check_run_args(client, scheduler, workers) -> None:
+    """TypeError/ValueError naming a bad argument of :meth:`Study.run`."""
+    if client is not None and not (
+        hasattr(client, "submit") and hasattr(client, "scheduler_info")
+    ):
+        raise TypeError(f"client={client!r} must be a distributed.Client (or None: local)")
+    if scheduler is not None and not isinstance(scheduler, str):
+        raise TypeError(f"scheduler={scheduler!r} must be an address string (tcp://host:8786)")
+    if workers is None:
+        return
+    if isinstance(workers, bool) or not isinstance(workers, int):
+        raise TypeError(f"workers={workers!r} must be an integer (or None: every core)")
+    cap = max_workers()
+    if not 1 <= workers <= cap:
+        raise ValueError(
+            f"workers={workers!r}; allowed: 1 .. {cap} (4 processes per core of the "
+            f"{_cpus()} here; more only share the cores, each holding the built models)"
+        )
+
+
 def _n_workers(client, workers) -> int:
     if client is not None:
         return max(1, len(client.scheduler_info().get("workers", {})))
     return int(workers) if workers else _cpus()
-
-
-def _connect(address: str):
-    try:
-        from distributed import Client
-    except ImportError:  # pragma: no cover - a core dependency
-        raise ValueError("--scheduler needs dask distributed") from None
-    try:
-        return Client(address, timeout=SCHEDULER_TIMEOUT, set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise ValueError(
-            f"cannot reach the Dask scheduler at {address} within {SCHEDULER_TIMEOUT:g} s "
-            f"({type(exc).__name__}: {' '.join(str(exc).split())[:120]})"
-        ) from None
 
 
 def _bar(progress, total, initial):
@@ -326,37 +345,6 @@ def _bar(progress, total, initial):
         smoothing=0.1,
         mininterval=0.5,
     )
-
-
-def _warn_threads(client) -> None:
-    """One chunk at a time per worker process: its other threads idle."""
-    workers = client.scheduler_info().get("workers", {})
-    many = sorted(a for a, w in workers.items() if int(w.get("nthreads", 1)) > 1)
-    if many:
-        warn(f"{len(many)} Dask worker(s) have more than one thread (e.g. {many[0]}); each "
-             "process runs one chunk at a time: start workers with --nthreads 1 "
-             "--nworkers N (docs/study.md)")  # fmt: skip
-
-
-def _run_dask(client, spec, todo, finished):
-    from distributed import as_completed
-
-    _warn_threads(client)
-
-    spec_dict, digest = spec.to_dict(), spec.digest()
-    metrics = en.user_metrics(spec.metrics)
-    futures = [
-        client.submit(
-            en.run_chunk, spec_dict, digest, k, r, metrics, pure=False, key=f"study-{digest}-{k}"
-        )
-        for k, r in todo
-    ]
-    try:
-        for fut in as_completed(futures, loop=client.loop):
-            k, rows, _ = fut.result()
-            finished(k, rows)
-    finally:
-        client.cancel(futures)
 
 
 def _versions() -> dict:
