@@ -37,6 +37,7 @@ COMMAND_MODULES = (
     "fit_cmd",
     "map_cmd",
     "monitor_cmd",
+    "optimize_cmd",
     "params_cmd",
     "report_cmd",
     "scenario_cmd",

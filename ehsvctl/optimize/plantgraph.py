@@ -44,6 +44,7 @@ def plant_responses(problem, given=None):
         if given is None:
             p = spec.params.replace(**{d.name: d.start for d in spec.design if d.start is not None})
             given = fixed_plants(spec, p)
+        problem._loops = given
         _pts, ls = given
         return np.asarray(ls.Hx), np.asarray(ls.Hp), np.asarray(ls.omega)
     from .plantdesign import parametric_responses

@@ -48,7 +48,9 @@ class Problem:
         self.z = ca.MX.sym("z", len(spec.design))
         self.values = {d.name: d.from_unit(self.z[i]) for i, d in enumerate(spec.design)}
         self._sim = None
+        #: fixed plants (points, LoopSet), reusable by another problem of the spec
         self._loops = plants
+        self._graph = None
         self._scales: dict[str, float] = {}
         self.rows: list[_Row] = []
         self.k = k
@@ -101,13 +103,13 @@ class Problem:
         """The envelope's loop graph (plants fixed, or as functions of the design)."""
         from .margins import LoopGraph
 
-        if not isinstance(self._loops, LoopGraph):
+        if self._graph is None:
             from .plantgraph import plant_responses
 
             Hx, Hp, omega = plant_responses(self, self._loops)
             kp, k_pf, w_pf = (self.value(n) for n in CONTROLLER)
-            self._loops = LoopGraph(Hx, Hp, omega, kp, k_pf, w_pf)
-        return self._loops
+            self._graph = LoopGraph(Hx, Hp, omega, kp, k_pf, w_pf)
+        return self._graph
 
     def scale(self, name: str) -> float:
         """A typical magnitude of ``name`` (constraint and KS scaling)."""
