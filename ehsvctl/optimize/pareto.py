@@ -1,7 +1,8 @@
 """Two objectives: a Pareto front by the epsilon-constraint method.
 
 1. Each objective alone (multi-start) gives the front's two ends, f1* and f2*.
-2. Between f2 at f1's optimum and f2*, ``pareto_points`` levels eps_j; at each,
+2. Between f2 at f1's optimum and f2*, ``pareto_points`` levels eps_j (the last
+   f2* itself, so that end is f1's best at f2's optimum); at each,
    minimise (or maximise) f1 subject to f2 <= eps_j (>= for a "max" f2), IPOPT
    warm-started from the previous level's design and from f2's end.
 3. Every point is re-checked (:mod:`.recheck`); the front keeps the points
@@ -42,7 +43,10 @@ def pareto(spec, budget, workers=None) -> OptimizeResult:
     z1 = next(r.z for r in end1.runs if r.design == end1.design)
     z2 = next(r.z for r in end2.runs if r.design == end2.design)
     a, b = float(f2_fun(z1)), float(f2_fun(z2))
-    levels = np.linspace(a, b, spec.pareto_points)[1:-1]
+    # the last level is f2's optimum itself: f1 at the best f2 (lexicographic), not
+    # whatever f1 the f2-alone optimum happened to leave
+    levels = np.linspace(a, b, spec.pareto_points)[1:]
+    levels[-1] = b + 1e-9 * max(abs(b), 1e-300) * (1.0 if spec.senses[1] == "min" else -1.0)
     points = [(float(f1_fun(z1)), a, end1, z1)]
     z_prev = z1
     for eps in levels:
@@ -51,7 +55,6 @@ def pareto(spec, budget, workers=None) -> OptimizeResult:
         z = next(r.z for r in res.runs if r.design == res.design)
         points.append((float(f1_fun(z)), float(f2_fun(z)), res, z))
         z_prev = z
-    points.append((float(f1_fun(z2)), b, end2, z2))
     rows = []
     for f1, f2, res, _z in points:
         rc = res.recheck or recheck(spec, res.params(), res.valve_params())

@@ -34,7 +34,20 @@ from .margins import Complex
 __all__ = ["parametric_responses", "N_FREQ"]
 
 #: log-spaced frequencies of the plant-parameter path (plus the start plants' modes)
-N_FREQ = 120
+N_FREQ = 250
+
+
+def _mode_bands(pts) -> np.ndarray:
+    """2 %-spaced frequencies over a factor 2 either side of every lightly damped
+    mode of the start plants: the modes move with the design (w_h ~ sqrt(A)), and
+    the margins are read near them."""
+    out = []
+    for q in pts:
+        lam = np.linalg.eigvals(np.asarray(q.G.A, float))
+        for p in lam[(lam.imag > 0) & (np.abs(lam) > 1.0)]:
+            if -p.real / abs(p) < 0.3:
+                out.append(abs(p) * np.exp(np.linspace(-0.7, 0.7, 71)))
+    return np.unique(np.round(np.concatenate(out), 6)) if out else np.zeros(0)
 
 
 def _response_fn(n: int, nw: int) -> ca.Function:
@@ -112,7 +125,7 @@ def parametric_responses(problem):
     pts = build_points(p0, env, plant, "viscous", None, vp)
     lo = 0.02
     omega = np.union1d(default_grid([q.G for q in pts], n=N_FREQ, lo=lo, hi=3e4),
-                       required_frequencies(spec))  # fmt: skip
+                       [*required_frequencies(spec), *_mode_bands(pts)])  # fmt: skip
     resp = None
     P = ca.vertcat(*[problem.values[d.name] for d in plant_free])
     names = [f"valve.{d.name}" if d.side == "valve" else d.name for d in plant_free]

@@ -140,7 +140,7 @@ def _num(v, where):
     return float(v)
 
 
-def _names(v, where, allowed=None) -> tuple[str, ...]:
+def _names(v, where, allowed=None, unique=True) -> tuple[str, ...]:
     vals = (v,) if isinstance(v, str) else v
     if not isinstance(vals, (list, tuple)) or not vals or not all(isinstance(s, str) for s in vals):
         raise TypeError(f"{where} = {v!r} must be a name or a list of names")
@@ -148,7 +148,7 @@ def _names(v, where, allowed=None) -> tuple[str, ...]:
         bad = [s for s in vals if s not in allowed]
         if bad:
             raise ValueError(f"{where}: {', '.join(bad)} unknown; allowed: {', '.join(allowed)}")
-    if len(set(vals)) != len(vals):
+    if unique and len(set(vals)) != len(vals):
         raise ValueError(f"{where} = {v!r} lists a name twice")
     return tuple(vals)
 
@@ -263,7 +263,7 @@ def spec_from_dict(data: dict[str, Any], where: str = "spec") -> OptimizeSpec:
         raise ValueError(f"{where} [optimize] objective: one metric, or two for a Pareto front")
     for o in objectives:
         check_metric(o, f"{where} [optimize] objective", role="objective")
-    senses = _names(opt.get("sense", "min"), f"{where} [optimize] sense")
+    senses = _names(opt.get("sense", "min"), f"{where} [optimize] sense", unique=False)
     if len(senses) == 1:
         senses = senses * len(objectives)
     if len(senses) != len(objectives) or set(senses) - {"min", "max"}:
