@@ -19,15 +19,19 @@ from ehsvctl.optimize.margins import disk_disc, margin_disc
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 #: a short stepped scenario: one 5 mm step, a load step, no supply drop (0.25 s)
-SHORT = dict(com=[[0.0, 0.005]], load=[[0.0, 0.0], [0.15, 3000.0]], psr=[[0.0, 20e6]],
-             t_end=0.25, x0=0.0)  # fmt: skip
+SHORT = dict(
+    com=[[0.0, 0.005]], load=[[0.0, 0.0], [0.15, 3000.0]], psr=[[0.0, 20e6]], t_end=0.25, x0=0.0
+)
 #: two hold points and one moving point, one supply
 SMALL_ENV = dict(psr=[20e6], load=[0.0], velocity=[0.0], position=[0.0, 0.9], beta=[1.0])
 
 
 def _spec(**tables):
-    base = dict(optimize=dict(valve="C5", objective="track_nrmse", starts=1),
-                eha=dict(compressible=True), design=dict(kp={"range": [0.5, 10.0]}))  # fmt: skip
+    base = dict(
+        optimize=dict(valve="C5", objective="track_nrmse", starts=1),
+        eha=dict(compressible=True),
+        design=dict(kp={"range": [0.5, 10.0]}),
+    )
     for k, v in tables.items():
         if v is None:
             base.pop(k, None)
@@ -148,9 +152,12 @@ def test_trajectory_value_and_gradient():
     from ehsvctl.study.metrics import METRICS
 
     sc = Scenario.from_dict(SHORT)
-    spec = spec_from_dict(_spec(scenario=SHORT, design=dict(kp={"range": [0.5, 10.0]},
-                                                             area={"range": [5e-4, 1e-3]})),
-                          where="t")  # fmt: skip
+    spec = spec_from_dict(
+        _spec(
+            scenario=SHORT, design=dict(kp={"range": [0.5, 10.0]}, area={"range": [5e-4, 1e-3]})
+        ),
+        where="t",
+    )
     pr = Problem(spec)
     F = ca.Function("F", [pr.z], [pr.objective, ca.jacobian(pr.objective, pr.z)])
     z = np.array([0.3, 0.4])
@@ -177,9 +184,14 @@ def test_plant_responses_follow_the_design():
     from ehsvctl.optimize.plantgraph import fixed_plants
     from ehsvctl.optimize.problem import Problem
 
-    spec = spec_from_dict(_spec(optimize=dict(objective="area"),
-                                design=dict(area={"range": [5e-4, 1e-3]}),
-                                envelope=SMALL_ENV), where="t")  # fmt: skip
+    spec = spec_from_dict(
+        _spec(
+            optimize=dict(objective="area"),
+            design=dict(area={"range": [5e-4, 1e-3]}),
+            envelope=SMALL_ENV,
+        ),
+        where="t",
+    )
     pr = Problem.__new__(Problem)
     pr.spec, pr.z = spec, ca.MX.sym("z", 1)
     pr.values = {"area": spec.design[0].from_unit(pr.z[0])}
@@ -195,7 +207,9 @@ def test_plant_responses_follow_the_design():
     re, im, dre = (np.asarray(v) for v in F(z))
     np.testing.assert_allclose(re + 1j * im, fresh(area), rtol=1e-6, atol=1e-12)
     h = 1e-5
-    fd = (fresh(spec.design[0].from_unit(z + h)) - fresh(spec.design[0].from_unit(z - h))) / (2 * h)
+    fd = (fresh(spec.design[0].from_unit(z + h)) - fresh(spec.design[0].from_unit(z - h))) / (
+        2 * h
+    )
     got = dre.reshape(re.shape, order="F")
     scale = np.abs(fd.real).max(axis=1, keepdims=True)
     np.testing.assert_allclose(got / scale, fd.real / scale, atol=2e-4)
@@ -217,18 +231,24 @@ def test_gains_example_c5_beats_the_tuner():
     from ehsvctl.linear.tune import Envelope, tune_gain
     from ehsvctl.study.metrics import METRICS
 
-    spec = _short("optimize_gains_c5.toml", scenario=SHORT, envelope=SMALL_ENV,
-                  optimize={"starts": 2})  # fmt: skip
+    spec = _short(
+        "optimize_gains_c5.toml", scenario=SHORT, envelope=SMALL_ENV, optimize={"starts": 2}
+    )
     res = optimize(spec, workers=1)
     assert res.success, res.notes
     rc = res.recheck
-    assert rc["constraints"]["gm_db"]["value"] >= 6.0 and rc["constraints"]["pm_deg"]["value"] >= 45
+    assert (
+        rc["constraints"]["gm_db"]["value"] >= 6.0 and rc["constraints"]["pm_deg"]["value"] >= 45
+    )
     assert rc["envelope"]["stable"] and rc["n_points"] == 2
     for row in rc["rows"]:
         assert min(row["gm_db"], row["gm_u_db"], row["gm_p_db"]) >= 6.0
         assert min(row["pm_deg"], row["pm_u_deg"], row["pm_p_deg"]) >= 45.0
-    tuned = tune_gain(spec.params, envelope=Envelope(**{k: tuple(v) for k, v in SMALL_ENV.items()},
-                                                     models=("C5",)), verify=False)  # fmt: skip
+    tuned = tune_gain(
+        spec.params,
+        envelope=Envelope(**{k: tuple(v) for k, v in SMALL_ENV.items()}, models=("C5",)),
+        verify=False,
+    )
     sim = EHA("C5", params=tuned.params).simulate(Scenario.from_dict(SHORT), dt=spec.dt)
     assert rc["metrics"]["track_nrmse"]["value"] <= METRICS["track_nrmse"].fn(sim) + 1e-9
     # the NLP's value is the re-check's: same metric, same model, other code path
@@ -236,8 +256,12 @@ def test_gains_example_c5_beats_the_tuner():
 
 
 def test_gains_example_hf_runs():
-    spec = _short("optimize_gains_hf.toml", scenario=SHORT,
-                  envelope=dict(SMALL_ENV, position=[0.0]), optimize={"starts": 1})  # fmt: skip
+    spec = _short(
+        "optimize_gains_hf.toml",
+        scenario=SHORT,
+        envelope=dict(SMALL_ENV, position=[0.0]),
+        optimize={"starts": 1},
+    )
     res = optimize(spec, workers=1)
     assert res.success, res.notes
     assert res.recheck["constraints"]["pm_deg"]["value"] >= 45.0
@@ -262,8 +286,12 @@ def test_sizing_example_meets_its_requirements_at_least_size():
 
 
 def test_pareto_front_is_monotone(tmp_path):
-    spec = _short("optimize_pareto.toml", scenario=SHORT, optimize={"pareto_points": 3,
-                  "starts": 1}, envelope=dict(SMALL_ENV, position=[0.0]))  # fmt: skip
+    spec = _short(
+        "optimize_pareto.toml",
+        scenario=SHORT,
+        optimize={"pareto_points": 3, "starts": 1},
+        envelope=dict(SMALL_ENV, position=[0.0]),
+    )
     res = optimize(spec, workers=1)
     pts = [p for p in res.pareto if p["feasible"]]
     assert len(pts) >= 2
@@ -333,6 +361,11 @@ def test_complex_helper():
 
     a, b = 1.5 - 2j, -0.3 + 0.7j
     A, B = Complex(ca.DM(a.real), ca.DM(a.imag)), Complex(ca.DM(b.real), ca.DM(b.imag))
-    for got, want in ((A * B, a * b), (A / B, a / b), (A + B, a + b), ((1.0 + A) / B, (1 + a) / b)):
+    for got, want in (
+        (A * B, a * b),
+        (A / B, a / b),
+        (A + B, a + b),
+        ((1.0 + A) / B, (1 + a) / b),
+    ):
         assert complex(float(got.re), float(got.im)) == pytest.approx(want, rel=1e-14)
     assert float(A.abs2()) == pytest.approx(abs(a) ** 2)

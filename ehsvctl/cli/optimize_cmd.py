@@ -17,15 +17,29 @@ from ._common import (
 @main_group.command("optimize")
 @click.argument("spec_file", metavar="SPEC.toml", type=click.Path(dir_okay=False))
 @out_option
-@click.option("--starts", type=int, default=None,
-              help="Multi-start count (default: the spec's [optimize] starts, else 4).")
-@click.option("--workers", type=int, default=None,
-              help="Processes running the starts (default: one per core, at most 2).")
+@click.option(
+    "--starts",
+    type=int,
+    default=None,
+    help="Multi-start count (default: the spec's [optimize] starts, else 4).",
+)
+@click.option(
+    "--workers",
+    type=int,
+    default=None,
+    help="Processes running the starts (default: one per core, at most 2).",
+)
 @force_option
 @allow_invalid_option
 @max_time_option
-def optimize_cmd(spec_file: str, out: str, starts: int | None, workers: int | None,
-                 force: bool, allow_invalid: bool) -> None:  # fmt: skip
+def optimize_cmd(
+    spec_file: str,
+    out: str,
+    starts: int | None,
+    workers: int | None,
+    force: bool,
+    allow_invalid: bool,
+) -> None:
     """Solve the design problem in SPEC.toml and write the output set to OUT.
 
     OUT gets optimum.toml (a params file bench, tune --params and report
@@ -50,10 +64,15 @@ def optimize_cmd(spec_file: str, out: str, starts: int | None, workers: int | No
     write_outputs(res, out, force=force)
     obj = ", ".join(f"{n} {res.recheck['metrics'][n]['value']:.5g}" for n in spec.objectives)
     des = ", ".join(f"{k} {v:.5g}" for k, v in res.design.items())
-    click.echo(f"optimum: {des}; {obj} (re-checked); {len(res.runs)} starts, "
-               f"{res.n_evals} model evaluations, {res.wall_s:.1f} s; files in {out}")  # fmt: skip
-    bad = [f"{n} = {c['value']:.5g} misses its bound (margin {c['margin']:.3g})"
-           for n, c in res.recheck["constraints"].items() if not c["held"]]  # fmt: skip
+    click.echo(
+        f"optimum: {des}; {obj} (re-checked); {len(res.runs)} starts, "
+        f"{res.n_evals} model evaluations, {res.wall_s:.1f} s; files in {out}"
+    )
+    bad = [
+        f"{n} = {c['value']:.5g} misses its bound (margin {c['margin']:.3g})"
+        for n, c in res.recheck["constraints"].items()
+        if not c["held"]
+    ]
     bad += list(res.notes) if not res.success else []
     if not res.success and not bad:
         bad = ["the optimum did not pass its re-check"]

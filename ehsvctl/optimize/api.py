@@ -29,9 +29,13 @@ def _as_spec(spec) -> OptimizeSpec:
     raise TypeError(f"spec={spec!r} must be an OptimizeSpec or a TOML path")
 
 
-def optimize(spec: OptimizeSpec | str | Path, *, starts: int | None = None,
-             max_wall_time: float | None = None, workers: int | None = None,
-             ) -> OptimizeResult:  # fmt: skip
+def optimize(
+    spec: OptimizeSpec | str | Path,
+    *,
+    starts: int | None = None,
+    max_wall_time: float | None = None,
+    workers: int | None = None,
+) -> OptimizeResult:
     """Solve an optimisation spec.
 
     Parameters
@@ -66,8 +70,9 @@ def optimize(spec: OptimizeSpec | str | Path, *, starts: int | None = None,
     return res
 
 
-def solve_one(spec, budget, k=0, eps=None, plants=None, starts=None, workers=None,
-              recheck_it=True) -> OptimizeResult:  # fmt: skip
+def solve_one(
+    spec, budget, k=0, eps=None, plants=None, starts=None, workers=None, recheck_it=True
+) -> OptimizeResult:
     """The single-objective optimum (objective ``k``; other objective <= ``eps``)."""
     from .recheck import recheck
 
@@ -85,18 +90,26 @@ def solve_one(spec, budget, k=0, eps=None, plants=None, starts=None, workers=Non
         if rc["passed"]:
             best = r
             break
-        notes.append(f"start {r.start}: feasible in the NLP but the re-check fails "
-                     f"({_why(rc)}); next start")  # fmt: skip
+        notes.append(
+            f"start {r.start}: feasible in the NLP but the re-check fails ({_why(rc)}); next start"
+        )
     if rc is None or not rc["passed"]:
         best = order[0]
         res = OptimizeResult(spec, best.design, best.objective, runs, {}, False, 0.0)
         rc = recheck(spec, res.params(), res.valve_params())
         if not best.feasible:
             notes.append(f"no start converged feasible (best violation {best.violation:.3g})")
-    out = OptimizeResult(spec, best.design, best.objective, runs, rc,
-                         bool(best.feasible and rc["passed"]), time.perf_counter() - t0,
-                         notes=tuple(notes))  # fmt: skip
-    out.problem = problem  # type: ignore[attr-defined]
+    out = OptimizeResult(
+        spec,
+        best.design,
+        best.objective,
+        runs,
+        rc,
+        bool(best.feasible and rc["passed"]),
+        time.perf_counter() - t0,
+        notes=tuple(notes),
+    )
+    out.problem = problem
     return out
 
 

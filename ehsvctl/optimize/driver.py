@@ -64,6 +64,8 @@ class OptimizeResult:
     wall_s: float
     pareto: list | None = None
     notes: tuple = ()
+    #: the NLP of the chosen optimum (its graphs; not part of the record)
+    problem: Any = field(default=None, repr=False)
 
     @property
     def n_evals(self) -> int:
@@ -77,8 +79,11 @@ class OptimizeResult:
     def valve_params(self) -> dict:
         """Per valve law the valve-law overrides of the spec and the optimum."""
         vv = {d.name: self.design[d.name] for d in self.spec.design if d.side == "valve"}
-        return {v: {**self.spec.valve_params.get(v, {}), **vv} for v in self.spec.valves
-                if vv or v in self.spec.valve_params}  # fmt: skip
+        return {
+            v: {**self.spec.valve_params.get(v, {}), **vv}
+            for v in self.spec.valves
+            if vv or v in self.spec.valve_params
+        }
 
     def to_dict(self) -> dict[str, Any]:
         from ..io import jsonable
@@ -95,10 +100,20 @@ class OptimizeResult:
             n_starts=len(self.runs),
             wall_s=self.wall_s,
             valves=list(self.spec.valves),
-            starts=[dict(start=r.start, design=r.design, objective=r.objective,
-                         violation=r.violation, success=r.success, status=r.status,
-                         iterations=r.iterations, n_evals=r.n_evals, wall_s=r.wall_s)
-                    for r in self.runs],  # fmt: skip
+            starts=[
+                dict(
+                    start=r.start,
+                    design=r.design,
+                    objective=r.objective,
+                    violation=r.violation,
+                    success=r.success,
+                    status=r.status,
+                    iterations=r.iterations,
+                    n_evals=r.n_evals,
+                    wall_s=r.wall_s,
+                )
+                for r in self.runs
+            ],
             recheck={k: v for k, v in rc.items() if k not in ("constraints", "rows")},
             notes=list(self.notes),
         )
@@ -109,8 +124,10 @@ class OptimizeResult:
     def __repr__(self):
         des = ", ".join(f"{k} {v:.4g}" for k, v in self.design.items())
         ok = "success" if self.success else "NOT successful"
-        return (f"OptimizeResult({ok}: {des}; {self.spec.objectives[0]} {self.objective:.4g}; "
-                f"{len(self.runs)} starts, {self.n_evals} model evaluations, {self.wall_s:.1f} s)")
+        return (
+            f"OptimizeResult({ok}: {des}; {self.spec.objectives[0]} {self.objective:.4g}; "
+            f"{len(self.runs)} starts, {self.n_evals} model evaluations, {self.wall_s:.1f} s)"
+        )
 
 
 def start_points(spec: OptimizeSpec, n: int, problem: Problem | None = None) -> np.ndarray:
@@ -172,14 +189,25 @@ def _one(k: int, z0: np.ndarray, max_iter: int) -> StartRun:
     if problem.sim_in_constraints():
         evals += sum(int(st.get(f"n_call_{n}", 0)) for n in ("nlp_g", "nlp_jac_g"))
     it = st.get("iterations", {})
-    hist = [dict(start=k, iteration=i, objective=float(o) * f_scale * problem.sign,
-                 inf_pr=float(p)) for i, (o, p) in
-            enumerate(zip(it.get("obj", []), it.get("inf_pr", []), strict=False))]  # fmt: skip
+    hist = [
+        dict(start=k, iteration=i, objective=float(o) * f_scale * problem.sign, inf_pr=float(p))
+        for i, (o, p) in enumerate(zip(it.get("obj", []), it.get("inf_pr", []), strict=False))
+    ]
     design = {d.name: float(d.from_unit(float(zi))) for d, zi in zip(spec.design, z, strict=True)}
-    return StartRun(k, np.asarray(z0), z, design, obj, _violation(g, lbg, ubg),
-                    bool(st.get("success", False)), str(st.get("return_status", "")),
-                    int(st.get("iter_count", 0)), evals, time.perf_counter() - t0,
-                    hist)  # fmt: skip
+    return StartRun(
+        k,
+        np.asarray(z0),
+        z,
+        design,
+        obj,
+        _violation(g, lbg, ubg),
+        bool(st.get("success", False)),
+        str(st.get("return_status", "")),
+        int(st.get("iter_count", 0)),
+        evals,
+        time.perf_counter() - t0,
+        hist,
+    )
 
 
 def workers_for(n_starts: int, workers: int | None = None) -> int:
@@ -191,8 +219,13 @@ def workers_for(n_starts: int, workers: int | None = None) -> int:
     return max(1, min(int(workers), n_starts))
 
 
-def run_starts(problem: Problem, starts: np.ndarray, budget=None, max_iter: int = 60,
-               workers: int | None = None) -> list:  # fmt: skip
+def run_starts(
+    problem: Problem,
+    starts: np.ndarray,
+    budget=None,
+    max_iter: int = 60,
+    workers: int | None = None,
+) -> list:
     """IPOPT from every start; a list of :class:`StartRun` (in start order).
 
     With more than one worker the starts run in forked processes that inherit

@@ -59,7 +59,8 @@ def margin_disc(gm_db: float, pm_deg: float) -> tuple[float, float]:
     cphi = math.cos(math.radians(pm_deg))
     if not 0.0 < pm_deg < 90.0 or gm_db <= 0.0:
         raise ValueError(
-            f"margins gm_db = {gm_db:g}, pm_deg = {pm_deg:g}; allowed: 0 < GM [dB], 0 < PM < 90 deg"
+            f"margins gm_db = {gm_db:g}, pm_deg = {pm_deg:g}; "
+            "allowed: 0 < GM [dB], 0 < PM < 90 deg"
         )
     a = min(a, cphi - MIN_GAP)
     if a <= 0:
@@ -105,7 +106,9 @@ class Complex:
     def __truediv__(self, o):
         o = _c(o)
         d = o.re**2 + o.im**2
-        return Complex((self.re * o.re + self.im * o.im) / d, (self.im * o.re - self.re * o.im) / d)
+        return Complex(
+            (self.re * o.re + self.im * o.im) / d, (self.im * o.re - self.re * o.im) / d
+        )
 
     def abs2(self):
         return self.re**2 + self.im**2
@@ -129,8 +132,10 @@ class LoopGraph:
         w = np.asarray(omega, float).reshape(1, -1)
         w2 = ca.DM(w**2)
         den = w_pf**2 + w2
-        hp = Complex(ca.repmat(w2 / den, Hx.re.shape[0], 1), ca.repmat(ca.DM(w) * w_pf / den,
-                                                                     Hx.re.shape[0], 1))
+        hp = Complex(
+            ca.repmat(w2 / den, Hx.re.shape[0], 1),
+            ca.repmat(ca.DM(w) * w_pf / den, Hx.re.shape[0], 1),
+        )
         F = k_pf * (hp * Hp)
         P = kp * Hx
         self.omega = w.ravel()
@@ -149,7 +154,9 @@ class LoopGraph:
         """Per point: smooth min over w <= w_b of |T|^2 / |T(j w_0)|^2 - 10^(-3/10)."""
         k = np.flatnonzero(self.omega <= w_b)
         if k.size == 0:
-            raise ValueError(f"bandwidth min = {w_b:g} rad/s is below the grid ({self.omega[0]:g})")
+            raise ValueError(
+                f"bandwidth min = {w_b:g} rad/s is below the grid ({self.omega[0]:g})"
+            )
         T2 = self.T.abs2()
         g = T2[:, k.tolist()] / ca.repmat(T2[:, 0], 1, k.size) - HALF_POWER**2
         return ks_min(g)

@@ -51,8 +51,9 @@ def plot_convergence(res):
         ax1.plot(it, [h["objective"] for h in r.history], marker=".", label=lab)
         ax2.semilogy(it, [max(h["inf_pr"], 1e-16) for h in r.history], marker=".")
     ax1.set_ylabel(f"{name} [{unit(name)}]")
-    ax1.set_title(f"IPOPT per start; optimum {name} = {res.objective:.4g} {unit(name)}",
-                  fontsize=10)  # fmt: skip
+    ax1.set_title(
+        f"IPOPT per start; optimum {name} = {res.objective:.4g} {unit(name)}", fontsize=10
+    )
     if len(res.runs) <= 12:
         ax1.legend(fontsize=8)
     ax1.grid(True, alpha=0.3)
@@ -72,12 +73,23 @@ def plot_pareto(res):
     good = [p for p in pts if p["feasible"] and not p["dominated"]]
     ax.plot([p[a] for p in good], [p[b] for p in good], "o-", label="front (NLP)")
     rc = [p for p in pts if f"recheck.{a}" in p and f"recheck.{b}" in p]
-    ax.plot([p[f"recheck.{a}"] for p in rc], [p[f"recheck.{b}"] for p in rc], "x",
-            color="k", label="re-checked")  # fmt: skip
+    ax.plot(
+        [p[f"recheck.{a}"] for p in rc],
+        [p[f"recheck.{b}"] for p in rc],
+        "x",
+        color="k",
+        label="re-checked",
+    )
     bad = [p for p in pts if not p["feasible"] or p["dominated"]]
     if bad:
-        ax.plot([p[a] for p in bad], [p[b] for p in bad], "s", mfc="none", color="grey",
-                label="infeasible or dominated")  # fmt: skip
+        ax.plot(
+            [p[a] for p in bad],
+            [p[b] for p in bad],
+            "s",
+            mfc="none",
+            color="grey",
+            label="infeasible or dominated",
+        )
     ax.set_xlabel(f"{a} [{unit(a)}] ({res.spec.senses[0]})")
     ax.set_ylabel(f"{b} [{unit(b)}] ({res.spec.senses[1]})")
     ax.set_title("Pareto front by epsilon-constraint", fontsize=10)
@@ -98,8 +110,10 @@ def write_outputs(res, out: str | Path, force: bool = False) -> Path:
     with output_dir(out, names, force=force) as tmp:
         (tmp / "optimum.toml").write_text(optimum_toml(res))
         (tmp / "optimum.json").write_text(json.dumps(res.to_dict(), indent=2) + "\n")
-        hist = pd.DataFrame([h for r in res.runs for h in r.history],
-                            columns=["start", "iteration", "objective", "inf_pr"])  # fmt: skip
+        hist = pd.DataFrame(
+            [h for r in res.runs for h in r.history],
+            columns=["start", "iteration", "objective", "inf_pr"],
+        )
         hist.to_parquet(tmp / "history.parquet", index=False)
         plot_convergence(res).savefig(tmp / "convergence.png", dpi=100)
         if res.pareto is not None:
@@ -107,8 +121,9 @@ def write_outputs(res, out: str | Path, force: bool = False) -> Path:
             units = {}
             for c in df.columns:
                 base = c.split(".", 1)[1] if "." in c else c
-                units[c] = NO_UNIT if c in ("feasible", "passed", "dominated") else (
-                    unit(base) or "1")  # fmt: skip
+                units[c] = (
+                    NO_UNIT if c in ("feasible", "passed", "dominated") else (unit(base) or "1")
+                )
             write_csv(df, tmp / "pareto.csv", units, float_format="%.9g")
             plot_pareto(res).savefig(tmp / "pareto.png", dpi=100)
     return Path(out)

@@ -50,25 +50,47 @@ def pareto(spec, budget, workers=None) -> OptimizeResult:
     points = [(float(f1_fun(z1)), a, end1, z1)]
     z_prev = z1
     for eps in levels:
-        res = solve_one(spec, budget, k=0, eps=float(eps), plants=plants,
-                        starts=np.array([z_prev, z2]), workers=workers)  # fmt: skip
+        res = solve_one(
+            spec,
+            budget,
+            k=0,
+            eps=float(eps),
+            plants=plants,
+            starts=np.array([z_prev, z2]),
+            workers=workers,
+        )
         z = next(r.z for r in res.runs if r.design == res.design)
         points.append((float(f1_fun(z)), float(f2_fun(z)), res, z))
         z_prev = z
     rows = []
     for f1, f2, res, _z in points:
         rc = res.recheck or recheck(spec, res.params(), res.valve_params())
-        rows.append(dict(
-            **{f"design.{k}": v for k, v in res.design.items()},
-            **{spec.objectives[0]: f1, spec.objectives[1]: f2},
-            **{f"recheck.{n}": m["value"] for n, m in rc["metrics"].items()},
-            feasible=bool(res.success), passed=bool(rc["passed"]),
-        ))  # fmt: skip
+        rows.append(
+            dict(
+                **{f"design.{k}": v for k, v in res.design.items()},
+                **{spec.objectives[0]: f1, spec.objectives[1]: f2},
+                **{f"recheck.{n}": m["value"] for n, m in rc["metrics"].items()},
+                feasible=bool(res.success),
+                passed=bool(rc["passed"]),
+            )
+        )
     objs = [(r[spec.objectives[0]], r[spec.objectives[1]]) for r in rows]
     for i, r in enumerate(rows):
-        r["dominated"] = any(_dominated(objs[i], objs[j], spec.senses)
-                             for j in range(len(rows)) if j != i and rows[j]["feasible"])  # fmt: skip
+        r["dominated"] = any(
+            _dominated(objs[i], objs[j], spec.senses)
+            for j in range(len(rows))
+            if j != i and rows[j]["feasible"]
+        )
     runs = [r for _f1, _f2, res, _z in points for r in res.runs]
-    out = OptimizeResult(spec, end1.design, end1.objective, runs, end1.recheck, end1.success,
-                         0.0, pareto=rows, notes=end1.notes)  # fmt: skip
+    out = OptimizeResult(
+        spec,
+        end1.design,
+        end1.objective,
+        runs,
+        end1.recheck,
+        end1.success,
+        0.0,
+        pareto=rows,
+        notes=end1.notes,
+    )
     return out

@@ -52,8 +52,9 @@ def _mode_bands(pts) -> np.ndarray:
 
 def _response_fn(n: int, nw: int) -> ca.Function:
     """(A, B, C, D, w) -> (Re H, Im H) rows over the 1 x nw frequencies ``w``."""
-    A, B, C, D = (ca.MX.sym(s, *sh) for s, sh in (("A", (n, n)), ("B", (n, 1)),
-                                                   ("C", (2, n)), ("D", (2, 1))))  # fmt: skip
+    A, B, C, D = (
+        ca.MX.sym(s, *sh) for s, sh in (("A", (n, n)), ("B", (n, 1)), ("C", (2, n)), ("D", (2, 1)))
+    )
     w = ca.MX.sym("w")
     eye = ca.MX.eye(n)
     M = ca.vertcat(ca.horzcat(-A, -w * eye), ca.horzcat(w * eye, -A))
@@ -120,12 +121,19 @@ def parametric_responses(problem):
     p0 = spec.params.replace(**eha_start, k_pf=0.0)
     plant = "compressible" if p0.compressible else "rigid"
     env = spec.the_envelope().for_plant(plant)
-    vp = {m: {**spec.valve_params.get(m, {}), **{d.name: start[d.name] for d in spec.design
-                                                 if d.side == "valve"}} for m in env.models}
+    vp = {
+        m: {
+            **spec.valve_params.get(m, {}),
+            **{d.name: start[d.name] for d in spec.design if d.side == "valve"},
+        }
+        for m in env.models
+    }
     pts = build_points(p0, env, plant, "viscous", None, vp)
     lo = 0.02
-    omega = np.union1d(default_grid([q.G for q in pts], n=N_FREQ, lo=lo, hi=3e4),
-                       [*required_frequencies(spec), *_mode_bands(pts)])  # fmt: skip
+    omega = np.union1d(
+        default_grid([q.G for q in pts], n=N_FREQ, lo=lo, hi=3e4),
+        [*required_frequencies(spec), *_mode_bands(pts)],
+    )
     resp = None
     P = ca.vertcat(*[problem.values[d.name] for d in plant_free])
     names = [f"valve.{d.name}" if d.side == "valve" else d.name for d in plant_free]
@@ -142,8 +150,11 @@ def parametric_responses(problem):
             pm = ParametricEHA(base, names)
             # at a stick point the plant is the viscous twin's (dry friction off), as
             # ehsvctl.linearize(friction="viscous") and the tuner take it
-            twin = ParametricEHA(base.with_params(f_static=0.0, f_dynamic=0.0), names) \
-                if stick else pm  # fmt: skip
+            twin = (
+                ParametricEHA(base.with_params(f_static=0.0, f_dynamic=0.0), names)
+                if stick
+                else pm
+            )
             lin, mo = _linear_fns(twin)
             rf, mc = _trim_fn(pm, wh["v"])
             models[key] = (pm, lin, rf, mo, mc)
@@ -153,8 +164,10 @@ def parametric_responses(problem):
         w0 = np.concatenate([op.x_scaled, op.z_scaled])
         u = ca.DM([wh["com"], wh["load"], wh["psr"]])
         wstar = rf(w0, ca.vertcat(u, P))
-        x_phys = wstar[mc.state_names.index("x")] * ca.Function(
-            "sc", [mc.p], [mc.x_scale_expr])(P)[mc.state_names.index("x")]
+        x_phys = (
+            wstar[mc.state_names.index("x")]
+            * ca.Function("sc", [mc.p], [mc.x_scale_expr])(P)[mc.state_names.index("x")]
+        )
         u_open = ca.vertcat(wh["com"] - x_phys, wh["load"], wh["psr"])
         A, B, C, D = lin(wstar, u_open, P)
         if resp is None or resp.size1_in(0) != A.shape[0]:

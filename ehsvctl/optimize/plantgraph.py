@@ -42,7 +42,9 @@ def plant_responses(problem, given=None):
     spec = problem.spec
     if set(spec.free) <= set(CONTROLLER):
         if given is None:
-            p = spec.params.replace(**{d.name: d.start for d in spec.design if d.start is not None})
+            p = spec.params.replace(
+                **{d.name: d.start for d in spec.design if d.start is not None}
+            )
             given = fixed_plants(spec, p)
         problem._loops = given
         _pts, ls = given

@@ -14,6 +14,7 @@ sensitivities through the integrator).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -42,15 +43,16 @@ class Problem:
     """The NLP of ``spec`` (``objective`` index ``k``; ``eps``: bound on the
     other objective for an epsilon-constraint Pareto point)."""
 
-    def __init__(self, spec: OptimizeSpec, k: int = 0, eps: float | None = None,
-                 plants=None) -> None:  # fmt: skip
+    def __init__(
+        self, spec: OptimizeSpec, k: int = 0, eps: float | None = None, plants=None
+    ) -> None:
         self.spec = spec
         self.z = ca.MX.sym("z", len(spec.design))
         self.values = {d.name: d.from_unit(self.z[i]) for i, d in enumerate(spec.design)}
-        self._sim = None
+        self._sim: Any = None
         #: fixed plants (points, LoopSet), reusable by another problem of the spec
         self._loops = plants
-        self._graph = None
+        self._graph: Any = None
         self._scales: dict[str, float] = {}
         self.rows: list[_Row] = []
         self.k = k
@@ -61,7 +63,9 @@ class Problem:
         if eps is not None:
             other = 1 - k
             o = spec.objectives[other]
-            self._bound(Bound(o, None, eps) if spec.senses[other] == "min" else Bound(o, eps, None))
+            self._bound(
+                Bound(o, None, eps) if spec.senses[other] == "min" else Bound(o, eps, None)
+            )
 
     # -- pieces -----------------------------------------------------------------------
     def value(self, name: str):
@@ -93,8 +97,9 @@ class Problem:
                 p = p.replace(k_pf=_PF_NOMINAL)
             v = spec.valves[0]
             eha = EHA(v, params=p, valve_params=spec.valve_params.get(v))
-            pm = ParametricEHA(eha, [f"{d.side}.{d.name}" if d.side == "valve" else d.name
-                                     for d in spec.design])  # fmt: skip
+            pm = ParametricEHA(
+                eha, [f"{d.side}.{d.name}" if d.side == "valve" else d.name for d in spec.design]
+            )
             P = ca.vertcat(*[self.values[n] for n in pm.free])
             self._sim = SimGraph(pm, P, spec.the_scenario(), spec.dt)
         return self._sim
@@ -113,9 +118,17 @@ class Problem:
 
     def scale(self, name: str) -> float:
         """A typical magnitude of ``name`` (constraint and KS scaling)."""
-        return {"track_nrmse": 1.0, "x_max": 0.01, "x_min": 0.01, "v_max": 0.1,
-                "p12_max": 1e7, "overshoot": 1e-3, "settling_time": 0.1,
-                "stall_force": 1e4, "no_load_speed": 0.1}.get(name, 1.0)  # fmt: skip
+        return {
+            "track_nrmse": 1.0,
+            "x_max": 0.01,
+            "x_min": 0.01,
+            "v_max": 0.1,
+            "p12_max": 1e7,
+            "overshoot": 1e-3,
+            "settling_time": 0.1,
+            "stall_force": 1e4,
+            "no_load_speed": 0.1,
+        }.get(name, 1.0)
 
     def metric(self, name: str, smooth: bool = False):
         kind = kind_of(name)
@@ -131,8 +144,11 @@ class Problem:
         from ..eha.parametric import _law_view
 
         law = self.law()
-        syms = {n: self.values[n] for n in self.values if hasattr(law.params, n)
-                and not hasattr(self.spec.params, n)}  # fmt: skip
+        syms = {
+            n: self.values[n]
+            for n in self.values
+            if hasattr(law.params, n) and not hasattr(self.spec.params, n)
+        }
         view = _law_view(law, syms)
         area, x_sm, psr = self.value("area"), self.value("x_sm"), self.spec.psr
         if name == "stall_force":
@@ -150,12 +166,12 @@ class Problem:
             from .margins import margin_disc
 
             pm = next(x.lo for x in self.spec.constraints if x.metric == "pm_deg")
-            c, r = margin_disc(b.lo, pm)
+            c, r = margin_disc(float(b.lo), float(pm))  # type: ignore[arg-type]
             self.rows.append(_Row("gm_db,pm_deg", self.loops().disc(c, r), 0.0, np.inf))
         elif n == "disk_margin":
             from .margins import disk_disc
 
-            c, r = disk_disc(b.lo)
+            c, r = disk_disc(float(b.lo))  # type: ignore[arg-type]
             self.rows.append(_Row(n, self.loops().disc(c, r), 0.0, np.inf))
         elif n == "bandwidth":
             if b.hi is not None:
@@ -178,8 +194,14 @@ class Problem:
         upper_all = n != "x_min"  # a max over time: 'max <= hi' holds sample by sample
         if n == "track_nrmse":
             e = sim.track_nrmse() / s
-            self.rows.append(_Row(n, e, -np.inf if b.lo is None else b.lo / s,
-                                  np.inf if b.hi is None else b.hi / s))  # fmt: skip
+            self.rows.append(
+                _Row(
+                    n,
+                    e,
+                    -np.inf if b.lo is None else b.lo / s,
+                    np.inf if b.hi is None else b.hi / s,
+                )
+            )
             return
         exact = b.hi if upper_all else b.lo
         if exact is not None:
@@ -199,10 +221,16 @@ class Problem:
     # -- the NLP ------------------------------------------------------------------------
     def nlp(self):
         g = ca.vertcat(*[r.expr for r in self.rows]) if self.rows else ca.MX(0, 1)
-        lbg = np.concatenate([np.full(r.expr.numel(), r.lo) for r in self.rows]) if self.rows \
-            else np.zeros(0)  # fmt: skip
-        ubg = np.concatenate([np.full(r.expr.numel(), r.hi) for r in self.rows]) if self.rows \
-            else np.zeros(0)  # fmt: skip
+        lbg = (
+            np.concatenate([np.full(r.expr.numel(), r.lo) for r in self.rows])
+            if self.rows
+            else np.zeros(0)
+        )
+        ubg = (
+            np.concatenate([np.full(r.expr.numel(), r.hi) for r in self.rows])
+            if self.rows
+            else np.zeros(0)
+        )
         return g, lbg, ubg
 
     def functions(self):
@@ -212,7 +240,7 @@ class Problem:
 
     def solver(self, f_scale: float, max_iter: int = 60, tol: float = 1e-5):
         g, lbg, ubg = self.nlp()
-        opts = {
+        opts: dict[str, Any] = {
             "ipopt.hessian_approximation": "limited-memory",
             "ipopt.max_iter": max_iter,
             "ipopt.tol": tol,

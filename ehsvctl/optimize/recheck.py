@@ -53,10 +53,20 @@ def point_truth(pt, ctrl, omega) -> dict:
     dm = disk_margin(modal_response(Lu)(1j * omega))[0]
     poles = ctrl.closed_loop_poles(pt.G)
     pyc = loop_metrics(Le)
-    return dict(pt.where, gm_db=gm, pm_deg=pm, gm_u_db=gu, pm_u_deg=pu, gm_p_db=gp, pm_p_deg=pp,
-                disk_margin=dm, bandwidth=fast_bandwidth(ctrl.command_response(pt.G)),
-                stable=bool(np.all(poles.real < 0)), gm_db_pyctl=pyc.gm_db,
-                pm_deg_pyctl=pyc.pm_deg)  # fmt: skip
+    return dict(
+        pt.where,
+        gm_db=gm,
+        pm_deg=pm,
+        gm_u_db=gu,
+        pm_u_deg=pu,
+        gm_p_db=gp,
+        pm_p_deg=pp,
+        disk_margin=dm,
+        bandwidth=fast_bandwidth(ctrl.command_response(pt.G)),
+        stable=bool(np.all(poles.real < 0)),
+        gm_db_pyctl=pyc.gm_db,
+        pm_deg_pyctl=pyc.pm_deg,
+    )
 
 
 def _envelope(spec, params, valve_params, controller) -> tuple[dict, list]:
@@ -119,7 +129,8 @@ def recheck(spec, params, valve_params) -> dict[str, Any]:
         for n in names:
             if kinds[n] == "design" and (n in DESIGN or v == spec.valves[0]):
                 per[n][v] = _design(n, eha, spec)
-    env, rows = None, []
+    env: dict | None = None
+    rows: list = []
     if any(k == "envelope" for k in kinds.values()):
         ctrl = {k: float(getattr(params, k)) for k in ("kp", "k_pf", "w_pf")}
         env, rows = _envelope(spec, params, valve_params, ctrl)
@@ -129,8 +140,14 @@ def recheck(spec, params, valve_params) -> dict[str, Any]:
     metrics = {}
     for n in names:
         vals = per[n]
-        sense_max = n in ("gm_db", "pm_deg", "disk_margin", "bandwidth", "stall_force",
-                          "no_load_speed")  # fmt: skip
+        sense_max = n in (
+            "gm_db",
+            "pm_deg",
+            "disk_margin",
+            "bandwidth",
+            "stall_force",
+            "no_load_speed",
+        )
         # the worst over the valve laws: the smallest of a 'larger is better' metric
         worst = min(vals.values()) if sense_max else max(vals.values())
         metrics[n] = dict(value=float(worst), per_valve=vals)
@@ -144,9 +161,17 @@ def recheck(spec, params, valve_params) -> dict[str, Any]:
             margins.append(b.hi - val)
         margin = float(min(margins))
         tol = REL_TOL * max(abs(b.lo or 0.0), abs(b.hi or 0.0), 1.0)
-        cons[b.metric] = dict(value=val, min=b.lo, max=b.hi, margin=margin,
-                              held=bool(margin >= -tol))  # fmt: skip
+        cons[b.metric] = dict(
+            value=val, min=b.lo, max=b.hi, margin=margin, held=bool(margin >= -tol)
+        )
     passed = all(c["held"] for c in cons.values()) and (env is None or env["stable"])
     passed = passed and not any(s["invalid"] for s in sims.values())
-    return dict(metrics=metrics, constraints=cons, envelope=env, rows=rows, sims=sims,
-                passed=bool(passed), n_points=len(rows))  # fmt: skip
+    return dict(
+        metrics=metrics,
+        constraints=cons,
+        envelope=env,
+        rows=rows,
+        sims=sims,
+        passed=bool(passed),
+        n_points=len(rows),
+    )

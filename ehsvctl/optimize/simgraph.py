@@ -21,6 +21,8 @@ from T after each step (exact on the grid).
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 import numpy as np
 
@@ -57,8 +59,9 @@ class SimGraph:
         # the augmented Jacobian's second-order correction costs and buys nothing here
         sopts = dict(ig._options(point, solver, opts, None), second_order_correction=False)
         base = m.dae_dict()
-        x0s, z0 = point.initial_state(scenario.x0, float(scenario.value("load", 0.0)),
-                                      float(scenario.value("psr", 0.0)))  # fmt: skip
+        x0s, z0 = point.initial_state(
+            scenario.x0, float(scenario.value("load", 0.0)), float(scenario.value("psr", 0.0))
+        )
         scale = ca.Function("scale", [m.p], [m.x_scale_expr])
         Psym = ca.MX.sym("P", P.shape[0])
         x = ca.DM(x0s * point.x_scale()) / scale(Psym)
@@ -70,10 +73,10 @@ class SimGraph:
             else:
                 dae, ucols = ig.ramped(base), np.vstack([ramp[0] + ramp[1] * a, ramp[1]])
             F = ca.integrator(f"opt_seg{k}", solver, dae, 0.0, rel, sopts)
-            args = dict(x0=x, p=Psym, u=ca.DM(ucols))
+            args: dict[str, Any] = dict(x0=x, p=Psym, u=ca.DM(ucols))
             if z is not None:
                 args["z0"] = z
-            r = F(**args)
+            r: Any = F(**args)
             cols.append(r["xf"][:, :keep])
             x = r["xf"][:, -1]
             if z is not None:
@@ -102,7 +105,9 @@ class SimGraph:
             return None
         starts = [ts for ts, _ in sc.com if ts < self.t[-1]]
         idx = [int(np.searchsorted(self.t, ts - 1e-12)) for ts in starts] + [len(self.t)]
-        return [(a, b, float(self.com[a])) for a, b in zip(idx[:-1], idx[1:], strict=True) if b > a]
+        return [
+            (a, b, float(self.com[a])) for a, b in zip(idx[:-1], idx[1:], strict=True) if b > a
+        ]
 
     # -- metrics ------------------------------------------------------------------------
     def track_nrmse(self):

@@ -69,8 +69,10 @@ class DesignVar:
             import casadi as ca
 
             lo, hi = math.log(self.lo), math.log(self.hi)
-            return ca.exp(lo + z * (hi - lo)) if not isinstance(z, float) else math.exp(
-                lo + z * (hi - lo)
+            return (
+                ca.exp(lo + z * (hi - lo))
+                if not isinstance(z, float)
+                else math.exp(lo + z * (hi - lo))
             )
         return self.lo + z * (self.hi - self.lo)
 
@@ -142,7 +144,11 @@ def _num(v, where):
 
 def _names(v, where, allowed=None, unique=True) -> tuple[str, ...]:
     vals = (v,) if isinstance(v, str) else v
-    if not isinstance(vals, (list, tuple)) or not vals or not all(isinstance(s, str) for s in vals):
+    if (
+        not isinstance(vals, (list, tuple))
+        or not vals
+        or not all(isinstance(s, str) for s in vals)
+    ):
         raise TypeError(f"{where} = {v!r} must be a name or a list of names")
     if allowed is not None:
         bad = [s for s in vals if s not in allowed]
@@ -155,7 +161,9 @@ def _names(v, where, allowed=None, unique=True) -> tuple[str, ...]:
 
 def _design(table, params, valves, valve_params, where) -> tuple[DesignVar, ...]:
     if not isinstance(table, dict) or not table:
-        raise ValueError(f"{where} [design]: give at least one free parameter = {{ range = [lo, hi] }}")
+        raise ValueError(
+            f"{where} [design]: give at least one free parameter = {{ range = [lo, hi] }}"
+        )
     fields = design_fields(params, valves[0], valve_params.get(valves[0]))
     out = []
     for name, d in table.items():
@@ -254,8 +262,12 @@ def spec_from_dict(data: dict[str, Any], where: str = "spec") -> OptimizeSpec:
         raise ValueError(
             f"{where} [optimize]: unknown key(s) {', '.join(bad)}; allowed: {', '.join(_OPT_KEYS)}"
         )
-    valves = tuple(check_models(_names(opt.get("valve", "C5"), f"{where} [optimize] valve"),
-                                f"{where} [optimize] valve"))  # fmt: skip
+    valves = tuple(
+        check_models(
+            _names(opt.get("valve", "C5"), f"{where} [optimize] valve"),
+            f"{where} [optimize] valve",
+        )
+    )
     if "objective" not in opt:
         raise ValueError(f"{where} [optimize]: objective missing (a metric name, or two)")
     objectives = _names(opt["objective"], f"{where} [optimize] objective")
@@ -289,16 +301,16 @@ def spec_from_dict(data: dict[str, Any], where: str = "spec") -> OptimizeSpec:
     env = data.get("envelope")
     try:
         # the envelope's laws are the spec's unless it names its own
-        envelope = Envelope.from_dict({"models": list(valves), **env}) if env is not None \
-            else None  # fmt: skip
+        envelope = Envelope.from_dict({"models": list(valves), **env}) if env is not None else None
     except TypeError as exc:
         raise ValueError(f"malformed [envelope] in {where}: {exc}") from None
     kw: dict[str, Any] = {}
     if "starts" in opt:
         kw["starts"] = _int("starts", opt["starts"], 1, MAX_STARTS, f"{where} [optimize]")
     if "pareto_points" in opt:
-        kw["pareto_points"] = _int("pareto_points", opt["pareto_points"], 2, 50,
-                                   f"{where} [optimize]")  # fmt: skip
+        kw["pareto_points"] = _int(
+            "pareto_points", opt["pareto_points"], 2, 50, f"{where} [optimize]"
+        )
     if "psr" in opt:
         from ..plausibility import check_psr
 
@@ -308,5 +320,16 @@ def spec_from_dict(data: dict[str, Any], where: str = "spec") -> OptimizeSpec:
         kw["dt"] = _num(opt["dt"], f"{where} [optimize] dt")
         if not 1e-5 <= kw["dt"] <= 0.1:
             raise ValueError(f"{where} [optimize] dt = {kw['dt']:g} s; allowed 1e-5 .. 0.1 s")
-    return OptimizeSpec(valves, objectives, senses, params, design, cons, scenario, envelope,
-                        vp, source=where, **kw)  # fmt: skip
+    return OptimizeSpec(
+        valves,
+        objectives,
+        senses,
+        params,
+        design,
+        cons,
+        scenario,
+        envelope,
+        vp,
+        source=where,
+        **kw,
+    )
