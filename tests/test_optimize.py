@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import tomllib
 from pathlib import Path
 
@@ -369,3 +370,50 @@ def test_complex_helper():
     ):
         assert complex(float(got.re), float(got.im)) == pytest.approx(want, rel=1e-14)
     assert float(A.abs2()) == pytest.approx(abs(a) ** 2)
+
+
+@pytest.mark.parametrize(
+    ("kind", "args", "match"),
+    [
+        (
+            "missing file",
+            ["optimize", "{tmp}/nope.toml", "--out", "{tmp}/o"],
+            "TOML file not found",
+        ),
+        (
+            "not a directory",
+            ["optimize", "{spec}", "--out", "{file}/o"],
+            "Not a directory|not a dir",
+        ),
+        ("non-utf8", ["optimize", "{latin1}", "--out", "{tmp}/o"], "not UTF-8"),
+        ("bad value", ["optimize", "{spec}", "--out", "{tmp}/o", "--starts", "0"], "starts = 0"),
+        (
+            "budget",
+            ["optimize", "{spec}", "--out", "{tmp}/o", "--max-time", "2", "--workers", "1"],
+            "simulation failed: .*2 s",
+        ),
+    ],
+)
+def test_cli_error_walk(tmp_path, capsys, kind, args, match):
+    """Each failure is one line on stderr, exit 2, nothing written."""
+    from ehsvctl.cli import main
+
+    spec = tomllib.loads((STUDIES / "optimize_gains_c5.toml").read_text())
+    spec["scenario"] = SHORT
+    from ehsvctl._params import dumps_toml
+
+    (tmp_path / "s.toml").write_text(dumps_toml(spec))
+    (tmp_path / "afile").write_text("")
+    (tmp_path / "l1.toml").write_bytes('[optimize]\nobjective = "\xe9"\n'.encode("latin-1"))
+    sub = dict(
+        tmp=str(tmp_path),
+        spec=str(tmp_path / "s.toml"),
+        file=str(tmp_path / "afile"),
+        latin1=str(tmp_path / "l1.toml"),
+    )
+    with pytest.raises(SystemExit) as exc:
+        main([a.format(**sub) for a in args])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exc.value.code == 2 and len(err) == 1, err
+    assert re.search(match, err[0]), err[0]
+    assert not (tmp_path / "o").exists(), kind

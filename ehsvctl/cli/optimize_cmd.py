@@ -10,6 +10,7 @@ from ._common import (
     main_group,
     max_time_option,
     out_option,
+    progress_option,
     report_invalid,
 )
 
@@ -29,6 +30,7 @@ from ._common import (
     default=None,
     help="Processes running the starts (default: one per core, at most 2).",
 )
+@progress_option
 @force_option
 @allow_invalid_option
 @max_time_option
@@ -37,6 +39,7 @@ def optimize_cmd(
     out: str,
     starts: int | None,
     workers: int | None,
+    progress: bool | None,
     force: bool,
     allow_invalid: bool,
 ) -> None:
@@ -60,7 +63,7 @@ def optimize_cmd(
     if workers is not None and workers < 1:
         raise ValueError(f"--workers {workers}; allowed: an integer >= 1")
     check_outputs(out, output_names(spec), force)  # before the work, not after
-    res = optimize(spec, workers=workers)
+    res = optimize(spec, workers=workers, progress=progress)
     write_outputs(res, out, force=force)
     obj = ", ".join(f"{n} {res.recheck['metrics'][n]['value']:.5g}" for n in spec.objectives)
     des = ", ".join(f"{k} {v:.5g}" for k, v in res.design.items())

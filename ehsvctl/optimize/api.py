@@ -35,6 +35,7 @@ def optimize(
     starts: int | None = None,
     max_wall_time: float | None = None,
     workers: int | None = None,
+    progress: bool | None = False,
 ) -> OptimizeResult:
     """Solve an optimisation spec.
 
@@ -48,6 +49,8 @@ def optimize(
         Wall-clock budget [s] (:mod:`ehsvctl.guard`); past it BudgetExceeded.
     workers : int, optional
         Processes running the starts (default: one per core, at most 2).
+    progress : bool or None
+        A bar of the finished starts on stderr (None: only on a terminal).
 
     Returns
     -------
@@ -63,15 +66,15 @@ def optimize(
         if len(spec.objectives) == 2:
             from .pareto import pareto
 
-            res = pareto(spec, b, workers)
+            res = pareto(spec, b, workers, progress)
         else:
-            res = solve_one(spec, b, workers=workers)
+            res = solve_one(spec, b, workers=workers, progress=progress)
     res.wall_s = time.perf_counter() - t0
     return res
 
 
 def solve_one(
-    spec, budget, k=0, eps=None, plants=None, starts=None, workers=None, recheck_it=True
+    spec, budget, k=0, eps=None, plants=None, starts=None, workers=None, progress=False
 ) -> OptimizeResult:
     """The single-objective optimum (objective ``k``; other objective <= ``eps``)."""
     from .recheck import recheck
@@ -79,7 +82,7 @@ def solve_one(
     t0 = time.perf_counter()
     problem = Problem(spec, k, eps, plants)
     z0 = start_points(spec, spec.starts, problem) if starts is None else starts
-    runs = run_starts(problem, z0, budget, workers=workers)
+    runs = run_starts(problem, z0, budget, workers=workers, progress=progress)
     order = sorted(runs, key=lambda r: (not r.feasible, problem.sign * r.objective))
     best, rc, notes = order[0], None, []
     for r in order[:MAX_RECHECKS]:

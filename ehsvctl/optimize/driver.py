@@ -172,7 +172,7 @@ def _violation(g, lbg, ubg) -> float:
 _PROBLEM: dict[str, Any] = {}
 
 
-def _one(k: int, z0: np.ndarray, max_iter: int) -> StartRun:
+def _one(k: int, z0: np.ndarray, max_iter: int, budget=None) -> StartRun:
     problem = _PROBLEM["problem"]
     f_fun = _PROBLEM["f"]
     spec = problem.spec
@@ -180,7 +180,9 @@ def _one(k: int, z0: np.ndarray, max_iter: int) -> StartRun:
     f0 = float(f_fun(z0))
     f_scale = abs(f0) if math.isfinite(f0) and abs(f0) > 1e-12 else 1.0
     S, lbg, ubg = problem.solver(f_scale, max_iter=max_iter)
-    sol = S(x0=z0, lbx=0.0, ubx=1.0, lbg=lbg, ubg=ubg)
+    args = dict(x0=z0, lbx=0.0, ubx=1.0, lbg=lbg, ubg=ubg)
+    # in this process the budget's timer can stop IPOPT inside an integrator call
+    sol = budget.call(S, **args) if budget is not None else S(**args)
     st = S.stats()
     z = np.clip(np.asarray(sol["x"], float).ravel(), 0.0, 1.0)
     g = np.asarray(sol["g"], float).ravel()
@@ -225,6 +227,7 @@ def run_starts(
     budget=None,
     max_iter: int = 60,
     workers: int | None = None,
+    progress: bool | None = False,
 ) -> list:
     """IPOPT from every start; a list of :class:`StartRun` (in start order).
 
@@ -232,21 +235,31 @@ def run_starts(
     the built problem (no pickling of CasADi graphs); where the platform has
     no ``fork``, one after the other here.
     """
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-
+    from .._progress import bar
     from ..study.local import fork_context
 
     f_fun, _ = problem.functions()
     _PROBLEM.update(problem=problem, f=f_fun)
     n = workers_for(len(starts), workers)
     ctx = fork_context()
-    if n == 1 or ctx is None:
-        out = []
-        for k, z0 in enumerate(starts):
-            if budget is not None:
-                budget.check()
-            out.append(_one(k, z0, max_iter))
-        return out
+    ticks = bar(range(len(starts)), "ehsvctl optimize", "start", progress)
+    try:
+        if n == 1 or ctx is None:
+            out = []
+            for k, z0 in enumerate(starts):
+                if budget is not None:
+                    budget.check()
+                out.append(_one(k, z0, max_iter, budget))
+                ticks.update(1)
+            return out
+        return _pool(starts, n, ctx, budget, max_iter, ticks)
+    finally:
+        ticks.close()
+
+
+def _pool(starts, n, ctx, budget, max_iter, ticks) -> list:
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
     pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx)
     try:
         pending = {pool.submit(_one, k, z0, max_iter) for k, z0 in enumerate(starts)}
@@ -256,6 +269,7 @@ def run_starts(
             if budget is not None:
                 budget.check()
             done += [f.result() for f in ready]
+            ticks.update(len(ready))
     except BaseException:
         for p in list(getattr(pool, "_processes", {}).values()):
             p.kill()

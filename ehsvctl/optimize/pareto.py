@@ -28,15 +28,15 @@ def _dominated(a, b, senses) -> bool:
     return bool(np.all(fb <= fa) and np.any(fb < fa))
 
 
-def pareto(spec, budget, workers=None) -> OptimizeResult:
+def pareto(spec, budget, workers=None, progress=False) -> OptimizeResult:
     """The front of ``spec``'s two objectives (see the module docstring)."""
     from .api import solve_one
     from .problem import Problem
     from .recheck import recheck
 
-    end1 = solve_one(spec, budget, k=0, workers=workers)
+    end1 = solve_one(spec, budget, k=0, workers=workers, progress=progress)
     plants = getattr(end1.problem, "_loops", None)
-    end2 = solve_one(spec, budget, k=1, workers=workers, plants=plants)
+    end2 = solve_one(spec, budget, k=1, workers=workers, plants=plants, progress=progress)
     p1 = Problem(spec, 0, None, plants)
     f1_fun = p1.functions()[0]
     f2_fun = Problem(spec, 1, None, plants).functions()[0]
