@@ -14,7 +14,8 @@ on the unit box of the design:
   quadratic penalty (weight 1e4 on the scaled rows), xatol 1e-4, fatol 1e-6,
   at most 3000 evaluations.
 
-Each is timed in the same run, one after the other.  ``evals`` counts model
+Each is timed in the same run, one after the other, in wall time and in CPU
+time of the process (what the work costs when other jobs share the cores).  ``evals`` counts model
 evaluations (objective and constraint calls; an IPOPT gradient call is one
 simulation with its sensitivities); ``same_optimum`` compares objectives to
 1e-3 relative and the constraint violation to 1e-4.  Wall times on a shared
@@ -28,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import time
 from pathlib import Path
 
@@ -43,6 +45,19 @@ TARGET_RATIO = 10.0
 PENALTY = 1e4
 
 
+def _cpu() -> float:
+    """CPU seconds of this process and its finished children (user + system)."""
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
+
+
+def _timed(fn):
+    t0, c0 = time.perf_counter(), _cpu()
+    out = fn()
+    out.update(wall_s=time.perf_counter() - t0, cpu_s=_cpu() - c0)
+    return out
+
+
 class Counted:
     """A CasADi Function of z as a float-valued callable, counting its calls."""
 
@@ -55,13 +70,11 @@ class Counted:
 
 
 def _ipopt(problem, z0):
-    t0 = time.perf_counter()
     run = run_starts(problem, np.array([z0]), workers=1)[0]
     return dict(
         objective=run.objective,
         z=run.z.tolist(),
         evals=run.n_evals,
-        wall_s=time.perf_counter() - t0,
         violation=run.violation,
     )
 
@@ -69,7 +82,6 @@ def _ipopt(problem, z0):
 def _de(problem, sign, f, g, lbg, ubg, n):
     from scipy.optimize import Bounds, NonlinearConstraint, differential_evolution
 
-    t0 = time.perf_counter()
     cons = [NonlinearConstraint(g, lbg, ubg)] if lbg.size else []
     r = differential_evolution(
         lambda z: sign * f(z)[0], Bounds(np.zeros(n), np.ones(n)), constraints=cons, seed=0
@@ -78,7 +90,6 @@ def _de(problem, sign, f, g, lbg, ubg, n):
         objective=float(f(r.x)[0]),
         z=r.x.tolist(),
         evals=f.n + g.n - 1,
-        wall_s=time.perf_counter() - t0,
         violation=_violation(g(r.x), lbg, ubg),
         message=str(r.message),
     )
@@ -92,7 +103,6 @@ def _nm(problem, sign, f, g, lbg, ubg, n, z0):
         return sign * f(z)[0] / abs(f0) + PENALTY * float(np.sum(np.square(v)))
 
     f0 = f(z0)[0] or 1.0
-    t0 = time.perf_counter()
     r = minimize(
         pen,
         z0,
@@ -104,7 +114,6 @@ def _nm(problem, sign, f, g, lbg, ubg, n, z0):
         objective=float(f(r.x)[0]),
         z=r.x.tolist(),
         evals=f.n + g.n - 2,
-        wall_s=time.perf_counter() - t0,
         violation=_violation(g(r.x), lbg, ubg),
         message=str(r.message),
     )
@@ -118,13 +127,11 @@ def bench(name):
     _, lbg, ubg = problem.nlp()
     n = len(spec.design)
     out = dict(problem=name, spec=PROBLEMS[name], free=list(spec.free))
-    out["ipopt"] = _ipopt(problem, z0)
-    out["differential_evolution"] = _de(
-        problem, problem.sign, Counted(f_fun), Counted(g_fun), lbg, ubg, n
-    )
-    out["nelder_mead"] = _nm(
-        problem, problem.sign, Counted(f_fun), Counted(g_fun), lbg, ubg, n, z0
-    )
+    out["ipopt"] = _timed(lambda: _ipopt(problem, z0))
+    f, g = Counted(f_fun), Counted(g_fun)
+    out["differential_evolution"] = _timed(lambda: _de(problem, problem.sign, f, g, lbg, ubg, n))
+    f, g = Counted(f_fun), Counted(g_fun)
+    out["nelder_mead"] = _timed(lambda: _nm(problem, problem.sign, f, g, lbg, ubg, n, z0))
     ref = out["ipopt"]["objective"]
     for k in ("differential_evolution", "nelder_mead"):
         r = out[k]
@@ -133,6 +140,7 @@ def bench(name):
         )
         r["objective_rel_diff"] = (r["objective"] - ref) / abs(ref)
         r["wall_ratio"] = r["wall_s"] / out["ipopt"]["wall_s"]
+        r["cpu_ratio"] = r["cpu_s"] / out["ipopt"]["cpu_s"]
         r["evals_ratio"] = r["evals"] / out["ipopt"]["evals"]
     out["meets_target"] = bool(
         min(out[k]["wall_ratio"] for k in ("differential_evolution", "nelder_mead"))
