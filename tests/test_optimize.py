@@ -61,7 +61,8 @@ def test_the_issue_spec_loads():
         (dict(optimize=dict(algo="x")), r"\[optimize\]: unknown key.*algo"),
         (dict(optimize=dict(objective="nope")), "unknown metric 'nope'"),
         (dict(optimize=dict(objective="back_travel")), "back_travel.*no smooth formulation"),
-        (dict(optimize=dict(objective="gm_db")), "gm_db is a constraint"),
+        (dict(optimize=dict(objective="gm_db")), "gm_db is a constraint only"),
+        (dict(optimize=dict(objective="settling_time")), "settling_time is a constraint"),
         (dict(optimize=dict(sense="up")), r"sense = 'up'"),
         (dict(optimize=dict(valve="C9")), "C9"),
         (dict(design=dict(kp={"range": [0.5, 2e3]})), r"\[design\] kp.range.*\[0, 1000\]"),
@@ -417,3 +418,37 @@ def test_cli_error_walk(tmp_path, capsys, kind, args, match):
     assert exc.value.code == 2 and len(err) == 1, err
     assert re.search(match, err[0]), err[0]
     assert not (tmp_path / "o").exists(), kind
+
+
+def test_plant_responses_hf_dae_and_a_moving_point():
+    """The same on HF (algebraic port pressures eliminated) at a hold and a moving point."""
+    from ehsvctl.linear.analysis import modal_response
+    from ehsvctl.optimize.plantdesign import parametric_responses
+    from ehsvctl.optimize.plantgraph import fixed_plants
+    from ehsvctl.optimize.problem import Problem
+
+    env = dict(SMALL_ENV, velocity=[0.0, 0.05], position=[0.0])
+    spec = spec_from_dict(
+        _spec(
+            optimize=dict(valve="HF", objective="area"),
+            design=dict(area={"range": [5e-4, 1.2e-3]}),
+            envelope=env,
+        ),
+        where="t",
+    )
+    pr = Problem.__new__(Problem)
+    pr.spec, pr.z = spec, ca.MX.sym("z", 1)
+    pr.values = {"area": spec.design[0].from_unit(pr.z[0])}
+    Hx, Hp, omega = parametric_responses(pr)
+    F = ca.Function("F", [pr.z], [Hx.re, Hx.im, Hp.re, Hp.im])
+    area = 1.1e-3
+    a, b, c, d = (np.asarray(v) for v in F(spec.design[0].to_unit(area)))
+    pts, _ls = fixed_plants(spec, spec.params.replace(area=area))
+    assert len(pts) == 2 and pts[1].where["v"] == 0.05
+    for k, p in enumerate(pts):
+        np.testing.assert_allclose(
+            a[k] + 1j * b[k], modal_response(p.G[0, 0])(1j * omega), rtol=1e-6
+        )
+        np.testing.assert_allclose(
+            c[k] + 1j * d[k], modal_response(p.G[2, 0])(1j * omega), rtol=1e-6
+        )

@@ -27,6 +27,8 @@ __all__ = ["TRAJECTORY", "ENVELOPE", "DESIGN", "kind_of", "check_metric", "desig
 
 TRAJECTORY = ("track_nrmse", "x_max", "x_min", "v_max", "p12_max", "overshoot", "settling_time")
 ENVELOPE = ("gm_db", "pm_deg", "disk_margin", "bandwidth")
+#: constraint-only metrics (their smooth forms are conditions, not values)
+NOT_OBJECTIVES = (*ENVELOPE, "settling_time")
 #: derived design quantities (closed form in the parameters)
 DESIGN = {
     "stall_force": ("N", "A P12(x_SM, Q_J = 0, psr): the largest load held at rest"),
@@ -75,10 +77,11 @@ def check_metric(name: str, where: str, role: str = "objective") -> None:
     if not isinstance(name, str):
         raise TypeError(f"{where}: metric {name!r} must be a name")
     if name in TRAJECTORY or name in ENVELOPE or name in DESIGN:
-        if role == "objective" and name in ("gm_db", "pm_deg", "disk_margin"):
+        if role == "objective" and name in NOT_OBJECTIVES:
             raise ValueError(
-                f"{where}: {name} is a constraint (a margin holds or not); objectives: "
-                + ", ".join((*TRAJECTORY, "bandwidth", *DESIGN, "<parameter name>"))
+                f"{where}: {name} is a constraint only (a bound that holds or not, with no "
+                "smooth value); objectives: "
+                + ", ".join((*TRAJECTORY[:-1], *DESIGN, "<parameter name>"))
             )
         return
     if name in METRICS:
