@@ -128,7 +128,7 @@ def parametric_responses(problem):
         }
         for m in env.models
     }
-    pts = build_points(p0, env, plant, "viscous", None, vp)
+    pts = build_points(p0, env, plant, friction="viscous", valve_params=vp)
     lo = 0.02
     omega = np.union1d(
         default_grid([q.G for q in pts], n=N_FREQ, lo=lo, hi=3e4),

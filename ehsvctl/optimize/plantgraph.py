@@ -29,7 +29,9 @@ def fixed_plants(spec, params=None):
 
     params = params or spec.params
     plant = "compressible" if params.compressible else "rigid"
-    pts = build_points(params, spec.the_envelope(), plant, "viscous", None, spec.valve_params)
+    pts = build_points(
+        params, spec.the_envelope(), plant, friction="viscous", valve_params=spec.valve_params
+    )
     plants = [p.G for p in pts]
     omega = np.union1d(default_grid(plants), required_frequencies(spec))
     return pts, LoopSet(plants, omega)

@@ -76,7 +76,9 @@ def _envelope(spec, params, valve_params, controller) -> tuple[dict, list]:
     plant = "compressible" if params.compressible else "rigid"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # stick points are linearised viscous, as tune does
-        pts = build_points(params, spec.the_envelope(), plant, "viscous", None, valve_params)
+        pts = build_points(
+            params, spec.the_envelope(), plant, friction="viscous", valve_params=valve_params
+        )
         ctrl = Controller(**controller)
         omega = grid_for([p.G for p in pts])
         rows = [point_truth(p, ctrl, omega) for p in pts]
