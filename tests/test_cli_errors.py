@@ -544,8 +544,64 @@ WALK += [
     ),
 ]
 
+# -- optimize (ehsvctl optimize SPEC.toml --out OUT)
+WALK += [
+    (
+        "optimize",
+        "bad value",
+        ["optimize", "{opt}", "--out", "{tmp}/o", "--starts", "0"],
+        r"starts = 0",
+    ),
+    ("optimize", "missing file", ["optimize", "{missing}", "--out", "{tmp}/o"], r"not found"),
+    (
+        "optimize",
+        "not a directory",
+        ["optimize", "{opt}", "--out", "{file}/o"],
+        r"Not a directory: .*/o|afile/o exists and is not a directory|not a dir",
+    ),
+    (
+        "optimize",
+        "existing output",
+        ["optimize", "{opt}", "--out", "{full}"],
+        r"would overwrite .*optimum.*--force",
+    ),
+    ("optimize", "recursion", ["optimize", "{deep}", "--out", "{tmp}/o"], r"nested too deeply"),
+    ("optimize", "non-utf8", ["optimize", "{binary}", "--out", "{tmp}/o"], r"not UTF-8"),
+    (
+        "optimize",
+        "solver failure",
+        ["optimize", "{opt}", "--out", "{tmp}/o", "--no-progress"],
+        r"simulation failed: .*injected",
+        ("ehsvctl.optimize.api.solve_one", SimulationError("IPOPT's integrator: injected")),
+    ),
+    (
+        "optimize",
+        "budget",
+        ["optimize", "{opt}", "--out", "{tmp}/o", "--no-progress", "--max-time", "1e-9"],
+        r"budget --max-time=1e-09 s exceeded",
+    ),
+    (
+        "optimize",
+        "memory",
+        ["optimize", "{opt}", "--out", "{tmp}/o", "--no-progress"],
+        r"out of memory",
+        ("ehsvctl.optimize.api.solve_one", MemoryError()),
+    ),
+    (
+        "optimize",
+        "interrupt",
+        ["optimize", "{opt}", "--out", "{tmp}/o", "--no-progress"],
+        r"^ehsvctl: interrupted$",
+        ("ehsvctl.optimize.api.solve_one", KeyboardInterrupt()),
+    ),
+]
+
 #: kinds that cannot happen for a command, with the reason
 NOT_APPLICABLE = {
+    "optimize": {
+        "permission": "same output-set path as bench (ehsvctl.io)",
+        "directory in the way": "same output-set path as bench (ehsvctl.io)",
+    },
     "study": {
         "solver failure": "a failed run is a row with status 'failed' and the study goes on "
         "(tests/test_study.py)",
@@ -599,9 +655,25 @@ _OUTPUTS = {
     "report": ("report.html", "report.md"),
     "export": ("export.json", "scenario.csv", "eha.c", "eha.h"),
     "study": ("results.parquet", "study.json"),
+    "optimize": ("optimum.toml", "optimum.json"),
     "monitor": ("monitor.json", "report.md"),
     "fit": ("fit.json", "fit.png", "params.toml"),
 }
+
+OPTIMIZE = """[optimize]
+valve = "C5"
+objective = "track_nrmse"
+[design]
+kp = { range = [0.5, 10.0] }
+[constraints]
+gm_db = { min = 6.0 }
+pm_deg = { min = 45.0 }
+[scenario]
+t_end = 0.05
+com = [[0.0, 0.01]]
+load = [[0.0, 0.0]]
+psr = [[0.0, 20e6]]
+"""
 
 STUDY = """[study]
 method = "lhs"
@@ -628,12 +700,14 @@ def places(tmp_path):
     (tmp_path / "long.toml").write_text(LONG_SCENARIO)
     (tmp_path / "study.toml").write_text(STUDY)
     (tmp_path / "badstudy.toml").write_text(STUDY.replace("samples = 2", "samples = 0"))
+    (tmp_path / "opt.toml").write_text(OPTIMIZE)
     mapcsv = tmp_path / "map.csv"
     rows = (f"{x:g},0,2e7,{2e7 * x / 1.148e-4:g}" for x in (-5e-5, 0.0, 2e-5, 5e-5))
     mapcsv.write_text("xs,q,psr,p12\n" + "\n".join(rows) + "\n")
     return dict(
         study=str(tmp_path / "study.toml"),
         badstudy=str(tmp_path / "badstudy.toml"),
+        opt=str(tmp_path / "opt.toml"),
         mapcsv=str(mapcsv),
         tmp=str(tmp_path),
         file=str(tmp_path / "afile"),

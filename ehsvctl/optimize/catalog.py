@@ -23,7 +23,19 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-__all__ = ["TRAJECTORY", "ENVELOPE", "DESIGN", "kind_of", "check_metric", "design_fields", "unit"]
+__all__ = [
+    "CONTROLLER",
+    "TRAJECTORY",
+    "ENVELOPE",
+    "DESIGN",
+    "kind_of",
+    "check_metric",
+    "design_fields",
+    "unit",
+]
+
+#: the controller's fields: free without rebuilding a plant
+CONTROLLER = ("kp", "k_pf", "w_pf")
 
 TRAJECTORY = ("track_nrmse", "x_max", "x_min", "v_max", "p12_max", "overshoot", "settling_time")
 ENVELOPE = ("gm_db", "pm_deg", "disk_margin", "bandwidth")

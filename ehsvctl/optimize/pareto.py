@@ -30,9 +30,9 @@ def _dominated(a, b, senses) -> bool:
 
 def pareto(spec, budget, workers=None, progress=False) -> OptimizeResult:
     """The front of ``spec``'s two objectives (see the module docstring)."""
-    from .api import solve_one
     from .problem import Problem
     from .recheck import recheck
+    from .single import solve_one
 
     end1 = solve_one(spec, budget, k=0, workers=workers, progress=progress)
     plants = getattr(end1.problem, "_loops", None)

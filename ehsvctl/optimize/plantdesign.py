@@ -108,11 +108,11 @@ def parametric_responses(problem):
     from ..linear.flags import STICK
     from ..linear.structured import default_grid
     from ..linear.trim import trim
-    from .plantgraph import required_frequencies
-    from .problem import CONTROLLER
+    from .catalog import CONTROLLER
+    from .spec import required_frequencies
 
     spec = problem.spec
-    from .driver import start_points
+    from .starts import start_points
 
     z0 = start_points(spec, 1)[0]
     start = {d.name: float(d.from_unit(float(u))) for d, u in zip(spec.design, z0, strict=True)}

@@ -13,12 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["fixed_plants", "plant_responses"]
+from .spec import required_frequencies
 
-
-def required_frequencies(spec) -> list[float]:
-    """Frequencies the grid must hold exactly: every bandwidth bound [rad/s]."""
-    return [b.lo for b in spec.constraints if b.metric == "bandwidth" and b.lo is not None]
+__all__ = ["fixed_plants", "plant_responses", "required_frequencies"]
 
 
 def fixed_plants(spec, params=None):
@@ -39,7 +36,7 @@ def fixed_plants(spec, params=None):
 
 def plant_responses(problem, given=None):
     """``(Hx, Hp, omega)``: the envelope plants' responses for ``problem``'s design."""
-    from .problem import CONTROLLER
+    from .catalog import CONTROLLER
 
     spec = problem.spec
     if set(spec.free) <= set(CONTROLLER):

@@ -19,13 +19,12 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .catalog import DESIGN, kind_of
+from .catalog import CONTROLLER, DESIGN, kind_of  # CONTROLLER: public here too
 from .spec import Bound, OptimizeSpec
 
 __all__ = ["Problem", "CONTROLLER"]
 
 #: the controller's fields: a design free in these alone keeps the plants fixed
-CONTROLLER = ("kp", "k_pf", "w_pf")
 #: placeholder pressure-feedback gain of the simulated model while k_pf is free and
 #: 0 in [eha] (the filter state must exist; the value itself is the free symbol's)
 _PF_NOMINAL = 1e-12

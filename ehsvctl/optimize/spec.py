@@ -333,3 +333,8 @@ def spec_from_dict(data: dict[str, Any], where: str = "spec") -> OptimizeSpec:
         source=where,
         **kw,
     )
+
+
+def required_frequencies(spec) -> list[float]:
+    """Frequencies the grid must hold exactly: every bandwidth bound [rad/s]."""
+    return [b.lo for b in spec.constraints if b.metric == "bandwidth" and b.lo is not None]
