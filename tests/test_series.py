@@ -172,7 +172,8 @@ def test_csv_loads_measured_inputs(tmp_path):
     "text, words",
     [
         ("t,com,load\n0,0,0\n0.1,0,0\n", r"missing column\(s\) psr; required: t \[s\], com \[m\]"),
-        ("t,com,load,psr\n0,0,0,2e7\n0.1,0,0,2e7\n0.1,0,0,2e7\n", "line 4: column t does not"),
+        ("t,com,load,psr\n0,0,0,2e7\n0.2,0,0,2e7\n0.1,0,0,2e7\n", "line 4: column t decreases"),
+        ("t,com,load,psr\n0,0,0,2e7\n0.1,0,0,2e7\n0.1,0,0,2e7\n0.1,0,0,2e7\n", "three times"),
         ("t,com,load,psr\n0,0,0,2e7\n0.1,0,nan,2e7\n0.2,0,0,2e7\n", "line 3: column load is nan"),
         ("t,com,load,psr\n0,0,0,2e7\n0.1,0,,2e7\n", "line 3: column load is empty"),
         ("t,com,load,psr\n0,0,0,20\n0.1,0,0,12\n", "column psr peaks at 20 Pa.*MPa or bar"),

@@ -6,8 +6,13 @@ time-series data of :func:`ehsvctl.fit` (plus ``x``, and optionally ``xs``,
 other than the SI one is refused.  Lines starting with ``#`` are comments.
 Every problem raises a ValueError that names the file, the column and the
 line: a missing column, a cell that is not a number, a NaN or empty cell,
-time that does not increase, and values whose size says they are in other
-units (P_SR in MPa or bar, positions in mm).
+time that decreases (a time given twice is a jump of the inputs), and values
+whose size says they are in other units (P_SR in MPa or bar, positions in mm).
+
+A tidy file of several models (a ``model`` column, as ehsvctl's own
+``trajectories.csv`` and ``map.csv``) is read one model at a time: name it
+with ``model=``; a file holding several models without it is refused (their
+rows are never pooled).
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ COLUMN_UNITS = {
     "p12": "Pa",
     "v": "m/s",
     "q": "m^3/s",
+    "model": "-",
 }
 
 #: Magnitudes outside which a column is taken to be in other units (SI
@@ -92,7 +98,11 @@ def header_names(path: str | Path) -> list[str]:
 
 
 def read_series(
-    path: str | Path, required=("t",), optional=(), shift_time: bool = True
+    path: str | Path,
+    required=("t",),
+    optional=(),
+    shift_time: bool = True,
+    model: str | None = None,
 ) -> dict[str, np.ndarray]:
     """Columns ``required`` (and those of ``optional`` present) of a CSV, SI floats.
 
@@ -103,6 +113,9 @@ def read_series(
         Column names; other columns are ignored.
     shift_time : bool
         Shift ``t`` so that the first row is t = 0.
+    model : str, optional
+        Keep the rows whose ``model`` column is this name (needed when the
+        file holds several models).
 
     Returns
     -------
@@ -112,8 +125,9 @@ def read_series(
     Raises
     ------
     ValueError
-        Missing file or columns, non-numeric or NaN cells, time not strictly
-        increasing, implausible units (each naming column and line).
+        Missing file or columns, non-numeric or NaN cells, time decreasing or
+        given three times, implausible units (each naming column and line),
+        several models without ``model``.
     """
     path = Path(path)
     if not path.is_file():
@@ -131,15 +145,24 @@ def read_series(
             f"{path}: missing column(s) {', '.join(missing)}; required: {units} "
             f"(found: {', '.join(names)})"
         )
-    cols = [c for c in (*required, *optional) if c in names]
+    cols = [c for c in (*required, *optional) if c in names and c != "model"]
     idx = {c: names.index(c) for c in cols}
     data: dict[str, list[float]] = {c: [] for c in cols}
     lines = []
+    if model is not None and "model" not in names:
+        raise ValueError(f"{path}: model={model!r} given but the file has no model column")
+    im = names.index("model") if "model" in names else None
+    seen: dict[str, None] = {}
     for lineno, cells in rows:
         if len(cells) != len(names):
             raise ValueError(
                 f"{path} line {lineno}: {len(cells)} cells, the header has {len(names)}"
             )
+        if im is not None:
+            name = cells[im].strip()
+            seen[name] = None
+            if model is not None and name != model:
+                continue
         for c in cols:
             cell = cells[idx[c]].strip()
             if not cell:
@@ -160,6 +183,15 @@ def read_series(
                 )
             data[c].append(v)
         lines.append(lineno)
+    if model is not None and model not in seen:
+        raise ValueError(
+            f"{path}: no rows of model {model!r}; the file holds {', '.join(seen) or 'none'}"
+        )
+    if model is None and len(seen) > 1:
+        raise ValueError(
+            f"{path} holds {len(seen)} models ({', '.join(seen)}); choose one with "
+            "model=NAME (CLI: --model NAME): their rows are not pooled"
+        )
     if len(lines) < 2:
         raise ValueError(f"{path}: {len(lines)} data row(s); a series needs at least 2")
     out = {c: np.array(v) for c, v in data.items()}
@@ -173,12 +205,21 @@ def read_series(
 def _check(path, d):
     lines = d["lines"]
     if "t" in d:
-        bad = np.flatnonzero(np.diff(d["t"]) <= 0)
+        dt = np.diff(d["t"])
+        bad = np.flatnonzero(dt < 0)
         if bad.size:
             k = int(bad[0]) + 1
             raise ValueError(
-                f"{path} line {lines[k]}: column t does not increase "
-                f"({d['t'][k]:g} s after {d['t'][k - 1]:g} s); allowed: strictly increasing"
+                f"{path} line {lines[k]}: column t decreases "
+                f"({d['t'][k]:g} s after {d['t'][k - 1]:g} s); allowed: increasing "
+                "(a time given twice is a jump of the inputs)"
+            )
+        bad = np.flatnonzero((dt[1:] == 0) & (dt[:-1] == 0))
+        if bad.size:
+            k = int(bad[0]) + 2
+            raise ValueError(
+                f"{path} line {lines[k]}: t = {d['t'][k]:g} s is given three times; "
+                "a jump is one time given twice"
             )
     if "psr" in d:
         p = d["psr"]

@@ -14,13 +14,16 @@ the predicted data and ``dy/dp``, as one CasADi Function each:
 
 from __future__ import annotations
 
+import itertools
+from dataclasses import dataclass
+
 import casadi as ca
 import numpy as np
 
 from ..eha import EHA
 from ..eha import integrators as ig
 from ..eha.parametric import ParametricEHA, _law_view
-from ..eha.runner import _plan
+from ..eha.runner import _NAMES, _ramp
 
 __all__ = ["MapModel", "SeriesModel"]
 
@@ -64,6 +67,34 @@ def _outputs_at(names, m):
     return ca.Function("meas", [m.x, m.u, m.p], [y])
 
 
+@dataclass(frozen=True)
+class _SeriesPlan:
+    grid: np.ndarray
+    segments: tuple  # (start, relative times, inputs, n kept, ramp) as runner._plan's
+    U: np.ndarray  # inputs on the grid columns
+
+
+def _segments(scenario, times) -> _SeriesPlan:
+    """:func:`ehsvctl.eha.runner._plan` on an explicit grid: ``times`` plus the
+    scenario's switches and knots (so held inputs need not sample uniformly)."""
+    t_end = float(times[-1])
+    sw = [t for t in (*scenario.switch_times, *scenario.knots) if t < t_end]
+    grid = np.unique(np.concatenate([np.asarray(times, dtype=float), sw]))
+    grid = grid[np.concatenate([[True], np.diff(grid) > 1e-12])]
+    bounds = [0.0, *[t for t in scenario.switch_times if t < t_end], t_end]
+    segs, cols = [], []
+    for k, (a, b) in enumerate(itertools.pairwise(bounds)):
+        rel = np.round(grid[(grid > a - 1e-12) & (grid <= b + 1e-12)] - a, 12)
+        ins = scenario.inputs_at(0.5 * (a + b))
+        u = np.array([float(ins[n]) for n in _NAMES])
+        keep = len(rel) if k == len(bounds) - 2 else len(rel) - 1
+        ramp = _ramp(scenario, a, rel)
+        segs.append((a, rel, u, keep, ramp))
+        at = scenario.inputs_at(a + rel[:keep])
+        cols.append(np.array([at[n] for n in _NAMES], dtype=float).reshape(3, keep))
+    return _SeriesPlan(grid, tuple(segs), np.hstack(cols))
+
+
 class SeriesModel:
     """The actuator's signals ``signals`` on ``data.t`` and their sensitivities.
 
@@ -80,10 +111,10 @@ class SeriesModel:
         m = self.pm.dae("closed", ca.SX)
         point = self.pm.at()
         sc = data.scenario
-        t_end = float(data.t[-1])
-        plan = _plan(sc, t_end, t_end)  # the grid is the data's times (knots) and switches
-        idx = np.searchsorted(plan.grid, data.t - 1e-9)
-        if not np.allclose(plan.grid[np.minimum(idx, len(plan.grid) - 1)], data.t, atol=1e-9):
+        t_obs = data.t_obs
+        plan = _segments(sc, t_obs)  # the grid: the data's times and the switches
+        idx = np.searchsorted(plan.grid, t_obs - 1e-9)
+        if not np.allclose(plan.grid[np.minimum(idx, len(plan.grid) - 1)], t_obs, atol=1e-9):
             raise ValueError("internal error: data times are not on the integration grid")
         opts = dict(rtol=rtol, atol=atol, max_num_steps=20000, jit=False, solver="cvodes")
         # the second-order correction of the augmented (sensitivity) Jacobian cost
@@ -114,7 +145,7 @@ class SeriesModel:
         Y = meas(Xall, U, ca.repmat(Pm, 1, Xall.shape[1]))[:, idx]
         yv = ca.vec(Y.T)  # signal by signal
         self._f = ca.Function("series", [P], [yv, ca.jacobian(yv, P)])
-        self.n = len(data.t)
+        self.n = len(t_obs)
         stroke = max(abs(point.params.x_min), abs(point.params.x_max))
         # start: the first measured sample; bounds: the stroke; scale: the stroke
         self.nuisance = {"x0": (float(sc.x0), point.params.x_min, point.params.x_max, stroke)}

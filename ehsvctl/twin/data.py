@@ -7,6 +7,12 @@ Two kinds, told apart by their columns:
 * a **time series** of the actuator: ``t, com, load, psr, x`` [s, m, N, Pa,
   m], optionally ``xs`` and ``p12``, from a CSV or a simulation result.
 
+A series' inputs are reconstructed between samples per signal, as they were
+measured: ``"linear"`` (the default: an analogue signal sampled) or
+``"hold"`` (zero-order hold: a digital command, a stepped load); a time stamp
+given twice is a jump from the first row's inputs to the second's (the second
+row's measured signals are the observation there, the right limit).
+
 CSV files are read by :func:`ehsvctl.eha.series_csv.read_series`, whose errors
 name the file, the column and the line.
 """
@@ -30,10 +36,30 @@ if TYPE_CHECKING:
     from ..eha import SimResult
     from ..valves import ValveLaw
 
-__all__ = ["MapData", "SeriesData", "load_data", "SERIES_SIGNALS"]
+__all__ = ["MapData", "SeriesData", "load_data", "SERIES_SIGNALS", "INPUTS", "parse_hold"]
 
 #: Measured signals a time series may carry, beside its inputs.
 SERIES_SIGNALS = ("x", "xs", "p12")
+#: A series' inputs (each reconstructed by ``"linear"`` or ``"hold"``).
+INPUTS = ("com", "load", "psr")
+
+
+def parse_hold(hold) -> tuple[str, ...]:
+    """The inputs to hold: None/empty (none), ``"all"``, ``"com,load"`` or a sequence."""
+    if hold is None:
+        return ()
+    if isinstance(hold, str):
+        hold = INPUTS if hold.strip() == "all" else [h for h in hold.split(",") if h.strip()]
+    try:
+        names = tuple(str(h).strip() for h in hold)
+    except TypeError:
+        raise TypeError(f"hold must be a list of input names, got {hold!r}") from None
+    bad = [h for h in names if h not in INPUTS]
+    if bad:
+        raise ValueError(
+            f"hold names unknown input(s) {', '.join(bad)}; allowed: {', '.join(INPUTS)} or 'all'"
+        )
+    return tuple(n for n in INPUTS if n in names)
 _MAP_COLUMNS = ("xs", "q", "psr", "p12")
 
 
@@ -120,8 +146,9 @@ class MapData:
         return cls(X, law.flow(X, R * P, P), P, R * P, source=f"load-flow {law.name}")
 
     @classmethod
-    def from_csv(cls, path: str | Path) -> MapData:
-        d = read_series(path, required=_MAP_COLUMNS, shift_time=False)
+    def from_csv(cls, path: str | Path, model: str | None = None) -> MapData:
+        """``xs, q, psr, p12`` (SI); ``model`` picks one model of a tidy file."""
+        d = read_series(path, required=_MAP_COLUMNS, shift_time=False, model=model)
         return cls(d["xs"], d["q"], d["psr"], d["p12"], source=str(path))
 
     def to_pandas(self) -> pd.DataFrame:
@@ -135,8 +162,11 @@ class SeriesData:
     """A measured actuator time series: inputs and the measured signals (SI).
 
     ``signals`` maps ``"x"`` (required) and optionally ``"xs"``, ``"p12"`` to
-    arrays on ``t``.  :attr:`scenario` replays the inputs (linear between
-    samples, starting at rest at the first measured x).
+    arrays on ``t``.  :attr:`scenario` replays the inputs, starting at rest at
+    the first measured x: the inputs named in ``hold`` by zero-order hold, the
+    others linear between samples.  ``t`` may give a time twice (a jump of the
+    inputs); :attr:`obs` marks the rows that are observations (the last row of
+    each time).
     """
 
     t: np.ndarray
@@ -145,13 +175,24 @@ class SeriesData:
     psr: np.ndarray
     signals: dict = field(default_factory=dict)
     source: str = ""
+    hold: tuple[str, ...] | str | None = ()
 
     kind = "series"
 
     def __post_init__(self):
+        object.__setattr__(self, "hold", parse_hold(self.hold))
         t = np.asarray(self.t, dtype=float)
-        if t.ndim != 1 or t.size < 3 or not np.all(np.diff(t) > 0) or t[0] != 0.0:
+        dt = np.diff(t) if t.ndim == 1 else np.zeros(0)
+        if t.ndim != 1 or t.size < 3 or np.any(dt < 0) or t[0] != 0.0:
             raise ValueError("series data: t must start at 0 s and increase (>= 3 samples)")
+        if np.any((dt[1:] == 0) & (dt[:-1] == 0)):
+            k = int(np.argmax((dt[1:] == 0) & (dt[:-1] == 0))) + 2
+            raise ValueError(
+                f"series data: t = {t[k]:g} s is given three times (row {k}); "
+                "a jump is one time given twice"
+            )
+        if np.unique(t).size < 3:
+            raise ValueError("series data: t must hold at least 3 distinct times")
         for c in ("com", "load", "psr"):
             a = np.broadcast_to(np.asarray(getattr(self, c), dtype=float), t.shape)
             if not np.all(np.isfinite(a)):
@@ -173,24 +214,73 @@ class SeriesData:
         object.__setattr__(self, "signals", sig)
 
     def __len__(self):
-        return self.t.size
+        return int(np.count_nonzero(self.obs))
+
+    @property
+    def obs(self) -> np.ndarray:
+        """Rows that are observations: every row but the first of a repeated time."""
+        return np.append(np.diff(self.t) > 0, True)
+
+    @property
+    def t_obs(self) -> np.ndarray:
+        """The observation times (distinct)."""
+        return self.t[self.obs]
+
+    @property
+    def measured(self) -> dict[str, np.ndarray]:
+        """The measured signals at :attr:`t_obs`."""
+        keep = self.obs
+        return {n: a[keep] for n, a in self.signals.items()}
+
+    @property
+    def interp(self) -> dict[str, str]:
+        """``{"com", "load", "psr"} -> "hold" or "linear"``."""
+        return {n: "hold" if n in self.hold else "linear" for n in INPUTS}
 
     @property
     def scenario(self) -> Scenario:
-        return Scenario.from_series(
-            self.t, self.com, self.load, self.psr, x0=float(self.signals["x"][0])
+        t = self.t
+        lines, modes = {}, {}
+        for n in INPUTS:
+            v = getattr(self, n)
+            if n in self.hold:
+                # zero-order hold: a step where the value changes (the later row of
+                # a repeated time wins; unchanged samples add no restarts)
+                last = np.append(np.diff(t) > 0, True)
+                tt, vv = t[last], v[last]
+                ch = np.concatenate([[True], np.diff(vv) != 0])
+                lines[n], modes[n] = tuple(zip(tt[ch].tolist(), vv[ch].tolist(), strict=True)), "step"
+            else:
+                lines[n] = tuple(zip(t.tolist(), v.tolist(), strict=True))
+                modes[n] = "linear"
+        return Scenario(
+            **lines, t_end=float(t[-1]), x0=float(self.signals["x"][0]), interp=modes
         )
 
     @classmethod
-    def from_csv(cls, path: str | Path) -> SeriesData:
-        """``t, com, load, psr, x`` (and optionally ``xs``, ``p12``), SI."""
-        d = read_series(path, required=("t", "com", "load", "psr", "x"), optional=("xs", "p12"))
+    def from_csv(
+        cls, path: str | Path, hold: Sequence[str] | str | None = (), model: str | None = None
+    ) -> SeriesData:
+        """``t, com, load, psr, x`` (and optionally ``xs``, ``p12``), SI.
+
+        ``hold``: the inputs to replay by zero-order hold.  ``model``: the
+        rows of one model of a tidy multi-model file (a ``model`` column, as
+        ehsvctl's ``trajectories.csv``).
+        """
+        d = read_series(
+            path, required=("t", "com", "load", "psr", "x"), optional=("xs", "p12"), model=model
+        )
         sig = {n: d[n] for n in SERIES_SIGNALS if n in d}
-        return cls(d["t"], d["com"], d["load"], d["psr"], sig, source=str(path))
+        return cls(d["t"], d["com"], d["load"], d["psr"], sig, source=str(path), hold=hold)
 
     @classmethod
     def from_result(
-        cls, res: SimResult, signals: Sequence[str] = ("x",), noise: float = 0.0, seed: int = 0
+        cls,
+        res: SimResult,
+        signals: Sequence[str] = ("x",),
+        noise: float = 0.0,
+        seed: int = 0,
+        hold: Sequence[str] | str | None = (),
     ) -> SeriesData:
         """Data from a :class:`~ehsvctl.SimResult` (e.g. HF), with optional noise.
 
@@ -202,7 +292,10 @@ class SeriesData:
         for n in signals:
             y = np.asarray(res[n], dtype=float)
             sig[n] = y + noise * np.max(np.abs(y)) * rng.standard_normal(y.shape)
-        return cls(res.t, res["com"], res["load"], res["psr"], sig, source=f"model {res.model}")
+        return cls(
+            res.t, res["com"], res["load"], res["psr"], sig, source=f"model {res.model}",
+            hold=hold,
+        )
 
     def to_pandas(self) -> pd.DataFrame:
         import pandas as pd
@@ -212,16 +305,59 @@ class SeriesData:
         return pd.DataFrame(cols)
 
 
-def load_data(path: str | Path) -> MapData | SeriesData:
-    """A CSV as series data (it has a ``t`` column) or map data (``xs, q, psr, p12``)."""
+def load_data(
+    path: str | Path, model: str | None = None, hold: Sequence[str] | str | None = ()
+) -> MapData | SeriesData:
+    """A CSV as series data (it has a ``t`` column) or map data (``xs, q, psr, p12``).
+
+    ``model`` picks one model's rows of a tidy multi-model file (needed when
+    it holds several); ``hold`` the series inputs replayed by zero-order hold.
+    """
     from ..eha.series_csv import header_names
 
     names = header_names(path)
     if "t" in names:
-        return SeriesData.from_csv(path)
+        return SeriesData.from_csv(path, hold=hold, model=model)
     if "q" in names or "p12" in names:
-        return MapData.from_csv(path)
+        return MapData.from_csv(path, model=model)
     raise ValueError(
         f"{path}: neither a time series (t, com, load, psr, x) nor a valve map "
         f"(xs, q, psr, p12); columns found: {', '.join(names) or 'none'}"
     )
+
+
+def smeared_steps(data: SeriesData, tau: float, label: str = "") -> list[str]:
+    """Warnings for linear inputs that step within one sampling interval comparable
+    with the fastest dynamics ``tau`` [s]: their replay as a ramp biases a fit.
+
+    A step is a change of at least 10 % of the signal's range over one interval,
+    over 4x the changes of the intervals beside it; the interval is comparable
+    when it exceeds ``tau / 10`` (the ramp moves the step's centre by h / 2).
+    """
+    out = []
+    t = data.t
+    h = np.diff(t)
+    for n in INPUTS:
+        if n in data.hold:
+            continue
+        v = getattr(data, n)
+        span = float(np.ptp(v))
+        if span <= 0 or v.size < 3:
+            continue
+        dv = np.abs(np.diff(v))
+        side = np.maximum(np.append(dv[1:], 0.0), np.insert(dv[:-1], 0, 0.0))
+        step = (h > 0) & (dv >= 0.1 * span) & (dv > 4.0 * side) & (h > 0.1 * tau)
+        if np.any(step):
+            k = np.flatnonzero(step)
+            out.append(
+                f"input {n} steps by up to {dv[k].max():.3g} {_UNIT[n]} within one sampling "
+                f"interval ({k.size} time(s), first over t = {t[k[0]]:.6g}-{t[k[0] + 1]:.6g} s, "
+                f"interval {h[k].max() * 1e3:.3g} ms) and is replayed as a ramp over it, comparable with "
+                f"the fastest dynamics{label} ({tau * 1e3:.3g} ms): the ramp biases the fit. If "
+                f"{n} was held between samples, use hold=[{n!r}] (--hold {n}), or give the "
+                "step's time twice in the file (a jump)"
+            )
+    return out
+
+
+_UNIT = {"com": "m", "load": "N", "psr": "Pa"}

@@ -31,12 +31,12 @@ from ..eha import EHA, EHAParams
 from ..metrics import nrmse
 from ..valves import ValveLaw
 from ..valves import valve as make_valve
-from .data import MapData, SeriesData
+from .data import MapData, SeriesData, smeared_steps
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["Calibration", "fit", "IdentifiabilityWarning", "CORRELATION_LIMIT"]
+__all__ = ["Calibration", "fit", "IdentifiabilityWarning", "DataWarning", "CORRELATION_LIMIT"]
 
 #: Absolute correlation above which a pair of parameters is reported as poorly separable.
 CORRELATION_LIMIT = 0.95
@@ -44,6 +44,11 @@ CORRELATION_LIMIT = 0.95
 
 class IdentifiabilityWarning(UserWarning):
     """The data do not determine the fitted parameters well."""
+
+
+class DataWarning(UserWarning):
+    """The data are usable but suspect: an input step smeared by its replay, a
+    value outside the simulated envelope."""
 
 
 def _field(params, name):
@@ -88,6 +93,10 @@ class Calibration:
     signals : sequence of str, optional
         Measured series to fit (default: every one the data carry, of
         ``x``, ``xs``, ``p12``).
+    hold : sequence of str or str, optional
+        Time series: the inputs (``com``, ``load``, ``psr``, or ``"all"``) to
+        replay by zero-order hold, the others linear between samples
+        (default: the data's own setting, linear unless built with ``hold``).
     space : {"p12", "flow"}
         For map data: residuals of P12 at the given flows (default), or of
         the flow at the given pressures (the law's flow form).
@@ -125,6 +134,7 @@ class Calibration:
         bounds: Mapping[str, tuple[float, float]] | None = None,
         eha: EHAParams | None = None,
         signals: Sequence[str] | None = None,
+        hold: Sequence[str] | str | None = None,
         space: str = "p12",
         max_nfev: int = 50,
         max_wall_time: float | None = None,
@@ -135,6 +145,7 @@ class Calibration:
         self.bounds = dict(bounds or {})
         self.eha = eha
         self.signals = signals
+        self.hold = hold
         self.space = space
         self.max_nfev = max_nfev
         self.max_wall_time = max_wall_time
@@ -194,7 +205,7 @@ class Calibration:
                 f"signals {', '.join(bad)} not in the data ({', '.join(data.signals)})"
             )
         series = SeriesModel(EHA(law, params=eha_p), self.params, data, sig)
-        return series, {s: data.signals[s] for s in sig}
+        return series, {s: data.measured[s] for s in sig}
 
     # -- fit --------------------------------------------------------------------------
     def fit(self, data: MapData | SeriesData) -> Calibration:
@@ -222,6 +233,12 @@ class Calibration:
         from scipy.stats import t as student
 
         law, eha_p, p0, lohi = self._setup(data)
+        data_warn: list[str] = []
+        if isinstance(data, SeriesData):
+            if self.hold is not None:
+                data = dataclasses.replace(data, hold=self.hold)
+            tau = min(eha_p.tau_tm, 1.0 / eha_p.wn_sv)
+            data_warn = smeared_steps(data, tau, " (tau_tm, 1/wn_sv)")
         model, meas = self._model(law, eha_p, data)
         spans = {}
         for s, y in meas.items():
@@ -311,9 +328,12 @@ class Calibration:
         ehap = {nm: v for nm, v in self.params_.items() if nm not in lawp}
         self.law_ = type(law)(law.params.replace(**lawp)) if lawp else law
         self.eha_params_ = eha_p.replace(**ehap) if ehap else eha_p
-        self.warnings_ = self._diagnose(p, lohi, rank, corr, scale)
-        for w in self.warnings_:
-            warnings.warn(w, IdentifiabilityWarning, stacklevel=2)
+        ident = self._diagnose(p, lohi, rank, corr, scale)
+        self.warnings_ = data_warn + ident
+        for w in data_warn:
+            warnings.warn(w, DataWarning, stacklevel=3)
+        for w in ident:
+            warnings.warn(w, IdentifiabilityWarning, stacklevel=3)
         return self
 
     def _diagnose(self, p, lohi, rank, corr, scale) -> list[str]:
@@ -346,7 +366,8 @@ class Calibration:
         return dict(
             law=self.law_.name,
             data=dict(kind=self.data_.kind, source=self.data_.source, n_obs=self.n_obs_,
-                      space=self.space if self.data_.kind == "map" else None),
+                      space=self.space if self.data_.kind == "map" else None,
+                      inputs=self.data_.interp if self.data_.kind == "series" else None),
             params=self.params_,
             ci=self.ci_,
             stderr=self.stderr_,
@@ -409,5 +430,5 @@ def fit(
     if not isinstance(data, (MapData, SeriesData)):
         from .data import load_data
 
-        data = load_data(data)
+        data = load_data(data, model=kwargs.pop("model", None))
     return Calibration(law, params, **kwargs).fit(data)
