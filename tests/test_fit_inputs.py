@@ -106,7 +106,8 @@ def test_hold_from_a_config_file(run, tmp_path):
     _write(tmp_path / "s.csv", _rows(run))
     cfg = tmp_path / "fit.toml"
     cfg.write_text(
-        f'[fit]\ndata = "{tmp_path / "s.csv"}"\nparams = ["gpq", "clk"]\nhold = ["com", "load", "psr"]\n'
+        f'[fit]\ndata = "{tmp_path / "s.csv"}"\nparams = ["gpq", "clk"]\n'
+        'hold = ["com", "load", "psr"]\n'
     )
     out = tmp_path / "o"
     with pytest.raises(SystemExit) as e:
@@ -149,4 +150,6 @@ def test_smooth_fast_inputs_do_not_warn():
     step = SeriesData(t, np.where(t >= 0.05, 0.01, 0.0), 0.0, 2e7, {"x": com})
     assert len(smeared_steps(step, 5e-4)) == 1
     assert smeared_steps(step, 2e-2) == []  # 1 ms is short against 20 ms dynamics
-    assert smeared_steps(SeriesData(step.t, step.com, 0.0, 2e7, {"x": com}, hold="com"), 5e-4) == []
+    assert (
+        smeared_steps(SeriesData(step.t, step.com, 0.0, 2e7, {"x": com}, hold="com"), 5e-4) == []
+    )

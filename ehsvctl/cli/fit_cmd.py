@@ -15,13 +15,13 @@ _NAMES = ("fit.json", "fit.png", "params.toml")
 _CONFIG_KEYS = ("data", "law", "params", "bounds", "eha", "signals", "hold", "model")
 
 
-def _names(value, key: str) -> str:
+def _names(value: Any, key: str) -> str:
     """A TOML list of names (or a comma-separated string) as the CLI's text."""
     if isinstance(value, str):
         return value
     if isinstance(value, list) and all(isinstance(v, str) for v in value):
         return ",".join(value)
-    raise ValueError(f"[fit] {key} = {value!r}: give a list of names, e.g. [\"com\", \"load\"]")
+    raise ValueError(f'[fit] {key} = {value!r}: give a list of names, e.g. ["com", "load"]')
 
 
 def _config(path: str) -> dict[str, Any]:
@@ -32,7 +32,8 @@ def _config(path: str) -> dict[str, Any]:
     unknown = sorted(set(table) - set(_CONFIG_KEYS))
     if unknown:
         raise ValueError(
-            f"{path}: unknown [fit] key(s) {', '.join(unknown)}; allowed: {', '.join(_CONFIG_KEYS)}"
+            f"{path}: unknown [fit] key(s) {', '.join(unknown)}; "
+            f"allowed: {', '.join(_CONFIG_KEYS)}"
         )
     out: dict[str, Any] = {}
     for k in ("data", "law", "eha", "model"):
@@ -153,14 +154,14 @@ def fit_cmd(
 
     from ..eha import EHAParams
     from ..twin import IdentifiabilityWarning, load_data
-    from ..twin.fit import DataWarning
     from ..twin import fit as run_fit
+    from ..twin.fit import DataWarning
     from ..valves import VALVE_MODELS
 
     cfg = _config(config_file) if config_file else {}
     data_file = data_file or cfg.get("data")
     if not data_file:
-        raise ValueError("no data: give --data FILE.csv (or data = \"FILE.csv\" in --config)")
+        raise ValueError('no data: give --data FILE.csv (or data = "FILE.csv" in --config)')
     law = law or cfg.get("law", "C5")
     names = names or cfg.get("params", "gpq,clk")
     hold = hold if hold is not None else cfg.get("hold")

@@ -22,7 +22,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -44,7 +44,7 @@ SERIES_SIGNALS = ("x", "xs", "p12")
 INPUTS = ("com", "load", "psr")
 
 
-def parse_hold(hold) -> tuple[str, ...]:
+def parse_hold(hold: Any) -> tuple[str, ...]:
     """The inputs to hold: None/empty (none), ``"all"``, ``"com,load"`` or a sequence."""
     if hold is None:
         return ()
@@ -60,6 +60,8 @@ def parse_hold(hold) -> tuple[str, ...]:
             f"hold names unknown input(s) {', '.join(bad)}; allowed: {', '.join(INPUTS)} or 'all'"
         )
     return tuple(n for n in INPUTS if n in names)
+
+
 _MAP_COLUMNS = ("xs", "q", "psr", "p12")
 
 
@@ -175,7 +177,7 @@ class SeriesData:
     psr: np.ndarray
     signals: dict = field(default_factory=dict)
     source: str = ""
-    hold: tuple[str, ...] | str | None = ()
+    hold: Sequence[str] | str | None = ()
 
     kind = "series"
 
@@ -233,29 +235,32 @@ class SeriesData:
         return {n: a[keep] for n, a in self.signals.items()}
 
     @property
+    def held(self) -> tuple[str, ...]:
+        """The inputs replayed by zero-order hold (``hold``, normalised)."""
+        return cast(tuple[str, ...], self.hold)
+
+    @property
     def interp(self) -> dict[str, str]:
         """``{"com", "load", "psr"} -> "hold" or "linear"``."""
-        return {n: "hold" if n in self.hold else "linear" for n in INPUTS}
+        return {n: "hold" if n in self.held else "linear" for n in INPUTS}
 
     @property
     def scenario(self) -> Scenario:
-        t = self.t
-        lines, modes = {}, {}
+        t, last = self.t, self.obs
+        lines: dict[str, tuple] = {}
         for n in INPUTS:
             v = getattr(self, n)
-            if n in self.hold:
+            if n in self.held:
                 # zero-order hold: a step where the value changes (the later row of
                 # a repeated time wins; unchanged samples add no restarts)
-                last = np.append(np.diff(t) > 0, True)
                 tt, vv = t[last], v[last]
                 ch = np.concatenate([[True], np.diff(vv) != 0])
-                lines[n], modes[n] = tuple(zip(tt[ch].tolist(), vv[ch].tolist(), strict=True)), "step"
+                lines[n] = tuple(zip(tt[ch].tolist(), vv[ch].tolist(), strict=True))
             else:
                 lines[n] = tuple(zip(t.tolist(), v.tolist(), strict=True))
-                modes[n] = "linear"
-        return Scenario(
-            **lines, t_end=float(t[-1]), x0=float(self.signals["x"][0]), interp=modes
-        )
+        modes = {n: "step" if n in self.held else "linear" for n in INPUTS}
+        x0 = float(self.signals["x"][0])
+        return Scenario(lines["com"], lines["load"], lines["psr"], float(t[-1]), x0, modes)
 
     @classmethod
     def from_csv(
@@ -293,7 +298,12 @@ class SeriesData:
             y = np.asarray(res[n], dtype=float)
             sig[n] = y + noise * np.max(np.abs(y)) * rng.standard_normal(y.shape)
         return cls(
-            res.t, res["com"], res["load"], res["psr"], sig, source=f"model {res.model}",
+            res.t,
+            res["com"],
+            res["load"],
+            res["psr"],
+            sig,
+            source=f"model {res.model}",
             hold=hold,
         )
 
@@ -338,7 +348,7 @@ def smeared_steps(data: SeriesData, tau: float, label: str = "") -> list[str]:
     t = data.t
     h = np.diff(t)
     for n in INPUTS:
-        if n in data.hold:
+        if n in data.held:
             continue
         v = getattr(data, n)
         span = float(np.ptp(v))
@@ -352,10 +362,10 @@ def smeared_steps(data: SeriesData, tau: float, label: str = "") -> list[str]:
             out.append(
                 f"input {n} steps by up to {dv[k].max():.3g} {_UNIT[n]} within one sampling "
                 f"interval ({k.size} time(s), first over t = {t[k[0]]:.6g}-{t[k[0] + 1]:.6g} s, "
-                f"interval {h[k].max() * 1e3:.3g} ms) and is replayed as a ramp over it, comparable with "
-                f"the fastest dynamics{label} ({tau * 1e3:.3g} ms): the ramp biases the fit. If "
-                f"{n} was held between samples, use hold=[{n!r}] (--hold {n}), or give the "
-                "step's time twice in the file (a jump)"
+                f"interval {h[k].max() * 1e3:.3g} ms) and is replayed as a ramp over it, "
+                f"comparable with the fastest dynamics{label} ({tau * 1e3:.3g} ms): the ramp "
+                f"biases the fit. If {n} was held between samples, use hold=[{n!r}] "
+                f"(--hold {n}), or give the step's time twice in the file (a jump)"
             )
     return out
 
