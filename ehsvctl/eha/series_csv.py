@@ -49,7 +49,11 @@ PLAUSIBLE = {
     "xs": (0.01, "mm or um"),
     "load": (1e7, "a wrong unit"),
     "p12": (1e9, "a wrong unit"),
+    "q": (0.01, "L/min (1 L/min = 1/60000 m^3/s)"),  # 600 L/min: no servovalve flows that
 }
+#: Largest |P12| [Pa] taken for a value in MPa or bar when P_SR is in Pa.
+_P12_TYPO = 1e3
+
 _PSR_MIN, _PSR_MAX = 1e5, 1e9
 
 
@@ -240,6 +244,14 @@ def _check(path, d):
             raise ValueError(
                 f"{path} line {lines[k]}: column psr = {p[k]:g} Pa exceeds "
                 f"{_PSR_MAX:g} Pa; give P_SR in Pa"
+            )
+    if "p12" in d and "psr" in d:
+        top = float(np.max(np.abs(d["p12"])))
+        if 0 < top < _P12_TYPO:
+            k = int(np.argmax(np.abs(d["p12"])))
+            raise ValueError(
+                f"{path} line {lines[k]}: column p12 peaks at {top:g} Pa while psr is "
+                f"{np.max(d['psr']):g} Pa: it looks like MPa or bar; give P12 in Pa"
             )
     for c, (limit, unit) in PLAUSIBLE.items():
         if c in d and np.max(np.abs(d[c])) > limit:

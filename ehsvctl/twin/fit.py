@@ -31,7 +31,7 @@ from ..eha import EHA, EHAParams
 from ..metrics import nrmse
 from ..valves import ValveLaw
 from ..valves import valve as make_valve
-from .data import MapData, SeriesData, smeared_steps
+from .data import MapData, SeriesData, check_map, check_series, smeared_steps
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -237,8 +237,11 @@ class Calibration:
         if isinstance(data, SeriesData):
             if self.hold is not None:
                 data = dataclasses.replace(data, hold=self.hold)
+            data_warn = check_series(data, EHA(law, params=eha_p))
             tau = min(eha_p.tau_tm, 1.0 / eha_p.wn_sv)
-            data_warn = smeared_steps(data, tau, " (tau_tm, 1/wn_sv)")
+            data_warn += smeared_steps(data, tau, " (tau_tm, 1/wn_sv)")
+        elif isinstance(data, MapData):
+            check_map(data, law)
         model, meas = self._model(law, eha_p, data)
         spans = {}
         for s, y in meas.items():
