@@ -67,6 +67,12 @@ def _outputs_at(names, m):
     return ca.Function("meas", [m.x, m.u, m.p], [y])
 
 
+#: Built series Functions by (actuator, free parameters, signals, inputs): a refit
+#: of the same inputs with other measurements reuses the graph.
+_CACHE: dict = {}
+_CACHE_SIZE = 4
+
+
 @dataclass(frozen=True)
 class _SeriesPlan:
     grid: np.ndarray
@@ -74,14 +80,16 @@ class _SeriesPlan:
     U: np.ndarray  # inputs on the grid columns
 
 
-def _segments(scenario, times) -> _SeriesPlan:
+def _segments(scenario, times, extra=()) -> _SeriesPlan:
     """:func:`ehsvctl.eha.runner._plan` on an explicit grid: ``times`` plus the
-    scenario's switches and knots (so held inputs need not sample uniformly)."""
+    scenario's switches and knots (so held inputs need not sample uniformly),
+    with segment boundaries also at the times ``extra`` (a fault's onset)."""
     t_end = float(times[-1])
-    sw = [t for t in (*scenario.switch_times, *scenario.knots) if t < t_end]
+    cuts = sorted({*scenario.switch_times, *(float(e) for e in extra if 0 < e < t_end)})
+    sw = [t for t in (*cuts, *scenario.knots) if t < t_end]
     grid = np.unique(np.concatenate([np.asarray(times, dtype=float), sw]))
     grid = grid[np.concatenate([[True], np.diff(grid) > 1e-12])]
-    bounds = [0.0, *[t for t in scenario.switch_times if t < t_end], t_end]
+    bounds = [0.0, *[t for t in cuts if t < t_end], t_end]
     segs, cols = [], []
     for k, (a, b) in enumerate(itertools.pairwise(bounds)):
         rel = np.round(grid[(grid > a - 1e-12) & (grid <= b + 1e-12)] - a, 12)
@@ -101,18 +109,40 @@ class SeriesModel:
     The parameter vector is the free parameters followed by the initial jack
     position x0 [m] (the actuator starts at rest there): a measured first
     sample carries the sensor's noise, so x0 is estimated with the rest.
+    With ``onset`` the free parameters act from that time on (before it they
+    keep ``eha``'s values: a fault) and only the samples from it on are output.
     """
 
-    def __init__(self, eha: EHA, names, data, signals, rtol=1e-7, atol=1e-9):
+    def __init__(self, eha: EHA, names, data, signals, rtol=1e-7, atol=1e-9, onset=None):
         if eha.implicit:
             raise ValueError(f"fitting time series needs an explicit valve law, not {eha.name}")
         self.names, self.signals = tuple(names), tuple(signals)
-        self.pm = ParametricEHA(eha, free=self.names)
-        m = self.pm.dae("closed", ca.SX)
-        point = self.pm.at()
         sc = data.scenario
+        self.onset = None if onset is None else float(onset)
+        inputs = (np.asarray(a).tobytes() for a in (data.t, data.com, data.load, data.psr))
+        key = (eha.cache_key, self.names, self.signals, rtol, atol, data.held, self.onset, *inputs)
+        hit = _CACHE.get(key)
+        if hit is None:
+            hit = self._build(eha, data, sc, rtol, atol)
+            while len(_CACHE) >= _CACHE_SIZE:
+                _CACHE.pop(next(iter(_CACHE)))
+            _CACHE[key] = hit
+        self._f, self.n, (lo, hi, stroke) = hit
+        # start: the first measured sample; bounds: the stroke; scale: the stroke
+        self.nuisance = {"x0": (float(sc.x0), lo, hi, stroke)}
+
+    def _build(self, eha, data, sc, rtol, atol):
+        """The outputs-and-Jacobian Function (the costly part: kept for refits of
+        the same inputs, e.g. Monte Carlo noise draws or a bootstrap)."""
+        pm = ParametricEHA(eha, free=self.names)
+        m = pm.dae("closed", ca.SX)
+        point = pm.at()
         t_obs = data.t_obs
-        plan = _segments(sc, t_obs)  # the grid: the data's times and the switches
+        onset = self.onset
+        # the grid: the data's times, the switches (and the onset)
+        plan = _segments(sc, t_obs, () if onset is None else (onset,))
+        if onset is not None:
+            t_obs = t_obs[t_obs >= onset - 1e-12]
         idx = np.searchsorted(plan.grid, t_obs - 1e-9)
         if not np.allclose(plan.grid[np.minimum(idx, len(plan.grid) - 1)], t_obs, atol=1e-9):
             raise ValueError("internal error: data times are not on the integration grid")
@@ -128,27 +158,34 @@ class SeriesModel:
         names_x = m.state_names
         at = ca.DM([1.0 if n in ("x", "x_load") else 0.0 for n in names_x])
         scale = ca.Function("scale", [m.p], [m.x_scale_expr])
-        x = (rest + at * x0) / scale(Pm)
-        cols = []
+        nominal = pm.nominal_values()
+        before = ca.DM([nominal[n] for n in self.names])  # the healthy values
+        seg_p = [before if onset is not None and seg[0] < onset - 1e-12 else Pm
+                 for seg in plan.segments]  # fmt: skip
+        cols, pcols = [], []
+        x = (rest + at * x0) / scale(seg_p[0])
         for k, (a, rel, u, keep, ramp) in enumerate(plan.segments):
+            Pk = seg_p[k]
             if ramp is None:
                 dae, ucols = base, np.repeat(u[:, None], len(rel), axis=1)
             else:
                 dae, ucols = ig.ramped(base), np.vstack([ramp[0] + ramp[1] * a, ramp[1]])
             F = ca.integrator(f"fit_seg{k}", "cvodes", dae, 0.0, rel, sopts)
-            Xk = F(x0=x, p=Pm, u=ca.DM(ucols))["xf"]
+            Xk = F(x0=x, p=Pk, u=ca.DM(ucols))["xf"]
             cols.append(Xk[:, :keep])
+            pcols.append(ca.repmat(Pk, 1, keep))
             x = Xk[:, -1]
+            if k + 1 < len(seg_p) and seg_p[k + 1] is not Pk:
+                # the state is scaled by the parameters' x_scale: carry it across the onset
+                x = x * scale(Pk) / scale(seg_p[k + 1])
         Xall = ca.horzcat(*cols)
         U = ca.DM(plan.U)
         meas = _outputs_at(self.signals, m).map(Xall.shape[1], "serial")
-        Y = meas(Xall, U, ca.repmat(Pm, 1, Xall.shape[1]))[:, idx]
+        Y = meas(Xall, U, ca.horzcat(*pcols))[:, idx]
         yv = ca.vec(Y.T)  # signal by signal
-        self._f = ca.Function("series", [P], [yv, ca.jacobian(yv, P)])
-        self.n = len(t_obs)
+        f = ca.Function("series", [P], [yv, ca.jacobian(yv, P)])
         stroke = max(abs(point.params.x_min), abs(point.params.x_max))
-        # start: the first measured sample; bounds: the stroke; scale: the stroke
-        self.nuisance = {"x0": (float(sc.x0), point.params.x_min, point.params.x_max, stroke)}
+        return f, len(t_obs), (point.params.x_min, point.params.x_max, stroke)
 
     def __call__(self, p) -> tuple[dict, dict]:
         y, jac = self._f(np.asarray(p, dtype=float))

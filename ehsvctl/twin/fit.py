@@ -32,6 +32,7 @@ from ..metrics import nrmse
 from ..valves import ValveLaw
 from ..valves import valve as make_valve
 from .data import MapData, SeriesData, check_map, check_series, smeared_steps
+from .uncertainty import analyse, bound_flags, residual_messages
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -97,6 +98,10 @@ class Calibration:
         Time series: the inputs (``com``, ``load``, ``psr``, or ``"all"``) to
         replay by zero-order hold, the others linear between samples
         (default: the data's own setting, linear unless built with ``hold``).
+    onset : float, optional
+        Time series: the fitted parameters act from this time [s] on (before
+        it they keep their start values) and only the samples from it on are
+        residuals: a fault's severity fitted on the data since its onset.
     space : {"p12", "flow"}
         For map data: residuals of P12 at the given flows (default), or of
         the flow at the given pressures (the law's flow form).
@@ -135,6 +140,7 @@ class Calibration:
         eha: EHAParams | None = None,
         signals: Sequence[str] | None = None,
         hold: Sequence[str] | str | None = None,
+        onset: float | None = None,
         space: str = "p12",
         max_nfev: int = 50,
         max_wall_time: float | None = None,
@@ -146,6 +152,7 @@ class Calibration:
         self.eha = eha
         self.signals = signals
         self.hold = hold
+        self.onset = onset
         self.space = space
         self.max_nfev = max_nfev
         self.max_wall_time = max_wall_time
@@ -188,7 +195,19 @@ class Calibration:
             raise ValueError(f"bounds given for {', '.join(unknown)}, which are not fitted")
         lohi = [_bounds(m, n, self.bounds.get(n)) for n, m in zip(self.params, metas, strict=True)]
         start = [min(max(s, lo), hi) for s, (lo, hi) in zip(start, lohi, strict=True)]
-        return law, eha_p, np.array(start), lohi
+        return law, eha_p, np.array(start), lohi, metas
+
+    def _order(self, data) -> tuple[np.ndarray, dict]:
+        """Rows in time order (a series) or curve order (a map: P_SR, the given Q_J
+        or P12, x_S), and the inputs in that order (for the residual analysis)."""
+        if isinstance(data, SeriesData):
+            keep = np.flatnonzero(data.obs)[self._kept(data)]
+            return np.arange(keep.size), {
+                n: getattr(data, n)[keep] for n in ("com", "load", "psr")
+            }
+        given = "q" if self.space == "p12" else "p12"
+        order = np.lexsort((data.xs, getattr(data, given), data.psr))
+        return order, {n: getattr(data, n)[order] for n in ("xs", given, "psr")}
 
     def _model(self, law, eha_p, data) -> tuple[Any, dict]:
         from ._models import MapModel, SeriesModel
@@ -204,8 +223,16 @@ class Calibration:
             raise ValueError(
                 f"signals {', '.join(bad)} not in the data ({', '.join(data.signals)})"
             )
-        series = SeriesModel(EHA(law, params=eha_p), self.params, data, sig)
-        return series, {s: data.measured[s] for s in sig}
+        if self.onset is not None and not 0.0 <= float(self.onset) < float(data.t[-1]):
+            raise ValueError(f"onset={self.onset!r} s; allowed range [0, {data.t[-1]:g}) s")
+        series = SeriesModel(EHA(law, params=eha_p), self.params, data, sig, onset=self.onset)
+        keep = self._kept(data)
+        return series, {s: data.measured[s][keep] for s in sig}
+
+    def _kept(self, data) -> np.ndarray:
+        """Observations that are residuals (all, or those from ``onset`` on)."""
+        t = data.t_obs
+        return t >= float(self.onset) - 1e-12 if self.onset is not None else np.ones(t.size, bool)
 
     # -- fit --------------------------------------------------------------------------
     def fit(self, data: MapData | SeriesData) -> Calibration:
@@ -232,7 +259,7 @@ class Calibration:
         from scipy.optimize import least_squares
         from scipy.stats import t as student
 
-        law, eha_p, p0, lohi = self._setup(data)
+        law, eha_p, p0, lohi, metas = self._setup(data)
         data_warn: list[str] = []
         if isinstance(data, SeriesData):
             if self.hold is not None:
@@ -298,11 +325,21 @@ class Calibration:
         inv = np.linalg.pinv(Jz.T @ Jz)
         cov = float(r @ r) / dof * inv * np.outer(scale, scale)
         sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+        order, inputs = self._order(data)
+        ra, hac = analyse(Jz, r, tuple(meas), order, inputs, spans)
+        self.sd_gauss_newton_ = dict(zip(self.params + tuple(nuis), sd.tolist(), strict=True))
+        if hac is not None:
+            cov_h = hac * np.outer(scale, scale)
+            sd = np.maximum(sd, np.sqrt(np.clip(np.diag(cov_h), 0.0, None)))
+            cov = cov_h
+        self.residual_analysis_ = ra
         with np.errstate(invalid="ignore", divide="ignore"):
             # from (J^T J)^-1 alone, so it is defined for noise-free data too
             d = np.sqrt(np.clip(np.diag(inv), 0.0, None))
             corr = inv / np.outer(d, d)
         tq = float(student.ppf(0.975, dof))
+        if hac is not None:
+            tq = max(tq, ra["hac_critical_value"])
         names = self.params + tuple(nuis)
         self.names_ = self.params
         self.params_ = {nm: float(v) for nm, v in zip(self.params, p, strict=False)}
@@ -332,6 +369,9 @@ class Calibration:
         self.law_ = type(law)(law.params.replace(**lawp)) if lawp else law
         self.eha_params_ = eha_p.replace(**ehap) if ehap else eha_p
         ident = self._diagnose(p, lohi, rank, corr, scale)
+        ident += residual_messages(ra, self.sd_gauss_newton_, self.stderr_, self.params)
+        self.flags_, crossing = bound_flags(self.params_, self.ci_, metas, lohi, scale)
+        ident += crossing
         self.warnings_ = data_warn + ident
         for w in data_warn:
             warnings.warn(w, DataWarning, stacklevel=3)
@@ -380,6 +420,9 @@ class Calibration:
             correlation={a: dict(zip(self.params, row, strict=True))
                          for a, row in zip(self.params, self.corr_.tolist(), strict=True)},
             jacobian_rank=self.rank_,
+            residual_analysis=self.residual_analysis_,
+            flags=self.flags_,
+            stderr_gauss_newton={n: self.sd_gauss_newton_[n] for n in self.params},
             singular_values=self.singular_values_.tolist(),
             warnings=self.warnings_,
             success=self.success_,

@@ -31,8 +31,9 @@ def plot_fit(cal):
         label, f = _LABELS[s]
         top, bot = axes[0, k], axes[1, k]
         if data.kind == "series":
-            xv, xl = data.t_obs, "t [s]"
-            y = data.measured[s]
+            m = len(cal.residuals_[s])  # the samples fitted (from an onset on)
+            xv, xl = data.t_obs[-m:], "t [s]"
+            y = data.measured[s][-m:]
             top.plot(xv, f * y, ".", ms=2, color="0.6", label="data")
         else:
             order = np.lexsort((data.xs, data.q, data.psr))
