@@ -35,6 +35,12 @@ from ._common import force_option, main_group, max_time_option, progress_option
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 @click.option(
+    "--identify",
+    is_flag=True,
+    help="After an alarm, fit the candidate faults' severities (95 % intervals) and rank "
+    "them; JSON: identified {name, severity, ci} and ranking.",
+)
+@click.option(
     "--out",
     "out",
     default=None,
@@ -51,6 +57,7 @@ def monitor_cmd(
     fault_specs: tuple[str, ...],
     use_dp: bool,
     as_json: bool,
+    identify: bool,
     out: str | None,
     force: bool,
     progress: bool | None,
@@ -76,7 +83,7 @@ def monitor_cmd(
 
     def run() -> MonitorResult:
         cal = calibrate(plant, twin, settings=MonitorSettings(use_dp=use_dp), progress=progress)
-        return monitor(plant, twin, scenario, faults, calibration=cal)
+        return monitor(plant, twin, scenario, faults, calibration=cal, identify=identify)
 
     if out is not None:
         with reserve(out, OUTPUT_NAMES, force):
@@ -97,5 +104,11 @@ def monitor_cmd(
         )
     else:
         click.echo("no alarm")
+    for c in res.identification:
+        if c.severity is None:
+            click.echo(f"  {c.name}: no severity ({c.note})")
+        else:
+            lo, hi = c.ci
+            click.echo(f"  {c.name}: severity {c.severity:.4g} (95 % CI {lo:.4g} .. {hi:.4g})")
     if out is not None:
         click.echo(f"report in {out}")

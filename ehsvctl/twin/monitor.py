@@ -220,6 +220,17 @@ class MonitorResult:
     calibration: Calibration
     plant_run: Any = None
     twin_run: Any = None
+    #: ranked candidates with severities (:func:`ehsvctl.twin.identify.identify`),
+    #: filled by ``monitor(..., identify=True)`` after an alarm
+    identification: tuple = ()
+
+    @property
+    def identified(self) -> dict[str, Any] | None:
+        """The best-ranked candidate with a severity: ``{name, severity, ci}`` (or None)."""
+        for c in self.identification:
+            if c.severity is not None:
+                return dict(name=c.name, severity=c.severity, ci=list(c.ci))
+        return None
 
     @property
     def delay(self) -> float | None:
@@ -241,7 +252,12 @@ class MonitorResult:
             twin=self.calibration.twin,
             threshold=self.calibration.theta_,
             max_score={k: float(v.max()) for k, v in self.score.items()},
-        )
+            **(
+                dict(identified=self.identified,
+                     ranking=[c.to_dict() for c in self.identification])
+                if self.identification else {}
+            ),
+        )  # fmt: skip
 
     def to_pandas(self) -> pd.DataFrame:
         """Samples: t, measured and twin signals, residuals and scores (SI)."""
@@ -272,6 +288,7 @@ def monitor(
     faults: Sequence[str | Mapping[str, Any] | Fault] = (),
     calibration: Calibration | None = None,
     settings: MonitorSettings | None = None,
+    identify: bool = False,
 ) -> MonitorResult:
     """Run the plant (with ``faults``) and the twin on ``scenario`` and watch the residuals.
 
@@ -286,6 +303,10 @@ def monitor(
     calibration : Calibration, optional
         Default: :func:`calibrate` on the calibration family (cached per models).
     settings : MonitorSettings, optional
+    identify : bool
+        After an alarm, fit each candidate fault's severity with a 95 %
+        interval and rank them (:func:`ehsvctl.twin.identify.identify`):
+        ``identification``, ``identified``.
 
     Returns
     -------
@@ -301,7 +322,12 @@ def monitor(
     flt.check_onsets(faults, scenario)
     cal = calibration or calibrate(plant, twin, settings=settings)
     meas, tw = _pair(plant, twin, scenario, faults, cal.settings)
-    return assess(meas, tw, cal, faults, plant.params.i_rated)
+    res = assess(meas, tw, cal, faults, plant.params.i_rated)
+    if identify and res.alarm:
+        from .identify import identify as run_identify
+
+        res.identification = tuple(run_identify(res, twin))
+    return res
 
 
 def assess(meas, tw, cal: Calibration, faults=(), i_rated: float = 0.01) -> MonitorResult:
