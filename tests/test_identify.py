@@ -81,3 +81,11 @@ def test_onset_estimate_uses_the_channel_stretch(same):
     k = int(np.searchsorted(res.t, res.t_alarm))
     start = int(np.flatnonzero(~on[: k + 1])[-1]) + 1
     assert _onset(res) == pytest.approx(res.t[start] - s.steady - s.window)
+
+
+def test_unknown_candidates_are_refused(same):
+    res = monitor("C5", "C5", faults=["tm_gain:0.5@0.3"], calibration=same)
+    with pytest.raises(ValueError, match="unknown fault.*nope; allowed: leakage"):
+        identify(res, ehsvctl.EHA("C5"), candidates=["nope"])
+    (c,) = identify(res, ehsvctl.EHA("C5"), candidates=["friction"])
+    assert c.severity is None and "F_d <= F_s" in c.note

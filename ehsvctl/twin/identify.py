@@ -4,10 +4,11 @@ For each candidate fault the twin's fault parameter is fitted
 (:class:`ehsvctl.twin.fit.Calibration` with ``onset``) to the plant's
 measured position and load pressure from an estimated onset on, the twin
 healthy before it: ``tm_gain`` (the gain factor g), ``null_bias`` (i_null /
-i_rated), ``leakage`` (C_Lk / C_Lk,0, compact twins), ``friction`` (F_d /
-F_d,0, F_s held).  ``sensor_bias`` is the step of x_meas - x_twin at the
-alarm (its interval from the spread either side); ``supply_loss`` acts on
-an input, not a parameter, and is ranked without a severity.
+i_rated), ``leakage`` (C_Lk / C_Lk,0, compact twins).  ``sensor_bias`` is
+the step of x_meas - x_twin at the alarm (its interval from the spread
+either side); ``supply_loss`` (an input, not a parameter) and ``friction``
+(F_s and F_d grow together, F_d <= F_s: not one parameter) are ranked
+without a severity.
 
 The onset is not known to a monitor.  It is estimated as the start of the
 alarmed channel's active stretch that holds the alarm, less the channel's
@@ -43,7 +44,12 @@ IDENTIFIABLE = {
     "tm_gain": "tm_gain",
     "null_bias": "i_null",
     "leakage": "clk",
-    "friction": "f_dynamic",
+}
+
+
+_NOT_FITTED = {
+    "supply_loss": "acts on an input (the valve's supply), not a twin parameter",
+    "friction": "F_s and F_d grow together (F_d <= F_s): not one twin parameter",
 }
 
 
@@ -169,6 +175,11 @@ def identify(res, twin, candidates=None) -> list[Identified]:
     if not res.alarm:
         raise ValueError("nothing to identify: the monitor raised no alarm")
     names = tuple(candidates or res.candidates or (*IDENTIFIABLE, "sensor_bias"))
+    from .faults import FAULTS
+
+    bad = [n for n in names if n not in FAULTS]
+    if bad:
+        raise ValueError(f"unknown fault(s) {', '.join(bad)}; allowed: {', '.join(FAULTS)}")
     onset = _onset(res)
     out = []
     for name in names:
@@ -177,6 +188,6 @@ def identify(res, twin, candidates=None) -> list[Identified]:
         elif name in IDENTIFIABLE:
             out.append(_fit_one(name, res, twin, onset))
         else:
-            why = "acts on an input (the valve's supply), not a twin parameter"
+            why = _NOT_FITTED.get(name, "not a twin parameter")
             out.append(Identified(name, None, None, math.inf, onset, why))
     return sorted(out, key=lambda c: c.rss)
