@@ -99,3 +99,21 @@ def test_cli_monitor_json_out_and_bad_input(cal, tmp_path, capsys):
     ):
         code, _, err = run(args)
         assert code == 2 and msg in err and len(err.strip().splitlines()) == 1
+
+
+def test_quiet_where_the_supply_leaves_the_calibrated_range(cal):
+    """The held-out long over-stall supply ramp (down to 6 MPa, under a load beyond
+    stall): its over-stall bin was calibrated only at 12 MPa, where HF recedes at
+    another speed ratio; it raised a false alarm at 0.71 s.  Outside the calibrated
+    supply range the flow and hold channels are not judged."""
+    from ehsvctl.twin.heldout import heldout_family
+
+    assert cal.psr_range_ == pytest.approx((12e6, 20e6))
+    case = next(c for c in heldout_family([300.0]) if c.name.startswith("overstall_ramp"))
+    assert min(v for _, v in case.scenario.psr) < 0.95 * 12e6
+    res = monitor("HF", "C5", case.scenario, calibration=cal)
+    assert not res.alarm, res.to_dict()
+    r, b = res.residuals["flow"]
+    low = res.plant_run["psr_meas"] < 0.95 * 12e6
+    assert low.any() and np.all(b[low] == -1)  # not judged there
+    assert cal.to_dict()["psr_range"] == list(cal.psr_range_)

@@ -23,7 +23,11 @@ calibration runs:
     largest the nominal plant reached (a jump no actuator can make).
 
 The exceedance of a band (in 10 % of the ratio, 5 % of i_rated, or the
-apparent-speed limit) must persist ``persistence`` s.  Thresholds come from
+apparent-speed limit) must persist ``persistence`` s.  The flow and hold
+channels are judged only while the measured supply lies in the range the
+calibration runs visited (+-5 %): over-stall, the jack's recession speed
+depends on P_SR itself, not on the load ratio alone, so a band calibrated at
+12 MPa says nothing at 6 MPa.  Thresholds come from
 leave-one-scenario-out calibration: each calibration scenario is scored
 against the bands of the others, and the threshold is ``margin`` x the worst
 such score, so a scenario like the calibration ones raises no alarm
@@ -122,6 +126,9 @@ class Calibration:
     loo_: dict = field(default_factory=dict)
     n_runs_: int = 0
     coverage_: dict = field(default_factory=dict)
+    #: the measured supply range [Pa] the calibration runs visited; outside it
+    #: (widened by SUPPLY_MARGIN) the flow and hold channels are not judged
+    psr_range_: tuple[float, float] = (0.0, float("inf"))
 
     def to_dict(self) -> dict[str, Any]:
         return dict(
@@ -133,6 +140,7 @@ class Calibration:
             bin_edges=self.settings.edges,
             bands={k: dict(lo=v[0], hi=v[1]) for k, v in self.bands_.items()},
             coverage=self.coverage_,
+            psr_range=list(self.psr_range_),
             false_alarm_rate=f"0 of {self.n_runs_} left-out calibration runs (by construction)",
         )
 
@@ -148,6 +156,24 @@ def _eha(model) -> EHA:
 
 
 _CACHE: dict = {}
+#: Relative widening of the calibrated supply range within which the flow and hold
+#: channels are judged: their bands are functions of the load ratio only at the
+#: supplies calibrated (over-stall, the jack's recession speed depends on P_SR itself).
+SUPPLY_MARGIN = 0.05
+
+
+def _in_envelope(feat: dict, psr: np.ndarray, cal: Calibration) -> dict:
+    """``feat`` with the flow and hold channels off where the measured supply lies
+    outside the calibration's (widened by :data:`SUPPLY_MARGIN`)."""
+    lo, hi = cal.psr_range_
+    out = (psr < lo * (1 - SUPPLY_MARGIN)) | (psr > hi * (1 + SUPPLY_MARGIN))
+    if not out.any():
+        return feat
+    feat = dict(feat)
+    for ch in ("flow", "hold"):
+        r, b = feat[ch]
+        feat[ch] = (r, np.where(out, -1, b))
+    return feat
 
 
 def calibrate(
@@ -168,9 +194,12 @@ def calibrate(
         return _CACHE[key]
     i_rated = plant.params.i_rated
     feats = []
+    psr_lo, psr_hi = np.inf, 0.0
     for sc in bar(scenarios, "ehsvctl monitor: calibration", "run", progress):
         meas, tw = _pair(plant, twin, sc, (), s)
         feats.append(features(meas.signals, tw, i_rated, s))
+        psr_lo = min(psr_lo, float(np.min(meas["psr_meas"])))
+        psr_hi = max(psr_hi, float(np.max(meas["psr_meas"])))
     nb = s.n_bins
     cal = Calibration(plant.name, twin.name, s)
     cal.bands_ = _bands(feats, s)
@@ -182,6 +211,7 @@ def calibrate(
     cal.loo_ = worst
     cal.theta_ = {ch: max(s.theta_min, s.margin * w) for ch, w in worst.items()}
     cal.n_runs_ = len(scenarios)
+    cal.psr_range_ = (psr_lo, psr_hi)
     cal.coverage_ = {
         ch: [int(sum(np.sum(f[ch][1] == j) for f in feats)) for j in range(nb)]
         for ch in ("flow", "hold")
@@ -334,6 +364,7 @@ def assess(meas, tw, cal: Calibration, faults=(), i_rated: float = 0.01) -> Moni
     """Score a plant run (``faults.simulate``) against its twin run with ``cal``."""
     faults = flt.parse_faults(faults)
     feat = features(meas.signals, tw, i_rated, cal.settings)
+    feat = _in_envelope(feat, np.asarray(meas["psr_meas"], dtype=float), cal)
     exc = scores(feat, cal)
     hits = {ch: np.nonzero(exc[ch] > 1.0)[0] for ch in CHANNELS}
     first = [(int(h[0]), ch) for ch, h in hits.items() if len(h)]
