@@ -8,7 +8,7 @@ import pytest
 import ehsvctl
 from ehsvctl.cli import main
 from ehsvctl.twin import MapData, SeriesData, fit, load_data
-from ehsvctl.twin.data import check_series
+from ehsvctl.twin.checks import check_series
 from ehsvctl.twin.fit import DataWarning
 
 SC = ehsvctl.Scenario(

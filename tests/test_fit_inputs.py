@@ -144,7 +144,7 @@ def test_smooth_fast_inputs_do_not_warn():
     t = np.round(np.arange(0.0, 0.3, 1e-3), 9)
     com = np.clip((t - 0.05) / 0.015, 0.0, 1.0) * 0.01
     d = SeriesData(t, com, 0.0, 2e7, {"x": com})
-    from ehsvctl.twin.data import smeared_steps
+    from ehsvctl.twin.checks import smeared_steps
 
     assert smeared_steps(d, 5e-4) == []
     step = SeriesData(t, np.where(t >= 0.05, 0.01, 0.0), 0.0, 2e7, {"x": com})

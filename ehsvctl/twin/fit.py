@@ -31,7 +31,8 @@ from ..eha import EHA, EHAParams
 from ..metrics import nrmse
 from ..valves import ValveLaw
 from ..valves import valve as make_valve
-from .data import MapData, SeriesData, check_map, check_series, smeared_steps
+from .checks import check_map, check_series, smeared_steps
+from .data import MapData, SeriesData
 from .uncertainty import analyse, bound_flags, residual_messages
 
 if TYPE_CHECKING:
