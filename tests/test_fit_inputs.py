@@ -106,8 +106,7 @@ def test_hold_from_a_config_file(run, tmp_path):
     _write(tmp_path / "s.csv", _rows(run))
     cfg = tmp_path / "fit.toml"
     cfg.write_text(
-        f'[fit]\ndata = "{tmp_path / "s.csv"}"\nparams = ["gpq", "clk"]\n'
-        'hold = ["com", "load", "psr"]\n'
+        '[fit]\ndata = "s.csv"\nparams = ["gpq", "clk"]\nhold = ["com", "load", "psr"]\n'
     )
     out = tmp_path / "o"
     with pytest.raises(SystemExit) as e:

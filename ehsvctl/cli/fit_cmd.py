@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import Any
 
 import click
@@ -41,6 +42,9 @@ def _config(path: str) -> dict[str, Any]:
             if not isinstance(table[k], str):
                 raise ValueError(f"{path}: [fit] {k} = {table[k]!r} must be a string")
             out[k] = table[k]
+    for k in ("data", "eha"):  # files relative to the config file
+        if k in out:
+            out[k] = str(Path(path).parent / out[k])
     for k in ("params", "signals", "hold"):
         if k in table:
             out[k] = _names(table[k], k)
@@ -89,7 +93,8 @@ def _parse_bounds(items: tuple[str, ...]) -> dict[str, tuple[float, float]]:
     default=None,
     type=click.Path(dir_okay=False),
     help="TOML with a [fit] table of these options (data, law, params, bounds = {NAME = "
-    "[LO, HI]}, eha, signals, hold, model); options given on the line win.",
+    "[LO, HI]}, eha, signals, hold, model; files relative to the TOML); options given "
+    "on the line win.",
 )
 @click.option("--law", default=None, help="Compact valve law to fit.  [default: C5]")
 @click.option(

@@ -23,7 +23,11 @@ residuals are not white) is widened when model error dominates the
 residuals (:mod:`ehsvctl.twin.uncertainty`), as it does for a compact twin
 of HF: by the **model-error bound**, the largest shift of the parameter that
 a model error of the residual's norm could cause along the parameter's
-sensitivity, ``||r|| sqrt((J^T J)^-1)``.  The candidates are ranked by that
+sensitivity, ``||r|| sqrt((J^T J)^-1)``.  A null bias's interval also spans
++- the calibration's hold-current band half width (where the run held): the
+nominal plant's hold current strays that far from the twin's, so a bias of
+that size is indistinguishable from the twin's mismatch.  The candidates are
+ranked by that
 whole-record residual sum of squares (each signal over its range; lowest
 first).
 """
@@ -149,7 +153,25 @@ def _fit_one(name, res, twin, onset) -> Identified:
         note += "; model error dominates: widened by the model-error bound"
     to_sev = _severity(name, _nominal(name, twin), twin)
     a, b = sorted((to_sev(lo), to_sev(hi)))
+    if name == "null_bias":
+        hw = _hold_mismatch(res, t0)
+        if hw > 0:
+            a, b = min(a, to_sev(v) - hw), max(b, to_sev(v) + hw)
+            note += f"; +- the calibrated hold-current mismatch {hw:.3g} i_rated"
     return Identified(name, to_sev(v), (a, b), rss, t0, note)
+
+
+def _hold_mismatch(res, t0: float) -> float:
+    """Half width [i_rated] of the calibration's hold-current band in the bins this run
+    held in after ``t0`` (all watched bins if none): how far the nominal plant's hold
+    current strays from the twin's, which a null bias of that size cannot exceed."""
+    lo, hi = res.calibration.bands_["hold"]
+    b = res.residuals["hold"][1]
+    bins = np.unique(b[(b >= 0) & (res.t >= t0)])
+    bins = bins[np.isfinite(lo[bins])] if bins.size else bins
+    if not bins.size:
+        bins = np.flatnonzero(np.isfinite(lo))
+    return float(np.max(0.5 * (hi[bins] - lo[bins]))) if bins.size else 0.0
 
 
 def _nominal(name, twin) -> float:
