@@ -39,9 +39,8 @@ def test_null_bias_and_ranking(same):
     out = identify(res, ehsvctl.EHA("C5"), candidates=["null_bias", "tm_gain", "supply_loss"])
     assert [c.name for c in out][-1] == "supply_loss" and out[-1].severity is None
     assert out[0].name == "null_bias"
-    # the onset is estimated late (at the hold that follows the motion), so the fit
-    # absorbs the motion before it: 0.34 for 0.3, inside the interval
-    assert out[0].severity == pytest.approx(0.3, abs=0.05)
+    # the hold channel wakes at 0.88 s; the onset tried at an earlier input step fits
+    assert out[0].severity == pytest.approx(0.3, abs=0.01)
     assert out[0].ci[0] <= 0.3 <= out[0].ci[1]
 
 
