@@ -121,6 +121,8 @@ def test_ehsvctl_own_tidy_outputs_need_a_model(tmp_path, capsys):
         assert rec["params"]["clk"] == pytest.approx(default.clk, rel=1e-3), path.name
     with pytest.raises(ValueError, match="no rows of model 'C4'; the file holds C5, HF"):
         load_data(mp, model="C4")
+    with pytest.raises(ValueError, match="valve map: hold= .* time series only"):
+        load_data(mp, model="C5", hold="com")
 
 
 def test_series_with_a_smeared_step_warns_but_fits(run):

@@ -329,6 +329,8 @@ def load_data(
     if "t" in names:
         return SeriesData.from_csv(path, hold=hold, model=model)
     if "q" in names or "p12" in names:
+        if parse_hold(hold):
+            raise ValueError(f"{path} is a valve map: hold= (--hold) applies to time series only")
         return MapData.from_csv(path, model=model)
     raise ValueError(
         f"{path}: neither a time series (t, com, load, psr, x) nor a valve map "
