@@ -33,7 +33,7 @@ from ..io import jsonable, output_dir, reserve, versions
 from ..metrics import nrmse
 from . import ccode
 from . import fixed_step as fs
-from .checks import CHECK_TOL, judge, tolerances  # re-exported: public here too
+from .export_checks import CHECK_TOL, judge, tolerances  # re-exported: public here too
 from .harness import build_harness, run_harness
 from .replay import scenario_csv, scenario_rows  # moved there; public here too
 

@@ -31,12 +31,14 @@ from ..eha import EHA, EHAParams
 from ..metrics import nrmse
 from ..valves import ValveLaw
 from ..valves import valve as make_valve
+from .checks import check_map, check_series, smeared_steps
 from .data import MapData, SeriesData
+from .uncertainty import analyse, bound_flags, residual_messages
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["Calibration", "fit", "IdentifiabilityWarning", "CORRELATION_LIMIT"]
+__all__ = ["Calibration", "fit", "IdentifiabilityWarning", "DataWarning", "CORRELATION_LIMIT"]
 
 #: Absolute correlation above which a pair of parameters is reported as poorly separable.
 CORRELATION_LIMIT = 0.95
@@ -44,6 +46,11 @@ CORRELATION_LIMIT = 0.95
 
 class IdentifiabilityWarning(UserWarning):
     """The data do not determine the fitted parameters well."""
+
+
+class DataWarning(UserWarning):
+    """The data are usable but suspect: an input step smeared by its replay, a
+    value outside the simulated envelope."""
 
 
 def _field(params, name):
@@ -88,6 +95,14 @@ class Calibration:
     signals : sequence of str, optional
         Measured series to fit (default: every one the data carry, of
         ``x``, ``xs``, ``p12``).
+    hold : sequence of str or str, optional
+        Time series: the inputs (``com``, ``load``, ``psr``, or ``"all"``) to
+        replay by zero-order hold, the others linear between samples
+        (default: the data's own setting, linear unless built with ``hold``).
+    onset : float, optional
+        Time series: the fitted parameters act from this time [s] on (before
+        it they keep their start values) and only the samples from it on are
+        residuals: a fault's severity fitted on the data since its onset.
     space : {"p12", "flow"}
         For map data: residuals of P12 at the given flows (default), or of
         the flow at the given pressures (the law's flow form).
@@ -125,6 +140,8 @@ class Calibration:
         bounds: Mapping[str, tuple[float, float]] | None = None,
         eha: EHAParams | None = None,
         signals: Sequence[str] | None = None,
+        hold: Sequence[str] | str | None = None,
+        onset: float | None = None,
         space: str = "p12",
         max_nfev: int = 50,
         max_wall_time: float | None = None,
@@ -135,6 +152,8 @@ class Calibration:
         self.bounds = dict(bounds or {})
         self.eha = eha
         self.signals = signals
+        self.hold = hold
+        self.onset = onset
         self.space = space
         self.max_nfev = max_nfev
         self.max_wall_time = max_wall_time
@@ -177,7 +196,19 @@ class Calibration:
             raise ValueError(f"bounds given for {', '.join(unknown)}, which are not fitted")
         lohi = [_bounds(m, n, self.bounds.get(n)) for n, m in zip(self.params, metas, strict=True)]
         start = [min(max(s, lo), hi) for s, (lo, hi) in zip(start, lohi, strict=True)]
-        return law, eha_p, np.array(start), lohi
+        return law, eha_p, np.array(start), lohi, metas
+
+    def _order(self, data) -> tuple[np.ndarray, dict]:
+        """Rows in time order (a series) or curve order (a map: P_SR, the given Q_J
+        or P12, x_S), and the inputs in that order (for the residual analysis)."""
+        if isinstance(data, SeriesData):
+            keep = np.flatnonzero(data.obs)[self._kept(data)]
+            return np.arange(keep.size), {
+                n: getattr(data, n)[keep] for n in ("com", "load", "psr")
+            }
+        given = "q" if self.space == "p12" else "p12"
+        order = np.lexsort((data.xs, getattr(data, given), data.psr))
+        return order, {n: getattr(data, n)[order] for n in ("xs", given, "psr")}
 
     def _model(self, law, eha_p, data) -> tuple[Any, dict]:
         from ._models import MapModel, SeriesModel
@@ -193,8 +224,16 @@ class Calibration:
             raise ValueError(
                 f"signals {', '.join(bad)} not in the data ({', '.join(data.signals)})"
             )
-        series = SeriesModel(EHA(law, params=eha_p), self.params, data, sig)
-        return series, {s: data.signals[s] for s in sig}
+        if self.onset is not None and not 0.0 <= float(self.onset) < float(data.t[-1]):
+            raise ValueError(f"onset={self.onset!r} s; allowed range [0, {data.t[-1]:g}) s")
+        series = SeriesModel(EHA(law, params=eha_p), self.params, data, sig, onset=self.onset)
+        keep = self._kept(data)
+        return series, {s: data.measured[s][keep] for s in sig}
+
+    def _kept(self, data) -> np.ndarray:
+        """Observations that are residuals (all, or those from ``onset`` on)."""
+        t = data.t_obs
+        return t >= float(self.onset) - 1e-12 if self.onset is not None else np.ones(t.size, bool)
 
     # -- fit --------------------------------------------------------------------------
     def fit(self, data: MapData | SeriesData) -> Calibration:
@@ -221,7 +260,16 @@ class Calibration:
         from scipy.optimize import least_squares
         from scipy.stats import t as student
 
-        law, eha_p, p0, lohi = self._setup(data)
+        law, eha_p, p0, lohi, metas = self._setup(data)
+        data_warn: list[str] = []
+        if isinstance(data, SeriesData):
+            if self.hold is not None:
+                data = dataclasses.replace(data, hold=self.hold)
+            data_warn = check_series(data, EHA(law, params=eha_p))
+            tau = min(eha_p.tau_tm, 1.0 / eha_p.wn_sv)
+            data_warn += smeared_steps(data, tau, " (tau_tm, 1/wn_sv)")
+        elif isinstance(data, MapData):
+            check_map(data, law)
         model, meas = self._model(law, eha_p, data)
         spans = {}
         for s, y in meas.items():
@@ -278,11 +326,21 @@ class Calibration:
         inv = np.linalg.pinv(Jz.T @ Jz)
         cov = float(r @ r) / dof * inv * np.outer(scale, scale)
         sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+        order, inputs = self._order(data)
+        ra, hac = analyse(Jz, r, tuple(meas), order, inputs, spans)
+        self.sd_gauss_newton_ = dict(zip(self.params + tuple(nuis), sd.tolist(), strict=True))
+        if hac is not None:
+            cov_h = hac * np.outer(scale, scale)
+            sd = np.maximum(sd, np.sqrt(np.clip(np.diag(cov_h), 0.0, None)))
+            cov = cov_h
+        self.residual_analysis_ = ra
         with np.errstate(invalid="ignore", divide="ignore"):
             # from (J^T J)^-1 alone, so it is defined for noise-free data too
             d = np.sqrt(np.clip(np.diag(inv), 0.0, None))
             corr = inv / np.outer(d, d)
         tq = float(student.ppf(0.975, dof))
+        if hac is not None:
+            tq = max(tq, ra["hac_critical_value"])
         names = self.params + tuple(nuis)
         self.names_ = self.params
         self.params_ = {nm: float(v) for nm, v in zip(self.params, p, strict=False)}
@@ -311,9 +369,15 @@ class Calibration:
         ehap = {nm: v for nm, v in self.params_.items() if nm not in lawp}
         self.law_ = type(law)(law.params.replace(**lawp)) if lawp else law
         self.eha_params_ = eha_p.replace(**ehap) if ehap else eha_p
-        self.warnings_ = self._diagnose(p, lohi, rank, corr, scale)
-        for w in self.warnings_:
-            warnings.warn(w, IdentifiabilityWarning, stacklevel=2)
+        ident = self._diagnose(p, lohi, rank, corr, scale)
+        ident += residual_messages(ra, self.sd_gauss_newton_, self.stderr_, self.params)
+        self.flags_, crossing = bound_flags(self.params_, self.ci_, metas, lohi, scale)
+        ident += crossing
+        self.warnings_ = data_warn + ident
+        for w in data_warn:
+            warnings.warn(w, DataWarning, stacklevel=3)
+        for w in ident:
+            warnings.warn(w, IdentifiabilityWarning, stacklevel=3)
         return self
 
     def _diagnose(self, p, lohi, rank, corr, scale) -> list[str]:
@@ -346,7 +410,8 @@ class Calibration:
         return dict(
             law=self.law_.name,
             data=dict(kind=self.data_.kind, source=self.data_.source, n_obs=self.n_obs_,
-                      space=self.space if self.data_.kind == "map" else None),
+                      space=self.space if self.data_.kind == "map" else None,
+                      inputs=self.data_.interp if self.data_.kind == "series" else None),
             params=self.params_,
             ci=self.ci_,
             stderr=self.stderr_,
@@ -356,6 +421,9 @@ class Calibration:
             correlation={a: dict(zip(self.params, row, strict=True))
                          for a, row in zip(self.params, self.corr_.tolist(), strict=True)},
             jacobian_rank=self.rank_,
+            residual_analysis=self.residual_analysis_,
+            flags=self.flags_,
+            stderr_gauss_newton={n: self.sd_gauss_newton_[n] for n in self.params},
             singular_values=self.singular_values_.tolist(),
             warnings=self.warnings_,
             success=self.success_,
@@ -409,5 +477,5 @@ def fit(
     if not isinstance(data, (MapData, SeriesData)):
         from .data import load_data
 
-        data = load_data(data)
+        data = load_data(data, model=kwargs.pop("model", None))
     return Calibration(law, params, **kwargs).fit(data)

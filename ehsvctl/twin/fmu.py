@@ -329,7 +329,7 @@ def check_fmu(path, eha, scenario, output_interval=1e-3, start_values=None, tol=
     1 ms on a ramp scenario) that is FMPy's, not the FMU's.
     """
     from . import fmi_importer
-    from .checks import CHECK_TOL, judge
+    from .export_checks import CHECK_TOL, judge
     from .harness import c_compiler
 
     tol = dict(CHECK_TOL["fmu"] if tol is None else tol)
