@@ -88,21 +88,6 @@ import _fuzz_files  # noqa: E402
 FILE_CASES = 900  # 300 per kind, ~2 s; the benchmark runs 10,000
 
 
-def _known_study_metrics_bug() -> bool:
-    """``[study] metrics = [{}]`` escapes as TypeError from study/spec.py (not this
-    module's code); the study kind is marked xfail while it does."""
-    from ehsvctl.study.spec import StudySpec
-
-    spec = {**_fuzz_files.STUDY, "study": {**_fuzz_files.STUDY["study"], "metrics": [{}]}}
-    try:
-        StudySpec.from_dict(spec)
-    except TypeError:
-        return True
-    except ValueError:
-        return False
-    return False
-
-
 @pytest.fixture(scope="module")
 def file_records(tmp_path_factory):
     d = tmp_path_factory.mktemp("fuzz_files")
@@ -115,9 +100,6 @@ def file_records(tmp_path_factory):
 def test_fuzzed_files_are_refused_by_name_or_accepted(file_records, kind):
     recs = [r for r in file_records if r["kind"] == kind]
     failing = [r for r in recs if r["outcome"] in _fuzz_files.FILE_FAILURES]
-    known = [r for r in failing if r["key"] == "metrics" and "TypeError" in r["message"]]
-    if kind == "study" and failing and failing == known and _known_study_metrics_bug():
-        pytest.xfail(f"{len(known)} cases: [study] metrics = [{{}}] gives a TypeError")
     assert not failing, json.dumps(failing[:5], indent=1)
     counts = _fuzz_files.summarise_files(recs)["counts"]
     assert counts["value_error"] >= len(recs) // 2 and counts["accepted"] >= 10, counts

@@ -281,11 +281,15 @@ def test_tuned_design_steps_settle_on_the_compressible_actuator(design, model):
 
 def test_the_step_check_catches_the_old_rigid_gain():
     """The same check on what it must refuse: 7.264 A/m, P only, tuned on rigid
-    oil, on the compressible C5 grows an oscillation after a 0.1 mm step."""
+    oil, on the compressible C5 grows an oscillation after a 0.1 mm step, into a
+    limit cycle (the current saturates; the entrained air softens the low-pressure
+    chamber) some 16 times the step: its tail fails the 2 % bound 80-fold."""
     params = EHAParams(kp=OLD_RIGID_GAIN, compressible=True)
     t, x = _step(params, "C5", 1e-4, 0.4)
     slope, tail, n = _envelope(t, x, 1e-4)
-    assert n >= 3 and slope > 0 and tail > 0.02 * 1e-4
+    assert n >= 3 and tail > 10 * 1e-4
+    e = np.abs(x - 1e-4)  # the envelope grows: its peaks, 10-50 ms and 110-190 ms on
+    assert e[(t >= 0.12) & (t < 0.2)].max() > 3 * e[(t >= 0.02) & (t < 0.06)].max()
 
 
 def _dwell(eha, x_op, a, w, settle, periods=4, per=64):

@@ -280,11 +280,22 @@ def test_linear_metrics_equal_direct_loop_analysis_and_wh_the_hand_formula():
     assert got["pm_deg"] == min(m.pm_deg for _, m in ms)
     assert got["bandwidth"] == min(m.bandwidth for _, m in ms)
     p = eha.params
+
+    def beta_eff(pa):  # docs/eha.md "Fluid": liquid + isothermal air at pa - p_vap
+        pg, pg0 = pa - p.p_vap, 101325.0 - p.p_vap
+        r = p.air_fraction / (1 - p.air_fraction) * (pg0 / pg) ** (1 / p.polytropic)
+        r /= math.exp(-(pa - 101325.0) / p.beta)  # V_a / V_l: the liquid compressed too
+        return (1 + r) / (1 / p.beta + r / (p.polytropic * pg))
+
     wh = []
     for op, _ in ms:
         v1, v2 = p.v_dead + p.area * (op["x"] - p.x_min), p.v_dead + p.area * (p.x_max - op["x"])
-        wh.append(math.sqrt(p.beta * p.area**2 * (1 / v1 + 1 / v2) / p.mass))
+        k = p.area**2 * (beta_eff(op["p1"]) / v1 + beta_eff(op["p2"]) / v2)
+        wh.append(math.sqrt(k / p.mass))
     assert got["wh"] == pytest.approx(min(wh), rel=1e-12)
+    # the air softens the spring: below the air-free beta's frequency
+    v1, v2 = p.chamber_volumes(ms[0][0]["x"])
+    assert wh[0] < 0.999 * math.sqrt(p.beta * p.area**2 * (1 / v1 + 1 / v2) / p.mass)
     # the hand formula is the plant's lightly damped pair (43 Hz at mid-stroke)
     assert wh[0] / (2 * math.pi) == pytest.approx(43.0, rel=0.05)
     assert math.isnan(linear_metrics(ehsvctl.EHA("C5"), pts[:1])["wh"])

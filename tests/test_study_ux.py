@@ -16,7 +16,10 @@ from ehsvctl.eha.parametric import ParametricEHA
 from ehsvctl.study import Study
 
 ROOT = Path(__file__).resolve().parents[1]
-EXAMPLES = sorted(p.name for p in (ROOT / "studies").glob("*.toml"))
+#: the study specs among studies/*.toml (the optimize_*.toml are optimisation problems)
+EXAMPLES = sorted(
+    p.name for p in (ROOT / "studies").glob("*.toml") if "study" in tomllib.loads(p.read_text())
+)
 SHORT = dict(t_end=0.3, x0=0.0, com=[[0.0, 0.01]], load=[[0.0, 0.0], [0.15, 4000.0]],
              psr=[[0.0, 20e6]])  # fmt: skip
 
@@ -184,3 +187,17 @@ def test_dashboard_extra_brings_bokeh():
 def test_plan_table_frame_is_the_design():
     st = Study.from_dict(_shortened("lhs_1000.toml", samples=5))
     assert isinstance(st.design(), pd.DataFrame) and st.plan(1)["runs"] == len(st.design())
+
+
+# -- issue 28: API and spec values of the wrong type ----------------------------------
+def test_a_metric_that_is_not_a_name_is_refused_naming_the_key():
+    d = _shortened("lhs_1000.toml", samples=3)
+    for bad in ([{}], [["x_max"]], [1.5]):
+        d["study"]["metrics"] = bad
+        with pytest.raises(ValueError, match=r"\[study\] metrics: .* is not a metric name"):
+            Study.from_dict(d)
+
+
+def test_monitor_settings_of_the_wrong_type_are_a_type_error():
+    with pytest.raises(TypeError, match=r"settings=5 must be a MonitorSettings"):
+        ehsvctl.monitor(settings=5)

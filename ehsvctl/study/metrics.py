@@ -60,6 +60,9 @@ SETTLE_BAND = 0.02
 
 
 def check_metrics(names, where: str = "metrics") -> None:
+    odd = [n for n in names if not isinstance(n, str)]
+    if odd:
+        raise ValueError(f"{where}: {odd[0]!r} is not a metric name; give names (strings)")
     bad = [n for n in names if n not in METRICS]
     if bad:
         raise ValueError(
@@ -172,13 +175,20 @@ METRICS.update(_BEFORE)
 
 
 # -- linear metrics ----------------------------------------------------------------------
-def hydraulic_frequency(eha, x: float) -> float:
-    """sqrt(beta A^2 (1/V1 + 1/V2) / m) [rad/s] at jack position ``x`` (NaN if rigid)."""
+def hydraulic_frequency(eha, x: float, p1: float | None = None, p2: float | None = None) -> float:
+    """sqrt(A^2 (beta_1/V1 + beta_2/V2) / m) [rad/s] at jack position ``x`` (NaN if
+    rigid): the oil spring of both chambers, each at its effective bulk modulus
+    (liquid with entrained air, :func:`ehsvctl.eha.components.bulk_modulus`) at
+    its absolute pressure ``p1``/``p2`` (default: the liquid's ``beta``)."""
+    from ..eha.components import bulk_modulus
+
     p = eha.params
     if not p.compressible:
         return math.nan
     v1, v2 = p.chamber_volumes(x)
-    return math.sqrt(p.beta * p.area**2 * (1.0 / v1 + 1.0 / v2) / p.mass)
+    b1 = p.beta if p1 is None else float(bulk_modulus(p1, p))
+    b2 = p.beta if p2 is None else float(bulk_modulus(p2, p))
+    return math.sqrt(p.area**2 * (b1 / v1 + b2 / v2) / p.mass)
 
 
 def linear_metrics(eha, points) -> dict[str, float]:
@@ -196,7 +206,8 @@ def linear_metrics(eha, points) -> dict[str, float]:
         out["gm_db"] = min(out["gm_db"], m.gm_db)
         out["pm_deg"] = min(out["pm_deg"], m.pm_deg)
         out["bandwidth"] = min(out["bandwidth"], m.bandwidth)
-        out["wh"] = min(out["wh"], hydraulic_frequency(eha, op["x"]))
+        chambers = (op["p1"], op["p2"]) if eha.params.compressible else (None, None)
+        out["wh"] = min(out["wh"], hydraulic_frequency(eha, op["x"], *chambers))
     if not eha.params.compressible:
         out["wh"] = math.nan
     return out

@@ -185,6 +185,11 @@ def calibrate(
     from .scenarios import calibration_scenarios
 
     plant, twin = _eha(plant), _eha(twin)
+    if settings is not None and not isinstance(settings, MonitorSettings):
+        raise TypeError(
+            f"settings={settings!r} must be a MonitorSettings (or None: the defaults), "
+            f"not {type(settings).__name__}"
+        )
     s = settings or MonitorSettings()
     scenarios = list(scenarios) if scenarios is not None else calibration_scenarios()
     if len(scenarios) < 2:
