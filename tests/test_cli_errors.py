@@ -920,17 +920,22 @@ def test_sigint_ends_the_command_with_130_and_writes_nothing(
 
 
 def test_parent_kills_a_command_that_ignores_its_budget(tmp_path):
-    """A native call with no signal check (here: SIGINT and SIGALRM blocked)
+    """A native call with no signal check (here: SIGINT and SIGALRM ignored)
     past --max-time plus the grace: the parent kills it, one line, exit 2."""
     code = textwrap.dedent(
         """
         import os, signal, sys, time
         from ehsvctl.cli import _supervise
         _supervise.GRACE = (0.0, 0.3)
-        # blocked in the command's child as it is forked, whatever the load: a
-        # signal that came before the block would end it another way
-        os.register_at_fork(after_in_child=lambda: signal.pthread_sigmask(
-            signal.SIG_BLOCK, {signal.SIGINT, signal.SIGALRM}))
+        # ignored by the command from its set-up on, whatever the load: the
+        # supervisor holds every stop signal blocked from before the fork until
+        # the child's handlers are set, so none can land before this
+        child = _supervise._child
+        def deaf_child(parent, limit):
+            child(parent, limit)
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGALRM, signal.SIG_IGN)
+        _supervise._child = deaf_child
         def stuck(argv):
             time.sleep(60)
             return 0
