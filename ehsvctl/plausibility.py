@@ -42,7 +42,12 @@ exits 2 unless ``--allow-invalid``)
 * a chamber's **absolute pressure** (``p1``, ``p2`` of a compressible run)
   below the fluid's vapour pressure ``p_vap`` by more than :data:`CAVITATION_TOL`
   = 1 kPa: a liquid cannot be in tension; the mixture modulus keeps the states
-  above p_vap by construction, so this flags a solver that stepped through it.
+  above p_vap by construction, so this flags a solver that stepped through it;
+* a chamber's absolute pressure **above the burst pressure**,
+  :data:`BURST_MULTIPLE` = 2.5 times the run's highest supply (MIL-H-5440 /
+  SAE AS5440): a cavity collapsing under a load reversal beyond the stall force
+  spikes a closed chamber far past it (145-219 MPa at +-30 kN, 20 MPa), where a
+  real actuator bursts or its relief valves, not modelled, open.
 """
 
 from __future__ import annotations
@@ -66,12 +71,16 @@ __all__ = [
     "check_result",
     "OVERTRAVEL_SHARE",
     "CAVITATION_TOL",
+    "BURST_MULTIPLE",
 ]
 
 #: Highest P_SR accepted [Pa]: 1.5 x 34.5 MPa (proof pressure of 5000-psi systems).
 PSR_MAX = 1.5 * 34.5e6
 #: Largest |F_R| accepted, in stall forces A P_SR,max (burst pressure 2.5 x rated).
 LOAD_STALL_MULTIPLE = 2.5
+#: A chamber above this multiple of the run's highest P_SR is past the burst
+#: pressure (2.5 x rated, MIL-H-5440 / SAE AS5440): the result is flagged.
+BURST_MULTIPLE = 2.5
 
 
 def psr_range(valve=None) -> tuple[float, float]:
@@ -258,6 +267,7 @@ def check_result(res, eha, finite: bool = False) -> tuple[str, ...]:
             "check tm_gain, i_null against i_rated and spool_stop_gain)"
         )
     reasons += _cavitation(res, p)
+    reasons += _burst(res)
     overs = (("extended", x.max() - p.x_max), ("retracted", p.x_min - x.min()))
     if max(o for _, o in overs) <= 5.0 * p.stop_width:  # inside the smoothing band
         return tuple(reasons)
@@ -279,6 +289,27 @@ def check_result(res, eha, finite: bool = False) -> tuple[str, ...]:
                 f"{res.t[k]:.6g} s ({why})"
             )
     return tuple(reasons)
+
+
+def _burst(res) -> list[str]:
+    """Chamber pressures above :data:`BURST_MULTIPLE` times the run's highest supply."""
+    out = []
+    if "psr" not in res.signals or not len(res.t):
+        return out
+    limit = BURST_MULTIPLE * float(np.max(res["psr"]))
+    for name in ("p1", "p2"):
+        if name not in res.signals:
+            continue
+        a = np.asarray(res[name])
+        k = int(np.argmax(a))
+        if a[k] > limit:
+            out.append(
+                f"chamber pressure {name} = {a[k] / 1e6:.4g} MPa at t = {res.t[k]:.6g} s, above "
+                f"the burst pressure {BURST_MULTIPLE:g} x the supply ({limit / 1e6:.4g} MPa, "
+                "MIL-H-5440 / SAE AS5440): the hardware would have failed or a relief valve "
+                "(not modelled) opened"
+            )
+    return out
 
 
 def _cavitation(res, p) -> list[str]:

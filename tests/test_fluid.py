@@ -96,9 +96,16 @@ SCENARIOS = {"seed": ehsvctl.seed_scenario(), "aiding": AIDING, "pm30": PM30}
 def test_compressible_chambers_stay_above_the_vapour_pressure(law, name):
     """Before this change HF fell to -5.47 MPa (seed), -3.94 MPa (aiding step),
     -37.7 MPa (+-30 kN) absolute, reported valid.  Now both chambers stay at or above
-    p_vap (the result check allows 1 kPa) and the results are valid."""
+    p_vap (the result check allows 1 kPa) and the results are valid, but for the
+    +-30 kN reversal (2.1 stall forces): as the cavity it pulls collapses, the closed
+    chamber spikes past the burst pressure (2.5 x 20 MPa), which is flagged."""
     res = ehsvctl.EHA(law, compressible=True).simulate(SCENARIOS[name])
-    assert res.valid, res.invalid
+    if name == "pm30":
+        assert res.invalid and all("burst pressure" in w for w in res.invalid), res.invalid
+        assert max(float(np.max(res["p1"])), float(np.max(res["p2"]))) > 2.5 * 20e6
+    else:
+        assert res.valid, res.invalid
+        assert max(float(np.max(res["p1"])), float(np.max(res["p2"]))) < 2.5 * 20e6
     assert UNITS["p1"] == UNITS["p2"] == "Pa"  # named signals, absolute, SI
     for k in ("p1", "p2"):
         assert float(np.min(res[k])) >= P.p_vap - 1e3
