@@ -168,9 +168,9 @@ def _step_windows(params: ehsvctl.EHAParams, model: str, height: float = 1e-4):
 
 @pytest.mark.parametrize("model", ["C5", "HF"])
 def test_nonlinear_compressible_step_decays_at_the_saved_gains(saved, model):
-    """Envelope ratio between successive 0.1 s windows: C5 0.45/0.41/0.26, HF
-    0.60/0.63/0.62 measured (decay rates ~8-13 and ~5 1/s); what oscillates stays
-    within 2.3 % of the step."""
+    """Envelope ratio between successive 0.1 s windows: C5 0.47/0.46/0.37, HF
+    0.62/0.64/0.64 measured (decay rates ~8-10 and ~4.5 1/s; entrained-air chambers);
+    what oscillates stays within 2.1 % of the step."""
     w = _step_windows(saved[0], model)
     ratio = w[1:, 0] / w[:-1, 0]
     assert np.all(ratio < 0.8), ratio
