@@ -13,7 +13,7 @@ import pytest
 
 import ehsvctl
 from ehsvctl.metrics import nrmse
-from ehsvctl.twin import MapData, fit, heldout_family, run_family
+from ehsvctl.twin import MapData, ModelErrorWarning, fit, heldout_family, run_family
 from ehsvctl.valves.c5lq import RATED_OPENING, RATED_SUPPLY, TURBULENT_SHARE
 
 LPM = 1 / 6e4
@@ -111,8 +111,12 @@ def test_defaults_are_the_frozen_hf_fit(hf_load_flow):
     fraction of C5's on that map."""
     start = ehsvctl.valve("C5LQ", lap=0.6, edge=0.6)
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # no identifiability warning
+        warnings.simplefilter("error")  # no identifiability (nor data) warning...
+        # ...but model error: a compact law fitted to HF cannot follow it exactly, so its
+        # residuals are smooth along each curve by construction (not white)
+        warnings.simplefilter("ignore", ModelErrorWarning)
         f = fit(hf_load_flow, start, ["lap", "edge"], space="flow")
+    assert f.residual_analysis_["model_error"] and f.residual_analysis_["covariance"] == "hac"
     p = ehsvctl.valve("C5LQ").params
     assert f.params_["lap"] == pytest.approx(p.lap, rel=3e-3)
     assert f.params_["edge"] == pytest.approx(p.edge, rel=1e-2)

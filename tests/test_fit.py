@@ -13,7 +13,15 @@ import pytest
 
 import ehsvctl
 from ehsvctl.cli import main
-from ehsvctl.twin import Calibration, IdentifiabilityWarning, MapData, SeriesData, fit, load_data
+from ehsvctl.twin import (
+    Calibration,
+    IdentifiabilityWarning,
+    MapData,
+    ModelErrorWarning,
+    SeriesData,
+    fit,
+    load_data,
+)
 
 TRUE_MAP = dict(gpq=5e11, clk=4e-13)
 # A valve with 4x the seed's leakage: on the actuator C_Lk acts through
@@ -114,8 +122,14 @@ def test_identifiability_warnings():
 
 def test_bounds_hold_and_are_reported():
     d = _noisy_map()
-    with pytest.warns(IdentifiabilityWarning, match="clk = .* ended on its bound"):
+    # clk held below its truth (4e-13): the law cannot follow the map, its residual is not white
+    with (
+        pytest.warns(ModelErrorWarning) as rec,
+        pytest.warns(IdentifiabilityWarning, match="clk = .* ended on its bound"),
+    ):
         f = fit(d, "C5", ["gpq", "clk"], bounds=dict(clk=(0.0, 3e-13)))
+    text = " ".join(str(w.message) for w in rec if w.category is ModelErrorWarning)
+    assert "residuals of p12 are not white" in text and "HAC" in text
     assert f.params_["clk"] == pytest.approx(3e-13, rel=1e-6)
 
 

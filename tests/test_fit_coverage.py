@@ -14,7 +14,7 @@ import pytest
 
 import ehsvctl
 from ehsvctl.io import jsonable
-from ehsvctl.twin import IdentifiabilityWarning, MapData, SeriesData, fit
+from ehsvctl.twin import IdentifiabilityWarning, MapData, ModelErrorWarning, SeriesData, fit
 from ehsvctl.twin.uncertainty import cross_correlation, ljung_box
 
 N_FITS = 200
@@ -52,6 +52,7 @@ def _map_fits(rho, seed=0):
     out = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IdentifiabilityWarning)  # judged below
+        warnings.simplefilter("ignore", ModelErrorWarning)
         for _ in range(N_FITS):
             noisy = MapData(d.xs, d.q, d.psr, d.p12 + _map_noise(rng, rho))
             out.append(fit(noisy, "C5", ["gpq", "clk"]))
@@ -100,6 +101,7 @@ def test_series_intervals_cover_at_their_level():
     fits = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IdentifiabilityWarning)
+        warnings.simplefilter("ignore", ModelErrorWarning)
         for i in range(N_FITS):
             d = SeriesData.from_result(res, signals=("x", "xs"), noise=0.01, seed=i, hold="all")
             fits.append(fit(d, "C5", ["gpq", "clk"]))
@@ -112,8 +114,16 @@ def test_model_error_is_said_plainly(tmp_path):
     """C5 fitted to HF's load-flow map: the residual is the laws' difference, smooth
     along each curve; the fit says so, widens, and flags C_Lk's interval."""
     hf = MapData.load_flow("HF", xs=np.linspace(-3e-4, 3e-4, 31), psr=[12e6, 20e6])
-    with pytest.warns(IdentifiabilityWarning):
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
         f = fit(hf, "C5", ["gpq", "clk"], space="flow")
+    by = {c: [str(w.message) for w in rec if w.category is c]
+          for c in (ModelErrorWarning, IdentifiabilityWarning)}  # fmt: skip
+    # the residual findings are model error, apart from identifiability (a caller filters them)
+    assert any("not white" in m for m in by[ModelErrorWarning])
+    assert any("model error dominates" in m for m in by[ModelErrorWarning])
+    assert not any("white" in m or "model error" in m for m in by[IdentifiabilityWarning])
+    assert sorted(sum(by.values(), [])) == sorted(f.warnings_)
     ra = f.residual_analysis_
     assert not ra["white"] and ra["model_error"] and ra["covariance"] == "hac"
     q = ra["signals"]["q"]
@@ -125,7 +135,8 @@ def test_model_error_is_said_plainly(tmp_path):
     assert rec["residual_analysis"]["covariance"] == "hac"
     assert set(rec["flags"]) == {"gpq", "clk"}
     if rec["ci"]["clk"][0] < 0:
-        assert rec["flags"]["clk"]["ci_crosses_bound"] and "crosses its physical range" in text
+        assert rec["flags"]["clk"]["ci_crosses_bound"]
+        assert any("crosses its physical range" in m for m in by[IdentifiabilityWarning])
 
 
 def test_ljung_box_and_cross_correlation_by_hand():

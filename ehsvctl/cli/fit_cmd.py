@@ -152,13 +152,14 @@ def fit_cmd(
     """Fit a law's parameters to data; write DIR/fit.json, DIR/fit.png, DIR/params.toml.
 
     fit.json holds params, ci (95 %), nrmse_before, nrmse_after, the
-    correlation matrix, the Jacobian rank and any identifiability warnings;
+    correlation matrix, the Jacobian rank, the residual analysis and any data,
+    identifiability or model-error warnings;
     params.toml the fitted law as a [valve] table (and the [eha] table used).
     """
     import warnings
 
     from ..eha import EHAParams
-    from ..twin import IdentifiabilityWarning, load_data
+    from ..twin import IdentifiabilityWarning, ModelErrorWarning, load_data
     from ..twin import fit as run_fit
     from ..twin.fit import DataWarning
     from ..valves import VALVE_MODELS
@@ -186,6 +187,7 @@ def fit_cmd(
         data = load_data(data_file, model=model, hold=hold)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IdentifiabilityWarning)  # printed below, once
+            warnings.simplefilter("ignore", ModelErrorWarning)
             warnings.simplefilter("ignore", DataWarning)
             cal = run_fit(data, law, params, **kw)
         from .._mpl import pyplot_for_files

@@ -13,7 +13,9 @@ start values.  At the optimum the Gauss-Newton covariance
 ``s^2 (J^T J)^-1`` with ``s^2 = RSS / (n - p)`` gives standard errors and 95 %
 confidence intervals (Student t); the singular values of the scaled
 Jacobian give its rank, and the correlation matrix flags pairs above 0.95:
-both raise :class:`IdentifiabilityWarning`.
+both raise :class:`IdentifiabilityWarning`.  Residuals that are not white
+(model error or coloured noise, :mod:`ehsvctl.twin.uncertainty`) widen the
+intervals and raise :class:`ModelErrorWarning`.
 """
 
 from __future__ import annotations
@@ -38,7 +40,8 @@ from .uncertainty import analyse, bound_flags, residual_messages
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["Calibration", "fit", "IdentifiabilityWarning", "DataWarning", "CORRELATION_LIMIT"]
+__all__ = ["Calibration", "fit", "IdentifiabilityWarning", "ModelErrorWarning", "DataWarning"]
+__all__ += ["CORRELATION_LIMIT"]
 
 #: Absolute correlation above which a pair of parameters is reported as poorly separable.
 CORRELATION_LIMIT = 0.95
@@ -46,6 +49,13 @@ CORRELATION_LIMIT = 0.95
 
 class IdentifiabilityWarning(UserWarning):
     """The data do not determine the fitted parameters well."""
+
+
+class ModelErrorWarning(UserWarning):
+    """The residuals are not the measurement noise alone: they are not white,
+    or model error dominates them.  The parameters may be well determined; the
+    intervals are widened (HAC) and say how well this model's parameters are
+    determined, not how far they are from the physical values."""
 
 
 class DataWarning(UserWarning):
@@ -78,6 +88,8 @@ def _bounds(meta, name, user):
 
 class Calibration:
     """Least-squares calibration of a compact valve law (and EHA parameters).
+
+    The attributes (trailing underscore) are set by :meth:`fit`.
 
     Parameters
     ----------
@@ -115,8 +127,8 @@ class Calibration:
         enclosing one, e.g. ``--max-time``, else 600 s); past it
         :class:`~ehsvctl.errors.BudgetExceeded`.
 
-    Attributes (after :meth:`fit`)
-    ------------------------------
+    Attributes
+    ----------
     params_, ci_, stderr_ : dict
         Fitted values, 95 % confidence intervals and standard errors (SI).
     cov_, corr_ : ndarray
@@ -130,7 +142,9 @@ class Calibration:
     law_ : ValveLaw
         The law with the fitted parameters; ``eha_params_`` the EHA's.
     warnings_ : list of str
-        Identifiability and bound messages (also issued as warnings).
+        Data, identifiability, bound and model-error messages (also issued as
+        :class:`DataWarning`, :class:`IdentifiabilityWarning` and
+        :class:`ModelErrorWarning`).
     """
 
     def __init__(
@@ -370,14 +384,17 @@ class Calibration:
         self.law_ = type(law)(law.params.replace(**lawp)) if lawp else law
         self.eha_params_ = eha_p.replace(**ehap) if ehap else eha_p
         ident = self._diagnose(p, lohi, rank, corr, scale)
-        ident += residual_messages(ra, self.sd_gauss_newton_, self.stderr_, self.params)
+        model_err = residual_messages(ra, self.sd_gauss_newton_, self.stderr_, self.params)
         self.flags_, crossing = bound_flags(self.params_, self.ci_, metas, lohi, scale)
-        ident += crossing
-        self.warnings_ = data_warn + ident
-        for w in data_warn:
-            warnings.warn(w, DataWarning, stacklevel=3)
-        for w in ident:
-            warnings.warn(w, IdentifiabilityWarning, stacklevel=3)
+        self.warnings_ = data_warn + ident + model_err + crossing
+        for msgs, category in (
+            (data_warn, DataWarning),
+            (ident, IdentifiabilityWarning),
+            (model_err, ModelErrorWarning),
+            (crossing, IdentifiabilityWarning),
+        ):
+            for w in msgs:
+                warnings.warn(w, category, stacklevel=3)
         return self
 
     def _diagnose(self, p, lohi, rank, corr, scale) -> list[str]:
