@@ -1,5 +1,8 @@
 """Calibration: fit a compact valve law (and EHA parameters) to data.
 
+The problem (parameters, bounds, checked data, the model) is set up by
+:mod:`ehsvctl.twin.fit_setup`; this module solves it and judges the result.
+
 scikit-learn style: ``Calibration(law, params, ...).fit(data)`` sets the
 fitted attributes (trailing underscore); :func:`fit` does both in one call.
 
@@ -20,7 +23,6 @@ intervals and raise :class:`ModelErrorWarning`.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import warnings
 from collections.abc import Mapping, Sequence
@@ -29,12 +31,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..eha import EHA, EHAParams
+from ..eha import EHAParams
 from ..metrics import nrmse
 from ..valves import ValveLaw
-from ..valves import valve as make_valve
-from .checks import check_map, check_series, smeared_steps
 from .data import MapData, SeriesData
+from .fit_setup import param_field, residual_order, setup
 from .uncertainty import analyse, bound_flags, residual_messages
 
 if TYPE_CHECKING:
@@ -61,29 +62,6 @@ class ModelErrorWarning(UserWarning):
 class DataWarning(UserWarning):
     """The data are usable but suspect: an input step smeared by its replay, a
     value outside the simulated envelope."""
-
-
-def _field(params, name):
-    for f in dataclasses.fields(params):
-        if f.name == name:
-            return f
-    return None
-
-
-def _bounds(meta, name, user):
-    lo, hi = meta["lo"], meta["hi"]
-    if user is not None:
-        ulo, uhi = (float(v) for v in user)
-        if not (lo <= ulo < uhi <= hi):
-            raise ValueError(
-                f"bounds for {name} = ({ulo:g}, {uhi:g}) must lie inside its range "
-                f"[{lo:g}, {hi:g}] {meta['unit']} with lower < upper"
-            )
-        lo, hi = ulo, uhi
-    eps = 1e-9 * max(abs(lo), abs(hi), 1e-300) if math.isfinite(hi) else 1e-12
-    lo = lo + eps if meta["lo_open"] else lo
-    hi = hi - eps if meta["hi_open"] else hi
-    return lo, hi
 
 
 class Calibration:
@@ -178,77 +156,6 @@ class Calibration:
         done = f", params_={self.params_}" if hasattr(self, "params_") else ""
         return f"Calibration(law={name!r}, params={list(self.params)}{done})"
 
-    # -- set-up ---------------------------------------------------------------------
-    def _setup(self, data):
-        law = make_valve(self.law) if isinstance(self.law, str) else self.law
-        if not isinstance(law, ValveLaw):
-            raise ValueError(f"law must be a valve-law name or a ValveLaw, got {law!r}")
-        if not law.explicit:
-            raise ValueError(
-                f"valve law {law.name} is implicit (the physics reference); fit a compact law"
-            )
-        if not self.params or len(set(self.params)) != len(self.params):
-            raise ValueError(f"params={list(self.params)}: give one or more distinct names")
-        eha_p = self.eha or EHAParams()
-        start, metas = [], []
-        for n in self.params:
-            f = _field(law.params, n)
-            owner = law.params
-            if f is None and isinstance(data, SeriesData):
-                f, owner = _field(eha_p, n), eha_p
-            if f is None or "unit" not in f.metadata:
-                where = "the valve law" if isinstance(data, MapData) else "the law or the EHA"
-                raise ValueError(
-                    f"unknown fit parameter {n!r} for {where} ({law.name}); allowed: "
-                    + ", ".join(x.name for x in dataclasses.fields(law.params))
-                    + ("" if isinstance(data, MapData) else " and EHAParams fields")
-                )
-            start.append(float(getattr(owner, n)))
-            metas.append(f.metadata)
-        unknown = sorted(set(self.bounds) - set(self.params))
-        if unknown:
-            raise ValueError(f"bounds given for {', '.join(unknown)}, which are not fitted")
-        lohi = [_bounds(m, n, self.bounds.get(n)) for n, m in zip(self.params, metas, strict=True)]
-        start = [min(max(s, lo), hi) for s, (lo, hi) in zip(start, lohi, strict=True)]
-        return law, eha_p, np.array(start), lohi, metas
-
-    def _order(self, data) -> tuple[np.ndarray, dict]:
-        """Rows in time order (a series) or curve order (a map: P_SR, the given Q_J
-        or P12, x_S), and the inputs in that order (for the residual analysis)."""
-        if isinstance(data, SeriesData):
-            keep = np.flatnonzero(data.obs)[self._kept(data)]
-            return np.arange(keep.size), {
-                n: getattr(data, n)[keep] for n in ("com", "load", "psr")
-            }
-        given = "q" if self.space == "p12" else "p12"
-        order = np.lexsort((data.xs, getattr(data, given), data.psr))
-        return order, {n: getattr(data, n)[order] for n in ("xs", given, "psr")}
-
-    def _model(self, law, eha_p, data) -> tuple[Any, dict]:
-        from ._models import MapModel, SeriesModel
-
-        if isinstance(data, MapData):
-            model = MapModel(law, self.params, data, self.space)
-            return model, {model.signal: data.p12 if self.space == "p12" else data.q}
-        if not isinstance(data, SeriesData):
-            raise ValueError(f"data must be MapData or SeriesData, got {type(data).__name__}")
-        sig = tuple(self.signals or data.signals)
-        bad = [s for s in sig if s not in data.signals]
-        if bad:
-            raise ValueError(
-                f"signals {', '.join(bad)} not in the data ({', '.join(data.signals)})"
-            )
-        if self.onset is not None and not 0.0 <= float(self.onset) < float(data.t[-1]):
-            raise ValueError(f"onset={self.onset!r} s; allowed range [0, {data.t[-1]:g}) s")
-        series = SeriesModel(EHA(law, params=eha_p), self.params, data, sig, onset=self.onset)
-        keep = self._kept(data)
-        return series, {s: data.measured[s][keep] for s in sig}
-
-    def _kept(self, data) -> np.ndarray:
-        """Observations that are residuals (all, or those from ``onset`` on)."""
-        t = data.t_obs
-        return t >= float(self.onset) - 1e-12 if self.onset is not None else np.ones(t.size, bool)
-
     # -- fit --------------------------------------------------------------------------
     def fit(self, data: MapData | SeriesData) -> Calibration:
         """Fit to ``data`` (MapData or SeriesData); returns self."""
@@ -274,23 +181,11 @@ class Calibration:
         from scipy.optimize import least_squares
         from scipy.stats import t as student
 
-        law, eha_p, p0, lohi, metas = self._setup(data)
-        data_warn: list[str] = []
-        if isinstance(data, SeriesData):
-            if self.hold is not None:
-                data = dataclasses.replace(data, hold=self.hold)
-            data_warn = check_series(data, EHA(law, params=eha_p))
-            tau = min(eha_p.tau_tm, 1.0 / eha_p.wn_sv)
-            data_warn += smeared_steps(data, tau, " (tau_tm, 1/wn_sv)")
-        elif isinstance(data, MapData):
-            check_map(data, law)
-        model, meas = self._model(law, eha_p, data)
-        spans = {}
-        for s, y in meas.items():
-            span = float(np.ptp(y))
-            if not span > 0:
-                raise ValueError(f"signal {s} is constant in the data; nothing to fit")
-            spans[s] = span
+        pb = setup(self, data)
+        law, eha_p, data, model, meas, spans = (
+            pb.law, pb.eha, pb.data, pb.model, pb.measured, pb.spans
+        )  # fmt: skip
+        p0, lohi, metas = pb.start, pb.bounds, pb.metas
         scale = np.where(p0 != 0, np.abs(p0), [max(abs(lo), abs(hi), 1e-300) for lo, hi in lohi])
         # nuisance parameters of the model (a series' initial position), fitted alongside
         nuis = getattr(model, "nuisance", {})
@@ -340,7 +235,7 @@ class Calibration:
         inv = np.linalg.pinv(Jz.T @ Jz)
         cov = float(r @ r) / dof * inv * np.outer(scale, scale)
         sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-        order, inputs = self._order(data)
+        order, inputs = residual_order(self, data)
         ra, hac = analyse(Jz, r, tuple(meas), order, inputs, spans)
         self.sd_gauss_newton_ = dict(zip(self.params + tuple(nuis), sd.tolist(), strict=True))
         if hac is not None:
@@ -379,16 +274,16 @@ class Calibration:
             sol.nfev,
         )
         self.data_ = data
-        lawp = {nm: v for nm, v in self.params_.items() if _field(law.params, nm) is not None}
+        lawp = {nm: v for nm, v in self.params_.items() if param_field(law.params, nm) is not None}
         ehap = {nm: v for nm, v in self.params_.items() if nm not in lawp}
         self.law_ = type(law)(law.params.replace(**lawp)) if lawp else law
         self.eha_params_ = eha_p.replace(**ehap) if ehap else eha_p
         ident = self._diagnose(p, lohi, rank, corr, scale)
         model_err = residual_messages(ra, self.sd_gauss_newton_, self.stderr_, self.params)
         self.flags_, crossing = bound_flags(self.params_, self.ci_, metas, lohi, scale)
-        self.warnings_ = data_warn + ident + model_err + crossing
+        self.warnings_ = pb.data_warnings + ident + model_err + crossing
         for msgs, category in (
-            (data_warn, DataWarning),
+            (pb.data_warnings, DataWarning),
             (ident, IdentifiabilityWarning),
             (model_err, ModelErrorWarning),
             (crossing, IdentifiabilityWarning),
