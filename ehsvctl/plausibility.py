@@ -293,7 +293,7 @@ def check_result(res, eha, finite: bool = False) -> tuple[str, ...]:
 
 def _burst(res) -> list[str]:
     """Chamber pressures above :data:`BURST_MULTIPLE` times the run's highest supply."""
-    out = []
+    out: list[str] = []
     if "psr" not in res.signals or not len(res.t):
         return out
     limit = BURST_MULTIPLE * float(np.max(res["psr"]))
