@@ -8,10 +8,12 @@ envelope point, on the parametric EHA without pressure feedback
 
 1. **Trim**: the steady-state equations of :func:`ehsvctl.trim` (every state
    rate zero except the translating positions, at the point's velocity; HF's
-   port residuals) are a CasADi Newton ``rootfinder`` in the graph, started
-   from the point trimmed at the start design (public :func:`~ehsvctl.trim`).
-   Its derivative in ``p`` is the implicit-function theorem's, exact
-   (CasADi differentiates a rootfinder so).
+   port residuals) with the jack held at the point's position ``x`` and the
+   command com as the extra unknown (as ``trim(x=...)`` holds it), a CasADi
+   Newton ``rootfinder`` in the graph, started from the point trimmed at the
+   start design (public :func:`~ehsvctl.trim`).  Its derivative in ``p`` is
+   the implicit-function theorem's, exact (CasADi differentiates a rootfinder
+   so): the command moves with the design, the jack position does not.
 2. **Linearise**: AD Jacobians of the open-loop DAE (input err, current
    sat(kp err)) at the trimmed point; algebraic unknowns eliminated
    (A = f_x - f_z g_z^-1 g_x, likewise B, C, D), the input divided by kp, as
@@ -19,9 +21,10 @@ envelope point, on the parametric EHA without pressure feedback
 3. **Respond**: H(jw) = C (jw I - A)^-1 B + D on the frequency grid (a real
    2n x 2n solve per frequency, mapped).
 
-The point's load [N] and velocity [m/s] are those of the start design (an
-envelope load given as a fraction of the stall force is taken at the start);
-the re-check trims the optimum at its own stall force.
+The point's jack position [m], load [N] and velocity [m/s] are those of the
+start design's envelope rows (an envelope load given as a fraction of the
+stall force is taken at the start); the re-check trims the optimum at its own
+stall force.
 """
 
 from __future__ import annotations
@@ -81,7 +84,8 @@ def _linear_fns(pm):
 
 
 def _trim_fn(pm, v: float):
-    """Rootfinder w*(w0, [u, p]) of the closed loop's steady state at velocity ``v``."""
+    """Rootfinder (w*, com*)((w0, com0), [x_J, load, psr, p]) of the closed loop's
+    steady state at velocity ``v`` with the jack at x_J (com the extra unknown)."""
     m = pm.dae("closed", ca.SX)
     x, z, u, p = m.x, m.z, m.u, m.p
     scale = m.x_scale_expr
@@ -91,11 +95,16 @@ def _trim_fn(pm, v: float):
     target = ca.DM.zeros(x.numel(), 1)
     for k in moving:
         target[k] = 1.0
-    r = m.ode - (v / scale[ix]) * target
+    com, xj = ca.SX.sym("com"), ca.SX.sym("x_J")
+    # u is (com, load, psr): com becomes an unknown, x_J takes its place as a parameter
+    sub = ca.vertcat(com, u[1:])
+    r = ca.substitute(m.ode, u, sub) - (v / scale[ix]) * target
     if z.numel():
-        r = ca.vertcat(r, m.alg)
-    w = ca.vertcat(x, z)
-    F = ca.Function("steady", [w, ca.vertcat(u, p)], [r])
+        r = ca.vertcat(r, ca.substitute(m.alg, u, sub))
+    # the held position, in the jack's scaled units (row of the size of the others)
+    r = ca.vertcat(r, ca.substitute(x[ix] - xj / scale[ix], u, sub))
+    w = ca.vertcat(x, z, com)
+    F = ca.Function("steady", [w, ca.vertcat(xj, u[1:], p)], [r])
     opts = {"error_on_fail": False, "abstol": 1e-12, "max_iter": 30}
     return ca.rootfinder("opt_trim", "newton", F, opts), m
 
@@ -160,15 +169,11 @@ def parametric_responses(problem):
             models[key] = (pm, lin, rf, mo, mc)
         pm, lin, rf, mo, mc = models[key]
         point = pm.at({n.rpartition(".")[2]: start[n.rpartition(".")[2]] for n in names})
-        op = trim(point, com=wh["com"], load=wh["load"], psr=wh["psr"], v=wh["v"])
-        w0 = np.concatenate([op.x_scaled, op.z_scaled])
-        u = ca.DM([wh["com"], wh["load"], wh["psr"]])
-        wstar = rf(w0, ca.vertcat(u, P))
-        x_phys = (
-            wstar[mc.state_names.index("x")]
-            * ca.Function("sc", [mc.p], [mc.x_scale_expr])(P)[mc.state_names.index("x")]
-        )
-        u_open = ca.vertcat(wh["com"] - x_phys, wh["load"], wh["psr"])
+        op = trim(point, x=wh["x"], load=wh["load"], psr=wh["psr"], v=wh["v"])
+        w0 = np.concatenate([op.x_scaled, op.z_scaled, [op.com]])
+        sol = rf(w0, ca.vertcat(wh["x"], wh["load"], wh["psr"], P))
+        wstar, com = sol[: w0.size - 1], sol[w0.size - 1]
+        u_open = ca.vertcat(com - wh["x"], wh["load"], wh["psr"])
         A, B, C, D = lin(wstar, u_open, P)
         if resp is None or resp.size1_in(0) != A.shape[0]:
             resp = _response_fn(A.shape[0], omega.size)
