@@ -98,7 +98,7 @@ class OptimizeResult:
             constraints=rc["constraints"],
             success=self.success,
             n_evals=self.n_evals,
-            n_starts=len(self.runs),
+            n_starts=len({r.start for r in self.runs}),  # a polish repeats its start
             wall_s=self.wall_s,
             valves=list(self.spec.valves),
             starts=[

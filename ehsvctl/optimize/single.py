@@ -7,6 +7,7 @@ from __future__ import annotations
 import time
 
 from .driver import OptimizeResult, run_starts
+from .polish import can_polish, polish
 from .problem import Problem
 from .starts import start_points
 
@@ -39,6 +40,8 @@ def solve_one(
         notes.append(
             f"start {r.start}: feasible in the NLP but the re-check fails ({_why(rc)}); next start"
         )
+    if rc is not None and rc["passed"] and can_polish(problem):
+        best, rc = _polished(spec, problem, best, rc, runs, notes)
     if rc is None or not rc["passed"]:
         best = order[0]
         res = OptimizeResult(spec, best.design, best.objective, runs, {}, False, 0.0)
@@ -66,3 +69,21 @@ def _why(rc) -> str:
     if any(s["invalid"] for s in rc.get("sims", {}).values()):
         bad.append("an implausible simulation")
     return ", ".join(bad) or "?"
+
+
+def _polished(spec, problem, best, rc, runs, notes):
+    """The disc's optimum polished on the true margins (:mod:`.polish`) where that
+    holds the re-check and improves the objective; else the disc's."""
+    from .recheck import recheck
+
+    p = polish(problem, best)
+    if p is None or problem.sign * p.objective >= problem.sign * best.objective:
+        notes.append("the polish on the true margins did not improve the disc's optimum")
+        return best, rc
+    res = OptimizeResult(spec, p.design, p.objective, runs, {}, False, 0.0)
+    rc2 = recheck(spec, res.params(), res.valve_params())
+    if not rc2["passed"]:
+        notes.append(f"the polished optimum fails the re-check ({_why(rc2)}); the disc's kept")
+        return best, rc
+    runs.append(p)
+    return p, rc2
