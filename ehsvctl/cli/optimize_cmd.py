@@ -68,7 +68,7 @@ def optimize_cmd(
     obj = ", ".join(f"{n} {res.recheck['metrics'][n]['value']:.5g}" for n in spec.objectives)
     des = ", ".join(f"{k} {v:.5g}" for k, v in res.design.items())
     click.echo(
-        f"optimum: {des}; {obj} (re-checked); {len(res.runs)} starts, "
+        f"optimum: {des}; {obj} (re-checked); {res.n_starts} starts, "
         f"{res.n_evals} model evaluations, {res.wall_s:.1f} s; files in {out}"
     )
     bad = [

@@ -69,6 +69,11 @@ class OptimizeResult:
     problem: Any = field(default=None, repr=False)
 
     @property
+    def n_starts(self) -> int:
+        """Starts run (a polish of a start's optimum is listed in ``runs`` beside it)."""
+        return len({r.start for r in self.runs})
+
+    @property
     def n_evals(self) -> int:
         return sum(r.n_evals for r in self.runs)
 
@@ -98,7 +103,7 @@ class OptimizeResult:
             constraints=rc["constraints"],
             success=self.success,
             n_evals=self.n_evals,
-            n_starts=len({r.start for r in self.runs}),  # a polish repeats its start
+            n_starts=self.n_starts,
             wall_s=self.wall_s,
             valves=list(self.spec.valves),
             starts=[
@@ -127,7 +132,7 @@ class OptimizeResult:
         ok = "success" if self.success else "NOT successful"
         return (
             f"OptimizeResult({ok}: {des}; {self.spec.objectives[0]} {self.objective:.4g}; "
-            f"{len(self.runs)} starts, {self.n_evals} model evaluations, {self.wall_s:.1f} s)"
+            f"{self.n_starts} starts, {self.n_evals} model evaluations, {self.wall_s:.1f} s)"
         )
 
 

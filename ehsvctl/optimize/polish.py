@@ -9,8 +9,9 @@ controller alone the envelope's plants are fixed state-space models, and the
 true margins (:func:`.truth.true_margins`, crossing by crossing) are smooth
 in the gains between changes of the worst crossing.  From the disc's optimum
 SciPy's SLSQP minimises the same objective (its exact CasADi gradient) under
-the true GM/PM of every point and loop (finite differences of the gains) and
-the NLP's other rows.  The polished design replaces the disc's only when the
+the true GM/PM of every loop of the points near binding (relative margin within
+``NEAR`` of the least at the start; finite differences of the gains) and the
+NLP's other rows.  The polished design replaces the disc's only when the
 exact re-check (:mod:`.recheck`) holds at it and its objective is better.
 """
 
@@ -35,6 +36,8 @@ MARGIN_ROW = "gm_db,pm_deg"
 #: the polished design is kept only where every true margin is >= its bound
 #: (1e-5 of 6 dB is 6e-5 dB)
 BACKOFF = 1e-5
+#: points held by SLSQP: relative margin within this of the least at the start
+NEAR = 0.25
 
 
 def can_polish(problem) -> bool:
@@ -47,19 +50,17 @@ def can_polish(problem) -> bool:
     )
 
 
-def _margin_fn(problem):
-    """z -> per point and bound: (true margin - bound) / bound, worst over the loops."""
+def _margin_fn(problem, pts):
+    """z -> per point of ``pts`` and bound: (true margin - bound) / bound - BACKOFF,
+    worst over the loops."""
     from ..linear.structured import Controller
 
     spec = problem.spec
-    pts, _ = problem._loops
-    omega = grid_for([p.G for p in pts])
+    omega = grid_for([p.G for p in problem._loops[0]])
     lo = {b.metric: float(b.lo) for b in spec.constraints if b.metric in ("gm_db", "pm_deg")}
 
     def gains(z):
-        vals = {
-            d.name: float(d.from_unit(float(zi))) for d, zi in zip(spec.design, z, strict=True)
-        }
+        vals = {d.name: float(d.from_unit(float(u))) for d, u in zip(spec.design, z, strict=True)}
         return {n: vals.get(n, float(getattr(spec.params, n))) for n in CONTROLLER}
 
     def fn(z):
@@ -75,6 +76,15 @@ def _margin_fn(problem):
         return np.array(out)
 
     return fn
+
+
+def _near_points(problem, z):
+    """The envelope points whose true margins at ``z`` are within NEAR (relative)
+    of the least: the ones a local move can make binding (the re-check holds
+    every point at the polished design)."""
+    pts = problem._loops[0]
+    m = _margin_fn(problem, pts)(z).reshape(len(pts), -1).min(axis=1)
+    return [p for p, v in zip(pts, m, strict=True) if v <= m.min() + NEAR]
 
 
 def polish(problem, run: StartRun, max_iter: int = 40) -> StartRun | None:
@@ -114,7 +124,7 @@ def polish(problem, run: StartRun, max_iter: int = 40) -> StartRun | None:
         k += n
     lb, ub = np.array(lbg), np.array(ubg)
 
-    cons = [dict(type="ineq", fun=_margin_fn(problem))]
+    cons = [dict(type="ineq", fun=_margin_fn(problem, _near_points(problem, run.z)))]
     if keep:
 
         def rows(z):

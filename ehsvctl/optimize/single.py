@@ -29,9 +29,17 @@ def solve_one(
     runs = run_starts(problem, z0, budget, workers=workers, progress=progress)
     order = sorted(runs, key=lambda r: (not r.feasible, problem.sign * r.objective))
     best, rc, notes = order[0], None, []
+    polishing = can_polish(problem)
     for r in order[:MAX_RECHECKS]:
         if not r.feasible:
             break
+        if polishing:  # the best feasible end only; its re-check first where the polish holds
+            polishing = False
+            p, rc = _polished(spec, problem, r, notes)
+            if rc is not None:
+                runs.append(p)
+                best = p
+                break
         res = OptimizeResult(spec, r.design, r.objective, runs, {}, False, 0.0)
         rc = recheck(spec, res.params(), res.valve_params())
         if rc["passed"]:
@@ -40,8 +48,6 @@ def solve_one(
         notes.append(
             f"start {r.start}: feasible in the NLP but the re-check fails ({_why(rc)}); next start"
         )
-    if rc is not None and rc["passed"] and can_polish(problem):
-        best, rc = _polished(spec, problem, best, rc, runs, notes)
     if rc is None or not rc["passed"]:
         best = order[0]
         res = OptimizeResult(spec, best.design, best.objective, runs, {}, False, 0.0)
@@ -71,19 +77,18 @@ def _why(rc) -> str:
     return ", ".join(bad) or "?"
 
 
-def _polished(spec, problem, best, rc, runs, notes):
-    """The disc's optimum polished on the true margins (:mod:`.polish`) where that
-    holds the re-check and improves the objective; else the disc's."""
+def _polished(spec, problem, run, notes):
+    """``(polished run, its re-check)`` of ``run`` on the true margins (:mod:`.polish`)
+    where it improves the objective and the re-check holds there; else ``(None, None)``."""
     from .recheck import recheck
 
-    p = polish(problem, best)
-    if p is None or problem.sign * p.objective >= problem.sign * best.objective:
+    p = polish(problem, run)
+    if p is None or problem.sign * p.objective >= problem.sign * run.objective:
         notes.append("the polish on the true margins did not improve the disc's optimum")
-        return best, rc
-    res = OptimizeResult(spec, p.design, p.objective, runs, {}, False, 0.0)
-    rc2 = recheck(spec, res.params(), res.valve_params())
-    if not rc2["passed"]:
-        notes.append(f"the polished optimum fails the re-check ({_why(rc2)}); the disc's kept")
-        return best, rc
-    runs.append(p)
-    return p, rc2
+        return None, None
+    res = OptimizeResult(spec, p.design, p.objective, [p], {}, False, 0.0)
+    rc = recheck(spec, res.params(), res.valve_params())
+    if not rc["passed"]:
+        notes.append(f"the polished optimum fails the re-check ({_why(rc)}); the disc's kept")
+        return None, None
+    return p, rc
