@@ -28,7 +28,8 @@ def solve_one(
     z0 = start_points(spec, spec.starts, problem) if starts is None else starts
     runs = run_starts(problem, z0, budget, workers=workers, progress=progress)
     order = sorted(runs, key=lambda r: (not r.feasible, problem.sign * r.objective))
-    best, rc, notes = order[0], None, []
+    best, rc = order[0], None
+    notes: list[str] = []
     polishing = can_polish(problem)
     for r in order[:MAX_RECHECKS]:
         if not r.feasible:
