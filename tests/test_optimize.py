@@ -255,6 +255,12 @@ def test_gains_example_c5_beats_the_tuner():
     assert rc["metrics"]["track_nrmse"]["value"] <= METRICS["track_nrmse"].fn(sim) + 1e-9
     # the NLP's value is the re-check's: same metric, same model, other code path
     assert res.objective == pytest.approx(rc["metrics"]["track_nrmse"]["value"], rel=1e-3)
+    # the disc is sufficient only: the polish on the true margins gains tracking, the
+    # GM bound active (to its 1e-5 relative back-off), and it is listed beside its start
+    disc = [r for r in res.runs if not r.status.startswith("polished")]
+    assert res.objective < min(r.objective for r in disc)
+    assert rc["constraints"]["gm_db"]["value"] == pytest.approx(6.0, abs=1e-3)
+    assert res.n_starts == len(disc) == 2
 
 
 def test_gains_example_hf_runs():
