@@ -14,6 +14,11 @@ on the unit box of the design:
   quadratic penalty (weight 1e4 on the scaled rows), xatol 1e-4, fatol 1e-6,
   at most 3000 evaluations.
 
+Where the design is free in the controller alone, ``ipopt_polished`` also times
+IPOPT followed by ehsvctl's polish on the true margins
+(:mod:`ehsvctl.optimize.polish`): the optimum of the true-margin problem, not of
+the disc NLP the three methods share, so it is not in the ratios.
+
 Each is timed in the same run, one after the other, in wall time and in CPU
 time of the process (what the work costs when other jobs share the cores).  ``evals`` counts model
 evaluations (objective and constraint calls; an IPOPT gradient call is one
@@ -69,14 +74,18 @@ class Counted:
         return np.asarray(self.fn(np.asarray(z, float)), float).ravel() * self.scale
 
 
-def _ipopt(problem, z0):
+def _ipopt(problem, z0, polished=False):
     run = run_starts(problem, np.array([z0]), workers=1)[0]
-    return dict(
-        objective=run.objective,
-        z=run.z.tolist(),
-        evals=run.n_evals,
-        violation=run.violation,
-    )
+    out = dict(objective=run.objective, z=run.z.tolist(), evals=run.n_evals)
+    out["violation"] = run.violation
+    if polished:  # and then the polish on the true margins (not the NLP's optimum)
+        from ehsvctl.optimize.polish import polish
+
+        p = polish(problem, run)
+        if p is not None:
+            out.update(objective=p.objective, z=p.z.tolist(), evals=run.n_evals + p.n_evals)
+        out["polished"] = p is not None
+    return out
 
 
 def _de(problem, sign, f, g, lbg, ubg, n):
@@ -128,6 +137,10 @@ def bench(name):
     n = len(spec.design)
     out = dict(problem=name, spec=PROBLEMS[name], free=list(spec.free))
     out["ipopt"] = _timed(lambda: _ipopt(problem, z0))
+    from ehsvctl.optimize.polish import can_polish
+
+    if can_polish(problem):  # informative: the true-margin optimum, no DE/NM counterpart
+        out["ipopt_polished"] = _timed(lambda: _ipopt(problem, z0, polished=True))
     f, g = Counted(f_fun), Counted(g_fun)
     out["differential_evolution"] = _timed(lambda: _de(problem, problem.sign, f, g, lbg, ubg, n))
     f, g = Counted(f_fun), Counted(g_fun)

@@ -45,14 +45,21 @@ def plot_convergence(res):
     fig = Figure(figsize=(7.0, 5.0), layout="constrained")
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     name = res.spec.objectives[0]
+    ends = {r.start: len(r.history) for r in res.runs if r.history}
     for r in res.runs:
+        if r.status.startswith("polished"):  # one point after its start's last iteration
+            x = ends.get(r.start, 0)
+            ax1.plot([x], [r.objective], "*", ms=10, color="k", label=f"start {r.start} polished")
+            continue
         it = [h["iteration"] for h in r.history]
         lab = f"start {r.start}" + ("" if r.feasible else " (infeasible)")
         ax1.plot(it, [h["objective"] for h in r.history], marker=".", label=lab)
         ax2.semilogy(it, [max(h["inf_pr"], 1e-16) for h in r.history], marker=".")
     ax1.set_ylabel(f"{name} [{unit(name)}]")
     ax1.set_title(
-        f"IPOPT per start; optimum {name} = {res.objective:.4g} {unit(name)}", fontsize=10
+        f"IPOPT per start (*: polished on the true margins); optimum {name} = "
+        f"{res.objective:.4g} {unit(name)}",
+        fontsize=10,
     )
     if len(res.runs) <= 12:
         ax1.legend(fontsize=8)
