@@ -95,24 +95,22 @@ def polish(problem, run: StartRun, max_iter: int = 40) -> StartRun | None:
     spec = problem.spec
     t0 = time.perf_counter()
     f_fun, g_fun = problem.functions()
-    # the value and its gradient from one simulation with sensitivities, kept for
-    # SLSQP's pair of calls at the same point
+    # SLSQP's line search asks for values alone (a plain simulation each); the
+    # gradient (a simulation with sensitivities) only at the points it accepts
     both = ca.Function(
         "f_df", [problem.z], [problem.objective, ca.gradient(problem.objective, problem.z)]
     )
     f0 = float(f_fun(run.z))
     scale = problem.sign / (abs(f0) if abs(f0) > 1e-12 else 1.0)
-    last: dict = {}
-    n_evals = [0]
+    n_evals = [0, 0]  # plain simulations, simulations with sensitivities
 
-    def at(z):
-        key = np.asarray(z, float).tobytes()
-        if key not in last:
-            last.clear()
-            n_evals[0] += 1
-            f, df = both(z)
-            last[key] = (scale * float(f), scale * np.asarray(df, float).ravel())
-        return last[key]
+    def value(z):
+        n_evals[0] += 1
+        return scale * float(f_fun(z))
+
+    def gradient(z):
+        n_evals[1] += 1
+        return scale * np.asarray(both(z)[1], float).ravel()
 
     keep, lbg, ubg, k = [], [], [], 0
     for r in problem.rows:
@@ -138,9 +136,9 @@ def polish(problem, run: StartRun, max_iter: int = 40) -> StartRun | None:
 
         cons.append(dict(type="ineq", fun=rows))
     sol = minimize(
-        lambda z: at(z)[0],
+        value,
         run.z,
-        jac=lambda z: at(z)[1],
+        jac=gradient,
         bounds=[(0.0, 1.0)] * run.z.size,
         constraints=cons,
         method="SLSQP",
@@ -164,6 +162,6 @@ def polish(problem, run: StartRun, max_iter: int = 40) -> StartRun | None:
         bool(sol.success),
         f"polished on the true margins (SLSQP: {sol.message})",
         int(sol.nit),
-        n_evals[0],
+        n_evals[0] + n_evals[1],
         time.perf_counter() - t0,
     )
