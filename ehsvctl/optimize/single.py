@@ -7,6 +7,7 @@ from __future__ import annotations
 import time
 
 from .driver import OptimizeResult, run_starts
+from .polish import can_polish, polish
 from .problem import Problem
 from .starts import start_points
 
@@ -27,10 +28,19 @@ def solve_one(
     z0 = start_points(spec, spec.starts, problem) if starts is None else starts
     runs = run_starts(problem, z0, budget, workers=workers, progress=progress)
     order = sorted(runs, key=lambda r: (not r.feasible, problem.sign * r.objective))
-    best, rc, notes = order[0], None, []
+    best, rc = order[0], None
+    notes: list[str] = []
+    polishing = can_polish(problem)
     for r in order[:MAX_RECHECKS]:
         if not r.feasible:
             break
+        if polishing:  # the best feasible end only; its re-check first where the polish holds
+            polishing = False
+            p, rc = _polished(spec, problem, r, notes)
+            if rc is not None:
+                runs.append(p)
+                best = p
+                break
         res = OptimizeResult(spec, r.design, r.objective, runs, {}, False, 0.0)
         rc = recheck(spec, res.params(), res.valve_params())
         if rc["passed"]:
@@ -66,3 +76,20 @@ def _why(rc) -> str:
     if any(s["invalid"] for s in rc.get("sims", {}).values()):
         bad.append("an implausible simulation")
     return ", ".join(bad) or "?"
+
+
+def _polished(spec, problem, run, notes):
+    """``(polished run, its re-check)`` of ``run`` on the true margins (:mod:`.polish`)
+    where it improves the objective and the re-check holds there; else ``(None, None)``."""
+    from .recheck import recheck
+
+    p = polish(problem, run)
+    if p is None or problem.sign * p.objective >= problem.sign * run.objective:
+        notes.append("the polish on the true margins did not improve the disc's optimum")
+        return None, None
+    res = OptimizeResult(spec, p.design, p.objective, [p], {}, False, 0.0)
+    rc = recheck(spec, res.params(), res.valve_params())
+    if not rc["passed"]:
+        notes.append(f"the polished optimum fails the re-check ({_why(rc)}); the disc's kept")
+        return None, None
+    return p, rc
