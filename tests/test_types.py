@@ -2,10 +2,13 @@
 
 import dataclasses
 import inspect
+import shutil
 import subprocess
 import sys
 import tomllib
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -16,8 +19,16 @@ def _mypy(*args, cwd=ROOT):
     )
 
 
-def test_mypy_is_clean():
-    r = _mypy()  # files and flags from pyproject.toml
+@pytest.fixture(scope="module")
+def package_check():
+    """mypy on the package (files and flags from pyproject.toml), run once: its
+    incremental cache (ROOT/.mypy_cache) then holds the whole package and its
+    dependencies, which the user-script check below starts from."""
+    return _mypy()
+
+
+def test_mypy_is_clean(package_check):
+    r = package_check
     assert r.returncode == 0, r.stdout + r.stderr
 
 
@@ -92,7 +103,7 @@ def test_cli_modules_are_checked_strictly():
     assert any("ehsvctl" in ov["module"] for ov in strict)
 
 
-def test_lazy_names_are_typed_and_a_typo_fails_mypy(tmp_path):
+def test_lazy_names_are_typed_and_a_typo_fails_mypy(tmp_path, package_check):
     """The lazily loaded names are real to mypy (TYPE_CHECKING imports in the package
     root, the same list as its _LAZY table), and a misspelt public name is an error."""
     import ast
@@ -115,7 +126,15 @@ def test_lazy_names_are_typed_and_a_typo_fails_mypy(tmp_path):
         "ehsvctl.linearise(eha, op)\n"  # British spelling: no such name
         "ehsvctl.valve('C5').p12(0.0, 0.0, 'x')\n"
     )
-    r = _mypy("--config-file", str(ROOT / "pyproject.toml"), "--no-incremental", str(script))
+    # from a copy of the package check's cache (the package is not re-analysed; the
+    # project's cache gets no entry for this script), or from scratch without one
+    cache = ROOT / ".mypy_cache"
+    if cache.is_dir():
+        shutil.copytree(cache, tmp_path / "cache")
+        flags = ("--cache-dir", str(tmp_path / "cache"))
+    else:
+        flags = ("--no-incremental",)
+    r = _mypy("--config-file", str(ROOT / "pyproject.toml"), *flags, str(script))
     out = r.stdout
     assert r.returncode == 1, out + r.stderr
     assert 'Module has no attribute "linearise"' in out, out
