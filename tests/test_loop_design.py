@@ -11,6 +11,7 @@ actuator-input loop is composed from the plant.
 """
 
 import itertools
+import sys
 
 import control as ct
 import numpy as np
@@ -28,9 +29,9 @@ GM, PM = 6.0, 45.0
 OLD_RIGID_GAIN = 7.264  # A/m: the first version's default tune (rigid oil)
 
 
-@pytest.fixture(scope="module")
-def default_tune():
-    return tune_gain()  # defaults: compressible plant, P + pressure feedback, verification
+# default_tune (tests/conftest.py): tune_gain() with its defaults (compressible plant,
+# P + pressure feedback, verification), built once per session for this file and
+# tests/test_oracles.py
 
 
 def _done_when_points():
@@ -41,8 +42,20 @@ def _done_when_points():
         yield model, com, bf * p.beta, v, load
 
 
+_ROWS: dict = {}
+
+
 def _margins_at(params):
-    """Per Done-when point: (where, position-loop metrics, input-loop margins)."""
+    """Per Done-when point: (where, position-loop metrics, input-loop margins).
+    Read once per parameter set and python-control code path (slycot blocked by
+    ``no_slycot`` or not): the default-mode tests below share the rows."""
+    key = (params, sys.modules.get("slycot", "") is None)
+    if key not in _ROWS:
+        _ROWS[key] = _read_margins(params)
+    return _ROWS[key]
+
+
+def _read_margins(params):
     out = []
     ehas = {}
     for model, com, beta, v, load in _done_when_points():
