@@ -108,15 +108,22 @@ def plural(n: int, word: str) -> str:
     return f"{n} {word}" + ("" if n == 1 else "s")
 
 
-out_option = click.option(
-    "--out",
-    "out",
-    required=True,
-    type=click.Path(file_okay=False),
-    callback=_nonempty_path,
-    help="Output directory (created if missing; its whole output set is replaced "
-    "at once, with --force).",
-)
+def output_option(required: bool = True, when: str = "") -> Callable[..., Any]:
+    """``--out DIR``; ``required=False`` with ``when`` naming the case it is needed in."""
+    need = f"required {when}; " if when else ""
+    return click.option(
+        "--out",
+        "out",
+        required=required,
+        default=None,
+        type=click.Path(file_okay=False),
+        callback=_nonempty_path,
+        help=f"Output directory ({need}created if missing; its whole output set is "
+        "replaced at once, with --force).",
+    )
+
+
+out_option = output_option()
 force_option = click.option(
     "--force", is_flag=True, default=False, help="Replace existing output files."
 )

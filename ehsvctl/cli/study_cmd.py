@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from ._common import _nonempty_path, force_option, main_group, max_time_option, progress_option
+from ._common import force_option, main_group, max_time_option, output_option, progress_option
 
 
 @main_group.group("study")
@@ -14,15 +14,7 @@ def study() -> None:
 
 @study.command("run")
 @click.argument("spec_file", metavar="STUDY.toml", type=click.Path(dir_okay=False))
-@click.option(
-    "--out",
-    "out",
-    default=None,
-    type=click.Path(file_okay=False),
-    callback=_nonempty_path,
-    help="Output directory (required unless --dry-run; its whole output set is "
-    "replaced at once, with --force).",
-)
+@output_option(required=False, when="unless --dry-run")
 @click.option(
     "--workers", type=int, default=None, help="Local worker processes (default: every core)."
 )
