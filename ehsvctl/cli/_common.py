@@ -109,7 +109,7 @@ def plural(n: int, word: str) -> str:
 
 
 def output_option(required: bool = True, when: str = "") -> Callable[..., Any]:
-    """``--out DIR``; ``required=False`` with ``when`` naming the case it is needed in."""
+    """The ``--out DIR`` option; optional where ``when`` names the case that needs it."""
     need = f"required {when}; " if when else ""
     return click.option(
         "--out",
